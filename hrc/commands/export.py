@@ -1,0 +1,14 @@
+"""`hrc export`: placeholder until its issue lands (see docs/architecture.md)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("export", help="(not built yet)")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    raise SystemExit("hrc export: not built yet")

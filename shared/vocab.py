@@ -1,0 +1,110 @@
+"""Label vocabularies (DESIGN.md section 3): the single definition of every label on a wire.
+
+Every enum is a ``StrEnum`` whose values are the snake_case wire strings. The order of the
+members is the order of model outputs (``probs[:, i]`` is ``list(Enum)[i]``) and of the
+manifest ``labels`` lists; do not reorder.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+
+__all__ = [
+    "COMMUNICATION_ACTIONS",
+    "PAPER_CODES",
+    "PRODUCTION_ACTIONS",
+    "Action",
+    "CommandKind",
+    "ContactType",
+    "Reason",
+    "RobotPlan",
+    "SafetyLevel",
+    "SafetyState",
+    "labels_of",
+]
+
+
+class Action(StrEnum):
+    """Operator actions of P1's assembly action dataset (AAD), A1..A5 in order."""
+
+    PART_PICKING = "part_picking"  # A1
+    BRACKET_FIXING = "bracket_fixing"  # A2
+    ROBOT_GUIDING = "robot_guiding"  # A3
+    ROBOT_LEAVING = "robot_leaving"  # A4
+    STATION_CHANGING = "station_changing"  # A5
+
+
+PRODUCTION_ACTIONS: frozenset[Action] = frozenset(
+    {Action.PART_PICKING, Action.BRACKET_FIXING, Action.STATION_CHANGING}
+)
+COMMUNICATION_ACTIONS: frozenset[Action] = frozenset({Action.ROBOT_GUIDING, Action.ROBOT_LEAVING})
+
+#: P1's codes (A1..A5) for each action, as the paper's tables print them.
+PAPER_CODES: dict[Action, str] = {a: f"A{i + 1}" for i, a in enumerate(Action)}
+
+
+class SafetyState(StrEnum):
+    """P2's human action recognition states (safety HAR model outputs, in order)."""
+
+    PASSING = "passing"
+    OBSERVATION = "observation"
+    DANGEROUS_OBSERVATION = "dangerous_observation"
+    INTERACTION = "interaction"
+    FAIL = "fail"
+
+
+class ContactType(StrEnum):
+    """P2's contact types (contact 1D-CNN outputs, in order)."""
+
+    NO_CONTACT = "no_contact"
+    INTENTIONAL_LINK5 = "intentional_link5"
+    INTENTIONAL_LINK6 = "intentional_link6"
+    INCIDENTAL_LINK5 = "incidental_link5"
+    INCIDENTAL_LINK6 = "incidental_link6"
+
+
+class SafetyLevel(StrEnum):
+    """CDM output levels, least to most dangerous."""
+
+    SAFE = "safe"
+    CAUTION = "caution"
+    DANGER = "danger"
+
+    @property
+    def rank(self) -> int:
+        return _LEVEL_RANK[self]
+
+
+_LEVEL_RANK = {SafetyLevel.SAFE: 0, SafetyLevel.CAUTION: 1, SafetyLevel.DANGER: 2}
+
+
+class RobotPlan(StrEnum):
+    """P1 table V robot plans."""
+
+    RP1 = "RP1"  # move away to the tool storage and pick a toolbox
+    RP2 = "RP2"  # move to the operator and hand over the toolbox
+    RP3 = "RP3"  # follow the operator and hold tools or parts
+
+
+class CommandKind(StrEnum):
+    """What a robot controller is told to do."""
+
+    STOP = "stop"  # protective stop: no motion
+    HOLD = "hold"  # stay where you are, no new motion
+    MOVE = "move"  # drive the base to ``target``
+    FOLLOW = "follow"  # keep the configured distance to the operator at ``target``
+
+
+class Reason(StrEnum):
+    """Why an instruction is what it is (``Instruction.basis.reason``)."""
+
+    PLAN = "plan"  # a plan from fresh perception, at the speed the safety level allows
+    NO_PLAN = "no_plan"  # perception fresh but no plan: production/communication unknown or old
+    DANGER = "danger"  # the CDM says danger: protective stop
+    STALE = "stale"  # no fresh prediction within stale_after: fail-safe stop
+    NO_DATA = "no_data"  # the cell has never reported: fail-safe stop
+
+
+def labels_of(enum: type[StrEnum]) -> list[str]:
+    """The wire labels of ``enum`` in model-output order."""
+    return [m.value for m in enum]

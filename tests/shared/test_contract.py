@@ -1,0 +1,80 @@
+"""The public surface of ``shared`` and the vocabularies are pinned: changing them changes
+the wire, so it must be a deliberate edit of this test too."""
+
+from datetime import UTC, datetime
+
+import pydantic
+import pytest
+
+import shared
+from shared import Action, ContactType, Prediction, SafetyState
+from shared.skeleton import AZURE_KINECT_JOINTS, AZURE_TO_NTU, NTU_EDGES, NUM_JOINTS, Joint
+from shared.vocab import COMMUNICATION_ACTIONS, PAPER_CODES, PRODUCTION_ACTIONS
+
+
+def test_every_exported_name_exists_and_nothing_private_leaks():
+    for name in shared.__all__:
+        assert hasattr(shared, name), name
+    assert not [n for n in shared.__all__ if n.startswith("_")]
+
+
+def test_vocabularies_are_the_design_labels_in_model_output_order():
+    assert [a.value for a in Action] == [
+        "part_picking", "bracket_fixing", "robot_guiding", "robot_leaving", "station_changing",
+    ]  # fmt: skip
+    assert [s.value for s in SafetyState] == [
+        "passing", "observation", "dangerous_observation", "interaction", "fail",
+    ]  # fmt: skip
+    assert [c.value for c in ContactType] == [
+        "no_contact", "intentional_link5", "intentional_link6",
+        "incidental_link5", "incidental_link6",
+    ]  # fmt: skip
+    assert PAPER_CODES[Action.BRACKET_FIXING] == "A2"
+
+
+def test_production_and_communication_actions_partition_the_actions():
+    assert set(Action) == PRODUCTION_ACTIONS | COMMUNICATION_ACTIONS
+    assert not PRODUCTION_ACTIONS & COMMUNICATION_ACTIONS
+
+
+def test_skeleton_graph_is_a_tree_over_25_joints_and_azure_map_is_complete():
+    assert NUM_JOINTS == len(Joint) == 25
+    assert len(NTU_EDGES) == 24  # a tree over 25 joints
+    assert {j for e in NTU_EDGES for j in e} == set(range(25))
+    assert set(AZURE_TO_NTU) == set(Joint)
+    assert set(AZURE_TO_NTU.values()) <= set(AZURE_KINECT_JOINTS)
+    assert len(set(AZURE_TO_NTU.values())) == 25
+
+
+def _prediction(**kw):
+    base = dict(
+        id="p-1", cell_id="cell-1", camera_id="cam-1", edge_id="edge-1",
+        captured_at=datetime(2026, 1, 1, tzinfo=UTC),
+    )  # fmt: skip
+    base.update(kw)
+    return Prediction.model_validate(base)
+
+
+def test_prediction_accepts_labels_and_refuses_unknown_ones():
+    p = _prediction(action={"label": "robot_guiding", "confidence": 0.9})
+    assert p.action.label is Action.ROBOT_GUIDING
+    with pytest.raises(pydantic.ValidationError, match="action"):
+        _prediction(action={"label": "dancing", "confidence": 0.9})
+
+
+@pytest.mark.parametrize(
+    "field,value",
+    [
+        ("captured_at", "2026-01-01T00:00:00"),  # no time zone: not RFC 3339
+        ("operator_position", [0.0, float("nan"), 1.0]),
+        ("operator_position", [0.0, 1.0]),
+        ("id", ""),
+        ("id", "x" * 129),
+        ("cell_id", "cell/1"),
+        ("safety", {"label": "passing", "confidence": 1.5}),
+        ("unknown_field", 1),
+    ],
+)
+def test_prediction_refuses_bad_fields(field, value):
+    with pytest.raises(pydantic.ValidationError):
+        _prediction(**{field: value})
