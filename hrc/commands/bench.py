@@ -1,14 +1,26 @@
-"""`hrc bench`: placeholder until its issue lands (see docs/architecture.md)."""
+"""``hrc bench TARGET [ARGS...]``: benchmarks that print their numbers (table, or ``--json``).
+
+Each target module owns its own arguments: ``hrc bench cloud --help``.
+"""
 
 from __future__ import annotations
 
 import argparse
+import importlib
+
+#: target -> module with ``main(argv: list[str]) -> int``
+TARGETS = {
+    "cloud": "cloud.bench",
+    "models": "edge.train.bench",
+}
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bench", help="(not built yet)")
+    p = sub.add_parser("bench", help="run a benchmark and print its numbers")
+    p.add_argument("target", choices=sorted(TARGETS))
+    p.add_argument("args", nargs=argparse.REMAINDER, help="the target's own arguments")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    raise SystemExit("hrc bench: not built yet")
+    return int(importlib.import_module(TARGETS[args.target]).main(list(args.args)) or 0)

@@ -1,0 +1,1 @@
+"""The cloud decision service: predictions in, robot instructions out. Never imports edge."""
