@@ -1,0 +1,145 @@
+"""Zenoh key expressions of the cell: one table, builders, parsers and subscription wildcards.
+
+    hrc/{cell}/camera/{camera}/frame          shared.wire Frame
+    hrc/{cell}/camera/{camera}/calibration    shared.wire calibration
+    hrc/{cell}/robot/{robot}/joints           shared.wire JointSamples
+    hrc/{cell}/edge/{edge}/prediction         shared.messages Prediction (JSON)
+
+Ids follow ``shared.messages.Id`` (1-64 characters of ``A-Za-z0-9_.-``), so a key never
+holds zenoh's special characters (``* $ ? # /``). Builders and parsers raise ``KeyExprError``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import StrEnum
+
+from pydantic import TypeAdapter, ValidationError
+
+from shared.errors import HrcError
+from shared.messages import Id
+
+__all__ = [
+    "ROOT",
+    "KeyExprError",
+    "Stream",
+    "StreamKey",
+    "camera_calibration_key",
+    "camera_frame_key",
+    "edge_prediction_key",
+    "key",
+    "parse_key",
+    "robot_joints_key",
+    "wildcard",
+]
+
+ROOT = "hrc"
+
+_ID = TypeAdapter(Id)
+
+
+class KeyExprError(HrcError):
+    """An id cannot be put in a key, or a key is not one of this contract's."""
+
+
+class Stream(StrEnum):
+    """The streams of a cell; the value is the key's last chunk."""
+
+    FRAME = "frame"
+    CALIBRATION = "calibration"
+    JOINTS = "joints"
+    PREDICTION = "prediction"
+
+
+#: For each stream, the kind of node that publishes it (the key's third chunk).
+_NODE = {
+    Stream.FRAME: "camera",
+    Stream.CALIBRATION: "camera",
+    Stream.JOINTS: "robot",
+    Stream.PREDICTION: "edge",
+}
+
+
+@dataclass(frozen=True)
+class StreamKey:
+    """A parsed key: which stream, which cell, which node (camera, robot or edge id)."""
+
+    stream: Stream
+    cell: str
+    node: str
+
+    def __str__(self) -> str:
+        return key(self.stream, self.cell, self.node)
+
+
+def _check_id(what: str, value: str) -> str:
+    try:
+        return _ID.validate_python(value, strict=True)
+    except ValidationError:
+        raise KeyExprError(
+            f"{what} id: expected 1-64 characters of A-Za-z0-9_.-, got {value!r}"
+        ) from None
+
+
+def key(stream: Stream | str, cell: str, node: str) -> str:
+    """The key of ``stream`` published by ``node`` in ``cell``."""
+    stream = _stream(stream)
+    kind = _NODE[stream]
+    return f"{ROOT}/{_check_id('cell', cell)}/{kind}/{_check_id(kind, node)}/{stream}"
+
+
+def camera_frame_key(cell: str, camera: str) -> str:
+    return key(Stream.FRAME, cell, camera)
+
+
+def camera_calibration_key(cell: str, camera: str) -> str:
+    return key(Stream.CALIBRATION, cell, camera)
+
+
+def robot_joints_key(cell: str, robot: str) -> str:
+    return key(Stream.JOINTS, cell, robot)
+
+
+def edge_prediction_key(cell: str, edge: str) -> str:
+    return key(Stream.PREDICTION, cell, edge)
+
+
+def wildcard(stream: Stream | str, cell: str | None = None, node: str | None = None) -> str:
+    """A subscription key: ``None`` for a chunk means every id (``*``).
+
+    ``wildcard(Stream.FRAME)`` is ``hrc/*/camera/*/frame``; ``wildcard(Stream.JOINTS, "c1")``
+    is ``hrc/c1/robot/*/joints``.
+    """
+    stream = _stream(stream)
+    kind = _NODE[stream]
+    cell_chunk = "*" if cell is None else _check_id("cell", cell)
+    node_chunk = "*" if node is None else _check_id(kind, node)
+    return f"{ROOT}/{cell_chunk}/{kind}/{node_chunk}/{stream}"
+
+
+def parse_key(key_expr: str) -> StreamKey:
+    """The stream, cell and node of a concrete key (e.g. a received sample's ``key_expr``)."""
+    text = str(key_expr)
+    chunks = text.split("/")
+    expected = "hrc/{cell}/{camera|robot|edge}/{id}/{frame|calibration|joints|prediction}"
+    if len(chunks) != 5 or chunks[0] != ROOT:
+        raise KeyExprError(f"key: expected {expected}, got {text!r}")
+    _, cell, kind, node, last = chunks
+    try:
+        stream = Stream(last)
+    except ValueError:
+        raise KeyExprError(f"key: expected {expected}, got {text!r}") from None
+    if _NODE[stream] != kind:
+        raise KeyExprError(
+            f"key: {stream.value!r} is published by a {_NODE[stream]}, got {kind!r} in {text!r}"
+        )
+    return StreamKey(stream, _check_id("cell", cell), _check_id(kind, node))
+
+
+def _stream(stream: Stream | str) -> Stream:
+    try:
+        return Stream(stream)
+    except ValueError:
+        raise KeyExprError(
+            f"stream: expected one of {[s.value for s in Stream]}, got {stream!r}"
+        ) from None

@@ -1,0 +1,91 @@
+"""Key expressions: built from ids, parsed back, wildcards that zenoh matches as intended."""
+
+from __future__ import annotations
+
+import pytest
+import zenoh
+from hypothesis import given
+from hypothesis import strategies as st
+
+from shared.errors import HrcError
+from shared.keys import (
+    KeyExprError,
+    Stream,
+    StreamKey,
+    camera_calibration_key,
+    camera_frame_key,
+    edge_prediction_key,
+    key,
+    parse_key,
+    robot_joints_key,
+    wildcard,
+)
+
+ids = st.text(alphabet="abcXYZ019_.-", min_size=1, max_size=64)
+
+
+def test_builders_spell_the_documented_keys() -> None:
+    assert camera_frame_key("cell-1", "kinect.0") == "hrc/cell-1/camera/kinect.0/frame"
+    assert camera_calibration_key("c", "k") == "hrc/c/camera/k/calibration"
+    assert robot_joints_key("c", "panda_1") == "hrc/c/robot/panda_1/joints"
+    assert edge_prediction_key("c", "edge0") == "hrc/c/edge/edge0/prediction"
+
+
+@given(stream=st.sampled_from(Stream), cell=ids, node=ids)
+def test_parse_inverts_build(stream: Stream, cell: str, node: str) -> None:
+    built = key(stream, cell, node)
+    assert parse_key(built) == StreamKey(stream, cell, node)
+    assert str(parse_key(built)) == built
+
+
+@given(stream=st.sampled_from(Stream), cell=ids, node=ids)
+def test_wildcards_match_their_keys_and_no_other_stream(
+    stream: Stream, cell: str, node: str
+) -> None:
+    concrete = zenoh.KeyExpr(key(stream, cell, node))
+    assert concrete.intersects(wildcard(stream))
+    assert concrete.intersects(wildcard(stream, cell))
+    assert concrete.intersects(wildcard(stream, cell, node))
+    for other in Stream:
+        if other is not stream:
+            assert not concrete.intersects(wildcard(other))
+
+
+def test_wildcard_spelling() -> None:
+    assert wildcard(Stream.FRAME) == "hrc/*/camera/*/frame"
+    assert wildcard("joints", "c1") == "hrc/c1/robot/*/joints"
+
+
+@pytest.mark.parametrize("bad_id", ["", "a/b", "a*", "$x", "a b", "x" * 65, "é", "a#", "a?"])
+def test_ids_that_cannot_be_key_chunks_are_refused(bad_id: str) -> None:
+    with pytest.raises(KeyExprError, match="expected 1-64 characters"):
+        camera_frame_key("cell", bad_id)
+    with pytest.raises(KeyExprError, match="cell id"):
+        wildcard(Stream.JOINTS, bad_id)
+
+
+@pytest.mark.parametrize(
+    "bad_key",
+    [
+        "hrc/c/camera/k",
+        "hrc/c/camera/k/frame/extra",
+        "other/c/camera/k/frame",
+        "hrc/c/robot/k/frame",
+        "hrc/c/camera/k/depth",
+        "hrc/*/camera/k/frame",
+        "hrc/c/edge/e/joints",
+        "",
+    ],
+)
+def test_parse_refuses_keys_outside_the_contract(bad_key: str) -> None:
+    with pytest.raises(KeyExprError, match=r"key|id"):
+        parse_key(bad_key)
+
+
+def test_unknown_stream_is_refused_and_errors_are_hrc_errors() -> None:
+    with pytest.raises(HrcError, match="expected one of"):
+        key("depth", "c", "k")
+
+
+def test_parse_accepts_a_zenoh_key_expr_object() -> None:
+    assert parse_key(zenoh.KeyExpr("hrc/c/robot/r/joints")) == StreamKey(Stream.JOINTS, "c", "r")
