@@ -1,0 +1,160 @@
+"""Prometheus metrics of one edge process (served on ``/metrics`` by ``edge.health``).
+
+Each ``EdgeMetrics`` owns its own ``CollectorRegistry``, so several runtimes (tests) never
+collide in prometheus-client's global registry. Every counter of dropped or refused input
+has a ``reason`` label: nothing is dropped without being counted here.
+"""
+
+from __future__ import annotations
+
+from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, generate_latest
+
+__all__ = ["LATENCY_BUCKETS", "EdgeMetrics"]
+
+#: Seconds; from a 1 ms contact model up to a multi-second full fusion network on 2 cores.
+LATENCY_BUCKETS = (
+    0.001,
+    0.0025,
+    0.005,
+    0.01,
+    0.025,
+    0.05,
+    0.1,
+    0.25,
+    0.5,
+    1.0,
+    2.5,
+    5.0,
+    10.0,
+)
+
+
+class EdgeMetrics:
+    """All counters, gauges and histograms of the edge, in one registry."""
+
+    def __init__(self) -> None:
+        r = self.registry = CollectorRegistry(auto_describe=True)
+        p = "hrc_edge_"
+        # --- ingest ------------------------------------------------------------------------
+        self.frames_received = Counter(
+            p + "frames_received", "Camera frames decoded from zenoh.", ["camera"], registry=r
+        )
+        self.frames_dropped = Counter(
+            p + "frames_dropped",
+            "Camera frames refused or discarded, by reason.",
+            ["reason"],
+            registry=r,
+        )
+        self.history_evicted = Counter(
+            p + "history_evicted",
+            "Frames pushed out of a per-camera history (drop-oldest), by stream.",
+            ["camera", "stream"],
+            registry=r,
+        )
+        self.images_decoded = Counter(
+            p + "images_decoded", "Camera images decoded (JPEG/PNG/raw).", ["camera"], registry=r
+        )
+        self.calibrations = Counter(
+            p + "calibrations_received", "Calibration messages accepted.", ["camera"], registry=r
+        )
+        self.telemetry_samples = Counter(
+            p + "telemetry_samples", "Robot telemetry samples accepted.", ["robot"], registry=r
+        )
+        self.telemetry_dropped = Counter(
+            p + "telemetry_dropped",
+            "Telemetry messages refused, by reason.",
+            ["reason"],
+            registry=r,
+        )
+        # --- ticks and models --------------------------------------------------------------
+        self.ticks = Counter(p + "ticks", "Camera ticks processed.", ["camera"], registry=r)
+        self.ticks_skipped = Counter(
+            p + "ticks_skipped",
+            "Camera ticks not run because the worker was behind (coalesced into a later one).",
+            ["camera"],
+            registry=r,
+        )
+        self.tick_errors = Counter(
+            p + "tick_errors", "Ticks that failed, by reason.", ["reason"], registry=r
+        )
+        self.inference_seconds = Histogram(
+            p + "inference_seconds",
+            "Model run time per call (one call may carry several cameras).",
+            ["model"],
+            buckets=LATENCY_BUCKETS,
+            registry=r,
+        )
+        self.preprocess_seconds = Histogram(
+            p + "preprocess_seconds",
+            "Decode + crop + normalise time per camera tick.",
+            buckets=LATENCY_BUCKETS,
+            registry=r,
+        )
+        self.tick_seconds = Histogram(
+            p + "tick_seconds",
+            "Worker time for one batch of due camera ticks, preprocess to prediction.",
+            buckets=LATENCY_BUCKETS,
+            registry=r,
+        )
+        self.contact_runs = Counter(
+            p + "contact_runs", "Contact model runs.", ["robot"], registry=r
+        )
+        self.contact_threshold_fired = Counter(
+            p + "contact_threshold_fired",
+            "Contact runs where P2 eq. (1) fired on tau_ext.",
+            ["robot"],
+            registry=r,
+        )
+        self.predictions = Counter(p + "predictions", "Predictions built.", ["camera"], registry=r)
+        # --- uplink -----------------------------------------------------------------------
+        self.uplink_sent = Counter(
+            p + "uplink_sent", "Predictions the cloud acknowledged (new).", registry=r
+        )
+        self.uplink_duplicates = Counter(
+            p + "uplink_duplicates",
+            "Predictions the cloud already had (a retry after a lost reply).",
+            registry=r,
+        )
+        self.uplink_posts = Counter(
+            p + "uplink_posts",
+            "POST /v1/predictions attempts, by outcome.",
+            ["outcome"],
+            registry=r,
+        )
+        self.uplink_errors = Counter(
+            p + "uplink_errors", "Failed uplink attempts, by kind.", ["kind"], registry=r
+        )
+        self.uplink_post_seconds = Histogram(
+            p + "uplink_post_seconds",
+            "Round trip of one POST.",
+            buckets=LATENCY_BUCKETS,
+            registry=r,
+        )
+        self.uplink_handoff_dropped = Counter(
+            p + "uplink_handoff_dropped",
+            "Predictions dropped from the in-memory handoff queue (oldest first) because the "
+            "uplink thread was behind.",
+            registry=r,
+        )
+        self.spool_dropped = Counter(
+            p + "spool_dropped",
+            "Predictions dropped from the full disk spool (oldest first).",
+            registry=r,
+        )
+        self.parked = Counter(
+            p + "predictions_parked",
+            "Predictions the cloud refused (4xx), set aside in the spool's parked table.",
+            ["status"],
+            registry=r,
+        )
+        self.spool_depth = Gauge(
+            p + "spool_depth", "Predictions waiting in the disk spool.", registry=r
+        )
+        self.spool_bytes = Gauge(p + "spool_bytes", "Bytes waiting in the spool.", registry=r)
+        self.handoff_depth = Gauge(
+            p + "uplink_handoff_depth", "Predictions in the in-memory handoff.", registry=r
+        )
+
+    def render(self) -> bytes:
+        """The Prometheus text exposition of every metric."""
+        return generate_latest(self.registry)

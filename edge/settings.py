@@ -1,0 +1,165 @@
+"""Settings of the edge process (``hrc edge``): one pydantic-settings class, ``HRC_`` env prefix.
+
+Every ``hrc edge`` flag has an environment twin (``--cloud-url`` <-> ``HRC_CLOUD_URL``, ...);
+a flag wins over the environment. Lists (endpoints, cells, thresholds) are given in the
+environment comma-separated: ``HRC_ZENOH_CONNECT=tcp/10.0.0.5:7447,tcp/10.0.0.6:7447``.
+Nothing is built at import time: the CLI calls ``EdgeSettings(**flags)`` or ``get_settings()``,
+tests build ``EdgeSettings(...)`` explicitly.
+"""
+
+from __future__ import annotations
+
+import re
+from functools import lru_cache
+from pathlib import Path
+from typing import Annotated, Any
+
+from pydantic import Field, SecretStr, field_validator, model_validator
+from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
+
+__all__ = ["DEFAULT_CONTACT_THRESHOLDS", "EdgeSettings", "get_settings"]
+
+#: P2 eq. (1) epsilon per joint (Nm): the lower nominal torque thresholds of Franka Robotics'
+#: default robot behaviour (franka_ros2). Tune per robot, payload and tool.
+DEFAULT_CONTACT_THRESHOLDS: tuple[float, ...] = (25.0, 25.0, 22.0, 20.0, 19.0, 17.0, 14.0)
+_ID = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
+
+
+def _split(value: Any) -> Any:
+    """Accept ``"a,b"`` (environment) as well as a list (flags, tests)."""
+    if isinstance(value, str):
+        return [part.strip() for part in value.split(",") if part.strip()]
+    return value
+
+
+class EdgeSettings(BaseSettings):
+    """Configuration of one edge process. Secrets (the cloud token) have no default."""
+
+    model_config = SettingsConfigDict(env_prefix="HRC_", extra="ignore", frozen=True)
+
+    # --- models and cloud -------------------------------------------------------------------
+    models: Path = Field(description="Model directory: fusion/safety/contact .onnx + .json.")
+    cloud_url: str = Field(description="Base URL of the decision service, e.g. http://host:8000")
+    cloud_token: SecretStr = Field(description="Bearer token with role edge (or admin).")
+
+    # --- zenoh ------------------------------------------------------------------------------
+    zenoh_listen: Annotated[list[str], NoDecode] = Field(default_factory=list)
+    zenoh_connect: Annotated[list[str], NoDecode] = Field(default_factory=list)
+    zenoh_config: Path | None = Field(default=None, description="zenoh JSON5 config file.")
+
+    # --- identity ---------------------------------------------------------------------------
+    edge_id: str = "edge-1"
+    cells: Annotated[list[str], NoDecode] = Field(
+        default_factory=lambda: ["*"],
+        description="Cells whose cameras and robots this edge serves; '*' is every cell.",
+    )
+
+    # --- local files and ports --------------------------------------------------------------
+    spool: Path = Field(default=Path("var/edge/spool"), description="Disk spool directory.")
+    http_host: str = "127.0.0.1"
+    http_port: int = Field(default=9107, ge=0, le=65535, description="0 picks a free port.")
+
+    # --- Algorithm 1 (DESIGN.md section 5) --------------------------------------------------
+    frames: int = Field(default=15, ge=1, le=256, description="N: RGB frames per model input.")
+    skeleton_frames: int = Field(default=50, ge=1, le=1024, description="N_s: skeleton frames.")
+    stride: int | None = Field(
+        default=None, ge=1, le=10_000, description="Frames between ticks per camera; None = N."
+    )
+    max_bodies: int = Field(default=2, ge=1, le=6, description="M: bodies per skeleton input.")
+
+    # --- contact (P2 2.3, 2.4.2) ------------------------------------------------------------
+    contact_window: int = Field(default=200, ge=1, le=10_000, description="W samples.")
+    contact_stride: int = Field(default=10, ge=1, le=10_000, description="Samples between runs.")
+    contact_thresholds: Annotated[list[float], NoDecode] = Field(
+        default_factory=lambda: list(DEFAULT_CONTACT_THRESHOLDS),
+        description="P2 eq. (1) epsilon per joint, Nm (7 values).",
+    )
+    contact_max_age_s: float = Field(
+        default=1.0, gt=0, description="A contact result older than this is not reported."
+    )
+
+    # --- inference --------------------------------------------------------------------------
+    ort_threads: int = Field(default=2, ge=1, le=256, description="onnxruntime intra-op threads.")
+    contact_ort_threads: int = Field(default=1, ge=1, le=256)
+
+    # --- queues and uplink ------------------------------------------------------------------
+    frame_history_extra: int = Field(
+        default=0, ge=0, le=10_000, description="Frames kept beyond what Algorithm 1 needs."
+    )
+    telemetry_buffer: int = Field(
+        default=2000, ge=1, le=1_000_000, description="Samples kept per robot (ring buffer)."
+    )
+    uplink_queue: int = Field(default=1000, ge=1, le=1_000_000, description="In-memory handoff.")
+    uplink_batch: int = Field(default=200, ge=1, le=1000, description="Predictions per POST.")
+    uplink_linger_ms: float = Field(default=20.0, ge=0, le=60_000)
+    uplink_timeout_s: float = Field(default=5.0, gt=0, le=600)
+    uplink_backoff_base_s: float = Field(default=0.2, gt=0, le=60)
+    uplink_backoff_max_s: float = Field(default=5.0, gt=0, le=600)
+    spool_max_items: int = Field(default=200_000, ge=1)
+    spool_max_bytes: int = Field(default=256 * 1024 * 1024, ge=1024)
+    parked_max_items: int = Field(default=10_000, ge=1)
+    ready_max_spool: int = Field(
+        default=10_000, ge=1, description="/readyz fails while more items than this wait."
+    )
+
+    @field_validator("zenoh_listen", "zenoh_connect", "cells", "contact_thresholds", mode="before")
+    @classmethod
+    def _lists(cls, value: Any) -> Any:
+        return _split(value)
+
+    @field_validator("edge_id")
+    @classmethod
+    def _edge_id(cls, value: str) -> str:
+        if not _ID.match(value):
+            raise ValueError(f"got {value!r}, expected 1..64 characters of [A-Za-z0-9_.-]")
+        return value
+
+    @field_validator("cells")
+    @classmethod
+    def _cells(cls, value: list[str]) -> list[str]:
+        if not value:
+            raise ValueError("got no cells, expected at least one cell id or '*'")
+        for cell in value:
+            if cell != "*" and not _ID.match(cell):
+                raise ValueError(f"got cell {cell!r}, expected '*' or [A-Za-z0-9_.-]{{1,64}}")
+        return value
+
+    @field_validator("contact_thresholds")
+    @classmethod
+    def _thresholds(cls, value: list[float]) -> list[float]:
+        if len(value) != 7 or not all(v > 0 and v < float("inf") for v in value):
+            raise ValueError(f"got {value}, expected 7 finite positive thresholds (Nm)")
+        return value
+
+    @field_validator("cloud_url")
+    @classmethod
+    def _url(cls, value: str) -> str:
+        if not re.match(r"^https?://[^/\s]+", value):
+            raise ValueError(f"got {value!r}, expected http(s)://host[:port][/prefix]")
+        return value.rstrip("/")
+
+    @field_validator("cloud_token")
+    @classmethod
+    def _token(cls, value: SecretStr) -> SecretStr:
+        if not value.get_secret_value().strip():
+            raise ValueError("the cloud token is empty")
+        return value
+
+    @model_validator(mode="after")
+    def _checks(self) -> EdgeSettings:
+        if self.zenoh_listen and self.zenoh_connect:
+            raise ValueError("give zenoh_listen or zenoh_connect, not both")
+        if self.uplink_backoff_max_s < self.uplink_backoff_base_s:
+            raise ValueError("uplink_backoff_max_s is smaller than uplink_backoff_base_s")
+        return self
+
+    @property
+    def tick_stride(self) -> int:
+        """Frames between two ticks of one camera (DESIGN.md section 5: default N)."""
+        return self.stride if self.stride is not None else self.frames
+
+
+@lru_cache(maxsize=1)
+def get_settings() -> EdgeSettings:
+    """The process's settings from the environment (cached; tests build their own)."""
+    return EdgeSettings()  # type: ignore[call-arg]  # required fields come from the env
