@@ -1,0 +1,163 @@
+"""The uplink against a real HTTP server: order, outages, restarts, refused predictions."""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from edge.metrics import EdgeMetrics
+from edge.spool import Spool
+from edge.uplink import Uplink, UplinkConfig, backoff_delay
+from tests.edge.runtime.cloud_stub import CloudStub
+from tests.edge.runtime.helpers import prediction, wait_until
+
+
+@pytest.fixture
+def cloud():
+    stub = CloudStub()
+    yield stub
+    stub.stop()
+
+
+def _uplink(cloud: CloudStub, spool_dir, *, token: str | None = None, **kw) -> Uplink:
+    config = UplinkConfig(
+        cloud_url=cloud.url,
+        token=token or cloud.token,
+        backoff_base_s=0.02,
+        backoff_max_s=0.2,
+        timeout_s=2.0,
+        **kw,
+    )
+    return Uplink(config, Spool(spool_dir), EdgeMetrics())
+
+
+def _value(metrics: EdgeMetrics, name: str, **labels: str) -> float:
+    return metrics.registry.get_sample_value(name, labels) or 0.0
+
+
+def test_predictions_reach_the_cloud_in_order_and_in_batches(cloud, tmp_path):
+    up = _uplink(cloud, tmp_path, linger_s=0.05)
+    for i in range(50):
+        up.put(prediction(i))
+    up.start()
+    wait_until(lambda: len(cloud.received) == 50, what="50 predictions")
+    assert cloud.ids() == [prediction(i).id for i in range(50)]
+    assert max(cloud.batches) > 1
+    wait_until(lambda: up.spool.depth == 0, what="empty spool")
+    assert _value(up.metrics, "hrc_edge_uplink_sent_total") == 50
+    up.stop()
+
+
+def test_nothing_is_lost_and_order_is_kept_while_the_cloud_is_down(cloud, tmp_path):
+    up = _uplink(cloud, tmp_path)
+    up.start()
+    up.put(prediction(0))
+    wait_until(lambda: len(cloud.received) == 1, what="the first prediction")
+    cloud.stop()
+    for i in range(1, 40):
+        up.put(prediction(i))
+    wait_until(lambda: up.spool.depth == 39, what="39 spooled")
+    wait_until(
+        lambda: _value(up.metrics, "hrc_edge_uplink_errors_total", kind="network") >= 2,
+        what="failed attempts while the cloud is down",
+    )
+    cloud.start()
+    wait_until(lambda: len(cloud.received) == 40, what="all 40 after recovery")
+    assert cloud.ids() == [prediction(i).id for i in range(40)]
+    up.stop()
+
+
+def test_server_errors_are_retried_until_the_cloud_accepts(cloud, tmp_path):
+    cloud.status_override = 503
+    up = _uplink(cloud, tmp_path)
+    up.start()
+    for i in range(5):
+        up.put(prediction(i))
+    wait_until(lambda: cloud.statuses.count(503) >= 3, what="three 503 answers")
+    assert cloud.received == []
+    cloud.status_override = None
+    wait_until(lambda: len(cloud.received) == 5, what="delivery after the 503s")
+    assert cloud.ids() == [prediction(i).id for i in range(5)]
+    assert _value(up.metrics, "hrc_edge_uplink_errors_total", kind="http_5xx") >= 3
+    up.stop()
+
+
+def test_a_restarted_edge_replays_its_spool_in_order(cloud, tmp_path):
+    cloud.stop()
+    first = _uplink(cloud, tmp_path)
+    first.start()
+    for i in range(25):
+        first.put(prediction(i))
+    first.stop()  # the cloud never answered: everything must be on disk now
+    cloud.start()
+    second = _uplink(cloud, tmp_path)
+    assert second.spool.depth == 25
+    second.start()
+    wait_until(lambda: len(cloud.received) == 25, what="the replayed spool")
+    assert cloud.ids() == [prediction(i).id for i in range(25)]
+    second.stop()
+
+
+def test_a_refused_prediction_is_parked_and_the_others_are_delivered(cloud, tmp_path):
+    cloud.reject_ids = {prediction(3).id}
+    up = _uplink(cloud, tmp_path, linger_s=0.1)
+    for i in range(8):
+        up.put(prediction(i))
+    up.start()
+    wait_until(lambda: len(cloud.received) == 7, what="the seven good predictions")
+    assert cloud.ids() == [prediction(i).id for i in range(8) if i != 3]
+    wait_until(lambda: up.spool.depth == 0, what="empty spool")
+    assert [p[:2] for p in up.spool.parked()] == [(prediction(3).id, 422)]
+    assert _value(up.metrics, "hrc_edge_predictions_parked_total", status="422") == 1
+    up.stop()
+
+
+def test_a_wrong_token_keeps_predictions_spooled_instead_of_parking_them(cloud, tmp_path):
+    up = _uplink(cloud, tmp_path, token="wrong")
+    up.start()
+    for i in range(3):
+        up.put(prediction(i))
+    wait_until(lambda: cloud.statuses.count(401) >= 2, what="two 401 answers")
+    assert up.spool.parked() == []
+    up.stop()
+    fixed = _uplink(cloud, tmp_path)
+    assert fixed.spool.depth == 3
+    fixed.start()
+    wait_until(lambda: len(cloud.received) == 3, what="delivery with the right token")
+    fixed.stop()
+
+
+def test_put_never_blocks_and_drops_the_oldest_when_the_handoff_is_full(cloud, tmp_path):
+    up = _uplink(cloud, tmp_path, handoff_max=3)  # not started: nothing drains the handoff
+    results = [up.put(prediction(i)) for i in range(5)]
+    assert results == [True, True, True, False, False]
+    assert up.handoff_dropped == 2
+    assert _value(up.metrics, "hrc_edge_uplink_handoff_dropped_total") == 2
+    up.start()
+    wait_until(lambda: len(cloud.received) == 3, what="the three newest")
+    assert cloud.ids() == [prediction(i).id for i in (2, 3, 4)]
+    up.stop()
+
+
+def test_a_repeated_id_after_a_lost_reply_counts_as_duplicate(cloud, tmp_path):
+    up = _uplink(cloud, tmp_path)
+    up.start()
+    up.put(prediction(0))
+    wait_until(lambda: len(cloud.received) == 1)
+    up.put(prediction(0))  # e.g. the spool was replayed after the reply was lost
+    wait_until(lambda: _value(up.metrics, "hrc_edge_uplink_duplicates_total") == 1)
+    assert len(cloud.received) == 1
+    up.stop()
+
+
+@given(
+    failures=st.integers(min_value=1, max_value=100),
+    base=st.floats(min_value=0.001, max_value=5),
+    cap=st.floats(min_value=5, max_value=60),
+)
+def test_backoff_is_full_jitter_below_the_exponential_cap(failures, base, cap):
+    ceiling = min(cap, base * 2 ** min(failures - 1, 30))
+    assert backoff_delay(failures, base, cap, rng=lambda lo, hi: hi) == pytest.approx(ceiling)
+    assert backoff_delay(failures, base, cap, rng=lambda lo, hi: lo) == 0.0
+    assert 0.0 <= backoff_delay(failures, base, cap) <= ceiling
