@@ -9,7 +9,7 @@ Encoders and decoders live here once; sources and the edge ingest both use them.
 - Joints (``hrc/{cell}/robot/{robot}/joints``): ``v``, ``seq``, ``n`` and five little-endian
   byte blobs: ``t`` float64 [n], ``tau_j`` ``tau_ext`` ``q`` ``dq`` float32 [n, 7].
 - Calibration (``hrc/{cell}/camera/{camera}/calibration``): ``v`` and ``calibration``, the
-  msgpack of the calibration model's dump.
+  JSON-mode dump of a ``shared.calibration.Calibration`` (validated back into one).
 
 Versioning: ``v`` names the exact field set. Unknown fields are refused (a typo is an error,
 not a silent default); any change to the fields is a new ``v``, and a decoder refuses a
@@ -22,13 +22,14 @@ escapes them for any input bytes.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, Literal
 
 import msgpack
 import numpy as np
+from pydantic import ValidationError
 
+from shared.calibration import Calibration
 from shared.errors import HrcError
 from shared.skeleton import NUM_JOINTS
 
@@ -316,21 +317,14 @@ def encode_joints(samples: JointSamples) -> bytes:
     return msgpack.packb(out, use_bin_type=True)
 
 
-def encode_calibration(calibration: Mapping[str, Any] | Any) -> bytes:
-    """The msgpack of a calibration: a mapping, or a pydantic model (its JSON-mode dump)."""
-    dump = (
-        calibration.model_dump(mode="json") if hasattr(calibration, "model_dump") else calibration
-    )
-    if not isinstance(dump, Mapping):
-        raise WireError(f"calibration: expected a mapping or a model, got {type(dump).__name__}")
-    try:
-        data = msgpack.packb({"v": SCHEMA_VERSION, "calibration": dict(dump)}, use_bin_type=True)
-    except (TypeError, ValueError, OverflowError) as exc:
-        raise WireError(f"calibration: cannot be encoded as msgpack: {exc}") from exc
+def encode_calibration(calibration: Calibration) -> bytes:
+    """The msgpack of a ``shared.calibration.Calibration`` (its JSON-mode dump)."""
+    if not isinstance(calibration, Calibration):
+        raise WireError(f"calibration: expected a Calibration, got {type(calibration).__name__}")
+    payload = {"v": SCHEMA_VERSION, "calibration": calibration.model_dump(mode="json")}
+    data = msgpack.packb(payload, use_bin_type=True)
     if len(data) > MAX_CALIBRATION_BYTES:
-        raise WireError(
-            f"calibration: encoded size {len(data)} exceeds {MAX_CALIBRATION_BYTES} bytes"
-        )
+        raise WireError(f"calibration: {len(data)} bytes exceeds {MAX_CALIBRATION_BYTES}")
     return data
 
 
@@ -468,8 +462,15 @@ def decode_joints(data: bytes) -> JointSamples:
     )
 
 
-def decode_calibration(data: bytes) -> dict[str, Any]:
-    """Decode a calibration payload to the model's dump (a dict), ``WireError`` if malformed."""
+def decode_calibration(data: bytes) -> Calibration:
+    """Decode and validate a calibration payload; ``WireError`` for anything not schema v1."""
     obj = _unpack(data, "calibration", MAX_CALIBRATION_BYTES)
     _fields(obj, "calibration", {"v", "calibration"}, set())
-    return dict(_typed(obj, "calibration", "calibration", dict))
+    dump = _typed(obj, "calibration", "calibration", dict)
+    try:
+        return Calibration.model_validate(dump)
+    except ValidationError as exc:
+        problems = "; ".join(
+            f"{'.'.join(map(str, e['loc'])) or '(root)'}: {e['msg']}" for e in exc.errors()[:5]
+        )
+        raise WireError(f"calibration.calibration: {problems}") from None

@@ -18,6 +18,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
+from shared.calibration import Calibration
 from shared.errors import HrcError
 from shared.wire import (
     MAX_BODIES,
@@ -185,17 +186,32 @@ def test_joint_batches_round_trip(n, start, seq, data) -> None:
         assert getattr(back, k).dtype == np.float32
 
 
-def test_calibration_round_trips_a_mapping_and_a_model_dump() -> None:
-    from pydantic import BaseModel
+def _pinhole() -> Calibration:
+    return Calibration(
+        id="cam0:2024-05",
+        model="pinhole",
+        color_size={"width": 1920, "height": 1080},
+        color={
+            "fx": 1050.5,
+            "fy": 1049.0,
+            "cx": 960.0,
+            "cy": 540.0,
+            "distortion": [0.1, -0.2, 0, 0, 0],
+        },
+        world_from_camera=((1, 0, 0, 0.5), (0, 1, 0, 0), (0, 0, 1, 2.0), (0, 0, 0, 1)),
+    )
 
-    class Pinhole(BaseModel):
-        id: str
-        fx: float
-        k: list[float]
 
-    model = Pinhole(id="cal-1", fx=1050.5, k=[0.1, -0.2, 0.0, 0.0, 0.0])
-    assert decode_calibration(encode_calibration(model)) == model.model_dump()
-    assert decode_calibration(encode_calibration({"a": [1, 2]})) == {"a": [1, 2]}
+def test_calibration_round_trips() -> None:
+    calibration = _pinhole()
+    assert decode_calibration(encode_calibration(calibration)) == calibration
+
+
+def test_calibration_dump_is_carried_as_a_plain_msgpack_map() -> None:
+    raw = msgpack.unpackb(encode_calibration(_pinhole()))
+    assert raw["v"] == 1
+    assert raw["calibration"]["color"]["fx"] == 1050.5
+    assert raw["calibration"]["world_from_camera"][0] == [1.0, 0.0, 0.0, 0.5]
 
 
 def _edit(path: tuple, value: Any = None, delete: bool = False):
@@ -339,6 +355,43 @@ def test_good_joint_map_decodes_to_the_values_written() -> None:
         pytest.param(_pack({"v": 1, "calibration": [1]}), "expected dict", id="not-a-map"),
         pytest.param(_pack({"v": 9, "calibration": {}}), "schema version 1", id="wrong-version"),
         pytest.param(b"\x93\x01", "not a complete msgpack", id="truncated"),
+        pytest.param(
+            _pack(
+                {
+                    "v": 1,
+                    "calibration": {
+                        "id": "c",
+                        "model": "pinhole",
+                        "color_size": {"width": 4, "height": 4},
+                    },
+                }
+            ),
+            "needs the colour intrinsics",
+            id="pinhole-without-intrinsics",
+        ),
+        pytest.param(
+            _pack(
+                {
+                    "v": 1,
+                    "calibration": {
+                        **_pinhole().model_dump(mode="json"),
+                        "world_from_camera": [
+                            [2, 0, 0, 0],
+                            [0, 1, 0, 0],
+                            [0, 0, 1, 0],
+                            [0, 0, 0, 1],
+                        ],
+                    },
+                }
+            ),
+            "world_from_camera",
+            id="scaled-rotation",
+        ),
+        pytest.param(
+            _pack({"v": 1, "calibration": {**_pinhole().model_dump(mode="json"), "lens": "wide"}}),
+            "lens: Extra inputs are not permitted",
+            id="unknown-calibration-field",
+        ),
     ],
 )
 def test_malformed_calibrations_are_refused(payload, message) -> None:
@@ -374,6 +427,8 @@ def test_building_an_invalid_message_is_refused_before_it_reaches_the_wire() -> 
     with pytest.raises(WireError, match="strictly increasing"):
         z = np.zeros((2, 7))
         JointSamples(0, np.array([2.0, 1.0]), z, z, z, z)
+    with pytest.raises(WireError, match="expected a Calibration"):
+        encode_calibration({"id": "c"})
 
 
 def test_wire_error_is_an_hrc_error() -> None:
