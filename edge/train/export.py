@@ -1,0 +1,245 @@
+"""Export a network of ``edge.nets`` to ONNX with its manifest (DESIGN.md section 7).
+
+A model directory holds, per model NAME (fusion, safety, contact):
+
+    NAME.onnx   NAME.json         fp32, always written; what the edge loads by default
+    NAME.int8.onnx NAME.int8.json int8 QDQ, written with ``int8=True`` (its manifest's
+                                  ``quantization`` holds the agreement report)
+
+Every ONNX file has a dynamic batch axis "B" on all inputs and outputs, opset ``OPSET``, and
+is checked against torch with onnxruntime before its manifest is written.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections import Counter
+from collections.abc import Mapping
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from edge.errors import ConfigError, ModelError
+from edge.manifest import Manifest, TensorSpec, TrainingInfo, sha256_file
+from edge.nets.registry import NetSpec, net_spec
+from edge.train import quantize
+
+__all__ = [
+    "OPSET",
+    "ExportResult",
+    "export_all",
+    "export_model",
+    "manifest_file",
+    "onnx_file",
+    "op_counts",
+]
+
+log = logging.getLogger(__name__)
+
+OPSET = 18
+#: ONNX vs torch tolerance at export time (max abs difference / max abs reference).
+_EXPORT_RTOL = 1e-3
+#: Ops that are slow in onnxruntime's CPU provider (DESIGN.md section 10).
+_SLOW_OPS = frozenset({"Einsum"})
+
+
+def onnx_file(name: str, precision: str = "fp32") -> str:
+    return f"{name}.onnx" if precision == "fp32" else f"{name}.{precision}.onnx"
+
+
+def manifest_file(name: str, precision: str = "fp32") -> str:
+    return f"{name}.json" if precision == "fp32" else f"{name}.{precision}.json"
+
+
+@dataclass(frozen=True)
+class ExportResult:
+    fp32: Manifest
+    fp32_path: Path
+    int8: Manifest | None = None
+    int8_path: Path | None = None
+
+
+def op_counts(path: Path) -> Counter[str]:
+    """How often each op type occurs in the ONNX graph (top level and subgraphs)."""
+    import onnx
+
+    model = onnx.load(str(path), load_external_data=False)
+    counts: Counter[str] = Counter()
+    graphs = [model.graph]
+    while graphs:
+        graph = graphs.pop()
+        for node in graph.node:
+            counts[node.op_type] += 1
+            graphs += [a.g for a in node.attribute if a.type == onnx.AttributeProto.GRAPH]
+    return counts
+
+
+def _load_weights(model: torch.nn.Module, path: Path) -> TrainingInfo | None:
+    """Load ``path``: a state dict, or ``{"state_dict": ..., "training": {data, metrics,
+    epochs}}``; returns the training info (None for a bare state dict)."""
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=True)
+    except (OSError, RuntimeError, ValueError) as exc:
+        raise ConfigError(f"cannot read weights {path}: {exc}") from exc
+    training = None
+    if isinstance(blob, dict) and "state_dict" in blob:
+        training = TrainingInfo.model_validate(blob["training"]) if blob.get("training") else None
+        blob = blob["state_dict"]
+    try:
+        model.load_state_dict(blob)
+    except (RuntimeError, TypeError) as exc:
+        raise ConfigError(f"weights {path} do not fit the network: {exc}") from exc
+    return training
+
+
+def _to_onnx(spec: NetSpec, model: torch.nn.Module, path: Path, opset: int) -> None:
+    # Batch 2 for tracing: torch.export specialises sizes 0 and 1.
+    example = spec.example_inputs(batch=2)
+    batch = torch.export.Dim("B", min=1)
+    try:
+        program = torch.onnx.export(
+            model,
+            tuple(example[name] for name in spec.input_names),
+            input_names=list(spec.input_names),
+            output_names=list(spec.output_names),
+            dynamic_shapes=tuple({0: batch} for _ in spec.input_names),
+            opset_version=opset,
+            dynamo=True,
+            verbose=False,
+        )
+        program.save(str(path), external_data=False)
+    except Exception as exc:  # the exporter raises many unrelated types
+        raise ModelError(f"torch.onnx.export of {spec.name}/{spec.variant} failed: {exc}") from exc
+
+
+def _check_against_torch(
+    spec: NetSpec, model: torch.nn.Module, path: Path
+) -> dict[str, list[int | str]]:
+    """Run the ONNX file at batch 2 and compare with torch; returns output name -> shape."""
+    inputs = spec.example_inputs(batch=2)
+    session = quantize.ort_session(path, threads=max(1, min(2, os.cpu_count() or 1)))
+    got = session.run(list(spec.output_names), {k: v.numpy() for k, v in inputs.items()})
+    with torch.inference_mode():
+        want = model(*(inputs[name] for name in spec.input_names))
+    want = want if isinstance(want, tuple) else (want,)
+    shapes: dict[str, list[int | str]] = {}
+    for name, g, w in zip(spec.output_names, got, want, strict=True):
+        w = w.numpy()
+        err = float(np.abs(g - w).max() / max(float(np.abs(w).max()), 1e-12))
+        if g.shape != w.shape or not err <= _EXPORT_RTOL:
+            raise ModelError(
+                f"{path}: output {name!r} has shape {g.shape} and relative error {err:.2e} vs "
+                f"torch; expected shape {w.shape} and error <= {_EXPORT_RTOL}"
+            )
+        shapes[name] = ["B", *w.shape[1:]]
+    return shapes
+
+
+def _write_manifest(path: Path, manifest: Manifest) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(manifest.model_dump_json(indent=2) + "\n")
+    os.replace(tmp, path)
+
+
+def _per_sample_shapes(spec: NetSpec) -> dict[str, tuple[int, ...]]:
+    return {k: tuple(v.shape[1:]) for k, v in spec.example_inputs(batch=1).items()}
+
+
+def export_model(
+    name: str,
+    variant: str,
+    out_dir: Path,
+    *,
+    int8: bool = False,
+    calibration: Path | None = None,
+    weights: Path | None = None,
+    calibration_samples: int = 32,
+    held_out_samples: int = 32,
+    opset: int = OPSET,
+) -> ExportResult:
+    """Export ``name``/``variant`` into ``out_dir`` (created); see the module doc for files.
+
+    ``weights``: a torch state dict (random initialisation without it; the manifest's
+    ``training`` is then null). ``calibration``: ``.npz`` of inputs for int8 (its last quarter
+    is held out for the agreement report); without it, ``synthetic_inputs`` is used.
+    """
+    spec = net_spec(name, variant)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with torch.random.fork_rng():
+        torch.manual_seed(0)  # untrained exports are reproducible
+        model = spec.build().eval()
+    training = _load_weights(model, Path(weights)) if weights is not None else None
+
+    onnx_path = out_dir / onnx_file(name)
+    _to_onnx(spec, model, onnx_path, opset)
+    slow = _SLOW_OPS & set(op_counts(onnx_path))
+    if slow:
+        log.warning("%s: graph contains %s (slow on onnxruntime CPU)", onnx_path, sorted(slow))
+    outputs = _check_against_torch(spec, model, onnx_path)
+    shapes = _per_sample_shapes(spec)
+    common = {
+        "name": name,
+        "variant": variant,
+        "version": spec.version,
+        "inputs": [TensorSpec(name=k, shape=["B", *v]) for k, v in shapes.items()],
+        "outputs": [TensorSpec(name=k, shape=v) for k, v in outputs.items()],
+        "labels": spec.entry.labels,
+        "preprocessing": spec.preprocessing(),
+        "opset": opset,
+        "training": training,
+    }
+    fp32 = Manifest(
+        **common,
+        onnx_file=onnx_path.name,
+        onnx_sha256=sha256_file(onnx_path),
+        created_at=datetime.now(UTC),
+    )
+    fp32_path = out_dir / manifest_file(name)
+    _write_manifest(fp32_path, fp32)
+    if not int8:
+        return ExportResult(fp32=fp32, fp32_path=fp32_path)
+
+    if calibration is not None:
+        calib, held = quantize.split_dataset(quantize.load_dataset(Path(calibration), shapes))
+        calib_source = held_source = str(calibration)
+    else:
+        calib = quantize.synthetic_inputs(shapes, calibration_samples, seed=0)
+        held = quantize.synthetic_inputs(shapes, held_out_samples, seed=1)
+        calib_source, held_source = "synthetic seed 0", "synthetic seed 1"
+    int8_onnx = out_dir / onnx_file(name, "int8")
+    report = quantize.quantize_int8(
+        onnx_path,
+        int8_onnx,
+        calibration=calib,
+        held_out=held,
+        calibration_source=calib_source,
+        held_out_source=held_source,
+    )
+    report["fp32_onnx_sha256"] = fp32.onnx_sha256
+    quantized = Manifest(
+        **common,
+        onnx_file=int8_onnx.name,
+        onnx_sha256=sha256_file(int8_onnx),
+        precision="int8",
+        quantization=report,
+        created_at=datetime.now(UTC),
+    )
+    int8_path = out_dir / manifest_file(name, "int8")
+    _write_manifest(int8_path, quantized)
+    return ExportResult(fp32=fp32, fp32_path=fp32_path, int8=quantized, int8_path=int8_path)
+
+
+def export_all(
+    out_dir: Path, variant_per_model: Mapping[str, str], int8: bool = False
+) -> dict[str, ExportResult]:
+    """Export each ``model -> variant`` into one model directory (e.g. for the demo:
+    ``export_all(dir, {"fusion": "tiny", "safety": "tiny", "contact": "full"})``)."""
+    return {
+        name: export_model(name, variant, Path(out_dir), int8=int8)
+        for name, variant in variant_per_model.items()
+    }
