@@ -1,0 +1,106 @@
+"""The zenoh config builder: explicit endpoints, scouting rules, files, env, real sessions."""
+
+from __future__ import annotations
+
+import json
+import socket
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from edge.errors import ConfigError
+from edge.zenoh_config import ZenohSettings, build_zenoh_config, open_session
+
+
+def _free_endpoint() -> str:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return f"tcp/127.0.0.1:{s.getsockname()[1]}"
+
+
+def _get(config, key: str):
+    return json.loads(config.get_json(key))
+
+
+def test_explicit_endpoints_are_set_and_multicast_scouting_is_off() -> None:
+    config = build_zenoh_config(connect=["tcp/10.0.0.5:7447"], listen=["tcp/127.0.0.1:7448"])
+    assert _get(config, "connect/endpoints") == ["tcp/10.0.0.5:7447"]
+    assert _get(config, "listen/endpoints") == ["tcp/127.0.0.1:7448"]
+    assert _get(config, "scouting/multicast/enabled") is False
+    assert _get(config, "mode") == "peer"
+
+
+def test_without_endpoints_multicast_scouting_stays_on_unless_told() -> None:
+    assert _get(build_zenoh_config(), "scouting/multicast/enabled") is True
+    off = build_zenoh_config(multicast_scouting=False)
+    assert _get(off, "scouting/multicast/enabled") is False
+
+
+def test_explicit_options_override_the_config_file(tmp_path: Path) -> None:
+    path = tmp_path / "zenoh.json5"
+    path.write_text('{ mode: "client", connect: { endpoints: ["tcp/192.168.1.2:7447"] } }')
+    from_file = build_zenoh_config(config_file=path, mode="client")
+    assert _get(from_file, "connect/endpoints") == ["tcp/192.168.1.2:7447"]
+    overridden = build_zenoh_config(config_file=path, connect=["tcp/10.1.1.1:7447"])
+    assert _get(overridden, "connect/endpoints") == ["tcp/10.1.1.1:7447"]
+    assert _get(overridden, "mode") == "peer"
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"connect": ["127.0.0.1:7447"]}, "expected <protocol>/<address>"),
+        ({"listen": [""]}, "expected <protocol>/<address>"),
+        ({"connect": "tcp/127.0.0.1:7447"}, "expected a list of endpoints"),
+        ({"mode": "broker"}, "expected peer, client or router"),
+        ({"mode": "client", "listen": ["tcp/127.0.0.1:1"]}, "client cannot listen"),
+        ({"config_file": "/nonexistent/zenoh.json5"}, "not found"),
+    ],
+)
+def test_bad_options_are_config_errors(kwargs, message) -> None:
+    with pytest.raises(ConfigError, match=message):
+        build_zenoh_config(**kwargs)
+
+
+def test_malformed_config_file_is_a_config_error(tmp_path: Path) -> None:
+    path = tmp_path / "bad.json5"
+    path.write_text("{ mode: ")
+    with pytest.raises(ConfigError, match=r"bad\.json5"):
+        build_zenoh_config(config_file=path)
+
+
+def test_settings_read_comma_separated_endpoints_from_the_environment(monkeypatch) -> None:
+    monkeypatch.setenv("HRC_ZENOH_CONNECT", "tcp/10.0.0.5:7447, tcp/10.0.0.6:7447")
+    monkeypatch.setenv("HRC_ZENOH_MODE", "client")
+    settings = ZenohSettings()
+    assert settings.connect == ["tcp/10.0.0.5:7447", "tcp/10.0.0.6:7447"]
+    config = settings.build()
+    assert _get(config, "mode") == "client"
+    assert _get(config, "scouting/multicast/enabled") is False
+
+
+def test_two_sessions_built_here_exchange_a_sample_on_loopback() -> None:
+    endpoint = _free_endpoint()
+    listener = open_session(build_zenoh_config(listen=[endpoint]))
+    connector = open_session(build_zenoh_config(connect=[endpoint]))
+    received = threading.Event()
+    payloads: list[bytes] = []
+
+    def on_sample(sample) -> None:
+        payloads.append(sample.payload.to_bytes())
+        received.set()
+
+    try:
+        sub = listener.declare_subscriber("hrc/test/**", on_sample)
+        pub = connector.declare_publisher("hrc/test/ping")
+        deadline = time.monotonic() + 20
+        while not received.is_set() and time.monotonic() < deadline:
+            pub.put(b"ping")
+            received.wait(0.1)
+        assert payloads and payloads[0] == b"ping"
+        sub.undeclare()
+    finally:
+        connector.close()
+        listener.close()
