@@ -1,0 +1,38 @@
+"""The real NTU clip, read once per session for the pre-processing tests."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from edge.sources.ntu import NtuBody, read_ntu_skeleton
+
+DATA = Path(__file__).resolve().parents[3] / ".." / "shared" / "data"
+SKELETON = DATA / "ntu" / "S001C001P001R001A001.skeleton"
+VIDEO = DATA / "ntu" / "S001C001P001R001A001_rgb.avi"
+
+
+@pytest.fixture(scope="session")
+def ntu_frames() -> list[list[NtuBody]]:
+    return read_ntu_skeleton(SKELETON)
+
+
+@pytest.fixture(scope="session")
+def ntu_video() -> list[np.ndarray]:
+    """All 103 frames of the clip as (1080, 1920, 3) uint8 RGB."""
+    capture = cv2.VideoCapture(str(VIDEO))
+    frames = []
+    try:
+        while True:
+            ok, bgr = capture.read()
+            if not ok:
+                break
+            frames.append(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+    finally:
+        capture.release()
+    if not frames:
+        pytest.fail(f"could not read any frame of {VIDEO}")
+    return frames
