@@ -147,6 +147,10 @@ class Uplink:
         if self._thread is not None:
             self._thread.join(timeout)
         self._drain_to_spool()
+        if self.alive:
+            # A POST is still in flight; SQLite keeps the spool consistent, the process exits.
+            log.warning("uplink: still busy after %.1f s; the spool stays as it is", timeout)
+            return
         self._client.close()
         self.spool.close()
 

@@ -1,0 +1,132 @@
+"""Real (small) ONNX files with manifests, made with ``onnx.helper`` for the runtime's tests.
+
+Each graph is ``probs = softmax(mean(inputs) * [0, 1, ..., C-1])``: a positive mean input
+makes the last class win, a negative one the first. That is enough to see that the edge
+feeds what it should (normalisation, batching) without torch. The integration tests use the
+real exported networks.
+"""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import onnx
+from onnx import TensorProto, helper, numpy_helper
+
+from edge.inference import CONTACT_FEATURES
+from edge.manifest import Manifest, TensorSpec, TrainingInfo, sha256_file
+from shared.vocab import Action, ContactType, SafetyState, labels_of
+
+
+def write_model(
+    directory: Path,
+    name: str,
+    inputs: dict[str, list[int]],
+    labels: list[str],
+    preprocessing: dict[str, Any],
+    *,
+    trained: bool = False,
+) -> Manifest:
+    classes = len(labels)
+    nodes, means = [], []
+    for input_name in inputs:
+        nodes.append(helper.make_node("Flatten", [input_name], [f"{input_name}_flat"], axis=1))
+        nodes.append(
+            helper.make_node("ReduceMean", [f"{input_name}_flat"], [f"{input_name}_mean"], axes=[1])
+        )
+        means.append(f"{input_name}_mean")
+    total = means[0]
+    for i, other in enumerate(means[1:]):
+        nodes.append(helper.make_node("Add", [total, other], [f"sum{i}"]))
+        total = f"sum{i}"
+    weight = numpy_helper.from_array(np.arange(classes, dtype=np.float32)[None, :] * 10, "w")
+    nodes.append(helper.make_node("Mul", [total, "w"], ["logits"]))
+    nodes.append(helper.make_node("Softmax", ["logits"], ["probs"], axis=1))
+    graph = helper.make_graph(
+        nodes,
+        name,
+        [
+            helper.make_tensor_value_info(n, TensorProto.FLOAT, ["B", *shape])
+            for n, shape in inputs.items()
+        ],
+        [helper.make_tensor_value_info("probs", TensorProto.FLOAT, ["B", classes])],
+        initializer=[weight],
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    onnx_path = directory / f"{name}.onnx"
+    onnx.save(model, onnx_path)
+    manifest = Manifest(
+        name=name,
+        variant="test",
+        version="1",
+        inputs=[TensorSpec(name=n, shape=["B", *s]) for n, s in inputs.items()],
+        outputs=[TensorSpec(name="probs", shape=["B", classes])],
+        labels=labels,
+        preprocessing=preprocessing,
+        onnx_file=onnx_path.name,
+        onnx_sha256=sha256_file(onnx_path),
+        opset=17,
+        training=TrainingInfo(data="test") if trained else None,
+        created_at=datetime.now(UTC),
+    )
+    (directory / f"{name}.json").write_text(manifest.model_dump_json(indent=2))
+    return manifest
+
+
+def write_model_dir(
+    directory: Path,
+    *,
+    frames: int = 15,
+    skeleton_frames: int = 50,
+    bodies: int = 2,
+    window: int = 200,
+    height: int = 64,
+    width: int = 32,
+    contact_mean: list[float] | None = None,
+    fusion_labels: list[str] | None = None,
+) -> Path:
+    directory.mkdir(parents=True, exist_ok=True)
+    write_model(
+        directory,
+        "fusion",
+        {"rgb": [3, frames, height, width], "skeleton": [3, skeleton_frames, 25, bodies]},
+        fusion_labels or labels_of(Action),
+        {"frames": frames, "skeleton_frames": skeleton_frames, "height": height, "width": width},
+    )
+    write_model(
+        directory,
+        "safety",
+        {"frames": [3, 3, 180, 320]},
+        labels_of(SafetyState),
+        {
+            "layout": "NCTHW",
+            "frames": 3,
+            "height": 180,
+            "width": 320,
+            "channel_order": "rgb",
+            "skeleton_overlay": True,
+            "scale": 1 / 255,
+            "mean": [0.485, 0.456, 0.406],
+            "std": [0.229, 0.224, 0.225],
+        },
+    )
+    write_model(
+        directory,
+        "contact",
+        {"window": [window, 28]},
+        labels_of(ContactType),
+        {
+            "layout": "NWF",
+            "window": window,
+            "sample_rate_hz": 200.0,
+            "features": list(CONTACT_FEATURES),
+            "mean": contact_mean or [0.0] * 28,
+            "std": [1.0] * 28,
+        },
+        trained=True,
+    )
+    return directory
