@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from edge.sources.ntu import NtuBody, read_ntu_skeleton
+from shared.wire import Body
 
 DATA = Path(__file__).resolve().parents[3] / ".." / "shared" / "data"
 SKELETON = DATA / "ntu" / "S001C001P001R001A001.skeleton"
@@ -36,3 +37,13 @@ def ntu_video() -> list[np.ndarray]:
     if not frames:
         pytest.fail(f"could not read any frame of {VIDEO}")
     return frames
+
+
+def as_wire_body(body: NtuBody) -> Body:
+    """An NTU body as the edge receives it on the wire."""
+    return Body(id=body.body_id, joints=body.joints, tracked=body.tracking, pixels=body.color_px)
+
+
+@pytest.fixture(scope="session")
+def ntu_wire_frames(ntu_frames: list[list[NtuBody]]) -> list[list[Body]]:
+    return [[as_wire_body(b) for b in bodies] for bodies in ntu_frames]
