@@ -119,7 +119,14 @@ def expected_specs(
                 "rgb": [3, frames, height, width],
                 "skeleton": [3, skeleton_frames, NUM_JOINTS, max_bodies],
             },
-            preprocessing={"frames": frames, "skeleton_frames": skeleton_frames},
+            preprocessing={
+                "rgb_frames": frames,
+                "skeleton_frames": skeleton_frames,
+                "persons": max_bodies,
+                "channel_order": "rgb",
+                "crop_alpha": 2.0,
+                "normalisation": "ntu_spine_mid_first_frame",
+            },
         ),
         "safety": ModelSpec(
             name="safety",
@@ -162,6 +169,15 @@ def _normaliser(manifest: Manifest, width: int) -> tuple[np.ndarray, np.ndarray]
     if not (np.isfinite(mean).all() and np.isfinite(std).all() and (std > 0).all()):
         raise ManifestError(f"{manifest.name}: mean/std must be finite and std > 0")
     return mean, std
+
+
+def _scale(manifest: Manifest, key: str) -> float:
+    value = manifest.preprocessing.get(key, 1.0 / 255.0)
+    if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value < 1e6:
+        raise ManifestError(
+            f"{manifest.name}: preprocessing[{key!r}] is {value!r}, expected a positive number"
+        )
+    return float(value)
 
 
 class OnnxModel:
@@ -245,6 +261,10 @@ class ModelSet:
     safety: OnnxModel
     contact: OnnxModel
     fusion_size: tuple[int, int]  # (height, width) of the fusion crop
+    fusion_scale: float
+    fusion_mean: np.ndarray
+    fusion_std: np.ndarray
+    safety_scale: float
     safety_mean: np.ndarray
     safety_std: np.ndarray
     contact_mean: np.ndarray
@@ -312,6 +332,7 @@ class ModelSet:
             )
             for name in MODEL_NAMES
         }
+        fusion_mean, fusion_std = _normaliser(manifests["fusion"], 3)
         safety_mean, safety_std = _normaliser(manifests["safety"], 3)
         contact_mean, contact_std = _normaliser(manifests["contact"], len(CONTACT_FEATURES))
         loaded = cls(
@@ -322,6 +343,10 @@ class ModelSet:
                 _int_key(manifests["fusion"], "height"),
                 _int_key(manifests["fusion"], "width"),
             ),
+            fusion_scale=_scale(manifests["fusion"], "pixel_scale"),
+            fusion_mean=fusion_mean,
+            fusion_std=fusion_std,
+            safety_scale=_scale(manifests["safety"], "scale"),
             safety_mean=safety_mean,
             safety_std=safety_std,
             contact_mean=contact_mean,

@@ -95,7 +95,19 @@ def write_model_dir(
         "fusion",
         {"rgb": [3, frames, height, width], "skeleton": [3, skeleton_frames, 25, bodies]},
         fusion_labels or labels_of(Action),
-        {"frames": frames, "skeleton_frames": skeleton_frames, "height": height, "width": width},
+        {
+            "rgb_frames": frames,
+            "skeleton_frames": skeleton_frames,
+            "persons": bodies,
+            "height": height,
+            "width": width,
+            "channel_order": "rgb",
+            "pixel_scale": 1 / 255,
+            "mean": [0.485, 0.456, 0.406],
+            "std": [0.229, 0.224, 0.225],
+            "crop_alpha": 2.0,
+            "normalisation": "ntu_spine_mid_first_frame",
+        },
     )
     write_model(
         directory,

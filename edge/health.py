@@ -1,0 +1,103 @@
+"""The edge's local HTTP port: ``GET /healthz``, ``/readyz``, ``/metrics``.
+
+A stdlib ``ThreadingHTTPServer`` in a daemon thread: three read-only endpoints do not need
+an ASGI stack, and it keeps ``hrc edge`` light. Bind it to loopback (the default) unless a
+metrics scraper elsewhere must reach it.
+
+- ``/healthz``: 200 while the process runs its threads (liveness).
+- ``/readyz``: 200 when the models are loaded, the zenoh session is open, the worker and
+  uplink threads are alive and the uplink is not hopelessly behind (spool depth under
+  ``ready_max_spool``); else 503. The JSON body says which check failed.
+- ``/metrics``: Prometheus text exposition of ``edge.metrics.EdgeMetrics``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+from collections.abc import Callable
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from typing import Any
+
+from prometheus_client import CONTENT_TYPE_LATEST
+
+from edge.errors import ConfigError
+from edge.metrics import EdgeMetrics
+
+__all__ = ["HealthServer"]
+
+log = logging.getLogger(__name__)
+
+
+class HealthServer:
+    """Serves the three endpoints; ``checks()`` returns ``{name: (ok, detail)}``."""
+
+    def __init__(
+        self,
+        host: str,
+        port: int,
+        metrics: EdgeMetrics,
+        checks: Callable[[], dict[str, tuple[bool, Any]]],
+    ) -> None:
+        self.metrics = metrics
+        self.checks = checks
+        server = self
+
+        class Handler(BaseHTTPRequestHandler):
+            def log_message(self, fmt: str, *args: Any) -> None:
+                log.debug("http: " + fmt, *args)
+
+            def do_GET(self) -> None:
+                path = self.path.split("?", 1)[0]
+                if path == "/healthz":
+                    self._send(200, "application/json", b'{"status":"ok"}')
+                elif path == "/readyz":
+                    status, body = server.readiness()
+                    self._send(status, "application/json", json.dumps(body).encode())
+                elif path == "/metrics":
+                    self._send(200, CONTENT_TYPE_LATEST, server.metrics.render())
+                else:
+                    self._send(404, "application/json", b'{"detail":"not found"}')
+
+            def _send(self, status: int, content_type: str, body: bytes) -> None:
+                self.send_response(status)
+                self.send_header("Content-Type", content_type)
+                self.send_header("Content-Length", str(len(body)))
+                self.end_headers()
+                self.wfile.write(body)
+
+        try:
+            self._httpd = ThreadingHTTPServer((host, port), Handler)
+        except OSError as exc:
+            raise ConfigError(f"cannot listen on http://{host}:{port}: {exc}") from exc
+        self._httpd.daemon_threads = True
+        self.host = host
+        self.port = int(self._httpd.server_address[1])
+        self._thread = threading.Thread(
+            target=self._httpd.serve_forever, name="health-http", daemon=True
+        )
+
+    @property
+    def url(self) -> str:
+        return f"http://{self.host}:{self.port}"
+
+    def readiness(self) -> tuple[int, dict[str, Any]]:
+        try:
+            results = self.checks()
+        except Exception as exc:  # a check must never take the endpoint down
+            log.exception("readiness check failed")
+            return 503, {"ready": False, "error": f"{type(exc).__name__}: {exc}"}
+        ready = all(ok for ok, _ in results.values())
+        body = {
+            "ready": ready,
+            "checks": {name: {"ok": ok, "detail": detail} for name, (ok, detail) in results.items()},
+        }
+        return (200 if ready else 503), body
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._httpd.shutdown()
+        self._httpd.server_close()

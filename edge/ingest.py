@@ -1,0 +1,332 @@
+"""Ingest: zenoh samples -> per-camera bounded histories and per-robot telemetry buffers.
+
+The callbacks run on zenoh's threads and never block: they decode the msgpack map
+(``shared.wire``: validation, no image decoding), read the image header's size (a few bytes),
+append to bounded deques and mark the camera due; JPEG decoding, cropping and inference
+happen on the worker thread (``edge.predictor``). Anything malformed is counted in
+``frames_dropped{reason}`` / ``telemetry_dropped{reason}`` and dropped; good frames keep
+flowing.
+
+Per camera two histories, because the two streams look back differently far (DESIGN.md
+section 5): RGB keeps ``N * T`` frames (15 * 4 = 60), the skeleton ``N_s * T_s`` (50 * 6 =
+300) bodies; older entries fall out (drop-oldest, counted as ``history_evicted``: that is
+normal operation, not loss). A camera is due for a tick every ``stride`` frames; a camera
+whose previous tick has not been taken yet is not queued twice (the later tick covers it;
+``ticks_skipped`` counts what was coalesced).
+
+Bounds on what the network can make us hold: at most ``max_cameras`` cameras and
+``max_robots`` robots (further ids are dropped, counted ``too_many_cameras``/``too_many_robots``)
+and ``max_calibrations`` calibrations per camera.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import re
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from edge.contact import ContactMonitor
+from edge.metrics import EdgeMetrics
+from edge.sources.images import image_size
+from shared.calibration import Calibration
+from shared.keys import KeyExprError, Stream, parse_key, wildcard
+from shared.wire import Body, Image, WireError, decode_calibration, decode_frame, decode_joints
+
+__all__ = ["CameraHistory", "FrameEntry", "Ingest", "TickRequest", "drop_reason"]
+
+log = logging.getLogger(__name__)
+
+# WireError messages -> metric reasons (first match wins). The messages are shared.wire's;
+# an unmatched one counts as "invalid", so a reworded message only changes the label.
+_REASONS: tuple[tuple[str, re.Pattern[str]], ...] = tuple(
+    (reason, re.compile(pattern, re.IGNORECASE))
+    for reason, pattern in (
+        ("too_large", r"exceeds|at most|outside 1\.\.|expected an integer 1\.\.\d+"),
+        ("truncated", r"not a complete msgpack|truncated|cut short"),
+        ("bad_version", r"schema version"),
+        ("missing_field", r"missing field"),
+        ("unknown_field", r"unknown field"),
+        ("non_finite", r"finite"),
+        ("bad_shape", r"shape|bytes \(|expected \d+ bytes|declared"),
+        ("bad_type", r"expected (a |an )?(msgpack map|map|bytes|int|str|list|float)"),
+    )
+)
+
+
+def drop_reason(exc: Exception) -> str:
+    """The ``frames_dropped`` reason label of a decoding error."""
+    text = str(exc)
+    for reason, pattern in _REASONS:
+        if pattern.search(text):
+            return reason
+    return "invalid"
+
+
+@dataclass(eq=False)
+class FrameEntry:
+    """One received frame in a camera's RGB history. ``cache`` belongs to the worker thread
+    (crops and overlays computed once per frame, reused by later ticks)."""
+
+    seq: int
+    t: float
+    rgb: Image
+    bodies: tuple[Body, ...]
+    calibration_id: str | None
+    cache: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class TickRequest:
+    """A snapshot of one camera at a tick, handed to the worker."""
+
+    cell: str
+    camera: str
+    tick: int  # per-camera tick number in this run
+    frames: list[FrameEntry]  # RGB history, oldest first
+    skeletons: list[tuple[Body, ...]]  # skeleton history, oldest first
+    calibration: Calibration | None  # the newest frame's calibration, if known
+    due_at: float  # time.monotonic() when the tick became due
+
+
+class CameraHistory:
+    """The bounded histories and tick bookkeeping of one camera (thread-safe)."""
+
+    def __init__(self, cell: str, camera: str, rgb_len: int, skeleton_len: int) -> None:
+        self.cell, self.camera = cell, camera
+        self.frames: collections.deque[FrameEntry] = collections.deque(maxlen=rgb_len)
+        self.skeletons: collections.deque[tuple[Body, ...]] = collections.deque(maxlen=skeleton_len)
+        self.since_tick = 0
+        self.ticks = 0
+        self.due_at: float | None = None
+        self.last_seq: int | None = None
+        self.calibrations: collections.OrderedDict[str, Calibration] = collections.OrderedDict()
+        self.lock = threading.Lock()
+
+
+class Ingest:
+    """Subscribers and the state they fill; the worker takes ``TickRequest`` s from it."""
+
+    def __init__(
+        self,
+        *,
+        metrics: EdgeMetrics,
+        contact: ContactMonitor | None,
+        cells: list[str],
+        rgb_history: int,
+        skeleton_history: int,
+        stride: int,
+        max_cameras: int = 32,
+        max_robots: int = 16,
+        max_calibrations: int = 4,
+    ) -> None:
+        self.metrics = metrics
+        self.contact = contact
+        self.cells = cells
+        self.rgb_history = rgb_history
+        self.skeleton_history = skeleton_history
+        self.stride = stride
+        self.max_cameras = max_cameras
+        self.max_robots = max_robots
+        self.max_calibrations = max_calibrations
+        self.cameras: dict[tuple[str, str], CameraHistory] = {}
+        self._robots: set[tuple[str, str]] = set()
+        self._due: collections.OrderedDict[tuple[str, str], None] = collections.OrderedDict()
+        self._cond = threading.Condition()
+        self._subscribers: list[Any] = []
+        self.frames_received = 0
+        self.frames_dropped = 0
+
+    # --- zenoh wiring -------------------------------------------------------------------------
+    def subscribe(self, session: Any) -> None:
+        """Declare the frame, calibration and joints subscribers for every configured cell."""
+        for cell in self.cells:
+            c = None if cell == "*" else cell
+            self._subscribers += [
+                session.declare_subscriber(wildcard(Stream.FRAME, c), self._on_frame_sample),
+                session.declare_subscriber(
+                    wildcard(Stream.CALIBRATION, c), self._on_calibration_sample
+                ),
+                session.declare_subscriber(wildcard(Stream.JOINTS, c), self._on_joints_sample),
+            ]
+
+    def close(self) -> None:
+        for sub in self._subscribers:
+            try:
+                sub.undeclare()
+            except Exception as exc:  # zenoh.ZError; the session may already be closed
+                log.debug("undeclare failed: %s", exc)
+        self._subscribers.clear()
+        with self._cond:
+            self._cond.notify_all()
+
+    def _on_frame_sample(self, sample: Any) -> None:
+        self.on_frame(str(sample.key_expr), sample.payload.to_bytes())
+
+    def _on_calibration_sample(self, sample: Any) -> None:
+        self.on_calibration(str(sample.key_expr), sample.payload.to_bytes())
+
+    def _on_joints_sample(self, sample: Any) -> None:
+        self.on_joints(str(sample.key_expr), sample.payload.to_bytes())
+
+    # --- callbacks (also called directly by tests) ------------------------------------------
+    def _drop_frame(self, reason: str, detail: object) -> None:
+        self.frames_dropped += 1
+        self.metrics.frames_dropped.labels(reason=reason).inc()
+        log.debug("frame dropped (%s): %s", reason, detail)
+
+    def on_frame(self, key_expr: str, payload: bytes) -> None:
+        """A frame sample: decode the map, append to the camera's histories, mark due."""
+        try:
+            key = parse_key(key_expr)
+            frame = decode_frame(payload)
+            # The image header's own size must be the declared one (a few bytes read; a
+            # 60000x60000 JPEG declared as 10x10 is refused here, not when the worker decodes).
+            if image_size(frame.rgb) != (frame.rgb.width, frame.rgb.height):
+                raise WireError(
+                    f"frame.rgb: declared {frame.rgb.width}x{frame.rgb.height}, the "
+                    f"{frame.rgb.encoding} header says {image_size(frame.rgb)}"
+                )
+        except KeyExprError as exc:
+            self._drop_frame("bad_key", exc)
+            return
+        except WireError as exc:
+            self._drop_frame(drop_reason(exc), exc)
+            return
+        camera = self._camera(key.cell, key.node)
+        if camera is None:
+            self._drop_frame("too_many_cameras", key_expr)
+            return
+        now = time.monotonic()
+        with camera.lock:
+            if camera.last_seq is not None and frame.seq == camera.last_seq:
+                duplicate = True
+            else:
+                duplicate = False
+                camera.last_seq = frame.seq
+                if len(camera.frames) == camera.frames.maxlen:
+                    self.metrics.history_evicted.labels(key.node, "rgb").inc()
+                if len(camera.skeletons) == camera.skeletons.maxlen:
+                    self.metrics.history_evicted.labels(key.node, "skeleton").inc()
+                camera.frames.append(
+                    FrameEntry(frame.seq, frame.t, frame.rgb, frame.bodies, frame.calibration_id)
+                )
+                camera.skeletons.append(frame.bodies)
+                camera.since_tick += 1
+                due = camera.since_tick >= self.stride
+                if due:
+                    skipped = camera.since_tick // self.stride - 1
+                    if camera.due_at is not None:
+                        skipped += 1  # the previous tick was never taken: coalesced
+                    if skipped:
+                        self.metrics.ticks_skipped.labels(key.node).inc(skipped)
+                    camera.since_tick = 0
+                    if camera.due_at is None:
+                        camera.due_at = now
+        if duplicate:
+            self._drop_frame("duplicate", f"{key_expr} seq {frame.seq}")
+            return
+        self.frames_received += 1
+        self.metrics.frames_received.labels(key.node).inc()
+        if due:
+            with self._cond:
+                self._due[(key.cell, key.node)] = None
+                self._cond.notify()
+
+    def on_calibration(self, key_expr: str, payload: bytes) -> None:
+        try:
+            key = parse_key(key_expr)
+            calibration = decode_calibration(payload)
+        except (KeyExprError, WireError) as exc:
+            self.metrics.frames_dropped.labels(reason="bad_calibration").inc()
+            log.warning("calibration on %s dropped: %s", key_expr, exc)
+            return
+        camera = self._camera(key.cell, key.node)
+        if camera is None:
+            self.metrics.frames_dropped.labels(reason="too_many_cameras").inc()
+            return
+        with camera.lock:
+            camera.calibrations.pop(calibration.id, None)
+            camera.calibrations[calibration.id] = calibration
+            while len(camera.calibrations) > self.max_calibrations:
+                camera.calibrations.popitem(last=False)
+        self.metrics.calibrations.labels(key.node).inc()
+
+    def on_joints(self, key_expr: str, payload: bytes) -> None:
+        try:
+            key = parse_key(key_expr)
+            samples = decode_joints(payload)
+        except (KeyExprError, WireError) as exc:
+            reason = "bad_key" if isinstance(exc, KeyExprError) else drop_reason(exc)
+            self.metrics.telemetry_dropped.labels(reason=reason).inc()
+            log.debug("telemetry on %s dropped: %s", key_expr, exc)
+            return
+        robot = (key.cell, key.node)
+        if robot not in self._robots:
+            if len(self._robots) >= self.max_robots:
+                self.metrics.telemetry_dropped.labels(reason="too_many_robots").inc()
+                return
+            self._robots.add(robot)
+        if self.contact is not None:
+            self.contact.on_samples(key.cell, key.node, samples)
+
+    def _camera(self, cell: str, camera: str) -> CameraHistory | None:
+        key = (cell, camera)
+        history = self.cameras.get(key)
+        if history is None:
+            with self._cond:
+                history = self.cameras.get(key)
+                if history is None:
+                    if len(self.cameras) >= self.max_cameras:
+                        return None
+                    history = CameraHistory(cell, camera, self.rgb_history, self.skeleton_history)
+                    self.cameras[key] = history
+                    log.info("new camera %s/%s", cell, camera)
+        return history
+
+    # --- worker side --------------------------------------------------------------------------
+    def wait_due(self, timeout: float | None) -> bool:
+        """Block the worker until some camera is due (or ``timeout``); True if one is."""
+        with self._cond:
+            if not self._due:
+                self._cond.wait(timeout)
+            return bool(self._due)
+
+    def take_due(self) -> list[TickRequest]:
+        """Snapshots of every due camera (oldest due first); clears their due marks."""
+        with self._cond:
+            keys = list(self._due)
+            self._due.clear()
+        requests = []
+        for key in keys:
+            camera = self.cameras[key]
+            with camera.lock:
+                if camera.due_at is None or not camera.frames:
+                    continue
+                newest = camera.frames[-1]
+                calibration = None
+                if newest.calibration_id is not None:
+                    calibration = camera.calibrations.get(newest.calibration_id)
+                elif camera.calibrations:
+                    calibration = next(reversed(camera.calibrations.values()))
+                requests.append(
+                    TickRequest(
+                        cell=camera.cell,
+                        camera=camera.camera,
+                        tick=camera.ticks,
+                        frames=list(camera.frames),
+                        skeletons=list(camera.skeletons),
+                        calibration=calibration,
+                        due_at=camera.due_at,
+                    )
+                )
+                camera.ticks += 1
+                camera.due_at = None
+        return requests
+
+    def depth(self) -> dict[str, int]:
+        """Frames held per camera (for /readyz and logs)."""
+        return {f"{c.cell}/{c.camera}": len(c.frames) for c in self.cameras.values()}
