@@ -117,6 +117,12 @@ class Command(_Strict):
     kind: CommandKind
     target: Pose2D | None = None
     speed_scale: float = Field(ge=0.0, le=1.0)
+    follow_distance: float | None = Field(
+        default=None,
+        ge=0.0,
+        allow_inf_nan=False,
+        description="For kind follow: the distance (metres) to keep to the operator at target.",
+    )
 
 
 class CameraState(_Strict):
@@ -136,6 +142,11 @@ class Basis(_Strict):
     safety_state: SafetyState | None = None
     contact: ContactType | None = None
     contact_threshold: bool | None = None
+    threshold_raised: bool = Field(
+        default=False,
+        description="P2 eq. (1) fired while the classifier said no_contact, so the level was "
+        "raised to at least caution (fail toward stopping).",
+    )
     cameras: dict[str, CameraState] = Field(default_factory=dict)
     prediction_ids: list[str] = Field(default_factory=list)
     rules_version: int | None = None
@@ -159,4 +170,10 @@ class Instruction(_Strict):
 class IngestReply(_Strict):
     accepted: int = Field(ge=0)
     duplicates: int = Field(ge=0)
+    late: int = Field(
+        default=0,
+        ge=0,
+        description="Of the accepted: stored but not applied, because their camera had "
+        "already delivered a prediction captured later (a retry or spool replay).",
+    )
     instructions: list[Instruction]

@@ -1,0 +1,41 @@
+"""The CDM rule table: read, evaluate, replace (admin)."""
+
+from __future__ import annotations
+
+import asyncio
+
+from fastapi import APIRouter
+
+from cloud.api.common import errors
+from cloud.cdm import RuleTable
+from cloud.deps import AdminDep, AnyRoleDep, ServicesDep
+from cloud.schemas import CdmRulesIn, CdmRulesOut, EvaluateIn, EvaluateOut
+
+router = APIRouter(prefix="/cdm", tags=["cdm"])
+
+
+def _out(table: RuleTable) -> CdmRulesOut:
+    return CdmRulesOut.model_validate({"version": table.version, "rules": table.to_wire()})
+
+
+@router.get("/rules", responses=errors(401), summary="The current CDM table and its version")
+async def get_rules(_: AnyRoleDep, services: ServicesDep) -> CdmRulesOut:
+    return _out(services.engine.rules)
+
+
+@router.put(
+    "/rules",
+    responses=errors(401, 403, 503),
+    summary="Replace the CDM table (admin); every cell must be filled",
+)
+async def put_rules(body: CdmRulesIn, _: AdminDep, services: ServicesDep) -> CdmRulesOut:
+    """Stored as a new version; every cell's instruction is re-derived with it."""
+    table = RuleTable.from_wire(0, body.rules.model_dump(mode="json"))
+    stored = await asyncio.wrap_future(services.engine.replace_rules(table.rules))
+    return _out(stored)
+
+
+@router.post("/evaluate", responses=errors(401), summary="The level the current table gives")
+async def evaluate(body: EvaluateIn, _: AnyRoleDep, services: ServicesDep) -> EvaluateOut:
+    table = services.engine.rules
+    return EvaluateOut(level=table.level(body.safety, body.contact), rules_version=table.version)

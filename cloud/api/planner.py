@@ -1,0 +1,61 @@
+"""The ID3 planner: its tree, its examples (replace = retrain, admin), and decisions."""
+
+from __future__ import annotations
+
+import asyncio
+
+from fastapi import APIRouter
+
+from cloud import id3
+from cloud.api.common import errors
+from cloud.deps import AdminDep, AnyRoleDep, ServicesDep
+from cloud.planner import Planner
+from cloud.schemas import (
+    DecideIn,
+    DecideOut,
+    PathStep,
+    PlannerExamplesIn,
+    PlannerTreeOut,
+)
+
+router = APIRouter(prefix="/planner", tags=["planner"])
+
+
+def _out(planner: Planner) -> PlannerTreeOut:
+    return PlannerTreeOut.model_validate(
+        {
+            "version": planner.version,
+            "examples": planner.examples_wire(),
+            "tree": id3.to_wire(planner.tree),
+        }
+    )
+
+
+@router.get("/tree", responses=errors(401), summary="The current tree, its examples, version")
+async def get_tree(_: AnyRoleDep, services: ServicesDep) -> PlannerTreeOut:
+    return _out(services.engine.planner)
+
+
+@router.put(
+    "/examples",
+    responses=errors(401, 403, 503),
+    summary="Replace the planner's examples and retrain (admin)",
+)
+async def put_examples(
+    body: PlannerExamplesIn, _: AdminDep, services: ServicesDep
+) -> PlannerTreeOut:
+    examples = [id3.Example(e.features.model_dump(), e.decision.value) for e in body.examples]
+    planner = await asyncio.wrap_future(services.engine.replace_examples(examples))
+    return _out(planner)
+
+
+@router.post("/decide", responses=errors(401), summary="The plan the current tree gives")
+async def decide(body: DecideIn, _: AnyRoleDep, services: ServicesDep) -> DecideOut:
+    planner = services.engine.planner
+    features = body.features.model_dump(exclude_none=True)
+    decision, path = planner.decide(features)
+    return DecideOut(
+        decision=decision,
+        path=[PathStep(attribute=s.attribute, value=s.value, matched=s.matched) for s in path],
+        tree_version=planner.version,
+    )

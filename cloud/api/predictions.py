@@ -1,0 +1,58 @@
+"""``POST /v1/predictions`` (edges) and ``GET /v1/cells/{cell_id}/predictions`` (audit)."""
+
+from __future__ import annotations
+
+import asyncio
+from typing import Annotated
+
+from fastapi import APIRouter, Query
+from fastapi.concurrency import run_in_threadpool
+
+from cloud.api.common import errors
+from cloud.deps import AdminDep, CellId, EdgeDep, ServicesDep, ensure_cells
+from cloud.schemas import AuditEntry, AuditPage
+from shared.messages import IngestReply, PredictionBatch
+
+router = APIRouter(tags=["predictions"])
+
+
+@router.post(
+    "/predictions",
+    responses=errors(401, 403, 413, 503),
+    summary="Ingest a batch of edge predictions (idempotent by prediction id)",
+)
+async def post_predictions(
+    batch: PredictionBatch, principal: EdgeDep, services: ServicesDep
+) -> IngestReply:
+    """1..1000 predictions (``shared.messages.MAX_BATCH``). A repeated id (in the batch, or
+    from any earlier batch) is counted in ``duplicates`` and changes nothing. The reply
+    holds the current instruction of every cell the batch names."""
+    ensure_cells(services, principal, (p.cell_id for p in batch.predictions))
+    result = await asyncio.wrap_future(services.engine.ingest(batch.predictions))
+    return IngestReply(
+        accepted=result.accepted,
+        duplicates=result.duplicates,
+        late=result.late,
+        instructions=result.instructions,
+    )
+
+
+@router.get(
+    "/cells/{cell_id}/predictions",
+    responses=errors(401, 403, 503),
+    summary="The stored predictions of a cell, newest first (audit trail, admin)",
+)
+async def get_predictions(
+    cell_id: CellId,
+    _: AdminDep,
+    services: ServicesDep,
+    limit: Annotated[int, Query(ge=1, le=1000)] = 100,
+) -> AuditPage:
+    records = await run_in_threadpool(services.store.predictions_of, cell_id, limit)
+    return AuditPage(
+        cell_id=cell_id,
+        predictions=[
+            AuditEntry(prediction=r.prediction, received_at=r.received_at, applied=r.applied)
+            for r in records
+        ],
+    )

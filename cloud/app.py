@@ -1,0 +1,135 @@
+"""The FastAPI application factory and its lifespan.
+
+``create_app(settings)`` builds an app and refuses (``ConfigError``) when no token would be
+accepted; nothing is built at import time. For uvicorn's own CLI:
+``uvicorn --factory cloud.app:create_app`` (settings from ``HRC_*``). ``hrc cloud`` is the
+usual way (``cloud.serve``).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from collections.abc import AsyncIterator, Callable
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+
+from cloud.api import root_router
+from cloud.auth import Role, TokenEntry, TokenTable, read_tokens_file
+from cloud.cells import CellsConfig
+from cloud.deps import Services
+from cloud.engine import Engine
+from cloud.errors import ConfigError, OverloadedError, StoreError
+from cloud.hub import Hub
+from cloud.metrics import Metrics
+from cloud.settings import Settings, get_settings
+from cloud.store import Store
+from shared.messages import API_VERSION, MAX_BATCH
+
+__all__ = ["create_app", "load_tokens"]
+
+log = logging.getLogger(__name__)
+
+
+def load_tokens(settings: Settings) -> TokenTable:
+    """The tokens file's entries, plus the dev admin token in dev mode; at least one."""
+    entries: list[TokenEntry] = []
+    if settings.tokens_file is not None:
+        entries.extend(read_tokens_file(settings.tokens_file))
+    if settings.dev:
+        if settings.dev_token is None:
+            raise ConfigError(
+                "dev mode needs a dev token (HRC_CLOUD_DEV_TOKEN, or hrc cloud --dev)"
+            )
+        entries.append(
+            TokenEntry(token=settings.dev_token.get_secret_value(), role=Role.ADMIN, name="dev")
+        )
+    if not entries:
+        raise ConfigError(
+            "no tokens: set HRC_CLOUD_TOKENS_FILE to a tokens file, or run `hrc cloud --dev` "
+            "for a development admin token"
+        )
+    return TokenTable(entries)
+
+
+def create_app(
+    settings: Settings | None = None, *, on_ready: Callable[[], None] | None = None
+) -> FastAPI:
+    """A new app. ``on_ready`` runs once the lifespan has opened the database and started
+    the engine (``hrc cloud`` prints its URL line then)."""
+    settings = settings or get_settings()
+    tokens = load_tokens(settings)
+    cells = CellsConfig.from_file(settings.cells_file)
+    metrics = Metrics()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        store = Store(settings.database_url)
+        store.create_schema()
+        hub = Hub(settings.stale_after)
+        loop = asyncio.get_running_loop()
+
+        def publish(instructions):
+            loop.call_soon_threadsafe(hub.publish, instructions)
+
+        engine = Engine(store, settings, cells, metrics, publish)
+        try:
+            hub.publish(engine.start())
+            app.state.services = Services(settings, tokens, metrics, store, engine, hub)
+            if on_ready is not None:
+                on_ready()
+            yield
+        finally:
+            hub.close()
+            engine.stop()
+            store.close()
+
+    app = FastAPI(
+        title="hrc cloud decision service",
+        version=API_VERSION,
+        description="Edge predictions in, robot instructions out (P2 CDM + P1 ID3 planner).",
+        lifespan=lifespan,
+        max_body_size=settings.max_body_bytes,
+    )
+    app.include_router(root_router)
+    _install_handlers(app, metrics)
+    return app
+
+
+def _install_handlers(app: FastAPI, metrics: Metrics) -> None:
+    @app.exception_handler(RequestValidationError)
+    async def invalid(request: Request, exc: RequestValidationError) -> JSONResponse:
+        errors = list(exc.errors())
+        if any(
+            e.get("type") == "too_long" and tuple(e.get("loc", ()))[:2] == ("body", "predictions")
+            for e in errors
+        ):
+            metrics.rejected.labels("413").inc()
+            return JSONResponse(
+                {"detail": f"too many predictions in one batch (at most {MAX_BATCH})"},
+                status_code=413,
+            )
+        metrics.rejected.labels("422").inc()
+        # No "input" echo: a 1 MB body should not come back in the error.
+        detail = [
+            {"loc": list(e.get("loc", ())), "msg": str(e.get("msg", "")), "type": e.get("type")}
+            for e in errors
+        ]
+        return JSONResponse({"detail": detail}, status_code=422)
+
+    @app.exception_handler(OverloadedError)
+    async def overloaded(request: Request, exc: OverloadedError) -> JSONResponse:
+        metrics.rejected.labels("503").inc()
+        return JSONResponse({"detail": str(exc)}, status_code=503, headers={"Retry-After": "1"})
+
+    @app.exception_handler(StoreError)
+    async def store_failed(request: Request, exc: StoreError) -> JSONResponse:
+        log.error("%s", exc)
+        return JSONResponse(
+            {"detail": "database unavailable; retry later"},
+            status_code=503,
+            headers={"Retry-After": "1"},
+        )

@@ -1,0 +1,104 @@
+"""P2's Central Decision Maker: (safety state, contact type) -> safety level (P2 fig. 3).
+
+The paper's table, as DESIGN.md section 8 reads it (its second row "Intentional L5" is L6)::
+
+                        passing  observation  interaction  dangerous_obs.  fail
+    no_contact          safe     safe         safe         danger          caution
+    intentional_link5   danger   caution      safe         danger          caution
+    intentional_link6   danger   caution      safe         danger          caution
+    incidental_link5    danger   danger       danger       danger          danger
+    incidental_link6    danger   danger       danger       danger          danger
+
+(P2's column "Danger Situation" is our ``dangerous_observation``.) A ``RuleTable`` is that
+table or a replacement an admin PUT, with a version; every (contact, state) cell must be
+filled with a known level, so a lookup can never miss.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from shared.vocab import ContactType, SafetyLevel, SafetyState
+
+__all__ = ["PAPER_RULES", "RuleTable"]
+
+_S, _C, _D = SafetyLevel.SAFE, SafetyLevel.CAUTION, SafetyLevel.DANGER
+
+
+def _row(passing, observation, interaction, dangerous, fail) -> dict[SafetyState, SafetyLevel]:
+    return {
+        SafetyState.PASSING: passing,
+        SafetyState.OBSERVATION: observation,
+        SafetyState.INTERACTION: interaction,
+        SafetyState.DANGEROUS_OBSERVATION: dangerous,
+        SafetyState.FAIL: fail,
+    }
+
+
+#: P2 fig. 3 with the L5/L6 fix; columns in the paper's order.
+PAPER_RULES: dict[ContactType, dict[SafetyState, SafetyLevel]] = {
+    ContactType.NO_CONTACT: _row(_S, _S, _S, _D, _C),
+    ContactType.INTENTIONAL_LINK5: _row(_D, _C, _S, _D, _C),
+    ContactType.INTENTIONAL_LINK6: _row(_D, _C, _S, _D, _C),
+    ContactType.INCIDENTAL_LINK5: _row(_D, _D, _D, _D, _D),
+    ContactType.INCIDENTAL_LINK6: _row(_D, _D, _D, _D, _D),
+}
+
+
+@dataclass(frozen=True)
+class RuleTable:
+    """A complete CDM table and its version (1 = the paper's, +1 per replacement)."""
+
+    version: int
+    rules: Mapping[ContactType, Mapping[SafetyState, SafetyLevel]]
+
+    def __post_init__(self) -> None:
+        problems = _problems(self.rules)
+        if problems:
+            raise ValueError("CDM rules incomplete or invalid: " + "; ".join(problems))
+
+    @classmethod
+    def from_wire(cls, version: int, rules: Mapping[str, Mapping[str, str]]) -> RuleTable:
+        """Parse labels (raises ValueError naming the unknown label or the missing cell)."""
+        parsed: dict[ContactType, dict[SafetyState, SafetyLevel]] = {}
+        for contact, row in rules.items():
+            c = _label(ContactType, contact, "contact")
+            parsed[c] = {
+                _label(SafetyState, s, "safety state"): _label(SafetyLevel, lvl, "level")
+                for s, lvl in row.items()
+            }
+        return cls(version, parsed)
+
+    def level(self, safety: SafetyState, contact: ContactType) -> SafetyLevel:
+        return self.rules[contact][safety]
+
+    def to_wire(self) -> dict[str, dict[str, str]]:
+        """Rows and columns in vocabulary order, labels as strings."""
+        return {
+            c.value: {s.value: self.rules[c][s].value for s in SafetyState} for c in ContactType
+        }
+
+
+def _label(enum, value, what: str):
+    try:
+        return enum(value)
+    except ValueError:
+        known = ", ".join(m.value for m in enum)
+        raise ValueError(f"unknown {what} {value!r}; expected one of {known}") from None
+
+
+def _problems(rules: Mapping[ContactType, Mapping[SafetyState, SafetyLevel]]) -> list[str]:
+    problems = []
+    for c in ContactType:
+        row = rules.get(c)
+        if row is None:
+            problems.append(f"row {c.value} missing")
+            continue
+        for s in SafetyState:
+            if not isinstance(row.get(s), SafetyLevel):
+                problems.append(f"cell ({c.value}, {s.value}) missing or not a level")
+    extra = [k for k in rules if not isinstance(k, ContactType)]
+    if extra:
+        problems.append(f"unknown rows {extra!r}")
+    return problems

@@ -1,0 +1,241 @@
+"""From a cell's state to its instruction (DESIGN.md section 8; semantics in docs/cloud.md).
+
+``derive`` is a pure function of (state, context, now): the engine calls it after new input
+and at the next freshness deadline it returns, so a cell degrades to a stop on time even
+when nobody asks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import UTC, datetime
+
+from cloud.cdm import RuleTable
+from cloud.cells import CellConfig, CellState, Observed
+from cloud.planner import Planner
+from shared.messages import Basis, CameraState, Command, Instruction, Pose2D
+from shared.vocab import CommandKind, ContactType, Reason, RobotPlan, SafetyLevel, SafetyState
+
+__all__ = [
+    "STATE_TIE_ORDER",
+    "Context",
+    "Derived",
+    "derive",
+    "fuse_cameras",
+    "issue",
+    "no_data_instruction",
+    "same_decision",
+]
+
+#: Among fresh camera states of equal CDM level, the one reported first in this order (closer
+#: to the robot first). Only the basis shows the difference: the level is the same.
+STATE_TIE_ORDER: tuple[SafetyState, ...] = (
+    SafetyState.DANGEROUS_OBSERVATION,
+    SafetyState.INTERACTION,
+    SafetyState.OBSERVATION,
+    SafetyState.PASSING,
+    SafetyState.FAIL,
+)
+_TIE_RANK = {s: i for i, s in enumerate(STATE_TIE_ORDER)}
+_STOP = Command(kind=CommandKind.STOP, target=None, speed_scale=0.0)
+_HOLD = Command(kind=CommandKind.HOLD, target=None, speed_scale=0.0)
+
+
+@dataclass(frozen=True)
+class Context:
+    """Everything besides the state that a decision depends on."""
+
+    rules: RuleTable
+    planner: Planner
+    cell: CellConfig
+    stale_after: float
+    communication_ttl: float
+    caution_speed_scale: float
+    contact_threshold_caution: bool
+
+
+@dataclass(frozen=True)
+class Derived:
+    """An instruction without seq and issued_at. ``valid_until`` is None for stops that rest
+    on no fresh perception (then it is issued_at + stale_after)."""
+
+    safety_level: SafetyLevel
+    plan: RobotPlan | None
+    command: Command
+    basis: Basis
+    valid_until: float | None
+    next_change: float | None
+
+
+def _fresh(obs: Observed | None, now: float, window: float) -> bool:
+    return obs is not None and now < obs.received + window
+
+
+def fuse_cameras(
+    cameras: dict[str, Observed[SafetyState]],
+    contact: ContactType,
+    rules: RuleTable,
+    now: float,
+    stale_after: float,
+) -> tuple[SafetyState, Observed[SafetyState] | None, dict[str, CameraState]]:
+    """The cell's safety state from its cameras: ``fail`` is ignored while another camera is
+    fresh and not failing; otherwise the most dangerous fresh state (highest CDM level under
+    ``contact``, ties by ``STATE_TIE_ORDER``); no fresh state at all is ``fail``."""
+    fresh = {cam: o for cam, o in cameras.items() if now < o.received + stale_after}
+    working = {cam: o for cam, o in fresh.items() if o.value is not SafetyState.FAIL}
+    candidates = working or fresh
+    chosen = None
+    if candidates:
+        chosen = max(
+            candidates.values(),
+            key=lambda o: (rules.level(o.value, contact).rank, -_TIE_RANK[o.value]),
+        )
+    report = {
+        cam: CameraState(state=o.value, fresh=cam in fresh, prediction_id=o.prediction_id)
+        for cam, o in sorted(cameras.items())
+    }
+    return (chosen.value if chosen else SafetyState.FAIL), chosen, report
+
+
+def derive(state: CellState, ctx: Context, now: float) -> Derived:
+    versions = {"rules_version": ctx.rules.version, "tree_version": ctx.planner.version}
+    if state.last_received is None or now >= state.last_received + ctx.stale_after:
+        cams = {
+            cam: CameraState(state=o.value, fresh=False, prediction_id=o.prediction_id)
+            for cam, o in sorted(state.cameras.items())
+        }
+        basis = Basis(reason=Reason.STALE, cameras=cams, **versions)
+        return Derived(SafetyLevel.DANGER, None, _STOP, basis, None, None)
+
+    window = ctx.stale_after
+    used: list[Observed] = []
+    deadlines = [state.last_received + window]
+
+    contact = ContactType.NO_CONTACT
+    if _fresh(state.contact, now, window):
+        contact = state.contact.value
+        used.append(state.contact)
+    threshold = None
+    if _fresh(state.threshold, now, window):
+        threshold = state.threshold.value
+        used.append(state.threshold)
+
+    safety, chosen, cameras = fuse_cameras(state.cameras, contact, ctx.rules, now, window)
+    if chosen is not None:
+        used.append(chosen)
+    level = ctx.rules.level(safety, contact)
+    raised = False
+    if (
+        ctx.contact_threshold_caution
+        and threshold is True
+        and contact is ContactType.NO_CONTACT
+        and level is SafetyLevel.SAFE
+    ):
+        level, raised = SafetyLevel.CAUTION, True
+
+    production = state.production.value if state.production else None
+    communication = None
+    if _fresh(state.communication, now, ctx.communication_ttl):
+        communication = state.communication.value
+        used.append(state.communication)
+        deadlines.append(state.communication.received + ctx.communication_ttl)
+    if state.production is not None:
+        used.append(state.production)
+
+    plan = None
+    if production is not None and communication is not None:
+        plan = ctx.planner.plan(production, communication)
+
+    command, reason = _command(level, plan, state, ctx, now, used)
+
+    for obs in (state.contact, state.threshold, state.operator, *state.cameras.values()):
+        if _fresh(obs, now, window):
+            deadlines.append(obs.received + window)
+    basis = Basis(
+        reason=reason,
+        production_action=production,
+        communication_action=communication,
+        safety_state=safety,
+        contact=contact,
+        contact_threshold=threshold,
+        threshold_raised=raised,
+        cameras=cameras,
+        prediction_ids=sorted({o.prediction_id for o in used}),
+        **versions,
+    )
+    future = [d for d in deadlines if d > now]
+    return Derived(
+        level, plan, command, basis, state.last_received + window, min(future) if future else None
+    )
+
+
+def _command(level, plan, state: CellState, ctx: Context, now: float, used: list[Observed]):
+    if level is SafetyLevel.DANGER:
+        return _STOP, Reason.DANGER
+    if plan is None:
+        return _HOLD, Reason.NO_PLAN
+    speed = 1.0 if level is SafetyLevel.SAFE else ctx.caution_speed_scale
+    if plan is RobotPlan.RP1:
+        return Command(kind=CommandKind.MOVE, target=ctx.cell.tool_storage, speed_scale=speed), (
+            Reason.PLAN
+        )
+    if plan is RobotPlan.RP2:
+        return Command(kind=CommandKind.MOVE, target=ctx.cell.handover, speed_scale=speed), (
+            Reason.PLAN
+        )
+    if not _fresh(state.operator, now, ctx.stale_after):
+        return _HOLD, Reason.NO_PLAN  # follow whom? no fresh operator position
+    used.append(state.operator)
+    x, y, _z = state.operator.value
+    target = Pose2D(x=x, y=y, theta=0.0)
+    return (
+        Command(
+            kind=CommandKind.FOLLOW,
+            target=target,
+            speed_scale=speed,
+            follow_distance=ctx.cell.follow_distance,
+        ),
+        Reason.PLAN,
+    )
+
+
+def _utc(t: float) -> datetime:
+    return datetime.fromtimestamp(t, UTC)
+
+
+def issue(cell_id: str, seq: int, derived: Derived, now: float, stale_after: float) -> Instruction:
+    """The instruction for ``derived``, issued at ``now`` with number ``seq``."""
+    valid_until = derived.valid_until if derived.valid_until is not None else now + stale_after
+    return Instruction(
+        cell_id=cell_id,
+        seq=seq,
+        issued_at=_utc(now),
+        valid_until=_utc(valid_until),
+        safety_level=derived.safety_level,
+        plan=derived.plan,
+        command=derived.command,
+        basis=derived.basis,
+    )
+
+
+def same_decision(current: Instruction | None, derived: Derived) -> bool:
+    """Whether ``derived`` would repeat ``current`` (then seq stays and nothing is sent)."""
+    if current is None:
+        return False
+    if derived.valid_until is not None and current.valid_until != _utc(derived.valid_until):
+        return False
+    if derived.valid_until is None and current.basis.reason not in (Reason.STALE, Reason.NO_DATA):
+        return False
+    return (
+        current.safety_level is derived.safety_level
+        and current.plan == derived.plan
+        and current.command == derived.command
+        and current.basis == derived.basis
+    )
+
+
+def no_data_instruction(cell_id: str, now: float, stale_after: float) -> Instruction:
+    """What a read of a cell that never reported gets: a stop, seq 0."""
+    basis = Basis(reason=Reason.NO_DATA)
+    derived = Derived(SafetyLevel.DANGER, None, _STOP, basis, None, None)
+    return issue(cell_id, 0, derived, now, stale_after)

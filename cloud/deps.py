@@ -1,0 +1,101 @@
+"""Request dependencies: the app's services, and the one place auth is decided.
+
+401 (with ``WWW-Authenticate: Bearer``) when the token is missing or unknown; 403 when the
+token's role may not call the route, or a robot (or cell-scoped edge) token names a cell it
+does not own.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from typing import Annotated
+
+from fastapi import Depends, HTTPException, Path, Request
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+
+from cloud.auth import Principal, Role, TokenTable
+from cloud.engine import Engine
+from cloud.hub import Hub
+from cloud.metrics import Metrics
+from cloud.settings import Settings
+from cloud.store import Store
+
+__all__ = [
+    "AdminDep",
+    "AnyRoleDep",
+    "CellId",
+    "CellReaderDep",
+    "EdgeDep",
+    "Services",
+    "ServicesDep",
+    "ensure_cells",
+]
+
+CellId = Annotated[
+    str, Path(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$", description="Cell id.")
+]
+
+
+@dataclass
+class Services:
+    """What the routes use; built by the lifespan, stored on ``app.state.services``."""
+
+    settings: Settings
+    tokens: TokenTable
+    metrics: Metrics
+    store: Store
+    engine: Engine
+    hub: Hub
+
+
+def get_services(request: Request) -> Services:
+    return request.app.state.services
+
+
+ServicesDep = Annotated[Services, Depends(get_services)]
+
+_bearer = HTTPBearer(auto_error=False, description="Authorization: Bearer <token>")
+
+
+def _deny(services: Services, status: int, detail: str) -> HTTPException:
+    services.metrics.rejected.labels(str(status)).inc()
+    headers = {"WWW-Authenticate": "Bearer"} if status == 401 else None
+    return HTTPException(status_code=status, detail=detail, headers=headers)
+
+
+def _authorizer(*roles: Role, cell_scoped: bool = False) -> Callable[..., Principal]:
+    allowed = ", ".join(r.value for r in roles)
+
+    def authorize(
+        request: Request,
+        services: ServicesDep,
+        credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
+    ) -> Principal:
+        if credentials is None:
+            raise _deny(services, 401, "missing bearer token (Authorization: Bearer <token>)")
+        principal = services.tokens.authenticate(credentials.credentials)
+        if principal is None:
+            raise _deny(services, 401, "unknown bearer token")
+        if principal.role not in roles:
+            raise _deny(services, 403, f"role {principal.role} may not do this (needs {allowed})")
+        if cell_scoped:
+            cell_id = request.path_params.get("cell_id", "")
+            if not principal.may_access_cell(cell_id):
+                raise _deny(services, 403, f"token {principal.name} may not access cell {cell_id}")
+        return principal
+
+    return authorize
+
+
+def ensure_cells(services: Services, principal: Principal, cells: Iterable[str]) -> None:
+    """403 unless ``principal`` may touch every one of ``cells``."""
+    refused = sorted({c for c in cells if not principal.may_access_cell(c)})
+    if refused:
+        raise _deny(services, 403, f"token {principal.name} may not post for cells {refused}")
+
+
+AdminDep = Annotated[Principal, Depends(_authorizer(Role.ADMIN))]
+EdgeDep = Annotated[Principal, Depends(_authorizer(Role.ADMIN, Role.EDGE))]
+CellReaderDep = Annotated[Principal, Depends(_authorizer(Role.ADMIN, Role.ROBOT, cell_scoped=True))]
+AnyRoleDep = Annotated[Principal, Depends(_authorizer(*Role))]

@@ -1,0 +1,167 @@
+"""REST bodies that only the cloud API uses (CDM rules, planner, audit, errors).
+
+Bodies that edges and robots exchange with the cloud live in ``shared.messages``. The CDM
+table models are generated from the vocabularies, so the schema itself requires every
+(contact, safety state) cell and allows only known labels.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, create_model
+
+from shared.messages import Prediction
+from shared.vocab import (
+    COMMUNICATION_ACTIONS,
+    PRODUCTION_ACTIONS,
+    ContactType,
+    RobotPlan,
+    SafetyLevel,
+    SafetyState,
+)
+
+__all__ = [
+    "AuditEntry",
+    "AuditPage",
+    "CdmRulesIn",
+    "CdmRulesOut",
+    "CdmTable",
+    "DecideIn",
+    "DecideOut",
+    "ErrorBody",
+    "EvaluateIn",
+    "EvaluateOut",
+    "Health",
+    "PathStep",
+    "PlannerExample",
+    "PlannerExamplesIn",
+    "PlannerTreeOut",
+    "TreeLeaf",
+    "TreeSplit",
+]
+
+_STRICT = ConfigDict(extra="forbid")
+
+
+class _Body(BaseModel):
+    model_config = _STRICT
+
+
+class ErrorBody(_Body):
+    detail: str
+
+
+class Health(_Body):
+    status: str
+    detail: str | None = None
+
+
+# ---- CDM ------------------------------------------------------------------------------------
+
+CdmRow = create_model(
+    "CdmRow",
+    __config__=_STRICT,
+    **{s.value: (SafetyLevel, Field(description=f"level when the state is {s.value}"))
+       for s in SafetyState},
+)  # fmt: skip
+CdmRow.__doc__ = "One contact type's row: a level for every safety state."
+CdmTable = create_model(
+    "CdmTable",
+    __config__=_STRICT,
+    **{c.value: (CdmRow, Field(description=f"row for contact {c.value}")) for c in ContactType},
+)
+CdmTable.__doc__ = "The whole CDM table: a row for every contact type."
+
+
+class CdmRulesIn(_Body):
+    rules: CdmTable  # type: ignore[valid-type]
+
+
+class CdmRulesOut(_Body):
+    version: int
+    rules: CdmTable  # type: ignore[valid-type]
+
+
+class EvaluateIn(_Body):
+    safety: SafetyState
+    contact: ContactType
+
+
+class EvaluateOut(_Body):
+    level: SafetyLevel
+    rules_version: int
+
+
+# ---- planner --------------------------------------------------------------------------------
+
+ProductionLabel = Literal[tuple(sorted(a.value for a in PRODUCTION_ACTIONS))]  # type: ignore
+CommunicationLabel = Literal[tuple(sorted(a.value for a in COMMUNICATION_ACTIONS))]  # type: ignore
+
+
+class ExampleFeatures(_Body):
+    production_action: ProductionLabel  # type: ignore[valid-type]
+    communication_action: CommunicationLabel  # type: ignore[valid-type]
+
+
+class DecideFeatures(_Body):
+    """Either feature may be left out: the tree then takes the node's default."""
+
+    production_action: ProductionLabel | None = None  # type: ignore[valid-type]
+    communication_action: CommunicationLabel | None = None  # type: ignore[valid-type]
+
+
+class PlannerExample(_Body):
+    features: ExampleFeatures
+    decision: RobotPlan
+
+
+class PlannerExamplesIn(_Body):
+    examples: list[PlannerExample] = Field(min_length=1, max_length=10_000)
+
+
+class TreeLeaf(_Body):
+    decision: str
+
+
+class TreeSplit(_Body):
+    attribute: str
+    branches: dict[str, Union[TreeLeaf, TreeSplit]]  # noqa: UP007 (recursive forward ref)
+    default: str
+
+
+class PlannerTreeOut(_Body):
+    version: int
+    examples: list[PlannerExample]
+    tree: TreeLeaf | TreeSplit
+
+
+class DecideIn(_Body):
+    features: DecideFeatures
+
+
+class PathStep(_Body):
+    attribute: str
+    value: str | None
+    matched: bool = Field(description="False: no branch for the value; the default decided.")
+
+
+class DecideOut(_Body):
+    decision: RobotPlan
+    path: list[PathStep]
+    tree_version: int
+
+
+# ---- audit ----------------------------------------------------------------------------------
+
+
+class AuditEntry(_Body):
+    prediction: Prediction
+    received_at: datetime = Field(description="Server receive time (freshness is judged by it).")
+    applied: bool = Field(description="False: late (older than its camera's newest), not used.")
+
+
+class AuditPage(_Body):
+    cell_id: str
+    predictions: list[AuditEntry]

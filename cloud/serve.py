@@ -1,0 +1,102 @@
+"""Running the service: ``hrc cloud`` (and the tests' and benchmark's servers).
+
+Lines on stdout, one each, for programs that start ``hrc cloud`` as a subprocess:
+
+- ``HRC_DEV_TOKEN=<token>`` with ``--dev``, before anything else (the token is printed
+  only there; it is ``HRC_CLOUD_DEV_TOKEN`` when that is set, else freshly generated);
+- ``HRC_CLOUD_URL=http://<host>:<port>`` once the database is open and the engine runs
+  (with ``--port 0`` this is how to learn the port).
+"""
+
+from __future__ import annotations
+
+import secrets
+import socket
+import sys
+from typing import TextIO
+
+import uvicorn
+from pydantic import SecretStr
+
+from cloud.app import create_app
+from cloud.errors import ConfigError
+from cloud.settings import Settings
+
+__all__ = ["Server", "bind", "run", "url_of"]
+
+
+class Server(uvicorn.Server):
+    """uvicorn's server, ending long-polls and SSE streams first when it shuts down (else a
+    graceful shutdown would wait for them)."""
+
+    async def shutdown(self, sockets=None) -> None:
+        services = getattr(getattr(self.config.loaded_app, "state", None), "services", None)
+        app_state = getattr(self.config.app, "state", None)
+        services = getattr(app_state, "services", None) if services is None else services
+        if services is not None:
+            services.hub.close()
+        await super().shutdown(sockets=sockets)
+
+
+def bind(host: str, port: int) -> socket.socket:
+    """A listening TCP socket (port 0: the OS picks a free one)."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind((host, port))
+    except OSError as exc:
+        sock.close()
+        raise ConfigError(f"cannot listen on {host}:{port}: {exc.strerror}") from exc
+    sock.listen(2048)
+    sock.set_inheritable(True)
+    return sock
+
+
+def url_of(sock: socket.socket) -> str:
+    host, port = sock.getsockname()[:2]
+    return f"http://[{host}]:{port}" if ":" in host else f"http://{host}:{port}"
+
+
+def server_config(app, settings: Settings) -> uvicorn.Config:
+    return uvicorn.Config(
+        app,
+        log_level="info",
+        access_log=settings.access_log,
+        timeout_graceful_shutdown=5,
+        lifespan="on",
+    )
+
+
+def run(settings: Settings, *, dev: bool = False, out: TextIO | None = None) -> int:
+    """Serve until interrupted. Raises ``ConfigError`` (one line) when it cannot start."""
+    out = out or sys.stdout
+    token = None
+    if dev:
+        token = (
+            settings.dev_token.get_secret_value()
+            if settings.dev_token
+            else secrets.token_urlsafe(32)
+        )
+        settings = settings.model_copy(update={"dev": True, "dev_token": SecretStr(token)})
+    sock = bind(settings.host, settings.port)
+    url = url_of(sock)
+
+    def ready() -> None:
+        print(f"HRC_CLOUD_URL={url}", file=out, flush=True)
+
+    try:
+        app = create_app(settings, on_ready=ready)
+        if token is not None:
+            print(f"HRC_DEV_TOKEN={token}", file=out, flush=True)
+            print(
+                "hrc cloud: --dev: one admin token (also accepted for edge posts) is printed "
+                "above as HRC_DEV_TOKEN=...; not for production",
+                file=sys.stderr,
+                flush=True,
+            )
+        server = Server(server_config(app, settings))
+        server.run(sockets=[sock])
+    finally:
+        sock.close()
+    return 0 if server.started else 1

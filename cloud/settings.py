@@ -1,0 +1,77 @@
+"""The cloud service's settings: one pydantic-settings class, read from ``HRC_CLOUD_*``.
+
+Built explicitly (``Settings(...)`` in tests) or once per process via ``get_settings()``;
+never at import time. ``HRC_DATABASE_URL`` keeps the name the issue gives it (no ``CLOUD_``).
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import AliasChoices, Field, SecretStr, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+__all__ = ["DEFAULT_DATABASE_URL", "Settings", "get_settings"]
+
+#: Relative to the working directory; the parent folder is created on start.
+DEFAULT_DATABASE_URL = "sqlite:///var/hrc-cloud.db"
+
+
+class Settings(BaseSettings):
+    """Every knob of ``hrc cloud``. Times are seconds, judged by the server's clock."""
+
+    model_config = SettingsConfigDict(
+        env_prefix="HRC_CLOUD_", populate_by_name=True, extra="ignore", frozen=True
+    )
+
+    database_url: str = Field(
+        default=DEFAULT_DATABASE_URL,
+        validation_alias=AliasChoices("HRC_DATABASE_URL", "database_url"),
+        description="Any SQLAlchemy URL; SQLite (WAL) by default, PostgreSQL via psycopg.",
+    )
+    tokens_file: Path | None = Field(
+        default=None, description='JSON {"tokens": [{"token", "role", "cells"}]}.'
+    )
+    dev: bool = Field(default=False, description="Accept dev_token as an admin token.")
+    dev_token: SecretStr | None = Field(
+        default=None, description="The dev admin token (only used with dev); no default."
+    )
+    cells_file: Path | None = Field(default=None, description="Per-cell poses, JSON.")
+
+    stale_after: float = Field(default=2.0, gt=0, le=3600)
+    communication_ttl: float = Field(default=10.0, gt=0, le=86400)
+    caution_speed_scale: float = Field(default=0.3, ge=0, le=1)
+    contact_threshold_caution: bool = Field(
+        default=True,
+        description="P2 eq. (1) fired but the classifier says no_contact -> at least caution.",
+    )
+
+    host: str = "127.0.0.1"
+    port: int = Field(default=8080, ge=0, le=65535)
+    access_log: bool = False
+
+    max_body_bytes: int = Field(default=4 * 1024 * 1024, ge=1024)
+    long_poll_max: float = Field(
+        default=30.0, gt=0, le=30, description="Upper bound of ?wait= (the API allows 30)."
+    )
+    stream_max_seconds: float = Field(
+        default=300.0, gt=0, description="An SSE stream ends after this; clients reconnect."
+    )
+    queue_size: int = Field(default=1024, ge=1, description="Engine jobs waiting; more -> 503.")
+    group_max_predictions: int = Field(
+        default=5000, ge=1, description="Most predictions committed in one transaction."
+    )
+
+    @field_validator("database_url")
+    @classmethod
+    def _non_empty_url(cls, v: str) -> str:
+        if not v.strip():
+            raise ValueError("must be a SQLAlchemy URL, e.g. sqlite:///var/hrc-cloud.db")
+        return v.strip()
+
+
+@lru_cache(maxsize=1)
+def get_settings() -> Settings:
+    """The process's settings from the environment, built on first use."""
+    return Settings()
