@@ -12,8 +12,11 @@ is checked against torch with onnxruntime before its manifest is written.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import logging
 import os
+import warnings
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -100,20 +103,33 @@ def _to_onnx(spec: NetSpec, model: torch.nn.Module, path: Path, opset: int) -> N
     # Batch 2 for tracing: torch.export specialises sizes 0 and 1.
     example = spec.example_inputs(batch=2)
     batch = torch.export.Dim("B", min=1)
+    progress = io.StringIO()
+    registration = logging.getLogger("torch.onnx._internal.exporter._registration")
+    level = registration.level
     try:
-        program = torch.onnx.export(
-            model,
-            tuple(example[name] for name in spec.input_names),
-            input_names=list(spec.input_names),
-            output_names=list(spec.output_names),
-            dynamic_shapes=tuple({0: batch} for _ in spec.input_names),
-            opset_version=opset,
-            dynamo=True,
-            verbose=False,
-        )
+        # The exporter prints progress to stdout and warns that torchvision (which we never
+        # install) is missing; keep both out of the CLI's output.
+        registration.setLevel(logging.ERROR)
+        with contextlib.redirect_stdout(progress), warnings.catch_warnings():
+            warnings.simplefilter("ignore", FutureWarning)  # torch-internal deprecations
+            program = torch.onnx.export(
+                model,
+                tuple(example[name] for name in spec.input_names),
+                input_names=list(spec.input_names),
+                output_names=list(spec.output_names),
+                dynamic_shapes=tuple({0: batch} for _ in spec.input_names),
+                opset_version=opset,
+                dynamo=True,
+                verbose=False,
+            )
         program.save(str(path), external_data=False)
     except Exception as exc:  # the exporter raises many unrelated types
-        raise ModelError(f"torch.onnx.export of {spec.name}/{spec.variant} failed: {exc}") from exc
+        raise ModelError(
+            f"torch.onnx.export of {spec.name}/{spec.variant} failed: {exc}\n{progress.getvalue()}"
+        ) from exc
+    finally:
+        registration.setLevel(level)
+    log.debug("%s", progress.getvalue())
 
 
 def _check_against_torch(

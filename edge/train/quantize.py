@@ -184,6 +184,13 @@ def agreement(
     }
 
 
+def _nodes_of_type(path: Path, op_type: str) -> list[str]:
+    import onnx
+
+    graph = onnx.load(str(path), load_external_data=False).graph
+    return [node.name for node in graph.node if node.op_type == op_type]
+
+
 def quantize_int8(
     fp32_path: Path,
     int8_path: Path,
@@ -209,15 +216,18 @@ def quantize_int8(
         try:
             # Shape inference + graph folding first, as onnxruntime recommends for QDQ.
             quant_pre_process(str(fp32_path), str(prepared))
+            # The output softmax stays float: int8 probabilities would have steps of 1/256.
+            keep_float = _nodes_of_type(prepared, "Softmax")
             quantize_static(
                 str(prepared),
                 str(int8_path),
                 _Reader(calibration),
                 quant_format=QuantFormat.QDQ,
                 per_channel=per_channel,
-                activation_type=QuantType.QInt8,
+                activation_type=QuantType.QUInt8,
                 weight_type=QuantType.QInt8,
                 calibrate_method=CalibrationMethod.MinMax,
+                nodes_to_exclude=keep_float,
                 extra_options={"CalibStridedMinMax": 1},
             )
         except Exception as exc:  # the quantiser raises plain Exceptions of many kinds
@@ -225,10 +235,11 @@ def quantize_int8(
     report: dict[str, Any] = {
         "tool": "onnxruntime.quantization.quantize_static",
         "format": "QDQ",
-        "activation_type": "int8",
+        "activation_type": "uint8",
         "weight_type": "int8",
         "per_channel": per_channel,
         "calibrate_method": "MinMax",
+        "float_nodes": keep_float,
         "calibration": {
             "source": calibration_source,
             "samples": int(next(iter(calibration.values())).shape[0]),

@@ -1,14 +1,72 @@
-"""`hrc export`: placeholder until its issue lands (see docs/architecture.md)."""
+"""``hrc export``: write a network as ONNX plus its manifest into a model directory.
+
+    hrc export --model contact --variant full --out models/            # contact.onnx/.json
+    hrc export --model safety --variant edge --out models/ --int8      # + safety.int8.*
+
+Library: ``edge.train.export`` (layout and manifest contents: docs/models.md).
+"""
 
 from __future__ import annotations
 
 import argparse
+import json
+import sys
+from pathlib import Path
+
+from edge.errors import ConfigError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("export", help="(not built yet)")
+    p = sub.add_parser(
+        "export", help="export a network to ONNX with its manifest (and int8 QDQ with --int8)"
+    )
+    p.add_argument("--model", required=True, choices=["fusion", "safety", "contact"])
+    p.add_argument("--variant", default="full", help="config variant (default: full)")
+    p.add_argument("--out", required=True, type=Path, help="model directory (created)")
+    p.add_argument("--int8", action="store_true", help="also write NAME.int8.onnx/.json")
+    p.add_argument(
+        "--calibration",
+        type=Path,
+        help=".npz with one array per input for int8 calibration (default: synthetic)",
+    )
+    p.add_argument("--calibration-samples", type=int, default=32, help="synthetic only")
+    p.add_argument("--weights", type=Path, help="torch state dict (default: random init)")
     p.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    raise SystemExit("hrc export: not built yet")
+    try:
+        from edge.train.export import export_model
+    except ImportError as exc:
+        raise ConfigError(
+            f"hrc export needs the train extra (pip install -e '.[train]'): {exc}"
+        ) from exc
+    if args.calibration is not None and not args.int8:
+        raise ConfigError("--calibration is only used with --int8")
+    result = export_model(
+        args.model,
+        args.variant,
+        args.out,
+        int8=args.int8,
+        calibration=args.calibration,
+        weights=args.weights,
+        calibration_samples=args.calibration_samples,
+        held_out_samples=args.calibration_samples,
+    )
+    for manifest, path in ((result.fp32, result.fp32_path), (result.int8, result.int8_path)):
+        if manifest is None or path is None:
+            continue
+        print(
+            f"{path}: {manifest.name}/{manifest.variant} {manifest.precision}, "
+            f"{manifest.onnx_file} sha256 {manifest.onnx_sha256[:12]}"
+        )
+        if manifest.quantization is not None:
+            q = manifest.quantization
+            print(
+                f"  int8 vs fp32 on {q['held_out']['samples']} held-out inputs "
+                f"({q['held_out']['source']}): top-1 agreement {q['top1_agreement']:.3f}, "
+                f"max |prob diff| {q['max_prob_abs_diff']:.4f}"
+            )
+            print("  " + json.dumps(q))
+    sys.stdout.flush()
+    return 0
