@@ -1,0 +1,199 @@
+"""The publishing loop every source shares: clock, pacing, sequence numbers, zenoh puts.
+
+A source is anything with ``keys()`` and ``schedule()`` (see ``Source``): one pass of
+``Scheduled`` messages in stream-time order, each with its offset ``at`` (seconds) from the
+pass start and message times (``Frame.t``, ``JointSamples.t``) on the same relative clock.
+``publish`` turns the relative clock into Unix seconds (``t0`` = the wall clock when it starts,
+plus ``period`` per completed pass when looping), numbers every key's messages from 0, encodes
+them with ``shared.wire`` and puts them on zenoh.
+
+Pacing: ``realtime`` sleeps until each message is due (stream time == wall time since
+start); otherwise messages go out as fast as zenoh takes them and their timestamps keep the
+recording's spacing, so they run ahead of the wall clock.
+
+Calibrations are latched: each is put again every ``calibration_every_s`` of stream time, so
+an edge that subscribes late still gets one.
+
+Congestion: frames use zenoh's ``DROP`` (a stale frame is worthless, the subscriber counts
+gaps by ``seq``); telemetry and calibration use ``BLOCK`` with higher priority for telemetry
+(contact detection needs every sample).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+import zenoh
+
+from edge.sources.errors import SourceError
+from shared.calibration import Calibration
+from shared.wire import Frame, JointSamples, encode_calibration, encode_frame, encode_joints
+
+__all__ = ["PublishStats", "Scheduled", "Source", "publish", "wait_for_subscribers"]
+
+_MSGPACK = zenoh.Encoding("application/msgpack")
+
+
+@dataclass(frozen=True, eq=False)
+class Scheduled:
+    """One message of a pass, due ``at`` seconds after the pass starts (times relative too)."""
+
+    at: float
+    key: str
+    message: Frame | JointSamples | Calibration
+
+
+class Source(Protocol):
+    """What ``publish`` needs from a source."""
+
+    #: Stream seconds one pass lasts; the next pass starts this much later when looping.
+    period: float
+
+    def keys(self) -> list[str]:
+        """Every key the source puts on (declared up front, so matching can be awaited)."""
+        ...
+
+    def schedule(self) -> Iterator[Scheduled]:
+        """One pass of messages, sorted by ``at``, seqs left at 0 (``publish`` numbers them)."""
+        ...
+
+
+@dataclass
+class PublishStats:
+    """What a ``publish`` call put on zenoh."""
+
+    frames: int = 0
+    joint_batches: int = 0
+    joint_samples: int = 0
+    calibrations: int = 0
+    bytes: int = 0
+    passes: int = 0
+    last_t: float = 0.0
+    per_key: dict[str, int] = dataclasses.field(default_factory=dict)
+
+
+def _declare(session: zenoh.Session, key: str) -> zenoh.Publisher:
+    last = key.rsplit("/", 1)[-1]
+    if last == "frame":
+        options = {"congestion_control": zenoh.CongestionControl.DROP}
+    elif last == "joints":
+        options = {
+            "congestion_control": zenoh.CongestionControl.BLOCK,
+            "priority": zenoh.Priority.DATA_HIGH,
+        }
+    else:
+        options = {"congestion_control": zenoh.CongestionControl.BLOCK}
+    try:
+        return session.declare_publisher(key, encoding=_MSGPACK, **options)
+    except zenoh.ZError as exc:
+        raise SourceError(f"cannot declare a zenoh publisher on {key!r}: {exc}") from exc
+
+
+def wait_for_subscribers(
+    publishers: dict[str, zenoh.Publisher], timeout_s: float, stop: threading.Event
+) -> bool:
+    """Poll until every publisher has a matching subscriber; False when ``timeout_s`` passes."""
+    deadline = time.monotonic() + timeout_s
+    while not all(p.matching_status for p in publishers.values()):
+        if time.monotonic() >= deadline or stop.wait(0.02):
+            return False
+    return True
+
+
+def _stamped(message: Frame | JointSamples | Calibration, seq: int, offset: float):
+    if isinstance(message, Frame):
+        return dataclasses.replace(message, seq=seq, t=message.t + offset)
+    if isinstance(message, JointSamples):
+        return dataclasses.replace(message, seq=seq, t=np.asarray(message.t) + offset)
+    return message
+
+
+def _encode(message: Frame | JointSamples | Calibration) -> bytes:
+    if isinstance(message, Frame):
+        return encode_frame(message)
+    if isinstance(message, JointSamples):
+        return encode_joints(message)
+    return encode_calibration(message)
+
+
+def publish(
+    session: zenoh.Session,
+    source: Source,
+    *,
+    realtime: bool = True,
+    loop: bool = False,
+    count: int | None = None,
+    stop: threading.Event | None = None,
+    wait_subscribers_s: float = 0.0,
+    calibration_every_s: float = 1.0,
+    t0: float | None = None,
+) -> PublishStats:
+    """Put ``source`` on ``session`` until it ends, ``count`` frames went out, or ``stop`` is set.
+
+    ``count`` counts frames, or telemetry batches for a source without camera keys.
+    ``wait_subscribers_s`` > 0 first waits (at most that long) for a subscriber on every key.
+    Returns what was published. Raises ``SourceError`` if the source or zenoh fails.
+    """
+    stop = stop or threading.Event()
+    keys = source.keys()
+    publishers = {key: _declare(session, key) for key in keys}
+    counts_frames = any(k.endswith("/frame") for k in keys)
+    if wait_subscribers_s > 0:
+        wait_for_subscribers(publishers, wait_subscribers_s, stop)
+    stats = PublishStats(per_key=dict.fromkeys(keys, 0))
+    base = time.time() if t0 is None else t0
+    wall_start = time.monotonic()
+    latched: dict[str, bytes] = {}
+    next_latch = calibration_every_s
+
+    def put(key: str, payload: bytes) -> None:
+        try:
+            publishers[key].put(payload)
+        except KeyError:
+            raise SourceError(f"source scheduled key {key!r} it did not declare") from None
+        except zenoh.ZError as exc:
+            raise SourceError(f"zenoh put on {key!r} failed: {exc}") from exc
+        stats.bytes += len(payload)
+        stats.per_key[key] += 1
+
+    def done() -> bool:
+        if count is None:
+            return False
+        return (stats.frames if counts_frames else stats.joint_batches) >= count
+
+    while not stop.is_set() and not done():
+        pass_offset = stats.passes * source.period
+        for item in source.schedule():
+            at = pass_offset + item.at
+            if realtime and stop.wait(max(0.0, wall_start + at - time.monotonic())):
+                break
+            while latched and at >= next_latch:
+                for key, payload in latched.items():
+                    put(key, payload)
+                    stats.calibrations += 1
+                next_latch += calibration_every_s
+            message = _stamped(item.message, stats.per_key.get(item.key, 0), base + pass_offset)
+            payload = _encode(message)
+            put(item.key, payload)
+            if isinstance(message, Frame):
+                stats.frames += 1
+                stats.last_t = message.t
+            elif isinstance(message, JointSamples):
+                stats.joint_batches += 1
+                stats.joint_samples += len(message)
+                stats.last_t = float(message.t[-1])
+            else:
+                stats.calibrations += 1
+                latched[item.key] = payload
+            if stop.is_set() or done():
+                break
+        stats.passes += 1
+        if not loop:
+            break
+    return stats
