@@ -199,6 +199,10 @@ class ContactMonitor:
         self._thread = threading.Thread(target=self._run, name="contact", daemon=True)
         self._thread.start()
 
+    @property
+    def alive(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
     def stop(self, timeout: float = 2.0) -> None:
         with self._cond:
             self._stopping = True

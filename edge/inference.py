@@ -294,6 +294,7 @@ class ModelSet:
         sample_rate_hz: float = 200.0,
         threads: int = 2,
         contact_threads: int = 1,
+        precision: str = "fp32",
     ) -> ModelSet:
         """Load and check all three models; ``ManifestError``/``ConfigError``/``ModelError``
         say which file is wrong and how."""
@@ -301,14 +302,20 @@ class ModelSet:
         if not directory.is_dir():
             raise ConfigError(f"model directory {directory} does not exist")
         manifests: dict[str, Manifest] = {}
+        suffix = ".json" if precision == "fp32" else f".{precision}.json"
         for name in MODEL_NAMES:
-            path = directory / f"{name}.json"
+            path = directory / f"{name}{suffix}"
             if not path.is_file():
                 raise ConfigError(
-                    f"model directory {directory} has no {name}.json; expected "
-                    f"{', '.join(n + '.onnx/.json' for n in MODEL_NAMES)} (run hrc export)"
+                    f"model directory {directory} has no {path.name}; expected "
+                    f"{', '.join(n + suffix for n in MODEL_NAMES)} with their ONNX files "
+                    "(run hrc export)"
                 )
             manifests[name] = load_manifest(path)
+            if manifests[name].precision != precision:
+                raise ManifestError(
+                    f"{path}: precision is {manifests[name].precision}, expected {precision}"
+                )
         specs = expected_specs(
             frames=frames,
             skeleton_frames=skeleton_frames,

@@ -12,7 +12,7 @@ from __future__ import annotations
 import re
 from functools import lru_cache
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import Field, SecretStr, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
@@ -46,6 +46,10 @@ class EdgeSettings(BaseSettings):
     zenoh_listen: Annotated[list[str], NoDecode] = Field(default_factory=list)
     zenoh_connect: Annotated[list[str], NoDecode] = Field(default_factory=list)
     zenoh_config: Path | None = Field(default=None, description="zenoh JSON5 config file.")
+    zenoh_mode: Literal["peer", "client", "router"] = "peer"
+    zenoh_multicast_scouting: bool | None = Field(
+        default=None, description="None: off when endpoints are given, else on."
+    )
 
     # --- identity ---------------------------------------------------------------------------
     edge_id: str = "edge-1"
@@ -67,7 +71,12 @@ class EdgeSettings(BaseSettings):
     )
     max_bodies: int = Field(default=2, ge=1, le=6, description="M: bodies per skeleton input.")
 
+    max_cameras: int = Field(default=32, ge=1, le=1024, description="Cameras tracked at most.")
+
     # --- contact (P2 2.3, 2.4.2) ------------------------------------------------------------
+    telemetry_rate_hz: float = Field(
+        default=200.0, gt=0, description="Robot sample rate the contact model expects."
+    )
     contact_window: int = Field(default=200, ge=1, le=10_000, description="W samples.")
     contact_stride: int = Field(default=10, ge=1, le=10_000, description="Samples between runs.")
     contact_thresholds: Annotated[list[float], NoDecode] = Field(
@@ -79,6 +88,9 @@ class EdgeSettings(BaseSettings):
     )
 
     # --- inference --------------------------------------------------------------------------
+    precision: Literal["fp32", "int8"] = Field(
+        default="fp32", description="Which exported files to load: NAME.json or NAME.int8.json."
+    )
     ort_threads: int = Field(default=2, ge=1, le=256, description="onnxruntime intra-op threads.")
     contact_ort_threads: int = Field(default=1, ge=1, le=256)
 
@@ -101,6 +113,7 @@ class EdgeSettings(BaseSettings):
     ready_max_spool: int = Field(
         default=10_000, ge=1, description="/readyz fails while more items than this wait."
     )
+    log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = "INFO"
 
     @field_validator("zenoh_listen", "zenoh_connect", "cells", "contact_thresholds", mode="before")
     @classmethod

@@ -1,14 +1,102 @@
-"""`hrc edge`: placeholder until its issue lands (see docs/architecture.md)."""
+"""``hrc edge``: the edge process (sensor streams in over zenoh, predictions out to the cloud).
+
+Every flag has an ``HRC_`` environment twin (``edge.settings.EdgeSettings``); a flag wins.
+Prints one line when running, with the machine-readable ``HRC_EDGE_HTTP=<url>`` of its
+health/metrics port, and stops cleanly on SIGINT or SIGTERM (the uplink's queue goes to the
+disk spool for the next run).
+"""
 
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("edge", help="(not built yet)")
+    p = sub.add_parser(
+        "edge",
+        help="run the edge: zenoh in, ONNX inference, predictions to the cloud",
+        description="Run the edge process. Every flag can also be set as HRC_<FLAG> "
+        "(e.g. HRC_CLOUD_URL, HRC_ZENOH_CONNECT=tcp/a:7447,tcp/b:7447).",
+    )
+    p.add_argument(
+        "--models", type=Path, help="model directory (fusion/safety/contact .onnx+.json)"
+    )
+    p.add_argument("--precision", choices=["fp32", "int8"], help="which exported files to load")
+    p.add_argument("--cloud-url", help="decision service base URL, e.g. http://127.0.0.1:8000")
+    p.add_argument("--cloud-token", help="bearer token (role edge); prefer HRC_CLOUD_TOKEN")
+    zenoh = p.add_mutually_exclusive_group()
+    zenoh.add_argument(
+        "--zenoh-listen", action="append", metavar="EP", help="e.g. tcp/0.0.0.0:7447"
+    )
+    zenoh.add_argument("--zenoh-connect", action="append", metavar="EP", help="e.g. tcp/host:7447")
+    p.add_argument("--zenoh-config", type=Path, help="zenoh JSON5 config file")
+    p.add_argument("--zenoh-mode", choices=["peer", "client", "router"])
+    p.add_argument("--spool", type=Path, help="disk spool directory (one per edge)")
+    p.add_argument("--http-host", help="health/metrics bind address (default 127.0.0.1)")
+    p.add_argument("--http-port", type=int, help="health/metrics port; 0 picks a free one")
+    p.add_argument("--edge-id", help="this edge's id (default edge-1)")
+    p.add_argument("--cell", action="append", dest="cells", help="cell to serve (default: all)")
+    p.add_argument("--stride", type=int, help="frames between ticks per camera (default N=15)")
+    p.add_argument("--ort-threads", type=int, help="onnxruntime intra-op threads")
+    p.add_argument("--log-level", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     p.set_defaults(func=_run)
 
 
+_FLAGS = (
+    "models", "precision", "cloud_url", "cloud_token", "zenoh_listen", "zenoh_connect",
+    "zenoh_config", "zenoh_mode", "spool", "http_host", "http_port", "edge_id", "cells",
+    "stride", "ort_threads", "log_level",
+)  # fmt: skip
+
+
 def _run(args: argparse.Namespace) -> int:
-    raise SystemExit("hrc edge: not built yet")
+    import logging
+    import signal
+    import threading
+
+    from pydantic import ValidationError
+
+    from edge.errors import ConfigError
+    from edge.runtime import EdgeRuntime
+    from edge.settings import EdgeSettings
+
+    given = {k: getattr(args, k) for k in _FLAGS if getattr(args, k) is not None}
+    for key in ("zenoh_listen", "zenoh_connect", "cells"):
+        if key in given:  # "--zenoh-connect a,b" as well as repeated flags
+            given[key] = [part for value in given[key] for part in value.split(",") if part]
+    try:
+        settings = EdgeSettings(**given)
+    except ValidationError as exc:
+        problems = "; ".join(
+            f"{'.'.join(map(str, e['loc'])) or 'settings'}: {e['msg']}" for e in exc.errors()
+        )
+        raise ConfigError(f"invalid edge settings: {problems}") from None
+    logging.basicConfig(
+        level=settings.log_level, format="%(asctime)s %(levelname)s %(name)s: %(message)s"
+    )
+    logging.getLogger("httpx").setLevel(logging.WARNING)  # one line per POST is noise
+    stop = threading.Event()
+
+    def _signal(signum: int, _frame: object) -> None:
+        stop.set()
+
+    signal.signal(signal.SIGTERM, _signal)
+    signal.signal(signal.SIGINT, _signal)
+    runtime = EdgeRuntime(settings)
+    runtime.start()
+    try:
+        health = runtime.health.url if runtime.health else "-"
+        untrained = ", ".join(runtime.models.untrained) or "none"
+        models = ", ".join(f"{k}={v}" for k, v in runtime.models.describe().items())
+        print(
+            f"hrc edge: {settings.edge_id} running (boot {runtime.spool.boot}); models {models}; "
+            f"untrained: {untrained}; cloud {settings.cloud_url}",
+            flush=True,
+        )
+        print(f"HRC_EDGE_HTTP={health}", flush=True)
+        stop.wait()
+    finally:
+        runtime.stop()
+    print(f"hrc edge: stopped; {runtime.spool.depth} predictions kept in the spool", flush=True)
+    return 0

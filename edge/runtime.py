@@ -1,0 +1,242 @@
+"""The edge process assembled: models, spool, uplink, contact, ingest, worker, health.
+
+Threads (all daemon; ``stop()`` ends them in order):
+
+    zenoh callbacks  -> Ingest (histories, never block) ---> contact thread (1D-CNN, eq. 1)
+    worker thread    <- Ingest.take_due(): Predictor.run -> zenoh put + Uplink.put
+    uplink thread    -> disk spool -> POST /v1/predictions
+    health thread    -> /healthz /readyz /metrics
+
+Start-up refuses to run (``ManifestError``/``ConfigError``/``ModelError``) when the model
+directory does not match what the edge feeds, the spool is locked by another edge, the HTTP
+port is taken or the zenoh session cannot be opened. Shutdown: stop taking samples, finish
+the tick in progress, then flush the uplink's handoff into the spool (kept for the next
+run) and close everything.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from typing import Any
+
+from edge.contact import ContactMonitor
+from edge.errors import EdgeError
+from edge.health import HealthServer
+from edge.inference import ModelSet
+from edge.ingest import Ingest
+from edge.metrics import EdgeMetrics
+from edge.predictor import Predictor
+from edge.sampler import history_needed
+from edge.settings import EdgeSettings
+from edge.spool import Spool
+from edge.uplink import Uplink, UplinkConfig
+from shared.keys import edge_prediction_key
+from shared.messages import Prediction
+
+__all__ = ["EdgeRuntime"]
+
+log = logging.getLogger(__name__)
+
+
+class EdgeRuntime:
+    """One edge process. ``start()``, then ``stop()``; ``run(stop_event)`` does both."""
+
+    def __init__(self, settings: EdgeSettings) -> None:
+        self.settings = s = settings
+        self.metrics = EdgeMetrics()
+        self.models = ModelSet.load(
+            s.models,
+            frames=s.frames,
+            skeleton_frames=s.skeleton_frames,
+            max_bodies=s.max_bodies,
+            contact_window=s.contact_window,
+            sample_rate_hz=s.telemetry_rate_hz,
+            threads=s.ort_threads,
+            contact_threads=s.contact_ort_threads,
+            precision=s.precision,
+        )
+        self.contact = ContactMonitor(
+            self.models.contact,
+            mean=self.models.contact_mean,
+            std=self.models.contact_std,
+            thresholds=s.contact_thresholds,
+            window=s.contact_window,
+            stride=s.contact_stride,
+            capacity=max(s.telemetry_buffer, s.contact_window),
+            max_age_s=s.contact_max_age_s,
+            metrics=self.metrics,
+        )
+        self.ingest = Ingest(
+            metrics=self.metrics,
+            contact=self.contact,
+            cells=s.cells,
+            rgb_history=history_needed(s.frames) + s.frame_history_extra,
+            skeleton_history=history_needed(s.skeleton_frames) + s.frame_history_extra,
+            stride=s.tick_stride,
+            max_cameras=s.max_cameras,
+        )
+        self.spool = Spool(
+            s.spool,
+            max_items=s.spool_max_items,
+            max_bytes=s.spool_max_bytes,
+            parked_max_items=s.parked_max_items,
+        )
+        self.uplink = Uplink(
+            UplinkConfig(
+                cloud_url=s.cloud_url,
+                token=s.cloud_token.get_secret_value(),
+                batch=s.uplink_batch,
+                linger_s=s.uplink_linger_ms / 1000.0,
+                timeout_s=s.uplink_timeout_s,
+                backoff_base_s=s.uplink_backoff_base_s,
+                backoff_max_s=s.uplink_backoff_max_s,
+                handoff_max=s.uplink_queue,
+            ),
+            self.spool,
+            self.metrics,
+        )
+        self.predictor = Predictor(
+            self.models,
+            contact=self.contact,
+            metrics=self.metrics,
+            edge_id=s.edge_id,
+            boot=self.spool.boot,
+            frames=s.frames,
+            skeleton_frames=s.skeleton_frames,
+            max_bodies=s.max_bodies,
+        )
+        self.health: HealthServer | None = None
+        self.session: Any = None
+        self._publishers: dict[str, Any] = {}
+        self._stopping = threading.Event()
+        self._worker: threading.Thread | None = None
+        self.started_at: float | None = None
+
+    # --- lifecycle ----------------------------------------------------------------------------
+    def start(self) -> None:
+        """Open the zenoh session, subscribe, start every thread."""
+        from edge.zenoh_config import build_zenoh_config, open_session
+
+        s = self.settings
+        try:
+            self.health = HealthServer(s.http_host, s.http_port, self.metrics, self.readiness)
+            config = build_zenoh_config(
+                connect=s.zenoh_connect,
+                listen=s.zenoh_listen,
+                mode=s.zenoh_mode,
+                config_file=s.zenoh_config,
+                multicast_scouting=s.zenoh_multicast_scouting,
+            )
+            self.session = open_session(config)
+        except EdgeError:
+            self._close_partial()
+            raise
+        self.uplink.start()
+        self.contact.start()
+        self._worker = threading.Thread(target=self._work, name="worker", daemon=True)
+        self._worker.start()
+        self.ingest.subscribe(self.session)
+        self.health.start()
+        self.started_at = time.monotonic()
+        log.info(
+            "edge %s (boot %d) running: models %s; untrained: %s; http %s",
+            s.edge_id,
+            self.spool.boot,
+            self.models.describe(),
+            self.models.untrained or "none",
+            self.health.url,
+        )
+
+    def stop(self, timeout: float = 5.0) -> None:
+        """Stop in order; the uplink's handoff ends up in the spool for the next run."""
+        self._stopping.set()
+        self.ingest.close()
+        if self._worker is not None:
+            self._worker.join(timeout)
+        self.contact.stop()
+        self.uplink.stop(timeout)
+        if self.session is not None:
+            try:
+                self.session.close()
+            except Exception as exc:  # zenoh.ZError on an already broken session
+                log.warning("closing the zenoh session: %s", exc)
+            self.session = None
+        if self.health is not None:
+            self.health.stop()
+            self.health = None
+        log.info(
+            "edge %s stopped; %d predictions wait in the spool",
+            self.settings.edge_id,
+            self.spool.depth,
+        )
+
+    def run(self, stop: threading.Event) -> None:
+        """Start, wait for ``stop``, stop."""
+        self.start()
+        try:
+            stop.wait()
+        finally:
+            self.stop()
+
+    def _close_partial(self) -> None:
+        if self.health is not None:
+            self.health.stop()
+            self.health = None
+        self.uplink.stop(0.1)
+
+    # --- worker -------------------------------------------------------------------------------
+    def _work(self) -> None:
+        while not self._stopping.is_set():
+            if not self.ingest.wait_due(0.25):
+                continue
+            requests = self.ingest.take_due()
+            if not requests:
+                continue
+            try:
+                predictions = self.predictor.run(requests)
+            except EdgeError as exc:
+                self.metrics.tick_errors.labels(reason=type(exc).__name__).inc()
+                log.error("tick of %s failed: %s", [r.camera for r in requests], exc)
+                continue
+            except Exception:  # a bug must not stop the edge: counted, logged with its trace
+                self.metrics.tick_errors.labels(reason="internal").inc()
+                log.exception("tick of %s failed", [r.camera for r in requests])
+                continue
+            for prediction in predictions:
+                self._publish(prediction)
+                self.uplink.put(prediction)
+
+    def _publish(self, prediction: Prediction) -> None:
+        """The local copy on zenoh, ``hrc/{cell}/edge/{edge}/prediction`` (JSON)."""
+        if self.session is None:
+            return
+        key = edge_prediction_key(prediction.cell_id, prediction.edge_id)
+        try:
+            publisher = self._publishers.get(key)
+            if publisher is None:
+                publisher = self._publishers[key] = self.session.declare_publisher(key)
+            publisher.put(prediction.model_dump_json().encode())
+        except Exception as exc:  # zenoh.ZError: the cloud copy still goes out
+            self.metrics.tick_errors.labels(reason="zenoh_publish").inc()
+            log.warning("publishing %s on zenoh failed: %s", prediction.id, exc)
+
+    # --- readiness ----------------------------------------------------------------------------
+    def readiness(self) -> dict[str, tuple[bool, Any]]:
+        depth = self.uplink.pending
+        session_open = self.session is not None and not self.session.is_closed()
+        return {
+            "models": (True, self.models.describe()),
+            "zenoh": (session_open, "open" if session_open else "closed"),
+            "worker": (self._worker is not None and self._worker.is_alive(), None),
+            "contact": (self.contact.alive, None),
+            "uplink": (
+                self.uplink.alive and depth <= self.settings.ready_max_spool,
+                {
+                    "waiting": depth,
+                    "max": self.settings.ready_max_spool,
+                    "last_error": self.uplink.last_error,
+                },
+            ),
+        }
