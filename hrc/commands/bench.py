@@ -12,6 +12,7 @@ import importlib
 TARGETS = {
     "cloud": "cloud.bench",
     "models": "edge.train.bench",
+    "preprocess": "edge.preprocess.bench",
 }
 
 

@@ -1,0 +1,95 @@
+"""``hrc bench preprocess``: time one camera tick's pre-processing on the real NTU clip.
+
+A tick builds the fusion input (15 crops from 1920x1080 frames, the 50-frame skeleton) and
+the safety input (3 frames drawn and resized to 320x180). Prints the median and p90 over
+``--repeat`` ticks, single-threaded OpenCV unless ``--threads`` says otherwise.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from edge.preprocess.clips import fusion_input, safety_clip
+from edge.sampler import history_needed, select_indices
+from edge.sources.ntu import read_ntu_skeleton
+from shared.wire import Body
+
+_DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "ntu"
+_MEAN, _STD = (0.485, 0.456, 0.406), (0.229, 0.224, 0.225)
+
+
+def _read_video(path: Path) -> list[np.ndarray]:
+    capture = cv2.VideoCapture(str(path))
+    frames = []
+    try:
+        while True:
+            ok, bgr = capture.read()
+            if not ok:
+                break
+            frames.append(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
+    finally:
+        capture.release()
+    return frames
+
+
+def _ms(samples: list[float]) -> dict[str, float]:
+    ordered = sorted(samples)
+    return {
+        "median_ms": round(statistics.median(ordered) * 1e3, 2),
+        "p90_ms": round(ordered[int(0.9 * (len(ordered) - 1))] * 1e3, 2),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="hrc bench preprocess", description=__doc__)
+    parser.add_argument("--skeleton", type=Path, default=_DATA / "S001C001P001R001A001.skeleton")
+    parser.add_argument("--video", type=Path, default=_DATA / "S001C001P001R001A001_rgb.avi")
+    parser.add_argument("--repeat", type=int, default=20)
+    parser.add_argument("--threads", type=int, default=1, help="cv2.setNumThreads")
+    parser.add_argument("--json", action="store_true")
+    args = parser.parse_args(argv)
+    cv2.setNumThreads(args.threads)
+
+    frames = [
+        [Body(id=b.body_id, joints=b.joints, tracked=b.tracking, pixels=b.color_px) for b in f]
+        for f in read_ntu_skeleton(args.skeleton)
+    ]
+    video = _read_video(args.video)
+    n_rgb = min(history_needed(15), len(video))
+    images, bodies = video[-n_rgb:], frames[-n_rgb:]
+    rgb_idx = select_indices(n_rgb, 15)
+    sk_idx = select_indices(len(frames), 50)
+
+    fusion, safety = [], []
+    for _ in range(args.repeat):
+        start = time.perf_counter()
+        fusion_input(
+            images, bodies, frames, rgb_indices=rgb_idx, skeleton_indices=sk_idx,
+            mean=_MEAN, std=_STD,
+        )  # fmt: skip
+        middle = time.perf_counter()
+        safety_clip(images[-3:], bodies[-3:], mean=_MEAN, std=_STD)
+        end = time.perf_counter()
+        fusion.append(middle - start)
+        safety.append(end - middle)
+    result = {
+        "frame": f"{video[0].shape[1]}x{video[0].shape[0]}",
+        "cv2_threads": args.threads,
+        "repeat": args.repeat,
+        "fusion_input (15 crops 112x224 + skeleton 50)": _ms(fusion),
+        "safety_clip (3 frames 320x180 with overlay)": _ms(safety),
+        "tick": _ms([f + s for f, s in zip(fusion, safety, strict=True)]),
+    }
+    if args.json:
+        print(json.dumps(result))
+    else:
+        for key, value in result.items():
+            print(f"{key:48s} {value}")
+    return 0
