@@ -4,15 +4,13 @@ For each due camera (``edge.ingest.TickRequest``):
 
 1. Algorithm 1 (``edge.sampler.select_indices``) picks N = 15 of the RGB history and
    N_s = 50 of the skeleton history, on the same tick (DESIGN.md section 5).
-2. The skeleton clip: ``edge.preprocess.skeleton.skeleton_tensor`` ([3, N_s, 25, M], NTU
-   normalisation, bodies ranked by motion). Slot 0 is "the operator": the body cropped for
-   the visual stream and located in the world.
-3. Per sampled frame, decoded once and cached on the frame (later ticks reuse it): the
-   operator's crop (P1: alpha = 2, ``edge.preprocess.crop``) resized to the fusion model's
-   size; for the newest 3 frames also the 320x180 frame with every skeleton drawn on it
-   (``edge.preprocess.draw``, P2's safety input). Joints' colour pixels come from the frame
-   (``pixels``) or, when absent, from the camera's calibration (P1 eq. 9 / P2 eq. 7-8);
-   with neither, the crop is the centred full-height fallback window.
+2. The model inputs come from ``edge.preprocess.clips``: ``fusion_input`` (the skeleton
+   clip [3, N_s, 25, M] with NTU normalisation and bodies ranked by motion; each sampled
+   frame cropped around slot 0, "the operator", with P1's alpha = 2 window, resized to the
+   fusion model's size) and ``safety_clip`` (the newest 3 frames, 320x180, every skeleton
+   drawn on). Colour pixels of joints come from the frame or from the calibration.
+3. Only the frames those builders index are decoded (``_DecodedHistory``), through a small
+   LRU, so a frame sampled again at the next tick is not decoded again.
 4. Cameras due together run as one batch per model (fusion, safety).
 5. The prediction: top action and safety state with their probabilities, the latest
    contact result of the cell's robot(s) with P2 eq. (1) beside it, the operator's SpineBase
@@ -31,10 +29,11 @@ start) keeps a restarted edge from reusing the ids of an earlier run.
 
 from __future__ import annotations
 
+import collections
 import hashlib
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 
@@ -44,15 +43,12 @@ from edge.contact import ContactMonitor
 from edge.inference import ModelSet
 from edge.ingest import FrameEntry, TickRequest
 from edge.metrics import EdgeMetrics
-from edge.preprocess.crop import crop_person, crop_window, fallback_window
-from edge.preprocess.draw import SAFETY_FRAMES, draw_skeletons
+from edge.preprocess.clips import fusion_input, safety_clip
+from edge.preprocess.draw import SAFETY_FRAMES
 from edge.preprocess.errors import PreprocessError
-from edge.preprocess.normalise import normalise_frames
-from edge.preprocess.projection import operator_position, project_to_color
-from edge.preprocess.skeleton import choose_bodies, skeleton_tensor
+from edge.preprocess.projection import operator_position
 from edge.sampler import select_indices
 from edge.sources.images import decode_rgb
-from shared.calibration import Calibration
 from shared.messages import ActionEstimate, Prediction, SafetyEstimate
 from shared.vocab import Action, SafetyState
 from shared.wire import Body, WireError
@@ -82,15 +78,6 @@ class _Prepared:
     operator: Body | None = None
 
 
-def _pixels(body: Body, calibration: Calibration | None) -> np.ndarray | None:
-    """The body's joints in colour-image pixels, from the frame or through the calibration."""
-    if body.pixels is not None:
-        return np.asarray(body.pixels, dtype=np.float64)
-    if calibration is None:
-        return None
-    return project_to_color(np.asarray(body.joints, dtype=np.float64), calibration)
-
-
 class Predictor:
     """Turns due ticks into predictions; runs on the worker thread only (not thread-safe)."""
 
@@ -105,8 +92,11 @@ class Predictor:
         frames: int,
         skeleton_frames: int,
         max_bodies: int,
+        decoded_cache: int = 16,
     ) -> None:
         self.models = models
+        self.decoded_cache = decoded_cache
+        self._decoded: collections.OrderedDict[int, FrameEntry] = collections.OrderedDict()
         self.contact = contact
         self.metrics = metrics
         self.edge_id = edge_id
@@ -197,88 +187,80 @@ class Predictor:
         if not r.frames[-1].bodies:
             return prepared  # nobody in view: safety fail, no model run (module doc)
         started = time.perf_counter()
-        skel_idx = select_indices(len(r.skeletons), self.skeleton_frames)
-        sampled_bodies = [r.skeletons[i] for i in skel_idx]
-        ids = choose_bodies(sampled_bodies, self.max_bodies)
-        axes = r.calibration.camera_axes if r.calibration is not None else "kinect_v2"
-        prepared.skeleton = skeleton_tensor(
-            sampled_bodies, max_bodies=self.max_bodies, bodies=ids, camera_axes=axes
-        )
-        operator_id = ids[0] if ids else None
-        prepared.operator = _find(r.frames[-1].bodies, operator_id) or r.frames[-1].bodies[0]
-
-        height, width = self.models.fusion_size
-        rgb_idx = select_indices(len(r.frames), self.frames)
-        newest = set(range(max(0, len(r.frames) - SAFETY_FRAMES), len(r.frames)))
-        crops = []
-        for i in rgb_idx:
-            crops.append(self._frame(r, i, operator_id, width, height, i in newest)["crop"])
-        overlays = []
-        for i in sorted(newest):
-            overlays.append(self._frame(r, i, operator_id, width, height, True)["overlay"])
-        while len(overlays) < SAFETY_FRAMES:  # warm-up: fewer than 3 frames yet
-            overlays.insert(0, overlays[0])
         m = self.models
-        prepared.rgb = normalise_frames(
-            crops, mean=m.fusion_mean, std=m.fusion_std, scale=m.fusion_scale
+        height, width = m.fusion_size
+        images = _DecodedHistory(r, self)
+        bodies = [entry.bodies for entry in r.frames]
+        fusion = fusion_input(
+            images,
+            bodies,
+            r.skeletons,
+            rgb_indices=select_indices(len(r.frames), self.frames),
+            skeleton_indices=select_indices(len(r.skeletons), self.skeleton_frames),
+            mean=m.fusion_mean,
+            std=m.fusion_std,
+            scale=m.fusion_scale,
+            width=width,
+            height=height,
+            calibration=r.calibration,
+            persons=self.max_bodies,
         )
-        prepared.safety = normalise_frames(
-            overlays, mean=m.safety_mean, std=m.safety_std, scale=m.safety_scale
+        newest = list(range(len(r.frames)))[-SAFETY_FRAMES:]
+        newest = [newest[0]] * (SAFETY_FRAMES - len(newest)) + newest  # warm-up: repeat
+        prepared.safety = safety_clip(
+            [images[i] for i in newest],
+            [bodies[i] for i in newest],
+            mean=m.safety_mean,
+            std=m.safety_std,
+            scale=m.safety_scale,
+            calibration=r.calibration,
         )
+        prepared.rgb, prepared.skeleton = fusion.rgb, fusion.skeleton
+        operator_id = fusion.body_ids[0] if fusion.body_ids else None
+        prepared.operator = _find(r.frames[-1].bodies, operator_id) or r.frames[-1].bodies[0]
         self.metrics.preprocess_seconds.observe(time.perf_counter() - started)
         return prepared
 
-    def _frame(
-        self,
-        r: TickRequest,
-        index: int,
-        operator_id: str | None,
-        width: int,
-        height: int,
-        overlay: bool,
-    ) -> dict:
-        """The cached crop (and overlay) of one frame; decodes the image at most once per need."""
-        entry: FrameEntry = r.frames[index]
-        cache = entry.cache
-        crop_key = ("crop", operator_id, width, height)
-        if crop_key in cache and (not overlay or "overlay" in cache):
-            return {"crop": cache[crop_key], "overlay": cache.get("overlay")}
-        image = self._decode(r, entry)
-        skeletons = []
-        operator_px = None
-        for body in entry.bodies:
-            px = _pixels(body, r.calibration)
-            if px is None:
-                continue
-            skeletons.append((px, np.asarray(body.tracked)))
-            if body.id == operator_id or operator_px is None:
-                operator_px = (px, np.asarray(body.tracked))
-        if crop_key not in cache:
-            img_h, img_w = image.shape[:2]
-            window = None
-            if operator_px is not None:
-                try:
-                    window = crop_window(*operator_px)
-                except PreprocessError:
-                    window = None  # no usable joint in this frame
-            if window is None:
-                window = fallback_window(img_w, img_h)
-            cache[crop_key], _ = crop_person(image, window, width=width, height=height)
-        if overlay and "overlay" not in cache:
-            cache["overlay"] = draw_skeletons(image, skeletons)
-        return {"crop": cache[crop_key], "overlay": cache.get("overlay")}
 
-    def _decode(self, r: TickRequest, entry: FrameEntry) -> np.ndarray:
+class _DecodedHistory(Sequence[np.ndarray]):
+    """A camera's RGB history as pixels, decoded on first access (only the sampled frames
+    are). Decoded pixels stay on the frame while it is in the predictor's LRU of
+    ``decoded_cache`` frames, so a frame sampled again at the next tick is not decoded
+    twice; the LRU bounds the memory (a 1080p frame is 6 MB). A frame that cannot be decoded
+    is counted once (``frames_dropped{reason="bad_image"}``) and stands in as black."""
+
+    def __init__(self, request: TickRequest, predictor: Predictor) -> None:
+        self._r = request
+        self._p = predictor
+
+    def __len__(self) -> int:
+        return len(self._r.frames)
+
+    def __getitem__(self, index):  # type: ignore[override]  # ints only, as the builders use
+        entry: FrameEntry = self._r.frames[index]
+        lru = self._p._decoded
+        pixels = entry.cache.get("pixels")
+        if pixels is not None:
+            lru.move_to_end(id(entry))
+            return pixels
+        pixels = entry.cache["pixels"] = self._decode(entry)
+        lru[id(entry)] = entry  # the LRU holds the entry, so its id stays unique meanwhile
+        while len(lru) > self._p.decoded_cache:
+            _, old = lru.popitem(last=False)
+            old.cache.pop("pixels", None)
+        return pixels
+
+    def _decode(self, entry: FrameEntry) -> np.ndarray:
+        r, metrics = self._r, self._p.metrics
         try:
             image = decode_rgb(entry.rgb)
         except WireError as exc:
-            # Counted once per frame; the frame then stands in as black pixels.
             if "bad" not in entry.cache:
                 entry.cache["bad"] = True
-                self.metrics.frames_dropped.labels(reason="bad_image").inc()
+                metrics.frames_dropped.labels(reason="bad_image").inc()
                 log.warning("frame %s of %s/%s: %s", entry.seq, r.cell, r.camera, exc)
             return np.zeros((entry.rgb.height, entry.rgb.width, 3), np.uint8)
-        self.metrics.images_decoded.labels(r.camera).inc()
+        metrics.images_decoded.labels(r.camera).inc()
         return image
 
 
