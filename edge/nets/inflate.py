@@ -5,7 +5,8 @@ time and dividing by ``kt``, so that on a clip of identical frames the 3D filter
 equals the 2D filter's on one frame (wherever the temporal window lies inside the clip).
 Everything else (the 2D stem, BN parameters and statistics, the dense layer) is copied.
 The source is any state dict with ``edge.nets.resnet3d.ResNet(ndim=2)``'s parameter names
-and shapes, e.g. ImageNet weights converted to it.
+and shapes, e.g. ImageNet weights converted to it. For the fusion network:
+``load_inflated(model.visual, state_2d, keep_target=("fc.",))``.
 """
 
 from __future__ import annotations

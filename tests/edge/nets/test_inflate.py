@@ -7,6 +7,7 @@ import torch
 from torch import nn
 
 from edge.nets import NetError
+from edge.nets.fusion import VARIANTS, build
 from edge.nets.inflate import inflate_state_dict, inflate_weight, load_inflated
 from edge.nets.resnet3d import ResNet
 
@@ -102,3 +103,21 @@ def test_a_head_of_another_class_count_can_be_kept_from_the_target():
     load_inflated(net3, net2.state_dict(), keep_target=("fc.",))
     assert torch.equal(net3.fc.weight, fc_before)
     assert torch.allclose(net3.stem.conv.weight, net2.stem.conv.weight)
+
+
+def test_2d_weights_of_the_fusion_visual_streams_sizes_load_into_it():
+    config = VARIANTS["tiny"]
+    model = build(config)
+    twin = ResNet(
+        ndim=2,
+        stem_width=config.stem_width,
+        depths=config.stage_depths,
+        widths=config.stage_widths,
+        expansion=config.bottleneck_expansion,
+        temporal_kernel=config.visual_temporal_kernel,
+        num_classes=1000,
+        dropout=0.5,
+    )
+    load_inflated(model.visual, twin.state_dict(), keep_target=("fc.",))
+    w2 = twin.res4[0].conv2.weight
+    assert torch.allclose(model.visual.res4[0].conv2.weight, inflate_weight(w2, 3))
