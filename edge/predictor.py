@@ -92,11 +92,12 @@ class Predictor:
         frames: int,
         skeleton_frames: int,
         max_bodies: int,
-        decoded_cache: int = 16,
+        decoded_cache: int | None = None,
     ) -> None:
         self.models = models
-        self.decoded_cache = decoded_cache
-        self._decoded: collections.OrderedDict[int, FrameEntry] = collections.OrderedDict()
+        # Per camera: enough for one tick's frames (N sampled + the 3 newest for safety).
+        self.decoded_cache = decoded_cache or frames + SAFETY_FRAMES
+        self._decoded: dict[tuple[str, str], collections.OrderedDict[int, FrameEntry]] = {}
         self.contact = contact
         self.metrics = metrics
         self.edge_id = edge_id
@@ -224,10 +225,11 @@ class Predictor:
 
 class _DecodedHistory(Sequence[np.ndarray]):
     """A camera's RGB history as pixels, decoded on first access (only the sampled frames
-    are). Decoded pixels stay on the frame while it is in the predictor's LRU of
-    ``decoded_cache`` frames, so a frame sampled again at the next tick is not decoded
-    twice; the LRU bounds the memory (a 1080p frame is 6 MB). A frame that cannot be decoded
-    is counted once (``frames_dropped{reason="bad_image"}``) and stands in as black."""
+    are). Decoded pixels stay on the frame while it is in its camera's LRU of
+    ``decoded_cache`` frames (default N + 3, one tick's worth), so a frame sampled again at
+    the next tick is not decoded twice; the LRU bounds the memory (a 1080p frame is 6 MB).
+    A frame that cannot be decoded is counted once (``frames_dropped{reason="bad_image"}``)
+    and stands in as black."""
 
     def __init__(self, request: TickRequest, predictor: Predictor) -> None:
         self._r = request
@@ -238,7 +240,7 @@ class _DecodedHistory(Sequence[np.ndarray]):
 
     def __getitem__(self, index):  # type: ignore[override]  # ints only, as the builders use
         entry: FrameEntry = self._r.frames[index]
-        lru = self._p._decoded
+        lru = self._p._decoded.setdefault((self._r.cell, self._r.camera), collections.OrderedDict())
         pixels = entry.cache.get("pixels")
         if pixels is not None:
             lru.move_to_end(id(entry))

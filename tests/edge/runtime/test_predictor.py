@@ -1,0 +1,112 @@
+"""The predictor on real ONNX sessions: batching, fail without a body, ids, world position."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+
+import numpy as np
+import pytest
+
+from edge.inference import ModelSet
+from edge.ingest import FrameEntry, TickRequest
+from edge.metrics import EdgeMetrics
+from edge.predictor import Predictor, prediction_id
+from shared.vocab import SafetyState
+from tests.edge.runtime.frames import calibration, frame
+from tests.edge.runtime.onnx_models import write_model_dir
+
+
+@pytest.fixture(scope="module")
+def models(tmp_path_factory):
+    directory = write_model_dir(tmp_path_factory.mktemp("models"))
+    return ModelSet.load(directory, frames=15, skeleton_frames=50, max_bodies=2, contact_window=200)
+
+
+def predictor(models, metrics=None) -> Predictor:
+    return Predictor(
+        models,
+        contact=None,
+        metrics=metrics or EdgeMetrics(),
+        edge_id="edge-9",
+        boot=7,
+        frames=15,
+        skeleton_frames=50,
+        max_bodies=2,
+    )
+
+
+def request(camera: str, n: int, *, bodies: bool = True, tick: int = 0, cal=None) -> TickRequest:
+    frames = [frame(i, 1000.0 + i / 30, bodies=bodies) for i in range(n)]
+    entries = [FrameEntry(f.seq, f.t, f.rgb, f.bodies, f.calibration_id) for f in frames]
+    return TickRequest(
+        cell="cell-1",
+        camera=camera,
+        tick=tick,
+        frames=entries,
+        skeletons=[f.bodies for f in frames],
+        calibration=cal,
+        due_at=0.0,
+    )
+
+
+def _count(metrics, model):
+    return metrics.registry.get_sample_value("hrc_edge_inference_seconds_count", {"model": model})
+
+
+def test_cameras_due_together_run_as_one_batch_per_model(models):
+    metrics = EdgeMetrics()
+    out = predictor(models, metrics).run([request("a", 60), request("b", 30), request("c", 2)])
+    assert [p.camera_id for p in out] == ["a", "b", "c"]
+    assert _count(metrics, "fusion") == 1
+    assert _count(metrics, "safety") == 1
+    for p in out:
+        assert p.action is not None and p.safety is not None
+        assert 0.0 <= p.action.confidence <= 1.0
+
+
+def test_a_camera_that_sees_nobody_reports_fail_and_no_action(models):
+    metrics = EdgeMetrics()
+    out = predictor(models, metrics).run([request("a", 20, bodies=False)])
+    assert out[0].action is None
+    assert out[0].safety.label == SafetyState.FAIL
+    assert out[0].safety.confidence == 1.0
+    assert _count(metrics, "fusion") is None  # the models were not run
+
+
+def test_ids_are_deterministic_per_edge_boot_camera_and_tick(models):
+    p = predictor(models)
+    first = p.run([request("a", 15, tick=4)])[0]
+    again = p.run([request("a", 15, tick=4)])[0]
+    assert first.id == again.id == "edge-9:7:cell-1:a:4"
+    assert prediction_id("e", 8, "cell-1", "a", 4) != prediction_id("e", 7, "cell-1", "a", 4)
+    long = prediction_id("e" * 64, 1, "c" * 64, "k" * 64, 3)
+    assert len(long) <= 128
+
+
+def test_captured_at_is_the_newest_frame_time(models):
+    out = predictor(models).run([request("a", 15)])[0]
+    assert out.captured_at == datetime.fromtimestamp(1000.0 + 14 / 30, UTC)
+
+
+def test_the_operator_position_is_spine_base_through_camera_to_world(models):
+    r = request("a", 15, cal=calibration(offset=(1.0, 2.0, 3.0)))
+    out = predictor(models).run([r])[0]
+    spine_base = np.asarray(r.frames[-1].bodies[0].joints[0], np.float64)
+    expected = spine_base + np.array([1.0, 2.0, 3.0])
+    assert out.operator_position == pytest.approx(tuple(expected), abs=1e-5)
+
+
+def test_without_calibration_there_is_no_position(models):
+    assert predictor(models).run([request("a", 15)])[0].operator_position is None
+
+
+def test_a_sampled_frame_decoded_at_one_tick_is_not_decoded_again_at_the_next(models):
+    metrics = EdgeMetrics()
+    p = predictor(models, metrics)
+    r = request("a", 60)
+    p.run([r])
+    first = metrics.registry.get_sample_value("hrc_edge_images_decoded_total", {"camera": "a"})
+    p.run([r])
+    second = metrics.registry.get_sample_value("hrc_edge_images_decoded_total", {"camera": "a"})
+    assert first > 0
+    assert second == first
