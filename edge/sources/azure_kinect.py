@@ -109,9 +109,10 @@ def open_pyk4a(device_id: int = 0) -> Any:
         synchronized_images_only=True,
     )
     device = pyk4a.PyK4A(config=config, device_id=device_id)
+    device_errors = (getattr(pyk4a, "K4AException", RuntimeError), OSError, RuntimeError)
     try:
         device.start()
-    except Exception as exc:  # pyk4a raises its own K4AException and OSError variants
+    except device_errors as exc:
         raise SourceError(f"cannot start Azure Kinect {device_id}: {exc}") from exc
     return device
 

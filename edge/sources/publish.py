@@ -14,8 +14,8 @@ recording's spacing, so they run ahead of the wall clock.
 Calibrations are latched: each is put again every ``calibration_every_s`` of stream time, so
 an edge that subscribes late still gets one.
 
-Congestion: frames use zenoh's ``DROP`` (a stale frame is worthless, the subscriber counts
-gaps by ``seq``); telemetry and calibration use ``BLOCK`` with higher priority for telemetry
+Congestion: frames use zenoh's ``DROP`` by default (a stale frame is worthless; the subscriber
+sees gaps in ``seq``); telemetry and calibration use ``BLOCK``, telemetry at a higher priority
 (contact detection needs every sample).
 """
 
@@ -78,10 +78,11 @@ class PublishStats:
     per_key: dict[str, int] = dataclasses.field(default_factory=dict)
 
 
-def _declare(session: zenoh.Session, key: str) -> zenoh.Publisher:
+def _declare(session: zenoh.Session, key: str, block_frames: bool) -> zenoh.Publisher:
     last = key.rsplit("/", 1)[-1]
     if last == "frame":
-        options = {"congestion_control": zenoh.CongestionControl.DROP}
+        drop = zenoh.CongestionControl.BLOCK if block_frames else zenoh.CongestionControl.DROP
+        options = {"congestion_control": drop}
     elif last == "joints":
         options = {
             "congestion_control": zenoh.CongestionControl.BLOCK,
@@ -133,16 +134,19 @@ def publish(
     wait_subscribers_s: float = 0.0,
     calibration_every_s: float = 1.0,
     t0: float | None = None,
+    block_frames: bool = False,
 ) -> PublishStats:
     """Put ``source`` on ``session`` until it ends, ``count`` frames went out, or ``stop`` is set.
 
     ``count`` counts frames, or telemetry batches for a source without camera keys.
     ``wait_subscribers_s`` > 0 first waits (at most that long) for a subscriber on every key.
+    ``block_frames`` makes frames wait for a congested link instead of being dropped (for
+    replays that must deliver every frame, and tests). ``t0`` fixes the clock's start.
     Returns what was published. Raises ``SourceError`` if the source or zenoh fails.
     """
     stop = stop or threading.Event()
     keys = source.keys()
-    publishers = {key: _declare(session, key) for key in keys}
+    publishers = {key: _declare(session, key, block_frames) for key in keys}
     counts_frames = any(k.endswith("/frame") for k in keys)
     if wait_subscribers_s > 0:
         wait_for_subscribers(publishers, wait_subscribers_s, stop)

@@ -230,7 +230,7 @@ class Timeline:
                 root=shelf,
                 yaw=_yaw_to(home, shelf),
                 lean=0.6 * reach,
-                right_arm=(0.3 + 0.9 * reach, 0.1, 0.2),
+                right_arm=(0.3 + 0.5 * reach, 0.1, 0.2),
                 left_arm=(0.15, 0.15, 0.3),
                 crouch=0.35 * reach,
             )
