@@ -45,6 +45,8 @@ from pydantic import (
 
 __all__ = [
     "IDENTITY_4X4",
+    "P2_COLOR_PPD",
+    "P2_DEPTH_PPD",
     "ROTATION_TOL",
     "Calibration",
     "ImageSize",
@@ -57,6 +59,10 @@ __all__ = [
 #: Largest tolerated ``max |R^T R - I|`` and ``|det R - 1|``: loose enough for matrices typed
 #: with 6 decimals, tight enough to refuse a scaled or sheared matrix.
 ROTATION_TOL = 1e-5
+
+#: P2 2.6.1: "pixels per degree for depth and RGB images, respectively equal to 7x7 and 22x20".
+P2_DEPTH_PPD = (7.0, 7.0)
+P2_COLOR_PPD = (22.0, 20.0)
 
 Row4 = tuple[float, float, float, float]
 Matrix4 = tuple[Row4, Row4, Row4, Row4]
@@ -131,6 +137,16 @@ class PixelsPerDegree(_Strict):
     color: tuple[float, float] = Field(description="PD_xrgb, PD_yrgb")
     depth_centre: tuple[float, float] = Field(description="C_xd, C_yd")
     color_centre: tuple[float, float] = Field(description="C_xrgb, C_yrgb")
+
+    @classmethod
+    def p2(cls, depth_size: ImageSize, color_size: ImageSize) -> PixelsPerDegree:
+        """P2's values (depth 7 x 7, RGB 22 x 20) with the images' centres ``(W/2, H/2)``."""
+        return cls(
+            depth=P2_DEPTH_PPD,
+            color=P2_COLOR_PPD,
+            depth_centre=(depth_size.width / 2, depth_size.height / 2),
+            color_centre=(color_size.width / 2, color_size.height / 2),
+        )
 
     @field_validator("depth", "color")
     @classmethod

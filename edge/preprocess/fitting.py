@@ -29,14 +29,20 @@ import numpy as np
 
 from edge.preprocess.errors import PreprocessError
 from edge.preprocess.projection import (
-    P2_PIXELS_PER_DEGREE,
     axes_matrix,
     ppd_affine,
     ppd_depth_to_color,
     project_to_color,
     project_to_depth,
 )
-from shared.calibration import Calibration, ImageSize, Intrinsics, Matrix4, PixelsPerDegree
+from shared.calibration import (
+    P2_DEPTH_PPD,
+    Calibration,
+    ImageSize,
+    Intrinsics,
+    Matrix4,
+    PixelsPerDegree,
+)
 
 __all__ = [
     "DistortionModel",
@@ -165,7 +171,7 @@ def fit_ppd(
     color_px: np.ndarray,
     depth_size: ImageSize,
     *,
-    depth_ppd: tuple[float, float] = P2_PIXELS_PER_DEGREE["depth"],
+    depth_ppd: tuple[float, float] = P2_DEPTH_PPD,
 ) -> PixelsPerDegree:
     """Fit P2 eq. (7)-(8) (centred reading) from depth pixels and their colour pixels.
 
@@ -255,12 +261,7 @@ def fit_ntu(
         **common,  # type: ignore[arg-type]
     )
     joints, d_px, c_px = (_stack(test, a) for a in ("joints", "depth_px", "color_px"))
-    nominal = PixelsPerDegree(
-        depth=P2_PIXELS_PER_DEGREE["depth"],
-        color=P2_PIXELS_PER_DEGREE["color"],
-        depth_centre=(depth_size.width / 2, depth_size.height / 2),
-        color_centre=(color_size.width / 2, color_size.height / 2),
-    )
+    nominal = PixelsPerDegree.p2(depth_size, color_size)
     slope, offset = ppd_affine(nominal, reading="as_written")
     errors = {
         "pinhole eq. (9), fitted: 3D joints -> colour px": pixel_errors(

@@ -33,7 +33,6 @@ from shared.skeleton import Joint
 
 __all__ = [
     "KINECT_V2_AXES",
-    "P2_PIXELS_PER_DEGREE",
     "axes_matrix",
     "camera_to_world",
     "depth_pixels_to_points",
@@ -47,9 +46,6 @@ __all__ = [
 
 #: Kinect v2 SDK camera space seen from its (mirrored) images: ``(x, y, z) -> (x, -y, z)``.
 KINECT_V2_AXES = np.diag([1.0, -1.0, 1.0])
-
-#: P2 2.6.1: "pixels per degree for depth and RGB images, respectively equal to 7x7 and 22x20".
-P2_PIXELS_PER_DEGREE = {"depth": (7.0, 7.0), "color": (22.0, 20.0)}
 
 _UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
 

@@ -10,7 +10,13 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from shared.calibration import IDENTITY_4X4, Calibration, check_rigid_transform
+from shared.calibration import (
+    IDENTITY_4X4,
+    Calibration,
+    ImageSize,
+    PixelsPerDegree,
+    check_rigid_transform,
+)
 
 
 def _rotation_z(deg: float) -> list[list[float]]:
@@ -171,3 +177,9 @@ def test_rotation_tolerance_accepts_six_decimal_matrices() -> None:
     check_rigid_transform(tuple(tuple(r) for r in rounded))  # type: ignore[arg-type]
     raw = _set(_pinhole(), "world_from_camera", rounded)
     assert Calibration.model_validate(raw).world_from_camera[0][0] == rounded[0][0]
+
+
+def test_p2_pixels_per_degree_are_seven_by_seven_and_22_by_20_at_the_image_centres() -> None:
+    ppd = PixelsPerDegree.p2(ImageSize(width=512, height=424), ImageSize(width=1920, height=1080))
+    assert (ppd.depth, ppd.color) == ((7, 7), (22, 20))
+    assert (ppd.depth_centre, ppd.color_centre) == ((256, 212), (960, 540))
