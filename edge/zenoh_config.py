@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import zenoh
-from pydantic import Field, field_validator
+from pydantic import Field, ValidationError, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 from edge.errors import ConfigError, EdgeError
@@ -37,6 +37,7 @@ __all__ = [
     "ZenohSettings",
     "build_zenoh_config",
     "open_session",
+    "zenoh_settings",
 ]
 
 Mode = Literal["peer", "client", "router"]
@@ -144,3 +145,18 @@ class ZenohSettings(BaseSettings):
             config_file=self.config,
             multicast_scouting=self.multicast_scouting,
         )
+
+
+def zenoh_settings(**overrides: Any) -> ZenohSettings:
+    """``ZenohSettings`` from the environment with explicit ``overrides`` (flags) on top.
+
+    ``None`` overrides are ignored (a flag not given); invalid values are ``ConfigError``.
+    """
+    given = {k: v for k, v in overrides.items() if v is not None}
+    try:
+        return ZenohSettings(**given)
+    except ValidationError as exc:
+        problems = "; ".join(
+            f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors()[:5]
+        )
+        raise ConfigError(f"zenoh settings (flags or HRC_ZENOH_*): {problems}") from None

@@ -1,14 +1,119 @@
-"""`hrc sim`: placeholder until its issue lands (see docs/architecture.md)."""
+"""``hrc sim``: publish a recording, a device or a synthetic cell on zenoh (docs/sources.md).
+
+    hrc sim ntu SKELETON [--video AVI] --cell C --camera K [--zenoh-connect EP] [--max-rate]
+    hrc sim kinect CSV --cell C --camera K ...
+    hrc sim synthetic [--cameras N] [--robot R] [--seed S] [--duration S] --cell C --camera K ...
+    hrc sim azure [--device I] --cell C --camera K ...
+
+zenoh options also come from ``HRC_ZENOH_MODE/CONNECT/LISTEN/CONFIG``; a flag wins.
+"""
 
 from __future__ import annotations
 
 import argparse
+import re
+import threading
+
+
+def _size(text: str) -> tuple[int, int]:
+    match = re.fullmatch(r"(\d+)x(\d+)", text)
+    if not match:
+        raise argparse.ArgumentTypeError(f"expected WIDTHxHEIGHT such as 960x540, got {text!r}")
+    return int(match[1]), int(match[2])
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--cell", required=True, help="cell id (key hrc/{cell}/...)")
+    p.add_argument("--camera", required=True, help="camera id (several: ID-0, ID-1, ...)")
+    z = p.add_argument_group("zenoh")
+    z.add_argument("--zenoh-connect", action="append", metavar="EP", help="e.g. tcp/host:7447")
+    z.add_argument("--zenoh-listen", action="append", metavar="EP", help="e.g. tcp/0.0.0.0:7447")
+    z.add_argument("--zenoh-mode", choices=["peer", "client", "router"])
+    z.add_argument("--zenoh-config", metavar="FILE", help="zenoh JSON5 config file")
+    pace = p.add_mutually_exclusive_group()
+    pace.add_argument(
+        "--realtime",
+        dest="realtime",
+        action="store_true",
+        default=True,
+        help="publish at the recording's own rate (default)",
+    )
+    pace.add_argument("--max-rate", dest="realtime", action="store_false",
+                      help="publish as fast as possible")  # fmt: skip
+    p.add_argument("--loop", action="store_true", help="start again at the end")
+    p.add_argument("--count", type=int, metavar="N", help="stop after N frames")
+    p.add_argument("--size", type=_size, metavar="WxH", help="published image size")
+    p.add_argument("--calibration", metavar="JSON", help="publish this calibration file")
+    p.add_argument("--wait-subscribers", type=float, default=0.0, metavar="S",
+                   help="wait up to S seconds for subscribers before the first frame")  # fmt: skip
+    p.add_argument("--block-frames", action="store_true",
+                   help="never drop frames on a congested link (zenoh BLOCK)")  # fmt: skip
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("sim", help="(not built yet)")
-    p.set_defaults(func=_run)
+    p = sub.add_parser("sim", help="publish camera/robot streams (replay, device, synthetic)")
+    kinds = p.add_subparsers(dest="source", required=True, metavar="SOURCE")
+    ntu = kinds.add_parser("ntu", help="NTU RGB+D .skeleton (+ _rgb.avi) replay")
+    ntu.add_argument("path", metavar="SKELETON")
+    ntu.add_argument("--video", metavar="AVI", help="default: <name>_rgb.avi beside SKELETON")
+    kinect = kinds.add_parser("kinect", help="Kinect v2 CSV replay (skeleton only)")
+    kinect.add_argument("path", metavar="CSV")
+    synthetic = kinds.add_parser("synthetic", help="seeded synthetic cell (cameras + robot)")
+    synthetic.add_argument("--cameras", type=int, default=1, metavar="N")
+    synthetic.add_argument("--robot", metavar="R", help="robot id; telemetry only when given")
+    synthetic.add_argument("--seed", type=int, default=0)
+    synthetic.add_argument("--duration", type=float, metavar="S", help="default: endless")
+    synthetic.add_argument("--depth", action="store_true", help="also publish depth images")
+    azure = kinds.add_parser("azure", help="live Azure Kinect (needs hrc[kinect])")
+    azure.add_argument("--device", type=int, default=0)
+    for q in (ntu, kinect, synthetic, azure):
+        _common(q)
+        q.set_defaults(func=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
-    raise SystemExit("hrc sim: not built yet")
+    from edge.sources.runner import build_source, load_calibration, run_source
+    from edge.zenoh_config import zenoh_settings
+
+    settings = zenoh_settings(
+        connect=args.zenoh_connect,
+        listen=args.zenoh_listen,
+        mode=args.zenoh_mode,
+        config=args.zenoh_config,
+    )
+    source = build_source(
+        args.source,
+        cell=args.cell,
+        camera=args.camera,
+        path=getattr(args, "path", None),
+        video=getattr(args, "video", None),
+        size=args.size,
+        calibration=load_calibration(args.calibration) if args.calibration else None,
+        cameras=getattr(args, "cameras", 1),
+        robot=getattr(args, "robot", None),
+        seed=getattr(args, "seed", 0),
+        duration_s=getattr(args, "duration", None),
+        depth=getattr(args, "depth", False),
+        device_id=getattr(args, "device", 0),
+    )
+    stop = threading.Event()
+    try:
+        stats = run_source(
+            source,
+            settings,
+            realtime=args.realtime,
+            loop=args.loop,
+            count=args.count,
+            wait_subscribers_s=args.wait_subscribers,
+            block_frames=args.block_frames,
+            stop=stop,
+        )
+    except KeyboardInterrupt:
+        stop.set()
+        raise
+    print(
+        f"hrc sim {args.source}: {stats.frames} frames, {stats.joint_samples} telemetry samples "
+        f"in {stats.joint_batches} batches, {stats.calibrations} calibrations, "
+        f"{stats.bytes / 1e6:.1f} MB, {stats.passes} pass(es)"
+    )
+    return 0

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from edge.errors import ConfigError
-from edge.zenoh_config import ZenohSettings, build_zenoh_config, open_session
+from edge.zenoh_config import ZenohSettings, build_zenoh_config, open_session, zenoh_settings
 
 
 def _free_endpoint() -> str:
@@ -104,3 +104,11 @@ def test_two_sessions_built_here_exchange_a_sample_on_loopback() -> None:
     finally:
         connector.close()
         listener.close()
+
+
+def test_flags_override_the_environment_and_bad_values_are_config_errors(monkeypatch) -> None:
+    monkeypatch.setenv("HRC_ZENOH_CONNECT", "tcp/10.0.0.5:7447")
+    settings = zenoh_settings(connect=["tcp/10.9.9.9:7447"], listen=None)
+    assert settings.connect == ["tcp/10.9.9.9:7447"]
+    with pytest.raises(ConfigError, match="mode"):
+        zenoh_settings(mode="broker")
