@@ -1,0 +1,99 @@
+"""P2 fig. 3 as DESIGN.md section 8 reads it: every cell of the table, and its replacement."""
+
+from __future__ import annotations
+
+import pytest
+
+from cloud.cdm import PAPER_RULES, RuleTable
+from shared.vocab import ContactType, SafetyLevel, SafetyState
+from tests.cloud.conftest import ROBOT_1
+
+# Written out from the paper (columns passing, observation, interaction, dangerous_obs., fail);
+# row 3 is the paper's second "Intentional L5", read as L6.
+STATES = ["passing", "observation", "interaction", "dangerous_observation", "fail"]
+PAPER = {
+    "no_contact": ["safe", "safe", "safe", "danger", "caution"],
+    "intentional_link5": ["danger", "caution", "safe", "danger", "caution"],
+    "intentional_link6": ["danger", "caution", "safe", "danger", "caution"],
+    "incidental_link5": ["danger"] * 5,
+    "incidental_link6": ["danger"] * 5,
+}
+CELLS = [(c, s, PAPER[c][i]) for c in PAPER for i, s in enumerate(STATES)]
+
+
+@pytest.mark.parametrize("contact,safety,level", CELLS)
+def test_paper_table_gives_the_papers_level(contact, safety, level):
+    table = RuleTable(1, PAPER_RULES)
+    assert table.level(SafetyState(safety), ContactType(contact)) is SafetyLevel(level)
+
+
+@pytest.mark.parametrize("contact,safety,level", CELLS)
+def test_evaluate_endpoint_gives_every_cell_of_the_paper_table(server, contact, safety, level):
+    with server.client(ROBOT_1) as c:  # any role may evaluate
+        r = c.post("/v1/cdm/evaluate", json={"safety": safety, "contact": contact})
+    assert r.status_code == 200, r.text
+    assert r.json()["level"] == level
+
+
+def test_a_table_with_a_missing_cell_is_refused():
+    rules = {c: dict(row) for c, row in PAPER_RULES.items()}
+    del rules[ContactType.INTENTIONAL_LINK6][SafetyState.FAIL]
+    with pytest.raises(ValueError, match=r"intentional_link6, fail"):
+        RuleTable(2, rules)
+
+
+def test_a_table_with_an_unknown_label_is_refused():
+    wire = RuleTable(1, PAPER_RULES).to_wire()
+    wire["no_contact"]["passing"] = "maybe"
+    with pytest.raises(ValueError, match="unknown level 'maybe'"):
+        RuleTable.from_wire(2, wire)
+
+
+def test_rules_endpoint_serves_the_paper_table_as_version_1(make_server):
+    live = make_server()
+    with live.client() as c:
+        body = c.get("/v1/cdm/rules").json()
+    assert body["version"] == 1
+    assert {k: [body["rules"][k][s] for s in STATES] for k in PAPER} == PAPER
+
+
+def test_put_rules_stores_a_new_version_that_decides(make_server):
+    live = make_server()
+    with live.client() as c:
+        rules = c.get("/v1/cdm/rules").json()["rules"]
+        rules["no_contact"]["passing"] = "caution"
+        r = c.put("/v1/cdm/rules", json={"rules": rules})
+        assert r.status_code == 200, r.text
+        assert r.json()["version"] == 2
+        level = c.post("/v1/cdm/evaluate", json={"safety": "passing", "contact": "no_contact"})
+        assert level.json() == {"level": "caution", "rules_version": 2}
+        assert c.get("/v1/cdm/rules").json()["version"] == 2
+
+
+@pytest.mark.parametrize(
+    "mutate,field",
+    [
+        (lambda r: r["incidental_link6"].pop("fail"), "fail"),
+        (lambda r: r.pop("no_contact"), "no_contact"),
+        (lambda r: r["no_contact"].__setitem__("passing", "fine"), "passing"),
+        (lambda r: r.__setitem__("hugging", r["no_contact"]), "hugging"),
+    ],
+)
+def test_put_rules_refuses_incomplete_or_unknown_tables_with_422_naming_the_field(
+    make_server, mutate, field
+):
+    live = make_server()
+    with live.client() as c:
+        rules = c.get("/v1/cdm/rules").json()["rules"]
+        mutate(rules)
+        r = c.put("/v1/cdm/rules", json={"rules": rules})
+        assert r.status_code == 422
+        assert any(field in map(str, e["loc"]) for e in r.json()["detail"]), r.json()
+        assert c.get("/v1/cdm/rules").json()["version"] == 1  # nothing changed
+
+
+def test_evaluate_refuses_unknown_labels_with_422(server):
+    with server.client() as c:
+        r = c.post("/v1/cdm/evaluate", json={"safety": "dancing", "contact": "no_contact"})
+    assert r.status_code == 422
+    assert r.json()["detail"][0]["loc"] == ["body", "safety"]

@@ -1,0 +1,185 @@
+"""Deriving a cell's instruction from its state at a given server time (no server needed)."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime, timedelta
+
+import pytest
+
+from cloud.cdm import PAPER_RULES, RuleTable
+from cloud.cells import DEFAULT_CELL, CellState
+from cloud.decision import Context, derive, fuse_cameras
+from cloud.planner import TABLE_V, Planner
+from shared.messages import Prediction
+from shared.vocab import CommandKind, ContactType, Reason, SafetyLevel, SafetyState
+
+T0 = 1_000_000.0
+CAPTURED = datetime(2026, 1, 1, tzinfo=UTC)
+RULES = RuleTable(1, PAPER_RULES)
+
+
+def ctx(**kw) -> Context:
+    values = dict(
+        rules=RULES, planner=Planner.trained(1, TABLE_V), cell=DEFAULT_CELL, stale_after=2.0,
+        communication_ttl=10.0, caution_speed_scale=0.3, contact_threshold_caution=True,
+    )  # fmt: skip
+    values.update(kw)
+    return Context(**values)
+
+
+_n = 0
+
+
+def feed(
+    state: CellState, at: float, camera: str = "cam-1", captured: datetime | None = None, **kw
+):
+    global _n
+    _n += 1
+    body = {"id": f"p{_n}", "cell_id": state.cell_id, "camera_id": camera, "edge_id": "e",
+            "captured_at": captured or CAPTURED + timedelta(seconds=_n)}  # fmt: skip
+    for field in ("action", "safety", "contact"):
+        if field in kw:
+            body[field] = {"label": kw.pop(field), "confidence": 0.9}
+    body.update(kw)
+    return state.apply(Prediction.model_validate(body), at)
+
+
+def planned_state(at: float = T0, communication: str = "robot_leaving", **kw) -> CellState:
+    s = CellState("cell-1")
+    feed(s, at, action="part_picking", safety="passing")
+    feed(s, at, action=communication, **kw)
+    return s
+
+
+def test_a_cell_with_no_fresh_prediction_gets_a_stale_stop():
+    s = planned_state()
+    d = derive(s, ctx(), T0 + 1.99)
+    assert d.command.kind is CommandKind.MOVE
+    assert d.valid_until == T0 + 2.0  # the moment the basis goes stale
+    stale = derive(s, ctx(), T0 + 2.0)
+    assert stale.command.kind is CommandKind.STOP and stale.command.speed_scale == 0.0
+    assert stale.basis.reason is Reason.STALE
+    assert stale.safety_level is SafetyLevel.DANGER
+    assert stale.next_change is None  # nothing more happens until new data
+
+
+def test_the_next_change_is_the_earliest_freshness_deadline():
+    s = CellState("cell-1")
+    feed(s, T0, camera="cam-1", safety="passing")
+    feed(s, T0 + 1.0, camera="cam-2", safety="passing")
+    assert derive(s, ctx(), T0 + 1.0).next_change == T0 + 2.0  # cam-1 goes stale first
+
+
+def test_danger_stops_caution_slows_the_plan_safe_runs_it_at_full_speed():
+    s = planned_state(safety="passing")
+    safe = derive(s, ctx(), T0)
+    assert (safe.safety_level, safe.command.kind, safe.command.speed_scale) == (
+        SafetyLevel.SAFE, CommandKind.MOVE, 1.0)  # fmt: skip
+    feed(s, T0, contact="intentional_link5")  # passing + intentional = danger
+    danger = derive(s, ctx(), T0)
+    assert danger.command.kind is CommandKind.STOP and danger.command.target is None
+    assert danger.basis.reason is Reason.DANGER
+    feed(s, T0, safety="observation")  # observation + intentional = caution
+    caution = derive(s, ctx(), T0)
+    assert caution.safety_level is SafetyLevel.CAUTION
+    assert caution.command.kind is CommandKind.MOVE
+    assert caution.command.speed_scale == 0.3
+    assert caution.command.target == DEFAULT_CELL.tool_storage
+
+
+def test_no_safety_state_counts_as_fail_and_missing_contact_as_no_contact():
+    s = CellState("cell-1")
+    feed(s, T0, action="part_picking")
+    d = derive(s, ctx(), T0)
+    assert d.basis.safety_state is SafetyState.FAIL
+    assert d.basis.contact is ContactType.NO_CONTACT
+    assert d.safety_level is SafetyLevel.CAUTION  # CDM(fail, no_contact)
+
+
+def test_a_stale_contact_no_longer_counts():
+    s = CellState("cell-1")
+    feed(s, T0, safety="passing", contact="incidental_link5")
+    assert derive(s, ctx(), T0 + 1).safety_level is SafetyLevel.DANGER
+    feed(s, T0 + 2.5, safety="passing")
+    d = derive(s, ctx(), T0 + 2.5)
+    assert d.basis.contact is ContactType.NO_CONTACT
+    assert d.safety_level is SafetyLevel.SAFE
+
+
+def test_communication_older_than_its_ttl_gives_hold_and_its_expiry_is_a_deadline():
+    s = planned_state()
+    assert derive(s, ctx(communication_ttl=3.0), T0).next_change == T0 + 2.0
+    feed(s, T0 + 2.9, safety="passing")
+    d = derive(s, ctx(communication_ttl=3.0), T0 + 2.9)
+    assert d.command.kind is CommandKind.MOVE
+    assert d.next_change == pytest.approx(T0 + 3.0)
+    d = derive(s, ctx(communication_ttl=3.0), T0 + 3.0)
+    assert d.command.kind is CommandKind.HOLD and d.basis.reason is Reason.NO_PLAN
+    assert d.basis.communication_action is None
+    assert d.basis.production_action == "part_picking"  # production has no TTL
+
+
+def test_threshold_fired_with_no_contact_class_raises_safe_to_caution():
+    s = planned_state(safety="passing", contact="no_contact", contact_threshold=True)
+    d = derive(s, ctx(), T0)
+    assert d.safety_level is SafetyLevel.CAUTION and d.basis.threshold_raised
+    assert d.basis.contact_threshold is True
+    assert d.command.speed_scale == 0.3
+    off = derive(s, ctx(contact_threshold_caution=False), T0)
+    assert off.safety_level is SafetyLevel.SAFE and not off.basis.threshold_raised
+
+
+def test_a_late_prediction_changes_nothing():
+    s = CellState("cell-1")
+    assert feed(s, T0, safety="passing", captured=CAPTURED + timedelta(seconds=10))
+    assert not feed(s, T0 + 0.5, safety="dangerous_observation", captured=CAPTURED)
+    assert s.cameras["cam-1"].value is SafetyState.PASSING
+    assert s.last_received == T0
+
+
+def obs(state, received=T0):
+    s = CellState("c")
+    feed(s, received, safety=state)
+    return s.cameras["cam-1"]
+
+
+@pytest.mark.parametrize(
+    "states,contact,expected",
+    [
+        # one camera fails, the other sees: the other takes over (P2 fig. 5b)
+        ({"a": "fail", "b": "passing"}, "no_contact", "passing"),
+        ({"a": "fail", "b": "dangerous_observation"}, "no_contact", "dangerous_observation"),
+        # all fail: fail
+        ({"a": "fail", "b": "fail"}, "no_contact", "fail"),
+        # the most dangerous under the current contact counts
+        ({"a": "passing", "b": "dangerous_observation"}, "no_contact", "dangerous_observation"),
+        # under intentional contact passing (danger) beats interaction (safe)
+        ({"a": "passing", "b": "interaction"}, "intentional_link6", "passing"),
+        ({"a": "observation", "b": "interaction"}, "intentional_link5", "observation"),
+        # equal level (all safe without contact): ties by the fixed order, interaction first
+        ({"a": "passing", "b": "observation", "c": "interaction"}, "no_contact", "interaction"),
+    ],
+)
+def test_camera_fusion(states, contact, expected):
+    cams = {cam: obs(s) for cam, s in states.items()}
+    fused, _, report = fuse_cameras(cams, ContactType(contact), RULES, T0, 2.0)
+    assert fused is SafetyState(expected)
+    assert all(r.fresh for r in report.values())
+
+
+def test_fusion_ignores_stale_cameras_and_reports_them():
+    cams = {"a": obs("dangerous_observation", T0 - 3), "b": obs("passing", T0)}
+    fused, _, report = fuse_cameras(cams, ContactType.NO_CONTACT, RULES, T0, 2.0)
+    assert fused is SafetyState.PASSING
+    assert report["a"].fresh is False and report["b"].fresh is True
+
+
+def test_fail_counts_when_the_other_camera_is_stale():
+    cams = {"a": obs("fail", T0), "b": obs("passing", T0 - 5)}
+    fused, _, _ = fuse_cameras(cams, ContactType.NO_CONTACT, RULES, T0, 2.0)
+    assert fused is SafetyState.FAIL
+
+
+def test_no_fresh_camera_at_all_is_fail():
+    fused, chosen, _ = fuse_cameras({}, ContactType.NO_CONTACT, RULES, T0, 2.0)
+    assert fused is SafetyState.FAIL and chosen is None
