@@ -28,8 +28,11 @@ UNITS = 9
 
 class GraphConv(nn.Module):
     """Spatial graph convolution of eq. (1) with the eq. (3) partition and learnable edge
-    importance: ``out = sum_k (A_k * M_k) applied over joints to W_k x``.
+    importance ``M``: ``out = sum_k W_k (x aggregated over joints by A_k * M_k) + b``.
 
+    Eq. (1)'s order: each subset's normalised adjacency aggregates the joints first (one
+    MatMul for all subsets), then one 1x1 conv over the ``K * C_in`` aggregated channels
+    applies the subset weights ``w(l_st)``. The following BN then folds into that conv.
     ``adjacency`` is [K, V, V] with rows as roots (``edge.nets.graph``'s convention).
     """
 
@@ -39,20 +42,19 @@ class GraphConv(nn.Module):
         super().__init__()
         subsets, v, _ = adjacency.shape
         self.subsets = subsets
-        self.out_channels = out_channels
         self.register_buffer("adjacency", torch.from_numpy(adjacency).float())
         # importance[k, i, j] scales adjacency[k, i, j] (same indexing, rows are roots).
         self.importance = nn.Parameter(torch.ones(subsets, v, v)) if edge_importance else None
-        self.conv = nn.Conv2d(in_channels, subsets * out_channels, kernel_size=1)
+        # Input channel k * C_in + c is channel c aggregated by subset k.
+        self.conv = nn.Conv2d(subsets * in_channels, out_channels, kernel_size=1)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        t, v = x.shape[2], x.shape[3]
+        c, t, v = x.shape[1], x.shape[2], x.shape[3]
         a = self.adjacency if self.importance is None else self.adjacency * self.importance
-        y = self.conv(x).reshape(-1, self.subsets, self.out_channels * t, v)
-        # Joints are x's last axis, so x @ A^T aggregates over each root's row. [N, K, C*T, V]
-        # @ [K, V, V] broadcasts over N: one MatMul (no Einsum), then the sum over subsets.
-        y = torch.matmul(y, a.transpose(1, 2)).sum(dim=1)
-        return y.reshape(-1, self.out_channels, t, v)
+        # Joints are x's last axis, so x @ A_k^T sums each root's row. [N, 1, C*T, V] @
+        # [K, V, V] broadcasts to [N, K, C*T, V]: one MatMul, no Einsum (slow in onnxruntime).
+        y = torch.matmul(x.reshape(-1, 1, c * t, v), a.transpose(1, 2))
+        return self.conv(y.reshape(-1, self.subsets * c, t, v))
 
 
 class StgcnUnit(nn.Module):

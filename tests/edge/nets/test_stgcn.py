@@ -33,7 +33,7 @@ def _one_subset_conv(subset: int) -> GraphConv:
     with torch.no_grad():
         conv.conv.weight.zero_()
         conv.conv.bias.zero_()
-        conv.conv.weight[subset] = 1.0
+        conv.conv.weight[0, subset] = 1.0  # input channel k * C_in + c, here k
     return conv
 
 
@@ -79,9 +79,11 @@ def test_graph_conv_matches_the_per_subset_sum_written_out():
         conv.importance.uniform_(0.5, 1.5)
         x = torch.randn(2, 4, 5, 25)
         got = conv(x)
-        w = conv.conv(x).reshape(2, 3, 6, 5, 25)  # W_k x per subset
-        eff = torch.from_numpy(a) * conv.importance
-        want = sum(torch.einsum("nctj,ij->ncti", w[:, k], eff[k]) for k in range(3))
+        weight = conv.conv.weight[:, :, 0, 0].reshape(6, 3, 4)  # [C_out, K, C_in]
+        eff = torch.from_numpy(a) * conv.importance  # [K, root i, neighbour j]
+        want = conv.conv.bias[None, :, None, None] + sum(
+            torch.einsum("oc,nctj,ij->noti", weight[:, k], x, eff[k]) for k in range(3)
+        )
     assert torch.allclose(got, want, atol=1e-5)
 
 
