@@ -1,0 +1,218 @@
+"""The edge runtime in-process over real zenoh sessions on loopback and a real HTTP cloud stub."""
+
+from __future__ import annotations
+
+import json
+import socket
+import urllib.error
+import urllib.request
+
+import msgpack
+import numpy as np
+import pytest
+import zenoh
+
+from edge.errors import ManifestError
+from edge.runtime import EdgeRuntime
+from edge.settings import EdgeSettings
+from edge.zenoh_config import build_zenoh_config, open_session
+from shared.keys import camera_calibration_key, camera_frame_key, robot_joints_key
+from shared.messages import Prediction
+from shared.wire import JointSamples, encode_calibration, encode_frame, encode_joints
+from tests.edge.runtime.cloud_stub import CloudStub
+from tests.edge.runtime.frames import calibration, frame
+from tests.edge.runtime.helpers import wait_until
+from tests.edge.runtime.onnx_models import write_model_dir
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Edge:
+    """A started runtime plus a publisher session connected to it."""
+
+    def __init__(self, tmp_path, cloud: CloudStub, **overrides) -> None:
+        port = free_port()
+        self.settings = EdgeSettings(
+            models=overrides.pop("models", None) or write_model_dir(tmp_path / "models"),
+            cloud_url=cloud.url,
+            cloud_token=cloud.token,
+            zenoh_listen=[f"tcp/127.0.0.1:{port}"],
+            spool=tmp_path / "spool",
+            http_port=0,
+            uplink_backoff_base_s=0.02,
+            uplink_backoff_max_s=0.2,
+            **overrides,
+        )
+        self.runtime = EdgeRuntime(self.settings)
+        self.runtime.start()
+        self.session = open_session(build_zenoh_config(connect=[f"tcp/127.0.0.1:{port}"]))
+        self._pubs: dict[str, zenoh.Publisher] = {}
+
+    def put(self, key: str, payload: bytes) -> None:
+        pub = self._pubs.get(key)
+        if pub is None:
+            pub = self.session.declare_publisher(
+                key, congestion_control=zenoh.CongestionControl.BLOCK
+            )
+            wait_until(lambda: pub.matching_status.matching, what=f"a subscriber on {key}")
+            self._pubs[key] = pub
+        pub.put(payload)
+
+    def tick(self, first_seq: int, camera: str = "cam-1") -> None:
+        """Publish one tick's 15 frames and wait until the edge ran that tick."""
+        before = self.metric("hrc_edge_ticks_total", camera=camera)
+        for i in range(first_seq, first_seq + 15):
+            self.put(frames_key(camera), encode_frame(frame(i, 1000.0 + i / 30)))
+        wait_until(
+            lambda: self.metric("hrc_edge_ticks_total", camera=camera) > before, what="a tick"
+        )
+
+    def metric(self, name: str, **labels: str) -> float:
+        return self.runtime.metrics.registry.get_sample_value(name, labels) or 0.0
+
+    def get(self, path: str) -> tuple[int, bytes]:
+        try:
+            with urllib.request.urlopen(self.runtime.health.url + path, timeout=5) as resp:
+                return resp.status, resp.read()
+        except urllib.error.HTTPError as exc:
+            return exc.code, exc.read()
+
+    def close(self) -> None:
+        self.session.close()
+        self.runtime.stop()
+
+
+@pytest.fixture
+def cloud():
+    stub = CloudStub()
+    yield stub
+    stub.stop()
+
+
+@pytest.fixture
+def edge(tmp_path, cloud):
+    e = Edge(tmp_path, cloud)
+    yield e
+    e.close()
+
+
+def frames_key(camera: str = "cam-1") -> str:
+    return camera_frame_key("cell-1", camera)
+
+
+def test_frames_become_predictions_in_the_cloud_and_on_zenoh(edge, cloud):
+    local: list[Prediction] = []
+    sub = edge.session.declare_subscriber(
+        "hrc/cell-1/edge/edge-1/prediction",
+        lambda s: local.append(Prediction.model_validate_json(s.payload.to_bytes())),
+    )
+    edge.put(camera_calibration_key("cell-1", "cam-1"), encode_calibration(calibration()))
+    wait_until(lambda: edge.metric("hrc_edge_calibrations_received_total", camera="cam-1"))
+    for tick in range(3):  # three ticks of 15 frames; each waits for its prediction
+        for i in range(15 * tick, 15 * tick + 15):
+            edge.put(frames_key(), encode_frame(frame(i, 1000 + i / 30, calibration_id="cal-1")))
+        wait_until(lambda n=tick + 1: len(cloud.received) == n, what=f"prediction {tick}")
+    assert cloud.ids() == [f"edge-1:1:cell-1:cam-1:{i}" for i in range(3)]
+    assert all(p["operator_position"] is not None for p in cloud.received)
+    wait_until(lambda: len(local) == 3, what="the zenoh copies")
+    assert [p.id for p in local] == cloud.ids()
+    sub.undeclare()
+
+
+def test_malformed_frames_are_counted_by_reason_and_good_frames_keep_flowing(edge, cloud):
+    good = msgpack.unpackb(encode_frame(frame(0, 1000.0)), raw=False)
+    nan_joints = dict(
+        good, bodies=[dict(good["bodies"][0], joints=np.full((25, 3), np.nan, "<f4").tobytes())]
+    )
+    wrong_shape = dict(good, bodies=[dict(good["bodies"][0], joints=b"\0" * 12)])
+    missing = {k: v for k, v in good.items() if k != "rgb"}
+    huge = dict(good, rgb=dict(good["rgb"], width=60000))
+    lying = dict(good, rgb=dict(good["rgb"], width=4000, height=3000))  # header says 320x240
+    bad = {
+        "truncated": encode_frame(frame(0, 1000.0))[:50],
+        "non_finite": msgpack.packb(nan_joints),
+        "bad_shape": msgpack.packb(wrong_shape),
+        "missing_field": msgpack.packb(missing),
+        "too_large": msgpack.packb(huge),
+        "lying_header": msgpack.packb(lying),
+    }
+    seq = 0
+    for k, payload in enumerate(bad.values()):
+        for _ in range(5):  # good frames between the bad ones
+            edge.put(frames_key(), encode_frame(frame(seq, 1000.0 + seq / 30)))
+            seq += 1
+        edge.put(frames_key(), payload)
+        if seq % 15 == 0:
+            wait_until(lambda n=seq // 15: len(cloud.received) == n, what=f"tick {k}")
+    for _ in range(15):
+        edge.put(frames_key(), encode_frame(frame(seq, 1000.0 + seq / 30)))
+        seq += 1
+    wait_until(lambda: len(cloud.received) == 3, what="ticks from the good frames")
+    assert edge.metric("hrc_edge_ticks_total", camera="cam-1") == 3
+    for reason in ("truncated", "non_finite", "bad_shape", "missing_field", "too_large"):
+        assert edge.metric("hrc_edge_frames_dropped_total", reason=reason) >= 1, reason
+    assert edge.metric("hrc_edge_frames_dropped_total", reason="bad_shape") == 2  # + lying
+    assert edge.metric("hrc_edge_frames_received_total", camera="cam-1") == 45
+
+
+def test_telemetry_reaches_the_prediction_as_contact_and_equation_1(edge, cloud):
+    n = 220
+    t = 1000.0 + np.arange(n) / 200.0
+    calm = np.zeros((n, 7), np.float32)
+    tau_ext = calm.copy()
+    tau_ext[-5:, 4] = 30.0  # joint 5 beyond its 19 Nm epsilon
+    samples = JointSamples(seq=0, t=t, tau_j=calm, tau_ext=tau_ext, q=calm, dq=calm)
+    edge.put(robot_joints_key("cell-1", "panda"), encode_joints(samples))
+    wait_until(
+        lambda: edge.metric("hrc_edge_contact_runs_total", robot="panda") >= 1,
+        what="a contact run",
+    )
+    edge.tick(0)
+    wait_until(lambda: cloud.received, what="a prediction")
+    got = cloud.received[0]
+    assert got["contact_threshold"] is True
+    assert got["contact"]["label"] in {
+        "no_contact",
+        "intentional_link5",
+        "intentional_link6",
+        "incidental_link5",
+        "incidental_link6",
+    }
+
+
+def test_readyz_and_metrics_are_served(edge):
+    status, body = edge.get("/readyz")
+    assert status == 200
+    assert json.loads(body)["ready"] is True
+    assert edge.get("/healthz")[0] == 200
+    status, text = edge.get("/metrics")
+    assert status == 200
+    assert b"hrc_edge_spool_depth" in text
+    assert edge.get("/nope")[0] == 404
+
+
+def test_readyz_fails_when_the_uplink_is_hopelessly_behind(tmp_path, cloud):
+    cloud.stop()
+    e = Edge(tmp_path, cloud, ready_max_spool=2)
+    try:
+        for k in range(3):
+            e.tick(15 * k)
+        wait_until(lambda: e.runtime.uplink.pending > 2, what="a backlog")
+        status, body = e.get("/readyz")
+        assert status == 503
+        assert json.loads(body)["checks"]["uplink"]["ok"] is False
+    finally:
+        e.close()
+
+
+def test_a_model_directory_that_does_not_match_refuses_to_start(tmp_path, cloud):
+    models = write_model_dir(tmp_path / "models", window=100)
+    settings = EdgeSettings(
+        models=models, cloud_url=cloud.url, cloud_token="t", spool=tmp_path / "s", http_port=0
+    )
+    with pytest.raises(ManifestError, match="contact"):
+        EdgeRuntime(settings)
