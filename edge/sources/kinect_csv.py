@@ -27,7 +27,7 @@ import numpy as np
 from edge.sources.errors import SourceError
 from edge.sources.images import encode_rgb
 from edge.sources.publish import Scheduled
-from shared.calibration import Calibration
+from shared.calibration import P2_COLOR_PPD, P2_DEPTH_PPD, Calibration
 from shared.keys import camera_calibration_key, camera_frame_key
 from shared.skeleton import NUM_JOINTS
 from shared.wire import Body, Frame
@@ -37,11 +37,9 @@ __all__ = ["KinectCsvReplay", "nominal_kinect_v2_calibration", "read_kinect_csv"
 _TICKS_PER_SECOND = 10_000_000
 _FIELDS = 1 + NUM_JOINTS * 4
 DEFAULT_SIZE = (960, 540)
-#: P2 section 2.2: Kinect v2 depth image and field of view; P2 2.6.1: pixels per degree.
+#: P2 section 2.2: the Kinect v2 depth image and its field of view.
 _DEPTH_SIZE = (512, 424)
 _DEPTH_FOV_DEG = (70.6, 60.0)
-_PPD_DEPTH = (7.0, 7.0)
-_PPD_COLOR_1080P = (22.0, 20.0)
 
 
 def read_kinect_csv(path: str | Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -103,8 +101,9 @@ def nominal_kinect_v2_calibration(
         depth_size={"width": depth_w, "height": depth_h},
         depth={"fx": fx, "fy": fy, "cx": depth_w / 2, "cy": depth_h / 2},
         ppd={
-            "depth": _PPD_DEPTH,
-            "color": (_PPD_COLOR_1080P[0] * sx, _PPD_COLOR_1080P[1] * sy),
+            "depth": P2_DEPTH_PPD,
+            # P2's 22 x 20 refers to the 1920x1080 image; pixels per degree scale with it.
+            "color": (P2_COLOR_PPD[0] * sx, P2_COLOR_PPD[1] * sy),
             "depth_centre": (depth_w / 2, depth_h / 2),
             "color_centre": (width / 2, height / 2),
         },
