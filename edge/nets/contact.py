@@ -14,7 +14,8 @@ our reading of fig. 2, see docs/models.md):
 10 Dense + ReLU (on the flattened features)                      11 Dense + softmax
 
 Convolutions are unpadded ("valid"), so no output depends on zeros appended after the newest
-sample, which is the one contact detection cares about most.
+sample, which is the one contact detection cares about most; pools round up (``ceil_mode``)
+so that a trailing odd sample, again the newest, is pooled rather than dropped.
 """
 
 from __future__ import annotations
@@ -73,7 +74,7 @@ class ContactConfig(BaseModel):
         """Sequence length after each conv+pool block; raises ValueError when one is empty."""
         length, out = self.window, []
         for i in range(len(self.conv_channels)):
-            length = (length - self.kernel + 1) // self.pool
+            length = -(-(length - self.kernel + 1) // self.pool)
             if length < 1:
                 raise ValueError(
                     f"window {self.window} is too short: block {i + 1} of {self.conv_channels} "
@@ -107,7 +108,7 @@ class ContactCNN(nn.Module):
             layers.append(nn.Conv1d(in_ch, out_ch, config.kernel))
             if i == 0:
                 layers.append(nn.BatchNorm1d(out_ch))
-            layers += [nn.ReLU(inplace=True), nn.MaxPool1d(config.pool)]
+            layers += [nn.ReLU(inplace=True), nn.MaxPool1d(config.pool, ceil_mode=True)]
             in_ch = out_ch
         self.features = nn.Sequential(*layers)
         flat = config.conv_channels[-1] * config.lengths()[-1]

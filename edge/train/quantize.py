@@ -184,11 +184,11 @@ def agreement(
     }
 
 
-def _nodes_of_type(path: Path, op_type: str) -> list[str]:
+def _nodes_of_type(path: Path, *op_types: str) -> list[str]:
     import onnx
 
     graph = onnx.load(str(path), load_external_data=False).graph
-    return [node.name for node in graph.node if node.op_type == op_type]
+    return [node.name for node in graph.node if node.op_type in op_types]
 
 
 def quantize_int8(
@@ -214,10 +214,14 @@ def quantize_int8(
     with tempfile.TemporaryDirectory(prefix="hrc-quant-") as tmp:
         prepared = Path(tmp) / "prepared.onnx"
         try:
-            # Shape inference + graph folding first, as onnxruntime recommends for QDQ.
-            quant_pre_process(str(fp32_path), str(prepared))
-            # The output softmax stays float: int8 probabilities would have steps of 1/256.
-            keep_float = _nodes_of_type(prepared, "Softmax")
+            # ONNX shape inference + graph folding first, as onnxruntime recommends for QDQ.
+            # Its symbolic shape inference (meant for transformers) fails on the fusion
+            # graph's reshapes; the CNNs need only ONNX's own.
+            quant_pre_process(str(fp32_path), str(prepared), skip_symbolic_shape=True)
+            # Softmax stays float (int8 probabilities would have steps of 1/256), and so does
+            # any BatchNormalization the exporter could not fold (rank-1 weights have no
+            # channel axis to quantise per channel).
+            keep_float = _nodes_of_type(prepared, "Softmax", "BatchNormalization")
             quantize_static(
                 str(prepared),
                 str(int8_path),
