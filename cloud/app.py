@@ -9,7 +9,6 @@ usual way (``cloud.serve``).
 from __future__ import annotations
 
 import asyncio
-import logging
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 
@@ -30,8 +29,6 @@ from cloud.store import Store
 from shared.messages import API_VERSION, MAX_BATCH
 
 __all__ = ["create_app", "load_tokens"]
-
-log = logging.getLogger(__name__)
 
 
 def load_tokens(settings: Settings) -> TokenTable:
@@ -127,7 +124,7 @@ def _install_handlers(app: FastAPI, metrics: Metrics) -> None:
 
     @app.exception_handler(StoreError)
     async def store_failed(request: Request, exc: StoreError) -> JSONResponse:
-        log.error("%s", exc)
+        # (the engine or the store already logged the cause)
         return JSONResponse(
             {"detail": "database unavailable; retry later"},
             status_code=503,

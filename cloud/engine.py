@@ -232,10 +232,21 @@ class Engine:
         now = self._clock()
         due = self._due(now)
         if ingests or due:
-            self._group(ingests, due, now)
+            failed = self._group(ingests, due, now)
+            if failed is not None and len(ingests) > 1:
+                # One bad request must not fail the others it was grouped with: redo them
+                # one transaction each, so only the culprit gets the error.
+                for job in ingests:
+                    self._group([job], set(), self._clock())
+            elif failed is not None:
+                for job in ingests:
+                    job.future.set_exception(failed)
             self._metrics.group_seconds.observe(time.perf_counter() - started)
 
-    def _group(self, jobs: list[_Ingest], due: set[str], now: float) -> None:
+    def _group(self, jobs: list[_Ingest], due: set[str], now: float) -> Exception | None:
+        """One transaction for ``jobs`` and the ``due`` cells. Resolves the jobs' futures on
+        success; on failure returns the exception, changes nothing and resolves nothing
+        (except for a single job, whose future gets the exception)."""
         seen: set[str] = set()
         fresh: list[list[Prediction]] = []
         items: list[tuple[Prediction, datetime]] = []
@@ -268,15 +279,18 @@ class Engine:
                     if (i := self._rederive(s, now, self.rules, self.planner))
                 ]
                 self._store.save_instructions(conn, changed)
-        except StoreError as exc:
-            log.error("engine: %s", exc)
+        except Exception as exc:
+            if isinstance(exc, StoreError):
+                log.error("engine: %s", exc)
+            else:
+                log.exception("engine: unexpected error in a group of %d requests", len(jobs))
             self._metrics.engine_errors.inc()
             for cell in due:  # the stop is still owed: try again shortly
                 heapq.heappush(self._heap, (now + _RETRY_AFTER_ERROR, cell))
                 self._states[cell].next_change = now + _RETRY_AFTER_ERROR
-            for job in jobs:
-                job.future.set_exception(exc)
-            return
+            if len(jobs) == 1:
+                jobs[0].future.set_exception(exc)
+            return exc
         self._commit(working, changed)
         accepted_total = 0
         for job, mine in zip(jobs, fresh, strict=True):
@@ -296,6 +310,7 @@ class Engine:
             sum(len(j.predictions) for j in jobs) - accepted_total
         )
         self._metrics.predictions.labels("late").inc(len(late))
+        return None
 
     def _control(self, job: _Control) -> None:
         rules, planner = self.rules, self.planner

@@ -48,8 +48,11 @@ MAX_BATCH = 1000
 
 #: Identifiers of cells, cameras, edges and robots: safe in URLs, zenoh keys and file names.
 Id = Annotated[str, StringConstraints(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")]
-#: Prediction ids are idempotency keys chosen by the edge.
-PredictionId = Annotated[str, StringConstraints(min_length=1, max_length=128)]
+#: Prediction ids are idempotency keys chosen by the edge. No control characters: they must be
+#: storable in every database (PostgreSQL text refuses NUL) and printable in logs.
+PredictionId = Annotated[
+    str, StringConstraints(min_length=1, max_length=128, pattern=r"^[^\x00-\x1f\x7f]+$")
+]
 
 
 def _finite(v: float) -> float:

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import asyncio
+from datetime import UTC
 from typing import Annotated
 
 from fastapi import APIRouter, Query
 from fastapi.concurrency import run_in_threadpool
+from fastapi.exceptions import RequestValidationError
 
 from cloud.api.common import errors
 from cloud.deps import AdminDep, CellId, EdgeDep, ServicesDep, ensure_cells
@@ -28,6 +30,7 @@ async def post_predictions(
     from any earlier batch) is counted in ``duplicates`` and changes nothing. The reply
     holds the current instruction of every cell the batch names."""
     ensure_cells(services, principal, (p.cell_id for p in batch.predictions))
+    _check_utc(batch)
     result = await asyncio.wrap_future(services.engine.ingest(batch.predictions))
     return IngestReply(
         accepted=result.accepted,
@@ -35,6 +38,24 @@ async def post_predictions(
         late=result.late,
         instructions=result.instructions,
     )
+
+
+def _check_utc(batch: PredictionBatch) -> None:
+    # RFC 3339 allows 0001-01-01T00:00:00+01:00, which has no UTC form in Python.
+    bad = []
+    for i, p in enumerate(batch.predictions):
+        try:
+            p.captured_at.astimezone(UTC)
+        except OverflowError:
+            bad.append(
+                {
+                    "loc": ("body", "predictions", i, "captured_at"),
+                    "msg": "captured_at has no UTC equivalent in years 1..9999",
+                    "type": "datetime_range",
+                }
+            )
+    if bad:
+        raise RequestValidationError(bad)
 
 
 @router.get(

@@ -178,3 +178,22 @@ def poll_until(fn: Callable[[], Any], timeout: float = 10.0, interval: float = 0
         if time.monotonic() > deadline:
             raise AssertionError(f"condition not met within {timeout} s (last: {value!r})")
         time.sleep(interval)
+
+
+@pytest.fixture(params=["sqlite", pytest.param("postgresql", marks=pytest.mark.postgres)])
+def database_url(request: pytest.FixtureRequest, tmp_path: Path) -> str:
+    """A fresh, empty database: a SQLite file, or (marked ``postgres``) the server named by
+    HRC_TEST_POSTGRES_URL with every table dropped first."""
+    if request.param == "sqlite":
+        return f"sqlite:///{tmp_path / 'cloud.db'}"
+    import os
+
+    url = os.environ.get("HRC_TEST_POSTGRES_URL")
+    if not url:
+        pytest.skip("HRC_TEST_POSTGRES_URL is not set (no PostgreSQL server)")
+    from cloud.store import Store, metadata
+
+    store = Store(url)
+    metadata.drop_all(store.engine)
+    store.close()
+    return url

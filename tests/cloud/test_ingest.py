@@ -100,6 +100,8 @@ def test_a_body_over_the_size_limit_is_413(make_server):
         ({"operator_position": [1.0, 2.0]}, "operator_position"),
         ({"id": ""}, "id"),
         ({"id": "x" * 129}, "id"),
+        ({"id": "a\u0000b"}, "id"),  # no control characters (PostgreSQL refuses NUL)
+        ({"captured_at": "0001-01-01T00:00:00+01:00"}, "captured_at"),  # no UTC form
         ({"cell_id": "cell/../1"}, "cell_id"),
         ({"colour": "red"}, "colour"),
         ({"contact_threshold": "maybe"}, "contact_threshold"),
