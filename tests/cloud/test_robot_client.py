@@ -1,0 +1,123 @@
+"""shared.robot_client against a real server: long-poll, and failing safe to a local stop."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import threading
+from datetime import UTC, datetime, timedelta
+from pathlib import Path
+
+import httpx
+import pytest
+
+from cloud.serve import bind
+from shared.robot_client import RobotClient, RobotClientError
+from shared.vocab import CommandKind, Reason
+from tests.cloud.conftest import EDGE, ROBOT_1, poll_until, post, prediction
+from tests.cloud.test_instructions import _waiters
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _plan(edge, cell="cell-1"):
+    return post(
+        edge,
+        prediction(cell, action="part_picking", safety="passing"),
+        prediction(cell, action="robot_leaving", safety="passing"),
+    ).json()["instructions"][0]
+
+
+def test_next_returns_each_newer_instruction_as_it_is_issued(make_server):
+    live = make_server()
+    with live.client(EDGE) as edge, RobotClient(live.url, ROBOT_1, "cell-1", wait=10) as robot:
+        first = _plan(edge)
+        got = robot.next()
+        assert got.seq == first["seq"] and got.command.kind is CommandKind.MOVE
+        assert not robot.last_was_local
+        t = threading.Thread(
+            target=lambda: (
+                poll_until(lambda: _waiters(live) >= 1),
+                post(edge, prediction("cell-1", safety="dangerous_observation")),
+            )
+        )
+        t.start()
+        nxt = robot.next()  # blocks in the long-poll until the post above
+        t.join(10)
+    assert nxt.seq == first["seq"] + 1
+    assert nxt.command.kind is CommandKind.STOP and nxt.basis.reason is Reason.DANGER
+
+
+def test_a_cell_going_stale_stops_the_robot_and_the_clouds_stop_follows(make_server):
+    live = make_server(stale_after=0.3)
+    with live.client(EDGE) as edge, RobotClient(live.url, ROBOT_1, "cell-1", wait=1) as robot:
+        plan = _plan(edge)
+        assert robot.next().command.kind is CommandKind.MOVE
+        # The client never waits past valid_until: at that moment it stops on its own (or
+        # already has the cloud's stale stop); the cloud's stop follows, and when that one
+        # expires too with nothing newer, the client stops locally again.
+        got = []
+        for _ in range(3):
+            inst = robot.next()
+            got.append((inst.command.kind, inst.basis.reason, robot.last_was_local, inst.seq))
+    assert all(kind is CommandKind.STOP for kind, *_ in got)
+    assert (CommandKind.STOP, Reason.STALE, False, plan["seq"] + 1) in got
+    assert got[-1][2] is True
+
+
+def test_an_instruction_that_expired_while_the_caller_was_busy_gives_a_local_stop(make_server):
+    live = make_server()
+    late = [datetime.now(UTC)]
+    with (
+        live.client(EDGE) as edge,
+        RobotClient(live.url, ROBOT_1, "cell-1", clock=lambda: late[0]) as robot,
+    ):
+        _plan(edge)
+        assert robot.next().command.kind is CommandKind.MOVE
+        late[0] = datetime.now(UTC) + timedelta(seconds=60)
+        inst = robot.next()
+    assert robot.last_was_local and inst.command.kind is CommandKind.STOP
+    assert inst.basis.reason is Reason.STALE
+
+
+def test_an_unreachable_cloud_gives_a_local_stop_not_an_exception():
+    sock = bind("127.0.0.1", 0)
+    port = sock.getsockname()[1]
+    sock.close()  # nothing listens there now
+    with RobotClient(f"http://127.0.0.1:{port}", "t", "cell-1", retry_interval=0.01) as robot:
+        for _ in range(2):
+            inst = robot.next()
+            assert robot.last_was_local
+            assert inst.command.kind is CommandKind.STOP and inst.command.speed_scale == 0.0
+
+
+def test_a_server_error_gives_a_local_stop():
+    transport = httpx.MockTransport(lambda request: httpx.Response(503, json={"detail": "busy"}))
+    with RobotClient("http://cloud", "t", "cell-1", transport=transport) as robot:
+        assert robot.next().command.kind is CommandKind.STOP
+        assert robot.last_was_local
+
+
+def test_a_refused_token_raises(server):
+    with RobotClient(server.url, ROBOT_1, "cell-2") as robot, pytest.raises(RobotClientError):
+        robot.next()
+
+
+def test_the_docs_example_runs_against_a_real_server(make_server):
+    live = make_server()
+    with live.client(EDGE) as edge:
+        _plan(edge)
+        env = {**os.environ, "PYTHONPATH": str(REPO), "HRC_ROBOT_TOKEN": ROBOT_1}
+        proc = subprocess.Popen(
+            [sys.executable, str(REPO / "docs/examples/robot_controller.py"),
+             "--url", live.url, "--cell", "cell-1", "--count", "2", "--wait", "10"],
+            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        first = proc.stdout.readline()
+        post(edge, prediction("cell-1", safety="dangerous_observation"))
+        out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 0, err
+    lines = [first.strip(), *out.strip().splitlines()]
+    assert "cloud level=safe reason=plan -> move to (0.00, 0.00, 0.00) at 100% speed" in lines[0]
+    assert "cloud level=danger reason=danger -> stop: no motion" in lines[1]
