@@ -112,6 +112,8 @@ def _to_onnx(spec: NetSpec, model: torch.nn.Module, path: Path, opset: int) -> N
         registration.setLevel(logging.ERROR)
         with contextlib.redirect_stdout(progress), warnings.catch_warnings():
             warnings.simplefilter("ignore", FutureWarning)  # torch-internal deprecations
+            # Inputs sharing the one batch Dim make the exporter say it keeps one name "B".
+            warnings.filterwarnings("ignore", message=r".*axis name: B will not be used")
             program = torch.onnx.export(
                 model,
                 tuple(example[name] for name in spec.input_names),
