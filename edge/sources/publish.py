@@ -75,6 +75,8 @@ class PublishStats:
     bytes: int = 0
     passes: int = 0
     last_t: float = 0.0
+    #: Whether every key had a subscriber before the first put (None: not waited for).
+    subscribers_matched: bool | None = None
     per_key: dict[str, int] = dataclasses.field(default_factory=dict)
 
 
@@ -148,9 +150,9 @@ def publish(
     keys = source.keys()
     publishers = {key: _declare(session, key, block_frames) for key in keys}
     counts_frames = any(k.endswith("/frame") for k in keys)
-    if wait_subscribers_s > 0:
-        wait_for_subscribers(publishers, wait_subscribers_s, stop)
     stats = PublishStats(per_key=dict.fromkeys(keys, 0))
+    if wait_subscribers_s > 0:
+        stats.subscribers_matched = wait_for_subscribers(publishers, wait_subscribers_s, stop)
     base = time.time() if t0 is None else t0
     wall_start = time.monotonic()
     latched: dict[str, bytes] = {}

@@ -38,11 +38,16 @@ class Collector:
         with self._lock:
             return [(k, p) for k, p in self._samples if k.endswith(key_suffix)]
 
-    def wait_for(self, done: Callable[[], bool], timeout_s: float = 30.0) -> None:
+    def wait_for_count(self, count: int, key_suffix: str = "", timeout_s: float = 30.0) -> None:
+        """Poll until at least ``count`` samples on keys ending ``key_suffix`` have arrived."""
         deadline = time.monotonic() + timeout_s
-        while not done():
+        while len(self.samples(key_suffix)) < count:
             if time.monotonic() > deadline:
-                raise AssertionError(f"timed out; have {len(self.samples())} samples")
+                keys = sorted({k for k, _ in self.samples()})
+                raise AssertionError(
+                    f"timed out waiting for {count} samples on *{key_suffix}: have "
+                    f"{len(self.samples(key_suffix))} (all keys seen: {keys})"
+                )
             time.sleep(0.02)
 
     def close(self) -> None:

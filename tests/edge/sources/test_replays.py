@@ -8,9 +8,10 @@ import cv2
 import numpy as np
 import pytest
 
+from edge.preprocess.projection import project_to_color
 from edge.sources.errors import SourceError
 from edge.sources.images import decode_rgb
-from edge.sources.kinect_csv import KinectCsvReplay, read_kinect_csv
+from edge.sources.kinect_csv import KinectCsvReplay, nominal_kinect_v2_calibration, read_kinect_csv
 from edge.sources.ntu import read_ntu_skeleton
 from edge.sources.ntu_replay import NtuReplay, video_for
 from edge.sources.publish import publish
@@ -34,8 +35,8 @@ def test_ntu_replay_publishes_every_frame_with_the_files_joints_and_video(source
     stats = publish(
         source_session, replay, realtime=False, wait_subscribers_s=20, t0=T0, block_frames=True
     )
-    assert stats.frames == 103
-    collector.wait_for(lambda: len(collector.samples()) == 103)
+    assert stats.subscribers_matched and stats.frames == 103
+    collector.wait_for_count(103)
     frames = _frames(collector)
     skeleton = read_ntu_skeleton(SKELETON)
     assert [f.seq for f in frames] == list(range(103))
@@ -78,8 +79,8 @@ def test_ntu_replay_loops_with_continuing_seq_and_time(source_session, collect):
         source_session, replay, realtime=False, loop=True, count=150, wait_subscribers_s=20,
         t0=T0, block_frames=True,
     )  # fmt: skip
-    assert stats.frames == 150 and stats.passes == 2
-    collector.wait_for(lambda: len(collector.samples()) == 150)
+    assert stats.subscribers_matched and stats.frames == 150 and stats.passes == 2
+    collector.wait_for_count(150)
     frames = _frames(collector)
     assert [f.seq for f in frames] == list(range(150))
     np.testing.assert_allclose([f.t - T0 for f in frames], np.arange(150) / 30.0, atol=1e-6)
@@ -117,9 +118,9 @@ def test_kinect_csv_replay_publishes_skeleton_frames_and_its_calibration(source_
     stats = publish(
         source_session, replay, realtime=False, wait_subscribers_s=20, t0=T0, block_frames=True
     )
-    assert stats.frames == 154
-    frames_in.wait_for(lambda: len(frames_in.samples()) == 154)
-    calibrations_in.wait_for(lambda: len(calibrations_in.samples()) >= 1)
+    assert stats.subscribers_matched and stats.frames == 154
+    frames_in.wait_for_count(154)
+    calibrations_in.wait_for_count(1)
     calibration = decode_calibration(calibrations_in.samples()[0][1])
     assert calibration.model == "kinect_v2_ppd" and calibration.camera_axes == "kinect_v2"
     assert (calibration.color_size.width, calibration.color_size.height) == (960, 540)
@@ -152,3 +153,31 @@ def test_kinect_csv_reader_rejects_malformed_rows(tmp_path, edit, message):
     path.write_text("\n".join(",".join(r) for r in edit(_csv_rows())) + "\n")
     with pytest.raises(SourceError, match=message):
         read_kinect_csv(path)
+
+
+def test_nominal_kinect_v2_calibration_follows_p2():
+    calibration = nominal_kinect_v2_calibration("n", (960, 540))
+    # fx = 256 / tan(70.6 / 2 deg), fy = 212 / tan(60 / 2 deg): P2 2.2's depth field of view.
+    assert calibration.depth.fx == pytest.approx(361.56, abs=0.01)
+    assert calibration.depth.fy == pytest.approx(367.19, abs=0.01)
+    assert calibration.ppd.depth == (7.0, 7.0)
+    assert calibration.ppd.color == pytest.approx((11.0, 10.0))  # 22 x 20 at half size
+    assert calibration.ppd.color_centre == (480.0, 270.0)
+
+
+def test_nominal_calibration_lands_near_the_ntu_files_colour_pixels():
+    # The NTU clip is a Kinect v2 recording with ground-truth colour pixels: the nominal model
+    # is not this sensor's calibration, but it must land near them (median < 60 px of 1920).
+    calibration = nominal_kinect_v2_calibration("n", (1920, 1080))
+    frames = read_ntu_skeleton(SKELETON)
+    joints = np.concatenate([f[0].joints for f in frames]).astype(np.float64)
+    truth = np.concatenate([f[0].color_px for f in frames])
+    error = np.linalg.norm(project_to_color(joints, calibration) - truth, axis=1)
+    assert np.median(error) < 60.0
+
+
+def test_kinect_csv_joints_project_inside_the_published_image():
+    _, joints, _ = read_kinect_csv(KINECT_CSV)
+    calibration = nominal_kinect_v2_calibration("n", (960, 540))
+    pixels = project_to_color(joints.reshape(-1, 3).astype(np.float64), calibration)
+    assert (pixels >= 0).all() and (pixels[:, 0] < 960).all() and (pixels[:, 1] < 540).all()

@@ -33,7 +33,7 @@ def test_sim_ntu_process_publishes_the_clip(endpoint, collect):
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
     assert "10 frames" in done.stdout
-    collector.wait_for(lambda: len(collector.samples()) == 10)
+    collector.wait_for_count(10)
     frames = [decode_frame(p) for _, p in collector.samples()]
     skeleton = read_ntu_skeleton(SKELETON)
     assert [f.seq for f in frames] == list(range(10))
@@ -49,8 +49,9 @@ def test_sim_synthetic_process_publishes_frames_and_telemetry(endpoint, collect)
         "--block-frames",
     )  # fmt: skip
     assert done.returncode == 0, done.stderr
-    collector.wait_for(lambda: len(collector.samples("/frame")) == 60)
-    collector.wait_for(lambda: len(collector.samples("/joints")) == 20)
+    collector.wait_for_count(60, "/frame")
+    collector.wait_for_count(20, "/joints")
+    assert len(collector.samples("/frame")) == 60
     keys = {k for k, _ in collector.samples()}
     assert "hrc/c8/camera/cam-0/frame" in keys and "hrc/c8/camera/cam-1/calibration" in keys
     samples = sum(len(decode_joints(p)) for _, p in collector.samples("/robot/arm/joints"))

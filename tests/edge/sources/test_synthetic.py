@@ -24,9 +24,10 @@ def test_synthetic_cell_publishes_cameras_calibrations_and_telemetry(source_sess
     stats = publish(
         source_session, cell, realtime=False, wait_subscribers_s=20, t0=T0, block_frames=True
     )
+    assert stats.subscribers_matched
     assert stats.frames == 180 and stats.joint_samples == 600
-    everything.wait_for(lambda: len(everything.samples("/joints")) == stats.joint_batches)
-    everything.wait_for(lambda: len(everything.samples("/frame")) == 180)
+    everything.wait_for_count(stats.joint_batches, "/joints")
+    everything.wait_for_count(180, "/frame")
 
     for camera in ("a", "b"):
         frames = [decode_frame(p) for _, p in everything.samples(f"/camera/{camera}/frame")]
