@@ -37,7 +37,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--http-port", type=int, help="health/metrics port; 0 picks a free one")
     p.add_argument("--edge-id", help="this edge's id (default edge-1)")
     p.add_argument("--cell", action="append", dest="cells", help="cell to serve (default: all)")
-    p.add_argument("--stride", type=int, help="frames between ticks per camera (default N=15)")
+    p.add_argument("--frames", type=int, help="N: RGB frames per fusion input (default 15)")
+    p.add_argument("--skeleton-frames", type=int, help="N_s: skeleton frames (default 50)")
+    p.add_argument("--stride", type=int, help="frames between ticks per camera (default N)")
     p.add_argument("--ort-threads", type=int, help="onnxruntime intra-op threads")
     p.add_argument("--log-level", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     p.set_defaults(func=_run)
@@ -46,7 +48,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 _FLAGS = (
     "models", "precision", "cloud_url", "cloud_token", "zenoh_listen", "zenoh_connect",
     "zenoh_config", "zenoh_mode", "spool", "http_host", "http_port", "edge_id", "cells",
-    "stride", "ort_threads", "log_level",
+    "frames", "skeleton_frames", "stride", "ort_threads", "log_level",
 )  # fmt: skip
 
 

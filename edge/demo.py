@@ -1,0 +1,382 @@
+"""``hrc demo``: the whole system on one machine, as real processes, in one command.
+
+    hrc cloud --dev            decision service, SQLite under var/demo/
+    hrc edge                   the edge, models from var/demo/models (built on first run)
+    hrc sim synthetic          a synthetic cell: two cameras and a robot (200 Hz telemetry)
+    hrc sim ntu                the real NTU RGB+D clip (../shared/data/ntu) as a third camera
+    robot client (this process) long-polls the cell's instruction and prints each one
+
+Every child runs in its own process group with its output in ``var/demo/logs/<name>.log``.
+Ctrl-C (or SIGTERM, or the end of ``--duration``) stops them in reverse order: sources, edge
+(its uplink flushes to the spool), cloud; each gets SIGINT, then SIGTERM, then SIGKILL after
+timeouts. The models are built on first run with ``hrc export`` (torch, the ``train`` extra)
+in a child process; this process never imports torch. Untrained models are said so, loudly.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TextIO
+
+from edge.errors import ConfigError, EdgeError
+from edge.manifest import load_manifest
+from shared.messages import Instruction
+
+__all__ = ["DemoOptions", "format_instruction", "run_demo"]
+
+REPO = Path(__file__).resolve().parents[1]
+NTU_SKELETON = REPO / ".." / "shared" / "data" / "ntu" / "S001C001P001R001A001.skeleton"
+MODELS = ("fusion", "safety", "contact")
+CELL = "cell-1"
+ROBOT = "panda"
+#: Seconds after which an unchanged instruction is printed again.
+REPEAT_S = 5.0
+
+
+@dataclass
+class DemoOptions:
+    var: Path = Path("var/demo")
+    variant: str = "tiny"
+    contact_variant: str = "tiny"
+    cloud_port: int = 8080
+    zenoh_port: int = 7447
+    edge_http_port: int = 9107
+    duration: float | None = None
+    ntu: Path | None = field(default_factory=lambda: NTU_SKELETON)
+    rebuild_models: bool = False
+    stride: int = 15
+    start_timeout: float = 120.0
+    python: str = sys.executable
+
+
+# --- children ---------------------------------------------------------------------------------
+class Child:
+    """One child process: own process group, output teed to a log, ``KEY=value`` lines kept."""
+
+    def __init__(self, name: str, argv: list[str], log_dir: Path, env: dict[str, str]) -> None:
+        self.name = name
+        self.log_path = log_dir / f"{name}.log"
+        self.values: dict[str, str] = {}
+        self._lines: list[str] = []
+        self._log = self.log_path.open("w", encoding="utf-8")
+        self._ready = threading.Condition()
+        try:
+            self.proc = subprocess.Popen(
+                argv,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                env=env,
+                text=True,
+                bufsize=1,
+                start_new_session=True,  # own group: the terminal's Ctrl-C is ours to forward
+            )
+        except OSError as exc:
+            self._log.close()
+            raise ConfigError(f"cannot start {name} ({argv[0]}): {exc}") from exc
+        self._reader = threading.Thread(target=self._read, name=f"log-{name}", daemon=True)
+        self._reader.start()
+
+    def _read(self) -> None:
+        if self.proc.stdout is None:  # Popen was given PIPE; never None
+            return
+        for line in self.proc.stdout:
+            self._log.write(line)
+            self._log.flush()
+            text = line.rstrip("\n")
+            with self._ready:
+                self._lines = [*self._lines[-39:], text]
+                if text.startswith("HRC_") and "=" in text:
+                    key, value = text.split("=", 1)
+                    self.values[key] = value
+                self._ready.notify_all()
+        with self._ready:
+            self._ready.notify_all()
+
+    def wait_for(self, key: str, timeout: float) -> str:
+        """The value of the child's ``KEY=value`` line; ``EdgeError`` if it exits first."""
+        deadline = time.monotonic() + timeout
+        with self._ready:
+            while key not in self.values:
+                if self.proc.poll() is not None and not self._reader.is_alive():
+                    raise EdgeError(
+                        f"{self.name} exited with status {self.proc.returncode} before it was "
+                        f"ready; its last lines ({self.log_path}):\n  " + "\n  ".join(self._lines)
+                    )
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise EdgeError(
+                        f"{self.name} not ready after {timeout:.0f} s ({self.log_path})"
+                    )
+                self._ready.wait(min(left, 0.5))
+            return self.values[key]
+
+    def tail(self) -> str:
+        with self._ready:
+            return "\n  ".join(self._lines[-10:])
+
+    def stop(self, grace: float = 8.0) -> int | None:
+        """SIGINT, then SIGTERM, then SIGKILL to the child's process group."""
+        for sig, wait in ((signal.SIGINT, grace), (signal.SIGTERM, 3.0), (signal.SIGKILL, 3.0)):
+            if self.proc.poll() is not None:
+                break
+            try:
+                os.killpg(self.proc.pid, sig)
+            except ProcessLookupError:
+                break
+            try:
+                self.proc.wait(wait)
+            except subprocess.TimeoutExpired:
+                continue
+        self._reader.join(2.0)
+        self._log.close()
+        return self.proc.poll()
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _port(value: int) -> int:
+    return value if value else _free_port()
+
+
+# --- models -----------------------------------------------------------------------------------
+def ensure_models(options: DemoOptions, out: TextIO) -> Path:
+    """The demo's model directory; exported with ``hrc export`` when missing or unreadable."""
+    directory = options.var / "models"
+    missing = options.rebuild_models or any(
+        not (directory / f"{name}.json").is_file() for name in MODELS
+    )
+    if not missing:
+        try:
+            for name in MODELS:
+                load_manifest(directory / f"{name}.json")
+        except EdgeError as exc:
+            print(f"hrc demo: the models in {directory} are unusable ({exc}); rebuilding", file=out)
+            missing = True
+    if not missing:
+        return directory
+    variants = {"fusion": options.variant, "safety": options.variant}
+    variants["contact"] = options.contact_variant
+    print(
+        f"hrc demo: building models into {directory} (first run; needs torch, the train "
+        f"extra): {', '.join(f'{k}={v}' for k, v in variants.items())}",
+        file=out,
+        flush=True,
+    )
+    for name, variant in variants.items():
+        argv = [options.python, "-m", "hrc", "export", "--model", name, "--variant", variant]
+        result = subprocess.run(
+            [*argv, "--out", str(directory)], capture_output=True, text=True, check=False
+        )
+        if result.returncode != 0:
+            raise ConfigError(
+                f"hrc export --model {name} failed (status {result.returncode}); is the train "
+                f"extra installed (make demo installs it)?\n{result.stderr[-2000:]}"
+            )
+    return directory
+
+
+def model_summary(directory: Path) -> tuple[dict[str, str], list[str], dict[str, int]]:
+    """(description per model, untrained model names, fusion frame counts)."""
+    described, untrained, frames = {}, [], {}
+    for name in MODELS:
+        manifest = load_manifest(directory / f"{name}.json")
+        described[name] = f"{manifest.variant}"
+        if not manifest.trained:
+            untrained.append(name)
+        if name == "fusion":
+            frames = {
+                "frames": int(manifest.preprocessing["rgb_frames"]),
+                "skeleton_frames": int(manifest.preprocessing["skeleton_frames"]),
+            }
+    return described, untrained, frames
+
+
+# --- output -----------------------------------------------------------------------------------
+def format_instruction(ins: Instruction, *, local: bool = False) -> str:
+    """One line per instruction, e.g.::
+
+        12:00:01 cell-1 #42 CAUTION RP2 move x=1.20 y=0.40 th=0.00 speed=0.30 | plan
+        safety=observation contact=no_contact eq1=no | production=part_picking
+        communication=robot_guiding | cameras cam-0=passing cam-1=fail* ntu=observation
+    (``*`` marks a camera whose state is not fresh.)
+    """
+    cmd = ins.command
+    where = ""
+    if cmd.target is not None:
+        where = f" x={cmd.target.x:.2f} y={cmd.target.y:.2f} th={cmd.target.theta:.2f}"
+    b = ins.basis
+    eq1 = {None: "-", True: "yes", False: "no"}[b.contact_threshold]
+    cams = " ".join(
+        f"{cam}={state.state.value if state.state else '-'}{'' if state.fresh else '*'}"
+        for cam, state in sorted(b.cameras.items())
+    )
+    parts = [
+        f"{ins.issued_at.astimezone().strftime('%H:%M:%S')} {ins.cell_id} #{ins.seq} "
+        f"{ins.safety_level.value.upper()} {ins.plan.value if ins.plan else '-'} "
+        f"{cmd.kind.value}{where} speed={cmd.speed_scale:.2f}",
+        f"{b.reason.value}{' (local: cloud unreachable)' if local else ''}",
+        f"safety={_v(b.safety_state)} contact={_v(b.contact)} eq1={eq1}",
+        f"production={_v(b.production_action)} communication={_v(b.communication_action)}",
+        f"cameras {cams or '-'}",
+    ]
+    return " | ".join(parts)
+
+
+def _v(value: object) -> str:
+    return "-" if value is None else str(getattr(value, "value", value))
+
+
+# --- the demo ---------------------------------------------------------------------------------
+def run_demo(options: DemoOptions, out: TextIO | None = None) -> int:
+    """Run until Ctrl-C/SIGTERM (exit 0) or ``duration`` (exit 0 if instructions based on
+    predictions arrived, else 1)."""
+    out = out or sys.stdout
+    var = options.var
+    logs = var / "logs"
+    logs.mkdir(parents=True, exist_ok=True)
+    models = ensure_models(options, out)
+    described, untrained, frames = model_summary(models)
+
+    cloud_port = _port(options.cloud_port)
+    zenoh_port = _port(options.zenoh_port)
+    http_port = _port(options.edge_http_port)
+    token = secrets.token_urlsafe(24)
+    env = dict(os.environ)
+    env.update(
+        {
+            "HRC_CLOUD_DEV_TOKEN": token,
+            "HRC_DATABASE_URL": f"sqlite:///{(var / 'cloud.db').resolve()}",
+            "HRC_CLOUD_TOKEN": token,  # the edge's; the dev token is an admin token
+            "PYTHONUNBUFFERED": "1",
+        }
+    )
+    hrc = [options.python, "-m", "hrc"]
+    endpoint = f"tcp/127.0.0.1:{zenoh_port}"
+    children: list[Child] = []
+    stop = threading.Event()
+    previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+
+    def start(name: str, argv: list[str]) -> Child:
+        child = Child(name, argv, logs, env)
+        children.append(child)
+        return child
+
+    ok = False
+    try:
+        cloud = start("cloud", [*hrc, "cloud", "--dev", "--host", "127.0.0.1", "--port",
+                                str(cloud_port)])  # fmt: skip
+        cloud_url = cloud.wait_for("HRC_CLOUD_URL", options.start_timeout)
+        edge = start(
+            "edge",
+            [
+                *hrc, "edge", "--models", str(models), "--cloud-url", cloud_url,
+                "--zenoh-listen", endpoint, "--spool", str(var / "spool"),
+                "--http-port", str(http_port), "--edge-id", "demo-edge", "--cell", CELL,
+                "--frames", str(frames["frames"]),
+                "--skeleton-frames", str(frames["skeleton_frames"]),
+                "--stride", str(options.stride),
+            ],
+        )  # fmt: skip
+        edge_http = edge.wait_for("HRC_EDGE_HTTP", options.start_timeout)
+        start(
+            "synthetic",
+            # A finite --duration with --loop: the publishing loop needs a finite period.
+            [*hrc, "sim", "synthetic", "--cell", CELL, "--camera", "cam", "--cameras", "2",
+             "--robot", ROBOT, "--zenoh-connect", endpoint, "--realtime", "--loop",
+             "--duration", "120"],
+        )  # fmt: skip
+        ntu = options.ntu.resolve() if options.ntu is not None else None
+        cameras = "cam-0, cam-1 (synthetic)"
+        if ntu is not None and ntu.is_file():
+            start(
+                "ntu",
+                [*hrc, "sim", "ntu", str(ntu), "--cell", CELL, "--camera", "ntu",
+                 "--zenoh-connect", endpoint, "--realtime", "--loop"],
+            )  # fmt: skip
+            cameras += f", ntu (real NTU RGB+D clip {ntu.stem})"
+        else:
+            print(f"hrc demo: NTU clip not found at {ntu}; running without it", file=out)
+        _banner(out, cloud_url, edge_http, endpoint, cameras, described, untrained, var)
+        ok = _follow(cloud_url, token, options, stop, out)
+    except KeyboardInterrupt:
+        ok = True  # Ctrl-C is the normal way out
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        print("hrc demo: stopping ...", file=out, flush=True)
+        for child in reversed(children):
+            status = child.stop()
+            print(f"hrc demo: {child.name} stopped (status {status})", file=out, flush=True)
+    return 0 if ok else 1
+
+
+def _banner(
+    out: TextIO,
+    cloud_url: str,
+    edge_http: str,
+    endpoint: str,
+    cameras: str,
+    described: dict[str, str],
+    untrained: list[str],
+    var: Path,
+) -> None:
+    lines = [
+        f"hrc demo: cloud    {cloud_url}   (API docs {cloud_url}/docs; dev admin token in "
+        f"{var / 'logs' / 'cloud.log'})",
+        f"hrc demo: edge     {edge_http}/metrics   {edge_http}/readyz",
+        f"hrc demo: zenoh    {endpoint}",
+        f"hrc demo: cameras  {CELL}: {cameras}",
+        f"hrc demo: robot    {CELL}/{ROBOT} (synthetic 200 Hz telemetry)",
+        "hrc demo: models   " + ", ".join(f"{k}={v}" for k, v in described.items()),
+    ]
+    if untrained:
+        lines.append(
+            f"hrc demo: UNTRAINED MODELS: {', '.join(untrained)} have random weights; their "
+            "labels are not meaningful (the pipeline is real, the predictions are not)"
+        )
+    lines.append(f"hrc demo: logs in {var / 'logs'}; instructions for {CELL} follow (Ctrl-C stops)")
+    print("\n".join(lines), file=out, flush=True)
+
+
+def _follow(
+    cloud_url: str,
+    token: str,
+    options: DemoOptions,
+    stop: threading.Event,
+    out: TextIO,
+) -> bool:
+    """Print instructions until ``stop`` or the duration; True if any rested on predictions."""
+    from shared.robot_client import RobotClient
+
+    deadline = None if options.duration is None else time.monotonic() + options.duration
+    based = 0
+    last_text, last_at = "", 0.0
+    with RobotClient(cloud_url, token, CELL, wait=1.0) as client:
+        while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
+            ins = client.next()
+            line = format_instruction(ins, local=client.last_was_local)
+            # The cloud issues a new seq for every prediction; print what changed, and the
+            # unchanged state again every REPEAT_S so the output shows it is alive.
+            text = line.split(" | ", 1)[0].split(" ", 3)[-1] + line.split(" | ", 1)[-1]
+            now = time.monotonic()
+            if text != last_text or now - last_at >= REPEAT_S:
+                print(line, file=out, flush=True)
+                last_text, last_at = text, now
+            if ins.basis.prediction_ids and not client.last_was_local:
+                based += 1
+    if deadline is not None:
+        print(f"hrc demo: {based} instructions based on edge predictions", file=out, flush=True)
+    return deadline is None or based > 0
