@@ -122,11 +122,8 @@ class Image:
                 f"image encoding: expected one of {RGB_ENCODINGS}, got {self.encoding!r}"
             )
         for side in ("width", "height"):
-            value = getattr(self, side)
-            if type(value) is not int or not 1 <= value <= MAX_IMAGE_SIDE:
-                raise WireError(
-                    f"image {side}: expected an integer 1..{MAX_IMAGE_SIDE}, got {value!r}"
-                )
+            value = _count(f"image {side}", getattr(self, side), 1, MAX_IMAGE_SIDE)
+            object.__setattr__(self, side, value)
         if not isinstance(self.data, bytes):
             raise WireError(f"image data: expected bytes, got {type(self.data).__name__}")
         magic = _MAGIC.get(self.encoding)
