@@ -433,3 +433,33 @@ def test_building_an_invalid_message_is_refused_before_it_reaches_the_wire() -> 
 
 def test_wire_error_is_an_hrc_error() -> None:
     assert issubclass(WireError, HrcError)
+
+
+def test_public_surface_is_pinned() -> None:
+    import shared.keys
+    import shared.wire
+
+    assert set(shared.wire.__all__) == {
+        "DEPTH_ENCODINGS", "MAX_BODIES", "MAX_CALIBRATION_BYTES", "MAX_FRAME_BYTES",
+        "MAX_IMAGE_SIDE", "MAX_JOINTS_BYTES", "MAX_JOINT_SAMPLES", "RGB_ENCODINGS", "ROBOT_DOF",
+        "SCHEMA_VERSION", "Body", "Frame", "Image", "JointSamples", "WireError",
+        "decode_calibration", "decode_frame", "decode_joints", "encode_calibration",
+        "encode_frame", "encode_joints",
+    }  # fmt: skip
+    assert set(shared.keys.__all__) == {
+        "ROOT", "KeyExprError", "Stream", "StreamKey", "camera_calibration_key",
+        "camera_frame_key", "edge_prediction_key", "key", "parse_key", "robot_joints_key",
+        "wildcard",
+    }  # fmt: skip
+
+
+def test_the_codec_imports_no_cv2_zenoh_or_edge() -> None:
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, shared.wire, shared.keys; "
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('cv2', 'zenoh', 'edge')))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
