@@ -143,7 +143,8 @@ class AzureKinectSource:
         return [self.calibration_key, *keys] if self.calibration is not None else keys
 
     def schedule(self) -> Iterator[Scheduled]:
-        """Frames as the device delivers them; ``at`` 0 so the loop never waits on its clock."""
+        """Frames as the device delivers them, ``at`` on the device clock (so pacing never waits
+        longer than the device did, and latched calibrations are re-published)."""
         calibration_id = self.calibration.id if self.calibration is not None else None
         if self.calibration is not None:
             yield Scheduled(0.0, self.calibration_key, self.calibration)
@@ -165,4 +166,4 @@ class AzureKinectSource:
                 bodies=bodies,
                 calibration_id=calibration_id,
             )
-            yield Scheduled(0.0, self.frame_key, frame)
+            yield Scheduled(frame.t, self.frame_key, frame)
