@@ -15,6 +15,7 @@ in a child process; this process never imports torch. Untrained models are said 
 
 from __future__ import annotations
 
+import json
 import os
 import secrets
 import signal
@@ -176,16 +177,22 @@ def ensure_models(options: DemoOptions, out: TextIO) -> Path:
         file=out,
         flush=True,
     )
-    for name, variant in variants.items():
-        argv = [options.python, "-m", "hrc", "export", "--model", name, "--variant", variant]
-        result = subprocess.run(
-            [*argv, "--out", str(directory)], capture_output=True, text=True, check=False
+    # One child process for the three exports (torch is imported once, never here).
+    code = (
+        "import json, sys; from pathlib import Path; from edge.train.export import export_all; "
+        "export_all(Path(sys.argv[1]), json.loads(sys.argv[2]))"
+    )
+    result = subprocess.run(
+        [options.python, "-c", code, str(directory), json.dumps(variants)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    if result.returncode != 0:
+        raise ConfigError(
+            f"exporting the demo models failed (status {result.returncode}); is the train "
+            f"extra (torch) installed? make demo installs it.\n{result.stderr[-2000:]}"
         )
-        if result.returncode != 0:
-            raise ConfigError(
-                f"hrc export --model {name} failed (status {result.returncode}); is the train "
-                f"extra installed (make demo installs it)?\n{result.stderr[-2000:]}"
-            )
     return directory
 
 
