@@ -12,9 +12,12 @@ import asyncio
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 
-from fastapi import FastAPI, Request
+from fastapi import FastAPI, Request, Response
+from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from fastapi.routing import APIRoute
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from cloud.api import root_router
 from cloud.auth import Role, TokenEntry, TokenTable, read_tokens_file
@@ -116,6 +119,26 @@ def _install_handlers(app: FastAPI, metrics: Metrics) -> None:
             for e in errors
         ]
         return JSONResponse({"detail": detail}, status_code=422)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def http_error(request: Request, exc: StarletteHTTPException) -> Response:
+        if exc.status_code == 400 and exc.__cause__ is not None:
+            # FastAPI's "error parsing the body" (e.g. bytes that are not UTF-8): an invalid
+            # body like any other, so 422 as well.
+            metrics.rejected.labels("422").inc()
+            detail = [{"loc": ["body"], "msg": "body is not UTF-8 JSON", "type": "json_invalid"}]
+            return JSONResponse({"detail": detail}, status_code=422)
+        if exc.status_code == 405:
+            # Starlette names only the first route's methods when one path has several
+            # routes (GET and PUT /v1/cdm/rules): name them all.
+            path = request.url.path
+            allowed = sorted(
+                {m for r in app.routes if isinstance(r, APIRoute) and r.path_regex.match(path)
+                 for m in r.methods}
+            )  # fmt: skip
+            headers = {**(exc.headers or {}), "Allow": ", ".join(allowed)}
+            return JSONResponse({"detail": exc.detail}, status_code=405, headers=headers)
+        return await http_exception_handler(request, exc)
 
     @app.exception_handler(OverloadedError)
     async def overloaded(request: Request, exc: OverloadedError) -> JSONResponse:

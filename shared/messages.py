@@ -10,7 +10,16 @@ import math
 from datetime import datetime
 from typing import Annotated, Generic, TypeVar
 
-from pydantic import AfterValidator, AwareDatetime, BaseModel, ConfigDict, Field, StringConstraints
+from pydantic import (
+    AfterValidator,
+    AwareDatetime,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    Strict,
+    StringConstraints,
+)
 
 from shared.vocab import (
     Action,
@@ -61,7 +70,19 @@ def _finite(v: float) -> float:
     return v
 
 
-Finite = Annotated[float, AfterValidator(_finite)]
+# Strict: a JSON number only (no "0.5" strings, no booleans), as the schema says.
+Finite = Annotated[float, Strict(), AfterValidator(_finite)]
+
+
+def _time_text(v: object) -> object:
+    # A wire time is RFC 3339 text (or a datetime from Python code), never a bare number.
+    if isinstance(v, (str, datetime)):
+        return v
+    raise ValueError("must be an RFC 3339 date-time string")
+
+
+#: A time on the wire: RFC 3339 with an offset.
+WireTime = Annotated[AwareDatetime, BeforeValidator(_time_text)]
 
 L = TypeVar("L", Action, SafetyState, ContactType)
 
@@ -75,7 +96,7 @@ class Estimate(_Strict, Generic[L]):
     """A classifier's top label and its confidence."""
 
     label: L
-    confidence: float = Field(ge=0.0, le=1.0)
+    confidence: float = Field(ge=0.0, le=1.0, strict=True)
 
 
 ActionEstimate = Estimate[Action]
@@ -90,7 +111,7 @@ class Prediction(_Strict):
     cell_id: Id
     camera_id: Id
     edge_id: Id
-    captured_at: AwareDatetime = Field(description="Capture time of the newest frame, RFC 3339.")
+    captured_at: WireTime = Field(description="Capture time of the newest frame, RFC 3339.")
     action: ActionEstimate | None = None
     safety: SafetyEstimate | None = None
     contact: ContactEstimate | None = None
@@ -99,6 +120,7 @@ class Prediction(_Strict):
     )
     contact_threshold: bool | None = Field(
         default=None,
+        strict=True,
         description="P2 eq. (1) on tau_ext fired (|tau_ext| > epsilon on some joint); null if "
         "no telemetry.",
     )

@@ -16,5 +16,13 @@ _TEXT = {
 }
 
 
-def errors(*codes: int) -> dict[int | str, dict[str, Any]]:
+def errors(*codes: int, json_ref: bool = False) -> dict[int | str, dict[str, Any]]:
+    """Error responses (JSON ``{"detail": ...}``). ``json_ref`` for routes whose own media
+    type is not JSON (SSE): there FastAPI would file a ``model`` under that media type."""
+    if json_ref:
+        schema = {"$ref": "#/components/schemas/ErrorBody"}  # defined by the other routes
+        return {
+            c: {"description": _TEXT[c], "content": {"application/json": {"schema": schema}}}
+            for c in codes
+        }
     return {c: {"model": ErrorBody, "description": _TEXT[c]} for c in codes}

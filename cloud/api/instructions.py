@@ -46,7 +46,7 @@ async def get_instruction(
 @router.get(
     "/cells/{cell_id}/instructions/stream",
     response_class=EventSourceResponse,
-    responses=errors(401, 403),
+    responses=errors(401, 403, json_ref=True),
     summary="The cell's instructions as server-sent events (event: instruction, id: seq)",
 )
 async def stream_instructions(

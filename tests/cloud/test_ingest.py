@@ -119,7 +119,15 @@ def test_invalid_predictions_are_422_naming_the_field(server, change, field):
 
 @pytest.mark.parametrize(
     "content",
-    [b"{not json", b"[]", b'{"predictions": []}', b'{"predictions": "x"}', b"", b"\xff\xfe"],
+    [
+        b"{not json",
+        b"[]",
+        b'{"predictions": []}',
+        b'{"predictions": "x"}',
+        b"",
+        b"\xff\xfe",
+        b"\x8f\x06\xa4\x04Ml>\xc0",  # not UTF-8 at all
+    ],
 )
 def test_malformed_bodies_are_422_and_the_service_goes_on(server, content):
     with server.client(EDGE) as c:
