@@ -69,10 +69,8 @@ def _bench_one(
     flops = count_flops(model, spec.example_inputs(batch=1))
     out_dir = model_dir / variant
     need_int8 = any(RUNTIMES[k].needs_int8 for k in args.runtimes)
-    have = (out_dir / manifest_file(name)).is_file() and (
-        not need_int8 or (out_dir / manifest_file(name, "int8")).is_file()
-    )
-    if not have:
+    precisions = ["fp32", "int8"] if need_int8 else ["fp32"]
+    if not all(_reusable(out_dir / manifest_file(name, p), spec) for p in precisions):
         export_model(
             name, variant, out_dir, int8=need_int8, calibration_samples=8, held_out_samples=8
         )
@@ -116,6 +114,20 @@ def _bench_one(
         }
         result["runs"].append(entry)
     return result
+
+
+def _reusable(path: Path, spec: Any) -> bool:
+    """An earlier export of the same variant and architecture version, intact."""
+    from edge.errors import ManifestError
+    from edge.manifest import load_manifest
+
+    if not path.is_file():
+        return False
+    try:
+        manifest = load_manifest(path)
+    except ManifestError:
+        return False
+    return (manifest.variant, manifest.version) == (spec.variant, spec.version)
 
 
 def _goals(results: list[dict[str, Any]]) -> list[dict[str, Any]]:

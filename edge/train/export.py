@@ -219,6 +219,9 @@ def export_model(
     )
     fp32_path = out_dir / manifest_file(name)
     _write_manifest(fp32_path, fp32)
+    # An older int8 pair was quantised from another fp32 file: never leave it beside this one.
+    for stale in (out_dir / manifest_file(name, "int8"), out_dir / onnx_file(name, "int8")):
+        stale.unlink(missing_ok=True)
     if not int8:
         return ExportResult(fp32=fp32, fp32_path=fp32_path)
 

@@ -245,3 +245,10 @@ def test_hrc_export_cli_reports_an_unknown_variant_in_one_line_and_fails(tmp_pat
     assert proc.returncode == 1
     assert "ConfigError: model 'safety' has no variant 'huge'" in proc.stderr
     assert not any(tmp_path.iterdir())
+
+
+def test_fp32_export_removes_an_older_int8_pair_quantised_from_another_file(tmp_path):
+    export_model("contact", "tiny", tmp_path, int8=True, calibration_samples=4, held_out_samples=4)
+    assert (tmp_path / "contact.int8.json").is_file()
+    export_model("contact", "tiny", tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["contact.json", "contact.onnx"]
