@@ -22,6 +22,7 @@ import numpy as np
 from edge.errors import ConfigError, ModelError
 
 __all__ = [
+    "MIN_INT8_CONV_CHANNELS",
     "agreement",
     "load_dataset",
     "ort_session",
@@ -184,11 +185,29 @@ def agreement(
     }
 
 
-def _nodes_of_type(path: Path, *op_types: str) -> list[str]:
+#: Convolutions with fewer input channels per group than this stay float: onnxruntime's int8
+#: kernels are slower than its fp32 ones there (the safety net's 3-channel 7x7x7 conv 1 took
+#: 1.6x its fp32 time in int8, measured), and they hold a negligible share of the weights.
+MIN_INT8_CONV_CHANNELS = 16
+
+
+def _float_nodes(path: Path) -> list[str]:
+    """Nodes that stay float: Softmax (int8 probabilities would move in steps of 1/256),
+    BatchNormalization the exporter could not fold (rank-1 weights have no channel axis to
+    quantise per channel), and convolutions with few input channels."""
     import onnx
 
     graph = onnx.load(str(path), load_external_data=False).graph
-    return [node.name for node in graph.node if node.op_type in op_types]
+    weights = {init.name: list(init.dims) for init in graph.initializer}
+    keep = []
+    for node in graph.node:
+        if node.op_type in ("Softmax", "BatchNormalization"):
+            keep.append(node.name)
+        elif node.op_type == "Conv":
+            dims = weights.get(node.input[1]) if len(node.input) > 1 else None
+            if dims is not None and len(dims) > 1 and dims[1] < MIN_INT8_CONV_CHANNELS:
+                keep.append(node.name)
+    return keep
 
 
 def quantize_int8(
@@ -218,10 +237,7 @@ def quantize_int8(
             # Its symbolic shape inference (meant for transformers) fails on the fusion
             # graph's reshapes; the CNNs need only ONNX's own.
             quant_pre_process(str(fp32_path), str(prepared), skip_symbolic_shape=True)
-            # Softmax stays float (int8 probabilities would have steps of 1/256), and so does
-            # any BatchNormalization the exporter could not fold (rank-1 weights have no
-            # channel axis to quantise per channel).
-            keep_float = _nodes_of_type(prepared, "Softmax", "BatchNormalization")
+            keep_float = _float_nodes(prepared)
             quantize_static(
                 str(prepared),
                 str(int8_path),
