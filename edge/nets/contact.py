@@ -129,6 +129,9 @@ class ContactCNN(nn.Module):
 
 VARIANTS: dict[str, ContactConfig] = {
     "full": ContactConfig(window=200),
+    # The same network: full already runs far above the speed goal on 2 cores. It exists so
+    # that one variant name ("edge") serves all three models (docker's MODEL_VARIANT).
+    "edge": ContactConfig(window=200),
     "w100": ContactConfig(window=100),
     "w300": ContactConfig(window=300),
     "tiny": ContactConfig(window=200, conv_channels=(16, 16, 16, 16), dense=16),

@@ -29,7 +29,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=Path,
         help=".npz with one array per input for int8 calibration (default: synthetic)",
     )
-    p.add_argument("--calibration-samples", type=int, default=32, help="synthetic only")
+    p.add_argument(
+        "--calibration-samples",
+        type=int,
+        default=32,
+        help="synthetic calibration and held-out samples, each (default 32)",
+    )
     p.add_argument("--weights", type=Path, help="torch state dict (default: random init)")
     p.set_defaults(func=_run)
 
