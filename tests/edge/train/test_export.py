@@ -16,6 +16,7 @@ import torch
 
 from edge.errors import ConfigError, ManifestError
 from edge.manifest import load_manifest
+from edge.nets.registry import MODELS as MODEL_ENTRIES
 from edge.nets.registry import net_spec
 from edge.train.export import export_model, op_counts
 from shared.vocab import Action, ContactType, SafetyState
@@ -23,6 +24,7 @@ from shared.vocab import Action, ContactType, SafetyState
 REPO = Path(__file__).resolve().parents[3]
 VOCAB = {"fusion": Action, "safety": SafetyState, "contact": ContactType}
 MODELS = sorted(VOCAB)
+SLOW = ("fusion", "full")
 
 
 def _session(path: Path) -> ort.InferenceSession:
@@ -147,17 +149,11 @@ def _randomised_state(name: str, variant: str, seed: int) -> tuple[torch.nn.Modu
     return model.eval(), state
 
 
+#: Every variant of every model; the full fusion net (seconds per clip in torch) is slow.
 PARITY = [
-    ("safety", "tiny"),
-    ("safety", "edge"),
-    ("safety", "full"),
-    ("contact", "tiny"),
-    ("contact", "full"),
-    ("contact", "w100"),
-    ("contact", "w300"),
-    ("fusion", "tiny"),
-    ("fusion", "edge"),
-    pytest.param("fusion", "full", marks=pytest.mark.slow),
+    pytest.param(name, variant, marks=[pytest.mark.slow] if (name, variant) == SLOW else [])
+    for name in MODELS
+    for variant in sorted(MODEL_ENTRIES[name].load().VARIANTS)
 ]
 
 
@@ -170,7 +166,7 @@ def test_onnxruntime_matches_torch_within_1e4_relative_error(tmp_path, name, var
     session = _session(tmp_path / result.fp32.onnx_file)
     spec = net_spec(name, variant)
     # The full fusion net takes seconds per clip in torch: one batch size is enough there.
-    for batch in (1,) if (name, variant) == ("fusion", "full") else (1, 3):
+    for batch in (1,) if (name, variant) == SLOW else (1, 3):
         inputs = _random_inputs(name, variant, batch, seed=batch)
         got = session.run(list(spec.output_names), inputs)
         with torch.inference_mode():
