@@ -10,7 +10,9 @@ For each due camera (``edge.ingest.TickRequest``):
    fusion model's size) and ``safety_clip`` (the newest 3 frames, 320x180, every skeleton
    drawn on). Colour pixels of joints come from the frame or from the calibration.
 3. Only the frames those builders index are decoded (``_DecodedHistory``), through a small
-   LRU, so a frame sampled again at the next tick is not decoded again.
+   LRU, so a frame sampled again at the next tick is not decoded again; frames much larger
+   than the models need are decoded at 1/2, 1/4 or 1/8 size (``reduction``; JPEG scales in
+   the DCT domain, 3-4x faster than a full 1080p decode), their joints' pixels scaled alike.
 4. Cameras due together run as one batch per model (fusion, safety).
 5. The prediction: top action and safety state with their probabilities, the latest
    contact result of the cell's robot(s) with P2 eq. (1) beside it, the operator's SpineBase
@@ -30,6 +32,7 @@ start) keeps a restarted edge from reusing the ids of an earlier run.
 from __future__ import annotations
 
 import collections
+import dataclasses
 import hashlib
 import logging
 import time
@@ -44,7 +47,7 @@ from edge.inference import ModelSet
 from edge.ingest import FrameEntry, TickRequest
 from edge.metrics import EdgeMetrics
 from edge.preprocess.clips import fusion_input, safety_clip
-from edge.preprocess.draw import SAFETY_FRAMES
+from edge.preprocess.draw import SAFETY_FRAMES, SAFETY_HEIGHT
 from edge.preprocess.errors import PreprocessError
 from edge.preprocess.projection import operator_position
 from edge.sampler import select_indices
@@ -93,8 +96,10 @@ class Predictor:
         skeleton_frames: int,
         max_bodies: int,
         decoded_cache: int | None = None,
+        decode_reduce: int | None = None,
     ) -> None:
         self.models = models
+        self.decode_reduce = decode_reduce
         # Per camera: enough for one tick's frames (N sampled + the 3 newest for safety).
         self.decoded_cache = decoded_cache or frames + SAFETY_FRAMES
         self._decoded: dict[tuple[str, str], collections.OrderedDict[int, FrameEntry]] = {}
@@ -183,6 +188,36 @@ class Predictor:
         )
 
     # --- pre-processing ---------------------------------------------------------------------
+    def reduction(self, entry: FrameEntry) -> int:
+        """Decode frames at 1/f of their size when they are much larger than the models need:
+        the largest f in 1, 2, 4, 8 that keeps the image at least four fusion crops high (a
+        person a quarter of the frame high keeps full resolution) and at least the safety
+        input high. A fixed ``decode_reduce`` overrides it (1: always full size)."""
+        w, h = entry.rgb.width, entry.rgb.height
+        if self.decode_reduce is not None:
+            f = self.decode_reduce
+        else:
+            need = max(4 * self.models.fusion_size[0], SAFETY_HEIGHT)
+            f = next((f for f in (8, 4, 2) if h // f >= need), 1)
+        while f > 1 and min(w, h) < 8 * f:
+            f //= 2
+        return f
+
+    def _bodies_at_scale(self, entry: FrameEntry) -> tuple[Body, ...]:
+        """The frame's bodies with their colour pixels in the reduced image's coordinates."""
+        f = self.reduction(entry)
+        if f == 1 or not any(b.pixels is not None for b in entry.bodies):
+            return entry.bodies
+        key = ("bodies", f)
+        if key not in entry.cache:
+            entry.cache[key] = tuple(
+                b
+                if b.pixels is None
+                else dataclasses.replace(b, pixels=(np.asarray(b.pixels) + 0.5) / f - 0.5)
+                for b in entry.bodies
+            )
+        return entry.cache[key]
+
     def _prepare(self, r: TickRequest) -> _Prepared:
         prepared = _Prepared(request=r)
         if not r.frames[-1].bodies:
@@ -191,7 +226,7 @@ class Predictor:
         m = self.models
         height, width = m.fusion_size
         images = _DecodedHistory(r, self)
-        bodies = [entry.bodies for entry in r.frames]
+        bodies = [self._bodies_at_scale(entry) for entry in r.frames]
         fusion = fusion_input(
             images,
             bodies,
@@ -255,13 +290,14 @@ class _DecodedHistory(Sequence[np.ndarray]):
     def _decode(self, entry: FrameEntry) -> np.ndarray:
         r, metrics = self._r, self._p.metrics
         try:
-            image = decode_rgb(entry.rgb)
+            image = decode_rgb(entry.rgb, self._p.reduction(entry))
         except WireError as exc:
             if "bad" not in entry.cache:
                 entry.cache["bad"] = True
                 metrics.frames_dropped.labels(reason="bad_image").inc()
                 log.warning("frame %s of %s/%s: %s", entry.seq, r.cell, r.camera, exc)
-            return np.zeros((entry.rgb.height, entry.rgb.width, 3), np.uint8)
+            f = self._p.reduction(entry)
+            return np.zeros((entry.rgb.height // f, entry.rgb.width // f, 3), np.uint8)
         metrics.images_decoded.labels(r.camera).inc()
         return image
 

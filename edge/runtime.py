@@ -106,6 +106,7 @@ class EdgeRuntime:
             frames=s.frames,
             skeleton_frames=s.skeleton_frames,
             max_bodies=s.max_bodies,
+            decode_reduce=s.decode_reduce,
         )
         self.health: HealthServer | None = None
         self.session: Any = None

@@ -87,6 +87,11 @@ class EdgeSettings(BaseSettings):
         default=1.0, gt=0, description="A contact result older than this is not reported."
     )
 
+    decode_reduce: Literal[1, 2, 4, 8] | None = Field(
+        default=None,
+        description="Decode frames at 1/f size; None: chosen per frame from the model sizes.",
+    )
+
     # --- inference --------------------------------------------------------------------------
     precision: Literal["fp32", "int8"] = Field(
         default="fp32", description="Which exported files to load: NAME.json or NAME.int8.json."

@@ -18,7 +18,14 @@ import numpy as np
 from edge.sources.errors import SourceError
 from shared.wire import MAX_IMAGE_SIDE, Image, WireError
 
-__all__ = ["decode_depth", "decode_rgb", "encode_depth", "encode_rgb", "image_size"]
+__all__ = [
+    "decode_depth",
+    "decode_rgb",
+    "encode_depth",
+    "encode_rgb",
+    "image_size",
+    "reduced_size",
+]
 
 # JPEG start-of-frame markers that carry the image size (SOF0..SOF15 less DHT, JPG, DAC).
 _SOF = {0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xCB, 0xCD, 0xCE, 0xCF}
@@ -78,18 +85,58 @@ def _imdecode(image: Image, flags: int, what: str) -> np.ndarray:
     return pixels
 
 
-def decode_rgb(image: Image) -> np.ndarray:
-    """(H, W, 3) uint8 RGB pixels of a colour image; ``WireError`` if malformed or mis-sized."""
+#: ``decode_rgb(reduce=...)``: cv2's reduced-size decoding (JPEG scales in the DCT domain).
+_REDUCED = {
+    1: cv2.IMREAD_COLOR,
+    2: cv2.IMREAD_REDUCED_COLOR_2,
+    4: cv2.IMREAD_REDUCED_COLOR_4,
+    8: cv2.IMREAD_REDUCED_COLOR_8,
+}
+
+
+def reduced_size(width: int, height: int, reduce: int) -> tuple[int, int]:
+    """The (width, height) of a raw image reduced by ``decode_rgb``: each side divided,
+    rounded down (at least 1). cv2's reduced JPEG/PNG decoding may round a side up instead."""
+    return max(1, width // reduce), max(1, height // reduce)
+
+
+def _reduced_ok(shape: tuple[int, ...], width: int, height: int, reduce: int) -> bool:
+    h, w = shape[:2]
+    return w in (max(1, width // reduce), -(-width // reduce)) and h in (
+        max(1, height // reduce),
+        -(-height // reduce),
+    )
+
+
+def decode_rgb(image: Image, reduce: int = 1) -> np.ndarray:
+    """(H, W, 3) uint8 RGB pixels of a colour image; ``WireError`` if malformed or mis-sized.
+
+    ``reduce`` (1, 2, 4 or 8) decodes at 1/reduce of each side (``reduced_size``): for JPEG
+    cv2 scales in the DCT domain, several times faster than a full decode and a resize;
+    a side is divided and rounded down or (cv2's decoders, odd sizes) up.
+    """
+    if reduce not in _REDUCED:
+        raise ValueError(f"reduce: expected one of {sorted(_REDUCED)}, got {reduce!r}")
+    if reduce > 1 and min(image.width, image.height) < 8 * reduce:
+        raise ValueError(
+            f"reduce {reduce}: {image.width}x{image.height} is too small (each side must be "
+            f"at least {8 * reduce} pixels)"
+        )
     _check_declared(image, "rgb")
+    want_w, want_h = reduced_size(image.width, image.height, reduce)
     if image.encoding == "raw":
         expected = image.width * image.height * 3
         if len(image.data) != expected:
             raise WireError(f"rgb: expected {expected} raw bytes, got {len(image.data)}")
-        return np.frombuffer(image.data, np.uint8).reshape(image.height, image.width, 3)
-    bgr = _imdecode(image, cv2.IMREAD_COLOR, "rgb")
-    if bgr.shape[:2] != (image.height, image.width):
+        rgb = np.frombuffer(image.data, np.uint8).reshape(image.height, image.width, 3)
+        if reduce == 1:
+            return rgb
+        return cv2.resize(rgb, (want_w, want_h), interpolation=cv2.INTER_AREA)
+    bgr = _imdecode(image, _REDUCED[reduce], "rgb")
+    if not _reduced_ok(bgr.shape, image.width, image.height, reduce):
         raise WireError(
             f"rgb: declared {image.width}x{image.height}, decoded {bgr.shape[1]}x{bgr.shape[0]}"
+            + (f" at 1/{reduce}" if reduce > 1 else "")
         )
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 

@@ -1,0 +1,273 @@
+"""``hrc bench edge``: what the edge runtime costs, printed (table or ``--json``).
+
+- ``models``: onnxruntime time per call of each model of a model directory, batch 1 and
+  batch ``--cameras`` (several cameras due together), median and p90 of ``--repeat`` calls.
+- ``tick``: the worker's time for one tick of ``--cameras`` cameras (decode the sampled
+  JPEG frames, crop, skeleton, overlay, fusion + safety), on a rolling history that gets
+  ``--stride`` new frames of ``--size`` per tick, as in operation (decoded-frame cache on).
+  The frames are the NTU clip's (JPEG quality 90) when ``../shared/data`` is there.
+- ``uplink``: predictions/s from ``put()`` to acknowledged by a real ``hrc cloud --dev``
+  child (SQLite in a temporary directory), through the disk spool.
+- ``replay``: predictions/s draining a spool pre-filled with ``--replay`` predictions (as
+  after an outage), and the spool's append rate alone.
+
+Run it on a quiet machine; numbers from a shared box are indicative only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import secrets
+import statistics
+import sys
+import tempfile
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+
+from edge.ingest import FrameEntry, TickRequest
+from edge.metrics import EdgeMetrics
+from edge.sources.images import encode_rgb
+from shared.messages import Prediction
+from shared.wire import Body
+
+__all__ = ["main"]
+
+
+def _stats(samples: list[float]) -> dict[str, float]:
+    ordered = sorted(samples)
+    return {
+        "median_ms": 1000 * statistics.median(ordered),
+        "p90_ms": 1000 * ordered[min(len(ordered) - 1, int(0.9 * len(ordered)))],
+        "n": len(ordered),
+    }
+
+
+def _body(seq: int, width: int, height: int) -> Body:
+    rng = np.random.default_rng(seq)
+    joints = rng.normal(0.0, 0.25, (25, 3)).astype(np.float32)
+    joints[:, 2] += 3.0
+    f = 1.05 * width
+    pixels = np.stack(
+        [joints[:, 0] / joints[:, 2] * f + width / 2, joints[:, 1] / joints[:, 2] * f + height / 2],
+        axis=1,
+    ).astype(np.float32)
+    return Body(id="op", joints=joints, tracked=np.full(25, 2, np.uint8), pixels=pixels)
+
+
+def bench_models(models, cameras: int, repeat: int) -> dict[str, dict]:
+    out = {}
+    h, w = models.fusion_size
+    n = models.fusion.manifest.input("rgb").shape[2]
+    ns = models.fusion.manifest.input("skeleton").shape[2]
+    m = models.fusion.manifest.input("skeleton").shape[4]
+    window = models.contact.manifest.input("window").shape[1]
+    for batch in sorted({1, cameras}):
+        feeds = {
+            "fusion": lambda b=batch: models.fusion.run(
+                rgb=np.zeros((b, 3, n, h, w), np.float32),
+                skeleton=np.zeros((b, 3, ns, 25, m), np.float32),
+            ),
+            "safety": lambda b=batch: models.safety.run(
+                frames=np.zeros((b, 3, 3, 180, 320), np.float32)
+            ),
+            "contact": lambda b=batch: models.contact.run(
+                window=np.zeros((b, window, 28), np.float32)
+            ),
+        }
+        for name, call in feeds.items():
+            call()  # warm-up
+            times = []
+            for _ in range(repeat):
+                started = time.perf_counter()
+                call()
+                times.append(time.perf_counter() - started)
+            out[f"{name} batch {batch}"] = _stats(times)
+    return out
+
+
+def bench_tick(models, *, cameras: int, size: tuple[int, int], stride: int, ticks: int) -> dict:
+    from edge.predictor import Predictor
+    from edge.sampler import history_needed
+
+    width, height = size
+    n = int(models.fusion.manifest.preprocessing["rgb_frames"])
+    ns = int(models.fusion.manifest.preprocessing["skeleton_frames"])
+    images = [encode_rgb(frame, quality=90) for frame in _scene_frames(width, height)]
+    predictor = Predictor(
+        models, contact=None, metrics=EdgeMetrics(), edge_id="bench", boot=1,
+        frames=n, skeleton_frames=ns, max_bodies=2,
+    )  # fmt: skip
+    keep_rgb, keep_skel = history_needed(n), history_needed(ns)
+    histories = {c: ([], []) for c in range(cameras)}
+    seq = 0
+    times = []
+    for t in range(ticks + 2):
+        for rgb, skel in histories.values():
+            for _ in range(stride):
+                body = _body(seq, width, height)
+                rgb.append(FrameEntry(seq, 1e9 + seq / 30, images[seq % 4], (body,), None))
+                skel.append((body,))
+                seq += 1
+            del rgb[:-keep_rgb], skel[:-keep_skel]
+        requests = [
+            TickRequest("bench", f"cam-{c}", t, list(rgb), list(skel), None, 0.0)
+            for c, (rgb, skel) in histories.items()
+        ]
+        started = time.perf_counter()
+        predictor.run(requests)
+        if t >= 2:  # the first two fill the history and the caches
+            times.append(time.perf_counter() - started)
+    return _stats(times)
+
+
+def _scene_frames(width: int, height: int, count: int = 4) -> list[np.ndarray]:
+    """Real frames of the NTU clip (resized to width x height) when the data is there, else
+    a smooth synthetic scene; JPEG cost depends on content, so not noise."""
+    import cv2
+
+    video = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "ntu"
+    video = video / "S001C001P001R001A001_rgb.avi"
+    frames = []
+    cap = cv2.VideoCapture(str(video)) if video.is_file() else None
+    while cap is not None and len(frames) < count:
+        ok, bgr = cap.read()
+        if not ok:
+            break
+        rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        frames.append(cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA))
+    if frames:
+        return frames
+    y, x = np.mgrid[0:height, 0:width]
+    base = np.stack([x * 255 // width, y * 255 // height, (x + y) % 256], axis=-1)
+    return [np.roll(base, 7 * k, axis=1).astype(np.uint8) for k in range(count)]
+
+
+def _prediction(i: int) -> Prediction:
+    return Prediction(
+        id=f"bench:{i}", cell_id="bench-cell", camera_id="cam", edge_id="bench",
+        captured_at=datetime.now(UTC),
+    )  # fmt: skip
+
+
+def bench_uplink(count: int, replay: int) -> dict:
+    from edge.demo import Child
+    from edge.spool import Spool
+    from edge.uplink import Uplink, UplinkConfig
+
+    out: dict = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        token = secrets.token_urlsafe(16)
+        env = {k: v for k, v in os.environ.items() if not k.startswith("HRC_")}
+        env.update(HRC_CLOUD_DEV_TOKEN=token, HRC_DATABASE_URL=f"sqlite:///{root / 'c.db'}")
+        cloud = Child(
+            "cloud", [sys.executable, "-m", "hrc", "cloud", "--dev", "--port", "0"], root, env
+        )
+        try:
+            url = cloud.wait_for("HRC_CLOUD_URL", 60)
+            config = UplinkConfig(cloud_url=url, token=token, handoff_max=count + 1)
+
+            spool = Spool(root / "spool-a")
+            started = time.perf_counter()
+            items = [(f"x{i}", _prediction(i).model_dump_json().encode()) for i in range(replay)]
+            for k in range(0, replay, 100):
+                spool.append(items[k : k + 100])
+            out["spool append /s (batches of 100)"] = replay / (time.perf_counter() - started)
+            spool.close()
+
+            up = Uplink(config, Spool(root / "spool-u"))
+            started = time.perf_counter()
+            up.start()
+            for i in range(count):
+                up.put(_prediction(i))
+            _wait(lambda: up.sent >= count, 120)
+            out["uplink put -> acknowledged /s"] = count / (time.perf_counter() - started)
+            up.stop()
+
+            spool = Spool(root / "spool-b")
+            spool.append(
+                [
+                    (f"r{i}", _prediction(count + i).model_dump_json().encode())
+                    for i in range(replay)
+                ]
+            )
+            up = Uplink(config, spool)
+            started = time.perf_counter()
+            up.start()
+            _wait(lambda: up.sent >= replay, 300)
+            out["spool replay after an outage /s"] = replay / (time.perf_counter() - started)
+            up.stop()
+        finally:
+            cloud.stop()
+    return out
+
+
+def _wait(check, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    while not check():
+        if time.monotonic() > deadline:
+            raise TimeoutError("the cloud did not acknowledge everything in time")
+        time.sleep(0.005)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="hrc bench edge", description=__doc__.split("\n\n")[0])
+    p.add_argument("--models", type=Path, default=Path("var/demo/models"))
+    p.add_argument("--cameras", type=int, default=3)
+    p.add_argument("--size", default="1920x1080", help="frame size WxH (NTU: 1920x1080)")
+    p.add_argument("--stride", type=int, default=15)
+    p.add_argument("--ticks", type=int, default=20)
+    p.add_argument("--repeat", type=int, default=20)
+    p.add_argument("--threads", type=int, default=2, help="onnxruntime intra-op threads")
+    p.add_argument("--uplink", type=int, default=2000, help="predictions through the uplink")
+    p.add_argument("--replay", type=int, default=5000, help="predictions in the spool")
+    p.add_argument("--skip", action="append", default=[], choices=["models", "tick", "uplink"])
+    p.add_argument("--json", action="store_true")
+    return p
+
+
+def main(argv: list[str]) -> int:
+    from edge.inference import ModelSet
+
+    args = _parser().parse_args(argv)
+    width, height = (int(v) for v in args.size.lower().split("x"))
+    fusion = json.loads((args.models / "fusion.json").read_text())["preprocessing"]
+    models = ModelSet.load(
+        args.models,
+        frames=int(fusion["rgb_frames"]),
+        skeleton_frames=int(fusion["skeleton_frames"]),
+        max_bodies=int(fusion["persons"]),
+        contact_window=int(json.loads((args.models / "contact.json").read_text())
+                           ["preprocessing"]["window"]),
+        threads=args.threads,
+        contact_threads=1,
+    )  # fmt: skip
+    result: dict = {"models_dir": str(args.models), "describe": models.describe()}
+    if "models" not in args.skip:
+        result["models"] = bench_models(models, args.cameras, args.repeat)
+    if "tick" not in args.skip:
+        result["tick"] = {
+            f"{c} camera(s) {width}x{height}": bench_tick(
+                models, cameras=c, size=(width, height), stride=args.stride, ticks=args.ticks
+            )
+            for c in sorted({1, args.cameras})
+        }
+    if "uplink" not in args.skip:
+        result["uplink"] = bench_uplink(args.uplink, args.replay)
+    if args.json:
+        print(json.dumps(result, indent=2))
+        return 0
+    print(f"models {args.models}: " + ", ".join(f"{k}={v}" for k, v in result["describe"].items()))
+    for section in ("models", "tick"):
+        for name, s in result.get(section, {}).items():
+            print(
+                f"{section:6} {name:32} median {s['median_ms']:8.2f} ms   p90 {s['p90_ms']:8.2f} ms"
+            )
+    for name, rate in result.get("uplink", {}).items():
+        print(f"uplink {name:32} {rate:10.0f} predictions/s")
+    return 0
