@@ -110,3 +110,41 @@ def test_a_sampled_frame_decoded_at_one_tick_is_not_decoded_again_at_the_next(mo
     second = metrics.registry.get_sample_value("hrc_edge_images_decoded_total", {"camera": "a"})
     assert first > 0
     assert second == first
+
+
+def _big_request(width=1920, height=1080) -> TickRequest:
+    """Frames of a bright person-sized box on grey, the body's pixels inside the box."""
+    import cv2
+
+    from edge.sources.images import encode_rgb
+    from shared.wire import Body
+
+    img = np.full((height, width, 3), 60, np.uint8)
+    cv2.rectangle(img, (900, 300), (1100, 900), (250, 200, 40), -1)
+    image = encode_rgb(img, quality=95)
+    rng = np.random.default_rng(1)
+    pixels = np.stack([rng.uniform(920, 1080, 25), rng.uniform(320, 880, 25)], 1)
+    joints = rng.normal(0, 0.2, (25, 3)) + np.array([0, 0, 2.5])
+    body = Body(id="op", joints=joints, tracked=np.full(25, 2, np.uint8), pixels=pixels)
+    entries = [FrameEntry(i, 1000.0 + i / 30, image, (body,), None) for i in range(15)]
+    return TickRequest("cell-1", "big", 0, entries, [(body,)] * 15, None, 0.0)
+
+
+def test_large_frames_are_decoded_reduced_and_give_the_same_crop(models):
+    full = predictor(models)
+    full.decode_reduce = 1
+    auto = predictor(models)
+    r = _big_request()
+    assert auto.reduction(r.frames[0]) == 4  # 1080 / 4 >= 4 crops of 64 rows
+    assert full.reduction(r.frames[0]) == 1
+    a = full._prepare(_big_request())
+    b = auto._prepare(_big_request())
+    # Same crop and overlay up to resampling: mean difference well below one grey level.
+    assert np.abs(a.rgb - b.rgb).mean() < 0.05
+    assert np.abs(a.safety - b.safety).mean() < 0.05
+    assert a.rgb.std() > 0.5  # the crop really holds the bright box, not padding
+
+
+def test_small_frames_are_decoded_at_full_size(models):
+    r = request("a", 3)
+    assert predictor(models).reduction(r.frames[0]) == 1
