@@ -1,0 +1,79 @@
+"""Edge settings: HRC_ environment, flags over env, lists, validation, no default secret."""
+
+from __future__ import annotations
+
+import pytest
+from pydantic import ValidationError
+
+from edge.settings import DEFAULT_CONTACT_THRESHOLDS, EdgeSettings
+
+REQUIRED = {"models": "m", "cloud_url": "http://cloud:8080", "cloud_token": "t"}
+
+
+@pytest.fixture(autouse=True)
+def clean_env(monkeypatch):
+    import os
+
+    for key in list(os.environ):
+        if key.startswith("HRC_"):
+            monkeypatch.delenv(key)
+
+
+def test_every_setting_comes_from_the_hrc_environment(monkeypatch):
+    monkeypatch.setenv("HRC_MODELS", "/models")
+    monkeypatch.setenv("HRC_CLOUD_URL", "http://cloud:8080/")
+    monkeypatch.setenv("HRC_CLOUD_TOKEN", "secret")
+    monkeypatch.setenv("HRC_ZENOH_CONNECT", "tcp/10.0.0.5:7447, tcp/10.0.0.6:7447")
+    monkeypatch.setenv("HRC_CELLS", "cell-1,cell-2")
+    monkeypatch.setenv("HRC_CONTACT_THRESHOLDS", "1,2,3,4,5,6,7")
+    monkeypatch.setenv("HRC_HTTP_PORT", "9200")
+    s = EdgeSettings()
+    assert str(s.models) == "/models"
+    assert s.cloud_url == "http://cloud:8080"
+    assert s.cloud_token.get_secret_value() == "secret"
+    assert s.zenoh_connect == ["tcp/10.0.0.5:7447", "tcp/10.0.0.6:7447"]
+    assert s.cells == ["cell-1", "cell-2"]
+    assert s.contact_thresholds == [1, 2, 3, 4, 5, 6, 7]
+    assert s.http_port == 9200
+
+
+def test_an_explicit_value_wins_over_the_environment(monkeypatch):
+    monkeypatch.setenv("HRC_EDGE_ID", "from-env")
+    assert EdgeSettings(**REQUIRED, edge_id="from-flag").edge_id == "from-flag"
+
+
+def test_the_cloud_token_has_no_default_and_is_not_printed():
+    with pytest.raises(ValidationError, match="cloud_token"):
+        EdgeSettings(models="m", cloud_url="http://c:1")
+    shown = repr(EdgeSettings(**{**REQUIRED, "cloud_token": "s3cr3t-value"}))
+    assert "s3cr3t-value" not in shown
+
+
+def test_defaults_follow_the_papers():
+    s = EdgeSettings(**REQUIRED)
+    assert (s.frames, s.skeleton_frames, s.tick_stride) == (15, 50, 15)
+    assert (s.contact_window, s.contact_stride) == (200, 10)
+    assert s.contact_thresholds == list(DEFAULT_CONTACT_THRESHOLDS)
+    assert EdgeSettings(**REQUIRED, stride=5).tick_stride == 5
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("contact_thresholds", [1.0] * 6, "7 finite positive"),
+        ("contact_thresholds", [1.0] * 6 + [-1.0], "7 finite positive"),
+        ("edge_id", "bad id/", "A-Za-z0-9"),
+        ("cells", ["ok", "no/slash"], "cell"),
+        ("cloud_url", "cloud:8080", "http"),
+        ("cloud_token", "  ", "empty"),
+        ("frames", 0, "greater than or equal"),
+    ],
+)
+def test_bad_values_are_refused_saying_what_was_expected(field, value, message):
+    with pytest.raises(ValidationError, match=message):
+        EdgeSettings(**{**REQUIRED, field: value})
+
+
+def test_listen_and_connect_are_exclusive():
+    with pytest.raises(ValidationError, match="not both"):
+        EdgeSettings(**REQUIRED, zenoh_listen=["tcp/a:1"], zenoh_connect=["tcp/b:1"])
