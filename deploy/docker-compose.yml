@@ -52,7 +52,8 @@ services:
       args:
         MODEL_VARIANT: ${MODEL_VARIANT:-edge}
     command: ["hrc", "sim", "synthetic", "--cell", "${HRC_CELL:-cell-1}", "--camera", "cam-1",
-              "--zenoh-connect", "tcp/zenoh:7447", "--realtime", "--loop"]
+              "--cameras", "2", "--robot", "robot-1",
+              "--zenoh-connect", "tcp/zenoh:7447", "--realtime"]
     depends_on:
       - zenoh
     restart: unless-stopped
