@@ -19,7 +19,7 @@ from fastapi.responses import JSONResponse
 from fastapi.routing import APIRoute
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from cloud.api import root_router
+from cloud.api import include_routes
 from cloud.auth import Role, TokenEntry, TokenTable, read_tokens_file
 from cloud.cells import CellsConfig
 from cloud.deps import Services
@@ -94,7 +94,7 @@ def create_app(
         lifespan=lifespan,
         max_body_size=settings.max_body_bytes,
     )
-    app.include_router(root_router)
+    include_routes(app)
     _install_handlers(app, metrics)
     return app
 

@@ -49,7 +49,7 @@ class Services:
     hub: Hub
 
 
-def get_services(request: Request) -> Services:
+async def get_services(request: Request) -> Services:
     return request.app.state.services
 
 
@@ -67,7 +67,7 @@ def _deny(services: Services, status: int, detail: str) -> HTTPException:
 def _authorizer(*roles: Role, cell_scoped: bool = False) -> Callable[..., Principal]:
     allowed = ", ".join(r.value for r in roles)
 
-    def authorize(
+    async def authorize(
         request: Request,
         services: ServicesDep,
         credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],

@@ -58,7 +58,9 @@ class Settings(BaseSettings):
     stream_max_seconds: float = Field(
         default=300.0, gt=0, description="An SSE stream ends after this; clients reconnect."
     )
-    queue_size: int = Field(default=1024, ge=1, description="Engine jobs waiting; more -> 503.")
+    queue_size: int = Field(
+        default=50_000, ge=1, description="Predictions waiting for the engine; more -> 503."
+    )
     group_max_predictions: int = Field(
         default=5000, ge=1, description="Most predictions committed in one transaction."
     )

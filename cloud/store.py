@@ -139,8 +139,14 @@ class Store:
             raise StoreError(f"cannot open database {parsed!r}: {exc}") from exc
         if self.dialect == "sqlite":
             event.listen(self.engine, "connect", _sqlite_pragmas)
+        self._writer: Connection | None = None
+        # Statements built once: constructing an upsert costs more than running it.
+        self._insert_new, self._upsert_instruction = _write_statements(self.dialect)
 
     def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
         self.engine.dispose()
 
     @contextmanager
@@ -160,9 +166,21 @@ class Store:
 
     @contextmanager
     def transaction(self) -> Iterator[Connection]:
-        """One write transaction: committed on exit, rolled back on any exception."""
-        with self._errors("write transaction"), self.engine.begin() as conn:
-            yield conn
+        """One write transaction: committed on exit, rolled back on any exception.
+
+        For the single writer (the engine, one transaction at a time): it keeps one
+        connection open between transactions and replaces it after a database error."""
+        with self._errors("write transaction"):
+            if self._writer is None:
+                self._writer = self.engine.connect()
+            conn = self._writer
+            try:
+                with conn.begin():
+                    yield conn
+            except Exception:
+                self._writer = None
+                conn.close()
+                raise
 
     # ---- predictions -------------------------------------------------------------------
 
@@ -187,17 +205,8 @@ class Store:
             }
             for p, received in items
         ]
-        if self.dialect in ("sqlite", "postgresql"):
-            if self.dialect == "sqlite":
-                from sqlalchemy.dialects.sqlite import insert as dialect_insert
-            else:
-                from sqlalchemy.dialects.postgresql import insert as dialect_insert
-            stmt = (
-                dialect_insert(predictions)
-                .on_conflict_do_nothing(index_elements=["id"])
-                .returning(predictions.c.id)
-            )
-            return {r[0] for r in conn.execute(stmt, rows)}
+        if self._insert_new is not None:
+            return {r[0] for r in conn.execute(self._insert_new, rows)}
         ids = [r["id"] for r in rows]
         existing = set(conn.scalars(select(predictions.c.id).where(predictions.c.id.in_(ids))))
         new = [r for r in rows if r["id"] not in existing]
@@ -243,18 +252,8 @@ class Store:
         ]
         if not rows:
             return
-        if self.dialect in ("sqlite", "postgresql"):
-            if self.dialect == "sqlite":
-                from sqlalchemy.dialects.sqlite import insert as dialect_insert
-            else:
-                from sqlalchemy.dialects.postgresql import insert as dialect_insert
-            stmt = dialect_insert(cell_instructions)
-            stmt = stmt.on_conflict_do_update(
-                index_elements=["cell_id"],
-                set_={"seq": stmt.excluded.seq, "body": stmt.excluded.body,
-                      "updated_at": stmt.excluded.updated_at},
-            )  # fmt: skip
-            conn.execute(stmt, rows)
+        if self._upsert_instruction is not None:
+            conn.execute(self._upsert_instruction, rows)
             return
         for r in rows:
             done = conn.execute(
@@ -308,6 +307,28 @@ class Store:
                 select(planner_versions.c.version).order_by(planner_versions.c.version)
             ).all()
         return list(r), list(p)
+
+
+def _write_statements(dialect: str):
+    """(insert-if-new returning id, upsert of an instruction) for dialects with ON CONFLICT;
+    (None, None) for others, which take the portable path."""
+    if dialect == "sqlite":
+        from sqlalchemy.dialects.sqlite import insert as dialect_insert
+    elif dialect == "postgresql":
+        from sqlalchemy.dialects.postgresql import insert as dialect_insert
+    else:
+        return None, None
+    insert_new = (
+        dialect_insert(predictions)
+        .on_conflict_do_nothing(index_elements=["id"])
+        .returning(predictions.c.id)
+    )
+    upsert = dialect_insert(cell_instructions)
+    upsert = upsert.on_conflict_do_update(
+        index_elements=["cell_id"],
+        set_={c: getattr(upsert.excluded, c) for c in ("seq", "body", "updated_at")},
+    )
+    return insert_new, upsert
 
 
 def _sqlite_pragmas(dbapi_conn, _record) -> None:

@@ -1,20 +1,20 @@
-"""All routes, wired in one place: ``/v1/...`` for the API, probes and metrics at the root."""
+"""All routes, wired in one place: ``/v1/...`` for the API, probes and metrics at the root.
+
+Each router is included into the app directly (one level): this FastAPI matches through
+included routers on every request, so nesting costs time on the hot path.
+"""
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from fastapi import FastAPI
 
 from cloud.api import cdm, health, instructions, planner, predictions
 from shared.messages import API_PREFIX
 
-__all__ = ["root_router"]
+__all__ = ["include_routes"]
 
-v1 = APIRouter(prefix=API_PREFIX)
-v1.include_router(predictions.router)
-v1.include_router(instructions.router)
-v1.include_router(cdm.router)
-v1.include_router(planner.router)
 
-root_router = APIRouter()
-root_router.include_router(v1)
-root_router.include_router(health.router)
+def include_routes(app: FastAPI) -> None:
+    for module in (predictions, instructions, cdm, planner):
+        app.include_router(module.router, prefix=API_PREFIX)
+    app.include_router(health.router)

@@ -1,0 +1,296 @@
+"""``hrc bench cloud``: ingestion throughput and latency against a real server process.
+
+Two servers are started as subprocesses on loopback, with the same uvicorn settings: the
+cloud (``hrc cloud``, SQLite in a temporary folder) and the ceiling, a bare FastAPI endpoint
+that validates the same ``PredictionBatch`` body and does nothing else. For each target,
+mode (``single``: one prediction per POST; ``batch``: ``--batch`` per POST) and number of
+concurrent clients, an asyncio/httpx load generator in this process posts unique
+predictions for ``--duration`` seconds after a warm-up and reports predictions/s and the
+p50/p99 request latency. The load generator shares the machine with the server, as it would
+on a 2-core box; the ceiling pays the same client costs, so the gap between the two rows is
+the decision service's own cost.
+
+    hrc bench cloud [--duration 3] [--clients 1,8,64] [--batch 100] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import platform
+import queue
+import secrets
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import uuid
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+
+from shared.messages import PredictionBatch
+
+__all__ = ["Result", "main"]
+
+GOAL_BATCH_RATE = 2000.0  # predictions/s, batched
+GOAL_SINGLE_P99_MS = 50.0  # single-prediction posts at 8 clients
+
+
+@dataclass
+class Result:
+    target: str
+    mode: str
+    clients: int
+    requests: int
+    predictions: int
+    seconds: float
+    predictions_per_s: float
+    p50_ms: float
+    p99_ms: float
+    errors: int
+
+
+def _ceiling_app():
+    from fastapi import FastAPI
+
+    app = FastAPI()
+
+    @app.post("/v1/predictions")
+    async def predictions(batch: PredictionBatch) -> dict[str, int]:
+        return {"accepted": len(batch.predictions), "duplicates": 0}
+
+    @app.get("/readyz")
+    async def ready() -> dict[str, str]:
+        return {"status": "ready"}
+
+    return app
+
+
+def _serve_ceiling() -> int:
+    from cloud.serve import Server, bind, server_config, url_of
+    from cloud.settings import Settings
+
+    sock = bind("127.0.0.1", 0)
+    config = server_config(_ceiling_app(), Settings())
+    print(f"HRC_CLOUD_URL={url_of(sock)}", flush=True)
+    Server(config).run(sockets=[sock])
+    return 0
+
+
+class _Process:
+    """A server subprocess whose ``HRC_CLOUD_URL=`` stdout line tells where it listens."""
+
+    def __init__(self, args: list[str], env: dict[str, str]) -> None:
+        self.proc = subprocess.Popen(
+            args, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
+        )
+        self._lines: queue.Queue[str] = queue.Queue()
+        threading.Thread(target=self._pump, daemon=True).start()
+
+    def _pump(self) -> None:
+        for line in self.proc.stdout:
+            self._lines.put(line.strip())
+
+    def url(self, timeout: float = 60.0) -> str:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                break
+            try:
+                line = self._lines.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            if line.startswith("HRC_CLOUD_URL="):
+                return line.split("=", 1)[1]
+        raise RuntimeError(f"server {self.proc.args} did not start (exit {self.proc.poll()})")
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(15)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+
+
+_TEMPLATE = (
+    '{{"id":"{id}","cell_id":"bench-{cell}","camera_id":"cam-{camera}","edge_id":"bench",'
+    '"captured_at":"{at}","action":{{"label":"part_picking","confidence":0.9}},'
+    '"safety":{{"label":"passing","confidence":0.8}},'
+    '"contact":{{"label":"no_contact","confidence":0.95}},'
+    '"operator_position":[1.0,2.0,0.9],"contact_threshold":false}}'
+)
+
+
+def _body(run: str, counter: list[int], n: int, cells: int) -> bytes:
+    at = datetime.now(UTC).isoformat()
+    items = []
+    for _ in range(n):
+        i = counter[0]
+        counter[0] += 1
+        items.append(_TEMPLATE.format(id=f"{run}-{i}", cell=i % cells, camera=i % 2, at=at))
+    return ('{"predictions":[' + ",".join(items) + "]}").encode()
+
+
+async def _load(url: str, token: str, clients: int, per_post: int, duration: float,
+                warmup: float, cells: int) -> tuple[list[float], int, int, float]:  # fmt: skip
+    import httpx
+
+    run = uuid.uuid4().hex[:8]
+    counter = [0]
+    latencies: list[float] = []
+    done = [0, 0]  # predictions accepted, errors
+    limits = httpx.Limits(max_connections=clients, max_keepalive_connections=clients)
+    headers = {"Authorization": f"Bearer {token}", "Content-Type": "application/json"}
+    start = time.perf_counter()
+    measure_from = start + warmup
+    end = measure_from + duration
+
+    async with httpx.AsyncClient(base_url=url, headers=headers, limits=limits, timeout=30) as c:
+
+        async def worker() -> None:
+            while True:
+                body = _body(run, counter, per_post, cells)
+                t0 = time.perf_counter()
+                if t0 >= end:
+                    return
+                try:
+                    r = await c.post("/v1/predictions", content=body)
+                    ok = r.status_code == 200 and r.json().get("accepted") == per_post
+                except httpx.HTTPError:
+                    ok = False
+                t1 = time.perf_counter()
+                if t0 >= measure_from and t1 <= end:
+                    latencies.append(t1 - t0)
+                    if ok:
+                        done[0] += per_post
+                    else:
+                        done[1] += 1
+
+        await asyncio.gather(*(worker() for _ in range(clients)))
+    return latencies, done[0], done[1], duration
+
+
+def _percentile(sorted_values: Sequence[float], q: float) -> float:
+    if not sorted_values:
+        return float("nan")
+    k = min(len(sorted_values) - 1, max(0, round(q * (len(sorted_values) - 1))))
+    return sorted_values[k]
+
+
+def _measure(target: str, url: str, token: str, mode: str, clients: int, args) -> Result:
+    per_post = 1 if mode == "single" else args.batch
+    lat, accepted, errors, seconds = asyncio.run(
+        _load(url, token, clients, per_post, args.duration, args.warmup, args.cells)
+    )
+    lat.sort()
+    return Result(
+        target=target,
+        mode=mode,
+        clients=clients,
+        requests=len(lat),
+        predictions=accepted,
+        seconds=seconds,
+        predictions_per_s=accepted / seconds,
+        p50_ms=_percentile(lat, 0.50) * 1000,
+        p99_ms=_percentile(lat, 0.99) * 1000,
+        errors=errors,
+    )
+
+
+def _table(results: list[Result]) -> str:
+    head = f"{'target':<8} {'mode':<7} {'clients':>7} {'requests':>9} {'pred/s':>9} " \
+           f"{'p50 ms':>8} {'p99 ms':>8} {'errors':>6}"  # fmt: skip
+    rows = [head, "-" * len(head)]
+    for r in results:
+        rows.append(
+            f"{r.target:<8} {r.mode:<7} {r.clients:>7} {r.requests:>9} "
+            f"{r.predictions_per_s:>9.0f} {r.p50_ms:>8.2f} {r.p99_ms:>8.2f} {r.errors:>6}"
+        )
+    return "\n".join(rows)
+
+
+def _goals(results: list[Result]) -> list[str]:
+    lines = []
+    batched = [r for r in results if r.target == "cloud" and r.mode == "batch"]
+    if batched:
+        best = max(r.predictions_per_s for r in batched)
+        ok = "met" if best >= GOAL_BATCH_RATE else "MISSED"
+        lines.append(f"goal >= {GOAL_BATCH_RATE:.0f} predictions/s batched: {best:.0f} ({ok})")
+    single8 = [r for r in results if r.target == "cloud" and r.mode == "single" and r.clients == 8]
+    for r in single8:
+        ok = "met" if r.p99_ms < GOAL_SINGLE_P99_MS else "MISSED"
+        lines.append(f"goal p99 < {GOAL_SINGLE_P99_MS:.0f} ms single at 8 clients: "
+                     f"{r.p99_ms:.1f} ms ({ok})")  # fmt: skip
+    return lines
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(prog="hrc bench cloud", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--duration", type=float, default=3.0, help="seconds measured per row")
+    parser.add_argument("--warmup", type=float, default=0.5, help="seconds before measuring")
+    parser.add_argument("--clients", default="1,8,64", help="concurrent clients, comma list")
+    parser.add_argument("--batch", type=int, default=100, help="predictions per batched POST")
+    parser.add_argument("--cells", type=int, default=8, help="cells the predictions spread over")
+    parser.add_argument("--modes", default="single,batch")
+    parser.add_argument("--targets", default="ceiling,cloud")
+    parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    parser.add_argument("--serve-ceiling", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.serve_ceiling:
+        return _serve_ceiling()
+    clients = [int(c) for c in args.clients.split(",") if c.strip()]
+    modes = [m.strip() for m in args.modes.split(",") if m.strip()]
+    targets = [t.strip() for t in args.targets.split(",") if t.strip()]
+    if not clients or any(c < 1 for c in clients) or not 1 <= args.batch <= 1000:
+        parser.error("clients must be >= 1 and --batch in 1..1000")
+    if set(modes) - {"single", "batch"} or set(targets) - {"ceiling", "cloud"}:
+        parser.error("modes: single,batch; targets: ceiling,cloud")
+
+    token = secrets.token_urlsafe(24)
+    results: list[Result] = []
+    with tempfile.TemporaryDirectory(prefix="hrc-bench-") as tmp:
+        tokens = Path(tmp) / "tokens.json"
+        tokens.write_text(json.dumps({"tokens": [{"token": token, "role": "edge"}]}))
+        env = {k: v for k, v in os.environ.items() if not k.startswith("HRC_")}
+        env.update(
+            HRC_DATABASE_URL=f"sqlite:///{Path(tmp) / 'bench.db'}",
+            HRC_CLOUD_TOKENS_FILE=str(tokens),
+        )
+        commands = {
+            "ceiling": [sys.executable, "-m", "hrc", "bench", "cloud", "--serve-ceiling"],
+            "cloud": [sys.executable, "-m", "hrc", "cloud", "--port", "0"],
+        }
+        for target in targets:
+            server = _Process(commands[target], env)
+            try:
+                url = server.url()
+                for mode in modes:
+                    for n in clients:
+                        results.append(_measure(target, url, token, mode, n, args))
+                        if not args.json:
+                            print(_table(results[-1:]).splitlines()[-1], file=sys.stderr)
+            finally:
+                server.stop()
+    machine = {"cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
+               "python": platform.python_version()}  # fmt: skip
+    if args.json:
+        print(json.dumps({"machine": machine, "duration_s": args.duration, "batch": args.batch,
+                          "results": [asdict(r) for r in results],
+                          "goals": _goals(results)}, indent=2))  # fmt: skip
+    else:
+        print(f"hrc bench cloud: {machine['cpus']} CPUs, {args.duration:.1f} s per row, "
+              f"batch {args.batch}, server and load generator on this machine")  # fmt: skip
+        print(_table(results))
+        for line in _goals(results):
+            print(line)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
