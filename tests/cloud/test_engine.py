@@ -1,0 +1,84 @@
+"""The decision engine's queue bound and failure isolation, with a real SQLite store that a
+test can hold up or make fail (fault injection at the database seam)."""
+
+from __future__ import annotations
+
+import threading
+from datetime import UTC, datetime
+
+import pytest
+
+from cloud.cells import CellsConfig
+from cloud.engine import Engine, IngestResult
+from cloud.errors import OverloadedError, StoreError
+from cloud.metrics import Metrics
+from cloud.settings import Settings
+from cloud.store import Store
+from shared.messages import Prediction
+
+
+class HeldStore(Store):
+    """Blocks the first insert until released; fails any insert holding a 'poison' id."""
+
+    def __init__(self, url: str) -> None:
+        super().__init__(url)
+        self.entered = threading.Event()
+        self.release = threading.Event()
+        self._held = False
+
+    def insert_predictions(self, conn, items):
+        if not self._held:
+            self._held = True
+            self.entered.set()
+            self.release.wait(10)
+        if any(p.id.startswith("poison") for p, _ in items):
+            raise StoreError("database: injected failure")
+        return super().insert_predictions(conn, items)
+
+
+def _p(pid: str, cell: str = "cell-1") -> Prediction:
+    return Prediction(
+        id=pid, cell_id=cell, camera_id="cam", edge_id="e", captured_at=datetime.now(UTC),
+        safety={"label": "passing", "confidence": 1.0},
+    )  # fmt: skip
+
+
+@pytest.fixture
+def engine_and_store(tmp_path):
+    store = HeldStore(f"sqlite:///{tmp_path / 'e.db'}")
+    store.create_schema()
+    published = []
+    engine = Engine(store, Settings(queue_size=5), CellsConfig(), Metrics(), published.extend)
+    engine.start()
+    yield engine, store, published
+    store.release.set()
+    engine.stop()
+    store.close()
+
+
+def test_a_job_that_does_not_fit_the_queue_is_refused_not_queued(engine_and_store):
+    engine, store, _ = engine_and_store
+    first = engine.ingest([_p("a1"), _p("a2"), _p("a3")])
+    assert store.entered.wait(10)  # the engine holds "first" (3 of 5 places)
+    with pytest.raises(OverloadedError, match="queue full"):
+        engine.ingest([_p("b1"), _p("b2"), _p("b3")])
+    fits = engine.ingest([_p("c1"), _p("c2")])
+    store.release.set()
+    assert first.result(10).accepted == 3
+    assert fits.result(10).accepted == 2
+
+
+def test_a_failing_request_does_not_fail_the_others_grouped_with_it(engine_and_store):
+    engine, store, published = engine_and_store
+    first = engine.ingest([_p("x1")])
+    assert store.entered.wait(10)
+    bad = engine.ingest([_p("poison-1", "cell-2")])
+    good = engine.ingest([_p("y1", "cell-3")])
+    store.release.set()  # bad and good are taken together as one group
+    assert first.result(10).accepted == 1
+    with pytest.raises(StoreError, match="injected"):
+        bad.result(10)
+    result = good.result(10)
+    assert isinstance(result, IngestResult) and result.accepted == 1
+    assert {i.cell_id for i in published} == {"cell-1", "cell-3"}  # nothing for cell-2
+    assert engine.current("cell-2").basis.reason == "no_data"
