@@ -91,7 +91,9 @@ class HealthServer:
         ready = all(ok for ok, _ in results.values())
         body = {
             "ready": ready,
-            "checks": {name: {"ok": ok, "detail": detail} for name, (ok, detail) in results.items()},
+            "checks": {
+                name: {"ok": ok, "detail": detail} for name, (ok, detail) in results.items()
+            },
         }
         return (200 if ready else 503), body
 
