@@ -203,6 +203,30 @@ def _measure(target: str, url: str, token: str, mode: str, clients: int, args) -
     )
 
 
+def _staleness(url: str, token: str, trials: int) -> list[float]:
+    """Milliseconds from a cell's valid_until to a waiting long-poll receiving its stale
+    stop (nobody posts or reads in between: the engine's deadline timer does it)."""
+    import httpx
+
+    lags = []
+    with httpx.Client(base_url=url, headers={"Authorization": f"Bearer {token}"}, timeout=30) as c:
+        for k in range(trials):
+            cell = f"stale-{uuid.uuid4().hex[:8]}-{k}"
+            body = _TEMPLATE.format(id=uuid.uuid4().hex, cell=0, camera=0,
+                                    at=datetime.now(UTC).isoformat())  # fmt: skip
+            body = body.replace('"bench-0"', f'"{cell}"')
+            r = c.post("/v1/predictions", content='{"predictions":[' + body + "]}",
+                       headers={"Content-Type": "application/json"})  # fmt: skip
+            first = r.json()["instructions"][0]
+            nxt = c.get(f"/v1/cells/{cell}/instruction",
+                        params={"after": first["seq"], "wait": 30}).json()  # fmt: skip
+            got = datetime.now(UTC)
+            if nxt["basis"]["reason"] == "stale":
+                until = datetime.fromisoformat(first["valid_until"])
+                lags.append((got - until).total_seconds() * 1000)
+    return lags
+
+
 def _table(results: list[Result]) -> str:
     head = f"{'target':<8} {'mode':<7} {'clients':>7} {'requests':>9} {'pred/s':>9} " \
            f"{'p50 ms':>8} {'p99 ms':>8} {'errors':>6}"  # fmt: skip
@@ -240,6 +264,10 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--modes", default="single,batch")
     parser.add_argument("--targets", default="ceiling,cloud")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    parser.add_argument("--stale-after", type=float, default=1.0,
+                        help="the cloud's stale_after in this run (seconds)")  # fmt: skip
+    parser.add_argument("--stale-trials", type=int, default=5,
+                        help="times to measure the stale stop's push delay (0: skip)")  # fmt: skip
     parser.add_argument("--serve-ceiling", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.serve_ceiling:
@@ -254,13 +282,15 @@ def main(argv: list[str]) -> int:
 
     token = secrets.token_urlsafe(24)
     results: list[Result] = []
+    lags: list[float] = []
     with tempfile.TemporaryDirectory(prefix="hrc-bench-") as tmp:
         tokens = Path(tmp) / "tokens.json"
-        tokens.write_text(json.dumps({"tokens": [{"token": token, "role": "edge"}]}))
+        tokens.write_text(json.dumps({"tokens": [{"token": token, "role": "admin"}]}))
         env = {k: v for k, v in os.environ.items() if not k.startswith("HRC_")}
         env.update(
             HRC_DATABASE_URL=f"sqlite:///{Path(tmp) / 'bench.db'}",
             HRC_CLOUD_TOKENS_FILE=str(tokens),
+            HRC_CLOUD_STALE_AFTER=str(args.stale_after),
         )
         commands = {
             "ceiling": [sys.executable, "-m", "hrc", "bench", "cloud", "--serve-ceiling"],
@@ -275,18 +305,29 @@ def main(argv: list[str]) -> int:
                         results.append(_measure(target, url, token, mode, n, args))
                         if not args.json:
                             print(_table(results[-1:]).splitlines()[-1], file=sys.stderr)
+                if target == "cloud" and args.stale_trials:
+                    lags = sorted(_staleness(url, token, args.stale_trials))
             finally:
                 server.stop()
+    stale = None
+    if lags:
+        stale = {"trials": len(lags), "p50_ms": _percentile(lags, 0.5), "max_ms": lags[-1],
+                 "stale_after_s": args.stale_after}  # fmt: skip
     machine = {"cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
                "python": platform.python_version()}  # fmt: skip
     if args.json:
         print(json.dumps({"machine": machine, "duration_s": args.duration, "batch": args.batch,
-                          "results": [asdict(r) for r in results],
+                          "results": [asdict(r) for r in results], "staleness": stale,
                           "goals": _goals(results)}, indent=2))  # fmt: skip
     else:
         print(f"hrc bench cloud: {machine['cpus']} CPUs, {args.duration:.1f} s per row, "
               f"batch {args.batch}, server and load generator on this machine")  # fmt: skip
         print(_table(results))
+        if stale:
+            print(
+                f"stale stop reaches a waiting long-poll {stale['p50_ms']:.1f} ms (p50), "
+                f"{stale['max_ms']:.1f} ms (max) after valid_until, {stale['trials']} trials"
+            )
         for line in _goals(results):
             print(line)
     return 0

@@ -9,8 +9,10 @@ from __future__ import annotations
 from functools import lru_cache
 from pathlib import Path
 
-from pydantic import AliasChoices, Field, SecretStr, field_validator
+from pydantic import AliasChoices, Field, SecretStr, ValidationError, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
+
+from cloud.errors import ConfigError
 
 __all__ = ["DEFAULT_DATABASE_URL", "Settings", "get_settings"]
 
@@ -67,13 +69,25 @@ class Settings(BaseSettings):
 
     @field_validator("database_url")
     @classmethod
-    def _non_empty_url(cls, v: str) -> str:
-        if not v.strip():
+    def _sqlalchemy_url(cls, v: str) -> str:
+        v = v.strip()
+        if not v:
             raise ValueError("must be a SQLAlchemy URL, e.g. sqlite:///var/hrc-cloud.db")
-        return v.strip()
+        # psycopg (3) is the driver we ship; a bare postgresql:// would ask for psycopg2.
+        if v.startswith(("postgresql://", "postgres://")):
+            v = "postgresql+psycopg://" + v.split("://", 1)[1]
+        return v
 
 
 @lru_cache(maxsize=1)
 def get_settings() -> Settings:
-    """The process's settings from the environment, built on first use."""
-    return Settings()
+    """The process's settings from the environment, built on first use.
+
+    Raises ``ConfigError`` naming the variable when one is invalid."""
+    try:
+        return Settings()
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        field = str(first["loc"][0]) if first["loc"] else "?"
+        name = "HRC_DATABASE_URL" if field == "database_url" else f"HRC_CLOUD_{field.upper()}"
+        raise ConfigError(f"{name}: {first['msg']} (got {first.get('input')!r})") from exc

@@ -12,7 +12,8 @@ from cloud import bench
 
 @pytest.mark.slow
 def test_bench_measures_both_targets_in_both_modes_and_prints_json(capsys):
-    argv = ["--duration", "0.3", "--warmup", "0.1", "--clients", "2", "--batch", "10", "--json"]
+    argv = ["--duration", "0.3", "--warmup", "0.1", "--clients", "2", "--batch", "10", "--json",
+            "--stale-after", "0.3", "--stale-trials", "2"]  # fmt: skip
     assert bench.main(argv) == 0
     report = json.loads(capsys.readouterr().out)
     rows = {(r["target"], r["mode"]): r for r in report["results"]}
@@ -22,6 +23,7 @@ def test_bench_measures_both_targets_in_both_modes_and_prints_json(capsys):
         assert row["predictions"] > 0 and row["p99_ms"] >= row["p50_ms"] > 0
     assert rows[("cloud", "batch")]["predictions"] % 10 == 0
     assert any("predictions/s batched" in g for g in report["goals"])
+    assert report["staleness"]["trials"] == 2  # both long-polls woke with the stale stop
 
 
 def test_bench_refuses_bad_arguments():
