@@ -209,3 +209,29 @@ def test_sse_stream_pushes_the_stale_stop(make_server):
     events = _read_events(live.url, ROBOT_1, 2)
     reasons = [json.loads(e["data"])["basis"]["reason"] for e in events]
     assert reasons == ["plan", "stale"] or reasons == ["no_plan", "stale"]
+
+
+def test_an_sse_stream_ends_after_its_maximum_duration(make_server):
+    live = make_server(stream_max_seconds=0.3)
+    with httpx.Client(base_url=live.url, headers=auth(ROBOT_1), timeout=10) as c:
+        r = c.get("/v1/cells/cell-1/instructions/stream")  # returns only when the stream ends
+    assert r.status_code == 200
+    assert r.text.count("event: instruction") == 1  # the current (no_data) instruction
+
+
+def test_shutdown_answers_waiting_long_polls_instead_of_waiting_for_them(make_server):
+    live = make_server()
+    result = {}
+
+    def waiter():
+        with httpx.Client(base_url=live.url, headers=auth(ROBOT_1), timeout=30) as c:
+            result["r"] = c.get("/v1/cells/cell-1/instruction", params={"after": 0, "wait": 30})
+
+    t = threading.Thread(target=waiter)
+    t.start()
+    poll_until(lambda: _waiters(live) >= 1)
+    live.stop()  # joins the server thread (15 s at most)
+    t.join(5)
+    assert not live.thread.is_alive()
+    assert result["r"].status_code == 200
+    assert result["r"].json()["seq"] == 0
