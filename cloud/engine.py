@@ -238,9 +238,6 @@ class Engine:
                 # one transaction each, so only the culprit gets the error.
                 for job in ingests:
                     self._group([job], set(), self._clock())
-            elif failed is not None:
-                for job in ingests:
-                    job.future.set_exception(failed)
             self._metrics.group_seconds.observe(time.perf_counter() - started)
 
     def _group(self, jobs: list[_Ingest], due: set[str], now: float) -> Exception | None:

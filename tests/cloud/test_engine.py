@@ -82,3 +82,12 @@ def test_a_failing_request_does_not_fail_the_others_grouped_with_it(engine_and_s
     assert isinstance(result, IngestResult) and result.accepted == 1
     assert {i.cell_id for i in published} == {"cell-1", "cell-3"}  # nothing for cell-2
     assert engine.current("cell-2").basis.reason == "no_data"
+
+
+def test_a_single_failing_request_gets_the_error_and_the_engine_goes_on(engine_and_store):
+    engine, store, _ = engine_and_store
+    store.release.set()
+    with pytest.raises(StoreError, match="injected"):
+        engine.ingest([_p("poison-2")]).result(10)
+    assert engine.ingest([_p("z1")]).result(10).accepted == 1
+    assert engine.alive
