@@ -45,7 +45,7 @@ def test_predictions_reach_the_cloud_in_order_and_in_batches(cloud, tmp_path):
     assert cloud.ids() == [prediction(i).id for i in range(50)]
     assert max(cloud.batches) > 1
     wait_until(lambda: up.spool.depth == 0, what="empty spool")
-    assert _value(up.metrics, "hrc_edge_uplink_sent_total") == 50
+    wait_until(lambda: _value(up.metrics, "hrc_edge_uplink_sent_total") == 50, what="the count")
     up.stop()
 
 
@@ -109,6 +109,7 @@ def test_a_refused_prediction_is_parked_and_the_others_are_delivered(cloud, tmp_
     assert cloud.ids() == [prediction(i).id for i in range(8) if i != 3]
     wait_until(lambda: up.spool.depth == 0, what="empty spool")
     assert [p[:2] for p in up.spool.parked()] == [(prediction(3).id, 422)]
+    wait_until(lambda: _value(up.metrics, "hrc_edge_predictions_parked_total", status="422"))
     assert _value(up.metrics, "hrc_edge_predictions_parked_total", status="422") == 1
     up.stop()
 
