@@ -248,11 +248,12 @@ class ContactMonitor:
             if has_window:
                 row += 1
             results[key] = ContactResult(key[0], key[1], last_t, now, estimate, fired)
-            self.metrics.contact_runs.labels(robot=key[1]).inc()
-            if fired:
-                self.metrics.contact_threshold_fired.labels(robot=key[1]).inc()
         with self._cond:
             self._results.update(results)
+        for (_, robot), result in results.items():  # counted once the results are visible
+            self.metrics.contact_runs.labels(robot=robot).inc()
+            if result.threshold:
+                self.metrics.contact_threshold_fired.labels(robot=robot).inc()
         self.runs += len(results)
         return len(results)
 
