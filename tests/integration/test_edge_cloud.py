@@ -127,11 +127,11 @@ def test_while_the_cloud_is_down_nothing_is_lost_and_the_order_is_kept(
     for k in range(1, 5):
         tick(edge, 15 * k)
     wait_until(lambda: edge.metric("hrc_edge_uplink_errors_total", kind="network") >= 1)
-    assert edge.metric("hrc_edge_spool_depth") >= 1
+    wait_until(lambda: edge.metric("hrc_edge_spool_depth") >= 1, what="a spooled prediction")
     cloud.start()  # same port, same database
     wait_until(lambda: len(cloud.audit_ids()) == 5, timeout=30, what="all five after recovery")
+    wait_until(lambda: len(edge.produced) == 5, what="five predictions on zenoh")
     produced = [p.id for p in edge.produced]
-    assert len(produced) == 5
     assert cloud.audit_ids() == produced
     wait_until(lambda: edge.metric("hrc_edge_spool_depth") == 0, what="an empty spool")
 
@@ -145,8 +145,8 @@ def test_a_restarted_edge_replays_its_spool(tiny_models, tmp_path, processes):
     processes.append(first)
     for k in range(3):
         tick(first, 15 * k)
+    wait_until(lambda: len(first.produced) == 3, what="three predictions on zenoh")
     produced = [p.id for p in first.produced]
-    assert len(produced) == 3
     assert first.stop() == 0
     assert "3 predictions kept in the spool" in first.child.tail()
     cloud.start()
