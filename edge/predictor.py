@@ -52,6 +52,7 @@ from edge.preprocess.errors import PreprocessError
 from edge.preprocess.projection import operator_position
 from edge.sampler import select_indices
 from edge.sources.images import decode_rgb
+from shared.errors import HrcError
 from shared.messages import ActionEstimate, Prediction, SafetyEstimate
 from shared.vocab import Action, SafetyState
 from shared.wire import Body, WireError
@@ -115,9 +116,17 @@ class Predictor:
 
     # --- the tick ------------------------------------------------------------------------------
     def run(self, requests: list[TickRequest]) -> list[Prediction]:
-        """One prediction per request, in request order."""
+        """One prediction per request, in request order. A camera whose pre-processing fails
+        is counted (``tick_errors{reason="preprocess"}``), logged and left out; the other
+        cameras of the batch still get theirs. A model failure raises ``ModelError``."""
         started = time.perf_counter()
-        prepared = [self._prepare(r) for r in requests]
+        prepared = []
+        for r in requests:
+            try:
+                prepared.append(self._prepare(r))
+            except HrcError as exc:
+                self.metrics.tick_errors.labels(reason="preprocess").inc()
+                log.error("tick %d of %s/%s skipped: %s", r.tick, r.cell, r.camera, exc)
         seen = [p for p in prepared if p.rgb is not None]
         actions: list[ActionEstimate | None] = [None] * len(prepared)
         states: list[SafetyEstimate | None] = [

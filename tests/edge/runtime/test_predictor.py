@@ -148,3 +148,16 @@ def test_large_frames_are_decoded_reduced_and_give_the_same_crop(models):
 def test_small_frames_are_decoded_at_full_size(models):
     r = request("a", 3)
     assert predictor(models).reduction(r.frames[0]) == 1
+
+
+def test_a_camera_whose_preprocessing_fails_is_counted_and_the_others_still_predict(models):
+    metrics = EdgeMetrics()
+    good = request("good", 15)
+    broken = request("broken", 15)
+    broken = TickRequest(**{**broken.__dict__, "skeletons": []})  # nothing to sample from
+    out = predictor(models, metrics).run([broken, good])
+    assert [p.camera_id for p in out] == ["good"]
+    errors = metrics.registry.get_sample_value(
+        "hrc_edge_tick_errors_total", {"reason": "preprocess"}
+    )
+    assert errors == 1
