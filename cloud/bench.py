@@ -4,7 +4,8 @@ Two servers are started as subprocesses on loopback, with the same uvicorn setti
 cloud (``hrc cloud``, SQLite in a temporary folder) and the ceiling, a bare FastAPI endpoint
 that validates the same ``PredictionBatch`` body and does nothing else. For each target,
 mode (``single``: one prediction per POST; ``batch``: ``--batch`` per POST) and number of
-concurrent clients, an asyncio/httpx load generator in this process posts unique
+concurrent clients, an asyncio load generator in this process (plain HTTP/1.1 keep-alive
+connections, one per client) posts unique
 predictions for ``--duration`` seconds after a warm-up and reports predictions/s and the
 p50/p99 request latency. The load generator shares the machine with the server, as it would
 on a 2-core box; the ceiling pays the same client costs, so the gap between the two rows is
@@ -137,33 +138,66 @@ def _body(run: str, counter: list[int], n: int, cells: int) -> bytes:
     return ('{"predictions":[' + ",".join(items) + "]}").encode()
 
 
+class _Connection:
+    """A minimal HTTP/1.1 keep-alive client (POST only) on asyncio streams. httpx costs the
+    load generator more CPU per request than the server it measures; this costs little, so
+    the numbers are about the server."""
+
+    def __init__(self, host: str, port: int, token: str) -> None:
+        self._host, self._port = host, port
+        self._head = (
+            f"POST /v1/predictions HTTP/1.1\r\nHost: {host}:{port}\r\n"
+            f"Authorization: Bearer {token}\r\nContent-Type: application/json\r\n"
+        ).encode()
+        self._reader: asyncio.StreamReader | None = None
+        self._writer: asyncio.StreamWriter | None = None
+
+    async def post(self, body: bytes) -> tuple[int, bytes]:
+        if self._writer is None:
+            self._reader, self._writer = await asyncio.open_connection(self._host, self._port)
+        self._writer.write(self._head + b"Content-Length: %d\r\n\r\n" % len(body) + body)
+        status = int((await self._reader.readline()).split()[1])
+        length = 0
+        while (line := await self._reader.readline()) not in (b"\r\n", b""):
+            name, _, value = line.partition(b":")
+            if name.strip().lower() == b"content-length":
+                length = int(value)
+        return status, await self._reader.readexactly(length)
+
+    def close(self) -> None:
+        if self._writer is not None:
+            self._writer.close()
+
+
 async def _load(url: str, token: str, clients: int, per_post: int, duration: float,
                 warmup: float, cells: int) -> tuple[list[float], int, int, float]:  # fmt: skip
-    import httpx
+    from urllib.parse import urlsplit
 
+    where = urlsplit(url)
     run = uuid.uuid4().hex[:8]
     counter = [0]
     latencies: list[float] = []
     done = [0, 0]  # predictions accepted, errors
-    limits = httpx.Limits(max_connections=clients, max_keepalive_connections=clients)
-    headers = {"Authorization": f"Bearer {token}", "Content-Type": "application/json"}
+    expect = b'"accepted":%d' % per_post
     start = time.perf_counter()
     measure_from = start + warmup
     end = measure_from + duration
 
-    async with httpx.AsyncClient(base_url=url, headers=headers, limits=limits, timeout=30) as c:
-
-        async def worker() -> None:
+    async def worker() -> None:
+        conn = _Connection(where.hostname, where.port, token)
+        try:
             while True:
                 body = _body(run, counter, per_post, cells)
                 t0 = time.perf_counter()
                 if t0 >= end:
                     return
                 try:
-                    r = await c.post("/v1/predictions", content=body)
-                    ok = r.status_code == 200 and r.json().get("accepted") == per_post
-                except httpx.HTTPError:
+                    status, reply = await conn.post(body)
+                    ok = status == 200 and expect in reply
+                except (OSError, ValueError, IndexError, asyncio.IncompleteReadError):
                     ok = False
+                    conn.close()
+                    conn = _Connection(where.hostname, where.port, token)
                 t1 = time.perf_counter()
                 if t0 >= measure_from and t1 <= end:
                     latencies.append(t1 - t0)
@@ -171,8 +205,10 @@ async def _load(url: str, token: str, clients: int, per_post: int, duration: flo
                         done[0] += per_post
                     else:
                         done[1] += 1
+        finally:
+            conn.close()
 
-        await asyncio.gather(*(worker() for _ in range(clients)))
+    await asyncio.gather(*(worker() for _ in range(clients)))
     return latencies, done[0], done[1], duration
 
 
