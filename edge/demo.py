@@ -41,6 +41,8 @@ CELL = "cell-1"
 ROBOT = "panda"
 #: Seconds after which an unchanged instruction is printed again.
 REPEAT_S = 5.0
+#: Signals that end the demo like Ctrl-C (SIGHUP: the terminal went away).
+_STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
 
 
 @dataclass
@@ -275,7 +277,7 @@ def run_demo(options: DemoOptions, out: TextIO | None = None) -> int:
     endpoint = f"tcp/127.0.0.1:{zenoh_port}"
     children: list[Child] = []
     stop = threading.Event()
-    previous = signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in _STOP_SIGNALS}
 
     def start(name: str, argv: list[str]) -> Child:
         child = Child(name, argv, logs, env)
@@ -316,18 +318,34 @@ def run_demo(options: DemoOptions, out: TextIO | None = None) -> int:
             )  # fmt: skip
             cameras += f", ntu (real NTU RGB+D clip {ntu.stem})"
         else:
-            print(f"hrc demo: NTU clip not found at {ntu}; running without it", file=out)
+            _say(out, f"hrc demo: NTU clip not found at {ntu}; running without it")
         _banner(out, cloud_url, edge_http, endpoint, cameras, described, untrained, var)
         ok = _follow(cloud_url, token, options, stop, out)
     except KeyboardInterrupt:
         ok = True  # Ctrl-C is the normal way out
     finally:
-        signal.signal(signal.SIGTERM, previous)
-        print("hrc demo: stopping ...", file=out, flush=True)
+        # The cleanup must run to the end: a second Ctrl-C or a closed stdout (a pipe into
+        # `head`) must not leave children behind, so SIGINT is ignored meanwhile and output
+        # errors are swallowed. Each child takes at most 14 s (SIGINT, SIGTERM, SIGKILL).
+        interrupt = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        _say(out, "hrc demo: stopping ...")
         for child in reversed(children):
             status = child.stop()
-            print(f"hrc demo: {child.name} stopped (status {status})", file=out, flush=True)
+            _say(out, f"hrc demo: {child.name} stopped (status {status})")
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        signal.signal(signal.SIGINT, interrupt)
     return 0 if ok else 1
+
+
+def _say(out: TextIO, text: str) -> bool:
+    """Print a line; False when the output is gone (a closed pipe), which must not raise
+    out of the cleanup."""
+    try:
+        print(text, file=out, flush=True)
+    except (OSError, ValueError):  # BrokenPipeError; ValueError: the file is closed
+        return False
+    return True
 
 
 def _banner(
@@ -355,7 +373,7 @@ def _banner(
             "labels are not meaningful (the pipeline is real, the predictions are not)"
         )
     lines.append(f"hrc demo: logs in {var / 'logs'}; instructions for {CELL} follow (Ctrl-C stops)")
-    print("\n".join(lines), file=out, flush=True)
+    _say(out, "\n".join(lines))
 
 
 def _follow(
@@ -380,10 +398,11 @@ def _follow(
             text = line.split(" | ", 1)[0].split(" ", 3)[-1] + line.split(" | ", 1)[-1]
             now = time.monotonic()
             if text != last_text or now - last_at >= REPEAT_S:
-                print(line, file=out, flush=True)
+                if not _say(out, line):
+                    break  # nobody reads the output any more (e.g. piped into head): stop
                 last_text, last_at = text, now
             if ins.basis.prediction_ids and not client.last_was_local:
                 based += 1
     if deadline is not None:
-        print(f"hrc demo: {based} instructions based on edge predictions", file=out, flush=True)
+        _say(out, f"hrc demo: {based} instructions based on edge predictions")
     return deadline is None or based > 0

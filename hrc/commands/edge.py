@@ -54,6 +54,7 @@ _FLAGS = (
 
 def _run(args: argparse.Namespace) -> int:
     import logging
+    import os
     import signal
     import threading
 
@@ -81,6 +82,8 @@ def _run(args: argparse.Namespace) -> int:
     stop = threading.Event()
 
     def _signal(signum: int, _frame: object) -> None:
+        if stop.is_set():  # a second signal: the operator will not wait for a clean stop
+            os._exit(128 + signum)
         stop.set()
 
     signal.signal(signal.SIGTERM, _signal)
