@@ -1,15 +1,16 @@
 """``hrc bench cloud``: ingestion throughput and latency against a real server process.
 
-Two servers are started as subprocesses on loopback, with the same uvicorn settings: the
-cloud (``hrc cloud``, SQLite in a temporary folder) and the ceiling, a bare FastAPI endpoint
-that validates the same ``PredictionBatch`` body and does nothing else. For each target,
-mode (``single``: one prediction per POST; ``batch``: ``--batch`` per POST) and number of
-concurrent clients, an asyncio load generator in this process (plain HTTP/1.1 keep-alive
-connections, one per client) posts unique
-predictions for ``--duration`` seconds after a warm-up and reports predictions/s and the
-p50/p99 request latency. The load generator shares the machine with the server, as it would
-on a 2-core box; the ceiling pays the same client costs, so the gap between the two rows is
-the decision service's own cost.
+Two servers run as subprocesses on loopback with the same uvicorn settings: the cloud
+(``hrc cloud``, SQLite in a temporary folder) and the ceiling, a bare FastAPI endpoint that
+validates the same ``PredictionBatch`` body and does nothing else. For each mode
+(``single``: one prediction per POST; ``batch``: ``--batch`` per POST) and number of
+concurrent clients, both are measured back to back: an asyncio load generator in this
+process (plain HTTP/1.1 keep-alive connections, one per client) posts unique predictions
+for ``--duration`` seconds after a warm-up and reports predictions/s and the p50/p99 request
+latency. The load generator shares the machine with the servers, as it would on a 2-core
+box; the ceiling pays the same client costs, so the gap between the two rows is the
+decision service's own cost. Last, it measures how long after ``valid_until`` a waiting
+long-poll receives the cloud's stale stop.
 
     hrc bench cloud [--duration 3] [--clients 1,8,64] [--batch 100] [--json]
 """
@@ -332,19 +333,23 @@ def main(argv: list[str]) -> int:
             "ceiling": [sys.executable, "-m", "hrc", "bench", "cloud", "--serve-ceiling"],
             "cloud": [sys.executable, "-m", "hrc", "cloud", "--port", "0"],
         }
-        for target in targets:
-            server = _Process(commands[target], env)
-            try:
-                url = server.url()
-                for mode in modes:
-                    for n in clients:
-                        results.append(_measure(target, url, token, mode, n, args))
+        # Both servers run for the whole benchmark (an idle one costs nothing) and each row
+        # measures them back to back, so a change in the machine's load hits both alike.
+        servers = {t: _Process(commands[t], env) for t in targets}
+        try:
+            urls = {t: server.url() for t, server in servers.items()}
+            for mode in modes:
+                for n in clients:
+                    for target in targets:
+                        results.append(_measure(target, urls[target], token, mode, n, args))
                         if not args.json:
                             print(_table(results[-1:]).splitlines()[-1], file=sys.stderr)
-                if target == "cloud" and args.stale_trials:
-                    lags = sorted(_staleness(url, token, args.stale_trials))
-            finally:
+            if "cloud" in urls and args.stale_trials:
+                lags = sorted(_staleness(urls["cloud"], token, args.stale_trials))
+        finally:
+            for server in servers.values():
                 server.stop()
+    results.sort(key=lambda r: targets.index(r.target))
     stale = None
     if lags:
         stale = {"trials": len(lags), "p50_ms": _percentile(lags, 0.5), "max_ms": lags[-1],
