@@ -98,6 +98,8 @@ def fuse_cameras(
 
 
 def derive(state: CellState, ctx: Context, now: float) -> Derived:
+    """The cell's instruction content at ``now`` and when it must be derived again
+    (the earliest future freshness deadline); the steps are listed in docs/cloud.md."""
     versions = {"rules_version": ctx.rules.version, "tree_version": ctx.planner.version}
     if state.last_received is None or now >= state.last_received + ctx.stale_after:
         cams = {
@@ -170,33 +172,27 @@ def derive(state: CellState, ctx: Context, now: float) -> Derived:
 
 
 def _command(level, plan, state: CellState, ctx: Context, now: float, used: list[Observed]):
+    """(command, reason) for the level and plan; appends the operator position it follows
+    to ``used`` (the basis' prediction ids)."""
     if level is SafetyLevel.DANGER:
         return _STOP, Reason.DANGER
     if plan is None:
         return _HOLD, Reason.NO_PLAN
     speed = 1.0 if level is SafetyLevel.SAFE else ctx.caution_speed_scale
-    if plan is RobotPlan.RP1:
-        return Command(kind=CommandKind.MOVE, target=ctx.cell.tool_storage, speed_scale=speed), (
-            Reason.PLAN
-        )
-    if plan is RobotPlan.RP2:
-        return Command(kind=CommandKind.MOVE, target=ctx.cell.handover, speed_scale=speed), (
-            Reason.PLAN
-        )
-    if not _fresh(state.operator, now, ctx.stale_after):
+    moves = {RobotPlan.RP1: ctx.cell.tool_storage, RobotPlan.RP2: ctx.cell.handover}
+    if plan in moves:
+        return Command(kind=CommandKind.MOVE, target=moves[plan], speed_scale=speed), Reason.PLAN
+    if plan is not RobotPlan.RP3 or not _fresh(state.operator, now, ctx.stale_after):
         return _HOLD, Reason.NO_PLAN  # follow whom? no fresh operator position
     used.append(state.operator)
     x, y, _z = state.operator.value
-    target = Pose2D(x=x, y=y, theta=0.0)
-    return (
-        Command(
-            kind=CommandKind.FOLLOW,
-            target=target,
-            speed_scale=speed,
-            follow_distance=ctx.cell.follow_distance,
-        ),
-        Reason.PLAN,
+    command = Command(
+        kind=CommandKind.FOLLOW,
+        target=Pose2D(x=x, y=y, theta=0.0),
+        speed_scale=speed,
+        follow_distance=ctx.cell.follow_distance,
     )
+    return command, Reason.PLAN
 
 
 def _utc(t: float) -> datetime:
