@@ -128,6 +128,8 @@ def _install_handlers(app: FastAPI, metrics: Metrics) -> None:
             metrics.rejected.labels("422").inc()
             detail = [{"loc": ["body"], "msg": "body is not UTF-8 JSON", "type": "json_invalid"}]
             return JSONResponse({"detail": detail}, status_code=422)
+        if exc.status_code == 413:  # the body size limit (Starlette's middleware)
+            metrics.rejected.labels("413").inc()
         if exc.status_code == 405:
             # Starlette names only the first route's methods when one path has several
             # routes (GET and PUT /v1/cdm/rules): name them all.
