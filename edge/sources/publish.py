@@ -174,7 +174,8 @@ def publish(
         return (stats.frames if counts_frames else stats.joint_batches) >= count
 
     while not stop.is_set() and not done():
-        pass_offset = stats.passes * source.period
+        # An endless source (period inf) has one pass; 0 * inf would make every time NaN.
+        pass_offset = stats.passes * source.period if stats.passes else 0.0
         for item in source.schedule():
             at = pass_offset + item.at
             if realtime and stop.wait(max(0.0, wall_start + at - time.monotonic())):

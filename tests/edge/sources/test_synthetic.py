@@ -152,3 +152,18 @@ def test_depth_image_holds_the_operator_at_its_depth():
     u, v = np.round(body.pixels[Joint.SPINE_MID]).astype(int)
     assert depth[v, u] == pytest.approx(body.joints[Joint.SPINE_MID, 2] * 1000, abs=150)
     assert depth.shape == (360, 640)
+
+
+def test_endless_synthetic_cell_with_loop_publishes_finite_times(source_session, collect):
+    # An endless source asked to loop (the demo's and compose's command line) must still
+    # stamp real capture times: 0 passes * an infinite period is NaN, not 0.
+    collector = collect("hrc/cell-e/camera/a/frame")
+    cell = SyntheticCell(cell="cell-e", cameras=["a"], seed=1, duration_s=None)
+    stats = publish(
+        source_session, cell, realtime=False, loop=True, count=5, wait_subscribers_s=20,
+        t0=T0, block_frames=True,
+    )  # fmt: skip
+    assert stats.frames == 5
+    collector.wait_for_count(5)
+    frames = [decode_frame(p) for _, p in collector.samples()]
+    np.testing.assert_allclose([f.t - T0 for f in frames], np.arange(5) / 30, atol=1e-6)
