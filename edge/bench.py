@@ -31,7 +31,7 @@ import numpy as np
 
 from edge.ingest import FrameEntry, TickRequest
 from edge.metrics import EdgeMetrics
-from edge.sources.images import encode_rgb
+from edge.sources.images import encode_rgb, read_video_rgb
 from shared.messages import Prediction
 from shared.wire import Body
 
@@ -128,18 +128,9 @@ def bench_tick(models, *, cameras: int, size: tuple[int, int], stride: int, tick
 def _scene_frames(width: int, height: int, count: int = 4) -> list[np.ndarray]:
     """Real frames of the NTU clip (resized to width x height) when the data is there, else
     a smooth synthetic scene; JPEG cost depends on content, so not noise."""
-    import cv2
-
     video = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "ntu"
     video = video / "S001C001P001R001A001_rgb.avi"
-    frames = []
-    cap = cv2.VideoCapture(str(video)) if video.is_file() else None
-    while cap is not None and len(frames) < count:
-        ok, bgr = cap.read()
-        if not ok:
-            break
-        rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-        frames.append(cv2.resize(rgb, (width, height), interpolation=cv2.INTER_AREA))
+    frames = list(read_video_rgb(video, (width, height), count)) if video.is_file() else []
     if frames:
         return frames
     y, x = np.mgrid[0:height, 0:width]

@@ -25,7 +25,7 @@ DEFAULT_CONTACT_THRESHOLDS: tuple[float, ...] = (25.0, 25.0, 22.0, 20.0, 19.0, 1
 _ID = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 
 
-def _split(value: Any) -> Any:
+def split_comma_list(value: Any) -> Any:
     """Accept ``"a,b"`` (environment) as well as a list (flags, tests)."""
     if isinstance(value, str):
         return [part.strip() for part in value.split(",") if part.strip()]
@@ -123,7 +123,7 @@ class EdgeSettings(BaseSettings):
     @field_validator("zenoh_listen", "zenoh_connect", "cells", "contact_thresholds", mode="before")
     @classmethod
     def _lists(cls, value: Any) -> Any:
-        return _split(value)
+        return split_comma_list(value)
 
     @field_validator("edge_id")
     @classmethod

@@ -30,6 +30,7 @@ from pydantic import Field, ValidationError, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 from edge.errors import ConfigError, EdgeError
+from edge.settings import split_comma_list
 
 __all__ = [
     "Mode",
@@ -115,12 +116,6 @@ def open_session(config: zenoh.Config) -> zenoh.Session:
         raise ZenohError(f"cannot open a zenoh session: {exc}") from exc
 
 
-def _split(value: Any) -> Any:
-    if isinstance(value, str):
-        return [part.strip() for part in value.split(",") if part.strip()]
-    return value
-
-
 class ZenohSettings(BaseSettings):
     """zenoh options from ``HRC_ZENOH_*`` for processes that have no settings class of their own."""
 
@@ -135,7 +130,7 @@ class ZenohSettings(BaseSettings):
     @field_validator("connect", "listen", mode="before")
     @classmethod
     def _comma_separated(cls, value: Any) -> Any:
-        return _split(value)
+        return split_comma_list(value)
 
     def build(self) -> zenoh.Config:
         return build_zenoh_config(

@@ -14,29 +14,15 @@ import time
 from pathlib import Path
 
 import cv2
-import numpy as np
 
 from edge.preprocess.clips import fusion_input, safety_clip
 from edge.sampler import history_needed, select_indices
+from edge.sources.images import read_video_rgb
 from edge.sources.ntu import read_ntu_skeleton
 from shared.wire import Body
 
 _DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "ntu"
 _MEAN, _STD = (0.485, 0.456, 0.406), (0.229, 0.224, 0.225)
-
-
-def _read_video(path: Path) -> list[np.ndarray]:
-    capture = cv2.VideoCapture(str(path))
-    frames = []
-    try:
-        while True:
-            ok, bgr = capture.read()
-            if not ok:
-                break
-            frames.append(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
-    finally:
-        capture.release()
-    return frames
 
 
 def _ms(samples: list[float]) -> dict[str, float]:
@@ -61,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
         [Body(id=b.body_id, joints=b.joints, tracked=b.tracking, pixels=b.color_px) for b in f]
         for f in read_ntu_skeleton(args.skeleton)
     ]
-    video = _read_video(args.video)
+    video = list(read_video_rgb(args.video))
     n_rgb = min(history_needed(15), len(video))
     images, bodies = video[-n_rgb:], frames[-n_rgb:]
     rgb_idx = select_indices(n_rgb, 15)

@@ -11,6 +11,8 @@ a 60000x60000 image is refused without allocating it). Decoding errors are
 from __future__ import annotations
 
 import struct
+from collections.abc import Iterator
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -24,6 +26,7 @@ __all__ = [
     "encode_depth",
     "encode_rgb",
     "image_size",
+    "read_video_rgb",
     "reduced_size",
 ]
 
@@ -210,3 +213,25 @@ def encode_depth(depth: np.ndarray, encoding: str = "png") -> Image:
     return Image(
         "png", width, height, _imencode(".png", depth, [cv2.IMWRITE_PNG_COMPRESSION, 1], "depth")
     )
+
+
+def read_video_rgb(
+    path: Path | str, size: tuple[int, int] | None = None, limit: int | None = None
+) -> Iterator[np.ndarray]:
+    """The frames of a video file as (H, W, 3) uint8 RGB, resized to ``size`` = (width,
+    height) when given, at most ``limit`` of them. ``SourceError`` if cv2 cannot open it."""
+    capture = cv2.VideoCapture(str(path))
+    if not capture.isOpened():
+        raise SourceError(f"{path}: cv2 cannot open the video")
+    try:
+        count = 0
+        while limit is None or count < limit:
+            ok, bgr = capture.read()
+            if not ok:
+                return
+            if size is not None and (bgr.shape[1], bgr.shape[0]) != size:
+                bgr = cv2.resize(bgr, size, interpolation=cv2.INTER_AREA)
+            yield cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+            count += 1
+    finally:
+        capture.release()

@@ -14,11 +14,10 @@ from __future__ import annotations
 from collections.abc import Iterator
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from edge.sources.errors import SourceError
-from edge.sources.images import encode_rgb
+from edge.sources.images import encode_rgb, read_video_rgb
 from edge.sources.ntu import NtuBody, read_ntu_skeleton
 from edge.sources.publish import Scheduled
 from shared.calibration import Calibration
@@ -86,20 +85,8 @@ class NtuReplay:
             black = encode_rgb(np.zeros((height, width, 3), np.uint8), self.encoding)
             while True:
                 yield black
-        capture = cv2.VideoCapture(str(self.video))
-        if not capture.isOpened():
-            raise SourceError(f"{self.video}: cv2 cannot open the video")
-        try:
-            while True:
-                ok, bgr = capture.read()
-                if not ok:
-                    return
-                if (bgr.shape[1], bgr.shape[0]) != (width, height):
-                    bgr = cv2.resize(bgr, (width, height), interpolation=cv2.INTER_AREA)
-                rgb = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-                yield encode_rgb(rgb, self.encoding, quality=self.quality)
-        finally:
-            capture.release()
+        for rgb in read_video_rgb(self.video, (width, height)):
+            yield encode_rgb(rgb, self.encoding, quality=self.quality)
 
     def schedule(self) -> Iterator[Scheduled]:
         """One pass of the clip: the calibration (if any) first, then a frame every 1/30 s."""

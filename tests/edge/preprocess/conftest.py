@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
 
+from edge.sources.images import read_video_rgb
 from edge.sources.ntu import NtuBody, read_ntu_skeleton
 from shared.wire import Body
 
@@ -24,16 +24,7 @@ def ntu_frames() -> list[list[NtuBody]]:
 @pytest.fixture(scope="session")
 def ntu_video() -> list[np.ndarray]:
     """All 103 frames of the clip as (1080, 1920, 3) uint8 RGB."""
-    capture = cv2.VideoCapture(str(VIDEO))
-    frames = []
-    try:
-        while True:
-            ok, bgr = capture.read()
-            if not ok:
-                break
-            frames.append(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
-    finally:
-        capture.release()
+    frames = list(read_video_rgb(VIDEO))
     if not frames:
         pytest.fail(f"could not read any frame of {VIDEO}")
     return frames
