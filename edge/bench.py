@@ -32,6 +32,7 @@ import numpy as np
 from edge.ingest import FrameEntry, TickRequest
 from edge.metrics import EdgeMetrics
 from edge.sources.images import encode_rgb, read_video_rgb
+from edge.sources.recordings import NTU_VIDEO, recordings_dir
 from shared.messages import Prediction
 from shared.wire import Body
 
@@ -128,8 +129,7 @@ def bench_tick(models, *, cameras: int, size: tuple[int, int], stride: int, tick
 def _scene_frames(width: int, height: int, count: int = 4) -> list[np.ndarray]:
     """Real frames of the NTU clip (resized to width x height) when the data is there, else
     a smooth synthetic scene; JPEG cost depends on content, so not noise."""
-    video = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "ntu"
-    video = video / "S001C001P001R001A001_rgb.avi"
+    video = recordings_dir() / NTU_VIDEO
     frames = list(read_video_rgb(video, (width, height), count)) if video.is_file() else []
     if frames:
         return frames

@@ -30,12 +30,11 @@ from typing import TextIO
 
 from edge.errors import ConfigError, EdgeError
 from edge.manifest import load_manifest
+from edge.sources.recordings import NTU_SKELETON, recordings_dir
 from shared.messages import Instruction
 
 __all__ = ["DemoOptions", "format_instruction", "run_demo"]
 
-REPO = Path(__file__).resolve().parents[1]
-NTU_SKELETON = REPO / ".." / "shared" / "data" / "ntu" / "S001C001P001R001A001.skeleton"
 MODELS = ("fusion", "safety", "contact")
 CELL = "cell-1"
 ROBOT = "panda"
@@ -54,7 +53,7 @@ class DemoOptions:
     zenoh_port: int = 7447
     edge_http_port: int = 9107
     duration: float | None = None
-    ntu: Path | None = field(default_factory=lambda: NTU_SKELETON)
+    ntu: Path | None = field(default_factory=lambda: recordings_dir() / NTU_SKELETON)
     rebuild_models: bool = False
     stride: int = 15
     start_timeout: float = 120.0
@@ -303,10 +302,8 @@ def run_demo(options: DemoOptions, out: TextIO | None = None) -> int:
         edge_http = edge.wait_for("HRC_EDGE_HTTP", options.start_timeout)
         start(
             "synthetic",
-            # A finite --duration with --loop: the publishing loop needs a finite period.
             [*hrc, "sim", "synthetic", "--cell", CELL, "--camera", "cam", "--cameras", "2",
-             "--robot", ROBOT, "--zenoh-connect", endpoint, "--realtime", "--loop",
-             "--duration", "120"],
+             "--robot", ROBOT, "--zenoh-connect", endpoint, "--realtime"],  # endless
         )  # fmt: skip
         ntu = options.ntu.resolve() if options.ntu is not None else None
         cameras = "cam-0, cam-1 (synthetic)"

@@ -19,9 +19,10 @@ from edge.preprocess.clips import fusion_input, safety_clip
 from edge.sampler import history_needed, select_indices
 from edge.sources.images import read_video_rgb
 from edge.sources.ntu import read_ntu_skeleton
+from edge.sources.recordings import recordings_dir
 from shared.wire import Body
 
-_DATA = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "ntu"
+_DATA = recordings_dir() / "ntu"
 _MEAN, _STD = (0.485, 0.456, 0.406), (0.229, 0.224, 0.225)
 
 

@@ -25,7 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--zenoh-port", type=int, help="default 7447")
     p.add_argument("--edge-http-port", type=int, help="default 9107")
     p.add_argument("--stride", type=int, help="frames between ticks per camera (default 15)")
-    p.add_argument("--ntu", type=Path, help="NTU .skeleton file (default ../shared/data/ntu)")
+    p.add_argument("--ntu", type=Path, help="NTU .skeleton file (default: ../shared/data/ntu)")
     p.add_argument(
         "--duration", type=float, help="stop after S seconds; exit 0 if instructions flowed"
     )

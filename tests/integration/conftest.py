@@ -22,12 +22,13 @@ import zenoh
 from prometheus_client.parser import text_string_to_metric_families
 
 from edge.demo import Child
+from edge.sources.recordings import recordings_dir
 from edge.zenoh_config import build_zenoh_config, open_session
 from shared.messages import Prediction
 from tests.edge.runtime.helpers import wait_until
 
 REPO = Path(__file__).resolve().parents[2]
-DATA = REPO / ".." / "shared" / "data"
+DATA = recordings_dir()
 NTU_SKELETON = DATA / "ntu" / "S001C001P001R001A001.skeleton"
 HRC = [sys.executable, "-m", "hrc"]
 CELL = "cell-1"

@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from edge.sources.images import read_video_rgb
 from edge.sources.ntu import NtuBody, read_ntu_skeleton
+from edge.sources.recordings import recordings_dir
 from shared.wire import Body
 
-DATA = Path(__file__).resolve().parents[3] / ".." / "shared" / "data"
+DATA = recordings_dir()
 SKELETON = DATA / "ntu" / "S001C001P001R001A001.skeleton"
 VIDEO = DATA / "ntu" / "S001C001P001R001A001_rgb.avi"
 

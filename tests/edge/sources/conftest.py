@@ -6,14 +6,14 @@ import socket
 import threading
 import time
 from collections.abc import Callable, Iterator
-from pathlib import Path
 
 import pytest
 import zenoh
 
+from edge.sources.recordings import recordings_dir
 from edge.zenoh_config import build_zenoh_config, open_session
 
-DATA = Path(__file__).resolve().parents[3] / ".." / "shared" / "data"
+DATA = recordings_dir()
 
 
 def free_endpoint() -> str:

@@ -10,8 +10,9 @@ import pytest
 from edge.errors import EdgeError
 from edge.sources.errors import SourceError
 from edge.sources.ntu import read_ntu_skeleton
+from edge.sources.recordings import recordings_dir
 
-DATA = Path(__file__).resolve().parents[3] / ".." / "shared" / "data"
+DATA = recordings_dir()
 SKELETON = DATA / "ntu" / "S001C001P001R001A001.skeleton"
 
 
