@@ -37,10 +37,17 @@ from shared.messages import ContactEstimate
 from shared.vocab import ContactType
 from shared.wire import JointSamples
 
-__all__ = ["ContactMonitor", "ContactResult", "RobotBuffer"]
+__all__ = ["ContactMonitor", "ContactResult", "RobotBuffer", "normalise_window"]
 
 log = logging.getLogger(__name__)
 _FEATURES = 28
+
+
+def normalise_window(rows: np.ndarray, mean: np.ndarray, std: np.ndarray) -> np.ndarray:
+    """The model's ``window`` for one robot: ``(rows - mean) / std`` per column, with the
+    manifest's float32 ``mean``/``std``; ``rows`` as ``RobotBuffer.take`` returns them. Shared
+    with int8 calibration (``edge.train.calibration_data``)."""
+    return (rows - mean) / std
 
 
 @dataclass(frozen=True)
@@ -220,7 +227,7 @@ class ContactMonitor:
         for key, buf in buffers:
             rows, last_t, fired = buf.take(self.window)
             if rows is not None:
-                windows.append((rows - self.mean) / self.std)
+                windows.append(normalise_window(rows, self.mean, self.std))
             pending.append((key, last_t, fired, rows is not None))
         probs = None
         if windows:

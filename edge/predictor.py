@@ -46,18 +46,19 @@ from edge.contact import ContactMonitor
 from edge.inference import ModelSet
 from edge.ingest import FrameEntry, TickRequest
 from edge.metrics import EdgeMetrics
-from edge.preprocess.clips import fusion_input, safety_clip
+from edge.preprocess.clips import FusionInput, fusion_input, safety_clip
 from edge.preprocess.draw import SAFETY_FRAMES, SAFETY_HEIGHT
 from edge.preprocess.errors import PreprocessError
 from edge.preprocess.projection import operator_position
 from edge.sampler import select_indices
 from edge.sources.images import decode_rgb
+from shared.calibration import Calibration
 from shared.errors import HrcError
 from shared.messages import ActionEstimate, Prediction, SafetyEstimate
 from shared.vocab import Action, SafetyState
 from shared.wire import Body, WireError
 
-__all__ = ["Predictor", "prediction_id"]
+__all__ = ["Predictor", "prediction_id", "tick_fusion_input", "tick_safety_input"]
 
 log = logging.getLogger(__name__)
 _MAX_ID = 128
@@ -233,28 +234,24 @@ class Predictor:
             return prepared  # nobody in view: safety fail, no model run (module doc)
         started = time.perf_counter()
         m = self.models
-        height, width = m.fusion_size
         images = _DecodedHistory(r, self)
         bodies = [self._bodies_at_scale(entry) for entry in r.frames]
-        fusion = fusion_input(
+        fusion = tick_fusion_input(
             images,
             bodies,
             r.skeletons,
-            rgb_indices=select_indices(len(r.frames), self.frames),
-            skeleton_indices=select_indices(len(r.skeletons), self.skeleton_frames),
+            frames=self.frames,
+            skeleton_frames=self.skeleton_frames,
+            persons=self.max_bodies,
+            size=m.fusion_size,
             mean=m.fusion_mean,
             std=m.fusion_std,
             scale=m.fusion_scale,
-            width=width,
-            height=height,
             calibration=r.calibration,
-            persons=self.max_bodies,
         )
-        newest = list(range(len(r.frames)))[-SAFETY_FRAMES:]
-        newest = [newest[0]] * (SAFETY_FRAMES - len(newest)) + newest  # warm-up: repeat
-        prepared.safety = safety_clip(
-            [images[i] for i in newest],
-            [bodies[i] for i in newest],
+        prepared.safety = tick_safety_input(
+            images,
+            bodies,
             mean=m.safety_mean,
             std=m.safety_std,
             scale=m.safety_scale,
@@ -265,6 +262,64 @@ class Predictor:
         prepared.operator = _find(r.frames[-1].bodies, operator_id) or r.frames[-1].bodies[0]
         self.metrics.preprocess_seconds.observe(time.perf_counter() - started)
         return prepared
+
+
+def tick_fusion_input(
+    images: Sequence[np.ndarray],
+    bodies: Sequence[Sequence[Body]],
+    skeletons: Sequence[Sequence[Body]],
+    *,
+    frames: int,
+    skeleton_frames: int,
+    persons: int,
+    size: tuple[int, int],
+    mean: Sequence[float],
+    std: Sequence[float],
+    scale: float,
+    calibration: Calibration | None,
+) -> FusionInput:
+    """The fusion input of one tick: Algorithm 1 picks ``frames`` of the RGB history and
+    ``skeleton_frames`` of the skeleton history, then ``fusion_input`` crops (``size`` is
+    (height, width)) and normalises. The one path the predictor and int8 calibration
+    (``edge.train.calibration_data``) both take."""
+    height, width = size
+    return fusion_input(
+        images,
+        bodies,
+        skeletons,
+        rgb_indices=select_indices(len(images), frames),
+        skeleton_indices=select_indices(len(skeletons), skeleton_frames),
+        mean=mean,
+        std=std,
+        scale=scale,
+        width=width,
+        height=height,
+        calibration=calibration,
+        persons=persons,
+    )
+
+
+def tick_safety_input(
+    images: Sequence[np.ndarray],
+    bodies: Sequence[Sequence[Body]],
+    *,
+    mean: Sequence[float],
+    std: Sequence[float],
+    scale: float,
+    calibration: Calibration | None,
+) -> np.ndarray:
+    """The safety input of one tick: the newest ``SAFETY_FRAMES`` frames of the history (the
+    oldest repeated while fewer exist), skeletons drawn on, ``[3, 3, 180, 320]``."""
+    newest = list(range(len(images)))[-SAFETY_FRAMES:]
+    newest = [newest[0]] * (SAFETY_FRAMES - len(newest)) + newest  # warm-up: repeat
+    return safety_clip(
+        [images[i] for i in newest],
+        [bodies[i] for i in newest],
+        mean=mean,
+        std=std,
+        scale=scale,
+        calibration=calibration,
+    )
 
 
 class _DecodedHistory(Sequence[np.ndarray]):
