@@ -1,4 +1,5 @@
-"""onnxruntime sessions for the edge's three models, checked against what the edge feeds.
+"""The edge's three models behind one of two inference backends, checked against what the edge
+feeds.
 
 A model directory holds ``fusion.onnx``/``fusion.json``, ``safety.onnx``/``safety.json`` and
 ``contact.onnx``/``contact.json`` (written by ``hrc export``; ``edge.manifest``). Loading:
@@ -7,14 +8,15 @@ A model directory holds ``fusion.onnx``/``fusion.json``, ``safety.onnx``/``safet
 2. ``Manifest.check_matches`` compares it with what this edge will feed (``expected_specs``:
    per-sample input shapes from the settings, labels in ``shared.vocab`` order, the
    preprocessing keys the feeder relies on) and raises ``ManifestError`` on any difference;
-3. the ONNX session is opened with explicit threads (``intra_op`` from the settings,
-   ``inter_op`` 1, sequential execution) on the CPU provider, and its real input/output
-   names are checked against the manifest.
+3. the ONNX file is opened by the chosen backend (``edge.backends``: ``onnxruntime``, the
+   default and the fallback, or ``openvino``) with explicit threads, and its real
+   input/output names are checked against the manifest.
 
-``OnnxModel.run`` guards its inputs (dtype, rank, per-sample shape: "got X, expected Y",
-raised as ``ModelError``) and translates onnxruntime's exceptions into ``ModelError`` with
-the original as ``__cause__``. The batch axis is free, so ticks of several cameras that are
-due together run as one call (``edge.predictor`` stacks them).
+``OnnxModel.run`` guards its inputs (dtype, rank, per-sample shape: "got X,
+expected Y", raised as ``ModelError``) whatever the backend, and each backend translates its
+exceptions into ``ModelError`` with the original as ``__cause__``. The batch axis is free, so
+ticks of several cameras that are due together run as one call (``edge.predictor`` stacks
+them).
 """
 
 from __future__ import annotations
@@ -25,9 +27,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import onnxruntime as ort
-from onnxruntime.capi import onnxruntime_pybind11_state as _ort_state
 
+from edge.backends import open_session
 from edge.errors import ConfigError, ManifestError, ModelError
 from edge.manifest import Manifest, load_manifest
 from shared.skeleton import NUM_JOINTS
@@ -51,31 +52,6 @@ CONTACT_FEATURES: tuple[str, ...] = tuple(
 )
 #: P2 2.4.1: the safety HAR model sees 3 frames of 320x180 RGB with the skeleton drawn on.
 SAFETY_FRAMES, SAFETY_HEIGHT, SAFETY_WIDTH = 3, 180, 320
-
-# Every exception onnxruntime raises from its C++ core, plus the Python-side checks of its
-# wrapper (wrong names or types). Translated to ModelError at this adapter.
-_ORT_ERRORS: tuple[type[BaseException], ...] = (
-    *(
-        getattr(_ort_state, name)
-        for name in (
-            "Fail",
-            "InvalidArgument",
-            "NoSuchFile",
-            "NoModel",
-            "EngineError",
-            "RuntimeException",
-            "InvalidProtobuf",
-            "ModelLoaded",
-            "NotImplemented",
-            "InvalidGraph",
-            "EPFail",
-        )
-        if hasattr(_ort_state, name)
-    ),
-    RuntimeError,
-    ValueError,
-    TypeError,
-)
 
 
 @dataclass(frozen=True)
@@ -181,26 +157,25 @@ def _scale(manifest: Manifest, key: str) -> float:
 
 
 class OnnxModel:
-    """One model: its manifest, its onnxruntime session and the input guard."""
+    """One model: its manifest, its backend session and the input guard."""
 
-    def __init__(self, manifest: Manifest, onnx_path: Path, *, threads: int) -> None:
+    def __init__(
+        self,
+        manifest: Manifest,
+        onnx_path: Path,
+        *,
+        threads: int,
+        backend: str = "onnxruntime",
+        ov_hint: str = "fp32",
+    ) -> None:
         self.manifest = manifest
         self.name = manifest.name
-        options = ort.SessionOptions()
-        options.intra_op_num_threads = threads
-        options.inter_op_num_threads = 1
-        options.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
-        options.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        options.log_severity_level = 3
-        try:
-            self.session = ort.InferenceSession(
-                str(onnx_path), sess_options=options, providers=["CPUExecutionProvider"]
-            )
-        except _ORT_ERRORS as exc:
-            raise ModelError(f"{self.name}: onnxruntime cannot load {onnx_path}: {exc}") from exc
-        have_in = sorted(i.name for i in self.session.get_inputs())
+        self.session = open_session(
+            onnx_path, name=self.name, threads=threads, backend=backend, ov_hint=ov_hint
+        )
+        have_in = sorted(self.session.input_names)
         want_in = sorted(s.name for s in manifest.inputs)
-        have_out = [o.name for o in self.session.get_outputs()]
+        have_out = self.session.output_names
         if have_in != want_in:
             raise ManifestError(
                 f"{self.name}: the ONNX graph has inputs {have_in}, the manifest says {want_in}"
@@ -209,6 +184,12 @@ class OnnxModel:
             raise ManifestError(f"{self.name}: the ONNX graph has outputs {have_out}, no 'probs'")
         self._specs = {s.name: s for s in manifest.inputs}
         self.labels = list(manifest.labels)
+
+    @property
+    def backend(self) -> str:
+        """The backend and its precision hint, e.g. ``onnxruntime`` or ``openvino bf16``."""
+        hint = self.session.hint
+        return self.session.backend if hint is None else f"{self.session.backend} {hint}"
 
     def run(self, **inputs: np.ndarray) -> np.ndarray:
         """``probs`` [B, classes] for a batch; every input must have the same B."""
@@ -240,10 +221,7 @@ class OnnxModel:
         extra = set(inputs) - set(self._specs)
         if extra:
             raise ModelError(f"{self.name}: unexpected inputs {sorted(extra)}")
-        try:
-            (probs,) = self.session.run(["probs"], inputs)
-        except _ORT_ERRORS as exc:
-            raise ModelError(f"{self.name}: onnxruntime failed: {exc}") from exc
+        (probs,) = self.session.run(inputs, ["probs"])
         probs = np.asarray(probs, dtype=np.float32)
         if probs.shape != (batch, len(self.labels)):
             raise ModelError(
@@ -277,8 +255,8 @@ class ModelSet:
 
     def describe(self) -> dict[str, str]:
         return {
-            m.name: f"{m.manifest.variant} v{m.manifest.version} {m.manifest.precision}"
-            + ("" if m.manifest.trained else " UNTRAINED")
+            m.name: f"{m.manifest.variant} v{m.manifest.version} {m.manifest.precision} "
+            f"on {m.backend}" + ("" if m.manifest.trained else " UNTRAINED")
             for m in (self.fusion, self.safety, self.contact)
         }
 
@@ -295,9 +273,13 @@ class ModelSet:
         threads: int = 2,
         contact_threads: int = 1,
         precision: str = "fp32",
+        backend: str = "onnxruntime",
+        ov_hint: str = "fp32",
     ) -> ModelSet:
-        """Load and check all three models; ``ManifestError``/``ConfigError``/``ModelError``
-        say which file is wrong and how."""
+        """Load and check all three models on ``backend`` (``onnxruntime`` or ``openvino``
+        with precision hint ``ov_hint``); ``ManifestError``/``ConfigError``/``ModelError``
+        say which file is wrong and how. The manifests are checked before any backend is
+        touched, so both backends refuse the same directories with the same errors."""
         directory = Path(directory)
         if not directory.is_dir():
             raise ConfigError(f"model directory {directory} does not exist")
@@ -336,6 +318,8 @@ class ModelSet:
                 manifests[name],
                 directory / manifests[name].onnx_file,
                 threads=contact_threads if name == "contact" else threads,
+                backend=backend,
+                ov_hint=ov_hint,
             )
             for name in MODEL_NAMES
         }
