@@ -7,7 +7,9 @@ has a ``reason`` label: nothing is dropped without being counted here.
 
 from __future__ import annotations
 
-from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, generate_latest
+from typing import Any
+
+from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, Info, generate_latest
 
 __all__ = ["LATENCY_BUCKETS", "EdgeMetrics"]
 
@@ -67,6 +69,12 @@ class EdgeMetrics:
             registry=r,
         )
         # --- ticks and models --------------------------------------------------------------
+        self.model_info = Info(
+            p + "model",
+            "The loaded models: variant, version, precision, inference backend and hint.",
+            ["model"],
+            registry=r,
+        )
         self.ticks = Counter(p + "ticks", "Camera ticks processed.", ["camera"], registry=r)
         self.ticks_skipped = Counter(
             p + "ticks_skipped",
@@ -154,6 +162,20 @@ class EdgeMetrics:
         self.handoff_depth = Gauge(
             p + "uplink_handoff_depth", "Predictions in the in-memory handoff.", registry=r
         )
+
+    def describe_models(self, models: Any) -> None:
+        """Fill ``hrc_edge_model_info{model,...}`` from an ``edge.inference.ModelSet``."""
+        for m in (models.fusion, models.safety, models.contact):
+            self.model_info.labels(model=m.name).info(
+                {
+                    "variant": m.manifest.variant,
+                    "version": m.manifest.version,
+                    "precision": m.manifest.precision,
+                    "backend": m.session.backend,
+                    "hint": m.session.hint or "none",
+                    "trained": str(m.manifest.trained).lower(),
+                }
+            )
 
     def render(self) -> bytes:
         """The Prometheus text exposition of every metric."""

@@ -56,7 +56,10 @@ class EdgeRuntime:
             threads=s.ort_threads,
             contact_threads=s.contact_ort_threads,
             precision=s.precision,
+            backend=s.backend,
+            ov_hint=s.ov_hint,
         )
+        self.metrics.describe_models(self.models)
         self.contact = ContactMonitor(
             self.models.contact,
             mean=self.models.contact_mean,

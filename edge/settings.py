@@ -96,7 +96,17 @@ class EdgeSettings(BaseSettings):
     precision: Literal["fp32", "int8"] = Field(
         default="fp32", description="Which exported files to load: NAME.json or NAME.int8.json."
     )
-    ort_threads: int = Field(default=2, ge=1, le=256, description="onnxruntime intra-op threads.")
+    backend: Literal["onnxruntime", "openvino"] = Field(
+        default="onnxruntime",
+        description="Inference backend: onnxruntime (default, portable) or openvino (extra).",
+    )
+    ov_hint: Literal["fp32", "bf16"] = Field(
+        default="fp32",
+        description="openvino only: precision of float layers; bf16 needs a bf16-capable CPU.",
+    )
+    ort_threads: int = Field(
+        default=2, ge=1, le=256, description="Intra-op threads of either backend."
+    )
     contact_ort_threads: int = Field(default=1, ge=1, le=256)
 
     # --- queues and uplink ------------------------------------------------------------------
@@ -169,6 +179,8 @@ class EdgeSettings(BaseSettings):
             raise ValueError("give zenoh_listen or zenoh_connect, not both")
         if self.uplink_backoff_max_s < self.uplink_backoff_base_s:
             raise ValueError("uplink_backoff_max_s is smaller than uplink_backoff_base_s")
+        if self.ov_hint != "fp32" and self.backend != "openvino":
+            raise ValueError(f"ov_hint {self.ov_hint} is given, but the backend is {self.backend}")
         return self
 
     @property

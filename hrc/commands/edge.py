@@ -23,6 +23,16 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--models", type=Path, help="model directory (fusion/safety/contact .onnx+.json)"
     )
     p.add_argument("--precision", choices=["fp32", "int8"], help="which exported files to load")
+    p.add_argument(
+        "--backend",
+        choices=["onnxruntime", "openvino"],
+        help="inference backend (default onnxruntime; openvino needs the openvino extra)",
+    )
+    p.add_argument(
+        "--ov-hint",
+        choices=["fp32", "bf16"],
+        help="openvino precision hint for float layers (default fp32; bf16 on AMX CPUs)",
+    )
     p.add_argument("--cloud-url", help="decision service base URL, e.g. http://127.0.0.1:8000")
     p.add_argument("--cloud-token", help="bearer token (role edge); prefer HRC_CLOUD_TOKEN")
     zenoh = p.add_mutually_exclusive_group()
@@ -40,15 +50,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--frames", type=int, help="N: RGB frames per fusion input (default 15)")
     p.add_argument("--skeleton-frames", type=int, help="N_s: skeleton frames (default 50)")
     p.add_argument("--stride", type=int, help="frames between ticks per camera (default N)")
-    p.add_argument("--ort-threads", type=int, help="onnxruntime intra-op threads")
+    p.add_argument("--ort-threads", type=int, help="intra-op threads of the backend")
     p.add_argument("--log-level", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     p.set_defaults(func=_run)
 
 
 _FLAGS = (
-    "models", "precision", "cloud_url", "cloud_token", "zenoh_listen", "zenoh_connect",
-    "zenoh_config", "zenoh_mode", "spool", "http_host", "http_port", "edge_id", "cells",
-    "frames", "skeleton_frames", "stride", "ort_threads", "log_level",
+    "models", "precision", "backend", "ov_hint", "cloud_url", "cloud_token", "zenoh_listen",
+    "zenoh_connect", "zenoh_config", "zenoh_mode", "spool", "http_host", "http_port", "edge_id",
+    "cells", "frames", "skeleton_frames", "stride", "ort_threads", "log_level",
 )  # fmt: skip
 
 
