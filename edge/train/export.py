@@ -29,7 +29,7 @@ import torch
 from edge.errors import ConfigError, ModelError
 from edge.manifest import Manifest, TensorSpec, TrainingInfo, sha256_file
 from edge.nets.registry import NetSpec, net_spec
-from edge.train import quantize
+from edge.train import calibration_data, quantize
 
 __all__ = [
     "OPSET",
@@ -48,6 +48,8 @@ OPSET = 18
 _EXPORT_RTOL = 1e-3
 #: Ops that are slow in onnxruntime's CPU provider (DESIGN.md section 10).
 _SLOW_OPS = frozenset({"Einsum"})
+#: Where int8 calibration inputs come from without a dataset file.
+_GENERATORS = ("cell", "random")
 
 
 def onnx_file(name: str, precision: str = "fp32") -> str:
@@ -177,14 +179,20 @@ def export_model(
     weights: Path | None = None,
     calibration_samples: int = 32,
     held_out_samples: int = 32,
+    generator: str = "cell",
     opset: int = OPSET,
 ) -> ExportResult:
     """Export ``name``/``variant`` into ``out_dir`` (created); see the module doc for files.
 
     ``weights``: a torch state dict (random initialisation without it; the manifest's
     ``training`` is then null). ``calibration``: ``.npz`` of inputs for int8 (its last quarter
-    is held out for the agreement report); without it, ``synthetic_inputs`` is used.
+    is held out for the agreement report). Without it ``generator`` makes them:
+    ``"cell"`` (default) ``calibration_samples`` ticks of the synthetic cell seed 0 through
+    the edge's preprocessing (``edge.train.calibration_data``), ``held_out_samples`` of seed 1
+    for the report; ``"random"`` the structured noise of ``quantize.synthetic_inputs``.
     """
+    if generator not in _GENERATORS:
+        raise ConfigError(f"calibration generator {generator!r}: expected one of {_GENERATORS}")
     spec = net_spec(name, variant)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -228,10 +236,16 @@ def export_model(
     if calibration is not None:
         calib, held = quantize.split_dataset(quantize.load_dataset(Path(calibration), shapes))
         calib_source = held_source = str(calibration)
-    else:
+    elif generator == "random":
         calib = quantize.synthetic_inputs(shapes, calibration_samples, seed=0)
         held = quantize.synthetic_inputs(shapes, held_out_samples, seed=1)
-        calib_source, held_source = "synthetic seed 0", "synthetic seed 1"
+        calib_source, held_source = "random synthetic seed 0", "random synthetic seed 1"
+    else:
+        # The edge's own input path on the synthetic cell; held out: another cell (seed 1).
+        calib_set = calibration_data.cell_set(name, fp32, calibration_samples, seed=0)
+        held_set = calibration_data.cell_set(name, fp32, held_out_samples, seed=1)
+        calib, held = calib_set.inputs, held_set.inputs
+        calib_source, held_source = calib_set.source, held_set.source
     int8_onnx = out_dir / onnx_file(name, "int8")
     report = quantize.quantize_int8(
         onnx_path,

@@ -6,8 +6,9 @@ calibration) and compares the int8 model with the fp32 one on held-out inputs: t
 agreement and the largest absolute difference of any output probability.
 
 Calibration comes from a dataset file (``.npz`` with one array per model input, named by
-input, shaped [N, *per-sample shape]) or, while no real data generator exists, from
-``synthetic_inputs`` (documented in docs/models.md). Needs only onnxruntime and numpy.
+input, shaped [N, *per-sample shape]), by default from the synthetic cell through the edge's
+own preprocessing (``edge.train.calibration_data``), or on request from ``synthetic_inputs``
+(structured random arrays; docs/models.md). Needs only onnxruntime and numpy.
 """
 
 from __future__ import annotations

@@ -27,13 +27,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--calibration",
         type=Path,
-        help=".npz with one array per input for int8 calibration (default: synthetic)",
+        help=".npz with one array per input for int8 calibration (default: the synthetic "
+        "cell through the edge's preprocessing)",
     )
     p.add_argument(
         "--calibration-samples",
         type=int,
         default=32,
-        help="synthetic calibration and held-out samples, each (default 32)",
+        help="synthetic-cell ticks for calibration (seed 0) and held out (seed 1), each "
+        "(default 32)",
     )
     p.add_argument("--weights", type=Path, help="torch state dict (default: random init)")
     p.set_defaults(func=_run)
