@@ -18,8 +18,12 @@ infer request, configured explicitly:
   size costs 20-200 ms more (its kernels are planned then cached); later calls were within
   noise of a model compiled for that static size, which would cost a compile per size.
 
-An infer request is not re-entrant, so ``run`` holds a lock. OpenVINO's exceptions (its
-C++ core raises ``RuntimeError``) become ``ModelError`` with the original as ``__cause__``.
+An infer request is not re-entrant, so ``run`` holds a lock. ``run`` checks each input's
+shape against the compiled model itself: OpenVINO 2026.4 with ``INFERENCE_NUM_THREADS`` 1
+(the contact model's default) ran a [1, 100, 28] window for a [?, 200, 28] input and returned
+zero rows instead of raising (``edge.inference.OnnxModel`` guards inputs before that too).
+OpenVINO's exceptions (its C++ core raises ``RuntimeError``) become ``ModelError`` with the
+original as ``__cause__``.
 """
 
 from __future__ import annotations
@@ -83,6 +87,7 @@ class OpenVinoSession:
         if hint not in _HINTS:
             raise ConfigError(f"{name}: openvino hint is {hint!r}, expected one of {list(_HINTS)}")
         ov = import_openvino()
+        self._ov = ov
         self._errors = _errors(ov)
         self.name = name
         self.hint = hint
@@ -106,7 +111,10 @@ class OpenVinoSession:
             self._request = self._compiled.create_infer_request()
         except self._errors as exc:
             raise ModelError(f"{name}: openvino cannot load {onnx_path}: {exc}") from exc
-        self.input_names = [port.get_any_name() for port in self._compiled.inputs]
+        self._input_shapes = {
+            port.get_any_name(): port.get_partial_shape() for port in self._compiled.inputs
+        }
+        self.input_names = list(self._input_shapes)
         self._outputs = {port.get_any_name(): port for port in self._compiled.outputs}
         self.output_names = list(self._outputs)
         self._lock = threading.Lock()
@@ -118,6 +126,13 @@ class OpenVinoSession:
             raise ModelError(
                 f"{self.name}: no output {exc.args[0]!r}, the graph has {self.output_names}"
             ) from exc
+        for name, array in inputs.items():
+            want = self._input_shapes.get(name)
+            if want is not None and not want.compatible(self._ov.PartialShape(list(array.shape))):
+                raise ModelError(
+                    f"{self.name}: openvino input {name!r} got shape {list(array.shape)}, "
+                    f"the compiled model takes {want}"
+                )
         try:
             with self._lock:
                 # share_outputs=False (the default) copies the results out of the request.
