@@ -1,7 +1,8 @@
 """``hrc bench edge``: what the edge runtime costs, printed (table or ``--json``).
 
-- ``models``: onnxruntime time per call of each model of a model directory, batch 1 and
-  batch ``--cameras`` (several cameras due together), median and p90 of ``--repeat`` calls.
+- ``models``: time per call of each model of a model directory, batch 1 and batch
+  ``--cameras`` (several cameras due together), median and p90 of ``--repeat`` calls after
+  one warm-up call.
 - ``tick``: the worker's time for one tick of ``--cameras`` cameras (decode the sampled
   JPEG frames, crop, skeleton, overlay, fusion + safety), on a rolling history that gets
   ``--stride`` new frames of ``--size`` per tick, as in operation (decoded-frame cache on).
@@ -10,6 +11,11 @@
   child (SQLite in a temporary directory), through the disk spool.
 - ``replay``: predictions/s draining a spool pre-filled with ``--replay`` predictions (as
   after an outage), and the spool's append rate alone.
+
+``models`` and ``tick`` run once per configuration: every ``--precision`` (which exported
+files: fp32, int8) x every ``--backend`` (onnxruntime, openvino) x, for openvino, every
+``--ov-hint`` (fp32, bf16), one configuration loaded at a time. ``--backend onnxruntime
+--backend openvino --ov-hint fp32 --ov-hint bf16`` compares three in one run.
 
 Run it on a quiet machine; numbers from a shared box are indicative only.
 """
@@ -214,12 +220,34 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--stride", type=int, default=15)
     p.add_argument("--ticks", type=int, default=20)
     p.add_argument("--repeat", type=int, default=20)
-    p.add_argument("--threads", type=int, default=2, help="onnxruntime intra-op threads")
+    p.add_argument("--threads", type=int, default=2, help="intra-op threads of the backend")
+    p.add_argument(
+        "--backend", action="append", choices=["onnxruntime", "openvino"],
+        help="inference backend; repeat to compare (default onnxruntime)",
+    )  # fmt: skip
+    p.add_argument(
+        "--ov-hint", action="append", choices=["fp32", "bf16"],
+        help="openvino precision hint; repeat to compare (default fp32)",
+    )  # fmt: skip
+    p.add_argument(
+        "--precision", action="append", choices=["fp32", "int8"],
+        help="which exported files (NAME.json, NAME.int8.json); repeat to compare (default fp32)",
+    )  # fmt: skip
     p.add_argument("--uplink", type=int, default=2000, help="predictions through the uplink")
     p.add_argument("--replay", type=int, default=5000, help="predictions in the spool")
     p.add_argument("--skip", action="append", default=[], choices=["models", "tick", "uplink"])
     p.add_argument("--json", action="store_true")
     return p
+
+
+def _configs(args: argparse.Namespace) -> list[tuple[str, str, str]]:
+    """(precision, backend, hint) per configuration, in the order given, without repeats."""
+    out: list[tuple[str, str, str]] = []
+    for precision in args.precision or ["fp32"]:
+        for backend in args.backend or ["onnxruntime"]:
+            hints = (args.ov_hint or ["fp32"]) if backend == "openvino" else ["fp32"]
+            out += [(precision, backend, h) for h in hints if (precision, backend, h) not in out]
+    return out
 
 
 def main(argv: list[str]) -> int:
@@ -228,37 +256,48 @@ def main(argv: list[str]) -> int:
     args = _parser().parse_args(argv)
     width, height = (int(v) for v in args.size.lower().split("x"))
     fusion = json.loads((args.models / "fusion.json").read_text())["preprocessing"]
-    models = ModelSet.load(
-        args.models,
-        frames=int(fusion["rgb_frames"]),
-        skeleton_frames=int(fusion["skeleton_frames"]),
-        max_bodies=int(fusion["persons"]),
-        contact_window=int(json.loads((args.models / "contact.json").read_text())
-                           ["preprocessing"]["window"]),
-        threads=args.threads,
-        contact_threads=1,
-    )  # fmt: skip
-    result: dict = {"models_dir": str(args.models), "describe": models.describe()}
-    if "models" not in args.skip:
-        result["models"] = bench_models(models, args.cameras, args.repeat)
-    if "tick" not in args.skip:
-        result["tick"] = {
-            f"{c} camera(s) {width}x{height}": bench_tick(
-                models, cameras=c, size=(width, height), stride=args.stride, ticks=args.ticks
-            )
-            for c in sorted({1, args.cameras})
-        }
+    window = json.loads((args.models / "contact.json").read_text())["preprocessing"]["window"]
+    result: dict = {"models_dir": str(args.models), "describe": {}, "models": {}, "tick": {}}
+    for precision, backend, hint in _configs(args):
+        models = ModelSet.load(
+            args.models,
+            frames=int(fusion["rgb_frames"]),
+            skeleton_frames=int(fusion["skeleton_frames"]),
+            max_bodies=int(fusion["persons"]),
+            contact_window=int(window),
+            threads=args.threads,
+            contact_threads=1,
+            precision=precision,
+            backend=backend,
+            ov_hint=hint,
+        )
+        label = f"{precision} on {models.fusion.backend}"
+        result["describe"][label] = models.describe()
+        if "models" not in args.skip:
+            result["models"][label] = bench_models(models, args.cameras, args.repeat)
+        if "tick" not in args.skip:
+            result["tick"][label] = {
+                f"{c} camera(s) {width}x{height}": bench_tick(
+                    models, cameras=c, size=(width, height), stride=args.stride, ticks=args.ticks
+                )
+                for c in sorted({1, args.cameras})
+            }
+        del models  # one configuration's sessions in memory at a time
     if "uplink" not in args.skip:
         result["uplink"] = bench_uplink(args.uplink, args.replay)
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
-    print(f"models {args.models}: " + ", ".join(f"{k}={v}" for k, v in result["describe"].items()))
+    print(f"models {args.models}, {args.threads} thread(s)")
+    for label, describe in result["describe"].items():
+        print(f"  {label}: " + ", ".join(f"{k}={v}" for k, v in describe.items()))
     for section in ("models", "tick"):
-        for name, s in result.get(section, {}).items():
-            print(
-                f"{section:6} {name:32} median {s['median_ms']:8.2f} ms   p90 {s['p90_ms']:8.2f} ms"
-            )
+        for label, rows in result[section].items():
+            for name, s in rows.items():
+                print(
+                    f"{section:6} {label:26} {name:26} median {s['median_ms']:8.2f} ms   "
+                    f"p90 {s['p90_ms']:8.2f} ms"
+                )
     for name, rate in result.get("uplink", {}).items():
         print(f"uplink {name:32} {rate:10.0f} predictions/s")
     return 0
