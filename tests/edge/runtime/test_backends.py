@@ -253,6 +253,29 @@ def test_without_openvino_the_openvino_backend_is_a_config_error_naming_the_extr
     assert ModelSet.load(models, **SETTINGS).contact.backend == "onnxruntime"  # the fallback
 
 
+def test_hrc_edge_backend_flags_reach_the_models_and_refuse_in_one_line(tmp_path):
+    from tests.edge.runtime.test_cli import run_edge
+
+    # a package named openvino that cannot be imported, ahead of the installed one
+    (tmp_path / "shadow" / "openvino").mkdir(parents=True)
+    (tmp_path / "shadow" / "openvino" / "__init__.py").write_text(
+        "raise ImportError('simulated: no openvino here')\n"
+    )
+    args = ["--models", str(write_model_dir(tmp_path / "models")), "--cloud-url", "http://c:9"]
+    args += ["--spool", str(tmp_path / "spool"), "--http-port", "0", "--frames", "15"]
+    env = {"HRC_CLOUD_TOKEN": "t", "PYTHONPATH": str(tmp_path / "shadow")}
+    result = run_edge(*args, "--backend", "openvino", "--ov-hint", "bf16", env=env)
+    assert result.returncode == 1
+    assert "hrc edge: ConfigError: the openvino backend needs the 'openvino' package" in (
+        result.stderr
+    )
+    assert "simulated: no openvino here" in result.stderr
+    assert "pip install -e '.[openvino]'" in result.stderr
+    result = run_edge(*args, "--ov-hint", "bf16", env=env)
+    assert result.returncode == 1
+    assert "ov_hint bf16 is given, but the backend is onnxruntime" in result.stderr
+
+
 def test_an_unknown_backend_is_a_config_error(tmp_path):
     with pytest.raises(ConfigError, match=r"backend is 'tensorrt', expected one of"):
         ModelSet.load(write_model_dir(tmp_path), **SETTINGS, backend="tensorrt")
