@@ -41,6 +41,9 @@ __all__ = [
     "ModelSpec",
     "OnnxModel",
     "expected_specs",
+    "manifest_int",
+    "manifest_normaliser",
+    "manifest_scale",
 ]
 
 log = logging.getLogger(__name__)
@@ -64,7 +67,7 @@ class ModelSpec:
     preprocessing: dict[str, Any] = field(default_factory=dict)
 
 
-def _int_key(manifest: Manifest, key: str) -> int:
+def manifest_int(manifest: Manifest, key: str) -> int:
     value = manifest.preprocessing.get(key)
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
         raise ManifestError(
@@ -85,8 +88,8 @@ def expected_specs(
 ) -> dict[str, ModelSpec]:
     """What this edge feeds each model. The fusion crop size (height x width) is the model's
     choice: the edge resizes its crops to what the manifest's preprocessing says."""
-    height = _int_key(fusion_manifest, "height")
-    width = _int_key(fusion_manifest, "width")
+    height = manifest_int(fusion_manifest, "height")
+    width = manifest_int(fusion_manifest, "width")
     return {
         "fusion": ModelSpec(
             name="fusion",
@@ -131,7 +134,7 @@ def expected_specs(
     }
 
 
-def _normaliser(manifest: Manifest, width: int) -> tuple[np.ndarray, np.ndarray]:
+def manifest_normaliser(manifest: Manifest, width: int) -> tuple[np.ndarray, np.ndarray]:
     """``mean``/``std`` of the manifest's preprocessing as float32 vectors of ``width``."""
     try:
         mean = np.asarray(manifest.preprocessing.get("mean", [0.0] * width), dtype=np.float32)
@@ -147,7 +150,7 @@ def _normaliser(manifest: Manifest, width: int) -> tuple[np.ndarray, np.ndarray]
     return mean, std
 
 
-def _scale(manifest: Manifest, key: str) -> float:
+def manifest_scale(manifest: Manifest, key: str) -> float:
     value = manifest.preprocessing.get(key, 1.0 / 255.0)
     if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value < 1e6:
         raise ManifestError(
@@ -323,21 +326,21 @@ class ModelSet:
             )
             for name in MODEL_NAMES
         }
-        fusion_mean, fusion_std = _normaliser(manifests["fusion"], 3)
-        safety_mean, safety_std = _normaliser(manifests["safety"], 3)
-        contact_mean, contact_std = _normaliser(manifests["contact"], len(CONTACT_FEATURES))
+        fusion_mean, fusion_std = manifest_normaliser(manifests["fusion"], 3)
+        safety_mean, safety_std = manifest_normaliser(manifests["safety"], 3)
+        contact_mean, contact_std = manifest_normaliser(manifests["contact"], len(CONTACT_FEATURES))
         loaded = cls(
             fusion=models["fusion"],
             safety=models["safety"],
             contact=models["contact"],
             fusion_size=(
-                _int_key(manifests["fusion"], "height"),
-                _int_key(manifests["fusion"], "width"),
+                manifest_int(manifests["fusion"], "height"),
+                manifest_int(manifests["fusion"], "width"),
             ),
-            fusion_scale=_scale(manifests["fusion"], "pixel_scale"),
+            fusion_scale=manifest_scale(manifests["fusion"], "pixel_scale"),
             fusion_mean=fusion_mean,
             fusion_std=fusion_std,
-            safety_scale=_scale(manifests["safety"], "scale"),
+            safety_scale=manifest_scale(manifests["safety"], "scale"),
             safety_mean=safety_mean,
             safety_std=safety_std,
             contact_mean=contact_mean,

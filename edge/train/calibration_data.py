@@ -31,7 +31,7 @@ import numpy as np
 
 from edge.contact import RobotBuffer, normalise_window
 from edge.errors import ConfigError
-from edge.inference import CONTACT_FEATURES, _int_key, _normaliser, _scale
+from edge.inference import CONTACT_FEATURES, manifest_int, manifest_normaliser, manifest_scale
 from edge.manifest import Manifest, TensorSpec
 from edge.nets.registry import NetSpec
 from edge.predictor import tick_fusion_input, tick_safety_input
@@ -174,8 +174,8 @@ class _Lazy(Sequence):
 
 
 def _fusion(cell: SyntheticCell, tick: Tick, m: Manifest) -> dict[str, np.ndarray]:
-    frames, skeleton_frames = _int_key(m, "rgb_frames"), _int_key(m, "skeleton_frames")
-    mean, std = _normaliser(m, 3)
+    frames, skeleton_frames = manifest_int(m, "rgb_frames"), manifest_int(m, "skeleton_frames")
+    mean, std = manifest_normaliser(m, 3)
     rgb = _History(cell, tick.camera, tick.frame, history_needed(frames))
     skeletons = _History(cell, tick.camera, tick.frame, history_needed(skeleton_frames))
     out = tick_fusion_input(
@@ -184,25 +184,25 @@ def _fusion(cell: SyntheticCell, tick: Tick, m: Manifest) -> dict[str, np.ndarra
         skeletons.bodies,
         frames=frames,
         skeleton_frames=skeleton_frames,
-        persons=_int_key(m, "persons"),
-        size=(_int_key(m, "height"), _int_key(m, "width")),
+        persons=manifest_int(m, "persons"),
+        size=(manifest_int(m, "height"), manifest_int(m, "width")),
         mean=mean,
         std=std,
-        scale=_scale(m, "pixel_scale"),
+        scale=manifest_scale(m, "pixel_scale"),
         calibration=cell.cameras[tick.camera].calibration,
     )
     return {"rgb": out.rgb, "skeleton": out.skeleton}
 
 
 def _safety(cell: SyntheticCell, tick: Tick, m: Manifest) -> dict[str, np.ndarray]:
-    mean, std = _normaliser(m, 3)
-    history = _History(cell, tick.camera, tick.frame, _int_key(m, "frames"))
+    mean, std = manifest_normaliser(m, 3)
+    history = _History(cell, tick.camera, tick.frame, manifest_int(m, "frames"))
     frames = tick_safety_input(
         history.images,
         history.bodies,
         mean=mean,
         std=std,
-        scale=_scale(m, "scale"),
+        scale=manifest_scale(m, "scale"),
         calibration=cell.cameras[tick.camera].calibration,
     )
     return {"frames": frames}
@@ -211,8 +211,8 @@ def _safety(cell: SyntheticCell, tick: Tick, m: Manifest) -> dict[str, np.ndarra
 def _contact(cell: SyntheticCell, tick: Tick, m: Manifest) -> dict[str, np.ndarray]:
     if cell.telemetry is None:
         raise ConfigError("calibration needs a synthetic cell with a robot")
-    window = _int_key(m, "window")
-    mean, std = _normaliser(m, len(CONTACT_FEATURES))
+    window = manifest_int(m, "window")
+    mean, std = manifest_normaliser(m, len(CONTACT_FEATURES))
     newest = tick.frame * int(RATE_HZ) // int(FPS)  # the last sample at or before the tick
     if newest + 1 < window:
         raise ConfigError(f"tick at {tick.t:.2f} s has fewer than W={window} samples before it")
