@@ -11,7 +11,6 @@ import json
 import os
 import secrets
 import socket
-import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
@@ -50,16 +49,8 @@ def clean_env(**extra: str) -> dict[str, str]:
 
 
 @pytest.fixture(scope="session")
-def tiny_models(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("tiny-models")
-    code = (
-        "import sys; from pathlib import Path; from edge.train.export import export_all; "
-        "export_all(Path(sys.argv[1]), {'fusion': 'tiny', 'safety': 'tiny', 'contact': 'tiny'})"
-    )
-    result = subprocess.run(
-        [sys.executable, "-c", code, str(out)], capture_output=True, text=True, timeout=600
-    )
-    assert result.returncode == 0, result.stderr[-3000:]
+def tiny_models(exported_models) -> Path:
+    out = exported_models["tiny"]
     manifest = json.loads((out / "fusion.json").read_text())
     assert manifest["preprocessing"]["rgb_frames"] == TINY_FRAMES["frames"]
     assert manifest["preprocessing"]["skeleton_frames"] == TINY_FRAMES["skeleton_frames"]
