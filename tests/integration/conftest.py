@@ -17,14 +17,13 @@ from pathlib import Path
 
 import httpx
 import pytest
-import zenoh
 from prometheus_client.parser import text_string_to_metric_families
 
 from edge.demo import Child
 from edge.sources.recordings import recordings_dir
 from edge.zenoh_config import build_zenoh_config, open_session
 from shared.messages import Prediction
-from tests.edge.runtime.helpers import wait_until
+from tests.edge.runtime.helpers import MatchedPublishers
 
 REPO = Path(__file__).resolve().parents[2]
 DATA = recordings_dir()
@@ -133,17 +132,10 @@ class Edge:
             f"hrc/{CELL}/edge/*/prediction",
             lambda s: self.produced.append(Prediction.model_validate_json(s.payload.to_bytes())),
         )
-        self._pubs: dict[str, zenoh.Publisher] = {}
+        self._publishers = MatchedPublishers(self.session, "the edge")
 
     def put(self, key: str, payload: bytes) -> None:
-        pub = self._pubs.get(key)
-        if pub is None:
-            pub = self.session.declare_publisher(
-                key, congestion_control=zenoh.CongestionControl.BLOCK
-            )
-            wait_until(lambda: pub.matching_status.matching, what=f"the edge on {key}")
-            self._pubs[key] = pub
-        pub.put(payload)
+        self._publishers.put(key, payload)
 
     def metrics(self) -> dict[tuple[str, tuple[tuple[str, str], ...]], float]:
         text = httpx.get(self.http + "/metrics", timeout=10).text

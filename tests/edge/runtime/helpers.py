@@ -1,4 +1,4 @@
-"""Small helpers of the runtime tests: polling with a deadline, test predictions."""
+"""Small helpers of the runtime tests: polling with a deadline, test predictions, publishers."""
 
 from __future__ import annotations
 
@@ -6,6 +6,8 @@ import time
 from collections.abc import Callable
 from datetime import UTC, datetime
 from typing import TypeVar
+
+import zenoh
 
 from shared.messages import Prediction
 
@@ -32,3 +34,23 @@ def prediction(i: int, *, camera: str = "cam-1") -> Prediction:
         edge_id="e1",
         captured_at=datetime.now(UTC),
     )
+
+
+class MatchedPublishers:
+    """One BLOCK publisher per key on ``session``, each used only once a subscriber matches
+    it (so the first message of a test is not lost to a subscription still being declared)."""
+
+    def __init__(self, session: zenoh.Session, who: str = "a subscriber") -> None:
+        self._session = session
+        self._who = who
+        self._pubs: dict[str, zenoh.Publisher] = {}
+
+    def put(self, key: str, payload: bytes) -> None:
+        pub = self._pubs.get(key)
+        if pub is None:
+            pub = self._session.declare_publisher(
+                key, congestion_control=zenoh.CongestionControl.BLOCK
+            )
+            wait_until(lambda: pub.matching_status.matching, what=f"{self._who} on {key}")
+            self._pubs[key] = pub
+        pub.put(payload)

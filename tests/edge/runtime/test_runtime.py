@@ -10,7 +10,6 @@ import urllib.request
 import msgpack
 import numpy as np
 import pytest
-import zenoh
 
 from edge.errors import ManifestError
 from edge.runtime import EdgeRuntime
@@ -21,7 +20,7 @@ from shared.messages import Prediction
 from shared.wire import JointSamples, encode_calibration, encode_frame, encode_joints
 from tests.edge.runtime.cloud_stub import CloudStub
 from tests.edge.runtime.frames import calibration, frame
-from tests.edge.runtime.helpers import wait_until
+from tests.edge.runtime.helpers import MatchedPublishers, wait_until
 from tests.edge.runtime.onnx_models import write_model_dir
 
 
@@ -50,17 +49,10 @@ class Edge:
         self.runtime = EdgeRuntime(self.settings)
         self.runtime.start()
         self.session = open_session(build_zenoh_config(connect=[f"tcp/127.0.0.1:{port}"]))
-        self._pubs: dict[str, zenoh.Publisher] = {}
+        self._publishers = MatchedPublishers(self.session, "a subscriber")
 
     def put(self, key: str, payload: bytes) -> None:
-        pub = self._pubs.get(key)
-        if pub is None:
-            pub = self.session.declare_publisher(
-                key, congestion_control=zenoh.CongestionControl.BLOCK
-            )
-            wait_until(lambda: pub.matching_status.matching, what=f"a subscriber on {key}")
-            self._pubs[key] = pub
-        pub.put(payload)
+        self._publishers.put(key, payload)
 
     def tick(self, first_seq: int, camera: str = "cam-1") -> None:
         """Publish one tick's 15 frames and wait until the edge ran that tick."""
