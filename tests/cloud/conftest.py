@@ -168,18 +168,6 @@ def post(client: httpx.Client, *predictions: dict[str, Any]) -> httpx.Response:
     return client.post("/v1/predictions", json={"predictions": list(predictions)})
 
 
-def poll_until(fn: Callable[[], Any], timeout: float = 10.0, interval: float = 0.02) -> Any:
-    """Call ``fn`` until it returns something truthy; fail after ``timeout`` seconds."""
-    deadline = time.monotonic() + timeout
-    while True:
-        value = fn()
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            raise AssertionError(f"condition not met within {timeout} s (last: {value!r})")
-        time.sleep(interval)
-
-
 @pytest.fixture(params=["sqlite", pytest.param("postgresql", marks=pytest.mark.postgres)])
 def database_url(request: pytest.FixtureRequest, tmp_path: Path) -> str:
     """A fresh, empty database: a SQLite file, or (marked ``postgres``) the server named by

@@ -9,7 +9,8 @@ from datetime import datetime
 
 import httpx
 
-from tests.cloud.conftest import ADMIN, EDGE, ROBOT_1, auth, new_cell, poll_until, post, prediction
+from tests.cloud.conftest import ADMIN, EDGE, ROBOT_1, auth, new_cell, post, prediction
+from tests.polling import wait_until
 
 
 def test_a_cell_that_never_reported_reads_as_a_no_data_stop_with_seq_0(server):
@@ -85,7 +86,7 @@ def test_a_plain_read_after_the_deadline_is_a_stale_stop(make_server):
     cell = new_cell()
     with live.client(EDGE) as edge, live.client() as c:
         post(edge, prediction(cell, safety="passing"))
-        inst = poll_until(
+        inst = wait_until(
             lambda: (
                 (i := c.get(f"/v1/cells/{cell}/instruction").json())["basis"]["reason"] == "stale"
                 and i
@@ -109,7 +110,7 @@ def test_long_poll_answers_when_a_newer_instruction_arrives(server):
 
         t = threading.Thread(target=waiter)
         t.start()
-        poll_until(lambda: _waiters(server) >= 1)
+        wait_until(lambda: _waiters(server) >= 1)
         post(edge, prediction(cell, safety="observation"))
         t.join(10)
     assert result["r"]["seq"] == seq + 1
@@ -173,9 +174,9 @@ def test_sse_stream_sends_the_current_then_every_newer_instruction(make_server):
         seq = post(edge, prediction("cell-1", safety="passing")).json()["instructions"][0]["seq"]
         t = threading.Thread(target=lambda: got.extend(_read_events(live.url, ROBOT_1, 3)))
         t.start()
-        poll_until(lambda: _waiters(live) >= 1)
+        wait_until(lambda: _waiters(live) >= 1)
         post(edge, prediction("cell-1", safety="observation"))
-        poll_until(lambda: _waiters(live) >= 1)
+        wait_until(lambda: _waiters(live) >= 1)
         post(edge, prediction("cell-1", safety="interaction"))
         t.join(10)
     assert [e["event"] for e in got] == ["instruction"] * 3
@@ -196,7 +197,7 @@ def test_sse_stream_resumes_after_last_event_id(make_server):
             )
         )
         t.start()
-        poll_until(lambda: _waiters(live) >= 1)  # seq 2 is not resent: it waits
+        wait_until(lambda: _waiters(live) >= 1)  # seq 2 is not resent: it waits
         post(edge, prediction("cell-1", safety="interaction"))
         t.join(10)
     assert [int(e["id"]) for e in got] == [3]
@@ -229,7 +230,7 @@ def test_shutdown_answers_waiting_long_polls_instead_of_waiting_for_them(make_se
 
     t = threading.Thread(target=waiter)
     t.start()
-    poll_until(lambda: _waiters(live) >= 1)
+    wait_until(lambda: _waiters(live) >= 1)
     live.stop()  # joins the server thread (15 s at most)
     t.join(5)
     assert not live.thread.is_alive()

@@ -15,8 +15,9 @@ import pytest
 from cloud.serve import bind
 from shared.robot_client import RobotClient, RobotClientError
 from shared.vocab import CommandKind, Reason
-from tests.cloud.conftest import EDGE, ROBOT_1, poll_until, post, prediction
+from tests.cloud.conftest import EDGE, ROBOT_1, post, prediction
 from tests.cloud.test_instructions import _waiters
+from tests.polling import wait_until
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -38,7 +39,7 @@ def test_next_returns_each_newer_instruction_as_it_is_issued(make_server):
         assert not robot.last_was_local
         t = threading.Thread(
             target=lambda: (
-                poll_until(lambda: _waiters(live) >= 1),
+                wait_until(lambda: _waiters(live) >= 1),
                 post(edge, prediction("cell-1", safety="dangerous_observation")),
             )
         )
