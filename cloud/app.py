@@ -22,6 +22,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from cloud.api import include_routes
 from cloud.auth import Role, TokenEntry, TokenTable, read_tokens_file
 from cloud.cells import CellsConfig
+from cloud.dashboard import Dashboard, include_dashboard
 from cloud.deps import Services
 from cloud.engine import Engine
 from cloud.errors import ConfigError, OverloadedError, StoreError
@@ -64,10 +65,15 @@ def create_app(
     tokens = load_tokens(settings)
     cells = CellsConfig.from_file(settings.cells_file)
     metrics = Metrics()
+    dashboard = Dashboard(settings, metrics, cells.names())
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-        store = Store(settings.database_url)
+        store = Store(
+            settings.database_url,
+            history_seconds=settings.history_seconds,
+            history_max_rows=settings.history_max_rows,
+        )
         store.create_schema()
         hub = Hub(settings.stale_after)
         loop = asyncio.get_running_loop()
@@ -79,6 +85,7 @@ def create_app(
         try:
             hub.publish(engine.start())
             app.state.services = Services(settings, tokens, metrics, store, engine, hub)
+            dashboard.start(app.state.services)
             if on_ready is not None:
                 on_ready()
             yield
@@ -95,6 +102,8 @@ def create_app(
         max_body_size=settings.max_body_bytes,
     )
     include_routes(app)
+    include_dashboard(app)  # after the API, whose routes are matched first
+    app.state.dashboard = dashboard
     _install_handlers(app, metrics)
     return app
 

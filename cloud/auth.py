@@ -10,7 +10,9 @@ digests are kept in memory and a presented token is compared against every entry
 ``hmac.compare_digest`` (no early exit, so timing does not say which entry came close).
 Roles: ``admin`` may do everything; ``edge`` posts predictions (for the cells it lists, or
 any cell when it lists none); ``robot`` reads the instructions of the cells it lists (at
-least one). The HTTP mapping (401/403) lives in ``cloud.deps``.
+least one); ``viewer`` is a person who only looks: it signs in to the dashboard and reads
+the cells it lists (every cell when it lists none), never changes anything. The HTTP
+mapping (401/403) lives in ``cloud.deps`` (bearer) and ``cloud.dashboard.auth`` (cookie).
 """
 
 from __future__ import annotations
@@ -37,6 +39,7 @@ class Role(StrEnum):
     ADMIN = "admin"
     EDGE = "edge"
     ROBOT = "robot"
+    VIEWER = "viewer"
 
 
 @dataclass(frozen=True)
@@ -97,7 +100,7 @@ class TokenTable:
             if digest in seen:
                 raise ConfigError(f"tokens: entry {i} repeats an earlier token")
             seen.add(digest)
-            if e.role is Role.ADMIN or (e.role is Role.EDGE and not e.cells):
+            if e.role is Role.ADMIN or (e.role in (Role.EDGE, Role.VIEWER) and not e.cells):
                 cells = None
             else:
                 cells = frozenset(e.cells)
@@ -135,5 +138,5 @@ def read_tokens_file(path: Path) -> list[TokenEntry]:
         where = ".".join(str(p) for p in first["loc"]) or "(top level)"
         raise ConfigError(
             f'tokens file {path}: {where}: {first["msg"]} (expected {{"tokens": '
-            '[{"token": ..., "role": "admin"|"edge"|"robot", "cells": [...]}]})'
+            '[{"token": ..., "role": "admin"|"edge"|"robot"|"viewer", "cells": [...]}]})'
         ) from exc

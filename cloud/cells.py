@@ -64,6 +64,10 @@ class CellsConfig:
     def for_cell(self, cell_id: str) -> CellConfig:
         return self._cells.get(cell_id, self.default)
 
+    def names(self) -> list[str]:
+        """The cells the file names (sorted)."""
+        return sorted(self._cells)
+
     @classmethod
     def from_file(cls, path: Path | None) -> CellsConfig:
         if path is None:

@@ -58,6 +58,7 @@ class _Ingest:
 class _Control:
     rules: RuleTable | None = None  # version is assigned by the engine
     examples: list[id3.Example] | None = None
+    actor: str = "system"  # who asked (the audit's "who changed what when")
     future: Future = field(default_factory=Future)
 
 
@@ -159,13 +160,16 @@ class Engine:
         received = self._clock() if received is None else received
         return self._submit(_Ingest(predictions, received), len(predictions))
 
-    def replace_rules(self, rules: Mapping) -> Future:
-        """Queue a new CDM table; the future's result is the stored ``RuleTable``."""
-        return self._submit(_Control(rules=RuleTable(self.rules.version + 1, rules)), 1)
+    def replace_rules(self, rules: Mapping, actor: str = "system") -> Future:
+        """Queue a new CDM table; the future's result is the stored ``RuleTable``. The new
+        version is recorded as made by ``actor``."""
+        table = RuleTable(self.rules.version + 1, rules)
+        return self._submit(_Control(rules=table, actor=actor), 1)
 
-    def replace_examples(self, examples: list[id3.Example]) -> Future:
-        """Queue new planner examples; the future's result is the retrained ``Planner``."""
-        return self._submit(_Control(examples=examples), 1)
+    def replace_examples(self, examples: list[id3.Example], actor: str = "system") -> Future:
+        """Queue new planner examples; the future's result is the retrained ``Planner``. The
+        new version is recorded as made by ``actor``."""
+        return self._submit(_Control(examples=examples, actor=actor), 1)
 
     def current(self, cell_id: str) -> Instruction:
         state = self._states.get(cell_id)
@@ -325,10 +329,12 @@ class Engine:
             with self._store.transaction() as conn:
                 if rules is not self.rules:
                     self._store.add_rules(conn, rules.version, rules.to_wire())
+                    self._store.add_change(conn, job.actor, "cdm_rules", rules.version)
                 if planner is not self.planner:
                     self._store.add_planner(
                         conn, planner.version, planner.examples_wire(), id3.to_wire(planner.tree)
                     )
+                    self._store.add_change(conn, job.actor, "planner_examples", planner.version)
                 changed = [
                     i for s in working.values() if (i := self._rederive(s, now, rules, planner))
                 ]

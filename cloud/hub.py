@@ -30,6 +30,7 @@ class Hub:
         self._current: dict[str, Instruction] = {}
         self._events: dict[str, asyncio.Event] = {}
         self._waiting: dict[str, int] = {}
+        self._listeners: list[Callable[[list[Instruction]], None]] = []
         self.waiters = 0
         self.closing = False
 
@@ -40,14 +41,28 @@ class Hub:
             event.set()
         self._events.clear()
 
+    def add_listener(self, listener: Callable[[list[Instruction]], None]) -> None:
+        """Call ``listener`` (on the event loop, must not block) with every published batch
+        of instructions that became current (the dashboard's feed)."""
+        self._listeners.append(listener)
+
+    def snapshot(self) -> list[Instruction]:
+        """The current instruction of every cell that has one."""
+        return list(self._current.values())
+
     def publish(self, instructions: list[Instruction]) -> None:
+        current = []
         for inst in instructions:
             old = self._current.get(inst.cell_id)
             if old is None or inst.seq > old.seq:
                 self._current[inst.cell_id] = inst
+                current.append(inst)
             event = self._events.pop(inst.cell_id, None)
             if event is not None:
                 event.set()
+        if current:
+            for listener in self._listeners:
+                listener(current)
 
     def get(self, cell_id: str) -> Instruction:
         """The cell's instruction; a cell that never reported gets a stop with seq 0."""

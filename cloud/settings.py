@@ -67,6 +67,32 @@ class Settings(BaseSettings):
         default=5000, ge=1, description="Most predictions committed in one transaction."
     )
 
+    # ---- the dashboard (/dashboard, docs/dashboard.md) --------------------------------------
+    history_seconds: float = Field(
+        default=600.0, ge=0, le=86400,
+        description="Instructions kept for the dashboard's timeline (0: none are kept).",
+    )  # fmt: skip
+    history_max_rows: int = Field(
+        default=100_000, ge=1, description="Upper bound of the instruction history, all cells."
+    )
+    dashboard_session_idle: float = Field(
+        default=3600.0, gt=0, description="A dashboard session unused this long ends."
+    )
+    dashboard_session_max: float = Field(
+        default=12 * 3600.0, gt=0, description="A dashboard session ends this long after sign-in."
+    )
+    dashboard_max_sessions: int = Field(
+        default=1000, ge=1, description="Sessions kept; signing in beyond ends the least recent."
+    )
+    dashboard_max_streams: int = Field(
+        default=50, ge=1, description="Open dashboard event streams; more get 503."
+    )
+    dashboard_secure_cookie: bool = Field(
+        default=False,
+        description="Mark the session cookie Secure even when the request is plain HTTP (set it "
+        "behind a TLS-terminating proxy); HTTPS requests always get it.",
+    )
+
     @field_validator("database_url")
     @classmethod
     def _sqlalchemy_url(cls, v: str) -> str:

@@ -1,5 +1,8 @@
 """Persistence (SQLAlchemy 2 Core): the prediction audit trail, each cell's latest
-instruction, and every version of the CDM rules and of the planner (examples + tree).
+instruction, every version of the CDM rules and of the planner (examples + tree), who made
+each version (``config_changes``), and a bounded history of instructions for the
+dashboard's timeline (``instruction_history``: the last ``history_seconds``, at most
+``history_max_rows`` rows; pruned by the writer as it appends).
 
 SQLite (WAL, ``synchronous=NORMAL``) by default, any SQLAlchemy URL otherwise; PostgreSQL is
 tested. One engine per process, created by ``Store`` and disposed by ``close``. Writes come
@@ -11,7 +14,8 @@ Driver and SQLAlchemy errors leave this module as ``StoreError`` (cause kept).
 from __future__ import annotations
 
 import json
-from collections.abc import Iterable, Iterator, Sequence
+import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -31,7 +35,9 @@ from sqlalchemy import (
     Table,
     Text,
     create_engine,
+    delete,
     event,
+    func,
     insert,
     select,
     text,
@@ -78,6 +84,26 @@ cdm_rules = Table(
     Column("rules", Text, nullable=False),
     Column("created_at", DateTime(timezone=True), nullable=False),
 )
+instruction_history = Table(
+    "instruction_history",
+    metadata,
+    Column("num", _BigId, primary_key=True, autoincrement=True),
+    Column("cell_id", String(64), nullable=False),
+    Column("seq", BigInteger, nullable=False),
+    Column("issued_at", DateTime(timezone=True), nullable=False),
+    Column("body", Text, nullable=False),
+    Index("ix_history_cell_num", "cell_id", "num"),
+    Index("ix_history_issued", "issued_at"),
+)
+config_changes = Table(
+    "config_changes",
+    metadata,
+    Column("num", _BigId, primary_key=True, autoincrement=True),
+    Column("at", DateTime(timezone=True), nullable=False),
+    Column("actor", String(128), nullable=False),
+    Column("kind", String(32), nullable=False),
+    Column("version", Integer, nullable=False),
+)
 planner_versions = Table(
     "planner_versions",
     metadata,
@@ -108,6 +134,10 @@ class StoredPlanner:
     tree: dict[str, Any]
 
 
+#: Seconds between two prunings of the instruction history (each one deletes what aged out).
+_PRUNE_EVERY = 1.0
+
+
 def _aware(t: datetime) -> datetime:
     # SQLite hands timestamps back without a zone; they were written in UTC.
     return t if t.tzinfo is not None else t.replace(tzinfo=UTC)
@@ -118,7 +148,18 @@ def _now() -> datetime:
 
 
 class Store:
-    def __init__(self, url: str) -> None:
+    def __init__(
+        self,
+        url: str,
+        *,
+        history_seconds: float = 600.0,
+        history_max_rows: int = 100_000,
+        clock: Callable[[], float] = time.time,
+    ) -> None:
+        self._history_seconds = history_seconds
+        self._history_max_rows = history_max_rows
+        self._clock = clock
+        self._pruned = 0.0
         try:
             parsed = make_url(url)
         except SQLAlchemyError as exc:
@@ -163,6 +204,13 @@ class Store:
     def ping(self) -> None:
         with self._errors("ping"), self.engine.connect() as conn:
             conn.execute(text("SELECT 1"))
+
+    @contextmanager
+    def reading(self, what: str) -> Iterator[Connection]:
+        """A connection for reads (not the writer's); errors leave as ``StoreError`` naming
+        ``what``."""
+        with self._errors(what), self.engine.connect() as conn:
+            yield conn
 
     @contextmanager
     def transaction(self) -> Iterator[Connection]:
@@ -252,6 +300,7 @@ class Store:
         ]
         if not rows:
             return
+        self._append_history(conn, rows)
         if self._upsert_instruction is not None:
             conn.execute(self._upsert_instruction, rows)
             return
@@ -263,6 +312,28 @@ class Store:
             )
             if done.rowcount == 0:
                 conn.execute(insert(cell_instructions), [r])
+
+    def _append_history(self, conn: Connection, rows: list[dict[str, Any]]) -> None:
+        if self._history_seconds <= 0:
+            return
+        conn.execute(
+            insert(instruction_history),
+            [{k: r[k] for k in ("cell_id", "seq", "body")} | {"issued_at": r["updated_at"]}
+             for r in rows],
+        )  # fmt: skip
+        now = self._clock()
+        if now - self._pruned < _PRUNE_EVERY:
+            return
+        self._pruned = now
+        cutoff = datetime.fromtimestamp(now - self._history_seconds, UTC)
+        conn.execute(delete(instruction_history).where(instruction_history.c.issued_at < cutoff))
+        newest = conn.execute(select(func.max(instruction_history.c.num))).scalar()
+        if newest is not None and newest > self._history_max_rows:
+            conn.execute(
+                delete(instruction_history).where(
+                    instruction_history.c.num <= newest - self._history_max_rows
+                )
+            )
 
     def load_instructions(self) -> list[Instruction]:
         with self._errors("loading instructions"), self.engine.connect() as conn:
@@ -298,6 +369,13 @@ class Store:
         with self._errors("loading planner"), self.engine.connect() as conn:
             row = conn.execute(q).first()
         return StoredPlanner(row[0], json.loads(row[1]), json.loads(row[2])) if row else None
+
+    def add_change(self, conn: Connection, actor: str, kind: str, version: int) -> None:
+        """Record that ``actor`` stored ``version`` of ``kind`` (in the same transaction)."""
+        conn.execute(
+            insert(config_changes),
+            [{"at": _now(), "actor": actor[:128], "kind": kind, "version": version}],
+        )
 
     def versions(self) -> tuple[list[int], list[int]]:
         """All stored rule versions and planner versions (ascending)."""

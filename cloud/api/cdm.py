@@ -28,10 +28,13 @@ async def get_rules(_: AnyRoleDep, services: ServicesDep) -> CdmRulesOut:
     responses=errors(401, 403, 503),
     summary="Replace the CDM table (admin); every cell must be filled",
 )
-async def put_rules(body: CdmRulesIn, _: AdminDep, services: ServicesDep) -> CdmRulesOut:
-    """Stored as a new version; every cell's instruction is re-derived with it."""
+async def put_rules(body: CdmRulesIn, principal: AdminDep, services: ServicesDep) -> CdmRulesOut:
+    """Stored as a new version (recorded as the caller's); every cell's instruction is
+    re-derived with it. The dashboard's editor calls this same function."""
     table = RuleTable.from_wire(0, body.rules.model_dump(mode="json"))
-    stored = await asyncio.wrap_future(services.engine.replace_rules(table.rules))
+    stored = await asyncio.wrap_future(
+        services.engine.replace_rules(table.rules, actor=principal.name)
+    )
     return _out(stored)
 
 

@@ -42,10 +42,14 @@ async def get_tree(_: AnyRoleDep, services: ServicesDep) -> PlannerTreeOut:
     summary="Replace the planner's examples and retrain (admin)",
 )
 async def put_examples(
-    body: PlannerExamplesIn, _: AdminDep, services: ServicesDep
+    body: PlannerExamplesIn, principal: AdminDep, services: ServicesDep
 ) -> PlannerTreeOut:
+    """Stored as a new version (recorded as the caller's). The dashboard's editor calls this
+    same function."""
     examples = [id3.Example(e.features.model_dump(), e.decision.value) for e in body.examples]
-    planner = await asyncio.wrap_future(services.engine.replace_examples(examples))
+    planner = await asyncio.wrap_future(
+        services.engine.replace_examples(examples, actor=principal.name)
+    )
     return _out(planner)
 
 
