@@ -4,7 +4,7 @@
 "use strict";
 
 const HRCTree = (() => {
-  const COL = 150, ROW = 86, PAD = 16;
+  const COL = 170, ROW = 90, PAD = 16;
 
   function layout(node, depth, next, out) {
     const item = { node, depth, children: [] };
@@ -36,7 +36,9 @@ const HRCTree = (() => {
       for (const c of i.children) {
         const x1 = px(i), y1 = py(i) + 18, x2 = px(c.item), y2 = py(c.item) - 18;
         svg.append(S("path", { class: "edge", d: `M${x1},${y1} C${x1},${(y1 + y2) / 2} ${x2},${(y1 + y2) / 2} ${x2},${y2}` }));
-        svg.append(S("text", { class: "edge-label", x: (x1 + x2) / 2, y: (y1 + y2) / 2, "text-anchor": "middle" }, c.value));
+        // near the child, where neighbouring labels are a column apart
+        svg.append(S("text", { class: "edge-label", x: x1 + (x2 - x1) * 0.8, y: y1 + (y2 - y1) * 0.7,
+          "text-anchor": "middle" }, c.value));
       }
     }
     for (const i of items) {
