@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 PIP    := $(PY) -m pip
 HRC    := $(VENV)/bin/hrc
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench clean chromium
 
 $(PY):
 	python3.11 -m venv $(VENV) || python3 -m venv $(VENV)
@@ -23,7 +23,15 @@ $(VENV)/.stamp-test: pyproject.toml | $(PY)
 demo: $(VENV)/.stamp-demo
 	$(HRC) demo
 
-test: $(VENV)/.stamp-test
+# The dashboard's browser tests drive Debian's chromium; they skip where it is missing
+# (CI sets HRC_REQUIRE_CHROMIUM=1, so there they fail instead).
+chromium:
+	@command -v chromium >/dev/null 2>&1 || \
+	  { DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null 2>&1 || \
+	    { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; } \
+	    >/dev/null 2>&1; } || echo "make: chromium not installed; the browser tests will skip"
+
+test: $(VENV)/.stamp-test chromium
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
 	$(VENV)/bin/pytest

@@ -86,3 +86,80 @@ def test_versions_are_kept_and_the_latest_is_loaded(store):
 def test_an_unusable_url_is_a_store_error():
     with pytest.raises(StoreError, match="not a SQLAlchemy URL"):
         Store("::not a url::")
+
+
+def _issued(cell: str, seq: int, at: datetime) -> Instruction:
+    return _instruction(cell, seq).model_copy(update={"issued_at": at})
+
+
+def test_every_saved_instruction_enters_the_history_until_it_ages_out(database_url):
+    from cloud.dashboard.queries import history_of
+
+    now = [NOW.timestamp()]
+    store = Store(database_url, history_seconds=60, clock=lambda: now[0])
+    store.create_schema()
+    try:
+        with store.transaction() as conn:
+            store.save_instructions(conn, [_issued("cell-1", 1, NOW), _issued("cell-2", 1, NOW)])
+            store.save_instructions(conn, [_issued("cell-1", 2, NOW + timedelta(seconds=1))])
+        assert [i.seq for i in history_of(store, "cell-1", NOW, 100)] == [1, 2]  # oldest first
+        assert [i.seq for i in history_of(store, "cell-1", NOW, 1)] == [2]  # the newest `limit`
+        now[0] += 60.5  # seq 1 of both cells (not seq 2) is now older than history_seconds
+        with store.transaction() as conn:
+            store.save_instructions(conn, [_issued("cell-1", 3, NOW + timedelta(seconds=60.5))])
+        assert [i.seq for i in history_of(store, "cell-1", NOW, 100)] == [2, 3]
+        assert history_of(store, "cell-2", NOW, 100) == []
+    finally:
+        store.close()
+
+
+def test_the_history_keeps_at_most_history_max_rows(database_url):
+    from cloud.dashboard.queries import history_of
+
+    now = [NOW.timestamp()]
+    store = Store(database_url, history_max_rows=3, clock=lambda: now[0])
+    store.create_schema()
+    try:
+        for seq in range(1, 8):
+            now[0] += 2  # past the pruning interval each time
+            with store.transaction() as conn:
+                store.save_instructions(conn, [_issued("cell-1", seq, NOW)])
+        assert [i.seq for i in history_of(store, "cell-1", NOW, 100)] == [5, 6, 7]
+    finally:
+        store.close()
+
+
+def test_history_seconds_zero_keeps_no_history(database_url):
+    from cloud.dashboard.queries import history_of
+
+    store = Store(database_url, history_seconds=0)
+    store.create_schema()
+    try:
+        with store.transaction() as conn:
+            store.save_instructions(conn, [_instruction("cell-1", 1)])
+        assert history_of(store, "cell-1", NOW - timedelta(days=1), 100) == []
+        assert [i.seq for i in store.load_instructions()] == [1]  # the current one still is
+    finally:
+        store.close()
+
+
+def test_predictions_are_found_by_id_in_any_number(store):
+    from cloud.dashboard.queries import predictions_by_id
+
+    items = [(_p(f"id-{i}"), NOW) for i in range(1200)]  # more than one IN (...) chunk
+    with store.transaction() as conn:
+        store.insert_predictions(conn, items)
+    found = predictions_by_id(store, [f"id-{i}" for i in range(0, 1200, 7)] + ["unknown"])
+    assert sorted(found) == sorted(f"id-{i}" for i in range(0, 1200, 7))
+    assert found["id-7"].prediction.cell_id == "cell-1" and found["id-7"].applied
+
+
+def test_changes_name_who_stored_which_version(store):
+    from cloud.dashboard.queries import changes, rules_history
+
+    with store.transaction() as conn:
+        store.add_rules(conn, 1, {"a": {}})
+        store.add_rules(conn, 2, {"b": {}})
+        store.add_change(conn, "alice", "cdm_rules", 2)
+    assert [(c.actor, c.kind, c.version) for c in changes(store, 10)] == [("alice", "cdm_rules", 2)]
+    assert [(v.version, v.body) for v in rules_history(store, 10)] == [(2, {"b": {}}), (1, {"a": {}})]
