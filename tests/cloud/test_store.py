@@ -162,4 +162,7 @@ def test_changes_name_who_stored_which_version(store):
         store.add_rules(conn, 2, {"b": {}})
         store.add_change(conn, "alice", "cdm_rules", 2)
     assert [(c.actor, c.kind, c.version) for c in changes(store, 10)] == [("alice", "cdm_rules", 2)]
-    assert [(v.version, v.body) for v in rules_history(store, 10)] == [(2, {"b": {}}), (1, {"a": {}})]
+    assert [(v.version, v.body) for v in rules_history(store, 10)] == [
+        (2, {"b": {}}),
+        (1, {"a": {}}),
+    ]
