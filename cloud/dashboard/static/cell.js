@@ -102,10 +102,12 @@
       previous = r.trigger;
     }
     const now = HRC.clock.now();
+    // from the first point (at most the window back): a young page still shows a readable chart
+    const t0 = Math.max(now - MINUTES * 60, (receive.length ? receive[0][0] : now) - 5);
     HRCChart.latency(document.getElementById("latency"), [
       { name: "received → instruction (cloud)", cls: "receive", points: receive },
       { name: "captured → instruction (edge clock)", cls: "capture", points: capture },
-    ], now - MINUTES * 60, now);
+    ], t0, now);
   }
 
   function segmentsOf(list) {
@@ -136,12 +138,17 @@
   function segmentBody(seg) {
     const table = el("table", { class: "grid" }, el("tr", {}, el("th", {}, "seq"), el("th", {}, "issued"),
       el("th", {}, "state"), el("th", {}, "contact"), el("th", {}, "rests on")));
-    for (const r of seg.rows.slice(-50).reverse()) {
+    const shown = seg.rows.slice(-20).reverse();
+    for (const r of shown) {
       const i = r.instruction;
       const on = el("td", {});
       for (const id of i.basis.prediction_ids || []) on.append(predChip(id));
       table.append(el("tr", {}, el("td", {}, String(i.seq)), el("td", {}, time(i.issued_at)),
         el("td", {}, i.basis.safety_state || "-"), el("td", {}, i.basis.contact || "-"), on));
+    }
+    if (seg.rows.length > shown.length) {
+      table.append(el("tr", {}, el("td", { colspan: 5, class: "muted" },
+        `… and ${seg.rows.length - shown.length} older instructions of this segment`)));
     }
     return table;
   }
