@@ -11,6 +11,7 @@ import importlib
 #: target -> module with ``main(argv: list[str]) -> int``
 TARGETS = {
     "cloud": "cloud.bench",
+    "dashboard": "cloud.dashboard.bench",
     "edge": "edge.bench",
     "models": "edge.train.bench",
     "preprocess": "edge.preprocess.bench",
