@@ -317,6 +317,8 @@ def run_demo(options: DemoOptions, out: TextIO | None = None) -> int:
         else:
             _say(out, f"hrc demo: NTU clip not found at {ntu}; running without it")
         _banner(out, cloud_url, edge_http, endpoint, cameras, described, untrained, var)
+        # the fragment is read by the sign-in page and never sent to a server
+        _say(out, f"hrc demo: dashboard {cloud_url}/dashboard/login#token={token}")
         ok = _follow(cloud_url, token, options, stop, out)
     except KeyboardInterrupt:
         ok = True  # Ctrl-C is the normal way out

@@ -53,6 +53,9 @@ class Phase:
     p99_ms: float
     events: int
     event_bytes: int
+    #: the cloud process's CPU time over the phase / the phase's length (1.0 = one core);
+    #: less sensitive to other load on the box than latency. None where /proc is missing.
+    server_cpu: float | None
 
 
 class _Dashboard:
@@ -99,8 +102,17 @@ def _schedule(pairs: int) -> list[bool]:
     return [with_ for _ in range(pairs) for with_ in (False, True, True, False)]
 
 
+def _cpu_seconds(pid: int) -> float | None:
+    """utime + stime of a process (Linux /proc), or None."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return None
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 async def _run(
-    url: str, token: str, cookies: list[str], args
+    url: str, token: str, cookies: list[str], args, pid: int
 ) -> tuple[list[Phase], list[list[float]]]:
     """The phases and, per phase, its POST latencies (seconds)."""
     where = urlsplit(url)
@@ -149,12 +161,22 @@ async def _run(
             conn.close()
 
     events: list[tuple[int, int]] = []
+    cpu: list[float | None] = []
+
+    def share(before: float | None, after: float | None) -> float | None:
+        return None if before is None or after is None else (after - before) / args.duration
 
     async def dashboards() -> None:
         for i, with_ in enumerate(phases):
             await asyncio.sleep(max(0.0, bounds[i][0] - time.perf_counter()))
+            used = _cpu_seconds(pid)
             if not with_:
                 events.append((0, 0))
+                await asyncio.sleep(max(0.0, bounds[i][1] - time.perf_counter()))
+                after = _cpu_seconds(pid)
+                cpu.append(
+                    None if used is None or after is None else (after - used) / args.duration
+                )
                 continue
             boards = [
                 _Dashboard(host, port, cookie, f"bench-{j}" if j < args.focus else None)
@@ -164,8 +186,10 @@ async def _run(
             await asyncio.sleep(max(0.0, bounds[i][1] - time.perf_counter()))
             for t in tasks:
                 t.cancel()
+            after = _cpu_seconds(pid)
             await asyncio.gather(*tasks, return_exceptions=True)
             events.append((sum(b.events for b in boards), sum(b.bytes for b in boards)))
+            cpu.append(share(used, after))
 
     await asyncio.gather(dashboards(), *(cell(k) for k in range(args.cells)))
     out, latencies = [], []
@@ -182,6 +206,7 @@ async def _run(
                 p99_ms=_percentile(lat, 0.99) * 1000,
                 events=events[i][0],
                 event_bytes=events[i][1],
+                server_cpu=cpu[i],
             )
         )
     return out, latencies
@@ -218,7 +243,7 @@ def main(argv: list[str]) -> int:
         try:
             url = server.url()
             cookies = _sign_in(url, token, args.dashboards)
-            phases, latencies = asyncio.run(_run(url, token, cookies, args))
+            phases, latencies = asyncio.run(_run(url, token, cookies, args, server.proc.pid))
         finally:
             server.stop()
     report = _report(phases, latencies, args)
@@ -227,6 +252,11 @@ def main(argv: list[str]) -> int:
     else:
         _print(report, args)
     return 0
+
+
+def _mean(values: list[float | None]) -> float | None:
+    known = [v for v in values if v is not None]
+    return sum(known) / len(known) if known else None
 
 
 def _report(phases: list[Phase], latencies: list[list[float]], args) -> dict:
@@ -239,6 +269,7 @@ def _report(phases: list[Phase], latencies: list[list[float]], args) -> dict:
             "errors": sum(phases[i].errors for i in mine),
             "p50_ms": _percentile(lat, 0.50) * 1000,
             "p99_ms": _percentile(lat, 0.99) * 1000,
+            "server_cpu": _mean([phases[i].server_cpu for i in mine]),
         }
 
     without, with_ = pooled(False), pooled(True)
@@ -272,6 +303,10 @@ def _report(phases: list[Phase], latencies: list[list[float]], args) -> dict:
     }
 
 
+def _pct(x: float | None) -> str:
+    return "-" if x is None else f"{x * 100:.1f} %"
+
+
 def _print(report: dict, args) -> None:
     m, load = report["machine"], report["load"]
     print(f"hrc bench dashboard: {m['cpus']} CPUs; {load['cells']} cells x "
@@ -279,17 +314,18 @@ def _print(report: dict, args) -> None:
           f"({load['focus']} cell views), {load['duration_s']:g} s phases, ABBA x "
           f"{load['pairs']}; server, load and SSE clients on this machine")  # fmt: skip
     head = f"{'phase':>5} {'dashboards':>10} {'requests':>9} {'errors':>6} {'p50 ms':>8} " \
-           f"{'p99 ms':>8} {'events':>7}"  # fmt: skip
+           f"{'p99 ms':>8} {'events':>7} {'cloud cpu':>9}"  # fmt: skip
     print(head)
     print("-" * len(head))
     for p in report["phases"]:
         print(f"{p['index']:>5} {p['dashboards']:>10} {p['requests']:>9} {p['errors']:>6} "
-              f"{p['p50_ms']:>8.2f} {p['p99_ms']:>8.2f} {p['events']:>7}")  # fmt: skip
+              f"{p['p50_ms']:>8.2f} {p['p99_ms']:>8.2f} {p['events']:>7} "
+              f"{_pct(p['server_cpu']):>9}")  # fmt: skip
     for name in ("without", "with"):
         s = report[name]
         print(f"{name:>8} dashboards: p50 {s['p50_ms']:.2f} ms, p99 {s['p99_ms']:.2f} ms "
               f"({s['phases']} phases pooled, {s['requests']} requests, "
-              f"{s['errors']} errors)")  # fmt: skip
+              f"{s['errors']} errors), cloud CPU {_pct(s['server_cpu'])} of a core")  # fmt: skip
     groups = ", ".join(f"{r:.3f}" for r in report["p99_ratio_per_group"])
     print(f"p99 ratio with/without: {report['p99_ratio']:.3f} pooled; per ABBA group {groups}")
     print(
