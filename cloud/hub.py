@@ -8,6 +8,7 @@ reply reads the instruction that reply named (or a newer one).
 from __future__ import annotations
 
 import asyncio
+import logging
 import time
 from collections.abc import Callable
 
@@ -15,6 +16,8 @@ from cloud.decision import no_data_instruction
 from shared.messages import Instruction
 
 __all__ = ["Hub"]
+
+log = logging.getLogger(__name__)
 
 
 class Hub:
@@ -62,7 +65,10 @@ class Hub:
                 event.set()
         if current:
             for listener in self._listeners:
-                listener(current)
+                try:
+                    listener(current)
+                except Exception:  # a viewer's failure must never reach the robots' path
+                    log.exception("hub: a listener failed; the instructions were published")
 
     def get(self, cell_id: str) -> Instruction:
         """The cell's instruction; a cell that never reported gets a stop with seq 0."""

@@ -14,6 +14,7 @@ leaves them out of the chart.
 
 from __future__ import annotations
 
+import logging
 from collections import Counter, OrderedDict
 from collections.abc import Iterable, Mapping, Sequence
 from datetime import UTC, datetime, timedelta
@@ -22,9 +23,12 @@ from typing import Any
 from fastapi.concurrency import run_in_threadpool
 
 from cloud.dashboard import queries
+from cloud.errors import StoreError
 from cloud.store import PredictionRecord, Store
 from shared.messages import Instruction
 from shared.vocab import ContactType, SafetyState
+
+log = logging.getLogger(__name__)
 
 __all__ = [
     "Resolver",
@@ -64,7 +68,12 @@ class Resolver:
         found = {i: self._cache[i] for i in wanted if i in self._cache}
         missing = wanted - found.keys()
         if missing:
-            fetched = await run_in_threadpool(queries.predictions_by_id, self._store, missing)
+            try:
+                fetched = await run_in_threadpool(queries.predictions_by_id, self._store, missing)
+            except StoreError as exc:
+                # the page shows the instructions without these predictions ("not loaded")
+                log.warning("dashboard: predictions not read: %s", exc)
+                fetched = {}
             found.update(fetched)
             for pid, record in fetched.items():
                 self._cache[pid] = record
