@@ -37,7 +37,7 @@ from pathlib import Path
 
 from shared.messages import PredictionBatch
 
-__all__ = ["Result", "main"]
+__all__ = ["Result", "cloud_env", "main"]
 
 GOAL_BATCH_RATE = 2000.0  # predictions/s, batched
 GOAL_SINGLE_P99_MS = 50.0  # single-prediction posts at 8 clients
@@ -291,6 +291,19 @@ def _goals(results: list[Result]) -> list[str]:
     return lines
 
 
+def cloud_env(directory: Path, token: str, **extra: str) -> dict[str, str]:
+    """The environment of a benchmark's ``hrc cloud``: none of the caller's ``HRC_*``, SQLite
+    in ``directory``, ``token`` the one (admin) token, then ``extra``."""
+    tokens = directory / "tokens.json"
+    tokens.write_text(json.dumps({"tokens": [{"token": token, "role": "admin"}]}))
+    env = {k: v for k, v in os.environ.items() if not k.startswith("HRC_")}
+    env.update(
+        HRC_DATABASE_URL=f"sqlite:///{directory / 'bench.db'}", HRC_CLOUD_TOKENS_FILE=str(tokens)
+    )
+    env.update(extra)
+    return env
+
+
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="hrc bench cloud", description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration", type=float, default=3.0, help="seconds measured per row")
@@ -321,14 +334,7 @@ def main(argv: list[str]) -> int:
     results: list[Result] = []
     lags: list[float] = []
     with tempfile.TemporaryDirectory(prefix="hrc-bench-") as tmp:
-        tokens = Path(tmp) / "tokens.json"
-        tokens.write_text(json.dumps({"tokens": [{"token": token, "role": "admin"}]}))
-        env = {k: v for k, v in os.environ.items() if not k.startswith("HRC_")}
-        env.update(
-            HRC_DATABASE_URL=f"sqlite:///{Path(tmp) / 'bench.db'}",
-            HRC_CLOUD_TOKENS_FILE=str(tokens),
-            HRC_CLOUD_STALE_AFTER=str(args.stale_after),
-        )
+        env = cloud_env(Path(tmp), token, HRC_CLOUD_STALE_AFTER=str(args.stale_after))
         commands = {
             "ceiling": [sys.executable, "-m", "hrc", "bench", "cloud", "--serve-ceiling"],
             "cloud": [sys.executable, "-m", "hrc", "cloud", "--port", "0"],

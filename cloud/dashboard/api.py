@@ -214,21 +214,26 @@ def _vocabulary() -> dict[str, list[str]]:
     }
 
 
-@router.get("/admin/rules")
-async def admin_rules(request: Request, _: AdminReadDep) -> Response:
-    """The current CDM table, every stored version (newest first) with who stored it and
-    its diff to the version before."""
-    services = services_of(request)
-    versions = await run_in_threadpool(queries.rules_history, services.store, ADMIN_LIMIT)
-    changes = await run_in_threadpool(queries.changes, services.store, ADMIN_LIMIT * 4)
-    rules = services.engine.rules
+async def _admin_page(request: Request, current: dict, history, kind: str, diff) -> Response:
+    """``current``, the stored versions of ``kind`` (newest first) with who stored each and
+    its ``diff`` to the version before, and the vocabularies the editors offer."""
+    store = services_of(request).store
+    versions = await run_in_threadpool(history, store, ADMIN_LIMIT)
+    changes = await run_in_threadpool(queries.changes, store, ADMIN_LIMIT * 4)
     return _json(
         {
-            "current": {"version": rules.version, "rules": rules.to_wire()},
-            "versions": versions_with_diffs(versions, changes, "cdm_rules", rules_diff),
+            "current": current,
+            "versions": versions_with_diffs(versions, changes, kind, diff),
             "vocabulary": _vocabulary(),
         }
     )
+
+
+@router.get("/admin/rules")
+async def admin_rules(request: Request, _: AdminReadDep) -> Response:
+    rules = services_of(request).engine.rules
+    current = {"version": rules.version, "rules": rules.to_wire()}
+    return await _admin_page(request, current, queries.rules_history, "cdm_rules", rules_diff)
 
 
 @router.put("/admin/rules")
@@ -238,19 +243,12 @@ async def admin_put_rules(body: CdmRulesIn, request: Request, session: AdminWrit
 
 @router.get("/admin/planner")
 async def admin_planner(request: Request, session: AdminReadDep) -> Response:
-    """The current tree and examples, every stored version with who stored it and the
-    examples it added and removed."""
-    services = services_of(request)
-    versions = await run_in_threadpool(queries.planner_history, services.store, ADMIN_LIMIT)
-    changes = await run_in_threadpool(queries.changes, services.store, ADMIN_LIMIT * 4)
-    current = await planner_api.get_tree(session.principal, services)
-    return _json(
-        {
-            "current": current.model_dump(mode="json"),
-            "versions": versions_with_diffs(versions, changes, "planner_examples", examples_diff),
-            "vocabulary": _vocabulary(),
-        }
-    )
+    """The tree, its examples, and the versions with the examples each added and removed."""
+    tree = await planner_api.get_tree(session.principal, services_of(request))
+    return await _admin_page(
+        request, tree.model_dump(mode="json"), queries.planner_history, "planner_examples",
+        examples_diff,
+    )  # fmt: skip
 
 
 @router.put("/admin/planner/examples")

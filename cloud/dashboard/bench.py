@@ -36,7 +36,7 @@ from urllib.parse import urlsplit
 import httpx
 
 # The cloud benchmark's server process, HTTP client and percentile (one of each).
-from cloud.bench import _TEMPLATE, _Connection, _percentile, _Process
+from cloud.bench import _TEMPLATE, _Connection, _percentile, _Process, cloud_env
 
 __all__ = ["Phase", "main"]
 
@@ -232,13 +232,7 @@ def main(argv: list[str]) -> int:
 
     token = secrets.token_urlsafe(24)
     with tempfile.TemporaryDirectory(prefix="hrc-bench-dashboard-") as tmp:
-        tokens = Path(tmp) / "tokens.json"
-        tokens.write_text(json.dumps({"tokens": [{"token": token, "role": "admin"}]}))
-        env = {k: v for k, v in os.environ.items() if not k.startswith("HRC_")}
-        env.update(
-            HRC_DATABASE_URL=f"sqlite:///{Path(tmp) / 'bench.db'}",
-            HRC_CLOUD_TOKENS_FILE=str(tokens),
-        )
+        env = cloud_env(Path(tmp), token)
         server = _Process([sys.executable, "-m", "hrc", "cloud", "--port", "0"], env)
         try:
             url = server.url()

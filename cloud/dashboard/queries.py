@@ -98,19 +98,19 @@ def changes(store: Store, limit: int) -> list[ChangeRecord]:
     return [ChangeRecord(_aware(at), actor, kind, v) for at, actor, kind, v in rows]
 
 
-def rules_history(store: Store, limit: int) -> list[VersionRecord]:
-    """The newest ``limit`` rule tables, newest first."""
-    c = cdm_rules.c
-    q = select(c.version, c.rules, c.created_at).order_by(c.version.desc()).limit(limit)
-    with store.reading("reading rule versions") as conn:
+def _versions(store: Store, table, body, what: str, limit: int) -> list[VersionRecord]:
+    c = table.c
+    q = select(c.version, body, c.created_at).order_by(c.version.desc()).limit(limit)
+    with store.reading(f"reading {what} versions") as conn:
         rows = conn.execute(q).all()
     return [VersionRecord(v, json.loads(b), _aware(t)) for v, b, t in rows]
+
+
+def rules_history(store: Store, limit: int) -> list[VersionRecord]:
+    """The newest ``limit`` rule tables, newest first."""
+    return _versions(store, cdm_rules, cdm_rules.c.rules, "rule", limit)
 
 
 def planner_history(store: Store, limit: int) -> list[VersionRecord]:
     """The newest ``limit`` planner versions (their examples), newest first."""
-    c = planner_versions.c
-    q = select(c.version, c.examples, c.created_at).order_by(c.version.desc()).limit(limit)
-    with store.reading("reading planner versions") as conn:
-        rows = conn.execute(q).all()
-    return [VersionRecord(v, json.loads(b), _aware(t)) for v, b, t in rows]
+    return _versions(store, planner_versions, planner_versions.c.examples, "planner", limit)
