@@ -1,26 +1,30 @@
 # The two set-up commands of the README: `make demo` and `make test`.
-# Both create .venv/ on first use and reinstall when pyproject.toml changes.
+# Both create .venv/ on first use and reinstall when pyproject.toml or the lock changes.
+# Every install is constrained by requirements.lock (exact versions, sha256 hashes checked);
+# `make lock` re-resolves it after a change to pyproject.toml.
 VENV   := .venv
 PY     := $(VENV)/bin/python
 PIP    := $(PY) -m pip
 HRC    := $(VENV)/bin/hrc
+LOCK   := requirements.lock
+# The extras of the lock (not kinect: its native SDK is not on these machines).
+LOCK_EXTRAS := cloud edge train openvino postgres dev
 
-.PHONY: demo test lint bench clean
+.PHONY: demo test lint bench clean lock
 
 $(PY):
 	python3.11 -m venv $(VENV) || python3 -m venv $(VENV)
 	$(PIP) install -q -U pip setuptools wheel
 
-# The demo builds its models on first run, so it needs the train extra (torch).
-$(VENV)/.stamp-demo: pyproject.toml | $(PY)
-	$(PIP) install -q -e '.[train]'
+# The lock is exactly the test environment (every extra but kinect), hashes required; the
+# project itself goes in editable on top, without touching the locked dependencies.
+$(VENV)/.stamp-test: pyproject.toml $(LOCK) | $(PY)
+	$(PIP) install -q --require-hashes -r $(LOCK)
+	$(PIP) install -q --no-deps -e .
 	touch $@
 
-$(VENV)/.stamp-test: pyproject.toml | $(PY)
-	$(PIP) install -q -e '.[train,dev,postgres,openvino]'
-	touch $@
-
-demo: $(VENV)/.stamp-demo
+# The demo builds its models on first run, so it needs torch: the same locked environment.
+demo: $(VENV)/.stamp-test
 	$(HRC) demo
 
 test: $(VENV)/.stamp-test
@@ -31,6 +35,13 @@ test: $(VENV)/.stamp-test
 lint: $(VENV)/.stamp-test
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+
+# Re-resolve the lock against the package indexes pip is configured with (torch must come out
+# as the CPU wheel, 2.13.0+cpu; tests/deploy/test_lock.py checks it).
+lock: $(VENV)/.stamp-test
+	$(VENV)/bin/pip-compile -q --generate-hashes --strip-extras --no-emit-index-url \
+	  --no-emit-find-links --unsafe-package hrc $(addprefix --extra ,$(LOCK_EXTRAS)) \
+	  --output-file $(LOCK) pyproject.toml
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis

@@ -93,6 +93,10 @@ def create_app(
         description="Edge predictions in, robot instructions out (P2 CDM + P1 ID3 planner).",
         lifespan=lifespan,
         max_body_size=settings.max_body_bytes,
+        # The schema and the docs UI tell a stranger every route: off in production.
+        docs_url="/docs" if settings.docs_enabled else None,
+        redoc_url="/redoc" if settings.docs_enabled else None,
+        openapi_url="/openapi.json" if settings.docs_enabled else None,
     )
     include_routes(app)
     _install_handlers(app, metrics)

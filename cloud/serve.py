@@ -4,7 +4,7 @@ Lines on stdout, one each, for programs that start ``hrc cloud`` as a subprocess
 
 - ``HRC_DEV_TOKEN=<token>`` with ``--dev``, before anything else (the token is printed
   only there; it is ``HRC_CLOUD_DEV_TOKEN`` when that is set, else freshly generated);
-- ``HRC_CLOUD_URL=http://<host>:<port>`` once the database is open and the engine runs
+- ``HRC_CLOUD_URL=http(s)://<host>:<port>`` once the database is open and the engine runs
   (with ``--port 0`` this is how to learn the port).
 """
 
@@ -13,6 +13,7 @@ from __future__ import annotations
 import secrets
 import socket
 import sys
+from pathlib import Path
 from typing import TextIO
 
 import uvicorn
@@ -53,18 +54,27 @@ def bind(host: str, port: int) -> socket.socket:
     return sock
 
 
-def url_of(sock: socket.socket) -> str:
+def url_of(sock: socket.socket, *, tls: bool = False) -> str:
     host, port = sock.getsockname()[:2]
-    return f"http://[{host}]:{port}" if ":" in host else f"http://{host}:{port}"
+    scheme = "https" if tls else "http"
+    return f"{scheme}://[{host}]:{port}" if ":" in host else f"{scheme}://{host}:{port}"
 
 
 def server_config(app, settings: Settings) -> uvicorn.Config:
+    """uvicorn's config; HTTPS (uvicorn's own TLS) when a certificate and key are set."""
+    tls = {}
+    if settings.tls_certfile is not None:
+        for path in (settings.tls_certfile, settings.tls_keyfile):
+            if not Path(path).is_file():
+                raise ConfigError(f"TLS file {path}: not found (HRC_CLOUD_TLS_CERTFILE/KEYFILE)")
+        tls = {"ssl_certfile": str(settings.tls_certfile), "ssl_keyfile": str(settings.tls_keyfile)}
     return uvicorn.Config(
         app,
         log_level="info",
         access_log=settings.access_log,
         timeout_graceful_shutdown=5,
         lifespan="on",
+        **tls,
     )
 
 
@@ -80,7 +90,7 @@ def run(settings: Settings, *, dev: bool = False, out: TextIO | None = None) -> 
         )
         settings = settings.model_copy(update={"dev": True, "dev_token": SecretStr(token)})
     sock = bind(settings.host, settings.port)
-    url = url_of(sock)
+    url = url_of(sock, tls=settings.tls_certfile is not None)
 
     def ready() -> None:
         print(f"HRC_CLOUD_URL={url}", file=out, flush=True)
@@ -95,7 +105,12 @@ def run(settings: Settings, *, dev: bool = False, out: TextIO | None = None) -> 
                 file=sys.stderr,
                 flush=True,
             )
-        server = Server(server_config(app, settings))
+        config = server_config(app, settings)
+        try:
+            config.load()  # reads the TLS files now, so a bad key is one line, not a traceback
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"cannot serve HTTPS with the given certificate/key: {exc}") from exc
+        server = Server(config)
         server.run(sockets=[sock])
     finally:
         sock.close()

@@ -9,7 +9,14 @@ from __future__ import annotations
 from functools import lru_cache
 from pathlib import Path
 
-from pydantic import AliasChoices, Field, SecretStr, ValidationError, field_validator
+from pydantic import (
+    AliasChoices,
+    Field,
+    SecretStr,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from cloud.errors import ConfigError
@@ -52,6 +59,14 @@ class Settings(BaseSettings):
     host: str = "127.0.0.1"
     port: int = Field(default=8080, ge=0, le=65535)
     access_log: bool = False
+    tls_certfile: Path | None = Field(
+        default=None, description="PEM certificate (chain) to serve HTTPS; with tls_keyfile."
+    )
+    tls_keyfile: Path | None = Field(default=None, description="PEM private key of tls_certfile.")
+    docs: bool | None = Field(
+        default=None,
+        description="Serve /docs, /redoc and /openapi.json; None: only in dev mode.",
+    )
 
     max_body_bytes: int = Field(default=4 * 1024 * 1024, ge=1024)
     long_poll_max: float = Field(
@@ -77,6 +92,17 @@ class Settings(BaseSettings):
         if v.startswith(("postgresql://", "postgres://")):
             v = "postgresql+psycopg://" + v.split("://", 1)[1]
         return v
+
+    @model_validator(mode="after")
+    def _tls_pair(self) -> Settings:
+        if (self.tls_certfile is None) != (self.tls_keyfile is None):
+            raise ValueError("give tls_certfile and tls_keyfile together (or neither)")
+        return self
+
+    @property
+    def docs_enabled(self) -> bool:
+        """The API docs are off in production unless asked for; on by default with --dev."""
+        return self.docs if self.docs is not None else self.dev
 
 
 @lru_cache(maxsize=1)

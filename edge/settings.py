@@ -41,6 +41,11 @@ class EdgeSettings(BaseSettings):
     models: Path = Field(description="Model directory: fusion/safety/contact .onnx + .json.")
     cloud_url: str = Field(description="Base URL of the decision service, e.g. http://host:8000")
     cloud_token: SecretStr = Field(description="Bearer token with role edge (or admin).")
+    cloud_token_file: Path | None = Field(
+        default=None,
+        description="File holding the cloud token (a container secret); read when cloud_token "
+        "is not given, so the token need not sit in the environment.",
+    )
 
     # --- zenoh ------------------------------------------------------------------------------
     zenoh_listen: Annotated[list[str], NoDecode] = Field(default_factory=list)
@@ -129,6 +134,20 @@ class EdgeSettings(BaseSettings):
         default=10_000, ge=1, description="/readyz fails while more items than this wait."
     )
     log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = "INFO"
+
+    @model_validator(mode="before")
+    @classmethod
+    def _token_from_file(cls, data: Any) -> Any:
+        if not isinstance(data, dict) or data.get("cloud_token"):
+            return data
+        if not data.get("cloud_token_file"):
+            return data
+        path = Path(data["cloud_token_file"])
+        try:
+            token = path.read_text(encoding="utf-8").strip()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ValueError(f"cloud_token_file {path}: cannot read it ({exc})") from exc
+        return {**data, "cloud_token": token}
 
     @field_validator("zenoh_listen", "zenoh_connect", "cells", "contact_thresholds", mode="before")
     @classmethod

@@ -13,8 +13,6 @@ import json
 import sys
 from pathlib import Path
 
-from edge.errors import ConfigError
-
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -42,6 +40,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    from edge.errors import ConfigError  # here, so `hrc` runs where edge/ is not installed
+
     try:
         from edge.train.export import export_model
     except ImportError as exc:
