@@ -1,26 +1,37 @@
 # syntax=docker/dockerfile:1
-# The cloud decision service. Build from the repository root:
+# The cloud decision service: the cloud and shared packages only, no edge code and none of
+# the edge's dependencies (onnxruntime, OpenCV, zenoh, numpy). From the repository root:
 #   docker build -f docker/cloud.Dockerfile -t hrc-cloud .
-FROM python:3.11-slim AS build
-WORKDIR /src
-COPY pyproject.toml README.md ./
-COPY shared shared
-COPY cloud cloud
-COPY edge edge
-COPY hrc hrc
-# Wheels for the project and its runtime dependencies (no torch: the base install has none).
-RUN pip wheel --no-cache-dir --wheel-dir /wheels '.[postgres]'
+# BASE is the official Python image by digest (re-pin: docs/deploy.md); CI builds on its own
+# Debian bookworm base: --build-arg BASE=localhost/hrc-base:bookworm (.ci/base-image).
+ARG BASE=python:3.11-slim-bookworm@sha256:b18992999dbe963a45a8a4da40ac2b1975be1a776d939d098c647482bcad5cba
 
-FROM python:3.11-slim
-RUN useradd --system --uid 10001 --home-dir /var/lib/hrc --create-home hrc
-COPY --from=build /wheels /wheels
-RUN pip install --no-cache-dir --no-index --find-links /wheels 'hrc[postgres]' && rm -rf /wheels
-USER hrc
+FROM ${BASE} AS build
+ENV PIP_DISABLE_PIP_VERSION_CHECK=1 PIP_CERT=/etc/ssl/certs/ca-certificates.crt
+COPY docker/install-locked /usr/local/bin/install-locked
+COPY requirements.lock pyproject.toml README.md /src/
+COPY shared /src/shared
+COPY cloud /src/cloud
+COPY hrc /src/hrc
+RUN install-locked /opt/hrc cloud,postgres
+
+FROM ${BASE}
+# The service user owns its state directory and the data volume's mount point, so a new
+# named volume mounted there starts out owned by it (docker and podman copy the ownership).
+RUN groupadd --system --gid 10001 hrc \
+ && useradd --system --uid 10001 --gid hrc --home-dir /var/lib/hrc --shell /usr/sbin/nologin hrc \
+ && install -d -o hrc -g hrc -m 0750 /var/lib/hrc /var/lib/hrc/data
+COPY --from=build /opt/hrc /opt/hrc
+COPY docker/healthcheck.py /opt/hrc/healthcheck.py
+USER 10001:10001
 WORKDIR /var/lib/hrc
-ENV HRC_DATABASE_URL=sqlite:////var/lib/hrc/hrc-cloud.db \
+ENV PATH=/opt/hrc/bin:$PATH \
+    PYTHONUNBUFFERED=1 \
+    HRC_DATABASE_URL=sqlite:////var/lib/hrc/data/hrc-cloud.db \
     HRC_CLOUD_TOKENS_FILE=/run/secrets/hrc-tokens.json \
-    PYTHONUNBUFFERED=1
-EXPOSE 8000
-HEALTHCHECK --interval=10s --timeout=3s --retries=3 \
-  CMD ["python", "-c", "import httpx, sys; sys.exit(httpx.get('http://127.0.0.1:8000/readyz').status_code != 200)"]
-CMD ["hrc", "cloud", "--host", "0.0.0.0", "--port", "8000"]
+    HRC_CLOUD_HOST=0.0.0.0 \
+    HRC_CLOUD_PORT=8080
+EXPOSE 8080
+HEALTHCHECK --interval=10s --timeout=5s --start-period=30s --retries=3 \
+  CMD ["python", "/opt/hrc/healthcheck.py", "cloud"]
+CMD ["hrc", "cloud"]

@@ -1,39 +1,39 @@
 # syntax=docker/dockerfile:1
-# The edge process (torch-free at run time) with its models built into the image.
-#   docker build -f docker/edge.Dockerfile --build-arg MODEL_VARIANT=edge -t hrc-edge .
-# The same image runs the sensor simulator: `hrc sim synthetic ...`.
-FROM python:3.11-slim AS build
-WORKDIR /src
-COPY pyproject.toml README.md ./
-COPY shared shared
-COPY cloud cloud
-COPY edge edge
-COPY hrc hrc
-RUN pip wheel --no-cache-dir --wheel-dir /wheels .
+# The edge process (torch-free: onnxruntime, zenoh, OpenCV) with the models of the
+# repository's models/ directory baked in at /models (a directory mounted there replaces
+# them). The same image runs the sensor sources (`hrc sim ...`) and, in CI, the zenoh router
+# stand-in (docker/zenohd_standin.py). From the repository root:
+#   docker build -f docker/edge.Dockerfile -t hrc-edge .
+# BASE: as in cloud.Dockerfile.
+ARG BASE=python:3.11-slim-bookworm@sha256:b18992999dbe963a45a8a4da40ac2b1975be1a776d939d098c647482bcad5cba
 
-# Models: the only stage with torch. The CPU index keeps torch from pulling a CUDA build.
-FROM python:3.11-slim AS models
-ARG MODEL_VARIANT=edge
-COPY --from=build /wheels /wheels
-RUN pip install --no-cache-dir --index-url https://download.pytorch.org/whl/cpu torch==2.13.0 \
- && pip install --no-cache-dir --find-links /wheels 'hrc[train]'
-RUN hrc export --model fusion --variant "$MODEL_VARIANT" --out /models \
- && hrc export --model safety --variant "$MODEL_VARIANT" --out /models \
- && hrc export --model contact --variant "$MODEL_VARIANT" --out /models
+FROM ${BASE} AS build
+ENV PIP_DISABLE_PIP_VERSION_CHECK=1 PIP_CERT=/etc/ssl/certs/ca-certificates.crt
+COPY docker/install-locked /usr/local/bin/install-locked
+COPY requirements.lock pyproject.toml README.md /src/
+COPY shared /src/shared
+COPY edge /src/edge
+COPY hrc /src/hrc
+RUN install-locked /opt/hrc edge
 
-FROM python:3.11-slim
-RUN useradd --system --uid 10001 --home-dir /var/lib/hrc --create-home hrc
-COPY --from=build /wheels /wheels
-RUN pip install --no-cache-dir --no-index --find-links /wheels hrc && rm -rf /wheels
-COPY --from=models /models /models
-USER hrc
+FROM ${BASE}
+# The spool volume's mount point belongs to the service user (see cloud.Dockerfile).
+RUN groupadd --system --gid 10001 hrc \
+ && useradd --system --uid 10001 --gid hrc --home-dir /var/lib/hrc --shell /usr/sbin/nologin hrc \
+ && install -d -o hrc -g hrc -m 0750 /var/lib/hrc /var/lib/hrc/spool
+COPY --from=build /opt/hrc /opt/hrc
+COPY docker/healthcheck.py docker/zenohd_standin.py /opt/hrc/
+# models/ may be missing (a fresh clone before trained defaults land): the glob then
+# matches nothing and only the note is copied. No Dockerfile change when models/ fills up.
+COPY docker/models.txt model[s] /models/
+USER 10001:10001
 WORKDIR /var/lib/hrc
-ENV HRC_MODELS=/models \
+ENV PATH=/opt/hrc/bin:$PATH \
+    PYTHONUNBUFFERED=1 \
+    HRC_MODELS=/models \
     HRC_SPOOL=/var/lib/hrc/spool \
-    HRC_HTTP_HOST=0.0.0.0 \
-    HRC_HTTP_PORT=9107 \
-    PYTHONUNBUFFERED=1
+    HRC_HTTP_PORT=9107
 EXPOSE 9107
-HEALTHCHECK --interval=10s --timeout=3s --retries=3 \
-  CMD ["python", "-c", "import httpx, sys; sys.exit(httpx.get('http://127.0.0.1:9107/healthz').status_code != 200)"]
+HEALTHCHECK --interval=10s --timeout=5s --start-period=60s --retries=3 \
+  CMD ["python", "/opt/hrc/healthcheck.py", "edge"]
 CMD ["hrc", "edge"]
