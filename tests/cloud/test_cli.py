@@ -111,3 +111,70 @@ def test_with_a_tokens_file_it_serves_without_dev_and_prints_no_token(run_cloud,
     proc.stop()
     out = proc.p.stdout.read() if proc.p.stdout else ""
     assert "HRC_DEV_TOKEN" not in out
+
+
+@pytest.fixture
+def certificate(tmp_path):
+    """A CA made now and a server certificate of it for localhost and 127.0.0.1."""
+    import trustme
+
+    ca = trustme.CA()
+    cert = ca.issue_cert("localhost", "127.0.0.1")
+    cert.private_key_pem.write_to_path(tmp_path / "tls.key")
+    (tmp_path / "tls.crt").write_bytes(b"".join(p.bytes() for p in cert.cert_chain_pems))
+    return ca, tmp_path / "tls.crt", tmp_path / "tls.key"
+
+
+def test_with_a_certificate_and_key_it_serves_https_and_not_plain_http(
+    run_cloud, tmp_path, certificate
+):
+    import ssl
+
+    ca, cert_file, key_file = certificate
+    tokens = write_tokens(tmp_path / "tokens.json")
+    proc = run_cloud(
+        HRC_CLOUD_TOKENS_FILE=str(tokens),
+        HRC_CLOUD_TLS_CERTFILE=str(cert_file),
+        HRC_CLOUD_TLS_KEYFILE=str(key_file),
+    )
+    url = proc.value("HRC_CLOUD_URL")
+    assert url.startswith("https://127.0.0.1:")
+    trust = ssl.create_default_context()
+    ca.configure_trust(trust)
+    with httpx.Client(base_url=url, verify=trust, timeout=10) as client:
+        assert client.get("/readyz").status_code == 200
+        posted = client.post("/v1/predictions", json={"predictions": [prediction("cell-1")]},
+                             headers=auth(EDGE))  # fmt: skip
+        assert posted.status_code == 200, posted.text
+    with pytest.raises(httpx.ConnectError):  # a client that does not trust the CA
+        httpx.get(f"{url}/readyz", timeout=10)
+    with pytest.raises(httpx.HTTPError):  # plain HTTP on the HTTPS port gets no answer
+        httpx.get(url.replace("https://", "http://") + "/readyz", timeout=10)
+
+
+def test_a_certificate_without_its_key_is_refused_in_one_line(run_cloud, tmp_path, certificate):
+    _, cert_file, _ = certificate
+    tokens = write_tokens(tmp_path / "tokens.json")
+    proc = run_cloud(HRC_CLOUD_TOKENS_FILE=str(tokens), HRC_CLOUD_TLS_CERTFILE=str(cert_file))
+    assert proc.p.wait(30) == 1
+    err = proc.p.stderr.read().strip().splitlines()
+    assert len(err) == 1 and "tls_keyfile" in err[0], err
+
+
+def test_a_key_that_does_not_match_the_certificate_is_refused_in_one_line(
+    run_cloud, tmp_path, certificate
+):
+    import trustme
+
+    _, cert_file, _ = certificate
+    other_key = tmp_path / "other.key"
+    trustme.CA().issue_cert("localhost").private_key_pem.write_to_path(other_key)
+    tokens = write_tokens(tmp_path / "tokens.json")
+    proc = run_cloud(
+        HRC_CLOUD_TOKENS_FILE=str(tokens),
+        HRC_CLOUD_TLS_CERTFILE=str(cert_file),
+        HRC_CLOUD_TLS_KEYFILE=str(other_key),
+    )
+    assert proc.p.wait(30) == 1
+    err = proc.p.stderr.read().strip().splitlines()
+    assert len(err) == 1 and "certificate" in err[0], err

@@ -77,3 +77,32 @@ def test_bad_values_are_refused_saying_what_was_expected(field, value, message):
 def test_listen_and_connect_are_exclusive():
     with pytest.raises(ValidationError, match="not both"):
         EdgeSettings(**REQUIRED, zenoh_listen=["tcp/a:1"], zenoh_connect=["tcp/b:1"])
+
+
+def test_the_cloud_token_is_read_from_the_secret_file_hrc_cloud_token_file(monkeypatch, tmp_path):
+    secret = tmp_path / "edge.token"
+    secret.write_text("token-from-a-secret-file\n")
+    monkeypatch.setenv("HRC_MODELS", "/models")
+    monkeypatch.setenv("HRC_CLOUD_URL", "https://cloud:8443")
+    monkeypatch.setenv("HRC_CLOUD_TOKEN_FILE", str(secret))
+    s = EdgeSettings()
+    assert s.cloud_token.get_secret_value() == "token-from-a-secret-file"
+    assert "token-from-a-secret-file" not in repr(s)
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [(None, "cannot read it"), ("  \n", "the cloud token is empty")],
+    ids=["missing-file", "empty-file"],
+)
+def test_an_unreadable_or_empty_token_file_is_refused(tmp_path, content, message):
+    secret = tmp_path / "edge.token"
+    if content is not None:
+        secret.write_text(content)
+    with pytest.raises(ValidationError, match=message):
+        EdgeSettings(models="m", cloud_url="http://cloud:8080", cloud_token_file=secret)
+
+
+def test_without_a_token_or_a_token_file_the_edge_refuses_to_start():
+    with pytest.raises(ValidationError, match="cloud_token"):
+        EdgeSettings(models="m", cloud_url="http://cloud:8080")
