@@ -208,7 +208,7 @@ def main(argv: list[str]) -> int:
         wait_for(lambda: stack.ready(args.cloud_url), 180, "the restarted cloud's /readyz")
         report["cloud_restart_ready_s"] = round(time.monotonic() - restarted_at, 1)
         wait_for(
-            lambda: (i := client.next()).seq > last.seq and not client.last_was_local,
+            lambda: client.next().seq > last.seq and not client.last_was_local,
             120, "an instruction after the restart with a higher seq", interval=0,
         )  # fmt: skip
 

@@ -46,8 +46,8 @@ def _new(args: argparse.Namespace) -> int:
     print(token, flush=True)
     cells = ", ".join(args.cells or []) or "every cell"
     print(
-        f"hrc tokens: added a token with role {args.role} ({cells}) to {args.file}; the token above is "
-        "shown only now",
+        f"hrc tokens: added a token with role {args.role} ({cells}) to {args.file}; "
+        "the token above is shown only now",
         file=sys.stderr,
     )
     return 0
