@@ -13,6 +13,12 @@ services:
 
   edge:
     image: ${HRC_EDGE_IMAGE:?set HRC_EDGE_IMAGE}
+    environment:
+      # The tiny variant's input lengths (its manifest; the edge refuses models that differ),
+      # and a tick every 15 frames (2 per second at the replay's 30 fps).
+      HRC_FRAMES: "4"
+      HRC_SKELETON_FRAMES: "12"
+      HRC_STRIDE: "15"
     volumes:
       - ${HRC_MODELS_DIR:?set HRC_MODELS_DIR}:/models:ro
 
