@@ -113,8 +113,11 @@ def test_a_camera_credential_publishes_its_own_camera_keys_only(sessions) -> Non
     # The refused put goes first on the same link, so once the allowed one has arrived the
     # refused one would have arrived before it.
     camera.put(camera_frame_key("cell-1", "cam-2"), b"another camera's key")
+    # A declared publisher, as hrc sim uses: it sends only once it has learnt of a matching
+    # subscriber, so the ACL must let that declaration reach the camera.
+    publisher = camera.declare_publisher(own)
     wait_until(
-        lambda: (camera.put(own, b"own key"), any(k == own for k, _ in got))[1],
+        lambda: (publisher.put(b"own key"), any(k == own for k, _ in got))[1],
         timeout=15,
         what="the camera's own frame at the edge",
         interval=0.2,
