@@ -17,7 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from edge.sources.errors import SourceError
+from edge.errors import SourceError
 from shared.wire import MAX_IMAGE_SIDE, Image, WireError
 
 __all__ = [

@@ -1,4 +1,4 @@
-"""Prometheus metrics of one edge process (served on ``/metrics`` by ``edge.health``).
+"""Prometheus metrics of one edge process (served on ``/metrics`` by ``edge.service.health``).
 
 Each ``EdgeMetrics`` owns its own ``CollectorRegistry``, so several runtimes (tests) never
 collide in prometheus-client's global registry. Every counter of dropped or refused input

@@ -5,7 +5,7 @@ Encoders and decoders live here once; sources and the edge ingest both use them.
 
 - Frame (``hrc/{cell}/camera/{camera}/frame``): ``v``, ``seq``, ``t``, ``rgb``, optional
   ``depth``, ``bodies``, optional ``calibration_id``. Images stay encoded bytes here (no cv2 in
-  ``shared``); ``edge.sources.images`` turns them into pixels.
+  ``shared``); ``edge.images`` turns them into pixels.
 - Joints (``hrc/{cell}/robot/{robot}/joints``): ``v``, ``seq``, ``n`` and five little-endian
   byte blobs: ``t`` float64 [n], ``tau_j`` ``tau_ext`` ``q`` ``dq`` float32 [n, 7].
 - Calibration (``hrc/{cell}/camera/{camera}/calibration``): ``v`` and ``calibration``, the
@@ -108,7 +108,7 @@ class Image:
 
     Colour ``raw`` is 8-bit RGB (w*h*3 bytes); depth ``raw`` is uint16 little-endian
     millimetres (w*h*2 bytes). The declared size must match the pixels (checked on decode
-    to pixels, in ``edge.sources.images``).
+    to pixels, in ``edge.images``).
     """
 
     encoding: Literal["jpeg", "png", "raw"]

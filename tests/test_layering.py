@@ -1,12 +1,144 @@
-"""The pre-processing is edge runtime code: importing it must not load torch."""
+"""The layering of the packages (DESIGN.md section 2, docs/architecture.md): no module imports a
+room above its own, and the edge's runtime and pre-processing load without torch.
+
+Every ``import`` statement is read from the source (also those inside functions, which run
+later but are imports all the same), so a lazy upward import is caught too.
+"""
 
 from __future__ import annotations
 
+import ast
 import subprocess
 import sys
+from pathlib import Path
 
-MODULES = [
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("shared", "cloud", "edge", "hrc")
+
+#: The ground floor of the edge: everything in edge/ may import these.
+GROUND = {
+    "edge.errors",
+    "edge.settings",
+    "edge.metrics",
+    "edge.zenoh_config",
+    "edge.images",
+    "edge.processes",
+}
+_BELOW_RUNTIME = {"shared", "edge", "edge.ground", "edge.sampler"}
+#: room -> the rooms of ours it may import (its own room is always allowed).
+ALLOWED: dict[str, set[str]] = {
+    "shared": set(),
+    "cloud": {"shared"},
+    "edge": {"shared"},  # edge/__init__.py
+    "edge.ground": {"shared", "edge"},
+    "edge.sampler": {"shared", "edge", "edge.ground"},
+    "edge.preprocess": _BELOW_RUNTIME,
+    "edge.inference": _BELOW_RUNTIME,
+    "edge.delivery": _BELOW_RUNTIME,
+    "edge.pipeline": _BELOW_RUNTIME | {"edge.preprocess", "edge.inference"},
+    "edge.service": _BELOW_RUNTIME
+    | {"edge.preprocess", "edge.inference", "edge.pipeline", "edge.delivery"},
+    "edge.sources": _BELOW_RUNTIME | {"edge.preprocess"},
+    "edge.nets": _BELOW_RUNTIME,
+    # Training builds its inputs through the runtime's own functions (one path, no copies).
+    "edge.train": _BELOW_RUNTIME
+    | {"edge.preprocess", "edge.inference", "edge.pipeline", "edge.sources", "edge.nets"},
+    # Benchmarks compose the torch-free parts; the torch model benchmark is edge.train.bench.
+    "edge.benchmarks": _BELOW_RUNTIME
+    | {
+        "edge.preprocess",
+        "edge.inference",
+        "edge.pipeline",
+        "edge.delivery",
+        "edge.service",
+        "edge.sources",
+    },
+    "hrc": {"shared", "cloud", "edge", "edge.*"},
+}
+
+
+def room(module: str) -> str | None:
+    """The room of a module of ours (``None`` for a third-party module)."""
+    parts = module.split(".")
+    if parts[0] not in PACKAGES:
+        return None
+    if parts[0] != "edge" or len(parts) == 1:
+        return parts[0]
+    if ".".join(parts[:2]) in GROUND:
+        return "edge.ground"
+    return ".".join(parts[:2])
+
+
+def imported_modules(path: Path, module: str) -> set[str]:
+    """Every module ``path`` (the module ``module``) imports, relative imports resolved."""
+    tree = ast.parse(path.read_text(), str(path))
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    out: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            base = node.module or ""
+            if node.level:
+                anchor = package.split(".")[: len(package.split(".")) - node.level + 1]
+                base = ".".join([*anchor, base] if base else anchor)
+            out.add(base)
+            # ``from edge import images`` imports the module edge.images.
+            out.update(f"{base}.{alias.name}" for alias in node.names)
+    return out
+
+
+def violations(root: Path) -> list[str]:
+    """``module imports name (room -> room)``, once per module and room above it."""
+    found = []
+    for package in PACKAGES:
+        for path in sorted((root / package).rglob("*.py")):
+            rel = path.relative_to(root).with_suffix("")
+            parts = rel.parts[:-1] if rel.name == "__init__" else rel.parts
+            module = ".".join(parts)
+            own = room(module)
+            assert own is not None
+            if own not in ALLOWED:
+                found.append(f"{module}: room {own} is not in ALLOWED (say what it may import)")
+                continue
+            allowed = ALLOWED[own]
+            seen: set[str] = set()
+            for name in sorted(imported_modules(path, module)):
+                target = room(name)
+                if target is None or target == own or target in allowed or target in seen:
+                    continue
+                if "edge.*" in allowed and target.startswith("edge"):
+                    continue
+                seen.add(target)
+                found.append(f"{module} imports {name} ({own} -> {target})")
+    return found
+
+
+def test_no_module_imports_a_room_above_its_own() -> None:
+    assert violations(ROOT) == []
+
+
+def test_the_check_finds_an_upward_import_even_inside_a_function(tmp_path: Path) -> None:
+    for package in PACKAGES:
+        (tmp_path / package).mkdir()
+        (tmp_path / package / "__init__.py").write_text("")
+    (tmp_path / "edge" / "preprocess").mkdir()
+    (tmp_path / "edge" / "preprocess" / "__init__.py").write_text("")
+    (tmp_path / "edge" / "preprocess" / "bad.py").write_text(
+        "def f():\n    from edge.pipeline.predictor import Predictor\n"
+    )
+    (tmp_path / "edge" / "images.py").write_text("from .sources import errors\n")
+    (tmp_path / "shared" / "leak.py").write_text("import edge.settings\n")
+    assert violations(tmp_path) == [
+        "shared.leak imports edge.settings (shared -> edge.ground)",
+        "edge.images imports edge.sources (edge.ground -> edge.sources)",
+        "edge.preprocess.bad imports edge.pipeline.predictor (edge.preprocess -> edge.pipeline)",
+    ]
+
+
+RUNTIME_MODULES = [
     "edge.sampler",
+    "edge.images",
     "edge.preprocess.projection",
     "edge.preprocess.fitting",
     "edge.preprocess.crop",
@@ -20,7 +152,7 @@ MODULES = [
 def test_importing_the_preprocessing_does_not_import_torch() -> None:
     code = (
         "import importlib, sys\n"
-        f"for m in {MODULES!r}: importlib.import_module(m)\n"
+        f"for m in {RUNTIME_MODULES!r}: importlib.import_module(m)\n"
         "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('torch', 'onnx'))\n"
         "print(bad)\n"
         "sys.exit(1 if bad else 0)\n"

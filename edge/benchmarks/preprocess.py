@@ -15,9 +15,9 @@ from pathlib import Path
 
 import cv2
 
+from edge.images import read_video_rgb
 from edge.preprocess.clips import fusion_input, safety_clip
 from edge.sampler import history_needed, select_indices
-from edge.sources.images import read_video_rgb
 from edge.sources.ntu import read_ntu_skeleton
 from edge.sources.recordings import recordings_dir
 from shared.wire import Body

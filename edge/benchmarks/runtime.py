@@ -35,9 +35,9 @@ from pathlib import Path
 
 import numpy as np
 
-from edge.ingest import FrameEntry, TickRequest
+from edge.images import encode_rgb, read_video_rgb
 from edge.metrics import EdgeMetrics
-from edge.sources.images import encode_rgb, read_video_rgb
+from edge.pipeline.ingest import FrameEntry, TickRequest
 from edge.sources.recordings import NTU_VIDEO, recordings_dir
 from shared.messages import Prediction
 from shared.wire import Body
@@ -98,7 +98,7 @@ def bench_models(models, cameras: int, repeat: int) -> dict[str, dict]:
 
 
 def bench_tick(models, *, cameras: int, size: tuple[int, int], stride: int, ticks: int) -> dict:
-    from edge.predictor import Predictor
+    from edge.pipeline.predictor import Predictor
     from edge.sampler import history_needed
 
     width, height = size
@@ -152,9 +152,9 @@ def _prediction(i: int) -> Prediction:
 
 
 def bench_uplink(count: int, replay: int) -> dict:
-    from edge.demo import Child
-    from edge.spool import Spool
-    from edge.uplink import Uplink, UplinkConfig
+    from edge.delivery.spool import Spool
+    from edge.delivery.uplink import Uplink, UplinkConfig
+    from edge.processes import Child
 
     out: dict = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -251,7 +251,7 @@ def _configs(args: argparse.Namespace) -> list[tuple[str, str, str]]:
 
 
 def main(argv: list[str]) -> int:
-    from edge.inference import ModelSet
+    from edge.inference.models import ModelSet
 
     args = _parser().parse_args(argv)
     width, height = (int(v) for v in args.size.lower().split("x"))

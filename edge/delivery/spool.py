@@ -18,12 +18,14 @@ already stale for control: the cloud has stopped the robot for staleness meanwhi
 refusing new ones would blind the cell after the outage. The audit trail loses the oldest
 part of a very long outage; the defaults hold about a day of one busy edge.
 
-Predictions the cloud refuses as bad (4xx, see ``edge.uplink``) are moved to the ``parked``
-table with the status and the reason, bounded by ``parked_max_items`` (drop oldest, counted).
+Predictions the cloud refuses as bad (4xx, see ``edge.delivery.uplink``) are moved to the
+``parked`` table with the status and the reason, bounded by ``parked_max_items`` (drop
+oldest, counted).
 
 One spool belongs to one edge process: an exclusive ``flock`` on ``LOCK`` refuses a second.
-``boot`` is a counter bumped at every open, part of the prediction ids (``edge.predictor``),
-so ids of a restarted edge never collide with those of an earlier run.
+``boot`` is a counter bumped at every open, part of the prediction ids
+(``edge.pipeline.predictor``), so ids of a restarted edge never collide with those of an
+earlier run.
 """
 
 from __future__ import annotations

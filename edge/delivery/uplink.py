@@ -3,7 +3,7 @@
     inference thread --put()--> handoff (bounded deque, drop-oldest, counted)
                                    | uplink thread
                                    v
-                      disk spool (edge.spool: SQLite, bounded, ordered)
+                      disk spool (edge.delivery.spool: SQLite, bounded, ordered)
                                    | oldest first, up to ``batch`` per POST
                                    v
                           cloud  (idempotent by prediction id)
@@ -39,8 +39,8 @@ from dataclasses import dataclass
 
 import httpx
 
+from edge.delivery.spool import Spool, SpoolItem
 from edge.metrics import EdgeMetrics
-from edge.spool import Spool, SpoolItem
 from shared.messages import API_PREFIX, Prediction
 
 __all__ = ["Uplink", "UplinkConfig", "backoff_delay"]

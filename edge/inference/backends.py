@@ -3,7 +3,7 @@
 - ``onnxruntime`` (``OrtSession``): the CPU provider, ``intra_op`` threads from the settings,
   ``inter_op`` 1, sequential execution. The default and the fallback: portable, always
   installed.
-- ``openvino`` (``edge.inference_openvino.OpenVinoSession``): the ``openvino`` PyPI package
+- ``openvino`` (``edge.inference.openvino.OpenVinoSession``): the ``openvino`` PyPI package
   reading the same ONNX file, imported only when chosen (the ``openvino`` extra); 5-15x
   faster on CPUs with AMX bf16/int8 (DESIGN.md section 10). Never install
   ``onnxruntime-openvino`` beside ``onnxruntime``: both provide the module ``onnxruntime``.
@@ -109,7 +109,7 @@ def open_session(
     if backend == "onnxruntime":
         return OrtSession(onnx_path, name=name, threads=threads)
     if backend == "openvino":
-        from edge.inference_openvino import OpenVinoSession
+        from edge.inference.openvino import OpenVinoSession
 
         return OpenVinoSession(onnx_path, name=name, threads=threads, hint=ov_hint)
     raise ConfigError(f"inference backend is {backend!r}, expected one of {list(BACKENDS)}")

@@ -2,20 +2,20 @@
 feeds.
 
 A model directory holds ``fusion.onnx``/``fusion.json``, ``safety.onnx``/``safety.json`` and
-``contact.onnx``/``contact.json`` (written by ``hrc export``; ``edge.manifest``). Loading:
+``contact.onnx``/``contact.json`` (written by ``hrc export``; ``edge.inference.manifest``). Loading:
 
 1. each manifest is read and its ONNX file's sha256 verified;
 2. ``Manifest.check_matches`` compares it with what this edge will feed (``expected_specs``:
    per-sample input shapes from the settings, labels in ``shared.vocab`` order, the
    preprocessing keys the feeder relies on) and raises ``ManifestError`` on any difference;
-3. the ONNX file is opened by the chosen backend (``edge.backends``: ``onnxruntime``, the
+3. the ONNX file is opened by the chosen backend (``edge.inference.backends``: ``onnxruntime``, the
    default and the fallback, or ``openvino``) with explicit threads, and its real
    input/output names are checked against the manifest.
 
 ``OnnxModel.run`` guards its inputs (dtype, rank, per-sample shape: "got X,
 expected Y", raised as ``ModelError``) whatever the backend, and each backend translates its
 exceptions into ``ModelError`` with the original as ``__cause__``. The batch axis is free, so
-ticks of several cameras that are due together run as one call (``edge.predictor`` stacks
+ticks of several cameras that are due together run as one call (``edge.pipeline.predictor`` stacks
 them).
 """
 
@@ -28,9 +28,9 @@ from typing import Any
 
 import numpy as np
 
-from edge.backends import open_session
 from edge.errors import ConfigError, ManifestError, ModelError
-from edge.manifest import Manifest, load_manifest
+from edge.inference.backends import open_session
+from edge.inference.manifest import Manifest, load_manifest
 from shared.skeleton import NUM_JOINTS
 from shared.vocab import Action, ContactType, SafetyState, labels_of
 

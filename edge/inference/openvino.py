@@ -79,7 +79,7 @@ def cpu_capabilities(core: Any) -> list[str]:
 
 
 class OpenVinoSession:
-    """One ONNX file compiled by OpenVINO for the CPU (``edge.backends.Session``)."""
+    """One ONNX file compiled by OpenVINO for the CPU (``edge.inference.backends.Session``)."""
 
     backend = "openvino"
 

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from edge.errors import EdgeError
-from edge.inference import OnnxModel
+from edge.inference.models import OnnxModel
 from edge.metrics import EdgeMetrics
 from shared.messages import ContactEstimate
 from shared.vocab import ContactType

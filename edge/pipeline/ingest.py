@@ -3,7 +3,7 @@
 The callbacks run on zenoh's threads and never block: they decode the msgpack map
 (``shared.wire``: validation, no image decoding), read the image header's size (a few bytes),
 append to bounded deques and mark the camera due; JPEG decoding, cropping and inference
-happen on the worker thread (``edge.predictor``). Anything malformed is counted in
+happen on the worker thread (``edge.pipeline.predictor``). Anything malformed is counted in
 ``frames_dropped{reason}`` / ``telemetry_dropped{reason}`` and dropped; good frames keep
 flowing.
 
@@ -29,9 +29,9 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from edge.contact import ContactMonitor
+from edge.images import image_size
 from edge.metrics import EdgeMetrics
-from edge.sources.images import image_size
+from edge.pipeline.contact import ContactMonitor
 from shared.calibration import Calibration
 from shared.keys import KeyExprError, Stream, parse_key, wildcard
 from shared.wire import Body, Image, WireError, decode_calibration, decode_frame, decode_joints

@@ -1,6 +1,6 @@
 """One camera tick -> one ``Prediction``: sampler, pre-processing, fusion + safety, contact.
 
-For each due camera (``edge.ingest.TickRequest``):
+For each due camera (``edge.pipeline.ingest.TickRequest``):
 
 1. Algorithm 1 (``edge.sampler.select_indices``) picks N = 15 of the RGB history and
    N_s = 50 of the skeleton history, on the same tick (DESIGN.md section 5).
@@ -42,16 +42,16 @@ from datetime import UTC, datetime
 
 import numpy as np
 
-from edge.contact import ContactMonitor
-from edge.inference import ModelSet
-from edge.ingest import FrameEntry, TickRequest
+from edge.images import decode_rgb
+from edge.inference.models import ModelSet
 from edge.metrics import EdgeMetrics
+from edge.pipeline.contact import ContactMonitor
+from edge.pipeline.ingest import FrameEntry, TickRequest
 from edge.preprocess.clips import FusionInput, fusion_input, safety_clip
 from edge.preprocess.draw import SAFETY_FRAMES, SAFETY_HEIGHT
 from edge.preprocess.errors import PreprocessError
 from edge.preprocess.projection import operator_position
 from edge.sampler import select_indices
-from edge.sources.images import decode_rgb
 from shared.calibration import Calibration
 from shared.errors import HrcError
 from shared.messages import ActionEstimate, Prediction, SafetyEstimate

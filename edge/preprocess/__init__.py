@@ -7,5 +7,5 @@
 - ``draw``: the skeleton drawn on the RGB frame for P2's safety model, [3, 3, 180, 320].
 - ``clips``: model inputs from a frame history and the sampler's indices.
 
-Images are (H, W, 3) uint8 in RGB order, as ``edge.sources.images.decode_rgb`` gives them.
+Images are (H, W, 3) uint8 in RGB order, as ``edge.images.decode_rgb`` gives them.
 """

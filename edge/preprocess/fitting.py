@@ -11,17 +11,15 @@ pixel and its colour-image pixel (the SDK's own mapping). That is enough to fit
   linear least squares per axis).
 
 ``ntu_projection_report`` fits on the first part of a clip and reports the pixel errors on
-the rest (``python -m edge.preprocess.fitting FILE.skeleton``; the numbers are in
+the rest (``hrc calibrate FILE.skeleton`` reads the file and prints it; the numbers are in
 ``docs/preprocessing.md``).
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Literal
 
 import cv2
@@ -286,11 +284,12 @@ def fit_ntu(
     return NtuFit(pinhole_cal, ppd_cal, len(fit), len(test), errors)
 
 
-def ntu_projection_report(path: str | Path, *, fit_fraction: float = 0.5) -> str:
-    """Fit both models on an NTU ``.skeleton`` file and describe the held-out errors."""
-    from edge.sources.ntu import read_ntu_skeleton  # a reader, not needed by the runtime path
-
-    result = fit_ntu(read_ntu_skeleton(path), fit_fraction=fit_fraction)
+def ntu_projection_report(
+    frames: Sequence[Sequence[object]], name: str, *, fit_fraction: float = 0.5
+) -> str:
+    """Fit both models on an NTU clip's frames (as ``edge.sources.ntu.read_ntu_skeleton``
+    reads them; ``name`` heads the report) and describe the held-out errors."""
+    result = fit_ntu(frames, fit_fraction=fit_fraction)
     c, d = result.pinhole.color, result.pinhole.depth
     t = np.asarray(result.pinhole.depth_to_color)
     ppd = result.ppd.ppd
@@ -298,8 +297,7 @@ def ntu_projection_report(path: str | Path, *, fit_fraction: float = 0.5) -> str
         raise PreprocessError("fit_ntu returned a calibration without its parameters")
     angle = math.degrees(math.acos(max(-1.0, min(1.0, (np.trace(t[:3, :3]) - 1) / 2))))
     lines = [
-        f"{Path(path).name}: fit on {result.fit_frames} frames, errors on the other "
-        f"{result.test_frames}",
+        f"{name}: fit on {result.fit_frames} frames, errors on the other {result.test_frames}",
         f"  K_c fx {c.fx:.2f} fy {c.fy:.2f} cx {c.cx:.2f} cy {c.cy:.2f} "
         f"dist {[round(v, 4) for v in c.distortion]}",
         f"  T_c T_d^-1: t {np.round(t[:3, 3], 4).tolist()} m, rotation {angle:.3f} deg",
@@ -309,15 +307,3 @@ def ntu_projection_report(path: str | Path, *, fit_fraction: float = 0.5) -> str
     ]
     lines += [f"  {name}: {stats}" for name, stats in result.errors.items()]
     return "\n".join(lines)
-
-
-def main(argv: Sequence[str] | None = None) -> None:
-    parser = argparse.ArgumentParser(description=ntu_projection_report.__doc__)
-    parser.add_argument("skeleton", type=Path, help="an NTU RGB+D .skeleton file")
-    parser.add_argument("--fit-fraction", type=float, default=0.5)
-    args = parser.parse_args(argv)
-    print(ntu_projection_report(args.skeleton, fit_fraction=args.fit_fraction))
-
-
-if __name__ == "__main__":
-    main()

@@ -21,17 +21,17 @@ import threading
 import time
 from typing import Any
 
-from edge.contact import ContactMonitor
+from edge.delivery.spool import Spool
+from edge.delivery.uplink import Uplink, UplinkConfig
 from edge.errors import EdgeError
-from edge.health import HealthServer
-from edge.inference import ModelSet
-from edge.ingest import Ingest
+from edge.inference.models import ModelSet
 from edge.metrics import EdgeMetrics
-from edge.predictor import Predictor
+from edge.pipeline.contact import ContactMonitor
+from edge.pipeline.ingest import Ingest
+from edge.pipeline.predictor import Predictor
 from edge.sampler import history_needed
+from edge.service.health import HealthServer
 from edge.settings import EdgeSettings
-from edge.spool import Spool
-from edge.uplink import Uplink, UplinkConfig
 from shared.keys import edge_prediction_key
 from shared.messages import Prediction
 

@@ -1,4 +1,5 @@
-"""Errors of the sensor sources (replays, adapters, the synthetic cell).
+"""The sensor sources' error, ``SourceError`` (defined on the ground floor, ``edge.errors``,
+because the image codec ``edge.images`` below the sources raises it too).
 
 EdgeError(HrcError)
 └── SourceError        a recording or device cannot be read (file, line and reason named)
@@ -6,10 +7,6 @@ EdgeError(HrcError)
 
 from __future__ import annotations
 
-from edge.errors import EdgeError
+from edge.errors import SourceError
 
 __all__ = ["SourceError"]
-
-
-class SourceError(EdgeError):
-    """A source's input (a recording file, a video, a device) is missing, malformed or gone."""

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from edge.sources.images import encode_depth, encode_rgb
+from edge.images import encode_depth, encode_rgb
 from edge.sources.publish import Scheduled
 from edge.sources.synthetic_motion import ROBOT_OFFSET, SHELF_OFFSET, STATIONS, Timeline
 from edge.sources.synthetic_robot import RATE_HZ, RobotTelemetry

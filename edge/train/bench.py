@@ -119,7 +119,7 @@ def _bench_one(
 def _reusable(path: Path, spec: Any) -> bool:
     """An earlier export of the same variant and architecture version, intact."""
     from edge.errors import ManifestError
-    from edge.manifest import load_manifest
+    from edge.inference.manifest import load_manifest
 
     if not path.is_file():
         return False

@@ -14,10 +14,11 @@ decodes at full size for every fusion variant), ``cell.body`` for skeleton-only 
 frames, ``cell.telemetry.samples``. Histories are as long as the edge's ingest keeps them
 (``history_needed``), read lazily: only the frames the sampler picks are rendered.
 
-The model inputs go through the runtime's own functions: ``edge.predictor.tick_fusion_input``
-and ``tick_safety_input`` (Algorithm 1, crop, skeleton normalisation, overlay),
-``edge.contact.RobotBuffer`` and ``normalise_window`` (the [W, 28] window), with the
-manifest's preprocessing read by the loader's helpers in ``edge.inference``. Torch-free.
+The model inputs go through the runtime's own functions:
+``edge.pipeline.predictor.tick_fusion_input`` and ``tick_safety_input`` (Algorithm 1, crop,
+skeleton normalisation, overlay),
+``edge.pipeline.contact.RobotBuffer`` and ``normalise_window`` (the [W, 28] window), with the
+manifest's preprocessing read by the loader's helpers in ``edge.inference.models``. Torch-free.
 """
 
 from __future__ import annotations
@@ -29,14 +30,19 @@ from pathlib import Path
 
 import numpy as np
 
-from edge.contact import RobotBuffer, normalise_window
 from edge.errors import ConfigError
-from edge.inference import CONTACT_FEATURES, manifest_int, manifest_normaliser, manifest_scale
-from edge.manifest import Manifest, TensorSpec
+from edge.images import decode_rgb
+from edge.inference.manifest import Manifest, TensorSpec
+from edge.inference.models import (
+    CONTACT_FEATURES,
+    manifest_int,
+    manifest_normaliser,
+    manifest_scale,
+)
 from edge.nets.registry import NetSpec
-from edge.predictor import tick_fusion_input, tick_safety_input
+from edge.pipeline.contact import RobotBuffer, normalise_window
+from edge.pipeline.predictor import tick_fusion_input, tick_safety_input
 from edge.sampler import history_needed
-from edge.sources.images import decode_rgb
 from edge.sources.synthetic import FPS, SyntheticCell, camera_ids
 from edge.sources.synthetic_motion import Segment
 from edge.sources.synthetic_robot import RATE_HZ

@@ -27,7 +27,7 @@ import numpy as np
 import torch
 
 from edge.errors import ConfigError, ModelError
-from edge.manifest import Manifest, TensorSpec, TrainingInfo, sha256_file
+from edge.inference.manifest import Manifest, TensorSpec, TrainingInfo, sha256_file
 from edge.nets.registry import NetSpec, net_spec
 from edge.train import calibration_data, quantize
 

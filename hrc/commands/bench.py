@@ -11,9 +11,9 @@ import importlib
 #: target -> module with ``main(argv: list[str]) -> int``
 TARGETS = {
     "cloud": "cloud.bench",
-    "edge": "edge.bench",
+    "edge": "edge.benchmarks.runtime",
     "models": "edge.train.bench",
-    "preprocess": "edge.preprocess.bench",
+    "preprocess": "edge.benchmarks.preprocess",
 }
 
 

@@ -1,6 +1,6 @@
 """``hrc demo``: cloud, edge, a synthetic cell and the real NTU clip, instructions printed live.
 
-See ``edge/demo.py`` and docs/demo.md. Ctrl-C stops every child process cleanly.
+See ``hrc/demo.py`` and docs/demo.md. Ctrl-C stops every child process cleanly.
 """
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from edge.demo import DemoOptions, run_demo
+    from hrc.demo import DemoOptions, run_demo
 
     fields = DemoOptions.__dataclass_fields__
     given = {k: v for k, v in vars(args).items() if k in fields and v is not None}

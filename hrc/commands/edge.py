@@ -71,7 +71,7 @@ def _run(args: argparse.Namespace) -> int:
     from pydantic import ValidationError
 
     from edge.errors import ConfigError
-    from edge.runtime import EdgeRuntime
+    from edge.service.runtime import EdgeRuntime
     from edge.settings import EdgeSettings
 
     given = {k: getattr(args, k) for k in _FLAGS if getattr(args, k) is not None}

@@ -6,16 +6,16 @@ import subprocess
 import sys
 
 MODULES = [
-    "edge.runtime",
-    "edge.predictor",
-    "edge.ingest",
-    "edge.inference",
-    "edge.contact",
-    "edge.uplink",
-    "edge.spool",
-    "edge.health",
-    "edge.demo",
-    "edge.bench",
+    "edge.service.runtime",
+    "edge.pipeline.predictor",
+    "edge.pipeline.ingest",
+    "edge.inference.models",
+    "edge.pipeline.contact",
+    "edge.delivery.uplink",
+    "edge.delivery.spool",
+    "edge.service.health",
+    "hrc.demo",
+    "edge.benchmarks.runtime",
     "hrc.commands.edge",
     "hrc.commands.demo",
 ]

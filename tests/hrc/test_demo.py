@@ -5,10 +5,10 @@ from __future__ import annotations
 
 from datetime import UTC, datetime, timedelta
 
-from edge.demo import DemoOptions, ensure_models, format_instruction, model_summary
+from hrc.demo import DemoOptions, ensure_models, format_instruction, model_summary
 from shared.messages import Basis, CameraState, Command, Instruction, Pose2D
 from shared.vocab import Action, CommandKind, ContactType, Reason, RobotPlan, SafetyLevel
-from tests.edge.runtime.onnx_models import write_model_dir
+from tests.edge.support.onnx_models import write_model_dir
 
 
 def test_an_instruction_prints_as_one_line_with_its_basis():

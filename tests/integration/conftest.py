@@ -19,11 +19,11 @@ import httpx
 import pytest
 from prometheus_client.parser import text_string_to_metric_families
 
-from edge.demo import Child
+from edge.processes import Child
 from edge.sources.recordings import recordings_dir
 from edge.zenoh_config import build_zenoh_config, open_session
 from shared.messages import Prediction
-from tests.edge.runtime.helpers import MatchedPublishers
+from tests.edge.support.helpers import MatchedPublishers
 
 REPO = Path(__file__).resolve().parents[2]
 DATA = recordings_dir()

@@ -16,8 +16,8 @@ import pytest
 from shared.keys import camera_frame_key
 from shared.robot_client import RobotClient
 from shared.wire import encode_frame
-from tests.edge.runtime.frames import frame
-from tests.edge.runtime.helpers import wait_until
+from tests.edge.support.frames import frame
+from tests.edge.support.helpers import wait_until
 from tests.integration.conftest import CELL, HRC, NTU_SKELETON, Cloud, Edge, clean_env, free_port
 
 KEY = camera_frame_key(CELL, "cam-1")

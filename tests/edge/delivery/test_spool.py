@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
+from edge.delivery.spool import Spool
 from edge.errors import ConfigError
-from edge.spool import Spool
 
 
 def _items(n: int, start: int = 0, size: int = 10) -> list[tuple[str, bytes]]:

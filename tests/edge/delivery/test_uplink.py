@@ -6,11 +6,11 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from edge.delivery.spool import Spool
+from edge.delivery.uplink import Uplink, UplinkConfig, backoff_delay
 from edge.metrics import EdgeMetrics
-from edge.spool import Spool
-from edge.uplink import Uplink, UplinkConfig, backoff_delay
-from tests.edge.runtime.cloud_stub import CloudStub
-from tests.edge.runtime.helpers import prediction, wait_until
+from tests.edge.support.cloud_stub import CloudStub
+from tests.edge.support.helpers import prediction, wait_until
 
 
 @pytest.fixture

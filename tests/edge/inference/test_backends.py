@@ -30,15 +30,15 @@ from onnx import TensorProto, helper, numpy_helper
 from pydantic import ValidationError
 
 from edge.errors import ConfigError, ManifestError, ModelError
-from edge.inference import MODEL_NAMES, ModelSet, OnnxModel
-from edge.manifest import load_manifest, sha256_file
+from edge.inference.manifest import load_manifest, sha256_file
+from edge.inference.models import MODEL_NAMES, ModelSet, OnnxModel
 from edge.settings import EdgeSettings
 from shared.wire import JointSamples, encode_frame, encode_joints
-from tests.edge.runtime.cloud_stub import CloudStub
-from tests.edge.runtime.frames import frame
-from tests.edge.runtime.helpers import wait_until
-from tests.edge.runtime.onnx_models import write_model, write_model_dir
-from tests.edge.runtime.test_runtime import Edge, frames_key
+from tests.edge.service.test_runtime import Edge, frames_key
+from tests.edge.support.cloud_stub import CloudStub
+from tests.edge.support.frames import frame
+from tests.edge.support.helpers import wait_until
+from tests.edge.support.onnx_models import write_model, write_model_dir
 
 FP32_ATOL = 1e-5
 BF16_ATOL = 2e-3
@@ -135,7 +135,7 @@ def test_openvino_runs_the_int8_models(exported_models, openvino_installed):
 
 
 def test_bf16_is_refused_on_a_cpu_without_bf16(tmp_path, openvino_installed, monkeypatch):
-    import edge.inference_openvino as ov_backend
+    import edge.inference.openvino as ov_backend
 
     # simulates the hardware: OpenVINO's report of a CPU without bf16 (AVX2 only)
     monkeypatch.setattr(ov_backend, "cpu_capabilities", lambda core: ["FP32", "INT8", "BIN"])
@@ -254,7 +254,7 @@ def test_without_openvino_the_openvino_backend_is_a_config_error_naming_the_extr
 
 
 def test_hrc_edge_backend_flags_reach_the_models_and_refuse_in_one_line(tmp_path):
-    from tests.edge.runtime.test_cli import run_edge
+    from tests.edge.service.test_cli import run_edge
 
     # a package named openvino that cannot be imported, ahead of the installed one
     (tmp_path / "shadow" / "openvino").mkdir(parents=True)
@@ -357,7 +357,7 @@ def test_the_edge_runtime_runs_on_openvino_end_to_end(
 
 
 def test_bench_edge_measures_every_backend_in_one_run(exported_models, openvino_installed, capsys):
-    from edge.bench import main
+    from edge.benchmarks.runtime import main
 
     argv = ["--models", str(exported_models["tiny"]), "--backend", "onnxruntime"]
     argv += ["--backend", "openvino", "--precision", "fp32", "--precision", "int8"]

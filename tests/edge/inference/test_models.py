@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from edge.errors import ConfigError, ManifestError, ModelError
-from edge.inference import ModelSet
-from tests.edge.runtime.onnx_models import write_model_dir
+from edge.inference.models import ModelSet
+from tests.edge.support.onnx_models import write_model_dir
 
 SETTINGS = {"frames": 15, "skeleton_frames": 50, "max_bodies": 2, "contact_window": 200}
 
@@ -93,7 +93,7 @@ def test_the_input_guard_says_what_it_got_and_what_it_expected(tmp_path):
 
 
 def test_a_corrupt_onnx_file_is_a_model_error_with_the_cause_kept(tmp_path):
-    from edge.manifest import sha256_file
+    from edge.inference.manifest import sha256_file
 
     write_model_dir(tmp_path)
     (tmp_path / "contact.onnx").write_bytes(b"not an onnx file")

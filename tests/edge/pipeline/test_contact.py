@@ -7,13 +7,13 @@ import time
 import numpy as np
 import pytest
 
-from edge.contact import ContactMonitor, RobotBuffer
-from edge.inference import ModelSet
+from edge.inference.models import ModelSet
 from edge.metrics import EdgeMetrics
+from edge.pipeline.contact import ContactMonitor, RobotBuffer
 from edge.settings import DEFAULT_CONTACT_THRESHOLDS
 from shared.vocab import ContactType
 from shared.wire import JointSamples
-from tests.edge.runtime.onnx_models import write_model_dir
+from tests.edge.support.onnx_models import write_model_dir
 
 THRESHOLDS = np.asarray(DEFAULT_CONTACT_THRESHOLDS, np.float32)
 

@@ -7,13 +7,13 @@ from datetime import UTC, datetime
 import numpy as np
 import pytest
 
-from edge.inference import ModelSet
-from edge.ingest import FrameEntry, TickRequest
+from edge.inference.models import ModelSet
 from edge.metrics import EdgeMetrics
-from edge.predictor import Predictor, prediction_id
+from edge.pipeline.ingest import FrameEntry, TickRequest
+from edge.pipeline.predictor import Predictor, prediction_id
 from shared.vocab import SafetyState
-from tests.edge.runtime.frames import calibration, frame
-from tests.edge.runtime.onnx_models import write_model_dir
+from tests.edge.support.frames import calibration, frame
+from tests.edge.support.onnx_models import write_model_dir
 
 
 @pytest.fixture(scope="module")
@@ -116,7 +116,7 @@ def _big_request(width=1920, height=1080) -> TickRequest:
     """Frames of a bright person-sized box on grey, the body's pixels inside the box."""
     import cv2
 
-    from edge.sources.images import encode_rgb
+    from edge.images import encode_rgb
     from shared.wire import Body
 
     img = np.full((height, width, 3), 60, np.uint8)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from edge.sources.images import read_video_rgb
+from edge.images import read_video_rgb
 from edge.sources.ntu import NtuBody, read_ntu_skeleton
 from edge.sources.recordings import recordings_dir
 from shared.wire import Body

@@ -105,7 +105,8 @@ def test_fitted_projections_land_on_the_ntu_colour_pixels_of_held_out_frames(
     assert 1000 < result.pinhole.color.fx < 1100  # Kinect v2 colour camera, ~84 degrees wide
 
 
-def test_ntu_report_names_every_measured_projection() -> None:
-    text = ntu_projection_report(SKELETON)
+def test_ntu_report_names_every_measured_projection(ntu_frames: list[list[NtuBody]]) -> None:
+    text = ntu_projection_report(ntu_frames, SKELETON.name)
+    assert text.startswith(f"{SKELETON.name}: ")
     assert "fit on 52 frames, errors on the other 51" in text
     assert text.count("median") == 6

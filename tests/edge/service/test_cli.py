@@ -6,7 +6,7 @@ import os
 import subprocess
 import sys
 
-from tests.edge.runtime.onnx_models import write_model_dir
+from tests.edge.support.onnx_models import write_model_dir
 
 
 def run_edge(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:

@@ -12,16 +12,16 @@ import numpy as np
 import pytest
 
 from edge.errors import ManifestError
-from edge.runtime import EdgeRuntime
+from edge.service.runtime import EdgeRuntime
 from edge.settings import EdgeSettings
 from edge.zenoh_config import build_zenoh_config, open_session
 from shared.keys import camera_calibration_key, camera_frame_key, robot_joints_key
 from shared.messages import Prediction
 from shared.wire import JointSamples, encode_calibration, encode_frame, encode_joints
-from tests.edge.runtime.cloud_stub import CloudStub
-from tests.edge.runtime.frames import calibration, frame
-from tests.edge.runtime.helpers import MatchedPublishers, wait_until
-from tests.edge.runtime.onnx_models import write_model_dir
+from tests.edge.support.cloud_stub import CloudStub
+from tests.edge.support.frames import calibration, frame
+from tests.edge.support.helpers import MatchedPublishers, wait_until
+from tests.edge.support.onnx_models import write_model_dir
 
 
 def free_port() -> int:

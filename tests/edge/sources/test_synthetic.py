@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
-from edge.sources.images import decode_depth, decode_rgb
+from edge.images import decode_depth, decode_rgb
 from edge.sources.publish import publish
 from edge.sources.synthetic import SyntheticCell
 from edge.sources.synthetic_motion import Timeline

@@ -1,0 +1,1 @@
+"""Helpers shared by the edge tests: test frames, small ONNX models, a cloud stub, publishers."""

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from edge.sources.images import encode_rgb
+from edge.images import encode_rgb
 from shared.calibration import Calibration, ImageSize, Intrinsics
 from shared.wire import Body, Frame
 

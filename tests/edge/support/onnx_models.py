@@ -16,8 +16,8 @@ import numpy as np
 import onnx
 from onnx import TensorProto, helper, numpy_helper
 
-from edge.inference import CONTACT_FEATURES
-from edge.manifest import Manifest, TensorSpec, TrainingInfo, sha256_file
+from edge.inference.manifest import Manifest, TensorSpec, TrainingInfo, sha256_file
+from edge.inference.models import CONTACT_FEATURES
 from shared.vocab import Action, ContactType, SafetyState, labels_of
 
 

@@ -9,15 +9,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from edge.contact import ContactMonitor
 from edge.errors import ConfigError
-from edge.inference import ModelSet
-from edge.ingest import FrameEntry, TickRequest
-from edge.manifest import load_manifest
+from edge.inference.manifest import load_manifest
+from edge.inference.models import ModelSet
 from edge.metrics import EdgeMetrics
 from edge.nets.registry import MODELS as MODEL_ENTRIES
 from edge.nets.registry import net_spec
-from edge.predictor import Predictor
+from edge.pipeline.contact import ContactMonitor
+from edge.pipeline.ingest import FrameEntry, TickRequest
+from edge.pipeline.predictor import Predictor
 from edge.sampler import history_needed
 from edge.sources.synthetic import FPS
 from edge.train.calibration_data import (

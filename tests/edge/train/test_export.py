@@ -15,7 +15,7 @@ import pytest
 import torch
 
 from edge.errors import ConfigError, ManifestError
-from edge.manifest import load_manifest
+from edge.inference.manifest import load_manifest
 from edge.nets.registry import MODELS as MODEL_ENTRIES
 from edge.nets.registry import net_spec
 from edge.train.export import export_model, op_counts

@@ -1,0 +1,1 @@
+"""Tests of ``hrc`` (the composition layer: the demo)."""
