@@ -164,12 +164,12 @@ class EdgeMetrics:
         )
 
     def describe_models(self, models: Any) -> None:
-        """Fill ``hrc_edge_model_info{model,...}`` from an ``edge.inference.ModelSet``."""
+        """Fill ``hrc_edge_model_info{model,...}`` from an ``edge.inference.models.ModelSet``."""
         for m in (models.fusion, models.safety, models.contact):
             self.model_info.labels(model=m.name).info(
                 {
                     "variant": m.manifest.variant,
-                    "version": m.manifest.version,
+                    "architecture_version": str(m.manifest.architecture_version),
                     "precision": m.manifest.precision,
                     "backend": m.session.backend,
                     "hint": m.session.hint or "none",

@@ -64,12 +64,20 @@ class EdgeSettings(BaseSettings):
     http_port: int = Field(default=9107, ge=0, le=65535, description="0 picks a free port.")
 
     # --- Algorithm 1 (DESIGN.md section 5) --------------------------------------------------
-    frames: int = Field(default=15, ge=1, le=256, description="N: RGB frames per model input.")
-    skeleton_frames: int = Field(default=50, ge=1, le=1024, description="N_s: skeleton frames.")
+    # Model-shaped values come from the manifests (edge.inference.shapes); these settings are
+    # optional overrides that must agree with them (None: take the manifest's).
+    frames: int | None = Field(
+        default=None, ge=1, le=256, description="N: RGB frames per fusion input (manifest's)."
+    )
+    skeleton_frames: int | None = Field(
+        default=None, ge=1, le=1024, description="N_s: skeleton frames (manifest's)."
+    )
     stride: int | None = Field(
         default=None, ge=1, le=10_000, description="Frames between ticks per camera; None = N."
     )
-    max_bodies: int = Field(default=2, ge=1, le=6, description="M: bodies per skeleton input.")
+    max_bodies: int | None = Field(
+        default=None, ge=1, le=6, description="M: bodies per skeleton input (manifest's)."
+    )
 
     max_cameras: int = Field(default=32, ge=1, le=1024, description="Cameras tracked at most.")
 
@@ -77,7 +85,9 @@ class EdgeSettings(BaseSettings):
     telemetry_rate_hz: float = Field(
         default=200.0, gt=0, description="Robot sample rate the contact model expects."
     )
-    contact_window: int = Field(default=200, ge=1, le=10_000, description="W samples.")
+    contact_window: int | None = Field(
+        default=None, ge=1, le=10_000, description="W samples (the contact manifest's)."
+    )
     contact_stride: int = Field(default=10, ge=1, le=10_000, description="Samples between runs.")
     contact_thresholds: Annotated[list[float], NoDecode] = Field(
         default_factory=lambda: list(DEFAULT_CONTACT_THRESHOLDS),
@@ -182,11 +192,6 @@ class EdgeSettings(BaseSettings):
         if self.ov_hint != "fp32" and self.backend != "openvino":
             raise ValueError(f"ov_hint {self.ov_hint} is given, but the backend is {self.backend}")
         return self
-
-    @property
-    def tick_stride(self) -> int:
-        """Frames between two ticks of one camera (DESIGN.md section 5: default N)."""
-        return self.stride if self.stride is not None else self.frames
 
 
 @lru_cache(maxsize=1)

@@ -114,20 +114,16 @@ def ensure_models(options: DemoOptions, out: TextIO) -> Path:
     return directory
 
 
-def model_summary(directory: Path) -> tuple[dict[str, str], list[str], dict[str, int]]:
-    """(description per model, untrained model names, fusion frame counts)."""
-    described, untrained, frames = {}, [], {}
+def model_summary(directory: Path) -> tuple[dict[str, str], list[str]]:
+    """(variant per model, untrained model names). The edge reads every model-shaped
+    parameter (frames, sizes, window) from the manifests itself."""
+    described, untrained = {}, []
     for name in MODELS:
         manifest = load_manifest(directory / f"{name}.json")
         described[name] = f"{manifest.variant}"
         if not manifest.trained:
             untrained.append(name)
-        if name == "fusion":
-            frames = {
-                "frames": int(manifest.preprocessing["rgb_frames"]),
-                "skeleton_frames": int(manifest.preprocessing["skeleton_frames"]),
-            }
-    return described, untrained, frames
+    return described, untrained
 
 
 # --- output -----------------------------------------------------------------------------------
@@ -174,7 +170,7 @@ def run_demo(options: DemoOptions, out: TextIO | None = None) -> int:
     logs = var / "logs"
     logs.mkdir(parents=True, exist_ok=True)
     models = ensure_models(options, out)
-    described, untrained, frames = model_summary(models)
+    described, untrained = model_summary(models)
 
     cloud_port = _port(options.cloud_port)
     zenoh_port = _port(options.zenoh_port)
@@ -211,8 +207,6 @@ def run_demo(options: DemoOptions, out: TextIO | None = None) -> int:
                 *hrc, "edge", "--models", str(models), "--cloud-url", cloud_url,
                 "--zenoh-listen", endpoint, "--spool", str(var / "spool"),
                 "--http-port", str(http_port), "--edge-id", "demo-edge", "--cell", CELL,
-                "--frames", str(frames["frames"]),
-                "--skeleton-frames", str(frames["skeleton_frames"]),
                 "--stride", str(options.stride),
             ],
         )  # fmt: skip

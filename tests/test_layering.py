@@ -23,6 +23,7 @@ GROUND = {
     "edge.zenoh_config",
     "edge.images",
     "edge.processes",
+    "edge.model_contract",
 }
 _BELOW_RUNTIME = {"shared", "edge", "edge.ground", "edge.sampler"}
 #: room -> the rooms of ours it may import (its own room is always allowed).

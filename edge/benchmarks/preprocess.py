@@ -1,7 +1,8 @@
 """``hrc bench preprocess``: time one camera tick's pre-processing on the real NTU clip.
 
-A tick builds the fusion input (15 crops from 1920x1080 frames, the 50-frame skeleton) and
-the safety input (3 frames drawn and resized to 320x180). Prints the median and p90 over
+A tick builds the fusion input (15 crops from 1920x1080 frames, uint8, and the 50-frame
+skeleton) and the safety input (3 frames drawn and resized to 320x180, uint8; the models
+normalise the pixels in their graphs). Prints the median and p90 over
 ``--repeat`` ticks, single-threaded OpenCV unless ``--threads`` says otherwise.
 """
 
@@ -23,7 +24,6 @@ from edge.sources.recordings import recordings_dir
 from shared.wire import Body
 
 _DATA = recordings_dir() / "ntu"
-_MEAN, _STD = (0.485, 0.456, 0.406), (0.229, 0.224, 0.225)
 
 
 def _ms(samples: list[float]) -> dict[str, float]:
@@ -57,12 +57,9 @@ def main(argv: list[str] | None = None) -> int:
     fusion, safety = [], []
     for _ in range(args.repeat):
         start = time.perf_counter()
-        fusion_input(
-            images, bodies, frames, rgb_indices=rgb_idx, skeleton_indices=sk_idx,
-            mean=_MEAN, std=_STD,
-        )  # fmt: skip
+        fusion_input(images, bodies, frames, rgb_indices=rgb_idx, skeleton_indices=sk_idx)
         middle = time.perf_counter()
-        safety_clip(images[-3:], bodies[-3:], mean=_MEAN, std=_STD)
+        safety_clip(images[-3:], bodies[-3:])
         end = time.perf_counter()
         fusion.append(middle - start)
         safety.append(end - middle)

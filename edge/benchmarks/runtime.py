@@ -67,24 +67,17 @@ def _body(seq: int, width: int, height: int) -> Body:
 
 
 def bench_models(models, cameras: int, repeat: int) -> dict[str, dict]:
+    """Time per call of each model on zero inputs of the manifest's shapes and dtypes."""
     out = {}
-    h, w = models.fusion_size
-    n = models.fusion.manifest.input("rgb").shape[2]
-    ns = models.fusion.manifest.input("skeleton").shape[2]
-    m = models.fusion.manifest.input("skeleton").shape[4]
-    window = models.contact.manifest.input("window").shape[1]
     for batch in sorted({1, cameras}):
         feeds = {
-            "fusion": lambda b=batch: models.fusion.run(
-                rgb=np.zeros((b, 3, n, h, w), np.float32),
-                skeleton=np.zeros((b, 3, ns, 25, m), np.float32),
-            ),
-            "safety": lambda b=batch: models.safety.run(
-                frames=np.zeros((b, 3, 3, 180, 320), np.float32)
-            ),
-            "contact": lambda b=batch: models.contact.run(
-                window=np.zeros((b, window, 28), np.float32)
-            ),
+            m.name: lambda m=m, b=batch: m.run(
+                **{
+                    s.name: np.zeros((b, *s.shape[1:]), np.dtype(s.dtype))
+                    for s in m.manifest.inputs
+                }
+            )
+            for m in (models.fusion, models.safety, models.contact)
         }
         for name, call in feeds.items():
             call()  # warm-up
@@ -97,18 +90,17 @@ def bench_models(models, cameras: int, repeat: int) -> dict[str, dict]:
     return out
 
 
-def bench_tick(models, *, cameras: int, size: tuple[int, int], stride: int, ticks: int) -> dict:
+def bench_tick(
+    models, *, cameras: int, size: tuple[int, int], stride: int | None, ticks: int
+) -> dict:
     from edge.pipeline.predictor import Predictor
     from edge.sampler import history_needed
 
     width, height = size
-    n = int(models.fusion.manifest.preprocessing["rgb_frames"])
-    ns = int(models.fusion.manifest.preprocessing["skeleton_frames"])
+    n, ns = models.shapes.fusion.frames, models.shapes.fusion.skeleton_frames
+    stride = stride or n
     images = [encode_rgb(frame, quality=90) for frame in _scene_frames(width, height)]
-    predictor = Predictor(
-        models, contact=None, metrics=EdgeMetrics(), edge_id="bench", boot=1,
-        frames=n, skeleton_frames=ns, max_bodies=2,
-    )  # fmt: skip
+    predictor = Predictor(models, contact=None, metrics=EdgeMetrics(), edge_id="bench", boot=1)
     keep_rgb, keep_skel = history_needed(n), history_needed(ns)
     histories = {c: ([], []) for c in range(cameras)}
     seq = 0
@@ -217,7 +209,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--models", type=Path, default=Path("var/demo/models"))
     p.add_argument("--cameras", type=int, default=3)
     p.add_argument("--size", default="1920x1080", help="frame size WxH (NTU: 1920x1080)")
-    p.add_argument("--stride", type=int, default=15)
+    p.add_argument(
+        "--stride", type=int, help="new frames per camera per tick (default N of the model)"
+    )
     p.add_argument("--ticks", type=int, default=20)
     p.add_argument("--repeat", type=int, default=20)
     p.add_argument("--threads", type=int, default=2, help="intra-op threads of the backend")
@@ -255,16 +249,10 @@ def main(argv: list[str]) -> int:
 
     args = _parser().parse_args(argv)
     width, height = (int(v) for v in args.size.lower().split("x"))
-    fusion = json.loads((args.models / "fusion.json").read_text())["preprocessing"]
-    window = json.loads((args.models / "contact.json").read_text())["preprocessing"]["window"]
     result: dict = {"models_dir": str(args.models), "describe": {}, "models": {}, "tick": {}}
     for precision, backend, hint in _configs(args):
         models = ModelSet.load(
             args.models,
-            frames=int(fusion["rgb_frames"]),
-            skeleton_frames=int(fusion["skeleton_frames"]),
-            max_bodies=int(fusion["persons"]),
-            contact_window=int(window),
             threads=args.threads,
             contact_threads=1,
             precision=precision,

@@ -8,6 +8,7 @@ Torch-free: both the exporter and the runtime import it.
 from __future__ import annotations
 
 import hashlib
+import json
 from datetime import datetime
 from pathlib import Path
 from typing import Any, Literal
@@ -25,7 +26,8 @@ __all__ = [
     "sha256_file",
 ]
 
-MANIFEST_VERSION = 1
+#: 2: ``architecture_version`` (an int, ``edge.model_contract``) replaced the string ``version``.
+MANIFEST_VERSION = 2
 ModelName = Literal["fusion", "safety", "contact"]
 
 
@@ -51,7 +53,11 @@ class Manifest(_Strict):
     manifest_version: int = MANIFEST_VERSION
     name: ModelName
     variant: str
-    version: str = Field(description="The model's version, bumped on architecture changes.")
+    architecture_version: int = Field(
+        ge=1,
+        description="The network's architecture version (edge.model_contract): bumped when a "
+        "change breaks saved weights or the input contract.",
+    )
     inputs: list[TensorSpec]
     outputs: list[TensorSpec]
     labels: list[str] = Field(description="Output classes in order (a shared.vocab enum).")
@@ -87,16 +93,25 @@ class Manifest(_Strict):
         name: str,
         labels: list[str],
         inputs: dict[str, list[int]],
+        dtypes: dict[str, str] | None = None,
+        architecture_version: int | None = None,
         preprocessing: dict[str, Any] | None = None,
     ) -> None:
         """Raise ``ManifestError`` unless this manifest is what the caller will feed.
 
         ``inputs`` maps each input name to the per-sample shape the caller produces (no batch
-        axis); ``preprocessing`` lists the keys whose values the caller relies on.
+        axis), ``dtypes`` to its dtype; ``architecture_version`` is the version of the
+        network the caller's code feeds; ``preprocessing`` lists the keys whose values the
+        caller relies on.
         """
         problems: list[str] = []
         if self.name != name:
             problems.append(f"model name is {self.name!r}, expected {name!r}")
+        if architecture_version is not None and self.architecture_version != architecture_version:
+            problems.append(
+                f"architecture version is {self.architecture_version}, this code feeds version "
+                f"{architecture_version} (re-export the model with this version's hrc export)"
+            )
         if self.labels != labels:
             problems.append(f"labels are {self.labels}, expected {labels}")
         have = {s.name: s for s in self.inputs}
@@ -110,6 +125,9 @@ class Manifest(_Strict):
                 problems.append(
                     f"input {input_name!r} has shape {spec.shape}, expected ['B', *{shape}]"
                 )
+            want = (dtypes or {}).get(input_name)
+            if want is not None and spec.dtype != want:
+                problems.append(f"input {input_name!r} is {spec.dtype}, expected {want}")
         for key, value in (preprocessing or {}).items():
             if self.preprocessing.get(key) != value:
                 problems.append(
@@ -128,11 +146,22 @@ def sha256_file(path: Path) -> str:
 
 
 def load_manifest(path: Path, *, verify_sha: bool = True) -> Manifest:
-    """Read ``NAME.json``; with ``verify_sha`` also check the ONNX file beside it."""
+    """Read ``NAME.json``; with ``verify_sha`` also check the ONNX file beside it. A manifest
+    of another ``manifest_version`` is refused before its fields are read."""
     try:
-        manifest = Manifest.model_validate_json(path.read_bytes())
+        raw = path.read_bytes()
+        version = json.loads(raw).get("manifest_version")
     except OSError as exc:
         raise ManifestError(f"cannot read manifest {path}: {exc}") from exc
+    except (ValueError, AttributeError) as exc:
+        raise ManifestError(f"invalid manifest {path}: not a JSON object ({exc})") from exc
+    if version != MANIFEST_VERSION:
+        raise ManifestError(
+            f"{path}: manifest version {version!r}, this edge reads version {MANIFEST_VERSION}; "
+            "re-export the model with this version's hrc export"
+        )
+    try:
+        manifest = Manifest.model_validate_json(raw)
     except ValidationError as exc:
         raise ManifestError(f"invalid manifest {path}: {exc}") from exc
     if verify_sha:

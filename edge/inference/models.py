@@ -5,10 +5,14 @@ A model directory holds ``fusion.onnx``/``fusion.json``, ``safety.onnx``/``safet
 ``contact.onnx``/``contact.json`` (written by ``hrc export``; ``edge.inference.manifest``). Loading:
 
 1. each manifest is read and its ONNX file's sha256 verified;
-2. ``Manifest.check_matches`` compares it with what this edge will feed (``expected_specs``:
-   per-sample input shapes from the settings, labels in ``shared.vocab`` order, the
-   preprocessing keys the feeder relies on) and raises ``ManifestError`` on any difference;
-3. the ONNX file is opened by the chosen backend (``edge.inference.backends``: ``onnxruntime``, the
+2. the model-shaped parameters (N, N_s, M, crop size, safety frames, W) are taken from the
+   manifests (``edge.inference.shapes.ModelShapes``); settings that name one must agree
+   (``ConfigError`` otherwise);
+3. ``Manifest.check_matches`` compares each manifest with what this edge will feed
+   (``expected_specs``: input shapes and dtypes, labels in ``shared.vocab`` order, the
+   architecture version, the preprocessing the feeder relies on) and raises
+   ``ManifestError`` on any difference;
+4. the ONNX file is opened by the chosen backend (``edge.inference.backends``: ``onnxruntime``, the
    default and the fallback, or ``openvino``) with explicit threads, and its real
    input/output names are checked against the manifest.
 
@@ -22,141 +26,21 @@ them).
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from edge.errors import ConfigError, ManifestError, ModelError
 from edge.inference.backends import open_session
 from edge.inference.manifest import Manifest, load_manifest
-from shared.skeleton import NUM_JOINTS
-from shared.vocab import Action, ContactType, SafetyState, labels_of
+from edge.inference.shapes import ModelShapes, check_overrides, expected_specs
 
-__all__ = [
-    "CONTACT_FEATURES",
-    "MODEL_NAMES",
-    "ModelSet",
-    "ModelSpec",
-    "OnnxModel",
-    "expected_specs",
-    "manifest_int",
-    "manifest_normaliser",
-    "manifest_scale",
-]
+__all__ = ["MODEL_NAMES", "ModelSet", "OnnxModel"]
 
 log = logging.getLogger(__name__)
 
 MODEL_NAMES = ("fusion", "safety", "contact")
-#: Columns of one contact window row, in order (P2 eq. 2-6): tau_j1..7, tau_ext1..7, q, dq.
-CONTACT_FEATURES: tuple[str, ...] = tuple(
-    f"{signal}{j}" for signal in ("tau_j", "tau_ext", "q", "dq") for j in range(1, 8)
-)
-#: P2 2.4.1: the safety HAR model sees 3 frames of 320x180 RGB with the skeleton drawn on.
-SAFETY_FRAMES, SAFETY_HEIGHT, SAFETY_WIDTH = 3, 180, 320
-
-
-@dataclass(frozen=True)
-class ModelSpec:
-    """What the edge feeds one model: the argument of ``Manifest.check_matches``."""
-
-    name: str
-    labels: list[str]
-    inputs: dict[str, list[int]]
-    preprocessing: dict[str, Any] = field(default_factory=dict)
-
-
-def manifest_int(manifest: Manifest, key: str) -> int:
-    value = manifest.preprocessing.get(key)
-    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ManifestError(
-            f"{manifest.name}/{manifest.variant}: preprocessing[{key!r}] is {value!r}, "
-            "expected a positive integer"
-        )
-    return value
-
-
-def expected_specs(
-    *,
-    frames: int,
-    skeleton_frames: int,
-    max_bodies: int,
-    contact_window: int,
-    sample_rate_hz: float,
-    fusion_manifest: Manifest,
-) -> dict[str, ModelSpec]:
-    """What this edge feeds each model. The fusion crop size (height x width) is the model's
-    choice: the edge resizes its crops to what the manifest's preprocessing says."""
-    height = manifest_int(fusion_manifest, "height")
-    width = manifest_int(fusion_manifest, "width")
-    return {
-        "fusion": ModelSpec(
-            name="fusion",
-            labels=labels_of(Action),
-            inputs={
-                "rgb": [3, frames, height, width],
-                "skeleton": [3, skeleton_frames, NUM_JOINTS, max_bodies],
-            },
-            preprocessing={
-                "rgb_frames": frames,
-                "skeleton_frames": skeleton_frames,
-                "persons": max_bodies,
-                "channel_order": "rgb",
-                "crop_alpha": 2.0,
-                "normalisation": "ntu_spine_mid_first_frame",
-            },
-        ),
-        "safety": ModelSpec(
-            name="safety",
-            labels=labels_of(SafetyState),
-            inputs={"frames": [3, SAFETY_FRAMES, SAFETY_HEIGHT, SAFETY_WIDTH]},
-            preprocessing={
-                "layout": "NCTHW",
-                "channel_order": "rgb",
-                "skeleton_overlay": True,
-                "frames": SAFETY_FRAMES,
-                "height": SAFETY_HEIGHT,
-                "width": SAFETY_WIDTH,
-            },
-        ),
-        "contact": ModelSpec(
-            name="contact",
-            labels=labels_of(ContactType),
-            inputs={"window": [contact_window, len(CONTACT_FEATURES)]},
-            preprocessing={
-                "layout": "NWF",
-                "window": contact_window,
-                "features": list(CONTACT_FEATURES),
-                "sample_rate_hz": sample_rate_hz,
-            },
-        ),
-    }
-
-
-def manifest_normaliser(manifest: Manifest, width: int) -> tuple[np.ndarray, np.ndarray]:
-    """``mean``/``std`` of the manifest's preprocessing as float32 vectors of ``width``."""
-    try:
-        mean = np.asarray(manifest.preprocessing.get("mean", [0.0] * width), dtype=np.float32)
-        std = np.asarray(manifest.preprocessing.get("std", [1.0] * width), dtype=np.float32)
-    except (TypeError, ValueError) as exc:
-        raise ManifestError(f"{manifest.name}: mean/std are not numbers: {exc}") from exc
-    if mean.shape != (width,) or std.shape != (width,):
-        raise ManifestError(
-            f"{manifest.name}: mean/std have shapes {mean.shape}/{std.shape}, expected ({width},)"
-        )
-    if not (np.isfinite(mean).all() and np.isfinite(std).all() and (std > 0).all()):
-        raise ManifestError(f"{manifest.name}: mean/std must be finite and std > 0")
-    return mean, std
-
-
-def manifest_scale(manifest: Manifest, key: str) -> float:
-    value = manifest.preprocessing.get(key, 1.0 / 255.0)
-    if isinstance(value, bool) or not isinstance(value, int | float) or not 0 < value < 1e6:
-        raise ManifestError(
-            f"{manifest.name}: preprocessing[{key!r}] is {value!r}, expected a positive number"
-        )
-    return float(value)
 
 
 class OnnxModel:
@@ -236,20 +120,12 @@ class OnnxModel:
 
 @dataclass
 class ModelSet:
-    """The three loaded models plus the normalisation constants their manifests state."""
+    """The three loaded models and the model-shaped parameters their manifests state."""
 
     fusion: OnnxModel
     safety: OnnxModel
     contact: OnnxModel
-    fusion_size: tuple[int, int]  # (height, width) of the fusion crop
-    fusion_scale: float
-    fusion_mean: np.ndarray
-    fusion_std: np.ndarray
-    safety_scale: float
-    safety_mean: np.ndarray
-    safety_std: np.ndarray
-    contact_mean: np.ndarray
-    contact_std: np.ndarray
+    shapes: ModelShapes
 
     @property
     def untrained(self) -> list[str]:
@@ -258,8 +134,8 @@ class ModelSet:
 
     def describe(self) -> dict[str, str]:
         return {
-            m.name: f"{m.manifest.variant} v{m.manifest.version} {m.manifest.precision} "
-            f"on {m.backend}" + ("" if m.manifest.trained else " UNTRAINED")
+            m.name: f"{m.manifest.variant} arch v{m.manifest.architecture_version} "
+            f"{m.manifest.precision} on {m.backend}" + ("" if m.manifest.trained else " UNTRAINED")
             for m in (self.fusion, self.safety, self.contact)
         }
 
@@ -268,10 +144,10 @@ class ModelSet:
         cls,
         directory: Path,
         *,
-        frames: int,
-        skeleton_frames: int,
-        max_bodies: int,
-        contact_window: int,
+        frames: int | None = None,
+        skeleton_frames: int | None = None,
+        max_bodies: int | None = None,
+        contact_window: int | None = None,
         sample_rate_hz: float = 200.0,
         threads: int = 2,
         contact_threads: int = 1,
@@ -280,9 +156,12 @@ class ModelSet:
         ov_hint: str = "fp32",
     ) -> ModelSet:
         """Load and check all three models on ``backend`` (``onnxruntime`` or ``openvino``
-        with precision hint ``ov_hint``); ``ManifestError``/``ConfigError``/``ModelError``
-        say which file is wrong and how. The manifests are checked before any backend is
-        touched, so both backends refuse the same directories with the same errors."""
+        with precision hint ``ov_hint``). The model-shaped parameters come from the
+        manifests; ``frames``, ``skeleton_frames``, ``max_bodies`` and ``contact_window``
+        are optional overrides that must agree (``ConfigError`` in one line otherwise).
+        ``ManifestError``/``ConfigError``/``ModelError`` say which file is wrong and how.
+        The manifests are checked before any backend is touched, so both backends refuse
+        the same directories with the same errors."""
         directory = Path(directory)
         if not directory.is_dir():
             raise ConfigError(f"model directory {directory} does not exist")
@@ -301,19 +180,23 @@ class ModelSet:
                 raise ManifestError(
                     f"{path}: precision is {manifests[name].precision}, expected {precision}"
                 )
-        specs = expected_specs(
-            frames=frames,
-            skeleton_frames=skeleton_frames,
-            max_bodies=max_bodies,
-            contact_window=contact_window,
-            sample_rate_hz=sample_rate_hz,
-            fusion_manifest=manifests["fusion"],
+        shapes = ModelShapes.of(manifests)
+        check_overrides(
+            shapes,
+            {
+                "frames": frames,
+                "skeleton_frames": skeleton_frames,
+                "max_bodies": max_bodies,
+                "contact_window": contact_window,
+            },
         )
-        for name, spec in specs.items():
+        for name, spec in expected_specs(shapes, sample_rate_hz=sample_rate_hz).items():
             manifests[name].check_matches(
                 name=spec.name,
                 labels=spec.labels,
                 inputs=spec.inputs,
+                dtypes=spec.dtypes,
+                architecture_version=spec.architecture_version,
                 preprocessing=spec.preprocessing,
             )
         models = {
@@ -326,26 +209,7 @@ class ModelSet:
             )
             for name in MODEL_NAMES
         }
-        fusion_mean, fusion_std = manifest_normaliser(manifests["fusion"], 3)
-        safety_mean, safety_std = manifest_normaliser(manifests["safety"], 3)
-        contact_mean, contact_std = manifest_normaliser(manifests["contact"], len(CONTACT_FEATURES))
-        loaded = cls(
-            fusion=models["fusion"],
-            safety=models["safety"],
-            contact=models["contact"],
-            fusion_size=(
-                manifest_int(manifests["fusion"], "height"),
-                manifest_int(manifests["fusion"], "width"),
-            ),
-            fusion_scale=manifest_scale(manifests["fusion"], "pixel_scale"),
-            fusion_mean=fusion_mean,
-            fusion_std=fusion_std,
-            safety_scale=manifest_scale(manifests["safety"], "scale"),
-            safety_mean=safety_mean,
-            safety_std=safety_std,
-            contact_mean=contact_mean,
-            contact_std=contact_std,
-        )
+        loaded = cls(models["fusion"], models["safety"], models["contact"], shapes)
         for name, text in loaded.describe().items():
             log.info("model %s: %s", name, text)
         return loaded

@@ -2,7 +2,8 @@
 
 Input ``window`` float32 [B, W, 28]: W consecutive 200 Hz samples, oldest first, each row
 ``tau_j (7), tau_ext (7), q (7), dq (7)`` for joints 1..7 (P2 eq. 2-6), standardised as
-``preprocessing(config)`` says; output ``probs`` [B, 5] in ``shared.vocab.ContactType`` order.
+``preprocessing(config)`` says (by the feeder: ``edge.pipeline.contact.normalise_window``);
+output ``probs`` [B, 5] in ``shared.vocab.ContactType`` order.
 
 The eleven layers (P2 fixes layer 1, layer 2, the pool size and the activation; the rest is
 our reading of fig. 2, see docs/models.md):
@@ -26,14 +27,15 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from torch import nn
 
+from edge.model_contract import ARCHITECTURE_VERSIONS, CONTACT_FEATURES
 from shared.vocab import ContactType
 
 __all__ = [
+    "ARCHITECTURE_VERSION",
     "FEATURES",
     "INPUT_NAMES",
     "OUTPUT_NAMES",
     "VARIANTS",
-    "VERSION",
     "ContactCNN",
     "ContactConfig",
     "build",
@@ -41,14 +43,11 @@ __all__ = [
     "preprocessing",
 ]
 
-VERSION = "1"
+ARCHITECTURE_VERSION = ARCHITECTURE_VERSIONS["contact"]
 INPUT_NAMES = ("window",)
 OUTPUT_NAMES = ("probs",)
-JOINTS = 7
 #: Column names of one window row, in order (P2 eq. 2-6).
-FEATURES: tuple[str, ...] = tuple(
-    f"{signal}{j}" for signal in ("tau_j", "tau_ext", "q", "dq") for j in range(1, JOINTS + 1)
-)
+FEATURES = CONTACT_FEATURES
 
 
 class ContactConfig(BaseModel):
@@ -144,7 +143,9 @@ def build(config: ContactConfig) -> ContactCNN:
 
 
 def example_inputs(config: ContactConfig, batch: int = 1) -> dict[str, torch.Tensor]:
-    return {"window": torch.randn(batch, config.window, len(FEATURES))}
+    """Seeded standard normal windows (already standardised, as the feeder gives them)."""
+    gen = torch.Generator().manual_seed(0)
+    return {"window": torch.randn(batch, config.window, len(FEATURES), generator=gen)}
 
 
 def preprocessing(config: ContactConfig) -> dict[str, Any]:
@@ -156,6 +157,9 @@ def preprocessing(config: ContactConfig) -> dict[str, Any]:
         "order": "oldest first, newest last",
         "features": list(FEATURES),
         "units": {"tau_j": "N m", "tau_ext": "N m", "q": "rad", "dq": "rad/s"},
+        "dtype": "float32",
+        # Applied by the feeder before the graph: (x - mean) / std per column.
+        "normalisation": "per_feature_mean_std",
         "mean": list(config.mean),
         "std": list(config.std),
     }

@@ -3,8 +3,10 @@ attention + late fusion, with its variants as typed configs.
 
 The export interface (``hrc export`` relies on it): ``VARIANTS``, ``build``,
 ``example_inputs``, ``INPUT_NAMES`` / ``OUTPUT_NAMES`` and ``preprocessing``. The module
-built by ``build`` maps ``rgb`` float32 [B, 3, N, H, W] and ``skeleton`` float32
-[B, 3, N_s, 25, M] to ``(logits [B, 5], probs [B, 5])`` in ``shared.vocab.Action`` order.
+built by ``build`` maps ``rgb`` uint8 [B, 3, N, H, W] (RGB 0..255; the graph normalises it
+with the config's mean/std, ``edge.nets.pixels``) and ``skeleton`` float32
+[B, 3, N_s, 25, M] (NTU-normalised by the feeder) to ``(logits [B, 5], probs [B, 5])`` in
+``shared.vocab.Action`` order. ``ARCHITECTURE_VERSION`` is ``edge.model_contract``'s.
 docs/fusion-network.md describes the architecture as built and the choices P1 leaves open.
 """
 
@@ -16,14 +18,23 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field, PositiveInt, model_validator
 from torch import nn
 
+from edge.model_contract import (
+    ARCHITECTURE_VERSIONS,
+    CROP_ALPHA,
+    IMAGENET_MEAN,
+    IMAGENET_STD,
+    PIXEL_SCALE,
+)
 from edge.nets import NetError
 from edge.nets.attention import IntermediateAttention
+from edge.nets.pixels import PixelNormalise
 from edge.nets.resnet3d import ResNet
 from edge.nets.stgcn import UNITS, SkeletonStream
 from shared.skeleton import NUM_JOINTS
 from shared.vocab import Action
 
 __all__ = [
+    "ARCHITECTURE_VERSION",
     "INPUT_NAMES",
     "OUTPUT_NAMES",
     "VARIANTS",
@@ -34,13 +45,9 @@ __all__ = [
     "preprocessing",
 ]
 
+ARCHITECTURE_VERSION = ARCHITECTURE_VERSIONS["fusion"]
 INPUT_NAMES = ("rgb", "skeleton")
 OUTPUT_NAMES = ("logits", "probs")
-
-#: ImageNet statistics: the visual stream is initialised by inflating 2D ImageNet weights.
-RGB_MEAN = (0.485, 0.456, 0.406)
-RGB_STD = (0.229, 0.224, 0.225)
-CROP_ALPHA = 2.0  # DESIGN.md section 6: crop windows are w_m x (alpha w_m)
 
 _Widths9 = tuple[PositiveInt, ...]
 
@@ -65,6 +72,9 @@ class FusionConfig(BaseModel):
     bottleneck_expansion: PositiveInt = 4
     visual_temporal_kernel: PositiveInt = Field(3, description="kt of the kt x 3 x 3 convs")
     visual_dropout: float = Field(0.5, ge=0.0, lt=1.0)
+    # ImageNet statistics: the visual stream is initialised by inflating 2D ImageNet weights.
+    mean: tuple[float, float, float] = IMAGENET_MEAN
+    std: tuple[float, float, float] = IMAGENET_STD
     # Skeleton stream (III.A.2).
     skeleton_frames: PositiveInt = Field(50, description="N_s, sampled skeleton frames")
     persons: PositiveInt = Field(2, description="M, bodies per clip (zero-padded)")
@@ -133,6 +143,7 @@ class FusionNet(nn.Module):
     def __init__(self, config: FusionConfig) -> None:
         super().__init__()
         self.config = config
+        self.pixels = PixelNormalise(config.mean, config.std)
         self.visual = ResNet(
             ndim=3,
             stem_width=config.stem_width,
@@ -163,10 +174,11 @@ class FusionNet(nn.Module):
             "rgb": (3, c.rgb_frames, c.height, c.width),
             "skeleton": (3, c.skeleton_frames, NUM_JOINTS, c.persons),
         }
+        dtypes = {"rgb": torch.uint8, "skeleton": torch.float32}
         for name, x in (("rgb", rgb), ("skeleton", skeleton)):
-            if x.ndim != 5 or tuple(x.shape[1:]) != want[name] or not x.is_floating_point():
+            if x.ndim != 5 or tuple(x.shape[1:]) != want[name] or x.dtype != dtypes[name]:
                 raise NetError(
-                    f"{name}: got {x.dtype} {list(x.shape)}, expected float32 "
+                    f"{name}: got {x.dtype} {list(x.shape)}, expected {dtypes[name]} "
                     f"['B', {', '.join(map(str, want[name]))}]"
                 )
 
@@ -185,7 +197,7 @@ class FusionNet(nn.Module):
         self, rgb: torch.Tensor, skeleton: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
         self._check_inputs(rgb, skeleton)
-        v = self.visual.embed(rgb)
+        v = self.visual.embed(self.pixels(rgb))
         v = self.visual.res4(self.visual.res3(self.visual.res2(v)))
         s = self.skeleton.per_person(self.skeleton.embed(skeleton))
         v, s = self._attend_person_groups(v, s)
@@ -203,15 +215,17 @@ def build(config: FusionConfig) -> FusionNet:
 
 
 def example_inputs(config: FusionConfig, batch: int = 1) -> dict[str, torch.Tensor]:
-    """Seeded random inputs of the right shapes, keyed by the ONNX input names."""
+    """Seeded random inputs of the right shapes and dtypes, keyed by the ONNX input names:
+    ``rgb`` uint8 pixels, ``skeleton`` float32 standard normal."""
     if batch < 1:
         raise NetError(f"batch must be >= 1, got {batch}")
     gen = torch.Generator().manual_seed(0)
-    shapes = {
-        "rgb": (batch, 3, config.rgb_frames, config.height, config.width),
-        "skeleton": (batch, 3, config.skeleton_frames, NUM_JOINTS, config.persons),
+    rgb = (batch, 3, config.rgb_frames, config.height, config.width)
+    skeleton = (batch, 3, config.skeleton_frames, NUM_JOINTS, config.persons)
+    return {
+        "rgb": torch.randint(0, 256, rgb, generator=gen, dtype=torch.uint8),
+        "skeleton": torch.randn(skeleton, generator=gen),
     }
-    return {name: torch.randn(shapes[name], generator=gen) for name in INPUT_NAMES}
 
 
 def preprocessing(config: FusionConfig) -> dict[str, Any]:
@@ -221,14 +235,17 @@ def preprocessing(config: FusionConfig) -> dict[str, Any]:
         "height": config.height,
         "width": config.width,
         "channel_order": "rgb",
-        "pixel_scale": 1.0 / 255.0,
-        "mean": list(RGB_MEAN),
-        "std": list(RGB_STD),
+        "rgb_dtype": "uint8",
+        # Applied by the graph (edge.nets.pixels), recorded here: (x * scale - mean) / std.
+        "rgb_normalisation": "in_graph",
+        "rgb_scale": PIXEL_SCALE,
+        "rgb_mean": list(config.mean),
+        "rgb_std": list(config.std),
         "crop_alpha": CROP_ALPHA,
         "skeleton_frames": config.skeleton_frames,
         "persons": config.persons,
         "joints": NUM_JOINTS,
         "skeleton_layout": "xyz,frames,joints,persons",
-        "normalisation": "ntu_spine_mid_first_frame",
+        "skeleton_normalisation": "ntu_spine_mid_first_frame",
         "sampler": "algorithm1_design5",
     }

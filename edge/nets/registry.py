@@ -3,8 +3,8 @@
 Each network module has the same interface: a pydantic config class, ``VARIANTS`` (variant
 name -> config), ``build(config) -> nn.Module`` (eval mode), ``example_inputs(config, batch)``
 (input name -> tensor), ``INPUT_NAMES``, ``OUTPUT_NAMES``, ``preprocessing(config) -> dict``
-and optionally ``VERSION`` (default "1"). Modules are imported only when asked for, so a
-network that is missing or broken affects only the commands that use it.
+and ``ARCHITECTURE_VERSION`` (``edge.model_contract``). Modules are imported only when asked
+for, so a network that is missing or broken affects only the commands that use it.
 """
 
 from __future__ import annotations
@@ -69,8 +69,8 @@ class NetSpec:
         return self.entry.name
 
     @property
-    def version(self) -> str:
-        return str(getattr(self.module, "VERSION", "1"))
+    def architecture_version(self) -> int:
+        return int(self.module.ARCHITECTURE_VERSION)
 
     @property
     def input_names(self) -> tuple[str, ...]:
@@ -82,6 +82,15 @@ class NetSpec:
 
     def build(self) -> Any:
         return self.module.build(self.config)
+
+    def build_seeded(self, seed: int = 0) -> Any:
+        """The network with the random initialisation of torch seed ``seed`` (eval mode),
+        without disturbing the caller's random state: what an untrained export holds."""
+        import torch
+
+        with torch.random.fork_rng():
+            torch.manual_seed(seed)
+            return self.build().eval()
 
     def example_inputs(self, batch: int = 1) -> dict[str, Any]:
         return self.module.example_inputs(self.config, batch=batch)

@@ -1,8 +1,9 @@
 """P2's safety human-action-recognition 3D-CNN (P2 section 2.4.1, DESIGN.md section 7).
 
-Input ``frames`` float32 [B, 3, T=3, 180, 320] (RGB channels, three consecutive frames with the
-skeleton drawn on them, height, width), normalised as ``preprocessing(config)`` says; output
-``probs`` [B, 5] in ``shared.vocab.SafetyState`` order.
+Input ``frames`` uint8 [B, 3, T=3, 180, 320] (RGB channels 0..255, three consecutive frames
+with the skeleton drawn on them, height, width); the graph normalises them with the config's
+mean/std (``edge.nets.pixels``); output ``probs`` [B, 5] in ``shared.vocab.SafetyState``
+order. ``ARCHITECTURE_VERSION`` is ``edge.model_contract``'s.
 
 Layers as P2 lists them: 4 x (Conv3d + ReLU + MaxPool3d), then FC 2048 -> 1024 -> 512, each
 with ReLU and dropout, then the softmax classifier. Where P2 leaves strides, padding and the
@@ -18,13 +19,23 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 from torch import nn
 
+from edge.model_contract import (
+    ARCHITECTURE_VERSIONS,
+    IMAGENET_MEAN,
+    IMAGENET_STD,
+    PIXEL_SCALE,
+    SAFETY_FRAMES,
+    SAFETY_HEIGHT,
+    SAFETY_WIDTH,
+)
+from edge.nets.pixels import PixelNormalise
 from shared.vocab import SafetyState
 
 __all__ = [
+    "ARCHITECTURE_VERSION",
     "INPUT_NAMES",
     "OUTPUT_NAMES",
     "VARIANTS",
-    "VERSION",
     "SafetyConfig",
     "SafetyHAR",
     "build",
@@ -32,8 +43,7 @@ __all__ = [
     "preprocessing",
 ]
 
-#: Bumped whenever the architecture of a variant changes (written into the manifest).
-VERSION = "1"
+ARCHITECTURE_VERSION = ARCHITECTURE_VERSIONS["safety"]
 INPUT_NAMES = ("frames",)
 OUTPUT_NAMES = ("probs",)
 
@@ -49,9 +59,9 @@ class SafetyConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    frames: int = Field(3, ge=1, description="Consecutive frames per clip (P2: 3).")
-    height: int = Field(180, ge=1)
-    width: int = Field(320, ge=1)
+    frames: int = Field(SAFETY_FRAMES, ge=1, description="Consecutive frames per clip (P2: 3).")
+    height: int = Field(SAFETY_HEIGHT, ge=1)
+    width: int = Field(SAFETY_WIDTH, ge=1)
     conv_channels: tuple[int, int, int, int] = (96, 256, 384, 256)
     conv_kernels: tuple[Triple, Triple, Triple, Triple] = (
         (7, 7, 7),
@@ -76,8 +86,8 @@ class SafetyConfig(BaseModel):
     )
     fc: tuple[int, int, int] = (2048, 1024, 512)
     dropout: float = Field(0.5, ge=0.0, lt=1.0)
-    mean: tuple[float, float, float] = (0.485, 0.456, 0.406)
-    std: tuple[float, float, float] = (0.229, 0.224, 0.225)
+    mean: tuple[float, float, float] = IMAGENET_MEAN
+    std: tuple[float, float, float] = IMAGENET_STD
 
     @property
     def num_classes(self) -> int:
@@ -121,6 +131,7 @@ class SafetyHAR(nn.Module):
     def __init__(self, config: SafetyConfig) -> None:
         super().__init__()
         self.config = config
+        self.pixels = PixelNormalise(config.mean, config.std)
         blocks: list[nn.Module] = []
         in_ch = 3
         for i in range(4):
@@ -147,7 +158,7 @@ class SafetyHAR(nn.Module):
         self.head = nn.Sequential(*head)
 
     def logits(self, frames: torch.Tensor) -> torch.Tensor:
-        return self.head(self.features(frames))
+        return self.head(self.features(self.pixels(frames)))
 
     def forward(self, frames: torch.Tensor) -> torch.Tensor:
         return torch.softmax(self.logits(frames), dim=1)
@@ -179,7 +190,10 @@ def build(config: SafetyConfig) -> SafetyHAR:
 
 
 def example_inputs(config: SafetyConfig, batch: int = 1) -> dict[str, torch.Tensor]:
-    return {"frames": torch.randn(batch, 3, config.frames, config.height, config.width)}
+    """Seeded random uint8 pixels of the input's shape."""
+    gen = torch.Generator().manual_seed(0)
+    shape = (batch, 3, config.frames, config.height, config.width)
+    return {"frames": torch.randint(0, 256, shape, generator=gen, dtype=torch.uint8)}
 
 
 def preprocessing(config: SafetyConfig) -> dict[str, Any]:
@@ -192,7 +206,10 @@ def preprocessing(config: SafetyConfig) -> dict[str, Any]:
         "channel_order": "rgb",
         "skeleton_overlay": True,
         "resize": "whole colour frame to width x height (P2: 1920x1080 -> 320x180)",
-        "scale": 1.0 / 255.0,
+        "dtype": "uint8",
+        # Applied by the graph (edge.nets.pixels), recorded here: (x * scale - mean) / std.
+        "normalisation": "in_graph",
+        "scale": PIXEL_SCALE,
         "mean": list(config.mean),
         "std": list(config.std),
         "frame_rate_hz": 22.0,

@@ -33,6 +33,7 @@ import numpy as np
 from edge.errors import EdgeError
 from edge.inference.models import OnnxModel
 from edge.metrics import EdgeMetrics
+from edge.model_contract import CONTACT_FEATURES
 from shared.messages import ContactEstimate
 from shared.vocab import ContactType
 from shared.wire import JointSamples
@@ -40,14 +41,14 @@ from shared.wire import JointSamples
 __all__ = ["ContactMonitor", "ContactResult", "RobotBuffer", "normalise_window"]
 
 log = logging.getLogger(__name__)
-_FEATURES = 28
 
 
 def normalise_window(rows: np.ndarray, mean: np.ndarray, std: np.ndarray) -> np.ndarray:
-    """The model's ``window`` for one robot: ``(rows - mean) / std`` per column, with the
-    manifest's float32 ``mean``/``std``; ``rows`` as ``RobotBuffer.take`` returns them. Shared
-    with int8 calibration (``edge.train.calibration_data``)."""
-    return (rows - mean) / std
+    """The model's ``window`` for one robot, float32 [W, 28]: ``(rows - mean) / std`` per
+    column, with the manifest's ``mean``/``std`` (``ContactShape``); ``rows`` as
+    ``RobotBuffer.take`` returns them (oldest first). Shared with int8 calibration
+    (``edge.train.calibration_data``) and training."""
+    return ((rows - mean) / std).astype(np.float32, copy=False)
 
 
 @dataclass(frozen=True)
@@ -67,7 +68,7 @@ class RobotBuffer:
 
     def __init__(self, capacity: int, thresholds: np.ndarray) -> None:
         self.capacity = capacity
-        self._rows = np.zeros((capacity, _FEATURES), dtype=np.float32)
+        self._rows = np.zeros((capacity, len(CONTACT_FEATURES)), dtype=np.float32)
         self._times = np.zeros(capacity, dtype=np.float64)
         self._next = 0
         self.count = 0  # samples held, <= capacity

@@ -2,13 +2,16 @@
 
 For each due camera (``edge.pipeline.ingest.TickRequest``):
 
-1. Algorithm 1 (``edge.sampler.select_indices``) picks N = 15 of the RGB history and
-   N_s = 50 of the skeleton history, on the same tick (DESIGN.md section 5).
+1. Algorithm 1 (``edge.sampler.select_indices``) picks N of the RGB history and N_s of the
+   skeleton history (15 and 50 for the ``full`` fusion model; every size comes from the
+   loaded manifests, ``ModelSet.shapes``), on the same tick (DESIGN.md section 5).
 2. The model inputs come from ``edge.preprocess.clips``: ``fusion_input`` (the skeleton
-   clip [3, N_s, 25, M] with NTU normalisation and bodies ranked by motion; each sampled
-   frame cropped around slot 0, "the operator", with P1's alpha = 2 window, resized to the
-   fusion model's size) and ``safety_clip`` (the newest 3 frames, 320x180, every skeleton
-   drawn on). Colour pixels of joints come from the frame or from the calibration.
+   clip float32 [3, N_s, 25, M] with NTU normalisation and bodies ranked by motion; each
+   sampled frame cropped around slot 0, "the operator", with P1's alpha = 2 window,
+   resized to the fusion model's size, uint8 [3, N, H, W]) and ``safety_clip`` (the newest
+   3 frames, 320x180, every skeleton drawn on, uint8 [3, 3, 180, 320]). Images stay uint8:
+   the models normalise them in their graphs. Colour pixels of joints come from the frame
+   or from the calibration.
 3. Only the frames those builders index are decoded (``_DecodedHistory``), through a small
    LRU, so a frame sampled again at the next tick is not decoded again; frames much larger
    than the models need are decoded at 1/2, 1/4 or 1/8 size (``reduction``; JPEG scales in
@@ -45,10 +48,10 @@ import numpy as np
 from edge.images import decode_rgb
 from edge.inference.models import ModelSet
 from edge.metrics import EdgeMetrics
+from edge.model_contract import SAFETY_FRAMES, SAFETY_HEIGHT, SAFETY_WIDTH
 from edge.pipeline.contact import ContactMonitor
 from edge.pipeline.ingest import FrameEntry, TickRequest
 from edge.preprocess.clips import FusionInput, fusion_input, safety_clip
-from edge.preprocess.draw import SAFETY_FRAMES, SAFETY_HEIGHT
 from edge.preprocess.errors import PreprocessError
 from edge.preprocess.projection import operator_position
 from edge.sampler import select_indices
@@ -77,9 +80,9 @@ def prediction_id(edge: str, boot: int, cell: str, camera: str, tick: int) -> st
 @dataclass
 class _Prepared:
     request: TickRequest
-    rgb: np.ndarray | None = None  # [3, N, H, W]
-    skeleton: np.ndarray | None = None  # [3, N_s, 25, M]
-    safety: np.ndarray | None = None  # [3, 3, 180, 320]
+    rgb: np.ndarray | None = None  # uint8 [3, N, H, W]
+    skeleton: np.ndarray | None = None  # float32 [3, N_s, 25, M]
+    safety: np.ndarray | None = None  # uint8 [3, 3, 180, 320]
     operator: Body | None = None
 
 
@@ -94,24 +97,19 @@ class Predictor:
         metrics: EdgeMetrics,
         edge_id: str,
         boot: int,
-        frames: int,
-        skeleton_frames: int,
-        max_bodies: int,
         decoded_cache: int | None = None,
         decode_reduce: int | None = None,
     ) -> None:
         self.models = models
         self.decode_reduce = decode_reduce
-        # Per camera: enough for one tick's frames (N sampled + the 3 newest for safety).
-        self.decoded_cache = decoded_cache or frames + SAFETY_FRAMES
+        fusion, safety = models.shapes.fusion, models.shapes.safety
+        # Per camera: enough for one tick's frames (N sampled + the newest for safety).
+        self.decoded_cache = decoded_cache or fusion.frames + safety.frames
         self._decoded: dict[tuple[str, str], collections.OrderedDict[int, FrameEntry]] = {}
         self.contact = contact
         self.metrics = metrics
         self.edge_id = edge_id
         self.boot = boot
-        self.frames = frames
-        self.skeleton_frames = skeleton_frames
-        self.max_bodies = max_bodies
         self._actions = list(Action)
         self._states = list(SafetyState)
 
@@ -207,7 +205,7 @@ class Predictor:
         if self.decode_reduce is not None:
             f = self.decode_reduce
         else:
-            need = max(4 * self.models.fusion_size[0], SAFETY_HEIGHT)
+            need = max(4 * self.models.shapes.fusion.height, self.models.shapes.safety.height)
             f = next((f for f in (8, 4, 2) if h // f >= need), 1)
         while f > 1 and min(w, h) < 8 * f:
             f //= 2
@@ -233,29 +231,21 @@ class Predictor:
         if not r.frames[-1].bodies:
             return prepared  # nobody in view: safety fail, no model run (module doc)
         started = time.perf_counter()
-        m = self.models
+        f, s = self.models.shapes.fusion, self.models.shapes.safety
         images = _DecodedHistory(r, self)
         bodies = [self._bodies_at_scale(entry) for entry in r.frames]
         fusion = tick_fusion_input(
             images,
             bodies,
             r.skeletons,
-            frames=self.frames,
-            skeleton_frames=self.skeleton_frames,
-            persons=self.max_bodies,
-            size=m.fusion_size,
-            mean=m.fusion_mean,
-            std=m.fusion_std,
-            scale=m.fusion_scale,
+            frames=f.frames,
+            skeleton_frames=f.skeleton_frames,
+            persons=f.persons,
+            size=(f.height, f.width),
             calibration=r.calibration,
         )
         prepared.safety = tick_safety_input(
-            images,
-            bodies,
-            mean=m.safety_mean,
-            std=m.safety_std,
-            scale=m.safety_scale,
-            calibration=r.calibration,
+            images, bodies, frames=s.frames, size=(s.height, s.width), calibration=r.calibration
         )
         prepared.rgb, prepared.skeleton = fusion.rgb, fusion.skeleton
         operator_id = fusion.body_ids[0] if fusion.body_ids else None
@@ -273,15 +263,14 @@ def tick_fusion_input(
     skeleton_frames: int,
     persons: int,
     size: tuple[int, int],
-    mean: Sequence[float],
-    std: Sequence[float],
-    scale: float,
     calibration: Calibration | None,
 ) -> FusionInput:
-    """The fusion input of one tick: Algorithm 1 picks ``frames`` of the RGB history and
-    ``skeleton_frames`` of the skeleton history, then ``fusion_input`` crops (``size`` is
-    (height, width)) and normalises. The one path the predictor and int8 calibration
-    (``edge.train.calibration_data``) both take."""
+    """The fusion input of one tick: Algorithm 1 picks ``frames`` (N) of the RGB history and
+    ``skeleton_frames`` (N_s) of the skeleton history, then ``fusion_input`` crops (``size``
+    is (height, width)) and builds the skeleton clip of ``persons`` (M) bodies: ``rgb`` uint8
+    [3, N, H, W] (the model normalises it), ``skeleton`` float32 [3, N_s, 25, M] (NTU
+    normalisation). The one path the predictor, int8 calibration
+    (``edge.train.calibration_data``) and training take."""
     height, width = size
     return fusion_input(
         images,
@@ -289,9 +278,6 @@ def tick_fusion_input(
         skeletons,
         rgb_indices=select_indices(len(images), frames),
         skeleton_indices=select_indices(len(skeletons), skeleton_frames),
-        mean=mean,
-        std=std,
-        scale=scale,
         width=width,
         height=height,
         calibration=calibration,
@@ -303,22 +289,21 @@ def tick_safety_input(
     images: Sequence[np.ndarray],
     bodies: Sequence[Sequence[Body]],
     *,
-    mean: Sequence[float],
-    std: Sequence[float],
-    scale: float,
+    frames: int = SAFETY_FRAMES,
+    size: tuple[int, int] = (SAFETY_HEIGHT, SAFETY_WIDTH),
     calibration: Calibration | None,
 ) -> np.ndarray:
-    """The safety input of one tick: the newest ``SAFETY_FRAMES`` frames of the history (the
-    oldest repeated while fewer exist), skeletons drawn on, ``[3, 3, 180, 320]``."""
-    newest = list(range(len(images)))[-SAFETY_FRAMES:]
-    newest = [newest[0]] * (SAFETY_FRAMES - len(newest)) + newest  # warm-up: repeat
+    """The safety input of one tick: the newest ``frames`` frames of the history (the oldest
+    repeated while fewer exist), resized to ``size`` (height, width), skeletons drawn on:
+    uint8 ``[3, frames, height, width]`` (P2: [3, 3, 180, 320]; the model normalises it)."""
+    newest = list(range(len(images)))[-frames:]
+    newest = [newest[0]] * (frames - len(newest)) + newest  # warm-up: repeat
     return safety_clip(
         [images[i] for i in newest],
         [bodies[i] for i in newest],
-        mean=mean,
-        std=std,
-        scale=scale,
         calibration=calibration,
+        width=size[1],
+        height=size[0],
     )
 
 

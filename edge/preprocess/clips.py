@@ -1,8 +1,9 @@
 """Model inputs at a tick, from a camera's frame history and the sampler's indices.
 
-``fusion_input``: P1's fusion network, ``rgb`` float32 ``[3, N, H, W]`` (each sampled frame
-cropped around the person, resized, normalised) and ``skeleton`` float32
-``[3, N_s, 25, M]``. ``safety_clip``: P2's safety model, ``[3, 3, 180, 320]``.
+``fusion_input``: P1's fusion network, ``rgb`` uint8 ``[3, N, H, W]`` (each sampled frame
+cropped around the person and resized; the model normalises the pixels itself) and
+``skeleton`` float32 ``[3, N_s, 25, M]`` (NTU normalisation). ``safety_clip``: P2's safety
+model, uint8 ``[3, 3, 180, 320]``.
 
 The histories are sequences indexed by the sampler (``edge.sampler.select_indices``); only
 the indexed items are read, so a history may decode its images lazily in ``__getitem__``.
@@ -25,10 +26,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from edge.preprocess.crop import CROP_ALPHA, CropWindow, crop_person, crop_window, fallback_window
+from edge.model_contract import CROP_ALPHA, SAFETY_HEIGHT, SAFETY_WIDTH
+from edge.preprocess.crop import CropWindow, crop_person, crop_window, fallback_window
 from edge.preprocess.draw import Skeleton2D, safety_input
 from edge.preprocess.errors import PreprocessError
-from edge.preprocess.normalise import normalise_frames
+from edge.preprocess.frames import stack_frames
 from edge.preprocess.projection import project_to_color
 from edge.preprocess.skeleton import MAX_BODIES, choose_bodies, skeleton_tensor
 from shared.calibration import Calibration
@@ -41,7 +43,7 @@ __all__ = ["FusionInput", "body_pixels", "fusion_input", "safety_clip", "skeleto
 class FusionInput:
     """The fusion network's two inputs and how they were made (for logs and the basis)."""
 
-    rgb: np.ndarray  # [3, N, H, W] float32
+    rgb: np.ndarray  # [3, N, H, W] uint8
     skeleton: np.ndarray  # [3, N_s, 25, M] float32
     body_ids: tuple[str, ...]  # skeleton slot order; slot 0 is the person the crop follows
     windows: tuple[CropWindow, ...]  # the crop window of each sampled RGB frame
@@ -141,9 +143,6 @@ def fusion_input(
     *,
     rgb_indices: Sequence[int],
     skeleton_indices: Sequence[int],
-    mean: Sequence[float],
-    std: Sequence[float],
-    scale: float = 1.0 / 255.0,
     width: int = 112,
     height: int = 224,
     calibration: Calibration | None = None,
@@ -154,8 +153,7 @@ def fusion_input(
 
     ``images[i]`` (H, W, 3) uint8 RGB and ``image_bodies[i]`` are frame ``i`` of the RGB
     history; ``skeleton_bodies`` is the (longer) skeleton history; the index lists come from
-    the sampler. ``mean``/``std``/``scale``, ``width``/``height`` and ``persons`` are the
-    model manifest's. Raises ``PreprocessError`` for indices outside the histories or images
+    the sampler. ``width``/``height`` and ``persons`` are the model manifest's. Raises ``PreprocessError`` for indices outside the histories or images
     of the wrong kind.
     """
     if len(images) != len(image_bodies):
@@ -183,7 +181,7 @@ def fusion_input(
         for i, w in zip(unique, windows, strict=True)
     }
     by_index = dict(zip(unique, windows, strict=True))
-    rgb = normalise_frames([crops[i] for i in rgb_indices], mean=mean, std=std, scale=scale)
+    rgb = stack_frames([crops[i] for i in rgb_indices])
     return FusionInput(
         rgb=rgb,
         skeleton=skeleton,
@@ -196,14 +194,12 @@ def safety_clip(
     images: Sequence[np.ndarray],
     bodies: Sequence[Sequence[Body]],
     *,
-    mean: Sequence[float],
-    std: Sequence[float],
-    scale: float = 1.0 / 255.0,
     calibration: Calibration | None = None,
-    width: int = 320,
-    height: int = 180,
+    width: int = SAFETY_WIDTH,
+    height: int = SAFETY_HEIGHT,
 ) -> np.ndarray:
-    """P2's safety input ``[3, T, height, width]`` from ``T`` consecutive frames and bodies."""
+    """P2's safety input, uint8 ``[3, T, height, width]``, from ``T`` consecutive frames and
+    bodies."""
     if len(images) != len(bodies):
         raise PreprocessError(f"safety clip: {len(images)} images but {len(bodies)} body lists")
     imgs = [_image(images, i) for i in range(len(images))]
@@ -211,6 +207,4 @@ def safety_clip(
         skeletons_2d(b, calibration, (img.shape[1], img.shape[0]))
         for img, b in zip(imgs, bodies, strict=True)
     ]
-    return safety_input(
-        imgs, skeletons, mean=mean, std=std, scale=scale, width=width, height=height
-    )
+    return safety_input(imgs, skeletons, width=width, height=height)

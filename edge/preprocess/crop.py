@@ -24,11 +24,11 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from edge.model_contract import CROP_ALPHA
 from edge.preprocess.errors import PreprocessError
 from shared.skeleton import NUM_JOINTS, Joint
 
 __all__ = [
-    "CROP_ALPHA",
     "MIN_WINDOW",
     "CropTransform",
     "CropWindow",
@@ -37,8 +37,6 @@ __all__ = [
     "fallback_window",
 ]
 
-#: P1: "alpha is set to 2 in this work".
-CROP_ALPHA = 2.0
 #: Narrowest window, pixels: one usable joint alone has a zero-size box.
 MIN_WINDOW = 8
 

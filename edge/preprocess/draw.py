@@ -16,24 +16,19 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
+from edge.model_contract import SAFETY_HEIGHT, SAFETY_WIDTH
 from edge.preprocess.errors import PreprocessError
-from edge.preprocess.normalise import normalise_frames
+from edge.preprocess.frames import stack_frames
 from shared.skeleton import NTU_EDGES, NUM_JOINTS
 
 __all__ = [
     "BONE_RGB",
     "JOINT_RGB",
-    "SAFETY_FRAMES",
-    "SAFETY_HEIGHT",
-    "SAFETY_WIDTH",
     "Skeleton2D",
     "draw_skeletons",
     "safety_input",
 ]
 
-SAFETY_WIDTH = 320
-SAFETY_HEIGHT = 180
-SAFETY_FRAMES = 3
 BONE_RGB = (0, 255, 0)
 JOINT_RGB = (255, 0, 0)
 
@@ -91,17 +86,14 @@ def safety_input(
     images: Sequence[np.ndarray],
     skeletons: Sequence[Sequence[Skeleton2D]],
     *,
-    mean: Sequence[float],
-    std: Sequence[float],
-    scale: float = 1.0 / 255.0,
     width: int = SAFETY_WIDTH,
     height: int = SAFETY_HEIGHT,
 ) -> np.ndarray:
-    """P2's safety input from consecutive frames: float32 ``[3, T, height, width]``.
+    """P2's safety input from consecutive frames: uint8 ``[3, T, height, width]``.
 
-    ``images[i]`` is drawn with ``skeletons[i]`` (all bodies of that frame), resized,
-    then normalised ``(x * scale - mean) / std`` (the manifest's values). ``T`` is
-    ``len(images)`` (the safety model takes ``SAFETY_FRAMES`` = 3).
+    ``images[i]`` is resized and drawn with ``skeletons[i]`` (all bodies of that frame);
+    the model normalises the pixels itself. ``T`` is ``len(images)`` (P2's model takes
+    ``edge.model_contract.SAFETY_FRAMES`` = 3).
     """
     if len(images) != len(skeletons) or not images:
         raise PreprocessError(
@@ -112,4 +104,4 @@ def safety_input(
         draw_skeletons(img, sk, width=width, height=height)
         for img, sk in zip(images, skeletons, strict=True)
     ]
-    return normalise_frames(drawn, mean=mean, std=std, scale=scale)
+    return stack_frames(drawn)

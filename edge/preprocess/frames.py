@@ -1,7 +1,8 @@
-"""uint8 RGB frames -> the float32 channels-first clip a model takes: ``[3, T, H, W]``.
+"""uint8 RGB frames -> the channels-first clip a model takes: uint8 ``[3, T, H, W]``.
 
-``x = (pixel * scale - mean) / std`` per channel (RGB order), as the model manifests state
-(``scale`` 1/255, ``mean`` / ``std`` given by the caller from the manifest).
+The frames stay uint8 all the way into the model: the graph itself scales and normalises
+them (``edge.model_contract``: pixel / 255, then the ImageNet mean/std), so the edge never
+holds a float copy of an image and every feeder normalises identically.
 """
 
 from __future__ import annotations
@@ -12,34 +13,20 @@ import numpy as np
 
 from edge.preprocess.errors import PreprocessError
 
-__all__ = ["normalise_frames"]
+__all__ = ["stack_frames"]
 
 
-def normalise_frames(
-    frames: Sequence[np.ndarray] | np.ndarray,
-    *,
-    mean: Sequence[float],
-    std: Sequence[float],
-    scale: float = 1.0 / 255.0,
-) -> np.ndarray:
-    """``T`` frames (H, W, 3) uint8 of one size -> float32 ``[3, T, H, W]``."""
-    m = np.asarray(mean, dtype=np.float32)
-    s = np.asarray(std, dtype=np.float32)
-    if m.shape != (3,) or s.shape != (3,) or not (np.isfinite(m).all() and (s > 0).all()):
-        raise PreprocessError(
-            f"normalise: expected 3 finite means and 3 positive stds, got {mean} and {std}"
-        )
+def stack_frames(frames: Sequence[np.ndarray] | np.ndarray) -> np.ndarray:
+    """``T`` frames (H, W, 3) uint8 of one size -> uint8 ``[3, T, H, W]`` (contiguous)."""
     if len(frames) == 0:
-        raise PreprocessError("normalise: expected T > 0 frames, got none")
+        raise PreprocessError("stack frames: expected T > 0 frames, got none")
     try:
         stack = np.stack(list(frames)) if not isinstance(frames, np.ndarray) else frames
     except ValueError as exc:
-        raise PreprocessError(f"normalise: frames differ in shape: {exc}") from exc
-    if stack.ndim != 4 or stack.shape[-1] != 3 or stack.dtype != np.uint8 or len(stack) == 0:
+        raise PreprocessError(f"stack frames: frames differ in shape: {exc}") from exc
+    if stack.ndim != 4 or stack.shape[-1] != 3 or stack.dtype != np.uint8:
         raise PreprocessError(
-            f"normalise: expected T > 0 frames (H, W, 3) uint8, got {stack.dtype} "
+            f"stack frames: expected T > 0 frames (H, W, 3) uint8, got {stack.dtype} "
             f"{list(stack.shape)}"
         )
-    # One multiply-add per value: x * (scale / std) - mean / std, then channels first.
-    out = stack.astype(np.float32) * (np.float32(scale) / s) - m / s
-    return np.ascontiguousarray(out.transpose(3, 0, 1, 2))
+    return np.ascontiguousarray(stack.transpose(3, 0, 1, 2))

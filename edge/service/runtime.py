@@ -46,6 +46,7 @@ class EdgeRuntime:
     def __init__(self, settings: EdgeSettings) -> None:
         self.settings = s = settings
         self.metrics = EdgeMetrics()
+        # Model-shaped settings are optional overrides that must agree with the manifests.
         self.models = ModelSet.load(
             s.models,
             frames=s.frames,
@@ -60,14 +61,17 @@ class EdgeRuntime:
             ov_hint=s.ov_hint,
         )
         self.metrics.describe_models(self.models)
+        shapes = self.models.shapes
+        #: Frames between two ticks of one camera (DESIGN.md section 5: default N).
+        self.stride = s.stride if s.stride is not None else shapes.fusion.frames
         self.contact = ContactMonitor(
             self.models.contact,
-            mean=self.models.contact_mean,
-            std=self.models.contact_std,
+            mean=shapes.contact.mean,
+            std=shapes.contact.std,
             thresholds=s.contact_thresholds,
-            window=s.contact_window,
+            window=shapes.contact.window,
             stride=s.contact_stride,
-            capacity=max(s.telemetry_buffer, s.contact_window),
+            capacity=max(s.telemetry_buffer, shapes.contact.window),
             max_age_s=s.contact_max_age_s,
             metrics=self.metrics,
         )
@@ -75,9 +79,10 @@ class EdgeRuntime:
             metrics=self.metrics,
             contact=self.contact,
             cells=s.cells,
-            rgb_history=history_needed(s.frames) + s.frame_history_extra,
-            skeleton_history=history_needed(s.skeleton_frames) + s.frame_history_extra,
-            stride=s.tick_stride,
+            rgb_history=history_needed(shapes.fusion.frames) + s.frame_history_extra,
+            skeleton_history=history_needed(shapes.fusion.skeleton_frames)
+            + s.frame_history_extra,
+            stride=self.stride,
             max_cameras=s.max_cameras,
         )
         self.spool = Spool(
@@ -106,9 +111,6 @@ class EdgeRuntime:
             metrics=self.metrics,
             edge_id=s.edge_id,
             boot=self.spool.boot,
-            frames=s.frames,
-            skeleton_frames=s.skeleton_frames,
-            max_bodies=s.max_bodies,
             decode_reduce=s.decode_reduce,
         )
         self.health: HealthServer | None = None

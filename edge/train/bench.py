@@ -54,7 +54,6 @@ def _cpu() -> dict[str, Any]:
 def _bench_one(
     name: str, variant: str, model_dir: Path, args: argparse.Namespace, ceiling: dict[str, float]
 ) -> dict[str, Any]:
-    import torch
 
     from edge.nets.registry import net_spec
     from edge.train.export import export_model, manifest_file, onnx_file
@@ -62,9 +61,7 @@ def _bench_one(
     from edge.train.runners import RUNTIMES, count_flops, time_calls
 
     spec = net_spec(name, variant)
-    with torch.random.fork_rng():
-        torch.manual_seed(0)
-        model = spec.build().eval()
+    model = spec.build_seeded(0)
     params = sum(p.numel() for p in model.parameters())
     flops = count_flops(model, spec.example_inputs(batch=1))
     out_dir = model_dir / variant
@@ -78,8 +75,10 @@ def _bench_one(
     int8_path = out_dir / onnx_file(name, "int8") if need_int8 else None
 
     batch = args.batch[name]
-    shapes = {k: tuple(v.shape[1:]) for k, v in spec.example_inputs(batch=1).items()}
-    inputs = synthetic_inputs(shapes, batch, seed=2)
+    example = spec.example_inputs(batch=1)
+    shapes = {k: tuple(v.shape[1:]) for k, v in example.items()}
+    dtypes = {k: str(v.numpy().dtype) for k, v in example.items()}
+    inputs = synthetic_inputs(shapes, batch, seed=2, dtypes=dtypes)
     result: dict[str, Any] = {
         "model": name,
         "variant": variant,
@@ -127,7 +126,10 @@ def _reusable(path: Path, spec: Any) -> bool:
         manifest = load_manifest(path)
     except ManifestError:
         return False
-    return (manifest.variant, manifest.version) == (spec.variant, spec.version)
+    return (manifest.variant, manifest.architecture_version) == (
+        spec.variant,
+        spec.architecture_version,
+    )
 
 
 def _goals(results: list[dict[str, Any]]) -> list[dict[str, Any]]:

@@ -16,9 +16,9 @@ frames, ``cell.telemetry.samples``. Histories are as long as the edge's ingest k
 
 The model inputs go through the runtime's own functions:
 ``edge.pipeline.predictor.tick_fusion_input`` and ``tick_safety_input`` (Algorithm 1, crop,
-skeleton normalisation, overlay),
-``edge.pipeline.contact.RobotBuffer`` and ``normalise_window`` (the [W, 28] window), with the
-manifest's preprocessing read by the loader's helpers in ``edge.inference.models``. Torch-free.
+skeleton normalisation, overlay; images uint8), ``edge.pipeline.contact.RobotBuffer`` and
+``normalise_window`` (the float32 [W, 28] window), with the model-shaped parameters read
+from the manifest as the edge reads them (``edge.inference.shapes``). Torch-free.
 """
 
 from __future__ import annotations
@@ -33,12 +33,7 @@ import numpy as np
 from edge.errors import ConfigError
 from edge.images import decode_rgb
 from edge.inference.manifest import Manifest, TensorSpec
-from edge.inference.models import (
-    CONTACT_FEATURES,
-    manifest_int,
-    manifest_normaliser,
-    manifest_scale,
-)
+from edge.inference.shapes import ContactShape, FusionShape, SafetyShape
 from edge.nets.registry import NetSpec
 from edge.pipeline.contact import RobotBuffer, normalise_window
 from edge.pipeline.predictor import tick_fusion_input, tick_safety_input
@@ -180,35 +175,30 @@ class _Lazy(Sequence):
 
 
 def _fusion(cell: SyntheticCell, tick: Tick, m: Manifest) -> dict[str, np.ndarray]:
-    frames, skeleton_frames = manifest_int(m, "rgb_frames"), manifest_int(m, "skeleton_frames")
-    mean, std = manifest_normaliser(m, 3)
-    rgb = _History(cell, tick.camera, tick.frame, history_needed(frames))
-    skeletons = _History(cell, tick.camera, tick.frame, history_needed(skeleton_frames))
+    f = FusionShape.of(m)
+    rgb = _History(cell, tick.camera, tick.frame, history_needed(f.frames))
+    skeletons = _History(cell, tick.camera, tick.frame, history_needed(f.skeleton_frames))
     out = tick_fusion_input(
         rgb.images,
         rgb.bodies,
         skeletons.bodies,
-        frames=frames,
-        skeleton_frames=skeleton_frames,
-        persons=manifest_int(m, "persons"),
-        size=(manifest_int(m, "height"), manifest_int(m, "width")),
-        mean=mean,
-        std=std,
-        scale=manifest_scale(m, "pixel_scale"),
+        frames=f.frames,
+        skeleton_frames=f.skeleton_frames,
+        persons=f.persons,
+        size=(f.height, f.width),
         calibration=cell.cameras[tick.camera].calibration,
     )
     return {"rgb": out.rgb, "skeleton": out.skeleton}
 
 
 def _safety(cell: SyntheticCell, tick: Tick, m: Manifest) -> dict[str, np.ndarray]:
-    mean, std = manifest_normaliser(m, 3)
-    history = _History(cell, tick.camera, tick.frame, manifest_int(m, "frames"))
+    s = SafetyShape.of(m)
+    history = _History(cell, tick.camera, tick.frame, s.frames)
     frames = tick_safety_input(
         history.images,
         history.bodies,
-        mean=mean,
-        std=std,
-        scale=manifest_scale(m, "scale"),
+        frames=s.frames,
+        size=(s.height, s.width),
         calibration=cell.cameras[tick.camera].calibration,
     )
     return {"frames": frames}
@@ -217,8 +207,8 @@ def _safety(cell: SyntheticCell, tick: Tick, m: Manifest) -> dict[str, np.ndarra
 def _contact(cell: SyntheticCell, tick: Tick, m: Manifest) -> dict[str, np.ndarray]:
     if cell.telemetry is None:
         raise ConfigError("calibration needs a synthetic cell with a robot")
-    window = manifest_int(m, "window")
-    mean, std = manifest_normaliser(m, len(CONTACT_FEATURES))
+    shape = ContactShape.of(m)
+    window = shape.window
     newest = tick.frame * int(RATE_HZ) // int(FPS)  # the last sample at or before the tick
     if newest + 1 < window:
         raise ConfigError(f"tick at {tick.t:.2f} s has fewer than W={window} samples before it")
@@ -227,7 +217,7 @@ def _contact(cell: SyntheticCell, tick: Tick, m: Manifest) -> dict[str, np.ndarr
     rows, _, _ = buffer.take(window)
     if rows is None:
         raise ConfigError(f"the telemetry buffer holds fewer than W={window} samples")
-    return {"window": normalise_window(rows, mean.astype(np.float32), std.astype(np.float32))}
+    return {"window": normalise_window(rows, shape.mean, shape.std)}
 
 
 _BUILDERS = {"fusion": _fusion, "safety": _safety, "contact": _contact}
@@ -239,12 +229,15 @@ def _as_manifest(model_name: str, manifest_or_spec: Manifest | NetSpec) -> Manif
         manifest = manifest_or_spec
     else:
         spec = manifest_or_spec
-        shapes = {k: list(v.shape[1:]) for k, v in spec.example_inputs(batch=1).items()}
+        example = spec.example_inputs(batch=1)
         manifest = Manifest(
             name=spec.name,
             variant=spec.variant,
-            version=spec.version,
-            inputs=[TensorSpec(name=k, shape=["B", *v]) for k, v in shapes.items()],
+            architecture_version=spec.architecture_version,
+            inputs=[
+                TensorSpec(name=k, shape=["B", *v.shape[1:]], dtype=str(v.numpy().dtype))
+                for k, v in example.items()
+            ],
             outputs=[],
             labels=spec.entry.labels,
             preprocessing=spec.preprocessing(),
@@ -268,7 +261,8 @@ def tick_inputs(cell: SyntheticCell, tick: Tick, manifest: Manifest) -> dict[str
 
 @dataclass(frozen=True)
 class CellSet:
-    """A calibration set: ``inputs`` [n, *per-sample shape] float32 and the ticks made of."""
+    """A calibration set: ``inputs`` [n, *per-sample shape] of each input's dtype and the
+    ticks it is made of."""
 
     inputs: dict[str, np.ndarray]
     ticks: tuple[Tick, ...]
@@ -291,15 +285,14 @@ def cell_set(model_name: str, manifest_or_spec: Manifest | NetSpec, n: int, seed
     cell = synthetic_cell(seed)
     ticks = calibration_ticks(cell, n, seed)
     samples = [tick_inputs(cell, tick, manifest) for tick in ticks]
-    inputs = {
-        spec.name: np.stack([s[spec.name] for s in samples]).astype(np.float32)
-        for spec in manifest.inputs
-    }
+    inputs = {spec.name: np.stack([s[spec.name] for s in samples]) for spec in manifest.inputs}
     for spec in manifest.inputs:
-        if list(inputs[spec.name].shape[1:]) != list(spec.shape[1:]):
+        built = inputs[spec.name]
+        if list(built.shape[1:]) != list(spec.shape[1:]) or built.dtype != np.dtype(spec.dtype):
             raise ConfigError(
                 f"{manifest.name}/{manifest.variant}: the edge builds {spec.name!r} as "
-                f"{list(inputs[spec.name].shape[1:])}, the manifest says {spec.shape[1:]}"
+                f"{built.dtype} {list(built.shape[1:])}, the manifest says {spec.dtype} "
+                f"{spec.shape[1:]}"
             )
     return CellSet(inputs=inputs, ticks=tuple(ticks), seed=seed)
 
@@ -308,7 +301,8 @@ def synthetic_cell_inputs(
     model_name: str, manifest_or_spec: Manifest | NetSpec, n: int, seed: int
 ) -> dict[str, np.ndarray]:
     """``n`` samples per input name of ``model_name`` (fusion: rgb, skeleton; safety: frames;
-    contact: window) from the seed's synthetic cell, float32 [n, *per-sample shape]."""
+    contact: window) from the seed's synthetic cell, [n, *per-sample shape] of each input's
+    dtype (uint8 images, float32 skeleton and window)."""
     return cell_set(model_name, manifest_or_spec, n, seed).inputs
 
 

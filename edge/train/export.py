@@ -25,9 +25,12 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from pydantic import ValidationError
 
 from edge.errors import ConfigError, ModelError
 from edge.inference.manifest import Manifest, TensorSpec, TrainingInfo, sha256_file
+from edge.nets import NetError
+from edge.nets.checkpoint import load_checkpoint
 from edge.nets.registry import NetSpec, net_spec
 from edge.train import calibration_data, quantize
 
@@ -83,22 +86,20 @@ def op_counts(path: Path) -> Counter[str]:
     return counts
 
 
-def _load_weights(model: torch.nn.Module, path: Path) -> TrainingInfo | None:
-    """Load ``path``: a state dict, or ``{"state_dict": ..., "training": {data, metrics,
-    epochs}}``; returns the training info (None for a bare state dict)."""
+def _load_weights(spec: NetSpec, model: torch.nn.Module, path: Path) -> TrainingInfo | None:
+    """Load a checkpoint of exactly this network, variant and architecture version
+    (``edge.nets.checkpoint``; anything else is refused with ``ConfigError``); returns its
+    training info (None when the checkpoint has none)."""
     try:
-        blob = torch.load(path, map_location="cpu", weights_only=True)
-    except (OSError, RuntimeError, ValueError) as exc:
-        raise ConfigError(f"cannot read weights {path}: {exc}") from exc
-    training = None
-    if isinstance(blob, dict) and "state_dict" in blob:
-        training = TrainingInfo.model_validate(blob["training"]) if blob.get("training") else None
-        blob = blob["state_dict"]
+        checkpoint = load_checkpoint(path, model, spec)
+    except NetError as exc:
+        raise ConfigError(str(exc)) from exc
+    if checkpoint.training is None:
+        return None
     try:
-        model.load_state_dict(blob)
-    except (RuntimeError, TypeError) as exc:
-        raise ConfigError(f"weights {path} do not fit the network: {exc}") from exc
-    return training
+        return TrainingInfo.model_validate(checkpoint.training)
+    except ValidationError as exc:
+        raise ConfigError(f"checkpoint {path}: its training info is invalid: {exc}") from exc
 
 
 def _to_onnx(spec: NetSpec, model: torch.nn.Module, path: Path, opset: int) -> None:
@@ -169,6 +170,11 @@ def _per_sample_shapes(spec: NetSpec) -> dict[str, tuple[int, ...]]:
     return {k: tuple(v.shape[1:]) for k, v in spec.example_inputs(batch=1).items()}
 
 
+def _input_dtypes(spec: NetSpec) -> dict[str, str]:
+    """numpy dtype names of the inputs (uint8 images, float32 skeleton and window)."""
+    return {k: str(v.numpy().dtype) for k, v in spec.example_inputs(batch=1).items()}
+
+
 def export_model(
     name: str,
     variant: str,
@@ -184,7 +190,8 @@ def export_model(
 ) -> ExportResult:
     """Export ``name``/``variant`` into ``out_dir`` (created); see the module doc for files.
 
-    ``weights``: a torch state dict (random initialisation without it; the manifest's
+    ``weights``: a checkpoint of this network, variant and architecture version
+    (``edge.nets.checkpoint``; random initialisation of seed 0 without it, and the manifest's
     ``training`` is then null). ``calibration``: ``.npz`` of inputs for int8 (its last quarter
     is held out for the agreement report). Without it ``generator`` makes them:
     ``"cell"`` (default) ``calibration_samples`` ticks of the synthetic cell seed 0 through
@@ -196,10 +203,8 @@ def export_model(
     spec = net_spec(name, variant)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    with torch.random.fork_rng():
-        torch.manual_seed(0)  # untrained exports are reproducible
-        model = spec.build().eval()
-    training = _load_weights(model, Path(weights)) if weights is not None else None
+    model = spec.build_seeded(0)  # untrained exports are reproducible
+    training = _load_weights(spec, model, Path(weights)) if weights is not None else None
 
     onnx_path = out_dir / onnx_file(name)
     _to_onnx(spec, model, onnx_path, opset)
@@ -208,11 +213,15 @@ def export_model(
         log.warning("%s: graph contains %s (slow on onnxruntime CPU)", onnx_path, sorted(slow))
     outputs = _check_against_torch(spec, model, onnx_path)
     shapes = _per_sample_shapes(spec)
+    dtypes = _input_dtypes(spec)
     common = {
         "name": name,
         "variant": variant,
-        "version": spec.version,
-        "inputs": [TensorSpec(name=k, shape=["B", *v]) for k, v in shapes.items()],
+        "architecture_version": spec.architecture_version,
+        "inputs": [
+            TensorSpec(name=k, shape=["B", *v], dtype=dtypes[k])  # type: ignore[arg-type]
+            for k, v in shapes.items()
+        ],
         "outputs": [TensorSpec(name=k, shape=v) for k, v in outputs.items()],
         "labels": spec.entry.labels,
         "preprocessing": spec.preprocessing(),
@@ -234,11 +243,13 @@ def export_model(
         return ExportResult(fp32=fp32, fp32_path=fp32_path)
 
     if calibration is not None:
-        calib, held = quantize.split_dataset(quantize.load_dataset(Path(calibration), shapes))
+        calib, held = quantize.split_dataset(
+            quantize.load_dataset(Path(calibration), shapes, dtypes)
+        )
         calib_source = held_source = str(calibration)
     elif generator == "random":
-        calib = quantize.synthetic_inputs(shapes, calibration_samples, seed=0)
-        held = quantize.synthetic_inputs(shapes, held_out_samples, seed=1)
+        calib = quantize.synthetic_inputs(shapes, calibration_samples, seed=0, dtypes=dtypes)
+        held = quantize.synthetic_inputs(shapes, held_out_samples, seed=1, dtypes=dtypes)
         calib_source, held_source = "random synthetic seed 0", "random synthetic seed 1"
     else:
         # The edge's own input path on the synthetic cell; held out: another cell (seed 1).

@@ -1,12 +1,13 @@
 """int8 static QDQ quantisation of an exported fp32 ONNX model, and its agreement report.
 
 ``quantize_int8`` runs onnxruntime's ``quant_pre_process`` then ``quantize_static``
-(QuantFormat.QDQ, signed int8 activations and weights, per-channel weights, MinMax
+(QuantFormat.QDQ, unsigned uint8 activations, signed int8 per-channel weights, MinMax
 calibration) and compares the int8 model with the fp32 one on held-out inputs: top-1
 agreement and the largest absolute difference of any output probability.
 
 Calibration comes from a dataset file (``.npz`` with one array per model input, named by
-input, shaped [N, *per-sample shape]), by default from the synthetic cell through the edge's
+input, shaped [N, *per-sample shape], of the input's dtype: uint8 images, float32 skeleton
+and window), by default from the synthetic cell through the edge's
 own preprocessing (``edge.train.calibration_data``), or on request from ``synthetic_inputs``
 (structured random arrays; docs/models.md). Needs only onnxruntime and numpy.
 """
@@ -80,26 +81,41 @@ def _skeleton(rng: np.random.Generator, n: int, shape: tuple[int, ...]) -> np.nd
 _GENERATORS = {"frames": _image, "rgb": _image, "window": _series, "skeleton": _skeleton}
 
 
-def synthetic_inputs(shapes: Mapping[str, tuple[int, ...]], n: int, seed: int) -> Arrays:
-    """``n`` structured random samples per input (per-sample ``shapes``), float32.
+def synthetic_inputs(
+    shapes: Mapping[str, tuple[int, ...]],
+    n: int,
+    seed: int,
+    dtypes: Mapping[str, str] | None = None,
+) -> Arrays:
+    """``n`` structured random samples per input (per-sample ``shapes``) of the input's
+    dtype (``dtypes``, default float32).
 
-    Inputs named frames/rgb get blocky images, window gets random-walk time series with
-    steps, skeleton gets moving joint clouds; any other name gets standard normal noise.
+    Inputs named frames/rgb get blocky images (uint8 inputs: pixels 0..255 around mid grey),
+    window gets random-walk time series with steps, skeleton gets moving joint clouds; any
+    other name gets standard normal noise.
     """
     rng = np.random.default_rng(seed)
     out: Arrays = {}
     for name, shape in shapes.items():
         make = _GENERATORS.get(name)
         data = make(rng, n, tuple(shape)) if make else rng.standard_normal((n, *shape))
-        out[name] = data.astype(np.float32)
+        dtype = np.dtype((dtypes or {}).get(name, "float32"))
+        if dtype == np.uint8:
+            data = np.clip(np.rint(128.0 + 48.0 * data), 0, 255)
+        out[name] = data.astype(dtype)
     return out
 
 
-def load_dataset(path: Path, shapes: Mapping[str, tuple[int, ...]]) -> Arrays:
-    """Read a ``.npz`` of model inputs and check names and per-sample shapes."""
+def load_dataset(
+    path: Path,
+    shapes: Mapping[str, tuple[int, ...]],
+    dtypes: Mapping[str, str] | None = None,
+) -> Arrays:
+    """Read a ``.npz`` of model inputs and check names, per-sample shapes and dtypes
+    (``dtypes``, default float32: a float array for a uint8 input is refused, not cast)."""
     try:
         with np.load(path, allow_pickle=False) as data:
-            arrays = {name: np.asarray(data[name], dtype=np.float32) for name in data.files}
+            arrays = {name: np.asarray(data[name]) for name in data.files}
     except (OSError, ValueError) as exc:
         raise ConfigError(f"cannot read calibration dataset {path}: {exc}") from exc
     if set(arrays) != set(shapes):
@@ -107,6 +123,14 @@ def load_dataset(path: Path, shapes: Mapping[str, tuple[int, ...]]) -> Arrays:
             f"{path}: arrays are {sorted(arrays)}, expected one per model input {sorted(shapes)}"
         )
     counts = {name: a.shape[0] if a.ndim else 0 for name, a in arrays.items()}
+    for name in shapes:
+        want = np.dtype((dtypes or {}).get(name, "float32"))
+        if arrays[name].dtype == want:
+            continue
+        if want == np.float32 and np.issubdtype(arrays[name].dtype, np.floating):
+            arrays[name] = arrays[name].astype(np.float32)  # float64 windows are fine
+            continue
+        raise ConfigError(f"{path}: array {name!r} is {arrays[name].dtype}, expected {want}")
     for name, shape in shapes.items():
         if arrays[name].shape[1:] != tuple(shape):
             raise ConfigError(

@@ -47,9 +47,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--http-port", type=int, help="health/metrics port; 0 picks a free one")
     p.add_argument("--edge-id", help="this edge's id (default edge-1)")
     p.add_argument("--cell", action="append", dest="cells", help="cell to serve (default: all)")
-    p.add_argument("--frames", type=int, help="N: RGB frames per fusion input (default 15)")
-    p.add_argument("--skeleton-frames", type=int, help="N_s: skeleton frames (default 50)")
-    p.add_argument("--stride", type=int, help="frames between ticks per camera (default N)")
+    p.add_argument(
+        "--frames",
+        type=int,
+        help="N: RGB frames per fusion input; default and must-agree: the fusion manifest's",
+    )
+    p.add_argument(
+        "--skeleton-frames",
+        type=int,
+        help="N_s: skeleton frames; default and must-agree: the fusion manifest's",
+    )
+    p.add_argument(
+        "--stride", type=int, help="frames between ticks per camera (default N of the model)"
+    )
     p.add_argument("--ort-threads", type=int, help="intra-op threads of the backend")
     p.add_argument("--log-level", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     p.set_defaults(func=_run)

@@ -51,7 +51,7 @@ def test_visual_stream_has_temporal_stride_one():
     model = _model("tiny")
     x = example_inputs(VARIANTS["tiny"])["rgb"]
     with torch.no_grad():
-        feats = model.visual.features(x)
+        feats = model.visual.features(model.pixels(x))
     assert feats.shape[2] == VARIANTS["tiny"].rgb_frames
 
 
@@ -156,7 +156,8 @@ def test_example_inputs_are_keyed_by_the_onnx_names_and_shaped_by_the_config():
     assert tuple(inputs) == INPUT_NAMES
     assert inputs["rgb"].shape == (3, 3, config.rgb_frames, config.height, config.width)
     assert inputs["skeleton"].shape == (3, 3, config.skeleton_frames, 25, config.persons)
-    assert all(x.dtype == torch.float32 for x in inputs.values())
+    assert inputs["rgb"].dtype == torch.uint8  # pixels: the graph normalises them
+    assert inputs["skeleton"].dtype == torch.float32
     with pytest.raises(NetError, match=r"batch"):
         example_inputs(config, batch=0)
 
@@ -167,9 +168,20 @@ def test_preprocessing_states_what_the_feeder_must_produce():
     assert (pre["height"], pre["width"]) == (224, 112)
     assert pre["crop_alpha"] == 2
     assert pre["skeleton_frames"] == 50 and pre["persons"] == 2
-    assert pre["normalisation"] == "ntu_spine_mid_first_frame"
+    assert pre["skeleton_normalisation"] == "ntu_spine_mid_first_frame"
     assert pre["sampler"] == "algorithm1_design5"
-    assert len(pre["mean"]) == len(pre["std"]) == 3
+    assert pre["rgb_dtype"] == "uint8" and pre["rgb_normalisation"] == "in_graph"
+    assert pre["rgb_mean"] == [0.485, 0.456, 0.406] and pre["rgb_std"] == [0.229, 0.224, 0.225]
+
+
+def test_the_graph_normalises_uint8_pixels_with_the_configs_mean_and_std():
+    model = _model("tiny")
+    pixels = torch.tensor([0, 51, 255], dtype=torch.uint8).reshape(1, 3, 1, 1, 1)
+    out = model.pixels(pixels).flatten()
+    want = [(0 - 0.485) / 0.229, (0.2 - 0.456) / 0.224, (1.0 - 0.406) / 0.225]
+    assert torch.allclose(out, torch.tensor(want), atol=1e-5)
+    with pytest.raises(NetError, match="expected uint8"):
+        model.pixels(pixels.float())
 
 
 def test_build_returns_an_eval_mode_network():

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from edge.errors import ConfigError
+from edge.model_contract import ARCHITECTURE_VERSIONS
 from edge.nets.registry import MODELS, net_spec
 from shared.vocab import Action, ContactType, SafetyState
 
@@ -22,7 +23,7 @@ def test_every_model_module_has_the_shared_interface(name):
     assert tuple(inputs) == spec.input_names
     assert "probs" in spec.output_names
     assert isinstance(spec.preprocessing(), dict)
-    assert spec.version
+    assert spec.architecture_version == ARCHITECTURE_VERSIONS[name]
 
 
 def test_unknown_model_is_refused_with_the_known_names():

@@ -7,7 +7,7 @@ import torch
 from pydantic import ValidationError
 from torch import nn
 
-from edge.nets import safety
+from edge.nets import NetError, safety
 from shared.vocab import SafetyState
 
 
@@ -67,4 +67,13 @@ def test_preprocessing_states_the_input_the_feeder_must_produce():
     assert (pre["frames"], pre["height"], pre["width"]) == (3, 180, 320)
     assert pre["layout"] == "NCTHW" and pre["channel_order"] == "rgb"
     assert pre["skeleton_overlay"] is True
+    assert pre["dtype"] == "uint8" and pre["normalisation"] == "in_graph"
     assert len(pre["mean"]) == 3 and len(pre["std"]) == 3
+
+
+def test_float_frames_are_refused_the_graph_takes_uint8_pixels():
+    model = safety.build(safety.VARIANTS["tiny"])
+    frames = safety.example_inputs(safety.VARIANTS["tiny"])["frames"]
+    assert frames.dtype == torch.uint8
+    with pytest.raises(NetError, match="expected uint8"):
+        model(frames.float())

@@ -68,8 +68,8 @@ def models(tmp_path):
 def monitor(models, **kw) -> ContactMonitor:
     return ContactMonitor(
         models.contact,
-        mean=kw.pop("mean", models.contact_mean),
-        std=models.contact_std,
+        mean=kw.pop("mean", models.shapes.contact.mean),
+        std=models.shapes.contact.std,
         thresholds=list(DEFAULT_CONTACT_THRESHOLDS),
         window=200,
         stride=10,

@@ -19,19 +19,12 @@ from tests.edge.support.onnx_models import write_model_dir
 @pytest.fixture(scope="module")
 def models(tmp_path_factory):
     directory = write_model_dir(tmp_path_factory.mktemp("models"))
-    return ModelSet.load(directory, frames=15, skeleton_frames=50, max_bodies=2, contact_window=200)
+    return ModelSet.load(directory)
 
 
 def predictor(models, metrics=None) -> Predictor:
     return Predictor(
-        models,
-        contact=None,
-        metrics=metrics or EdgeMetrics(),
-        edge_id="edge-9",
-        boot=7,
-        frames=15,
-        skeleton_frames=50,
-        max_bodies=2,
+        models, contact=None, metrics=metrics or EdgeMetrics(), edge_id="edge-9", boot=7
     )
 
 
@@ -139,10 +132,13 @@ def test_large_frames_are_decoded_reduced_and_give_the_same_crop(models):
     assert full.reduction(r.frames[0]) == 1
     a = full._prepare(_big_request())
     b = auto._prepare(_big_request())
-    # Same crop and overlay up to resampling: mean difference well below one grey level.
-    assert np.abs(a.rgb - b.rgb).mean() < 0.05
-    assert np.abs(a.safety - b.safety).mean() < 0.05
-    assert a.rgb.std() > 0.5  # the crop really holds the bright box, not padding
+    # The images reach the models as uint8 pixels (the graphs normalise them).
+    assert (a.rgb.dtype, a.safety.dtype, a.skeleton.dtype) == (np.uint8, np.uint8, np.float32)
+    assert a.rgb.shape == (3, 15, 64, 32) and a.safety.shape == (3, 3, 180, 320)
+    # Same crop and overlay up to resampling: mean difference of a few grey levels.
+    assert np.abs(a.rgb.astype(np.int16) - b.rgb).mean() < 3.0
+    assert np.abs(a.safety.astype(np.int16) - b.safety).mean() < 3.0
+    assert a.rgb.std() > 25  # the crop really holds the bright box, not padding
 
 
 def test_small_frames_are_decoded_at_full_size(models):

@@ -13,7 +13,6 @@ from edge.sources.ntu import NtuBody
 from shared.calibration import Calibration
 from shared.wire import Body
 
-IDENTITY = {"mean": (0.0, 0.0, 0.0), "std": (1.0, 1.0, 1.0), "scale": 1.0}
 TRACKED = np.full(25, 2, dtype=np.uint8)
 
 
@@ -35,26 +34,23 @@ def test_ntu_tick_gives_both_inputs_with_every_tracked_joint_inside_its_crop(
     rgb_hist = history_needed(15)  # the last 60 frames of the 103
     images, bodies = ntu_video[-rgb_hist:], ntu_wire_frames[-rgb_hist:]
     rgb_idx, sk_idx = select_indices(len(images), 15), select_indices(len(ntu_wire_frames), 50)
-    x = fusion_input(
-        images, bodies, ntu_wire_frames, rgb_indices=rgb_idx, skeleton_indices=sk_idx,
-        mean=(0.485, 0.456, 0.406), std=(0.229, 0.224, 0.225),
-    )  # fmt: skip
-    assert x.rgb.shape == (3, 15, 224, 112) and x.rgb.dtype == np.float32
+    x = fusion_input(images, bodies, ntu_wire_frames, rgb_indices=rgb_idx, skeleton_indices=sk_idx)
+    assert x.rgb.shape == (3, 15, 224, 112) and x.rgb.dtype == np.uint8
     assert x.skeleton.shape == (3, 50, 25, 2) and x.skeleton.dtype == np.float32
     assert x.body_ids == ("72057594037931101",)
     for k, i in enumerate(rgb_idx):
         (body,) = bodies[i]
         assert x.windows[k] == crop_window(body.pixels, body.tracked)
         assert x.windows[k].contains(body.pixels)[body.tracked == 2].all()
-    # ImageNet-normalised values of a real image stay within their possible range.
-    assert float(x.rgb.min()) > -2.2 and float(x.rgb.max()) < 2.7
+    # The crops are the real image's pixels (the model normalises them): not all padding.
+    assert x.rgb.std() > 20
 
 
 def test_rgb_frames_come_from_the_sampled_indices_in_order() -> None:
     images = _numbered_images(60)
     bodies = [[_person("p", 320)] for _ in range(60)]
     idx = select_indices(60, 15)
-    x = fusion_input(images, bodies, bodies, rgb_indices=idx, skeleton_indices=idx, **IDENTITY)
+    x = fusion_input(images, bodies, bodies, rgb_indices=idx, skeleton_indices=idx)
     for k, i in enumerate(idx):
         assert (x.rgb[:, k] == i).all()
 
@@ -63,7 +59,7 @@ def test_warm_up_repeats_are_the_same_crop() -> None:
     images = _numbered_images(5)
     bodies = [[_person("p", 300 + 10 * i)] for i in range(5)]
     idx = select_indices(5, 15)
-    x = fusion_input(images, bodies, bodies, rgb_indices=idx, skeleton_indices=idx, **IDENTITY)
+    x = fusion_input(images, bodies, bodies, rgb_indices=idx, skeleton_indices=idx)
     assert x.rgb.shape[1] == 15
     assert x.windows[0] == x.windows[1] == x.windows[2] != x.windows[3]
 
@@ -72,12 +68,12 @@ def test_frames_without_a_body_borrow_the_nearest_window_and_no_body_at_all_fall
     images = _numbered_images(4)
     bodies: list[list[Body]] = [[], [_person("p", 200)], [], [_person("p", 400)]]
     x = fusion_input(
-        images, bodies, bodies, rgb_indices=[0, 1, 2, 3], skeleton_indices=[0, 1, 2, 3], **IDENTITY
+        images, bodies, bodies, rgb_indices=[0, 1, 2, 3], skeleton_indices=[0, 1, 2, 3]
     )
     w1, w3 = crop_window(bodies[1][0].pixels, TRACKED), crop_window(bodies[3][0].pixels, TRACKED)
     assert x.windows == (w1, w1, w1, w3)  # frame 2 is as near to 1 as to 3: the earlier wins
     empty: list[list[Body]] = [[], []]
-    y = fusion_input(images[:2], empty, empty, rgb_indices=[0, 1], skeleton_indices=[0], **IDENTITY)
+    y = fusion_input(images[:2], empty, empty, rgb_indices=[0, 1], skeleton_indices=[0])
     assert y.windows == (fallback_window(640, 480),) * 2
     assert not y.skeleton.any()
 
@@ -89,8 +85,7 @@ def test_crop_follows_the_first_chosen_body_when_two_are_present() -> None:
         worker = _person("worker", 450 + 15 * (t % 2))  # moves: ranked first
         frames.append([_person("visitor", 150), worker])
     x = fusion_input(
-        images, frames, frames, rgb_indices=list(range(6)), skeleton_indices=list(range(6)),
-        **IDENTITY,
+        images, frames, frames, rgb_indices=list(range(6)), skeleton_indices=list(range(6))
     )  # fmt: skip
     assert x.body_ids == ("worker", "visitor")
     assert x.windows[0] == crop_window(frames[0][1].pixels, TRACKED)
@@ -121,15 +116,15 @@ def test_indices_outside_the_history_are_refused() -> None:
     images = _numbered_images(3)
     bodies: list[list[Body]] = [[], [], []]
     with pytest.raises(PreprocessError, match=r"indices \[3\] outside a history of 3"):
-        fusion_input(images, bodies, bodies, rgb_indices=[0, 3], skeleton_indices=[0], **IDENTITY)
+        fusion_input(images, bodies, bodies, rgb_indices=[0, 3], skeleton_indices=[0])
     with pytest.raises(PreprocessError, match="3 images but 2 body lists"):
-        fusion_input(images, bodies[:2], bodies, rgb_indices=[0], skeleton_indices=[0], **IDENTITY)
+        fusion_input(images, bodies[:2], bodies, rgb_indices=[0], skeleton_indices=[0])
 
 
 def test_safety_clip_from_three_ntu_frames(
     ntu_video: list[np.ndarray], ntu_wire_frames: list[list[Body]], ntu_frames: list[list[NtuBody]]
 ) -> None:
-    x = safety_clip(ntu_video[-3:], ntu_wire_frames[-3:], **IDENTITY)
+    x = safety_clip(ntu_video[-3:], ntu_wire_frames[-3:])
     assert x.shape == (3, 3, 180, 320)
     # A joint dot (pure red) sits where the right hand is, in the last frame.
     hand = ntu_frames[-1][0].color_px[11] * 320 / 1920
@@ -141,7 +136,5 @@ def test_safety_clip_from_three_ntu_frames(
 def test_window_type_is_reported_per_sampled_frame() -> None:
     images = _numbered_images(2)
     bodies = [[_person("p", 320)], [_person("p", 320)]]
-    x = fusion_input(
-        images, bodies, bodies, rgb_indices=[1, 1, 0], skeleton_indices=[0], **IDENTITY
-    )
+    x = fusion_input(images, bodies, bodies, rgb_indices=[1, 1, 0], skeleton_indices=[0])
     assert len(x.windows) == 3 and all(isinstance(w, CropWindow) for w in x.windows)

@@ -1,4 +1,4 @@
-"""The skeleton overlay for P2's safety model and the normalised clip tensors."""
+"""The skeleton overlay for P2's safety model and its uint8 clip tensor."""
 
 from __future__ import annotations
 
@@ -7,7 +7,6 @@ import pytest
 
 from edge.preprocess.draw import BONE_RGB, JOINT_RGB, draw_skeletons, safety_input
 from edge.preprocess.errors import PreprocessError
-from edge.preprocess.normalise import normalise_frames
 from edge.sources.ntu import NtuBody
 from shared.skeleton import NTU_EDGES, Joint
 
@@ -66,51 +65,19 @@ def test_far_away_pixels_do_not_crash_the_drawing() -> None:
     assert out.shape == (180, 320, 3)
 
 
-def test_safety_input_is_channels_then_time_normalised_by_mean_and_std(
+def test_safety_input_is_the_drawn_pixels_channels_then_time_as_uint8(
     ntu_frames: list[list[NtuBody]], ntu_video: list[np.ndarray]
 ) -> None:
     images = ntu_video[:3]
     skeletons = [[(b.color_px, b.tracking) for b in frame] for frame in ntu_frames[:3]]
-    x = safety_input(images, skeletons, mean=(0.5, 0.4, 0.3), std=(0.25, 0.2, 0.1))
-    assert x.shape == (3, 3, 180, 320) and x.dtype == np.float32
+    x = safety_input(images, skeletons)
+    assert x.shape == (3, 3, 180, 320) and x.dtype == np.uint8
     drawn = draw_skeletons(images[1], skeletons[1])
-    np.testing.assert_allclose(x[2, 1], (drawn[..., 2] / 255.0 - 0.3) / 0.1, rtol=1e-5, atol=1e-5)
+    np.testing.assert_array_equal(x[2, 1], drawn[..., 2])  # blue channel of frame 1
     # The person's skeleton is on the frame: joint-coloured pixels exist.
     assert (drawn == JOINT_RGB).all(axis=2).sum() > 20
 
 
 def test_safety_input_needs_one_skeleton_list_per_image() -> None:
     with pytest.raises(PreprocessError, match="as many skeleton lists as images"):
-        safety_input([_grey()] * 3, [[]], mean=(0, 0, 0), std=(1, 1, 1))
-
-
-def test_normalise_frames_layout_and_arithmetic() -> None:
-    frames = [np.full((2, 4, 3), v, dtype=np.uint8) for v in (0, 255)]
-    frames[1][0, 0] = (255, 0, 51)
-    x = normalise_frames(frames, mean=(0.5, 0.5, 0.2), std=(0.5, 0.25, 0.2))
-    assert x.shape == (3, 2, 2, 4)
-    np.testing.assert_allclose(x[:, 0, 0, 0], [-1, -2, -1])
-    np.testing.assert_allclose(x[:, 1, 0, 0], [1, -2, 0], atol=1e-6)
-    np.testing.assert_allclose(x[:, 1, 1, 1], [1, 2, 4], atol=1e-6)
-
-
-@pytest.mark.parametrize(
-    ("frames", "mean", "std", "message"),
-    [
-        ([np.zeros((2, 2, 3), np.float32)], (0, 0, 0), (1, 1, 1), "uint8"),
-        (
-            [np.zeros((2, 2, 3), np.uint8), np.zeros((3, 2, 3), np.uint8)],
-            (0, 0, 0),
-            (1, 1, 1),
-            "differ",
-        ),
-        ([np.zeros((2, 2, 3), np.uint8)], (0, 0), (1, 1, 1), "3 finite means"),
-        ([np.zeros((2, 2, 3), np.uint8)], (0, 0, 0), (1, 0, 1), "positive stds"),
-        ([], (0, 0, 0), (1, 1, 1), "T > 0"),
-    ],
-)
-def test_normalise_frames_refuses_bad_input(
-    frames: list[np.ndarray], mean: tuple[float, ...], std: tuple[float, ...], message: str
-) -> None:
-    with pytest.raises(PreprocessError, match=message):
-        normalise_frames(frames, mean=mean, std=std)
+        safety_input([_grey()] * 3, [[]])

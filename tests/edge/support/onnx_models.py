@@ -1,9 +1,11 @@
 """Real (small) ONNX files with manifests, made with ``onnx.helper`` for the runtime's tests.
 
 Each graph is ``probs = softmax(mean(inputs) * [0, 1, ..., C-1])``: a positive mean input
-makes the last class win, a negative one the first. That is enough to see that the edge
-feeds what it should (normalisation, batching) without torch. The integration tests use the
-real exported networks.
+makes the last class win, a negative one the first. uint8 image inputs are normalised in the
+graph as the real networks do, here to ``pixel / 255 - 0.5`` (so a frame darker than mid
+grey makes the first class win). That is enough to see that the edge feeds what it should
+(dtypes, normalisation, batching) without torch. The integration tests use the real exported
+networks.
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import onnx
 from onnx import TensorProto, helper, numpy_helper
 
 from edge.inference.manifest import Manifest, TensorSpec, TrainingInfo, sha256_file
-from edge.inference.models import CONTACT_FEATURES
+from edge.model_contract import ARCHITECTURE_VERSIONS, CONTACT_FEATURES
 from shared.vocab import Action, ContactType, SafetyState, labels_of
 
 
@@ -29,11 +31,26 @@ def write_model(
     preprocessing: dict[str, Any],
     *,
     trained: bool = False,
+    dtypes: dict[str, str] | None = None,
+    architecture_version: int | None = None,
 ) -> Manifest:
     classes = len(labels)
+    dtypes = dtypes or {}
     nodes, means = [], []
+    initializers = [
+        numpy_helper.from_array(np.float32(1 / 255), "pixel_scale"),
+        numpy_helper.from_array(np.float32(0.5), "pixel_offset"),
+    ]
     for input_name in inputs:
-        nodes.append(helper.make_node("Flatten", [input_name], [f"{input_name}_flat"], axis=1))
+        source = input_name
+        if dtypes.get(input_name) == "uint8":
+            nodes += [
+                helper.make_node("Cast", [source], [f"{source}_f"], to=TensorProto.FLOAT),
+                helper.make_node("Mul", [f"{source}_f", "pixel_scale"], [f"{source}_s"]),
+                helper.make_node("Sub", [f"{source}_s", "pixel_offset"], [f"{source}_n"]),
+            ]
+            source = f"{source}_n"
+        nodes.append(helper.make_node("Flatten", [source], [f"{input_name}_flat"], axis=1))
         nodes.append(
             helper.make_node("ReduceMean", [f"{input_name}_flat"], [f"{input_name}_mean"], axes=[1])
         )
@@ -42,18 +59,24 @@ def write_model(
     for i, other in enumerate(means[1:]):
         nodes.append(helper.make_node("Add", [total, other], [f"sum{i}"]))
         total = f"sum{i}"
-    weight = numpy_helper.from_array(np.arange(classes, dtype=np.float32)[None, :] * 10, "w")
+    initializers.append(
+        numpy_helper.from_array(np.arange(classes, dtype=np.float32)[None, :] * 10, "w")
+    )
     nodes.append(helper.make_node("Mul", [total, "w"], ["logits"]))
     nodes.append(helper.make_node("Softmax", ["logits"], ["probs"], axis=1))
     graph = helper.make_graph(
         nodes,
         name,
         [
-            helper.make_tensor_value_info(n, TensorProto.FLOAT, ["B", *shape])
+            helper.make_tensor_value_info(
+                n,
+                TensorProto.UINT8 if dtypes.get(n) == "uint8" else TensorProto.FLOAT,
+                ["B", *shape],
+            )
             for n, shape in inputs.items()
         ],
         [helper.make_tensor_value_info("probs", TensorProto.FLOAT, ["B", classes])],
-        initializer=[weight],
+        initializer=initializers,
     )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
     model.ir_version = 8
@@ -62,8 +85,11 @@ def write_model(
     manifest = Manifest(
         name=name,
         variant="test",
-        version="1",
-        inputs=[TensorSpec(name=n, shape=["B", *s]) for n, s in inputs.items()],
+        architecture_version=architecture_version or ARCHITECTURE_VERSIONS.get(name, 1),
+        inputs=[
+            TensorSpec(name=n, shape=["B", *s], dtype=dtypes.get(n, "float32"))  # type: ignore[arg-type]
+            for n, s in inputs.items()
+        ],
         outputs=[TensorSpec(name="probs", shape=["B", classes])],
         labels=labels,
         preprocessing=preprocessing,
@@ -88,7 +114,11 @@ def write_model_dir(
     width: int = 32,
     contact_mean: list[float] | None = None,
     fusion_labels: list[str] | None = None,
+    architecture_versions: dict[str, int] | None = None,
 ) -> Path:
+    """A model directory as ``hrc export`` writes one (manifest keys, dtypes, versions) with
+    the tiny graphs of ``write_model``."""
+    versions = architecture_versions or {}
     directory.mkdir(parents=True, exist_ok=True)
     write_model(
         directory,
@@ -102,12 +132,13 @@ def write_model_dir(
             "height": height,
             "width": width,
             "channel_order": "rgb",
-            "pixel_scale": 1 / 255,
-            "mean": [0.485, 0.456, 0.406],
-            "std": [0.229, 0.224, 0.225],
+            "rgb_dtype": "uint8",
+            "rgb_normalisation": "in_graph",
             "crop_alpha": 2.0,
-            "normalisation": "ntu_spine_mid_first_frame",
+            "skeleton_normalisation": "ntu_spine_mid_first_frame",
         },
+        dtypes={"rgb": "uint8", "skeleton": "float32"},
+        architecture_version=versions.get("fusion"),
     )
     write_model(
         directory,
@@ -121,10 +152,11 @@ def write_model_dir(
             "width": 320,
             "channel_order": "rgb",
             "skeleton_overlay": True,
-            "scale": 1 / 255,
-            "mean": [0.485, 0.456, 0.406],
-            "std": [0.229, 0.224, 0.225],
+            "dtype": "uint8",
+            "normalisation": "in_graph",
         },
+        dtypes={"frames": "uint8"},
+        architecture_version=versions.get("safety"),
     )
     write_model(
         directory,
@@ -136,9 +168,11 @@ def write_model_dir(
             "window": window,
             "sample_rate_hz": 200.0,
             "features": list(CONTACT_FEATURES),
+            "normalisation": "per_feature_mean_std",
             "mean": contact_mean or [0.0] * 28,
             "std": [1.0] * 28,
         },
         trained=True,
+        architecture_version=versions.get("contact"),
     )
     return directory
