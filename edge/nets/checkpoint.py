@@ -66,7 +66,7 @@ def load_checkpoint(path: Path, model: torch.nn.Module, spec: NetSpec) -> Checkp
     path = Path(path)
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
-    except (OSError, RuntimeError, ValueError, EOFError) as exc:
+    except Exception as exc:  # torch.load raises many unrelated types on a corrupt file
         raise NetError(f"cannot read checkpoint {path}: {exc}") from exc
     arch = blob.get("architecture") if isinstance(blob, dict) else None
     if not isinstance(arch, dict) or "state_dict" not in blob:

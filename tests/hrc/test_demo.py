@@ -46,6 +46,6 @@ def test_an_instruction_prints_as_one_line_with_its_basis():
 def test_existing_models_are_used_and_untrained_ones_named(tmp_path):
     write_model_dir(tmp_path / "models", frames=4, skeleton_frames=12)
     directory = ensure_models(DemoOptions(var=tmp_path), out=None)  # no build needed
-    _, untrained, frames = model_summary(directory)
+    described, untrained = model_summary(directory)
+    assert described == {"fusion": "test", "safety": "test", "contact": "test"}
     assert untrained == ["fusion", "safety"]  # the test contact model says it is trained
-    assert frames == {"frames": 4, "skeleton_frames": 12}

@@ -41,13 +41,17 @@ TAU_EXT = slice(7, 14)  # window columns of tau_ext (P2 eq. 2-6 order)
 
 
 @pytest.mark.parametrize(("name", "variant"), VARIANTS)
-def test_cell_inputs_have_the_manifest_shapes_and_are_finite_float32_varied_samples(name, variant):
+def test_cell_inputs_have_the_manifest_shapes_and_dtypes_and_are_finite_varied_samples(
+    name, variant
+):
     spec = net_spec(name, variant)
-    shapes = {k: tuple(v.shape[1:]) for k, v in spec.example_inputs(batch=1).items()}
+    example = spec.example_inputs(batch=1)
     data = synthetic_cell_inputs(name, spec, 5, seed=0)
     assert tuple(data) == NAMES[name]
     for key, array in data.items():
-        assert array.shape == (5, *shapes[key]) and array.dtype == np.float32
+        assert array.shape == (5, *example[key].shape[1:])
+        assert array.dtype == example[key].numpy().dtype  # uint8 images, float32 otherwise
+        assert array.dtype == (np.uint8 if key in ("rgb", "frames") else np.float32)
         assert np.isfinite(array).all()
         assert np.count_nonzero(array) > 0.1 * array.size
         assert not np.array_equal(array[0], array[1])  # ticks differ
@@ -96,14 +100,16 @@ def test_a_manifest_of_another_model_is_refused():
 
 # --- the same inputs as the edge runtime builds ---------------------------------------------
 def _with_statistics(directory: Path, out: Path) -> Path:
-    """The tiny fp32 models with non-trivial mean/std in their manifests (the ONNX files and
-    their sha256 are unchanged), so both paths must read the same keys."""
+    """The tiny fp32 models with a non-trivial contact mean/std in its manifest (the ONNX
+    files and their sha256 are unchanged), so both paths must read the same keys. (The
+    images' mean/std are in the graphs, which both paths share.)"""
     out.mkdir()
-    for name, width in (("fusion", 3), ("safety", 3), ("contact", 28)):
+    for name in ("fusion", "safety", "contact"):
         shutil.copy(directory / f"{name}.onnx", out / f"{name}.onnx")
         manifest = json.loads((directory / f"{name}.json").read_text())
-        manifest["preprocessing"]["mean"] = [0.1 * (i % 5) for i in range(width)]
-        manifest["preprocessing"]["std"] = [0.5 + 0.1 * (i % 3) for i in range(width)]
+        if name == "contact":
+            manifest["preprocessing"]["mean"] = [0.1 * (i % 5) for i in range(28)]
+            manifest["preprocessing"]["std"] = [0.5 + 0.1 * (i % 3) for i in range(28)]
         (out / f"{name}.json").write_text(json.dumps(manifest))
     return out
 
@@ -111,9 +117,8 @@ def _with_statistics(directory: Path, out: Path) -> Path:
 @pytest.fixture(scope="module")
 def runtime_models(tiny_exports, tmp_path_factory) -> tuple[Path, ModelSet]:
     directory = _with_statistics(tiny_exports[0], tmp_path_factory.mktemp("stats") / "m")
-    models = ModelSet.load(
-        directory, frames=4, skeleton_frames=12, max_bodies=2, contact_window=200
-    )
+    models = ModelSet.load(directory)
+    assert (models.shapes.fusion.frames, models.shapes.fusion.skeleton_frames) == (4, 12)
     return directory, models
 
 
@@ -141,16 +146,7 @@ def test_fusion_and_safety_samples_equal_what_the_predictor_feeds_for_the_same_f
     fusion = cell_set("fusion", load_manifest(directory / "fusion.json"), 6, seed=0)
     safety = cell_set("safety", load_manifest(directory / "safety.json"), 6, seed=0)
     assert fusion.ticks == safety.ticks
-    predictor = Predictor(
-        models,
-        contact=None,
-        metrics=EdgeMetrics(),
-        edge_id="e",
-        boot=1,
-        frames=4,
-        skeleton_frames=12,
-        max_bodies=2,
-    )
+    predictor = Predictor(models, contact=None, metrics=EdgeMetrics(), edge_id="e", boot=1)
     cell = synthetic_cell(0)
     for i in (0, 3, 5):  # both cameras among them
         tick = fusion.ticks[i]
@@ -170,8 +166,8 @@ def test_contact_windows_give_what_the_contact_monitor_computes_on_the_same_tele
     for i, tick in enumerate(data.ticks):
         monitor = ContactMonitor(
             models.contact,
-            mean=models.contact_mean,
-            std=models.contact_std,
+            mean=models.shapes.contact.mean,
+            std=models.shapes.contact.std,
             thresholds=[1.0] * 7,
             window=200,
             stride=10,

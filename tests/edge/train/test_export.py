@@ -16,6 +16,9 @@ import torch
 
 from edge.errors import ConfigError, ManifestError
 from edge.inference.manifest import load_manifest
+from edge.inference.models import ModelSet
+from edge.model_contract import ARCHITECTURE_VERSIONS
+from edge.nets.checkpoint import save_checkpoint
 from edge.nets.registry import MODELS as MODEL_ENTRIES
 from edge.nets.registry import net_spec
 from edge.train.export import export_model, op_counts
@@ -34,10 +37,17 @@ def _session(path: Path) -> ort.InferenceSession:
 
 
 def _random_inputs(name: str, variant: str, batch: int, seed: int) -> dict[str, np.ndarray]:
+    """Random inputs of the network's shapes and dtypes: uint8 pixels, float32 otherwise."""
     spec = net_spec(name, variant)
-    shapes = {k: v.shape[1:] for k, v in spec.example_inputs(batch=1).items()}
     rng = np.random.default_rng(seed)
-    return {k: rng.standard_normal((batch, *s)).astype(np.float32) for k, s in shapes.items()}
+    out = {}
+    for k, v in spec.example_inputs(batch=1).items():
+        shape = (batch, *v.shape[1:])
+        if v.dtype == torch.uint8:
+            out[k] = rng.integers(0, 256, shape, dtype=np.uint8)
+        else:
+            out[k] = rng.standard_normal(shape).astype(np.float32)
+    return out
 
 
 def test_model_directory_holds_name_onnx_and_json_plus_the_int8_pair(tiny_exports):
@@ -82,14 +92,25 @@ def test_manifests_match_what_the_edge_feeds_safety_and_contact(tiny_exports):
         name="safety",
         labels=[s.value for s in SafetyState],
         inputs={"frames": [3, 3, 180, 320]},
+        dtypes={"frames": "uint8"},
+        architecture_version=2,
         preprocessing={"layout": "NCTHW", "frames": 3, "height": 180, "width": 320},
     )
     load_manifest(out / "contact.json").check_matches(
         name="contact",
         labels=[c.value for c in ContactType],
         inputs={"window": [200, 28]},
+        dtypes={"window": "float32"},
+        architecture_version=1,
         preprocessing={"layout": "NWF", "window": 200, "sample_rate_hz": 200.0},
     )
+
+
+def test_every_exported_directory_loads_on_the_edge_without_settings(tiny_exports):
+    out, _ = tiny_exports
+    for precision in ("fp32", "int8"):
+        shapes = ModelSet.load(out, precision=precision).shapes
+        assert (shapes.fusion.frames, shapes.fusion.skeleton_frames) == (4, 12)
 
 
 @pytest.mark.parametrize("name", MODELS)
@@ -135,7 +156,8 @@ def test_int8_export_is_qdq_and_reports_its_agreement_with_fp32(tiny_exports, na
 
 
 def _randomised_state(name: str, variant: str, seed: int) -> tuple[torch.nn.Module, dict]:
-    """A network with random weights and non-trivial batch-norm statistics."""
+    """A network with random weights and non-trivial batch-norm statistics (and the
+    checkpoint helper's ``spec`` to save it with)."""
     spec = net_spec(name, variant)
     torch.manual_seed(seed)
     model = spec.build()
@@ -159,9 +181,8 @@ PARITY = [
 
 @pytest.mark.parametrize(("name", "variant"), PARITY)
 def test_onnxruntime_matches_torch_within_1e4_relative_error(tmp_path, name, variant):
-    model, state = _randomised_state(name, variant, seed=11)
-    weights = tmp_path / "weights.pt"
-    torch.save(state, weights)
+    model, _ = _randomised_state(name, variant, seed=11)
+    weights = save_checkpoint(tmp_path / "weights.pt", model, net_spec(name, variant))
     result = export_model(name, variant, tmp_path, weights=weights)
     session = _session(tmp_path / result.fp32.onnx_file)
     spec = net_spec(name, variant)
@@ -179,9 +200,9 @@ def test_onnxruntime_matches_torch_within_1e4_relative_error(tmp_path, name, var
 
 
 def test_training_info_saved_with_the_weights_lands_in_the_manifest(tmp_path):
-    _, state = _randomised_state("contact", "tiny", seed=3)
+    model, _ = _randomised_state("contact", "tiny", seed=3)
     training = {"data": "unit-test windows", "metrics": {"accuracy": 0.91}, "epochs": 4}
-    torch.save({"state_dict": state, "training": training}, tmp_path / "w.pt")
+    save_checkpoint(tmp_path / "w.pt", model, net_spec("contact", "tiny"), training)
     result = export_model("contact", "tiny", tmp_path, weights=tmp_path / "w.pt")
     manifest = load_manifest(result.fp32_path)
     assert manifest.trained
@@ -189,10 +210,28 @@ def test_training_info_saved_with_the_weights_lands_in_the_manifest(tmp_path):
 
 
 def test_weights_of_another_variant_are_refused(tmp_path):
+    model, _ = _randomised_state("contact", "tiny", seed=3)
+    save_checkpoint(tmp_path / "w.pt", model, net_spec("contact", "tiny"))
+    with pytest.raises(ConfigError, match=r"holds contact/tiny .* builds contact/full"):
+        export_model("contact", "full", tmp_path, weights=tmp_path / "w.pt")
+
+
+def test_a_bare_state_dict_is_refused_its_architecture_is_unknown(tmp_path):
     _, state = _randomised_state("contact", "tiny", seed=3)
     torch.save(state, tmp_path / "w.pt")
-    with pytest.raises(ConfigError, match="do not fit"):
-        export_model("contact", "full", tmp_path, weights=tmp_path / "w.pt")
+    with pytest.raises(ConfigError, match="not a checkpoint with an architecture header"):
+        export_model("contact", "tiny", tmp_path, weights=tmp_path / "w.pt")
+
+
+def test_the_manifest_records_the_architecture_version_and_input_dtypes(tiny_exports):
+    out, _ = tiny_exports
+    for name in MODELS:
+        manifest = load_manifest(out / f"{name}.json")
+        assert manifest.architecture_version == ARCHITECTURE_VERSIONS[name]
+        want = {"rgb": "uint8", "skeleton": "float32", "frames": "uint8", "window": "float32"}
+        assert {s.name: s.dtype for s in manifest.inputs} == {
+            s.name: want[s.name] for s in manifest.inputs
+        }
 
 
 def test_calibration_dataset_is_used_and_its_last_quarter_held_out(tmp_path):
