@@ -78,6 +78,11 @@ def cpu_capabilities(core: Any) -> list[str]:
     return [str(c) for c in core.get_property("CPU", "OPTIMIZATION_CAPABILITIES")]
 
 
+def _graph_name(port: Any, graph_inputs: list[str]) -> str:
+    names = port.get_names()
+    return next((n for n in graph_inputs if n in names), port.get_any_name())
+
+
 class OpenVinoSession:
     """One ONNX file compiled by OpenVINO for the CPU (``edge.inference.backends.Session``)."""
 
@@ -107,12 +112,18 @@ class OpenVinoSession:
             "INFERENCE_PRECISION_HINT": _HINTS[hint],
         }
         try:
-            self._compiled = core.compile_model(core.read_model(str(onnx_path)), "CPU", config)
+            model = core.read_model(str(onnx_path))
+            graph_inputs = [port.get_any_name() for port in model.inputs]
+            self._compiled = core.compile_model(model, "CPU", config)
             self._request = self._compiled.create_infer_request()
         except self._errors as exc:
             raise ModelError(f"{name}: openvino cannot load {onnx_path}: {exc}") from exc
+        # A compiled port can carry several names: a uint8 input whose Cast the int8 graph
+        # quantises right away is named after that QuantizeLinear too, and get_any_name()
+        # may pick that one. The ONNX graph's own input name is the one the manifest knows.
         self._input_shapes = {
-            port.get_any_name(): port.get_partial_shape() for port in self._compiled.inputs
+            _graph_name(port, graph_inputs): port.get_partial_shape()
+            for port in self._compiled.inputs
         }
         self.input_names = list(self._input_shapes)
         self._outputs = {port.get_any_name(): port for port in self._compiled.outputs}

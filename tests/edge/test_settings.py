@@ -49,12 +49,14 @@ def test_the_cloud_token_has_no_default_and_is_not_printed():
     assert "s3cr3t-value" not in shown
 
 
-def test_defaults_follow_the_papers():
+def test_model_shaped_values_default_to_the_manifests_and_the_rest_follow_the_papers():
     s = EdgeSettings(**REQUIRED)
-    assert (s.frames, s.skeleton_frames, s.tick_stride) == (15, 50, 15)
-    assert (s.contact_window, s.contact_stride) == (200, 10)
+    # None: the loaded manifests say (edge.inference.shapes); stride None: N of the model.
+    assert (s.frames, s.skeleton_frames, s.max_bodies, s.contact_window) == (None,) * 4
+    assert s.stride is None
+    assert s.contact_stride == 10
     assert s.contact_thresholds == list(DEFAULT_CONTACT_THRESHOLDS)
-    assert EdgeSettings(**REQUIRED, stride=5).tick_stride == 5
+    assert EdgeSettings(**REQUIRED, stride=5, frames=15).stride == 5
 
 
 @pytest.mark.parametrize(

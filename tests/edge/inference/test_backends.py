@@ -32,6 +32,7 @@ from pydantic import ValidationError
 from edge.errors import ConfigError, ManifestError, ModelError
 from edge.inference.manifest import load_manifest, sha256_file
 from edge.inference.models import MODEL_NAMES, ModelSet, OnnxModel
+from edge.model_contract import ARCHITECTURE_VERSIONS
 from edge.settings import EdgeSettings
 from shared.wire import JointSamples, encode_frame, encode_joints
 from tests.edge.service.test_runtime import Edge, frames_key
@@ -61,24 +62,21 @@ def backend(request) -> str:
 
 
 def load(directory: Path, **kwargs) -> ModelSet:
-    """A ``ModelSet`` fed what the exported fusion manifest says."""
-    fusion = json.loads((directory / "fusion.json").read_text())["preprocessing"]
-    return ModelSet.load(
-        directory,
-        frames=fusion["rgb_frames"],
-        skeleton_frames=fusion["skeleton_frames"],
-        max_bodies=fusion["persons"],
-        contact_window=200,
-        **kwargs,
-    )
+    """A ``ModelSet`` shaped by the exported manifests (no settings needed)."""
+    return ModelSet.load(directory, **kwargs)
 
 
 def random_inputs(model: OnnxModel, batch: int, seed: int) -> dict[str, np.ndarray]:
+    """Random inputs of the manifest's shapes and dtypes (uint8 pixels, float32 otherwise)."""
     rng = np.random.default_rng(seed)
-    return {
-        spec.name: rng.normal(0.0, 1.0, [batch, *spec.shape[1:]]).astype(np.float32)
-        for spec in model.manifest.inputs
-    }
+    out = {}
+    for spec in model.manifest.inputs:
+        shape = [batch, *spec.shape[1:]]
+        if spec.dtype == "uint8":
+            out[spec.name] = rng.integers(0, 256, shape, dtype=np.uint8)
+        else:
+            out[spec.name] = rng.normal(0.0, 1.0, shape).astype(np.float32)
+    return out
 
 
 def assert_same_probs(reference: ModelSet, other: ModelSet, atol: float) -> None:
@@ -103,7 +101,10 @@ def test_openvino_fp32_gives_onnxruntimes_probabilities(
     directory = exported_models[variant]
     reference = load(directory)
     models = load(directory, backend="openvino", ov_hint="fp32")
-    assert set(models.describe().values()) == {f"{variant} v1 fp32 on openvino fp32 UNTRAINED"}
+    assert models.describe() == {
+        name: f"{variant} arch v{ARCHITECTURE_VERSIONS[name]} fp32 on openvino fp32 UNTRAINED"
+        for name in MODEL_NAMES
+    }
     assert_same_probs(reference, models, FP32_ATOL)
     # a sample's result does not depend on the others in its batch
     inputs = random_inputs(models.fusion, 3, seed=7)
@@ -130,7 +131,10 @@ def test_openvino_runs_the_int8_models(exported_models, openvino_installed):
     directory = exported_models["tiny"]
     reference = load(directory, precision="int8")
     models = load(directory, precision="int8", backend="openvino")
-    assert set(models.describe().values()) == {"tiny v1 int8 on openvino fp32 UNTRAINED"}
+    assert models.describe() == {
+        name: f"tiny arch v{ARCHITECTURE_VERSIONS[name]} int8 on openvino fp32 UNTRAINED"
+        for name in MODEL_NAMES
+    }
     assert_same_probs(reference, models, INT8_ATOL)
 
 
@@ -154,14 +158,17 @@ def test_the_input_guard_is_the_same_on_both_backends(tmp_path, backend):
     with pytest.raises(ModelError, match="got dtype float64, expected float32"):
         models.contact.run(window=np.zeros((1, 200, 28)))
     with pytest.raises(ModelError, match="input 'skeleton' missing"):
-        models.fusion.run(rgb=np.zeros((1, 3, 15, 64, 32), np.float32))
+        models.fusion.run(rgb=np.zeros((1, 3, 15, 64, 32), np.uint8))
     with pytest.raises(ModelError, match="got an empty batch"):
         models.contact.run(window=np.zeros((0, 200, 28), np.float32))
 
 
 def test_a_mismatching_manifest_is_refused_on_both_backends(tmp_path, backend):
+    write_model_dir(tmp_path, architecture_versions={"contact": 9})
+    with pytest.raises(ManifestError, match="contact/test: architecture version is 9"):
+        ModelSet.load(tmp_path, **SETTINGS, backend=backend)
     write_model_dir(tmp_path, window=100)
-    with pytest.raises(ManifestError, match="contact"):
+    with pytest.raises(ConfigError, match="contact_window 200"):
         ModelSet.load(tmp_path, **SETTINGS, backend=backend)
 
 

@@ -1,11 +1,17 @@
-"""``hrc edge`` refuses bad configuration with one line and a non-zero exit."""
+"""``hrc edge`` starts on any exported model directory as it is, and refuses bad configuration
+with one line and a non-zero exit."""
 
 from __future__ import annotations
 
+import json
 import os
+import socket
 import subprocess
 import sys
 
+import pytest
+
+from edge.processes import Child
 from tests.edge.support.onnx_models import write_model_dir
 
 
@@ -20,8 +26,52 @@ def run_edge(*args: str, env: dict[str, str] | None = None) -> subprocess.Comple
     )
 
 
-def test_a_model_that_does_not_match_exits_1_naming_the_mismatch(tmp_path):
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.parametrize("variant", ["tiny", "edge"])
+def test_hrc_edge_starts_on_an_exported_directory_without_frame_flags(
+    variant, exported_models, tmp_path
+):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("HRC_")}
+    env |= {"HRC_CLOUD_TOKEN": "t", "PYTHONUNBUFFERED": "1"}
+    argv = [
+        sys.executable, "-m", "hrc", "edge", "--models", str(exported_models[variant]),
+        "--cloud-url", "http://127.0.0.1:9", "--spool", str(tmp_path / "spool"),
+        "--http-port", "0", "--zenoh-listen", f"tcp/127.0.0.1:{_free_port()}",
+    ]  # fmt: skip
+    edge = Child(f"edge-{variant}", argv, tmp_path, env)
+    try:
+        assert edge.wait_for("HRC_EDGE_HTTP", 120).startswith("http://127.0.0.1:")
+    finally:
+        assert edge.stop() == 0
+    log = edge.log_path.read_text()
+    assert f"fusion={variant} arch v2 fp32 on onnxruntime UNTRAINED" in log
+
+
+def test_a_mismatching_frame_flag_is_refused_in_one_line(tmp_path):
+    models = write_model_dir(tmp_path / "models", frames=4, skeleton_frames=12)
+    result = run_edge(
+        "--models", str(models), "--cloud-url", "http://127.0.0.1:9", "--spool",
+        str(tmp_path / "spool"), "--http-port", "0", "--frames", "15",
+        env={"HRC_CLOUD_TOKEN": "t", "HRC_SKELETON_FRAMES": "12"},
+    )  # fmt: skip
+    assert result.returncode == 1
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith("hrc edge: ConfigError: frames 15 (--frames or HRC_FRAMES) ")
+    assert "disagrees with the fusion model (test): its manifest says rgb_frames 4" in lines[0]
+    assert "skeleton_frames" not in lines[0]  # 12 agrees
+
+
+def test_a_model_that_contradicts_its_own_manifest_exits_1_naming_the_mismatch(tmp_path):
     models = write_model_dir(tmp_path / "models", window=100)
+    manifest = json.loads((models / "contact.json").read_text())
+    manifest["preprocessing"]["window"] = 200  # the input shape still says 100
+    (models / "contact.json").write_text(json.dumps(manifest))
     result = run_edge(
         "--models", str(models), "--cloud-url", "http://127.0.0.1:9", "--spool",
         str(tmp_path / "spool"), "--http-port", "0",
@@ -29,7 +79,7 @@ def test_a_model_that_does_not_match_exits_1_naming_the_mismatch(tmp_path):
     )  # fmt: skip
     assert result.returncode == 1
     assert "hrc edge: ManifestError: contact/test:" in result.stderr
-    assert "window" in result.stderr
+    assert "input 'window' has shape ['B', 100, 28], expected ['B', *[200, 28]]" in result.stderr
 
 
 def test_missing_required_settings_exit_1_naming_them(tmp_path):

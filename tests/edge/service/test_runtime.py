@@ -11,7 +11,7 @@ import msgpack
 import numpy as np
 import pytest
 
-from edge.errors import ManifestError
+from edge.errors import ConfigError, ManifestError
 from edge.service.runtime import EdgeRuntime
 from edge.settings import EdgeSettings
 from edge.zenoh_config import build_zenoh_config, open_session
@@ -204,7 +204,41 @@ def test_readyz_fails_when_the_uplink_is_hopelessly_behind(tmp_path, cloud):
 def test_a_model_directory_that_does_not_match_refuses_to_start(tmp_path, cloud):
     models = write_model_dir(tmp_path / "models", window=100)
     settings = EdgeSettings(
+        models=models,
+        cloud_url=cloud.url,
+        cloud_token="t",
+        spool=tmp_path / "s",
+        http_port=0,
+        contact_window=200,
+    )
+    with pytest.raises(ConfigError, match=r"contact_window 200 .* manifest says window 100"):
+        EdgeRuntime(settings)
+    (models / "contact.json").write_text(
+        (models / "contact.json")
+        .read_text()
+        .replace(
+            """
+  "architecture_version": 1,""",
+            """
+  "architecture_version": 7,""",
+        )
+    )
+    settings = EdgeSettings(
         models=models, cloud_url=cloud.url, cloud_token="t", spool=tmp_path / "s", http_port=0
     )
-    with pytest.raises(ManifestError, match="contact"):
+    with pytest.raises(ManifestError, match="contact/test: architecture version is 7"):
         EdgeRuntime(settings)
+
+
+def test_the_tick_stride_and_histories_default_to_the_models_own_sizes(tmp_path, cloud):
+    models = write_model_dir(tmp_path / "models", frames=4, skeleton_frames=12, window=100)
+    settings = EdgeSettings(
+        models=models, cloud_url=cloud.url, cloud_token="t", spool=tmp_path / "s", http_port=0
+    )
+    runtime = EdgeRuntime(settings)
+    try:
+        assert runtime.stride == 4  # N of the loaded fusion model (DESIGN.md section 5)
+        assert (runtime.ingest.rgb_history, runtime.ingest.skeleton_history) == (8, 48)  # N * T
+        assert runtime.contact.window == 100
+    finally:
+        runtime.stop()
