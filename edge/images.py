@@ -18,7 +18,7 @@ import cv2
 import numpy as np
 
 from edge.errors import SourceError
-from shared.wire import MAX_IMAGE_SIDE, Image, WireError
+from shared.wire import MAX_IMAGE_SIDE, Image, WireError, WireReason
 
 __all__ = [
     "decode_depth",
@@ -45,13 +45,18 @@ def image_size(image: Image) -> tuple[int, int]:
     if image.encoding == "png":
         # Signature (8), IHDR length (4) and type (4), then width and height big-endian.
         if len(data) < 24 or data[12:16] != b"IHDR":
-            raise WireError("png image: expected an IHDR header, got a truncated file")
+            raise WireError(
+                "png image: expected an IHDR header, got a truncated file", WireReason.TRUNCATED
+            )
         width, height = struct.unpack(">II", data[16:24])
         return width, height
     i = 2
     while i + 4 <= len(data):
         if data[i] != 0xFF:
-            raise WireError(f"jpeg image: expected a marker at byte {i}, got {data[i]:#04x}")
+            raise WireError(
+                f"jpeg image: expected a marker at byte {i}, got {data[i]:#04x}",
+                WireReason.BAD_IMAGE,
+            )
         marker = data[i + 1]
         if marker == 0xFF:  # fill byte
             i += 1
@@ -66,7 +71,10 @@ def image_size(image: Image) -> tuple[int, int]:
             height, width = struct.unpack(">HH", data[i + 5 : i + 9])
             return width, height
         i += 2 + length
-    raise WireError("jpeg image: expected a start-of-frame header with the size, got none")
+    raise WireError(
+        "jpeg image: expected a start-of-frame header with the size, got none",
+        WireReason.TRUNCATED,
+    )
 
 
 def _check_declared(image: Image, what: str) -> None:
@@ -74,7 +82,8 @@ def _check_declared(image: Image, what: str) -> None:
     if (width, height) != (image.width, image.height):
         raise WireError(
             f"{what}: declared {image.width}x{image.height}, "
-            f"the {image.encoding} data is {width}x{height}"
+            f"the {image.encoding} data is {width}x{height}",
+            WireReason.BAD_SHAPE,
         )
 
 
@@ -82,9 +91,13 @@ def _imdecode(image: Image, flags: int, what: str) -> np.ndarray:
     try:
         pixels = cv2.imdecode(np.frombuffer(image.data, dtype=np.uint8), flags)
     except cv2.error as exc:
-        raise WireError(f"{what}: {image.encoding} data cannot be decoded: {exc}") from exc
+        raise WireError(
+            f"{what}: {image.encoding} data cannot be decoded: {exc}", WireReason.BAD_IMAGE
+        ) from exc
     if pixels is None:
-        raise WireError(f"{what}: {image.encoding} data cannot be decoded (corrupt file)")
+        raise WireError(
+            f"{what}: {image.encoding} data cannot be decoded (corrupt file)", WireReason.BAD_IMAGE
+        )
     return pixels
 
 
@@ -130,7 +143,9 @@ def decode_rgb(image: Image, reduce: int = 1) -> np.ndarray:
     if image.encoding == "raw":
         expected = image.width * image.height * 3
         if len(image.data) != expected:
-            raise WireError(f"rgb: expected {expected} raw bytes, got {len(image.data)}")
+            raise WireError(
+                f"rgb: expected {expected} raw bytes, got {len(image.data)}", WireReason.BAD_SHAPE
+            )
         rgb = np.frombuffer(image.data, np.uint8).reshape(image.height, image.width, 3)
         if reduce == 1:
             return rgb
@@ -139,7 +154,8 @@ def decode_rgb(image: Image, reduce: int = 1) -> np.ndarray:
     if not _reduced_ok(bgr.shape, image.width, image.height, reduce):
         raise WireError(
             f"rgb: declared {image.width}x{image.height}, decoded {bgr.shape[1]}x{bgr.shape[0]}"
-            + (f" at 1/{reduce}" if reduce > 1 else "")
+            + (f" at 1/{reduce}" if reduce > 1 else ""),
+            WireReason.BAD_SHAPE,
         )
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
 
@@ -147,24 +163,28 @@ def decode_rgb(image: Image, reduce: int = 1) -> np.ndarray:
 def decode_depth(image: Image) -> np.ndarray:
     """(H, W) uint16 millimetres of a depth image; ``WireError`` if malformed or mis-sized."""
     if image.encoding not in ("png", "raw"):
-        raise WireError(f"depth: expected png or raw, got {image.encoding!r}")
+        raise WireError(f"depth: expected png or raw, got {image.encoding!r}", WireReason.BAD_IMAGE)
     _check_declared(image, "depth")
     if image.encoding == "raw":
         expected = image.width * image.height * 2
         if len(image.data) != expected:
-            raise WireError(f"depth: expected {expected} raw bytes, got {len(image.data)}")
+            raise WireError(
+                f"depth: expected {expected} raw bytes, got {len(image.data)}", WireReason.BAD_SHAPE
+            )
         depth = np.frombuffer(image.data, "<u2").reshape(image.height, image.width)
         return depth.astype(np.uint16, copy=False)
     depth = _imdecode(image, cv2.IMREAD_UNCHANGED, "depth")
     if depth.dtype != np.uint16 or depth.ndim != 2:
         raise WireError(
             f"depth: expected a 16-bit single-channel png, got {depth.dtype} with shape "
-            f"{depth.shape}"
+            f"{depth.shape}",
+            WireReason.BAD_IMAGE,
         )
     if depth.shape != (image.height, image.width):
         raise WireError(
             f"depth: declared {image.width}x{image.height}, decoded "
-            f"{depth.shape[1]}x{depth.shape[0]}"
+            f"{depth.shape[1]}x{depth.shape[0]}",
+            WireReason.BAD_SHAPE,
         )
     return depth
 

@@ -15,14 +15,16 @@ Versioning: ``v`` names the exact field set. Unknown fields are refused (a typo 
 not a silent default); any change to the fields is a new ``v``, and a decoder refuses a
 version it does not know, saying which ones it reads.
 
-Decoders raise ``WireError`` saying what was wrong and what was expected; nothing else
-escapes them for any input bytes.
+Decoders raise ``WireError`` saying what was wrong and what was expected, with a
+``WireReason`` code (what the edge counts dropped payloads by); nothing else escapes them for
+any input bytes.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from enum import StrEnum
 from typing import Any, Literal
 
 import msgpack
@@ -49,6 +51,7 @@ __all__ = [
     "Image",
     "JointSamples",
     "WireError",
+    "WireReason",
     "decode_calibration",
     "decode_frame",
     "decode_joints",
@@ -81,8 +84,29 @@ _F64 = np.dtype("<f8")
 _TELEMETRY = ("tau_j", "tau_ext", "q", "dq")
 
 
+class WireReason(StrEnum):
+    """Why a payload is not a valid message: the ``reason`` label of the edge's drop counters
+    (``hrc_edge_frames_dropped_total{reason}``, docs/edge.md)."""
+
+    TRUNCATED = "truncated"  # not a complete msgpack message
+    BAD_VERSION = "bad_version"
+    MISSING_FIELD = "missing_field"
+    UNKNOWN_FIELD = "unknown_field"
+    NON_FINITE = "non_finite"  # NaN or infinity in joints, pixels or times
+    BAD_SHAPE = "bad_shape"  # byte counts, array shapes, sizes that disagree
+    TOO_LARGE = "too_large"  # payload, image side, body or sample count above the bounds
+    BAD_TYPE = "bad_type"  # a value of the wrong type
+    BAD_IMAGE = "bad_image"  # image bytes that are not the declared encoding or do not decode
+    INVALID = "invalid"  # anything else (out of range, not increasing, ...)
+
+
 class WireError(HrcError):
-    """A payload is not a valid message of this contract (the message says what and where)."""
+    """A payload is not a valid message of this contract (the message says what and where;
+    ``reason`` says which kind of problem, as a ``WireReason``)."""
+
+    def __init__(self, message: str, reason: WireReason = WireReason.INVALID) -> None:
+        super().__init__(message)
+        self.reason = WireReason(reason)
 
 
 def _readonly(array: np.ndarray) -> np.ndarray:
@@ -94,11 +118,15 @@ def _finite_array(name: str, value: Any, shape: tuple[int, ...], dtype: np.dtype
     try:
         array = np.array(value, dtype=dtype, copy=True)
     except (TypeError, ValueError) as exc:
-        raise WireError(f"{name}: expected numbers of shape {shape}, got {exc}") from exc
+        raise WireError(
+            f"{name}: expected numbers of shape {shape}, got {exc}", WireReason.BAD_TYPE
+        ) from exc
     if array.shape != shape:
-        raise WireError(f"{name}: expected shape {shape}, got {array.shape}")
+        raise WireError(f"{name}: expected shape {shape}, got {array.shape}", WireReason.BAD_SHAPE)
     if not np.isfinite(array).all():
-        raise WireError(f"{name}: expected finite numbers, got NaN or infinity")
+        raise WireError(
+            f"{name}: expected finite numbers, got NaN or infinity", WireReason.NON_FINITE
+        )
     return _readonly(array.astype(dtype.newbyteorder("="), copy=False))
 
 
@@ -119,23 +147,30 @@ class Image:
     def __post_init__(self) -> None:
         if self.encoding not in RGB_ENCODINGS:
             raise WireError(
-                f"image encoding: expected one of {RGB_ENCODINGS}, got {self.encoding!r}"
+                f"image encoding: expected one of {RGB_ENCODINGS}, got {self.encoding!r}",
+                WireReason.BAD_IMAGE,
             )
         for side in ("width", "height"):
             value = _count(f"image {side}", getattr(self, side), 1, MAX_IMAGE_SIDE)
             object.__setattr__(self, side, value)
         if not isinstance(self.data, bytes):
-            raise WireError(f"image data: expected bytes, got {type(self.data).__name__}")
+            raise WireError(
+                f"image data: expected bytes, got {type(self.data).__name__}", WireReason.BAD_TYPE
+            )
         magic = _MAGIC.get(self.encoding)
         if magic is not None and not self.data.startswith(magic):
-            raise WireError(f"image data: expected {self.encoding} file bytes, got another format")
+            raise WireError(
+                f"image data: expected {self.encoding} file bytes, got another format",
+                WireReason.BAD_IMAGE,
+            )
 
     def _check_raw(self, name: str, channel_bytes: int) -> None:
         expected = self.width * self.height * channel_bytes
         if self.encoding == "raw" and len(self.data) != expected:
             raise WireError(
                 f"{name}.data: expected {expected} bytes for raw {self.width}x{self.height}"
-                f"x{channel_bytes}, got {len(self.data)}"
+                f"x{channel_bytes}, got {len(self.data)}",
+                WireReason.BAD_SHAPE,
             )
 
 
@@ -150,7 +185,10 @@ class Body:
 
     def __post_init__(self) -> None:
         if not isinstance(self.id, str) or not 1 <= len(self.id) <= MAX_ID_LENGTH:
-            raise WireError(f"body id: expected a string of 1..{MAX_ID_LENGTH}, got {self.id!r}")
+            raise WireError(
+                f"body id: expected a string of 1..{MAX_ID_LENGTH}, got {self.id!r}",
+                WireReason.BAD_TYPE if not isinstance(self.id, str) else WireReason.INVALID,
+            )
         object.__setattr__(
             self, "joints", _finite_array("body joints", self.joints, (NUM_JOINTS, 3), _F32)
         )
@@ -159,7 +197,10 @@ class Body:
             object.__setattr__(self, "pixels", pixels)
         tracked = np.asarray(self.tracked)
         if tracked.shape != (NUM_JOINTS,):
-            raise WireError(f"body tracked: expected shape ({NUM_JOINTS},), got {tracked.shape}")
+            raise WireError(
+                f"body tracked: expected shape ({NUM_JOINTS},), got {tracked.shape}",
+                WireReason.BAD_SHAPE,
+            )
         if not np.isin(tracked, (0, 1, 2)).all():
             bad = sorted({int(x) for x in np.ravel(tracked)} - {0, 1, 2})
             raise WireError(f"body tracked: expected states 0, 1 or 2, got {bad}")
@@ -181,17 +222,25 @@ class Frame:
         object.__setattr__(self, "seq", _count("frame seq", self.seq, 0, 2**64 - 1))
         object.__setattr__(self, "t", _time("frame t", self.t))
         if not isinstance(self.rgb, Image):
-            raise WireError(f"frame rgb: expected an Image, got {type(self.rgb).__name__}")
+            raise WireError(
+                f"frame rgb: expected an Image, got {type(self.rgb).__name__}", WireReason.BAD_TYPE
+            )
         self.rgb._check_raw("rgb", 3)
         if self.depth is not None:
             if not isinstance(self.depth, Image) or self.depth.encoding not in DEPTH_ENCODINGS:
-                raise WireError(f"frame depth: expected a png or raw Image, got {self.depth!r:.60}")
+                raise WireError(
+                    f"frame depth: expected a png or raw Image, got {self.depth!r:.60}",
+                    WireReason.BAD_IMAGE,
+                )
             self.depth._check_raw("depth", 2)
         bodies = tuple(self.bodies)
         if len(bodies) > MAX_BODIES:
-            raise WireError(f"frame bodies: expected at most {MAX_BODIES}, got {len(bodies)}")
+            raise WireError(
+                f"frame bodies: expected at most {MAX_BODIES}, got {len(bodies)}",
+                WireReason.TOO_LARGE,
+            )
         if not all(isinstance(b, Body) for b in bodies):
-            raise WireError("frame bodies: expected Body items")
+            raise WireError("frame bodies: expected Body items", WireReason.BAD_TYPE)
         object.__setattr__(self, "bodies", bodies)
         cid = self.calibration_id
         if cid is not None and (not isinstance(cid, str) or not 1 <= len(cid) <= MAX_ID_LENGTH):
@@ -221,7 +270,8 @@ class JointSamples:
         n = t.shape[0] if t.ndim == 1 else -1
         if not 1 <= n <= MAX_JOINT_SAMPLES:
             raise WireError(
-                f"joints t: expected shape (n,) with n in 1..{MAX_JOINT_SAMPLES}, got {t.shape}"
+                f"joints t: expected shape (n,) with n in 1..{MAX_JOINT_SAMPLES}, got {t.shape}",
+                WireReason.BAD_SHAPE,
             )
         t = _finite_array("joints t", t, (n,), _F64)
         if n > 1 and not (np.diff(t) > 0).all():
@@ -248,14 +298,28 @@ def _is_int(value: Any) -> bool:
 
 def _count(name: str, value: Any, low: int, high: int) -> int:
     if not _is_int(value) or not low <= value <= high:
-        raise WireError(f"{name}: expected an integer {low}..{high}, got {value!r}")
+        reason = (
+            WireReason.BAD_TYPE
+            if not _is_int(value)
+            else WireReason.TOO_LARGE
+            if value > high
+            else WireReason.INVALID
+        )
+        raise WireError(f"{name}: expected an integer {low}..{high}, got {value!r}", reason)
     return int(value)
 
 
 def _time(name: str, value: Any) -> float:
     is_number = _is_int(value) or isinstance(value, float | np.floating)
     if not is_number or not math.isfinite(value) or value < 0:
-        raise WireError(f"{name}: expected finite Unix seconds >= 0, got {value!r}")
+        reason = (
+            WireReason.BAD_TYPE
+            if not is_number
+            else WireReason.NON_FINITE
+            if not math.isfinite(value)
+            else WireReason.INVALID
+        )
+        raise WireError(f"{name}: expected finite Unix seconds >= 0, got {value!r}", reason)
     return float(value)
 
 
@@ -297,7 +361,10 @@ def encode_frame(frame: Frame) -> bytes:
         out["calibration_id"] = frame.calibration_id
     data = msgpack.packb(out, use_bin_type=True)
     if len(data) > MAX_FRAME_BYTES:
-        raise WireError(f"frame: encoded size {len(data)} exceeds {MAX_FRAME_BYTES} bytes")
+        raise WireError(
+            f"frame: encoded size {len(data)} exceeds {MAX_FRAME_BYTES} bytes",
+            WireReason.TOO_LARGE,
+        )
     return data
 
 
@@ -317,11 +384,16 @@ def encode_joints(samples: JointSamples) -> bytes:
 def encode_calibration(calibration: Calibration) -> bytes:
     """The msgpack of a ``shared.calibration.Calibration`` (its JSON-mode dump)."""
     if not isinstance(calibration, Calibration):
-        raise WireError(f"calibration: expected a Calibration, got {type(calibration).__name__}")
+        raise WireError(
+            f"calibration: expected a Calibration, got {type(calibration).__name__}",
+            WireReason.BAD_TYPE,
+        )
     payload = {"v": SCHEMA_VERSION, "calibration": calibration.model_dump(mode="json")}
     data = msgpack.packb(payload, use_bin_type=True)
     if len(data) > MAX_CALIBRATION_BYTES:
-        raise WireError(f"calibration: {len(data)} bytes exceeds {MAX_CALIBRATION_BYTES}")
+        raise WireError(
+            f"calibration: {len(data)} bytes exceeds {MAX_CALIBRATION_BYTES}", WireReason.TOO_LARGE
+        )
     return data
 
 
@@ -330,9 +402,11 @@ def encode_calibration(calibration: Calibration) -> bytes:
 
 def _unpack(data: Any, what: str, max_bytes: int) -> dict[str, Any]:
     if not isinstance(data, bytes | bytearray | memoryview):
-        raise WireError(f"{what}: expected bytes, got {type(data).__name__}")
+        raise WireError(f"{what}: expected bytes, got {type(data).__name__}", WireReason.BAD_TYPE)
     if len(data) > max_bytes:
-        raise WireError(f"{what}: payload of {len(data)} bytes exceeds {max_bytes}")
+        raise WireError(
+            f"{what}: payload of {len(data)} bytes exceeds {max_bytes}", WireReason.TOO_LARGE
+        )
     try:
         obj = msgpack.unpackb(
             data, raw=False, strict_map_key=True, max_str_len=4096, max_array_len=1024,
@@ -346,15 +420,19 @@ def _unpack(data: Any, what: str, max_bytes: int) -> dict[str, Any]:
         msgpack.StackError,
     ) as exc:
         raise WireError(
-            f"{what}: not a complete msgpack message ({type(exc).__name__}: {exc})"
+            f"{what}: not a complete msgpack message ({type(exc).__name__}: {exc})",
+            WireReason.TRUNCATED,
         ) from exc
     if not isinstance(obj, dict):
-        raise WireError(f"{what}: expected a msgpack map, got {type(obj).__name__}")
+        raise WireError(
+            f"{what}: expected a msgpack map, got {type(obj).__name__}", WireReason.BAD_TYPE
+        )
     version = obj.get("v")
     if version != SCHEMA_VERSION or type(version) is not int:
         raise WireError(
             f"{what} v: expected schema version {SCHEMA_VERSION} (this decoder reads only that), "
-            f"got {version!r}"
+            f"got {version!r}",
+            WireReason.BAD_VERSION,
         )
     return obj
 
@@ -362,12 +440,13 @@ def _unpack(data: Any, what: str, max_bytes: int) -> dict[str, Any]:
 def _fields(obj: dict[str, Any], name: str, required: set[str], optional: set[str]) -> None:
     missing = required - obj.keys()
     if missing:
-        raise WireError(f"{name}: missing field(s) {sorted(missing)}")
+        raise WireError(f"{name}: missing field(s) {sorted(missing)}", WireReason.MISSING_FIELD)
     unknown = obj.keys() - required - optional
     if unknown:
         raise WireError(
             f"{name}: unknown field(s) {sorted(map(str, unknown))} (schema v1 has "
-            f"{sorted(required | optional)})"
+            f"{sorted(required | optional)})",
+            WireReason.UNKNOWN_FIELD,
         )
 
 
@@ -377,7 +456,9 @@ def _typed(obj: dict[str, Any], key: str, name: str, kinds: type | tuple[type, .
         expected = (
             kinds.__name__ if isinstance(kinds, type) else " or ".join(k.__name__ for k in kinds)
         )
-        raise WireError(f"{name}.{key}: expected {expected}, got {type(value).__name__}")
+        raise WireError(
+            f"{name}.{key}: expected {expected}, got {type(value).__name__}", WireReason.BAD_TYPE
+        )
     return value
 
 
@@ -390,14 +471,15 @@ def _blob(
         dims = " x ".join(map(str, shape))
         raise WireError(
             f"{name}.{key}: expected {expected} bytes ({dims} {dtype.name} little-endian), "
-            f"got {len(value)}"
+            f"got {len(value)}",
+            WireReason.BAD_SHAPE,
         )
     return np.frombuffer(value, dtype=dtype).reshape(shape)
 
 
 def _image(obj: Any, name: str) -> Image:
     if not isinstance(obj, dict):
-        raise WireError(f"{name}: expected a map, got {type(obj).__name__}")
+        raise WireError(f"{name}: expected a map, got {type(obj).__name__}", WireReason.BAD_TYPE)
     _fields(obj, name, {"encoding", "width", "height", "data"}, set())
     try:
         return Image(
@@ -407,12 +489,12 @@ def _image(obj: Any, name: str) -> Image:
             data=_typed(obj, "data", name, bytes),
         )
     except WireError as exc:
-        raise WireError(f"{name}: {exc}") from None
+        raise WireError(f"{name}: {exc}", exc.reason) from None
 
 
 def _body(obj: Any, name: str) -> Body:
     if not isinstance(obj, dict):
-        raise WireError(f"{name}: expected a map, got {type(obj).__name__}")
+        raise WireError(f"{name}: expected a map, got {type(obj).__name__}", WireReason.BAD_TYPE)
     _fields(obj, name, {"id", "joints", "tracked"}, {"pixels"})
     pixels = _blob(obj, "pixels", name, (NUM_JOINTS, 2), _F32) if "pixels" in obj else None
     try:
@@ -423,7 +505,7 @@ def _body(obj: Any, name: str) -> Body:
             pixels=pixels,
         )
     except WireError as exc:
-        raise WireError(f"{name}: {exc}") from None
+        raise WireError(f"{name}: {exc}", exc.reason) from None
 
 
 def decode_frame(data: bytes) -> Frame:
@@ -432,7 +514,10 @@ def decode_frame(data: bytes) -> Frame:
     _fields(obj, "frame", {"v", "seq", "t", "rgb", "bodies"}, {"depth", "calibration_id"})
     bodies = _typed(obj, "bodies", "frame", list)
     if len(bodies) > MAX_BODIES:
-        raise WireError(f"frame.bodies: expected at most {MAX_BODIES} bodies, got {len(bodies)}")
+        raise WireError(
+            f"frame.bodies: expected at most {MAX_BODIES} bodies, got {len(bodies)}",
+            WireReason.TOO_LARGE,
+        )
     if "calibration_id" in obj:
         _typed(obj, "calibration_id", "frame", str)
     return Frame(
@@ -451,7 +536,10 @@ def decode_joints(data: bytes) -> JointSamples:
     _fields(obj, "joints", {"v", "seq", "n", "t", *_TELEMETRY}, set())
     n = _typed(obj, "n", "joints", int)
     if not 1 <= n <= MAX_JOINT_SAMPLES:
-        raise WireError(f"joints.n: expected 1..{MAX_JOINT_SAMPLES} samples, got {n}")
+        raise WireError(
+            f"joints.n: expected 1..{MAX_JOINT_SAMPLES} samples, got {n}",
+            WireReason.TOO_LARGE if n > MAX_JOINT_SAMPLES else WireReason.INVALID,
+        )
     return JointSamples(
         seq=_typed(obj, "seq", "joints", int),
         t=_blob(obj, "t", "joints", (n,), _F64),

@@ -4,8 +4,8 @@ The callbacks run on zenoh's threads and never block: they decode the msgpack ma
 (``shared.wire``: validation, no image decoding), read the image header's size (a few bytes),
 append to bounded deques and mark the camera due; JPEG decoding, cropping and inference
 happen on the worker thread (``edge.pipeline.predictor``). Anything malformed is counted in
-``frames_dropped{reason}`` / ``telemetry_dropped{reason}`` and dropped; good frames keep
-flowing.
+``frames_dropped{reason}`` / ``telemetry_dropped{reason}`` (the reason is the error's own
+code, ``shared.wire.WireReason``) and dropped; good frames keep flowing.
 
 Per camera two histories, because the two streams look back differently far (DESIGN.md
 section 5): RGB keeps ``N * T`` frames (15 * 4 = 60), the skeleton ``N_s * T_s`` (50 * 6 =
@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import collections
 import logging
-import re
 import threading
 import time
 from dataclasses import dataclass, field
@@ -34,36 +33,19 @@ from edge.metrics import EdgeMetrics
 from edge.pipeline.contact import ContactMonitor
 from shared.calibration import Calibration
 from shared.keys import KeyExprError, Stream, parse_key, wildcard
-from shared.wire import Body, Image, WireError, decode_calibration, decode_frame, decode_joints
-
-__all__ = ["CameraHistory", "FrameEntry", "Ingest", "TickRequest", "drop_reason"]
-
-log = logging.getLogger(__name__)
-
-# WireError messages -> metric reasons (first match wins). The messages are shared.wire's;
-# an unmatched one counts as "invalid", so a reworded message only changes the label.
-_REASONS: tuple[tuple[str, re.Pattern[str]], ...] = tuple(
-    (reason, re.compile(pattern, re.IGNORECASE))
-    for reason, pattern in (
-        ("too_large", r"exceeds|at most|outside 1\.\.|expected an integer 1\.\.\d+"),
-        ("truncated", r"not a complete msgpack|truncated|cut short"),
-        ("bad_version", r"schema version"),
-        ("missing_field", r"missing field"),
-        ("unknown_field", r"unknown field"),
-        ("non_finite", r"finite"),
-        ("bad_shape", r"shape|bytes \(|expected \d+ bytes|declared"),
-        ("bad_type", r"expected (a |an )?(msgpack map|map|bytes|int|str|list|float)"),
-    )
+from shared.wire import (
+    Body,
+    Image,
+    WireError,
+    WireReason,
+    decode_calibration,
+    decode_frame,
+    decode_joints,
 )
 
+__all__ = ["CameraHistory", "FrameEntry", "Ingest", "TickRequest"]
 
-def drop_reason(exc: Exception) -> str:
-    """The ``frames_dropped`` reason label of a decoding error."""
-    text = str(exc)
-    for reason, pattern in _REASONS:
-        if pattern.search(text):
-            return reason
-    return "invalid"
+log = logging.getLogger(__name__)
 
 
 @dataclass(eq=False)
@@ -188,13 +170,14 @@ class Ingest:
             if image_size(frame.rgb) != (frame.rgb.width, frame.rgb.height):
                 raise WireError(
                     f"frame.rgb: declared {frame.rgb.width}x{frame.rgb.height}, the "
-                    f"{frame.rgb.encoding} header says {image_size(frame.rgb)}"
+                    f"{frame.rgb.encoding} header says {image_size(frame.rgb)}",
+                    WireReason.BAD_SHAPE,
                 )
         except KeyExprError as exc:
             self._drop_frame("bad_key", exc)
             return
         except WireError as exc:
-            self._drop_frame(drop_reason(exc), exc)
+            self._drop_frame(exc.reason.value, exc)
             return
         camera = self._camera(key.cell, key.node)
         if camera is None:
@@ -260,7 +243,7 @@ class Ingest:
             key = parse_key(key_expr)
             samples = decode_joints(payload)
         except (KeyExprError, WireError) as exc:
-            reason = "bad_key" if isinstance(exc, KeyExprError) else drop_reason(exc)
+            reason = "bad_key" if isinstance(exc, KeyExprError) else exc.reason.value
             self.metrics.telemetry_dropped.labels(reason=reason).inc()
             log.debug("telemetry on %s dropped: %s", key_expr, exc)
             return

@@ -153,8 +153,9 @@ def fusion_input(
 
     ``images[i]`` (H, W, 3) uint8 RGB and ``image_bodies[i]`` are frame ``i`` of the RGB
     history; ``skeleton_bodies`` is the (longer) skeleton history; the index lists come from
-    the sampler. ``width``/``height`` and ``persons`` are the model manifest's. Raises ``PreprocessError`` for indices outside the histories or images
-    of the wrong kind.
+    the sampler. ``width``/``height`` and ``persons`` are the model manifest's. ``rgb`` is
+    uint8 (the model normalises it), ``skeleton`` float32. Raises ``PreprocessError`` for
+    indices outside the histories or images of the wrong kind.
     """
     if len(images) != len(image_bodies):
         raise PreprocessError(

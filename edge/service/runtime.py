@@ -80,8 +80,7 @@ class EdgeRuntime:
             contact=self.contact,
             cells=s.cells,
             rgb_history=history_needed(shapes.fusion.frames) + s.frame_history_extra,
-            skeleton_history=history_needed(shapes.fusion.skeleton_frames)
-            + s.frame_history_extra,
+            skeleton_history=history_needed(shapes.fusion.skeleton_frames) + s.frame_history_extra,
             stride=self.stride,
             max_cameras=s.max_cameras,
         )

@@ -7,7 +7,7 @@ import pytest
 
 from edge.images import decode_depth, decode_rgb, encode_depth, encode_rgb, image_size
 from edge.sources.errors import SourceError
-from shared.wire import Image, WireError
+from shared.wire import Image, WireError, WireReason
 
 
 def _gradient(h: int = 48, w: int = 64) -> np.ndarray:
@@ -48,25 +48,29 @@ def test_header_size_is_read_without_decoding(encoding: str) -> None:
 def test_declared_size_that_disagrees_with_the_data_is_refused(encoding: str) -> None:
     real = encode_rgb(_gradient(30, 70), encoding)
     lying = Image(encoding, 69, 30, real.data)
-    with pytest.raises(WireError, match=f"declared 69x30, the {encoding} data is 70x30"):
+    with pytest.raises(WireError, match=f"declared 69x30, the {encoding} data is 70x30") as info:
         decode_rgb(lying)
+    assert info.value.reason is WireReason.BAD_SHAPE
 
 
 def test_corrupt_jpeg_body_is_refused() -> None:
     real = encode_rgb(_gradient(), "jpeg")
     header_only = Image("jpeg", 64, 48, real.data[: len(real.data) // 8])
-    with pytest.raises(WireError):
+    with pytest.raises(WireError) as info:
         decode_rgb(header_only)
+    assert info.value.reason is WireReason.TRUNCATED  # cut before its size header
 
 
 def test_truncated_png_header_is_refused() -> None:
-    with pytest.raises(WireError, match="IHDR"):
+    with pytest.raises(WireError, match="IHDR") as info:
         decode_rgb(Image("png", 4, 4, b"\x89PNG\r\n\x1a\n" + bytes(4)))
+    assert info.value.reason is WireReason.TRUNCATED
 
 
 def test_colour_png_is_not_accepted_as_depth() -> None:
-    with pytest.raises(WireError, match="16-bit single-channel"):
+    with pytest.raises(WireError, match="16-bit single-channel") as info:
         decode_depth(encode_rgb(_gradient(), "png"))
+    assert info.value.reason is WireReason.BAD_IMAGE
 
 
 def test_jpeg_is_not_accepted_as_depth() -> None:

@@ -7,7 +7,6 @@ temporary directory (shown when a child fails to start).
 
 from __future__ import annotations
 
-import json
 import os
 import secrets
 import socket
@@ -30,8 +29,6 @@ DATA = recordings_dir()
 NTU_SKELETON = DATA / "ntu" / "S001C001P001R001A001.skeleton"
 HRC = [sys.executable, "-m", "hrc"]
 CELL = "cell-1"
-#: The tiny fusion variant's frame counts (its manifest); the edge must be told them.
-TINY_FRAMES = {"frames": 4, "skeleton_frames": 12}
 
 
 def free_port() -> int:
@@ -49,11 +46,7 @@ def clean_env(**extra: str) -> dict[str, str]:
 
 @pytest.fixture(scope="session")
 def tiny_models(exported_models) -> Path:
-    out = exported_models["tiny"]
-    manifest = json.loads((out / "fusion.json").read_text())
-    assert manifest["preprocessing"]["rgb_frames"] == TINY_FRAMES["frames"]
-    assert manifest["preprocessing"]["skeleton_frames"] == TINY_FRAMES["skeleton_frames"]
-    return out
+    return exported_models["tiny"]
 
 
 class Cloud:
@@ -117,9 +110,7 @@ class Edge:
         argv = [
             *HRC, "edge", "--models", str(models), "--cloud-url", cloud.url,
             "--zenoh-listen", self.endpoint, "--spool", str(spool or directory / "spool"),
-            "--http-port", "0", "--edge-id", "it-edge", "--cell", CELL,
-            "--frames", str(TINY_FRAMES["frames"]),
-            "--skeleton-frames", str(TINY_FRAMES["skeleton_frames"]), "--stride", "15",
+            "--http-port", "0", "--edge-id", "it-edge", "--cell", CELL, "--stride", "15",
         ]  # fmt: skip
         env = clean_env(
             HRC_CLOUD_TOKEN=cloud.token, HRC_UPLINK_BACKOFF_MAX_S="0.5", HRC_ORT_THREADS="1"

@@ -30,6 +30,7 @@ from shared.wire import (
     Image,
     JointSamples,
     WireError,
+    WireReason,
     decode_calibration,
     decode_frame,
     decode_joints,
@@ -231,114 +232,271 @@ def _edit(path: tuple, value: Any = None, delete: bool = False):
 
 B0 = ("bodies", 0)
 FRAME_REJECTIONS = [
-    ("wrong-version", _edit(("v",), 2), "schema version 1"),
-    ("version-missing", _edit(("v",), delete=True), "schema version 1"),
-    ("version-as-bool", _edit(("v",), True), "schema version 1"),
-    ("seq-missing", _edit(("seq",), delete=True), r"missing field\(s\) \['seq'\]"),
-    ("rgb-missing", _edit(("rgb",), delete=True), "missing field"),
-    ("bodies-missing", _edit(("bodies",), delete=True), "missing field"),
-    ("unknown-field", _edit(("colour",), 1), "unknown field"),
-    ("seq-negative", _edit(("seq",), -1), "seq: expected an integer"),
-    ("seq-a-string", _edit(("seq",), "7"), "seq: expected int"),
-    ("t-a-string", _edit(("t",), "now"), "t: expected int or float"),
-    ("t-nan", _edit(("t",), float("nan")), "finite Unix seconds"),
-    ("t-inf", _edit(("t",), float("inf")), "finite Unix seconds"),
-    ("rgb-not-a-map", _edit(("rgb",), b"jpeg"), "rgb: expected a map"),
-    ("rgb-encoding-unknown", _edit(("rgb", "encoding"), "webp"), "encoding: expected one of"),
+    ("wrong-version", _edit(("v",), 2), "schema version 1", WireReason.BAD_VERSION),
+    ("version-missing", _edit(("v",), delete=True), "schema version 1", WireReason.BAD_VERSION),
+    ("version-as-bool", _edit(("v",), True), "schema version 1", WireReason.BAD_VERSION),
+    (
+        "seq-missing",
+        _edit(("seq",), delete=True),
+        r"missing field\(s\) \['seq'\]",
+        WireReason.MISSING_FIELD,
+    ),
+    ("rgb-missing", _edit(("rgb",), delete=True), "missing field", WireReason.MISSING_FIELD),
+    ("bodies-missing", _edit(("bodies",), delete=True), "missing field", WireReason.MISSING_FIELD),
+    ("unknown-field", _edit(("colour",), 1), "unknown field", WireReason.UNKNOWN_FIELD),
+    ("seq-negative", _edit(("seq",), -1), "seq: expected an integer", WireReason.INVALID),
+    ("seq-a-string", _edit(("seq",), "7"), "seq: expected int", WireReason.BAD_TYPE),
+    ("t-a-string", _edit(("t",), "now"), "t: expected int or float", WireReason.BAD_TYPE),
+    ("t-nan", _edit(("t",), float("nan")), "finite Unix seconds", WireReason.NON_FINITE),
+    ("t-inf", _edit(("t",), float("inf")), "finite Unix seconds", WireReason.NON_FINITE),
+    ("rgb-not-a-map", _edit(("rgb",), b"jpeg"), "rgb: expected a map", WireReason.BAD_TYPE),
+    (
+        "rgb-encoding-unknown",
+        _edit(("rgb", "encoding"), "webp"),
+        "encoding: expected one of",
+        WireReason.BAD_IMAGE,
+    ),
     (
         "rgb-encoding-depth-only",
         _edit(("depth",), {"encoding": "jpeg", "width": 4, "height": 2, "data": JPEG}),
         "depth: expected a png or raw",
+        WireReason.BAD_IMAGE,
     ),
-    ("rgb-width-zero", _edit(("rgb", "width"), 0), "width: expected an integer 1..8192"),
-    ("rgb-width-huge", _edit(("rgb", "width"), MAX_IMAGE_SIDE + 1), "width: expected an integer"),
-    ("rgb-height-huge", _edit(("rgb", "height"), 10**9), "height: expected an integer"),
-    ("rgb-width-float", _edit(("rgb", "width"), 4.0), "width: expected int"),
-    ("rgb-data-a-string", _edit(("rgb", "data"), "abc"), "data: expected bytes"),
-    ("rgb-raw-short", _edit(("rgb", "data"), bytes(23)), "expected 24 bytes for raw 4x2x3, got 23"),
-    ("depth-raw-long", _edit(("depth", "data"), bytes(17)), "expected 16 bytes for raw 4x2x2"),
+    (
+        "rgb-width-zero",
+        _edit(("rgb", "width"), 0),
+        "width: expected an integer 1..8192",
+        WireReason.INVALID,
+    ),
+    (
+        "rgb-width-huge",
+        _edit(("rgb", "width"), MAX_IMAGE_SIDE + 1),
+        "width: expected an integer",
+        WireReason.TOO_LARGE,
+    ),
+    (
+        "rgb-height-huge",
+        _edit(("rgb", "height"), 10**9),
+        "height: expected an integer",
+        WireReason.TOO_LARGE,
+    ),
+    ("rgb-width-float", _edit(("rgb", "width"), 4.0), "width: expected int", WireReason.BAD_TYPE),
+    (
+        "rgb-data-a-string",
+        _edit(("rgb", "data"), "abc"),
+        "data: expected bytes",
+        WireReason.BAD_TYPE,
+    ),
+    (
+        "rgb-raw-short",
+        _edit(("rgb", "data"), bytes(23)),
+        "expected 24 bytes for raw 4x2x3, got 23",
+        WireReason.BAD_SHAPE,
+    ),
+    (
+        "depth-raw-long",
+        _edit(("depth", "data"), bytes(17)),
+        "expected 16 bytes for raw 4x2x2",
+        WireReason.BAD_SHAPE,
+    ),
     (
         "jpeg-not-jpeg",
         _edit(("rgb",), {"encoding": "jpeg", "width": 4, "height": 2, "data": PNG}),
         "expected jpeg file bytes",
+        WireReason.BAD_IMAGE,
     ),
-    ("rgb-field-missing", _edit(("rgb", "height"), delete=True), "missing field"),
-    ("bodies-not-a-list", _edit(("bodies",), {}), "bodies: expected list"),
-    ("too-many-bodies", lambda o: {**o, "bodies": o["bodies"] * (MAX_BODIES + 1)}, "at most 6"),
-    ("body-not-a-map", _edit(("bodies",), [1]), r"bodies\[0\]: expected a map"),
-    ("body-id-missing", _edit((*B0, "id"), delete=True), "missing field"),
-    ("body-id-an-int", _edit((*B0, "id"), 5), "id: expected str"),
-    ("body-id-empty", _edit((*B0, "id"), ""), "body id: expected a string"),
-    ("joints-short", _edit((*B0, "joints"), _f32(24, 3)), "expected 300 bytes .25 x 3 float32"),
-    ("joints-as-list", _edit((*B0, "joints"), [0.0] * 75), "joints: expected bytes"),
-    ("joints-nan", _edit((*B0, "joints"), _f32(25, 3, fill=float("nan"))), "finite numbers"),
-    ("joints-inf", _edit((*B0, "joints"), _f32(25, 3, fill=float("inf"))), "finite numbers"),
-    ("pixels-long", _edit((*B0, "pixels"), _f32(25, 3)), "expected 200 bytes"),
-    ("pixels-nan", _edit((*B0, "pixels"), _f32(25, 2, fill=float("nan"))), "finite numbers"),
-    ("tracked-short", _edit((*B0, "tracked"), bytes(24)), "expected 25 bytes"),
-    ("tracked-state-3", _edit((*B0, "tracked"), bytes([3] * 25)), r"states 0, 1 or 2, got \[3\]"),
-    ("body-unknown-field", _edit((*B0, "confidence"), 1.0), "unknown field"),
-    ("calibration-id-int", _edit(("calibration_id",), 3), "calibration_id: expected str"),
+    (
+        "rgb-field-missing",
+        _edit(("rgb", "height"), delete=True),
+        "missing field",
+        WireReason.MISSING_FIELD,
+    ),
+    ("bodies-not-a-list", _edit(("bodies",), {}), "bodies: expected list", WireReason.BAD_TYPE),
+    (
+        "too-many-bodies",
+        lambda o: {**o, "bodies": o["bodies"] * (MAX_BODIES + 1)},
+        "at most 6",
+        WireReason.TOO_LARGE,
+    ),
+    (
+        "body-not-a-map",
+        _edit(("bodies",), [1]),
+        r"bodies\[0\]: expected a map",
+        WireReason.BAD_TYPE,
+    ),
+    ("body-id-missing", _edit((*B0, "id"), delete=True), "missing field", WireReason.MISSING_FIELD),
+    ("body-id-an-int", _edit((*B0, "id"), 5), "id: expected str", WireReason.BAD_TYPE),
+    ("body-id-empty", _edit((*B0, "id"), ""), "body id: expected a string", WireReason.INVALID),
+    (
+        "joints-short",
+        _edit((*B0, "joints"), _f32(24, 3)),
+        "expected 300 bytes .25 x 3 float32",
+        WireReason.BAD_SHAPE,
+    ),
+    (
+        "joints-as-list",
+        _edit((*B0, "joints"), [0.0] * 75),
+        "joints: expected bytes",
+        WireReason.BAD_TYPE,
+    ),
+    (
+        "joints-nan",
+        _edit((*B0, "joints"), _f32(25, 3, fill=float("nan"))),
+        "finite numbers",
+        WireReason.NON_FINITE,
+    ),
+    (
+        "joints-inf",
+        _edit((*B0, "joints"), _f32(25, 3, fill=float("inf"))),
+        "finite numbers",
+        WireReason.NON_FINITE,
+    ),
+    (
+        "pixels-long",
+        _edit((*B0, "pixels"), _f32(25, 3)),
+        "expected 200 bytes",
+        WireReason.BAD_SHAPE,
+    ),
+    (
+        "pixels-nan",
+        _edit((*B0, "pixels"), _f32(25, 2, fill=float("nan"))),
+        "finite numbers",
+        WireReason.NON_FINITE,
+    ),
+    (
+        "tracked-short",
+        _edit((*B0, "tracked"), bytes(24)),
+        "expected 25 bytes",
+        WireReason.BAD_SHAPE,
+    ),
+    (
+        "tracked-state-3",
+        _edit((*B0, "tracked"), bytes([3] * 25)),
+        r"states 0, 1 or 2, got \[3\]",
+        WireReason.INVALID,
+    ),
+    (
+        "body-unknown-field",
+        _edit((*B0, "confidence"), 1.0),
+        "unknown field",
+        WireReason.UNKNOWN_FIELD,
+    ),
+    (
+        "calibration-id-int",
+        _edit(("calibration_id",), 3),
+        "calibration_id: expected str",
+        WireReason.BAD_TYPE,
+    ),
 ]
 
 
 @pytest.mark.parametrize(
-    ("mutate", "message"),
-    [pytest.param(m, msg, id=name) for name, m, msg in FRAME_REJECTIONS],
+    ("mutate", "message", "reason"),
+    [pytest.param(m, msg, r, id=name) for name, m, msg, r in FRAME_REJECTIONS],
 )
-def test_malformed_frames_are_refused_with_a_clear_message(mutate, message) -> None:
-    with pytest.raises(WireError, match=message):
+def test_malformed_frames_are_refused_with_a_clear_message_and_reason(
+    mutate, message, reason
+) -> None:
+    with pytest.raises(WireError, match=message) as info:
         decode_frame(_pack(mutate(good_frame_map())))
+    assert info.value.reason is reason
 
 
 GOOD_FRAME = _pack(good_frame_map())
 
 
+T, BT = WireReason.TRUNCATED, WireReason.BAD_TYPE
+
+
 @pytest.mark.parametrize(
-    ("payload", "message"),
+    ("payload", "message", "reason"),
     [
-        pytest.param(GOOD_FRAME[:-10], "not a complete msgpack", id="truncated"),
-        pytest.param(GOOD_FRAME + b"\x00", "not a complete msgpack", id="trailing-bytes"),
-        pytest.param(b"", "not a complete msgpack", id="empty"),
-        pytest.param(b"\xc1", "not a complete msgpack", id="reserved-byte"),
-        pytest.param(b'{"v": 1}', "msgpack", id="json-text"),
-        pytest.param(_pack([1, 2]), "expected a msgpack map, got list", id="array"),
-        pytest.param(bytes(MAX_FRAME_BYTES + 1), "exceeds", id="over-size-cap"),
-        pytest.param("text", "expected bytes, got str", id="str-not-bytes"),
+        pytest.param(GOOD_FRAME[:-10], "not a complete msgpack", T, id="truncated"),
+        pytest.param(GOOD_FRAME + b"\x00", "not a complete msgpack", T, id="trailing-bytes"),
+        pytest.param(b"", "not a complete msgpack", T, id="empty"),
+        pytest.param(b"\xc1", "not a complete msgpack", T, id="reserved-byte"),
+        pytest.param(b'{"v": 1}', "msgpack", None, id="json-text"),
+        pytest.param(_pack([1, 2]), "expected a msgpack map, got list", BT, id="array"),
+        pytest.param(bytes(MAX_FRAME_BYTES + 1), "exceeds", WireReason.TOO_LARGE, id="over-size"),
+        pytest.param("text", "expected bytes, got str", BT, id="str-not-bytes"),
     ],
 )
-def test_payloads_that_are_not_v1_messages_are_refused(payload, message) -> None:
-    with pytest.raises(WireError, match=message):
+def test_payloads_that_are_not_v1_messages_are_refused(payload, message, reason) -> None:
+    with pytest.raises(WireError, match=message) as info:
         decode_frame(payload)
+    assert reason is None or info.value.reason is reason
 
 
 JOINT_REJECTIONS = [
-    ("wrong-version", _edit(("v",), 0), "schema version 1"),
-    ("n-missing", _edit(("n",), delete=True), "missing field"),
-    ("tau-ext-missing", _edit(("tau_ext",), delete=True), "missing field"),
-    ("unknown-field", _edit(("tau",), b""), "unknown field"),
-    ("n-zero", _edit(("n",), 0), "1..2000 samples"),
-    ("n-huge", _edit(("n",), MAX_JOINT_SAMPLES + 1), "1..2000 samples"),
-    ("n-disagrees-with-t", _edit(("n",), 4), r"t: expected 32 bytes .4 float64"),
-    ("q-6-dof", _edit(("q",), _f32(3, 6)), r"q: expected 84 bytes .3 x 7 float32"),
-    ("dq-as-list", _edit(("dq",), [0.0] * 21), "dq: expected bytes"),
-    ("tau-j-nan", _edit(("tau_j",), _f32(3, 7, fill=float("nan"))), "finite numbers"),
-    ("tau-ext-inf", _edit(("tau_ext",), _f32(3, 7, fill=float("-inf"))), "finite numbers"),
-    ("t-nan", _edit(("t",), struct.pack("<3d", 1.0, float("nan"), 3.0)), "finite numbers"),
-    ("t-backwards", _edit(("t",), struct.pack("<3d", 1.0, 3.0, 2.0)), "strictly increasing"),
-    ("t-repeated", _edit(("t",), struct.pack("<3d", 1.0, 1.0, 2.0)), "strictly increasing"),
-    ("t-negative", _edit(("t",), struct.pack("<3d", -3.0, -2.0, -1.0)), ">= 0"),
-    ("seq-float", _edit(("seq",), 1.0), "seq: expected int"),
+    ("wrong-version", _edit(("v",), 0), "schema version 1", WireReason.BAD_VERSION),
+    ("n-missing", _edit(("n",), delete=True), "missing field", WireReason.MISSING_FIELD),
+    (
+        "tau-ext-missing",
+        _edit(("tau_ext",), delete=True),
+        "missing field",
+        WireReason.MISSING_FIELD,
+    ),
+    ("unknown-field", _edit(("tau",), b""), "unknown field", WireReason.UNKNOWN_FIELD),
+    ("n-zero", _edit(("n",), 0), "1..2000 samples", WireReason.INVALID),
+    ("n-huge", _edit(("n",), MAX_JOINT_SAMPLES + 1), "1..2000 samples", WireReason.TOO_LARGE),
+    (
+        "n-disagrees-with-t",
+        _edit(("n",), 4),
+        r"t: expected 32 bytes .4 float64",
+        WireReason.BAD_SHAPE,
+    ),
+    (
+        "q-6-dof",
+        _edit(("q",), _f32(3, 6)),
+        r"q: expected 84 bytes .3 x 7 float32",
+        WireReason.BAD_SHAPE,
+    ),
+    ("dq-as-list", _edit(("dq",), [0.0] * 21), "dq: expected bytes", WireReason.BAD_TYPE),
+    (
+        "tau-j-nan",
+        _edit(("tau_j",), _f32(3, 7, fill=float("nan"))),
+        "finite numbers",
+        WireReason.NON_FINITE,
+    ),
+    (
+        "tau-ext-inf",
+        _edit(("tau_ext",), _f32(3, 7, fill=float("-inf"))),
+        "finite numbers",
+        WireReason.NON_FINITE,
+    ),
+    (
+        "t-nan",
+        _edit(("t",), struct.pack("<3d", 1.0, float("nan"), 3.0)),
+        "finite numbers",
+        WireReason.NON_FINITE,
+    ),
+    (
+        "t-backwards",
+        _edit(("t",), struct.pack("<3d", 1.0, 3.0, 2.0)),
+        "strictly increasing",
+        WireReason.INVALID,
+    ),
+    (
+        "t-repeated",
+        _edit(("t",), struct.pack("<3d", 1.0, 1.0, 2.0)),
+        "strictly increasing",
+        WireReason.INVALID,
+    ),
+    ("t-negative", _edit(("t",), struct.pack("<3d", -3.0, -2.0, -1.0)), ">= 0", WireReason.INVALID),
+    ("seq-float", _edit(("seq",), 1.0), "seq: expected int", WireReason.BAD_TYPE),
 ]
 
 
 @pytest.mark.parametrize(
-    ("mutate", "message"),
-    [pytest.param(m, msg, id=name) for name, m, msg in JOINT_REJECTIONS],
+    ("mutate", "message", "reason"),
+    [pytest.param(m, msg, r, id=name) for name, m, msg, r in JOINT_REJECTIONS],
 )
-def test_malformed_joint_batches_are_refused_with_a_clear_message(mutate, message) -> None:
-    with pytest.raises(WireError, match=message):
+def test_malformed_joint_batches_are_refused_with_a_clear_message_and_reason(
+    mutate, message, reason
+) -> None:
+    with pytest.raises(WireError, match=message) as info:
         decode_joints(_pack(mutate(good_joints_map())))
+    assert info.value.reason is reason
 
 
 def test_good_joint_map_decodes_to_the_values_written() -> None:
@@ -442,7 +600,7 @@ def test_public_surface_is_pinned() -> None:
     assert set(shared.wire.__all__) == {
         "DEPTH_ENCODINGS", "MAX_BODIES", "MAX_CALIBRATION_BYTES", "MAX_FRAME_BYTES",
         "MAX_IMAGE_SIDE", "MAX_JOINTS_BYTES", "MAX_JOINT_SAMPLES", "RGB_ENCODINGS", "ROBOT_DOF",
-        "SCHEMA_VERSION", "Body", "Frame", "Image", "JointSamples", "WireError",
+        "SCHEMA_VERSION", "Body", "Frame", "Image", "JointSamples", "WireError", "WireReason",
         "decode_calibration", "decode_frame", "decode_joints", "encode_calibration",
         "encode_frame", "encode_joints",
     }  # fmt: skip
