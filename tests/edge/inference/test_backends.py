@@ -159,6 +159,16 @@ def test_the_input_guard_is_the_same_on_both_backends(tmp_path, backend):
         models.contact.run(window=np.zeros((1, 200, 28)))
     with pytest.raises(ModelError, match="input 'skeleton' missing"):
         models.fusion.run(rgb=np.zeros((1, 3, 15, 64, 32), np.uint8))
+    with pytest.raises(ModelError, match="input 'rgb': got dtype float32, expected uint8"):
+        models.fusion.run(
+            rgb=np.zeros((1, 3, 15, 64, 32), np.float32),
+            skeleton=np.zeros((1, 3, 50, 25, 2), np.float32),
+        )
+    with pytest.raises(ModelError, match="got batch 2"):
+        models.fusion.run(
+            rgb=np.zeros((1, 3, 15, 64, 32), np.uint8),
+            skeleton=np.zeros((2, 3, 50, 25, 2), np.float32),
+        )
     with pytest.raises(ModelError, match="got an empty batch"):
         models.contact.run(window=np.zeros((0, 200, 28), np.float32))
 

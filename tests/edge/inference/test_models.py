@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from edge.errors import ConfigError, ManifestError, ModelError
+from edge.errors import ConfigError, ManifestError
 from edge.inference.models import ModelSet
 from tests.edge.support.onnx_models import write_model_dir
 
@@ -132,36 +132,3 @@ def test_a_missing_model_or_directory_is_a_config_error(tmp_path):
     (tmp_path / "contact.json").unlink()
     with pytest.raises(ConfigError, match=r"no contact\.json"):
         ModelSet.load(tmp_path, **SETTINGS)
-
-
-def test_the_input_guard_says_what_it_got_and_what_it_expected(tmp_path):
-    models = ModelSet.load(write_model_dir(tmp_path), **SETTINGS)
-    with pytest.raises(ModelError, match=r"got shape \[1, 100, 28\], expected \['B', 200, 28\]"):
-        models.contact.run(window=np.zeros((1, 100, 28), np.float32))
-    with pytest.raises(ModelError, match="got dtype float64, expected float32"):
-        models.contact.run(window=np.zeros((1, 200, 28)))
-    with pytest.raises(ModelError, match="input 'skeleton' missing"):
-        models.fusion.run(rgb=np.zeros((1, 3, 15, 64, 32), np.uint8))
-    with pytest.raises(ModelError, match="input 'rgb': got dtype float32, expected uint8"):
-        models.fusion.run(
-            rgb=np.zeros((1, 3, 15, 64, 32), np.float32),
-            skeleton=np.zeros((1, 3, 50, 25, 2), np.float32),
-        )
-    with pytest.raises(ModelError, match="got batch 2"):
-        models.fusion.run(
-            rgb=np.zeros((1, 3, 15, 64, 32), np.uint8),
-            skeleton=np.zeros((2, 3, 50, 25, 2), np.float32),
-        )
-
-
-def test_a_corrupt_onnx_file_is_a_model_error_with_the_cause_kept(tmp_path):
-    from edge.inference.manifest import sha256_file
-
-    write_model_dir(tmp_path)
-    (tmp_path / "contact.onnx").write_bytes(b"not an onnx file")
-    manifest = json.loads((tmp_path / "contact.json").read_text())
-    manifest["onnx_sha256"] = sha256_file(tmp_path / "contact.onnx")
-    (tmp_path / "contact.json").write_text(json.dumps(manifest))
-    with pytest.raises(ModelError, match="cannot load") as info:
-        ModelSet.load(tmp_path, **SETTINGS)
-    assert info.value.__cause__ is not None
