@@ -9,6 +9,7 @@ recordings beside the repository) are checked where that folder exists.
 
 from __future__ import annotations
 
+import ast
 import re
 from pathlib import Path
 
@@ -57,7 +58,20 @@ def _is_key(path: str) -> bool:
 
 
 def _defines(source: str, name: str) -> bool:
-    return re.search(rf"\b{re.escape(name)}\b", source) is not None
+    """Whether a module's top level defines or imports ``name`` (code, not its docstring)."""
+    names: set[str] = set()
+    for node in ast.parse(source).body:
+        if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
+            names.add(node.name)
+        elif isinstance(node, ast.Assign | ast.AnnAssign):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            for target in targets:
+                for leaf in ast.walk(target):
+                    if isinstance(leaf, ast.Name):
+                        names.add(leaf.id)
+        elif isinstance(node, ast.Import | ast.ImportFrom):
+            names.update((a.asname or a.name).split(".")[0] for a in node.names)
+    return name in names
 
 
 def _module_problems(doc: Path, text: str) -> list[str]:
