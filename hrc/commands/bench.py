@@ -12,9 +12,9 @@ import importlib
 TARGETS = {
     "cloud": "cloud.bench",
     "dashboard": "cloud.dashboard.bench",
-    "edge": "edge.bench",
+    "edge": "edge.benchmarks.runtime",
     "models": "edge.train.bench",
-    "preprocess": "edge.preprocess.bench",
+    "preprocess": "edge.benchmarks.preprocess",
 }
 
 

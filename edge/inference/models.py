@@ -1,0 +1,215 @@
+"""The edge's three models behind one of two inference backends, checked against what the edge
+feeds.
+
+A model directory holds ``fusion.onnx``/``fusion.json``, ``safety.onnx``/``safety.json`` and
+``contact.onnx``/``contact.json`` (written by ``hrc export``; ``edge.inference.manifest``). Loading:
+
+1. each manifest is read and its ONNX file's sha256 verified;
+2. the model-shaped parameters (N, N_s, M, crop size, safety frames, W) are taken from the
+   manifests (``edge.inference.shapes.ModelShapes``); settings that name one must agree
+   (``ConfigError`` otherwise);
+3. ``Manifest.check_matches`` compares each manifest with what this edge will feed
+   (``expected_specs``: input shapes and dtypes, labels in ``shared.vocab`` order, the
+   architecture version, the preprocessing the feeder relies on) and raises
+   ``ManifestError`` on any difference;
+4. the ONNX file is opened by the chosen backend (``edge.inference.backends``: ``onnxruntime``, the
+   default and the fallback, or ``openvino``) with explicit threads, and its real
+   input/output names are checked against the manifest.
+
+``OnnxModel.run`` guards its inputs (dtype, rank, per-sample shape: "got X,
+expected Y", raised as ``ModelError``) whatever the backend, and each backend translates its
+exceptions into ``ModelError`` with the original as ``__cause__``. The batch axis is free, so
+ticks of several cameras that are due together run as one call (``edge.pipeline.predictor`` stacks
+them).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from edge.errors import ConfigError, ManifestError, ModelError
+from edge.inference.backends import open_session
+from edge.inference.manifest import Manifest, load_manifest
+from edge.inference.shapes import ModelShapes, check_overrides, expected_specs
+
+__all__ = ["MODEL_NAMES", "ModelSet", "OnnxModel"]
+
+log = logging.getLogger(__name__)
+
+MODEL_NAMES = ("fusion", "safety", "contact")
+
+
+class OnnxModel:
+    """One model: its manifest, its backend session and the input guard."""
+
+    def __init__(
+        self,
+        manifest: Manifest,
+        onnx_path: Path,
+        *,
+        threads: int,
+        backend: str = "onnxruntime",
+        ov_hint: str = "fp32",
+    ) -> None:
+        self.manifest = manifest
+        self.name = manifest.name
+        self.session = open_session(
+            onnx_path, name=self.name, threads=threads, backend=backend, ov_hint=ov_hint
+        )
+        have_in = sorted(self.session.input_names)
+        want_in = sorted(s.name for s in manifest.inputs)
+        have_out = self.session.output_names
+        if have_in != want_in:
+            raise ManifestError(
+                f"{self.name}: the ONNX graph has inputs {have_in}, the manifest says {want_in}"
+            )
+        if "probs" not in have_out:
+            raise ManifestError(f"{self.name}: the ONNX graph has outputs {have_out}, no 'probs'")
+        self._specs = {s.name: s for s in manifest.inputs}
+        self.labels = list(manifest.labels)
+
+    @property
+    def backend(self) -> str:
+        """The backend and its precision hint, e.g. ``onnxruntime`` or ``openvino bf16``."""
+        hint = self.session.hint
+        return self.session.backend if hint is None else f"{self.session.backend} {hint}"
+
+    def run(self, **inputs: np.ndarray) -> np.ndarray:
+        """``probs`` [B, classes] for a batch; every input must have the same B."""
+        batch = None
+        for name, spec in self._specs.items():
+            if name not in inputs:
+                raise ModelError(f"{self.name}: input {name!r} missing, got {sorted(inputs)}")
+            array = inputs[name]
+            expected = ["B", *spec.shape[1:]]
+            if not isinstance(array, np.ndarray) or array.dtype != np.dtype(spec.dtype):
+                got = array.dtype if isinstance(array, np.ndarray) else type(array).__name__
+                raise ModelError(
+                    f"{self.name} input {name!r}: got dtype {got}, expected {spec.dtype}"
+                )
+            if array.ndim != len(spec.shape) or list(array.shape[1:]) != list(spec.shape[1:]):
+                raise ModelError(
+                    f"{self.name} input {name!r}: got shape {list(array.shape)}, "
+                    f"expected {expected}"
+                )
+            if batch is None:
+                batch = array.shape[0]
+            elif array.shape[0] != batch:
+                raise ModelError(
+                    f"{self.name} input {name!r}: got batch {array.shape[0]}, other inputs "
+                    f"have {batch}"
+                )
+        if not batch:
+            raise ModelError(f"{self.name}: got an empty batch, expected at least one sample")
+        extra = set(inputs) - set(self._specs)
+        if extra:
+            raise ModelError(f"{self.name}: unexpected inputs {sorted(extra)}")
+        (probs,) = self.session.run(inputs, ["probs"])
+        probs = np.asarray(probs, dtype=np.float32)
+        if probs.shape != (batch, len(self.labels)):
+            raise ModelError(
+                f"{self.name}: output probs has shape {list(probs.shape)}, expected "
+                f"[{batch}, {len(self.labels)}]"
+            )
+        return probs
+
+
+@dataclass
+class ModelSet:
+    """The three loaded models and the model-shaped parameters their manifests state."""
+
+    fusion: OnnxModel
+    safety: OnnxModel
+    contact: OnnxModel
+    shapes: ModelShapes
+
+    @property
+    def untrained(self) -> list[str]:
+        """Names of the models whose manifests say the weights are random."""
+        return [m.name for m in (self.fusion, self.safety, self.contact) if not m.manifest.trained]
+
+    def describe(self) -> dict[str, str]:
+        return {
+            m.name: f"{m.manifest.variant} arch v{m.manifest.architecture_version} "
+            f"{m.manifest.precision} on {m.backend}" + ("" if m.manifest.trained else " UNTRAINED")
+            for m in (self.fusion, self.safety, self.contact)
+        }
+
+    @classmethod
+    def load(
+        cls,
+        directory: Path,
+        *,
+        frames: int | None = None,
+        skeleton_frames: int | None = None,
+        max_bodies: int | None = None,
+        contact_window: int | None = None,
+        sample_rate_hz: float = 200.0,
+        threads: int = 2,
+        contact_threads: int = 1,
+        precision: str = "fp32",
+        backend: str = "onnxruntime",
+        ov_hint: str = "fp32",
+    ) -> ModelSet:
+        """Load and check all three models on ``backend`` (``onnxruntime`` or ``openvino``
+        with precision hint ``ov_hint``). The model-shaped parameters come from the
+        manifests; ``frames``, ``skeleton_frames``, ``max_bodies`` and ``contact_window``
+        are optional overrides that must agree (``ConfigError`` in one line otherwise).
+        ``ManifestError``/``ConfigError``/``ModelError`` say which file is wrong and how.
+        The manifests are checked before any backend is touched, so both backends refuse
+        the same directories with the same errors."""
+        directory = Path(directory)
+        if not directory.is_dir():
+            raise ConfigError(f"model directory {directory} does not exist")
+        manifests: dict[str, Manifest] = {}
+        suffix = ".json" if precision == "fp32" else f".{precision}.json"
+        for name in MODEL_NAMES:
+            path = directory / f"{name}{suffix}"
+            if not path.is_file():
+                raise ConfigError(
+                    f"model directory {directory} has no {path.name}; expected "
+                    f"{', '.join(n + suffix for n in MODEL_NAMES)} with their ONNX files "
+                    "(run hrc export)"
+                )
+            manifests[name] = load_manifest(path)
+            if manifests[name].precision != precision:
+                raise ManifestError(
+                    f"{path}: precision is {manifests[name].precision}, expected {precision}"
+                )
+        shapes = ModelShapes.of(manifests)
+        check_overrides(
+            shapes,
+            {
+                "frames": frames,
+                "skeleton_frames": skeleton_frames,
+                "max_bodies": max_bodies,
+                "contact_window": contact_window,
+            },
+        )
+        for name, spec in expected_specs(shapes, sample_rate_hz=sample_rate_hz).items():
+            manifests[name].check_matches(
+                name=spec.name,
+                labels=spec.labels,
+                inputs=spec.inputs,
+                dtypes=spec.dtypes,
+                architecture_version=spec.architecture_version,
+                preprocessing=spec.preprocessing,
+            )
+        models = {
+            name: OnnxModel(
+                manifests[name],
+                directory / manifests[name].onnx_file,
+                threads=contact_threads if name == "contact" else threads,
+                backend=backend,
+                ov_hint=ov_hint,
+            )
+            for name in MODEL_NAMES
+        }
+        loaded = cls(models["fusion"], models["safety"], models["contact"], shapes)
+        for name, text in loaded.describe().items():
+            log.info("model %s: %s", name, text)
+        return loaded

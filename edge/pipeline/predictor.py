@@ -1,0 +1,362 @@
+"""One camera tick -> one ``Prediction``: sampler, pre-processing, fusion + safety, contact.
+
+For each due camera (``edge.pipeline.ingest.TickRequest``):
+
+1. Algorithm 1 (``edge.sampler.select_indices``) picks N of the RGB history and N_s of the
+   skeleton history (15 and 50 for the ``full`` fusion model; every size comes from the
+   loaded manifests, ``ModelSet.shapes``), on the same tick (DESIGN.md section 5).
+2. The model inputs come from ``edge.preprocess.clips``: ``fusion_input`` (the skeleton
+   clip float32 [3, N_s, 25, M] with NTU normalisation and bodies ranked by motion; each
+   sampled frame cropped around slot 0, "the operator", with P1's alpha = 2 window,
+   resized to the fusion model's size, uint8 [3, N, H, W]) and ``safety_clip`` (the newest
+   3 frames, 320x180, every skeleton drawn on, uint8 [3, 3, 180, 320]). Images stay uint8:
+   the models normalise them in their graphs. Colour pixels of joints come from the frame
+   or from the calibration.
+3. Only the frames those builders index are decoded (``_DecodedHistory``), through a small
+   LRU, so a frame sampled again at the next tick is not decoded again; frames much larger
+   than the models need are decoded at 1/2, 1/4 or 1/8 size (``reduction``; JPEG scales in
+   the DCT domain, 3-4x faster than a full 1080p decode), their joints' pixels scaled alike.
+4. Cameras due together run as one batch per model (fusion, safety).
+5. The prediction: top action and safety state with their probabilities, the latest
+   contact result of the cell's robot(s) with P2 eq. (1) beside it, the operator's SpineBase
+   in world coordinates through the camera's calibration (null without calibration).
+
+No body in the newest frame: the camera cannot see the operator, which is P2's ``fail``
+state (blind spot or occlusion). The prediction says safety ``fail`` (confidence 1, a rule,
+not the model) and action null, and the models are not run for that camera. The cloud
+ignores one camera's ``fail`` while another sees the cell, and otherwise slows the robot:
+failing toward caution, never toward motion (DESIGN.md section 9).
+
+Prediction ids are ``{edge}:{boot}:{cell}:{camera}:{tick}``: deterministic, so a retry
+sends the same id (the cloud dedups), and ``boot`` (persisted in the spool, bumped at every
+start) keeps a restarted edge from reusing the ids of an earlier run.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import hashlib
+import logging
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime
+
+import numpy as np
+
+from edge.images import decode_rgb
+from edge.inference.models import ModelSet
+from edge.metrics import EdgeMetrics
+from edge.model_contract import SAFETY_FRAMES, SAFETY_HEIGHT, SAFETY_WIDTH
+from edge.pipeline.contact import ContactMonitor
+from edge.pipeline.ingest import FrameEntry, TickRequest
+from edge.preprocess.clips import FusionInput, fusion_input, safety_clip
+from edge.preprocess.errors import PreprocessError
+from edge.preprocess.projection import operator_position
+from edge.sampler import select_indices
+from shared.calibration import Calibration
+from shared.errors import HrcError
+from shared.messages import ActionEstimate, Prediction, SafetyEstimate
+from shared.vocab import Action, SafetyState
+from shared.wire import Body, WireError
+
+__all__ = ["Predictor", "prediction_id", "tick_fusion_input", "tick_safety_input"]
+
+log = logging.getLogger(__name__)
+_MAX_ID = 128
+
+
+def prediction_id(edge: str, boot: int, cell: str, camera: str, tick: int) -> str:
+    """The idempotency key of one tick's prediction (see the module doc)."""
+    pid = f"{edge}:{boot}:{cell}:{camera}:{tick}"
+    if len(pid) <= _MAX_ID:
+        return pid
+    # Ids are at most 64 characters each, so only extreme names get here: keep it unique.
+    digest = hashlib.sha256(f"{cell}/{camera}".encode()).hexdigest()[:16]
+    return f"{edge}:{boot}:{digest}:{tick}"
+
+
+@dataclass
+class _Prepared:
+    request: TickRequest
+    rgb: np.ndarray | None = None  # uint8 [3, N, H, W]
+    skeleton: np.ndarray | None = None  # float32 [3, N_s, 25, M]
+    safety: np.ndarray | None = None  # uint8 [3, 3, 180, 320]
+    operator: Body | None = None
+
+
+class Predictor:
+    """Turns due ticks into predictions; runs on the worker thread only (not thread-safe)."""
+
+    def __init__(
+        self,
+        models: ModelSet,
+        *,
+        contact: ContactMonitor | None,
+        metrics: EdgeMetrics,
+        edge_id: str,
+        boot: int,
+        decoded_cache: int | None = None,
+        decode_reduce: int | None = None,
+    ) -> None:
+        self.models = models
+        self.decode_reduce = decode_reduce
+        fusion, safety = models.shapes.fusion, models.shapes.safety
+        # Per camera: enough for one tick's frames (N sampled + the newest for safety).
+        self.decoded_cache = decoded_cache or fusion.frames + safety.frames
+        self._decoded: dict[tuple[str, str], collections.OrderedDict[int, FrameEntry]] = {}
+        self.contact = contact
+        self.metrics = metrics
+        self.edge_id = edge_id
+        self.boot = boot
+        self._actions = list(Action)
+        self._states = list(SafetyState)
+
+    # --- the tick ------------------------------------------------------------------------------
+    def run(self, requests: list[TickRequest]) -> list[Prediction]:
+        """One prediction per request, in request order. A camera whose pre-processing fails
+        is counted (``tick_errors{reason="preprocess"}``), logged and left out; the other
+        cameras of the batch still get theirs. A model failure raises ``ModelError``."""
+        started = time.perf_counter()
+        prepared = []
+        for r in requests:
+            try:
+                prepared.append(self._prepare(r))
+            except HrcError as exc:
+                self.metrics.tick_errors.labels(reason="preprocess").inc()
+                log.error("tick %d of %s/%s skipped: %s", r.tick, r.cell, r.camera, exc)
+        seen = [p for p in prepared if p.rgb is not None]
+        actions: list[ActionEstimate | None] = [None] * len(prepared)
+        states: list[SafetyEstimate | None] = [
+            SafetyEstimate(label=SafetyState.FAIL, confidence=1.0)
+        ] * len(prepared)
+        if seen:
+            fusion = self._timed(
+                "fusion",
+                lambda: self.models.fusion.run(
+                    rgb=np.stack([p.rgb for p in seen]),
+                    skeleton=np.stack([p.skeleton for p in seen]),
+                ),
+            )
+            safety = self._timed(
+                "safety", lambda: self.models.safety.run(frames=np.stack([p.safety for p in seen]))
+            )
+            rows = {id(p): i for i, p in enumerate(seen)}
+            for k, p in enumerate(prepared):
+                i = rows.get(id(p))
+                if i is None:
+                    continue
+                a, s = int(np.argmax(fusion[i])), int(np.argmax(safety[i]))
+                actions[k] = ActionEstimate(label=self._actions[a], confidence=_prob(fusion[i][a]))
+                states[k] = SafetyEstimate(label=self._states[s], confidence=_prob(safety[i][s]))
+        out = [self._prediction(p, actions[k], states[k]) for k, p in enumerate(prepared)]
+        self.metrics.tick_seconds.observe(time.perf_counter() - started)
+        return out
+
+    def _timed(self, model: str, call: Callable[[], np.ndarray]) -> np.ndarray:
+        started = time.perf_counter()
+        try:
+            return call()
+        finally:
+            self.metrics.inference_seconds.labels(model=model).observe(
+                time.perf_counter() - started
+            )
+
+    def _prediction(
+        self, p: _Prepared, action: ActionEstimate | None, safety: SafetyEstimate | None
+    ) -> Prediction:
+        r = p.request
+        newest = r.frames[-1]
+        contact, threshold = (None, None)
+        if self.contact is not None:
+            contact, threshold = self.contact.latest(r.cell)
+        position = None
+        if p.operator is not None and r.calibration is not None:
+            try:
+                world = operator_position(p.operator.joints, p.operator.tracked, r.calibration)
+            except PreprocessError as exc:
+                log.warning("operator position of %s/%s: %s", r.cell, r.camera, exc)
+                world = None
+            if world is not None and np.isfinite(world).all():
+                position = (float(world[0]), float(world[1]), float(world[2]))
+        self.metrics.ticks.labels(r.camera).inc()
+        self.metrics.predictions.labels(r.camera).inc()
+        return Prediction(
+            id=prediction_id(self.edge_id, self.boot, r.cell, r.camera, r.tick),
+            cell_id=r.cell,
+            camera_id=r.camera,
+            edge_id=self.edge_id,
+            captured_at=datetime.fromtimestamp(newest.t, UTC),
+            action=action,
+            safety=safety,
+            contact=contact,
+            operator_position=position,
+            contact_threshold=threshold,
+        )
+
+    # --- pre-processing ---------------------------------------------------------------------
+    def reduction(self, entry: FrameEntry) -> int:
+        """Decode frames at 1/f of their size when they are much larger than the models need:
+        the largest f in 1, 2, 4, 8 that keeps the image at least four fusion crops high (a
+        person a quarter of the frame high keeps full resolution) and at least the safety
+        input high. A fixed ``decode_reduce`` overrides it (1: always full size)."""
+        w, h = entry.rgb.width, entry.rgb.height
+        if self.decode_reduce is not None:
+            f = self.decode_reduce
+        else:
+            need = max(4 * self.models.shapes.fusion.height, self.models.shapes.safety.height)
+            f = next((f for f in (8, 4, 2) if h // f >= need), 1)
+        while f > 1 and min(w, h) < 8 * f:
+            f //= 2
+        return f
+
+    def _bodies_at_scale(self, entry: FrameEntry) -> tuple[Body, ...]:
+        """The frame's bodies with their colour pixels in the reduced image's coordinates."""
+        f = self.reduction(entry)
+        if f == 1 or not any(b.pixels is not None for b in entry.bodies):
+            return entry.bodies
+        key = ("bodies", f)
+        if key not in entry.cache:
+            entry.cache[key] = tuple(
+                b
+                if b.pixels is None
+                else dataclasses.replace(b, pixels=(np.asarray(b.pixels) + 0.5) / f - 0.5)
+                for b in entry.bodies
+            )
+        return entry.cache[key]
+
+    def _prepare(self, r: TickRequest) -> _Prepared:
+        prepared = _Prepared(request=r)
+        if not r.frames[-1].bodies:
+            return prepared  # nobody in view: safety fail, no model run (module doc)
+        started = time.perf_counter()
+        f, s = self.models.shapes.fusion, self.models.shapes.safety
+        images = _DecodedHistory(r, self)
+        bodies = [self._bodies_at_scale(entry) for entry in r.frames]
+        fusion = tick_fusion_input(
+            images,
+            bodies,
+            r.skeletons,
+            frames=f.frames,
+            skeleton_frames=f.skeleton_frames,
+            persons=f.persons,
+            size=(f.height, f.width),
+            calibration=r.calibration,
+        )
+        prepared.safety = tick_safety_input(
+            images, bodies, frames=s.frames, size=(s.height, s.width), calibration=r.calibration
+        )
+        prepared.rgb, prepared.skeleton = fusion.rgb, fusion.skeleton
+        operator_id = fusion.body_ids[0] if fusion.body_ids else None
+        prepared.operator = _find(r.frames[-1].bodies, operator_id) or r.frames[-1].bodies[0]
+        self.metrics.preprocess_seconds.observe(time.perf_counter() - started)
+        return prepared
+
+
+def tick_fusion_input(
+    images: Sequence[np.ndarray],
+    bodies: Sequence[Sequence[Body]],
+    skeletons: Sequence[Sequence[Body]],
+    *,
+    frames: int,
+    skeleton_frames: int,
+    persons: int,
+    size: tuple[int, int],
+    calibration: Calibration | None,
+) -> FusionInput:
+    """The fusion input of one tick: Algorithm 1 picks ``frames`` (N) of the RGB history and
+    ``skeleton_frames`` (N_s) of the skeleton history, then ``fusion_input`` crops (``size``
+    is (height, width)) and builds the skeleton clip of ``persons`` (M) bodies: ``rgb`` uint8
+    [3, N, H, W] (the model normalises it), ``skeleton`` float32 [3, N_s, 25, M] (NTU
+    normalisation). The one path the predictor, int8 calibration
+    (``edge.train.calibration_data``) and training take."""
+    height, width = size
+    return fusion_input(
+        images,
+        bodies,
+        skeletons,
+        rgb_indices=select_indices(len(images), frames),
+        skeleton_indices=select_indices(len(skeletons), skeleton_frames),
+        width=width,
+        height=height,
+        calibration=calibration,
+        persons=persons,
+    )
+
+
+def tick_safety_input(
+    images: Sequence[np.ndarray],
+    bodies: Sequence[Sequence[Body]],
+    *,
+    frames: int = SAFETY_FRAMES,
+    size: tuple[int, int] = (SAFETY_HEIGHT, SAFETY_WIDTH),
+    calibration: Calibration | None,
+) -> np.ndarray:
+    """The safety input of one tick: the newest ``frames`` frames of the history (the oldest
+    repeated while fewer exist), resized to ``size`` (height, width), skeletons drawn on:
+    uint8 ``[3, frames, height, width]`` (P2: [3, 3, 180, 320]; the model normalises it)."""
+    newest = list(range(len(images)))[-frames:]
+    newest = [newest[0]] * (frames - len(newest)) + newest  # warm-up: repeat
+    return safety_clip(
+        [images[i] for i in newest],
+        [bodies[i] for i in newest],
+        calibration=calibration,
+        width=size[1],
+        height=size[0],
+    )
+
+
+class _DecodedHistory(Sequence[np.ndarray]):
+    """A camera's RGB history as pixels, decoded on first access (only the sampled frames
+    are). Decoded pixels stay on the frame while it is in its camera's LRU of
+    ``decoded_cache`` frames (default N + 3, one tick's worth), so a frame sampled again at
+    the next tick is not decoded twice; the LRU bounds the memory (a 1080p frame is 6 MB).
+    A frame that cannot be decoded is counted once (``frames_dropped{reason="bad_image"}``)
+    and stands in as black."""
+
+    def __init__(self, request: TickRequest, predictor: Predictor) -> None:
+        self._r = request
+        self._p = predictor
+
+    def __len__(self) -> int:
+        return len(self._r.frames)
+
+    def __getitem__(self, index):  # type: ignore[override]  # ints only, as the builders use
+        entry: FrameEntry = self._r.frames[index]
+        lru = self._p._decoded.setdefault((self._r.cell, self._r.camera), collections.OrderedDict())
+        pixels = entry.cache.get("pixels")
+        if pixels is not None:
+            lru.move_to_end(id(entry))
+            return pixels
+        pixels = entry.cache["pixels"] = self._decode(entry)
+        lru[id(entry)] = entry  # the LRU holds the entry, so its id stays unique meanwhile
+        while len(lru) > self._p.decoded_cache:
+            _, old = lru.popitem(last=False)
+            old.cache.pop("pixels", None)
+        return pixels
+
+    def _decode(self, entry: FrameEntry) -> np.ndarray:
+        r, metrics = self._r, self._p.metrics
+        try:
+            image = decode_rgb(entry.rgb, self._p.reduction(entry))
+        except WireError as exc:
+            if "bad" not in entry.cache:
+                entry.cache["bad"] = True
+                metrics.frames_dropped.labels(reason="bad_image").inc()
+                log.warning("frame %s of %s/%s: %s", entry.seq, r.cell, r.camera, exc)
+            f = self._p.reduction(entry)
+            return np.zeros((entry.rgb.height // f, entry.rgb.width // f, 3), np.uint8)
+        metrics.images_decoded.labels(r.camera).inc()
+        return image
+
+
+def _find(bodies: tuple[Body, ...], body_id: str | None) -> Body | None:
+    for body in bodies:
+        if body.id == body_id:
+            return body
+    return None
+
+
+def _prob(value: float) -> float:
+    return float(np.clip(value, 0.0, 1.0))

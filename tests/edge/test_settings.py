@@ -1,0 +1,110 @@
+"""Edge settings: HRC_ environment, flags over env, lists, validation, no default secret."""
+
+from __future__ import annotations
+
+import pytest
+from pydantic import ValidationError
+
+from edge.settings import DEFAULT_CONTACT_THRESHOLDS, EdgeSettings
+
+REQUIRED = {"models": "m", "cloud_url": "http://cloud:8080", "cloud_token": "t"}
+
+
+@pytest.fixture(autouse=True)
+def clean_env(monkeypatch):
+    import os
+
+    for key in list(os.environ):
+        if key.startswith("HRC_"):
+            monkeypatch.delenv(key)
+
+
+def test_every_setting_comes_from_the_hrc_environment(monkeypatch):
+    monkeypatch.setenv("HRC_MODELS", "/models")
+    monkeypatch.setenv("HRC_CLOUD_URL", "http://cloud:8080/")
+    monkeypatch.setenv("HRC_CLOUD_TOKEN", "secret")
+    monkeypatch.setenv("HRC_ZENOH_CONNECT", "tcp/10.0.0.5:7447, tcp/10.0.0.6:7447")
+    monkeypatch.setenv("HRC_CELLS", "cell-1,cell-2")
+    monkeypatch.setenv("HRC_CONTACT_THRESHOLDS", "1,2,3,4,5,6,7")
+    monkeypatch.setenv("HRC_HTTP_PORT", "9200")
+    s = EdgeSettings()
+    assert str(s.models) == "/models"
+    assert s.cloud_url == "http://cloud:8080"
+    assert s.cloud_token.get_secret_value() == "secret"
+    assert s.zenoh_connect == ["tcp/10.0.0.5:7447", "tcp/10.0.0.6:7447"]
+    assert s.cells == ["cell-1", "cell-2"]
+    assert s.contact_thresholds == [1, 2, 3, 4, 5, 6, 7]
+    assert s.http_port == 9200
+
+
+def test_an_explicit_value_wins_over_the_environment(monkeypatch):
+    monkeypatch.setenv("HRC_EDGE_ID", "from-env")
+    assert EdgeSettings(**REQUIRED, edge_id="from-flag").edge_id == "from-flag"
+
+
+def test_the_cloud_token_has_no_default_and_is_not_printed():
+    with pytest.raises(ValidationError, match="cloud_token"):
+        EdgeSettings(models="m", cloud_url="http://c:1")
+    shown = repr(EdgeSettings(**{**REQUIRED, "cloud_token": "s3cr3t-value"}))
+    assert "s3cr3t-value" not in shown
+
+
+def test_model_shaped_values_default_to_the_manifests_and_the_rest_follow_the_papers():
+    s = EdgeSettings(**REQUIRED)
+    # None: the loaded manifests say (edge.inference.shapes); stride None: N of the model.
+    assert (s.frames, s.skeleton_frames, s.max_bodies, s.contact_window) == (None,) * 4
+    assert s.stride is None
+    assert s.contact_stride == 10
+    assert s.contact_thresholds == list(DEFAULT_CONTACT_THRESHOLDS)
+    assert EdgeSettings(**REQUIRED, stride=5, frames=15).stride == 5
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "message"),
+    [
+        ("contact_thresholds", [1.0] * 6, "7 finite positive"),
+        ("contact_thresholds", [1.0] * 6 + [-1.0], "7 finite positive"),
+        ("edge_id", "bad id/", "A-Za-z0-9"),
+        ("cells", ["ok", "no/slash"], "cell"),
+        ("cloud_url", "cloud:8080", "http"),
+        ("cloud_token", "  ", "empty"),
+        ("frames", 0, "greater than or equal"),
+    ],
+)
+def test_bad_values_are_refused_saying_what_was_expected(field, value, message):
+    with pytest.raises(ValidationError, match=message):
+        EdgeSettings(**{**REQUIRED, field: value})
+
+
+def test_listen_and_connect_are_exclusive():
+    with pytest.raises(ValidationError, match="not both"):
+        EdgeSettings(**REQUIRED, zenoh_listen=["tcp/a:1"], zenoh_connect=["tcp/b:1"])
+
+
+def test_the_cloud_token_is_read_from_the_secret_file_hrc_cloud_token_file(monkeypatch, tmp_path):
+    secret = tmp_path / "edge.token"
+    secret.write_text("token-from-a-secret-file\n")
+    monkeypatch.setenv("HRC_MODELS", "/models")
+    monkeypatch.setenv("HRC_CLOUD_URL", "https://cloud:8443")
+    monkeypatch.setenv("HRC_CLOUD_TOKEN_FILE", str(secret))
+    s = EdgeSettings()
+    assert s.cloud_token.get_secret_value() == "token-from-a-secret-file"
+    assert "token-from-a-secret-file" not in repr(s)
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [(None, "cannot read it"), ("  \n", "the cloud token is empty")],
+    ids=["missing-file", "empty-file"],
+)
+def test_an_unreadable_or_empty_token_file_is_refused(tmp_path, content, message):
+    secret = tmp_path / "edge.token"
+    if content is not None:
+        secret.write_text(content)
+    with pytest.raises(ValidationError, match=message):
+        EdgeSettings(models="m", cloud_url="http://cloud:8080", cloud_token_file=secret)
+
+
+def test_without_a_token_or_a_token_file_the_edge_refuses_to_start():
+    with pytest.raises(ValidationError, match="cloud_token"):
+        EdgeSettings(models="m", cloud_url="http://cloud:8080")
