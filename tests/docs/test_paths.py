@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ast
 import re
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -23,7 +24,22 @@ _PATH = re.compile(
     r"(?<![\w./-])(?:\.\./shared|" + "|".join(re.escape(t) for t in TOP) + r")/[\w./-]*"
 )
 _LINK = re.compile(r"\]\(([^)\s#]+)(?:#[^)]*)?\)")
-_SUFFIXES = {"md", "py", "json", "onnx", "yml", "toml", "txt", "log", "db", "npz", "skeleton"}
+_SUFFIXES = {
+    "md",
+    "py",
+    "json",
+    "onnx",
+    "yml",
+    "yaml",
+    "toml",
+    "txt",
+    "log",
+    "db",
+    "npz",
+    "skeleton",
+    "token",
+    "com",
+}
 _MODULE = re.compile(r"(?<![\w./-])(?:shared|cloud|edge|hrc)(?:\.[A-Za-z_]\w*)+")
 
 
@@ -37,7 +53,7 @@ def _path_problems(doc: Path, text: str) -> list[str]:
         if path.startswith("../") and not (ROOT.parent / "shared").is_dir():
             continue
         target = base / path.removeprefix("../")
-        if not target.exists():
+        if not target.exists() and not _generated(path):
             problems.append(f"{doc.name}: path {path} does not exist")
     for link in _LINK.findall(text):
         if re.match(r"^[a-z]+:", link):
@@ -47,6 +63,17 @@ def _path_problems(doc: Path, text: str) -> list[str]:
         if not (doc.parent / link).exists():
             problems.append(f"{doc.name}: link {link} does not exist")
     return problems
+
+
+def _generated(path: str) -> bool:
+    """Paths the repository ignores on purpose are made at deploy time (``deploy/secrets/``,
+    ``deploy/.env``): the docs may name them before they exist."""
+    if path.startswith("../"):
+        return False
+    done = subprocess.run(
+        ["git", "-C", str(ROOT), "check-ignore", "-q", "--no-index", path], check=False
+    )
+    return done.returncode == 0
 
 
 def _is_key(path: str) -> bool:
