@@ -9,7 +9,13 @@ import pytest
 import shared
 from shared import Action, ContactType, Prediction, SafetyState
 from shared.skeleton import AZURE_KINECT_JOINTS, AZURE_TO_NTU, NTU_EDGES, NUM_JOINTS, Joint
-from shared.vocab import COMMUNICATION_ACTIONS, PAPER_CODES, PRODUCTION_ACTIONS
+from shared.vocab import (
+    COMMUNICATION_ACTIONS,
+    NTU_CODES,
+    PAPER_CODES,
+    PRODUCTION_ACTIONS,
+    DailyAction,
+)
 
 
 def test_every_exported_name_exists_and_nothing_private_leaks():
@@ -30,6 +36,17 @@ def test_vocabularies_are_the_design_labels_in_model_output_order():
         "incidental_link5", "incidental_link6",
     ]  # fmt: skip
     assert PAPER_CODES[Action.BRACKET_FIXING] == "A2"
+
+
+def test_daily_actions_are_at_least_ten_ntu_like_labels_disjoint_from_the_assembly_actions():
+    assert [a.value for a in DailyAction] == [
+        "drink", "wave", "point", "sit_down", "stand_up", "walk", "clap", "pick_up",
+        "phone_call", "check_watch", "bow", "cross_hands",
+    ]  # fmt: skip
+    assert not {a.value for a in DailyAction} & {a.value for a in Action}
+    assert set(NTU_CODES) == set(DailyAction)
+    codes = [c for c in NTU_CODES.values() if c is not None]
+    assert len(codes) == len(set(codes)) and all(1 <= int(c[1:]) <= 60 for c in codes)
 
 
 def test_production_and_communication_actions_partition_the_actions():
