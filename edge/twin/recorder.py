@@ -1,0 +1,147 @@
+"""The recorder: it only observes. It turns what the simulation shows it into exactly the
+wire messages a camera node and a robot node would publish (``shared.wire`` encoders,
+``shared.keys`` keys, the image codec of the edge) and the labels, and writes both to a
+``RecordingWriter`` in time order. It draws nothing and changes nothing in the simulation.
+
+Per camera: its calibration when the recording starts and every second after (as a camera
+node does, so an edge that joins late gets one), and one frame per image. Per robot: one
+batch of ``batch`` telemetry samples (50 ms at 200 Hz by default).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from edge.sources.images import encode_depth, encode_rgb
+from edge.twin.cameras import CameraSpec, depth_mm
+from edge.twin.recording import Label, RecordingWriter
+from edge.twin.world import Sample
+from shared.keys import camera_calibration_key, camera_frame_key, robot_joints_key
+from shared.vocab import ContactType, SafetyState
+from shared.wire import Body, Frame, JointSamples, encode_calibration, encode_frame, encode_joints
+
+__all__ = ["Recorder"]
+
+CALIBRATION_EVERY_S = 1.0
+
+
+@dataclasses.dataclass
+class _Camera:
+    spec: CameraSpec
+    frame_key: str
+    calibration_key: str
+    calibration: bytes
+    seq: int = 0
+    next_calibration: float = 0.0
+    last: Frame | None = None
+
+
+class Recorder:
+    """Writes one recording's messages and labels (see the module docstring)."""
+
+    def __init__(
+        self, writer: RecordingWriter, *, cell: str, robot: str, cameras: list[CameraSpec],
+        subject: str, start: float, batch: int = 10, jpeg_quality: int = 90,
+        depth: bool = True,
+    ) -> None:  # fmt: skip
+        self.writer = writer
+        self.subject = subject
+        self.batch = batch
+        self.jpeg_quality = jpeg_quality
+        self.depth = depth
+        self.joints_key = robot_joints_key(cell, robot)
+        self.cameras = [
+            _Camera(c, camera_frame_key(cell, c.id), camera_calibration_key(cell, c.id),
+                    encode_calibration(c.calibration()), next_calibration=start)
+            for c in cameras
+        ]  # fmt: skip
+        self._samples: list[Sample] = []
+        self._contact: tuple[ContactType, float | None] = (ContactType.NO_CONTACT, None)
+        self._action: tuple[str | None, int | None] = (None, None)
+        self._joints_seq = 0
+        self.frames = 0
+        self.batches = 0
+
+    def action(self, label: str | None, action_id: int | None) -> None:
+        """The operator's current action (labels of everything that follows)."""
+        self._action = (label, action_id)
+
+    def frame(
+        self, index: int, t: float, rgb: np.ndarray, depth_m: np.ndarray | None,
+        body: Body | None, safety: SafetyState | None, *, frozen: bool = False,
+    ) -> None:  # fmt: skip
+        """Camera ``index``'s image at capture time ``t``; ``frozen`` repeats its last image
+        and bodies (a stuck camera) with a new ``seq`` and ``t``."""
+        cam = self.cameras[index]
+        while t >= cam.next_calibration - 1e-9:
+            self.writer.write_wire(cam.calibration_key, cam.next_calibration, cam.calibration)
+            cam.next_calibration += CALIBRATION_EVERY_S
+        if frozen and cam.last is not None:
+            message = dataclasses.replace(cam.last, seq=cam.seq, t=t)
+        else:
+            depth = None
+            if self.depth and depth_m is not None:
+                depth = encode_depth(depth_mm(depth_m), "png")
+            message = Frame(
+                seq=cam.seq, t=t, rgb=encode_rgb(rgb, "jpeg", quality=self.jpeg_quality),
+                bodies=(body,) if body is not None else (), depth=depth,
+                calibration_id=cam.spec.calibration().id,
+            )  # fmt: skip
+        self.writer.write_wire(cam.frame_key, t, encode_frame(message))
+        action, action_id = self._action
+        self.writer.write_label(
+            Label(
+                key=cam.frame_key,
+                seq=cam.seq,
+                t=t,
+                subject=self.subject,
+                action=action,
+                action_id=action_id,
+                safety=safety,
+            )
+        )
+        cam.last = message
+        cam.seq += 1
+        self.frames += 1
+
+    def sample(self, sample: Sample, contact: ContactType, onset: float | None) -> None:
+        """One telemetry sample with its contact label; a full batch is written."""
+        self._samples.append(sample)
+        self._contact = (contact, onset)
+        if len(self._samples) >= self.batch:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write the samples collected so far as one batch (the last, shorter one at the end)."""
+        if not self._samples:
+            return
+        s = self._samples
+        batch = JointSamples(
+            seq=self._joints_seq,
+            t=np.array([x.t for x in s]),
+            tau_j=np.array([x.tau_j for x in s]),
+            tau_ext=np.array([x.tau_ext for x in s]),
+            q=np.array([x.q for x in s]),
+            dq=np.array([x.dq for x in s]),
+        )
+        t = float(batch.t[-1])
+        self.writer.write_wire(self.joints_key, t, encode_joints(batch))
+        action, action_id = self._action
+        contact, onset = self._contact
+        self.writer.write_label(
+            Label(
+                key=self.joints_key,
+                seq=self._joints_seq,
+                t=t,
+                subject=self.subject,
+                action=action,
+                action_id=action_id,
+                contact=contact,
+                contact_onset=onset,
+            )
+        )
+        self._joints_seq += 1
+        self._samples = []
+        self.batches += 1
