@@ -33,6 +33,7 @@ __all__ = ["ROOT", "HumanModel", "Subject", "draw_subject", "subject_id"]
 #: Root coordinates at the start of ``qpos``: x, y (m), z offset (m), yaw, pitch, roll (rad).
 ROOT = ("root_x", "root_y", "root_z", "root_yaw", "root_pitch", "root_roll")
 _SIDES = ("left", "right")
+_DAMPING = 0.01 * np.eye(3)  # damped least squares: well-behaved at the arm's reach limit
 
 
 @dataclass(frozen=True)
@@ -289,7 +290,7 @@ class HumanModel:
         x[2] = 0.0
         return x / max(float(np.linalg.norm(x)), 1e-9)
 
-    def solve_hand(self, qpos: np.ndarray, side: str, target, iterations: int = 12):
+    def solve_hand(self, qpos: np.ndarray, side: str, target, iterations: int = 8):
         """``qpos`` with the ``side`` arm moved so its hand joint reaches ``target`` (world m),
         as near as the arm allows (damped least squares; other joints untouched)."""
         qpos = np.array(qpos, dtype=np.float64)
@@ -299,11 +300,11 @@ class HumanModel:
         for _ in range(iterations):
             self.set(qpos)
             error = target - self.data.site_xpos[site]
-            if float(np.linalg.norm(error)) < 1e-3:
+            if float(error @ error) < 4e-6:  # within 2 mm
                 break
             mujoco.mj_jacSite(self.model, self.data, self._jac, None, site)
             J = self._jac[:, dofs]
-            step = J.T @ np.linalg.solve(J @ J.T + 0.01 * np.eye(3), error)
+            step = J.T @ np.linalg.solve(J @ J.T + _DAMPING, error)
             # dof and qpos addresses agree for hinge and slide joints.
             qpos[dofs] += np.clip(step, -0.3, 0.3)
             elbow = dofs[-1]

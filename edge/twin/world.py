@@ -24,6 +24,7 @@ import numpy as np
 from edge.twin.cameras import OCCLUSION_MARGIN, CameraSpec
 from edge.twin.human import HumanModel
 from edge.twin.labels import RobotGeometry
+from edge.twin.render import CameraRenderer
 from edge.twin.robot import (
     CONTROL_HZ,
     HOME,
@@ -103,7 +104,7 @@ class World:
         self.q_meas = HOME.copy()
         self.dq_meas = np.zeros(7)
         self._force = np.zeros(6)
-        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._renderers: dict[tuple[int, int], CameraRenderer] = {}
         self._preview: mujoco.MjData | None = None
 
     # --- the person -----------------------------------------------------------------------
@@ -250,21 +251,16 @@ class World:
     # --- cameras ------------------------------------------------------------------------------
 
     def render(self, index: int, depth: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
-        """RGB (H, W, 3) uint8 and depth (H, W) metres of camera ``index`` now."""
+        """RGB (H, W, 3) uint8 and depth (H, W) metres (None unless ``depth``) of camera
+        ``index`` now."""
         cam = self.cameras[index]
         renderer = self._renderers.get((cam.width, cam.height))
         if renderer is None:
-            renderer = mujoco.Renderer(self.model, cam.height, cam.width)
+            renderer = CameraRenderer(self.model, cam.width, cam.height)
             self._renderers[(cam.width, cam.height)] = renderer
         mujoco.mj_kinematics(self.model, self.data)  # the person moved since the last step
-        renderer.disable_depth_rendering()
-        renderer.update_scene(self.data, camera=cam.id)
-        rgb = renderer.render().copy()
-        if not depth:
-            return rgb, None
-        renderer.enable_depth_rendering()
-        renderer.update_scene(self.data, camera=cam.id)
-        return rgb, renderer.render().copy()
+        mujoco.mj_camlight(self.model, self.data)
+        return renderer.render(self.data, self.model.camera(cam.id).id, depth)
 
     def close(self) -> None:
         for renderer in self._renderers.values():
