@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 from shared.errors import HrcError
 
-COMMANDS = ("demo", "cloud", "edge", "sim", "export", "bench")
+COMMANDS = ("demo", "cloud", "edge", "sim", "twin", "export", "bench")
 
 
 def build_parser() -> argparse.ArgumentParser:

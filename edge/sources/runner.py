@@ -19,7 +19,7 @@ from shared.calibration import Calibration
 
 __all__ = ["SourceKind", "build_source", "load_calibration", "run_source"]
 
-SourceKind = Literal["ntu", "kinect", "synthetic", "azure"]
+SourceKind = Literal["ntu", "kinect", "synthetic", "azure", "replay"]
 
 
 def load_calibration(path: str | Path) -> Calibration:
@@ -36,8 +36,8 @@ def load_calibration(path: str | Path) -> Calibration:
 def build_source(
     kind: SourceKind,
     *,
-    cell: str,
-    camera: str,
+    cell: str | None,
+    camera: str | None,
     path: str | Path | None = None,
     video: str | Path | None = None,
     size: tuple[int, int] | None = None,
@@ -53,6 +53,14 @@ def build_source(
 
     ``ntu`` finds ``<name>_rgb.avi`` beside the skeleton when ``video`` is not given.
     """
+    if kind == "replay":
+        from edge.sources.mcap_replay import RecordingReplay
+
+        if path is None:
+            raise SourceError("replay: an MCAP recording is required")
+        return RecordingReplay(path)
+    if cell is None or camera is None:
+        raise SourceError(f"{kind}: --cell and --camera are required")
     if kind == "ntu":
         from edge.sources.ntu_replay import DEFAULT_SIZE, NtuReplay, video_for
 
@@ -95,7 +103,7 @@ def build_source(
         return AzureKinectSource(
             open_pyk4a(device_id), cell=cell, camera=camera, calibration=calibration
         )
-    raise SourceError(f"source: expected ntu, kinect, synthetic or azure, got {kind!r}")
+    raise SourceError(f"source: expected ntu, kinect, synthetic, azure or replay, got {kind!r}")
 
 
 def run_source(
@@ -108,6 +116,7 @@ def run_source(
     wait_subscribers_s: float = 0.0,
     block_frames: bool = False,
     stop: threading.Event | None = None,
+    calibration_every_s: float = 1.0,
 ) -> PublishStats:
     """Open a session from ``zenoh_settings``, publish ``source`` on it, close the session."""
     session = open_session(zenoh_settings.build())
@@ -121,6 +130,7 @@ def run_source(
             stop=stop,
             wait_subscribers_s=wait_subscribers_s,
             block_frames=block_frames,
+            calibration_every_s=calibration_every_s,
         )
     finally:
         session.close()

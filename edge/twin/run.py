@@ -116,19 +116,21 @@ def record(config: TwinConfig, out: str | Path, *, argv: list[str] | None = None
     out = Path(out)
     subject_rng, world_rng, scenario_rng, tracker_rng, view_rng = _generators(config)
     subject = draw_subject(subject_rng, config.seed)
-    person = HumanModel(subject)
     cameras = draw_rig(view_rng, config.cameras, centre=Layout.CENTRE,
                        size=(config.width, config.height), prefix=config.camera_prefix)  # fmt: skip
-    world = World(world_rng, person, cameras, start=config.start)
-    ctx = Ctx(person=person, subject=subject, world=world)
-    trackers = [
-        KinectTracker(c, r, noise_m=config.joint_noise, dropout=config.dropout)
-        for c, r in zip(cameras, tracker_rng.spawn(len(cameras)), strict=True)
-    ]
-    scenario = Scenario(config.scenario, ctx, scenario_rng, config.cameras)
+    # Open the file first: an unwritable path fails before any simulation.
     meta = _metadata(config, subject, cameras, argv)
     writer = RecordingWriter(out, cell=config.cell, metadata=meta)
+    world = None
     try:
+        person = HumanModel(subject)
+        world = World(world_rng, person, cameras, start=config.start)
+        ctx = Ctx(person=person, subject=subject, world=world)
+        trackers = [
+            KinectTracker(c, r, noise_m=config.joint_noise, dropout=config.dropout)
+            for c, r in zip(cameras, tracker_rng.spawn(len(cameras)), strict=True)
+        ]
+        scenario = Scenario(config.scenario, ctx, scenario_rng, config.cameras)
         recorder = Recorder(
             writer, cell=config.cell, robot=config.robot, cameras=cameras, subject=subject.id,
             start=config.start, jpeg_quality=config.jpeg_quality, depth=config.depth,
@@ -139,7 +141,8 @@ def record(config: TwinConfig, out: str | Path, *, argv: list[str] | None = None
         writer.add_metadata("hrc.twin.contacts", {"events": json.dumps(events)})
     finally:
         writer.close()
-        world.close()
+        if world is not None:
+            world.close()
     return RecordResult(out, subject.id, recorder.frames, recorder.batches, events, writer.bytes)
 
 

@@ -14,6 +14,7 @@ TARGETS = {
     "edge": "edge.bench",
     "models": "edge.train.bench",
     "preprocess": "edge.preprocess.bench",
+    "twin": "edge.twin.bench",
 }
 
 

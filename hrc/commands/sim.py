@@ -4,6 +4,7 @@
     hrc sim kinect CSV --cell C --camera K ...
     hrc sim synthetic [--cameras N] [--robot R] [--seed S] [--duration S] --cell C --camera K ...
     hrc sim azure [--device I] --cell C --camera K ...
+    hrc sim replay FILE.mcap [--realtime | --max-rate] [--loop]   (a twin recording, docs/twin.md)
 
 zenoh options also come from ``HRC_ZENOH_MODE/CONNECT/LISTEN/CONFIG``; a flag wins.
 """
@@ -11,6 +12,7 @@ zenoh options also come from ``HRC_ZENOH_MODE/CONNECT/LISTEN/CONFIG``; a flag wi
 from __future__ import annotations
 
 import argparse
+import math
 import re
 import threading
 
@@ -25,6 +27,12 @@ def _size(text: str) -> tuple[int, int]:
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cell", required=True, help="cell id (key hrc/{cell}/...)")
     p.add_argument("--camera", required=True, help="camera id (several: ID-0, ID-1, ...)")
+    _publishing(p)
+    p.add_argument("--size", type=_size, metavar="WxH", help="published image size")
+    p.add_argument("--calibration", metavar="JSON", help="publish this calibration file")
+
+
+def _publishing(p: argparse.ArgumentParser) -> None:
     z = p.add_argument_group("zenoh")
     z.add_argument("--zenoh-connect", action="append", metavar="EP", help="e.g. tcp/host:7447")
     z.add_argument("--zenoh-listen", action="append", metavar="EP", help="e.g. tcp/0.0.0.0:7447")
@@ -42,8 +50,6 @@ def _common(p: argparse.ArgumentParser) -> None:
                       help="publish as fast as possible")  # fmt: skip
     p.add_argument("--loop", action="store_true", help="start again at the end")
     p.add_argument("--count", type=int, metavar="N", help="stop after N frames")
-    p.add_argument("--size", type=_size, metavar="WxH", help="published image size")
-    p.add_argument("--calibration", metavar="JSON", help="publish this calibration file")
     p.add_argument("--wait-subscribers", type=float, default=0.0, metavar="S",
                    help="wait up to S seconds for subscribers before the first frame")  # fmt: skip
     p.add_argument("--block-frames", action="store_true",
@@ -69,6 +75,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     for q in (ntu, kinect, synthetic, azure):
         _common(q)
         q.set_defaults(func=_run)
+    replay = kinds.add_parser("replay", help="a twin recording (MCAP; needs hrc[twin])")
+    replay.add_argument("path", metavar="FILE")
+    _publishing(replay)
+    replay.set_defaults(func=_run, cell=None, camera=None, size=None, calibration=None)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -97,6 +107,7 @@ def _run(args: argparse.Namespace) -> int:
         device_id=getattr(args, "device", 0),
     )
     stop = threading.Event()
+    replaying = args.source == "replay"
     try:
         stats = run_source(
             source,
@@ -107,6 +118,8 @@ def _run(args: argparse.Namespace) -> int:
             wait_subscribers_s=args.wait_subscribers,
             block_frames=args.block_frames,
             stop=stop,
+            # a recording carries its calibrations every second already
+            calibration_every_s=math.inf if replaying else 1.0,
         )
     except KeyboardInterrupt:
         stop.set()

@@ -1,0 +1,99 @@
+"""``hrc twin``: the digital-twin cell (docs/twin.md).
+
+    hrc twin record --seed S --duration SECONDS --cameras K
+        --scenario production|safety|contact|daily|mixed --out FILE.mcap
+        [--width W --height H] [--view V] [--start T] [--fps F] [--no-depth]
+        [--joint-noise M] [--dropout P]
+    hrc twin info FILE.mcap
+    hrc twin dataset --out DIR --subjects 0-39 --views 0-7 [--shard i/n] [--held-out]
+        [--width W --height H] [--scale X]
+
+Arguments are checked by the library (``TwinError``), so a bad one is one line and exit 1.
+Seeds >= 90000 are held-out evaluation seeds: ``dataset`` refuses them without --held-out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("twin", help="the digital-twin cell: record, inspect, build datasets")
+    verbs = p.add_subparsers(dest="verb", required=True, metavar="VERB")
+    rec = verbs.add_parser("record", help="simulate one seed and write an MCAP recording")
+    rec.add_argument("--seed", type=int, required=True)
+    rec.add_argument("--duration", type=float, default=20.0, metavar="SECONDS")
+    rec.add_argument("--cameras", type=int, default=2, metavar="K", help="0..4")
+    rec.add_argument("--scenario", default="mixed",
+                     help="production, safety, contact, daily or mixed")  # fmt: skip
+    rec.add_argument("--out", required=True, metavar="FILE.mcap")
+    rec.add_argument("--width", type=int, default=640)
+    rec.add_argument("--height", type=int, default=360)
+    rec.add_argument("--view", type=int, help="camera rig id (default: the seed)")
+    rec.add_argument("--start", type=float, default=0.0, help="epoch of the first message")
+    rec.add_argument("--fps", type=float, default=30.0)
+    rec.add_argument("--no-depth", dest="depth", action="store_false", help="RGB only")
+    rec.add_argument("--joint-noise", type=float, default=0.0, metavar="M",
+                     help="Kinect-like joint noise, metres (std)")  # fmt: skip
+    rec.add_argument("--dropout", type=float, default=0.0, metavar="P",
+                     help="per-frame chance the tracker loses the body a while")  # fmt: skip
+    rec.set_defaults(func=_record)
+    info = verbs.add_parser("info", help="channels, label counts, subjects, cameras")
+    info.add_argument("path", metavar="FILE")
+    info.add_argument("--json", action="store_true")
+    info.set_defaults(func=_info)
+    ds = verbs.add_parser("dataset", help="write (a shard of) a training dataset")
+    ds.add_argument("--out", required=True, metavar="DIR")
+    ds.add_argument("--subjects", required=True, help="subject seeds, e.g. 0-39")
+    ds.add_argument("--views", required=True, help="camera rig ids, e.g. 0-7")
+    ds.add_argument("--shard", default="0/1", metavar="i/n")
+    ds.add_argument("--held-out", action="store_true", help="an evaluation set (seeds >= 90000)")
+    ds.add_argument("--width", type=int, default=640)
+    ds.add_argument("--height", type=int, default=360)
+    ds.add_argument("--scale", type=float, default=1.0, help="scale every duration (timing runs)")
+    ds.set_defaults(func=_dataset)
+
+
+def _record(args: argparse.Namespace) -> int:
+    from edge.twin.run import TwinConfig, record
+
+    config = TwinConfig(
+        seed=args.seed, duration=args.duration, cameras=args.cameras, scenario=args.scenario,
+        width=args.width, height=args.height, view=args.view, start=args.start, fps=args.fps,
+        depth=args.depth, joint_noise=args.joint_noise, dropout=args.dropout,
+    )  # fmt: skip
+    result = record(config, args.out, argv=sys.argv[1:])
+    print(
+        f"hrc twin record: {result.path}: subject {result.subject}, {result.frames} frames, "
+        f"{result.batches} telemetry batches, {len(result.contacts)} contacts, "
+        f"{result.bytes / 1e6:.1f} MB of messages"
+    )
+    return 0
+
+
+def _info(args: argparse.Namespace) -> int:
+    import json
+
+    from edge.twin.info import describe, summarise
+
+    summary = summarise(args.path)
+    print(json.dumps(summary, indent=1) if args.json else describe(summary))
+    return 0
+
+
+def _dataset(args: argparse.Namespace) -> int:
+    from edge.twin.dataset import parse_range, parse_shard, plan, write_dataset
+
+    entries = plan(
+        parse_range(args.subjects, "subjects"), parse_range(args.views, "views"),
+        held_out=args.held_out, size=(args.width, args.height), scale=args.scale,
+    )  # fmt: skip
+    index = write_dataset(
+        args.out, entries, shard=parse_shard(args.shard), progress=lambda line: print(line)
+    )
+    print(
+        f"hrc twin dataset: {len(index['recordings'])}/{len(entries)} recordings in "
+        f"{args.out} ({'complete' if index['complete'] else 'other shards pending'})"
+    )
+    return 0
