@@ -28,19 +28,9 @@ def summarise(path: str | Path) -> dict:
             "scenario": info.get("scenario"),
             "seed": info.get("seed"),
             "view": info.get("view"),
-            "actions": dict(
-                Counter(
-                    lab.action
-                    for lab in labels
-                    if lab.key.endswith("/frame") or lab.key.endswith("/joints")
-                )
-            ),  # fmt: skip
-            "safety": dict(
-                Counter(str(lab.safety) for lab in labels if lab.key.endswith("/frame"))
-            ),
-            "contact": dict(
-                Counter(str(lab.contact) for lab in labels if lab.key.endswith("/joints"))
-            ),
+            "actions": dict(Counter(str(lab.action) for lab in frames or batches)),
+            "safety": dict(Counter(str(lab.safety) for lab in frames)),
+            "contact": dict(Counter(str(lab.contact) for lab in batches)),
             "action_instances": len({lab.action_id for lab in labels if lab.action_id is not None}),
             "contact_events": contacts,
         }
