@@ -90,8 +90,9 @@ def run(repeat: int = 20, ticks: int = 2000) -> list[dict]:
     rows.append(
         {"what": "physics mj_step (cell)", "per_s": round(bare), "ms": round(1e3 / bare, 3)}
     )
-    rows.append({"what": "physics control tick (1 kHz loop)", "per_s": round(control),
-                 "ms": round(1e3 / control, 3), "realtime_x": round(control / 1000, 1)})  # fmt: skip
+    tick_row = {"what": "physics control tick (1 kHz loop)", "per_s": round(control)}
+    tick_row.update(ms=round(1e3 / control, 3), realtime_x=round(control / 1000, 1))
+    rows.append(tick_row)
     world.close()
     frame = b"\x00" * 60_000  # a 640x360 JPEG-sized message
     label = Label(key="hrc/c/camera/cam0/frame", seq=0, t=0.0, subject="S00000")
