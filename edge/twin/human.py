@@ -28,11 +28,13 @@ import numpy as np
 
 from shared.skeleton import Joint
 
-__all__ = ["ROOT", "HumanModel", "Subject", "draw_subject", "subject_id"]
+__all__ = ["HANDS", "ROOT", "HumanModel", "Subject", "draw_subject", "subject_id"]
 
 #: Root coordinates at the start of ``qpos``: x, y (m), z offset (m), yaw, pitch, roll (rad).
 ROOT = ("root_x", "root_y", "root_z", "root_yaw", "root_pitch", "root_roll")
 _SIDES = ("left", "right")
+#: The bodies that touch the robot (free bodies on soft welds in the cell; ``proxy_mjcf``).
+HANDS = ("hand_left", "hand_right")
 _DAMPING = 0.01 * np.eye(3)  # damped least squares: well-behaved at the arm's reach limit
 
 
@@ -104,9 +106,16 @@ class _Builder:
 
     def geom(self, body: str, kind: str, colour, **attrs: str) -> None:
         extra = " ".join(f'{k}="{v}"' for k, v in attrs.items())
+        # Only the hands touch the robot (P2's contacts are hand pushes, pulls and hits); a
+        # kinematic arm or torso swept through a link would hit it with unbounded force.
+        bits = (
+            'contype="2" conaffinity="1"'
+            if body.startswith("hand_")
+            else 'contype="0" conaffinity="0"'
+        )
         self.geoms.setdefault(body, []).append(
-            f'<geom type="{kind}" rgba="{_rgba(colour)}" {extra} contype="2" conaffinity="1" '
-            'solref="0.01 1" solimp="0.9 0.95 0.002" friction="0.8 0.02 0.01"/>'
+            f'<geom type="{kind}" rgba="{_rgba(colour)}" {extra} {bits} '
+            'solref="0.04 1" solimp="0.6 0.95 0.03" friction="0.8 0.02 0.01"/>'
         )
 
     def build(self) -> str:
@@ -183,7 +192,7 @@ class _Builder:
                       size=f"0.012 0.04 {0.045 * H:.4g}")  # fmt: skip
             out.append(site(j["wrist"], (0, 0, 0)))
             out.append(site(j["hand"], (0, 0, -0.045 * H)))
-            out.append(site(j["tip"], (0, 0, -0.1 * H)))
+            out.append(site(j["tip"], (0, 0, -0.09 * H)))  # the fingertips: the box's end
             out.append(site(j["thumb"], (0.03, sign * 0.02, -0.055 * H)))
             out.append("</body></body></body>")
         out.append("</body></body>")  # chest, abdomen
@@ -260,7 +269,11 @@ class HumanModel:
                            + [m.joint(f"elbow_{side}").dofadr[0]])
             for side in _SIDES
         }  # fmt: skip
-        self._hand_site = {side: m.site(Joint[f"HAND_{side.upper()}"].name).id for side in _SIDES}
+        self._sites = {
+            (side, kind): m.site(Joint[f"{prefix}{side.upper()}"].name).id
+            for side in _SIDES
+            for kind, prefix in (("hand", "HAND_"), ("tip", "HAND_TIP_"))
+        }
         self._jac = np.zeros((3, m.nv))
 
     @property
@@ -290,12 +303,15 @@ class HumanModel:
         x[2] = 0.0
         return x / max(float(np.linalg.norm(x)), 1e-9)
 
-    def solve_hand(self, qpos: np.ndarray, side: str, target, iterations: int = 8):
-        """``qpos`` with the ``side`` arm moved so its hand joint reaches ``target`` (world m),
-        as near as the arm allows (damped least squares; other joints untouched)."""
+    def solve_hand(
+        self, qpos: np.ndarray, side: str, target, iterations: int = 8, point: str = "hand"
+    ) -> np.ndarray:
+        """``qpos`` with the ``side`` arm moved so its hand joint (``point="tip"``: the hand
+        tip) reaches ``target`` (world m), as near as the arm allows (damped least squares;
+        other joints untouched)."""
         qpos = np.array(qpos, dtype=np.float64)
         dofs = self._arm_dofs[side]
-        site = self._hand_site[side]
+        site = self._sites[(side, point)]
         target = np.asarray(target, dtype=np.float64)
         for _ in range(iterations):
             self.set(qpos)
@@ -312,10 +328,29 @@ class HumanModel:
         self.set(qpos)
         return qpos
 
-    def proxy_mjcf(self) -> str:
-        """The person as mocap bodies (one per segment, the same geoms) for the cell scene."""
-        out = []
+    def proxy_mjcf(self) -> tuple[str, str]:
+        """The person for the cell scene as MJCF ``(bodies, equality constraints)``.
+
+        Every segment is a mocap body with the same geoms (``{prefix}{body}``), except the
+        hands: each is a free body (0.4 kg, gravity compensated) held to an invisible mocap
+        target (``{prefix}{hand}_target``) by a soft weld, a stiff spring of about 1 kN/m
+        like a human arm's. A hand pressing the robot therefore yields as an arm does, and
+        the force on the link is bounded by how far the target is behind the surface.
+        """
+        out, welds = [], []
         for name in self.bodies:
             geoms = "".join(self._builder.geoms.get(name, []))
-            out.append(f'<body name="{self.prefix}{name}" mocap="true">{geoms}</body>')
-        return "\n".join(out)
+            if name in HANDS:
+                out.append(
+                    f'<body name="{self.prefix}{name}_target" mocap="true"/>'
+                    f'<body name="{self.prefix}{name}" gravcomp="1"><freejoint/>'
+                    '<inertial pos="0 0 0" mass="0.4" diaginertia="0.001 0.001 0.0005"/>'
+                    f"{geoms.replace(' mass=', ' density=')}</body>"
+                )
+                welds.append(
+                    f'<weld body1="{self.prefix}{name}" body2="{self.prefix}{name}_target" '
+                    'solref="0.02 1"/>'
+                )
+            else:
+                out.append(f'<body name="{self.prefix}{name}" mocap="true">{geoms}</body>')
+        return "\n".join(out), "\n".join(welds)

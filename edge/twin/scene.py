@@ -156,12 +156,13 @@ def cell_mjcf(
         *_lights(rng),
         *_props(rng),
         robot_body,
-        *(p.proxy_mjcf() for p in people),
+        *(p.proxy_mjcf()[0] for p in people),
         # a panel the safety scenario stands in front of a camera (heavy occlusion)
         '<body name="occluder" mocap="true" pos="0 0 -20"><geom type="box" size="0.6 0.02 0.7" '
         'rgba="0.3 0.32 0.35 1" contype="0" conaffinity="0"/></body>',
         *(c.mjcf() for c in cameras),
         "</worldbody>",
         f"<actuator>{robot_actuators}</actuator>",
+        f"<equality>{''.join(p.proxy_mjcf()[1] for p in people)}</equality>",
         "</mujoco>",
     ])  # fmt: skip

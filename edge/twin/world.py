@@ -22,7 +22,7 @@ import mujoco
 import numpy as np
 
 from edge.twin.cameras import OCCLUSION_MARGIN, CameraSpec
-from edge.twin.human import HumanModel
+from edge.twin.human import HANDS, HumanModel
 from edge.twin.labels import RobotGeometry
 from edge.twin.render import CameraRenderer
 from edge.twin.robot import (
@@ -80,13 +80,20 @@ class World:
         self.model = mujoco.MjModel.from_xml_string(xml)
         self.data = mujoco.MjData(self.model)
         m = self.model
-        # The arm's joints are the model's only joints (people are mocap): slices, not lists.
-        if [m.joint(j).qposadr[0] for j in JOINT_NAMES] != list(range(7)) or m.nv != 7:
-            raise AssertionError("the cell's only joints must be the arm's, in order")
+        # The arm's joints come first (then only the people's free hands): slices, not lists.
+        if [m.joint(j).qposadr[0] for j in JOINT_NAMES] != list(range(7)):
+            raise AssertionError("the cell's first joints must be the arm's, in order")
         self._qadr = self._dadr = slice(0, 7)
+        target = {b: f"{b}_target" if b in HANDS else b for b in person.bodies}
         self._mocap = np.array(
-            [m.body(person.prefix + b).mocapid[0] for b in person.bodies], dtype=int
+            [m.body(person.prefix + target[b]).mocapid[0] for b in person.bodies], dtype=int
         )
+        # Each free hand: its qpos (position, quaternion) and dof addresses.
+        self._hands = [
+            (person.bodies.index(h), m.joint(m.body(person.prefix + h).jntadr[0]).qposadr[0],
+             m.joint(m.body(person.prefix + h).jntadr[0]).dofadr[0])
+            for h in HANDS
+        ]  # fmt: skip
         self._link_body = [m.body(n).id for n in LINK_NAMES]
         self._link_geom = {m.geom(f"{n}_shell").id: i + 1 for i, n in enumerate(LINK_NAMES)}
         proxy_bodies = {m.body(person.prefix + b).id for b in person.bodies}
@@ -115,10 +122,19 @@ class World:
         pos, quat = self.person.body_poses()
         self.data.mocap_pos[self._mocap] = pos
         self.data.mocap_quat[self._mocap] = quat
+        for body, qadr, dadr in self._hands:
+            # A hand far from its target (the start, a return to the cell) jumps there.
+            if np.linalg.norm(self.data.qpos[qadr : qadr + 3] - pos[body]) > 0.25:
+                self.data.qpos[qadr : qadr + 3] = pos[body]
+                self.data.qpos[qadr + 3 : qadr + 7] = quat[body]
+                self.data.qvel[dadr : dadr + 6] = 0.0
 
     def hide_person(self) -> None:
         """Move the person out of the cell (far below the floor: in nobody's view)."""
         self.data.mocap_pos[self._mocap] = (0.0, 0.0, -20.0)
+        for _, qadr, dadr in self._hands:
+            self.data.qpos[qadr : qadr + 3] = (0.0, 0.0, -20.0)
+            self.data.qvel[dadr : dadr + 6] = 0.0
 
     def place_occluder(self, camera: int | None) -> None:
         """Stand the panel 0.6 m in front of camera ``camera`` (None: put it away)."""

@@ -103,13 +103,14 @@ class Behaviour:
             q[i[name]] = value
         return q
 
-    def reach(self, q: np.ndarray, side: str, target) -> np.ndarray:
-        """``q`` with the ``side`` hand on world point ``target`` (IK warm-started)."""
+    def reach(self, q: np.ndarray, side: str, target, point: str = "hand") -> np.ndarray:
+        """``q`` with the ``side`` hand (or its ``"tip"``) on world point ``target`` (IK,
+        warm-started from this behaviour's last solution)."""
         arm = [self.index[f"shoulder_{side}_{n}"] for n in ("flex", "abduct", "rotate")]
         arm.append(self.index[f"elbow_{side}"])
         if side in self._arms:
             q[arm] = self._arms[side]
-        q = self.person.solve_hand(q, side, target)
+        q = self.person.solve_hand(q, side, target, point=point)
         self._arms[side] = q[arm].copy()
         return q
 

@@ -8,7 +8,7 @@ real response. Two kinds (DESIGN.md section 11):
 - ``Push`` (intentional): the robot is slowed and holds still or moves slowly; the hand
   approaches the link and presses it (or hooks behind it and pulls, a guiding pull) with a
   force the person regulates (an admittance loop on the measured contact force) along a
-  profile rising over 0.3-1.5 s to a peak from a light touch (2 N) to a firm push (40 N),
+  profile rising over 0.3-1.5 s to a peak from a light touch (1.5 N) to a firm push (25 N),
   holds, and lets go;
 - ``Hit`` (incidental): the robot moves at programmed speed; the hand rests where the
   link's path will pass (predicted from the program), overlapping the link's swept volume by
@@ -33,10 +33,14 @@ from shared.skeleton import Joint
 __all__ = ["CONTACT", "Hit", "Push"]
 
 _HAND = 0.012  # m: half the hand's thickness (its box geom)
+_PRECONTACT = 0.1  # m: fingertips to the link's surface before moving in to touch
 #: Points of links 5 and 6 the hand goes for, in the link's frame (on the capsule axis).
 _TARGETS = {5: np.array([0.0, 0.01, -0.16]), 6: np.array([0.05, 0.0, 0.0])}
 _RADIUS = {5: 0.06, 6: 0.055}
-_ADMITTANCE = 0.004  # m / (N s): how fast the hand yields to a force error
+_ADMITTANCE = 0.002  # m / (N s): how fast the hand yields to a force error
+#: The hand's target never goes more than this behind the surface (the arm's spring then
+#: bounds the force at a few tens of newtons).
+_DEEPEST = -0.03
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
@@ -64,29 +68,49 @@ class Push(Behaviour):
         self.add_walk(root)
         self.add(rng.uniform(0.3, 0.8), lambda tau: self.stand(root))
         world, side = ctx.world, ctx.subject.dominant
-        peak = float(np.exp(rng.uniform(np.log(2.0), np.log(40.0))))
+        peak = float(np.exp(rng.uniform(np.log(1.5), np.log(25.0))))
         rise, hold = rng.uniform(0.3, 1.5), rng.uniform(0.2, 1.0)
         miss_gap = rng.uniform(0.03, 0.1)
-        state = {"gap": 0.15, "touch": None, "last": 0.0}
+        state: dict[str, float | None] = {"gap": _PRECONTACT, "touch": None, "last": 0.0}
         local = _TARGETS[link]
-        lift = 0.15 if pull else 0.0
+        approach_s = rng.uniform(0.9, 1.3) / self.speed
+        around_s = 0.8 if pull else 0.0  # a pull first goes round the link to its far side
+        sideways = 1.0 if side == "left" else -1.0
+
+        def around(centre: np.ndarray, n: np.ndarray, angle: float, gap: float) -> np.ndarray:
+            """A point beside the link's axis: ``angle`` 0 is the far side (+n), pi the near."""
+            t = np.array([-n[1], n[0], 0.0]) * sideways
+            rho = _RADIUS[link] + gap
+            return centre + rho * (math.cos(angle) * n + math.sin(angle) * t)
 
         def pose(tau: float) -> np.ndarray:
             dt, state["last"] = tau - state["last"], tau
             q = self.stand(root, lumbar_flex=0.15)
             self.person.set(q)
-            shoulder = self.person.joints()[Joint[f"SHOULDER_{side.upper()}"]]
+            joints = self.person.joints()
+            shoulder = joints[Joint[f"SHOULDER_{side.upper()}"]]
+            start = state.setdefault("start", joints[Joint[f"HAND_TIP_{side.upper()}"]])
             centre = world.link_point(link, local)
             n = _unit(np.array([*(centre - shoulder)[:2], 0.0]))  # toward the robot
-            surface = centre + (n if pull else -n) * _RADIUS[link]
+            # Push: fingertips on the near side (angle pi); pull: hooked on the far side (0).
+            first = math.pi / 2 if pull else math.pi
+            if tau < approach_s:  # a straight reach, in space, to beside or before the link
+                pre = around(centre, n, first, _PRECONTACT + 0.1)
+                target = start + (pre - start) * smooth(tau / approach_s)
+                return self.reach(q, side, target, point="tip")
+            if tau < approach_s + around_s:
+                w = smooth((tau - approach_s) / around_s)
+                gap = _PRECONTACT + 0.1 * (1 - w)
+                return self.reach(q, side, around(centre, n, first * (1 - w), gap), point="tip")
             _, force = world.contact()
             touch = state["touch"]
             if touch is None:
                 if force > CONTACT_MIN_N and not miss:
                     state["touch"] = touch = tau
                 else:
-                    floor = miss_gap if miss else -0.05
-                    state["gap"] = max(state["gap"] - 0.15 * dt, floor)
+                    # in fast, then the last 3 cm slowly: a person feels for the surface
+                    speed = 0.08 if state["gap"] > 0.03 else 0.02
+                    state["gap"] = max(state["gap"] - speed * dt, miss_gap if miss else _DEEPEST)
                     if miss and state["gap"] <= miss_gap:
                         state.setdefault("miss_at", tau)
             if touch is not None or "miss_at" in state:
@@ -97,19 +121,15 @@ class Push(Behaviour):
                     wanted = peak * (1 - smooth((since - rise - hold) / 0.3))
                 else:
                     wanted = -1.0  # let go
-                if miss:
-                    state["gap"] += 0.3 * dt if wanted < 0 else 0.0
-                elif wanted < 0:
+                if wanted < 0:
                     state["gap"] += 0.3 * dt
-                else:
-                    state["gap"] -= _ADMITTANCE * (wanted - force) * dt
-            gap = state["gap"]
-            # Push: the palm on the near side, moving +n presses. Pull: behind, -n presses.
-            offset = -(_HAND + gap) * n if not pull else (_HAND + gap) * n
-            target = surface + offset + np.array([0.0, 0.0, lift * min(1.0, gap / 0.15)])
-            return self.reach(q, side, target)
+                elif not miss:
+                    gap = state["gap"] - _ADMITTANCE * (wanted - force) * dt
+                    state["gap"] = max(gap, _DEEPEST)
+            angle = 0.0 if pull else math.pi
+            return self.reach(q, side, around(centre, n, angle, state["gap"]), point="tip")
 
-        self.add(rise + hold + 2.2, pose)
+        self.add(approach_s + around_s + rise + hold + 2.2, pose)
 
 
 class Hit(Behaviour):
