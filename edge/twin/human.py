@@ -333,7 +333,7 @@ class HumanModel:
 
         Every segment is a mocap body with the same geoms (``{prefix}{body}``), except the
         hands: each is a free body (0.4 kg, gravity compensated) held to an invisible mocap
-        target (``{prefix}{hand}_target``) by a soft weld, a stiff spring of about 1 kN/m
+        target (``{prefix}{hand}_target``) by a soft weld, a spring of several hundred N/m
         like a human arm's. A hand pressing the robot therefore yields as an arm does, and
         the force on the link is bounded by how far the target is behind the surface.
         """
@@ -349,7 +349,7 @@ class HumanModel:
                 )
                 welds.append(
                     f'<weld body1="{self.prefix}{name}" body2="{self.prefix}{name}_target" '
-                    'solref="0.02 1"/>'
+                    'solref="0.05 1"/>'
                 )
             else:
                 out.append(f'<body name="{self.prefix}{name}" mocap="true">{geoms}</body>')
