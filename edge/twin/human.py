@@ -192,8 +192,8 @@ class _Builder:
                       size=f"0.012 0.04 {0.045 * H:.4g}")  # fmt: skip
             out.append(site(j["wrist"], (0, 0, 0)))
             out.append(site(j["hand"], (0, 0, -0.045 * H)))
-            out.append(site(j["tip"], (0, 0, -0.09 * H)))  # the fingertips: the box's end
-            out.append(site(j["thumb"], (0.03, sign * 0.02, -0.055 * H)))
+            out.append(site(j["tip"], (0, 0, -0.085 * H)))  # the fingertips, at the box end
+            out.append(site(j["thumb"], (0.01, sign * 0.035, -0.05 * H)))
             out.append("</body></body></body>")
         out.append("</body></body>")  # chest, abdomen
         for side in _SIDES:

@@ -69,6 +69,7 @@ class World:
         *,
         start: float = 0.0,
         program: str = "pick_and_place",
+        person_hz: float = PERSON_HZ,
     ) -> None:
         self.rng = rng
         (self._noise_rng,) = rng.spawn(1)
@@ -94,6 +95,11 @@ class World:
              m.joint(m.body(person.prefix + h).jntadr[0]).dofadr[0])
             for h in HANDS
         ]  # fmt: skip
+        self._hand_geoms = {
+            g: k for k, h in enumerate(HANDS) for g in range(m.ngeom)
+            if m.geom_bodyid[g] == m.body(person.prefix + h).id
+        }  # fmt: skip
+        self._person_dt = 1.0 / person_hz
         self._link_body = [m.body(n).id for n in LINK_NAMES]
         self._link_geom = {m.geom(f"{n}_shell").id: i + 1 for i, n in enumerate(LINK_NAMES)}
         proxy_bodies = {m.body(person.prefix + b).id for b in person.bodies}
@@ -122,12 +128,30 @@ class World:
         pos, quat = self.person.body_poses()
         self.data.mocap_pos[self._mocap] = pos
         self.data.mocap_quat[self._mocap] = quat
-        for body, qadr, dadr in self._hands:
-            # A hand far from its target (the start, a return to the cell) jumps there.
-            if np.linalg.norm(self.data.qpos[qadr : qadr + 3] - pos[body]) > 0.25:
-                self.data.qpos[qadr : qadr + 3] = pos[body]
-                self.data.qpos[qadr + 3 : qadr + 7] = quat[body]
-                self.data.qvel[dadr : dadr + 6] = 0.0
+        touching = self._touching_hands()
+        for k, (body, qadr, dadr) in enumerate(self._hands):
+            # A free hand sits on its target, moving with it; only while it touches the robot
+            # does the soft weld let it yield (so the skeleton and the image agree elsewhere).
+            if k in touching:
+                continue
+            d = self.data
+            velocity = (pos[body] - d.qpos[qadr : qadr + 3]) * (1.0 / self._person_dt)
+            d.qpos[qadr : qadr + 3] = pos[body]
+            d.qpos[qadr + 3 : qadr + 7] = quat[body]
+            d.qvel[dadr : dadr + 6] = 0.0
+            if np.linalg.norm(velocity) < 5.0:  # not a jump (the start, back into the cell)
+                d.qvel[dadr : dadr + 3] = velocity
+
+    def _touching_hands(self) -> set[int]:
+        """Which of the person's hands (indices into ``HANDS``) touch the robot now."""
+        d, out = self.data, set()
+        for i in range(d.ncon):
+            c = d.contact[i]
+            for g in (int(c.geom1), int(c.geom2)):
+                hand = self._hand_geoms.get(g)
+                if hand is not None:
+                    out.add(hand)
+        return out
 
     def hide_person(self) -> None:
         """Move the person out of the cell (far below the floor: in nobody's view)."""
