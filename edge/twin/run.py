@@ -66,6 +66,8 @@ class TwinConfig:
     cell: str = "cell-1"
     robot: str = "panda"
     camera_prefix: str = "cam"
+    #: Behaviours (``scenario.BEHAVIOURS`` names) played first, in order, then the scenario.
+    script: tuple[str, ...] = ()
 
     def check(self) -> None:
         """``TwinError`` naming the first argument that cannot be used."""
@@ -130,7 +132,9 @@ def record(config: TwinConfig, out: str | Path, *, argv: list[str] | None = None
             KinectTracker(c, r, noise_m=config.joint_noise, dropout=config.dropout)
             for c, r in zip(cameras, tracker_rng.spawn(len(cameras)), strict=True)
         ]
-        scenario = Scenario(config.scenario, ctx, scenario_rng, config.cameras)
+        scenario = Scenario(
+            config.scenario, ctx, scenario_rng, config.cameras, script=tuple(config.script)
+        )
         recorder = Recorder(
             writer, cell=config.cell, robot=config.robot, cameras=cameras, subject=subject.id,
             start=config.start, jpeg_quality=config.jpeg_quality, depth=config.depth,

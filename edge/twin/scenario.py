@@ -24,23 +24,67 @@ from edge.twin.behaviours.daily import DAILY, SitDown, StandUp
 from edge.twin.behaviours.safety import SAFETY, CameraFaultBehaviour, Occlusion
 from edge.twin.errors import TwinError
 
-__all__ = ["SCENARIOS", "Scenario"]
+__all__ = ["BEHAVIOURS", "SCENARIOS", "Scenario"]
 
 SCENARIOS = ("production", "safety", "contact", "daily", "mixed")
+
+
+def _menu() -> dict[str, tuple[type[Behaviour], dict]]:
+    from edge.twin.behaviours.safety import (
+        DangerousObservation,
+        Interaction,
+        Leave,
+        Observation,
+        Passing,
+    )  # fmt: skip
+
+    menu: dict[str, tuple[type[Behaviour], dict]] = {}
+    menu.update({a.value: (cls, {}) for a, cls in ASSEMBLY.items()})
+    menu.update({a.value: (cls, {}) for a, cls in DAILY.items()})
+    menu.update({
+        "passing": (Passing, {}), "observation": (Observation, {}),
+        "dangerous_observation": (DangerousObservation, {}), "interaction": (Interaction, {}),
+        "leave": (Leave, {}), "camera_fault": (CameraFaultBehaviour, {}),
+        "occlusion": (Occlusion, {}),
+    })  # fmt: skip
+    for link in (5, 6):
+        menu[f"push{link}"] = (Push, {"link": link})
+        menu[f"pull{link}"] = (Push, {"link": link, "pull": True})
+        menu[f"hit{link}"] = (Hit, {"link": link})
+        menu[f"push{link}_miss"] = (Push, {"link": link, "miss": True})
+        menu[f"hit{link}_miss"] = (Hit, {"link": link, "miss": True})
+    return menu
+
+
+#: Every behaviour by name (``TwinConfig.script`` plays some in order before the scenario).
+BEHAVIOURS: dict[str, tuple[type[Behaviour], dict]] = _menu()
 
 
 class Scenario:
     """Draws the behaviours of one recording, one at a time (``next``)."""
 
-    def __init__(self, kind: str, ctx: Ctx, rng: np.random.Generator, cameras: int) -> None:
+    def __init__(
+        self, kind: str, ctx: Ctx, rng: np.random.Generator, cameras: int,
+        script: tuple[str, ...] = (),
+    ) -> None:  # fmt: skip
         if kind not in SCENARIOS:
             raise TwinError(f"scenario: expected one of {list(SCENARIOS)}, got {kind!r}")
+        unknown = [name for name in script if name not in BEHAVIOURS]
+        if unknown:
+            raise TwinError(f"script: unknown behaviour(s) {unknown}; known: {sorted(BEHAVIOURS)}")
         self.kind, self.ctx, self.rng, self.cameras = kind, ctx, rng, cameras
+        self._script = list(script)
         self._queue: list[tuple[type[Behaviour], dict]] = []
         self._last: type[Behaviour] | None = None
 
     def next(self, start: np.ndarray) -> Behaviour:
-        cls, kwargs = self._draw()
+        """The next behaviour, starting from pose ``start``: the script's first, then drawn."""
+        if self._script:
+            cls, kwargs = BEHAVIOURS[self._script.pop(0)]
+            if cls in (CameraFaultBehaviour, Occlusion):
+                kwargs = {**kwargs, "cameras": self.cameras}
+        else:
+            cls, kwargs = self._draw()
         self._last = cls
         return cls(self.ctx, start, self.rng, **kwargs)
 

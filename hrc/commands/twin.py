@@ -38,6 +38,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                      help="Kinect-like joint noise, metres (std)")  # fmt: skip
     rec.add_argument("--dropout", type=float, default=0.0, metavar="P",
                      help="per-frame chance the tracker loses the body a while")  # fmt: skip
+    rec.add_argument("--script", default="", metavar="B1,B2,...",
+                     help="behaviours to play first, in order (docs/twin.md lists them)")  # fmt: skip
     rec.set_defaults(func=_record)
     info = verbs.add_parser("info", help="channels, label counts, subjects, cameras")
     info.add_argument("path", metavar="FILE")
@@ -62,6 +64,7 @@ def _record(args: argparse.Namespace) -> int:
         seed=args.seed, duration=args.duration, cameras=args.cameras, scenario=args.scenario,
         width=args.width, height=args.height, view=args.view, start=args.start, fps=args.fps,
         depth=args.depth, joint_noise=args.joint_noise, dropout=args.dropout,
+        script=tuple(name for name in args.script.split(",") if name),
     )  # fmt: skip
     result = record(config, args.out, argv=sys.argv[1:])
     print(

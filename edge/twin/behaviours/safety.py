@@ -38,10 +38,10 @@ class Passing(Behaviour):
 
     def __init__(self, ctx: Ctx, start: np.ndarray, rng: np.random.Generator) -> None:
         super().__init__(ctx, start, rng)
-        y = rng.uniform(-3.5, -2.6)
+        y = rng.uniform(-2.7, -2.3)  # in front of the benches, in the cameras' view
         x0, _, _ = self.end_root()
         left_to_right = x0 < 0
-        a, b = (-2.8, 2.8) if left_to_right else (2.8, -2.8)
+        a, b = (-2.2, 2.2) if left_to_right else (2.2, -2.2)
         self.add_walk((a, y + rng.normal(0, 0.1), 0.0 if left_to_right else math.pi))
         self.add_walk((b, y, 0.0 if left_to_right else math.pi), speed=rng.uniform(1.0, 1.5))
 
@@ -125,7 +125,7 @@ class Leave(Behaviour):
         exit_ = (float(rng.choice([-3.6, 3.6])), -4.6, -math.pi / 2)
         self.add_walk(exit_)
         self.away_from = self.duration
-        self.away_for = rng.uniform(2.0, 4.0)
+        self.away_for = rng.uniform(1.5, 3.0)
         self.add(self.away_for, lambda tau: self.stand(exit_))
         self.add_walk(Layout.WORK_SPOT)
 

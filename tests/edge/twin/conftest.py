@@ -70,9 +70,11 @@ def mixed_recording(tmp_path_factory) -> Recorded:
 
 @pytest.fixture(scope="session")
 def safety_recording(tmp_path_factory) -> Recorded:
-    """A round of P2's safety behaviours, one small camera, no depth."""
-    return _make(tmp_path_factory, "safety", seed=2, duration=40.0, cameras=1,
-                 scenario="safety", width=96, height=54, depth=False)  # fmt: skip
+    """P2's safety behaviours in turn, one small camera at 10 fps, no depth."""
+    script = ("dangerous_observation", "observation", "passing", "interaction", "camera_fault",
+              "occlusion", "leave")  # fmt: skip
+    return _make(tmp_path_factory, "safety", seed=2, duration=44.0, cameras=1, fps=10.0,
+                 scenario="safety", width=96, height=54, depth=False, script=script)  # fmt: skip
 
 
 @pytest.fixture(scope="session")
