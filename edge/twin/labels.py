@@ -20,8 +20,8 @@ Safety state of one camera frame, first rule that holds:
 Distances to a link are to its collision capsule's surface. Contact: a telemetry sample is
 in contact while the person's geoms press link 5 or 6 with more than ``CONTACT_MIN_N``; one
 contact event runs from its first such sample (``onset``) until the force has stayed under
-it for ``CONTACT_RELEASE_S`` (so a bounce does not split one hit, and even a 10 ms tap is
-labelled on at least two 50 ms batches). Its class is ``intentional_link{5,6}`` when the
+it for ``CONTACT_RELEASE_S`` (so a bounce or a hand feeling for the surface does not split one contact, and
+even a 10 ms tap is labelled on several 50 ms batches). Its class is ``intentional_link{5,6}`` when the
 person's behaviour meant it (a push or guiding pull), ``incidental_link{5,6}`` otherwise.
 """
 
@@ -56,7 +56,7 @@ NOT_FACING_DEG = 60.0
 STANDING_MPS = 0.25
 WALKING_MPS = 0.4
 CONTACT_MIN_N = 0.5
-CONTACT_RELEASE_S = 0.1
+CONTACT_RELEASE_S = 0.25
 _HANDS = (Joint.HAND_LEFT, Joint.HAND_RIGHT, Joint.HAND_TIP_LEFT, Joint.HAND_TIP_RIGHT)
 
 

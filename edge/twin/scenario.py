@@ -5,7 +5,7 @@
   follows);
 - ``safety``: P2's states in shuffled rounds (the camera faults and occlusion only when
   there are cameras);
-- ``contact``: pushes, guiding pulls and hits on links 5 and 6 in shuffled rounds, a third
+- ``contact``: pushes and hits on links 5 and 6 in shuffled rounds, a third
   of them near misses (contact-free windows from the same motions);
 - ``mixed``: production actions with safety and contact episodes between them.
 
@@ -49,7 +49,6 @@ def _menu() -> dict[str, tuple[type[Behaviour], dict]]:
     })  # fmt: skip
     for link in (5, 6):
         menu[f"push{link}"] = (Push, {"link": link})
-        menu[f"pull{link}"] = (Push, {"link": link, "pull": True})
         menu[f"hit{link}"] = (Hit, {"link": link})
         menu[f"push{link}_miss"] = (Push, {"link": link, "miss": True})
         menu[f"hit{link}_miss"] = (Hit, {"link": link, "miss": True})
@@ -124,7 +123,7 @@ class Scenario:
     def _contact(self):
         menu: list[tuple[type[Behaviour], dict]] = []
         for link in (5, 6):
-            menu += [(Push, {"link": link}), (Push, {"link": link, "pull": True}),
+            menu += [(Push, {"link": link}), (Push, {"link": link}),
                      (Hit, {"link": link}), (Hit, {"link": link})]  # fmt: skip
             menu += [(Push, {"link": link, "miss": True}), (Hit, {"link": link, "miss": True})]
         if self.kind == "mixed":

@@ -39,7 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     rec.add_argument("--dropout", type=float, default=0.0, metavar="P",
                      help="per-frame chance the tracker loses the body a while")  # fmt: skip
     rec.add_argument("--script", default="", metavar="B1,B2,...",
-                     help="behaviours to play first, in order (docs/twin.md lists them)")  # fmt: skip
+                     help="behaviours to play first (docs/twin.md lists them)")  # fmt: skip
     rec.set_defaults(func=_record)
     info = verbs.add_parser("info", help="channels, label counts, subjects, cameras")
     info.add_argument("path", metavar="FILE")

@@ -6,8 +6,8 @@ between the hand's geoms and the link, and the robot's joint signals are its con
 real response. Two kinds (DESIGN.md section 11):
 
 - ``Push`` (intentional): the robot is slowed and holds still or moves slowly; the hand
-  approaches the link and presses it (or hooks behind it and pulls, a guiding pull) with a
-  force the person regulates (an admittance loop on the measured contact force) along a
+  reaches toward the link, feels for its surface and presses it with a force the person
+  regulates (an admittance loop on the measured contact force) along a
   profile rising over 0.3-1.5 s to a peak from a light touch (1.5 N) to a firm push (25 N),
   holds, and lets go;
 - ``Hit`` (incidental): the robot moves at programmed speed; the hand rests where the
@@ -35,7 +35,7 @@ __all__ = ["CONTACT", "Hit", "Push"]
 _HAND = 0.012  # m: half the hand's thickness (its box geom)
 _PRECONTACT = 0.1  # m: fingertips to the link's surface before moving in to touch
 #: Points of links 5 and 6 the hand goes for, in the link's frame (on the capsule axis).
-_TARGETS = {5: np.array([0.0, 0.01, -0.16]), 6: np.array([0.05, 0.0, 0.0])}
+_TARGETS = {5: np.array([0.0, 0.015, -0.22]), 6: np.array([0.07, 0.0, 0.0])}
 _RADIUS = {5: 0.06, 6: 0.055}
 _ADMITTANCE = 0.002  # m / (N s): how fast the hand yields to a force error
 #: The hand's target never goes more than this behind the surface (the arm's spring then
@@ -47,8 +47,12 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / max(float(np.linalg.norm(v)), 1e-9)
 
 
-def _stand_near(rng: np.random.Generator) -> tuple[float, float, float]:
-    angle = -math.pi / 2 + rng.uniform(-0.35, 0.35)
+def _stand_near(rng: np.random.Generator, link: int) -> tuple[float, float, float]:
+    # The forearm (link 5) is reached from the side: from the front the wrist is in the way.
+    side = (
+        rng.uniform(0.6, 0.9) * rng.choice([-1.0, 1.0]) if link == 5 else rng.uniform(-0.35, 0.35)
+    )
+    angle = -math.pi / 2 + side
     r = rng.uniform(0.7, 0.85)
     return facing_robot(ROBOT_BASE[0] + r * math.cos(angle), ROBOT_BASE[1] + r * math.sin(angle))
 
@@ -59,12 +63,12 @@ class Push(Behaviour):
 
     def __init__(
         self, ctx: Ctx, start: np.ndarray, rng: np.random.Generator, *, link: int = 5,
-        pull: bool = False, miss: bool = False,
+        miss: bool = False,
     ) -> None:  # fmt: skip
         super().__init__(ctx, start, rng)
         self.robot_program = "hold" if rng.random() < 0.6 else "handover"
-        self.link, self.pull, self.miss = link, pull, miss
-        root = _stand_near(rng)
+        self.link, self.miss = link, miss
+        root = _stand_near(rng, link)
         self.add_walk(root)
         self.add(rng.uniform(0.3, 0.8), lambda tau: self.stand(root))
         world, side = ctx.world, ctx.subject.dominant
@@ -74,14 +78,10 @@ class Push(Behaviour):
         state: dict[str, float | None] = {"gap": _PRECONTACT, "touch": None, "last": 0.0}
         local = _TARGETS[link]
         approach_s = rng.uniform(0.9, 1.3) / self.speed
-        around_s = 0.8 if pull else 0.0  # a pull first goes round the link to its far side
-        sideways = 1.0 if side == "left" else -1.0
 
-        def around(centre: np.ndarray, n: np.ndarray, angle: float, gap: float) -> np.ndarray:
-            """A point beside the link's axis: ``angle`` 0 is the far side (+n), pi the near."""
-            t = np.array([-n[1], n[0], 0.0]) * sideways
-            rho = _RADIUS[link] + gap
-            return centre + rho * (math.cos(angle) * n + math.sin(angle) * t)
+        def before(centre: np.ndarray, n: np.ndarray, gap: float) -> np.ndarray:
+            """The point ``gap`` in front of the link's surface, on the person's side."""
+            return centre - (_RADIUS[link] + gap) * n
 
         def pose(tau: float) -> np.ndarray:
             dt, state["last"] = tau - state["last"], tau
@@ -92,16 +92,10 @@ class Push(Behaviour):
             start = state.setdefault("start", joints[Joint[f"HAND_TIP_{side.upper()}"]])
             centre = world.link_point(link, local)
             n = _unit(np.array([*(centre - shoulder)[:2], 0.0]))  # toward the robot
-            # Push: fingertips on the near side (angle pi); pull: hooked on the far side (0).
-            first = math.pi / 2 if pull else math.pi
-            if tau < approach_s:  # a straight reach, in space, to beside or before the link
-                pre = around(centre, n, first, _PRECONTACT + 0.1)
+            if tau < approach_s:  # a straight reach, in space, to before the link
+                pre = before(centre, n, _PRECONTACT + 0.1)
                 target = start + (pre - start) * smooth(tau / approach_s)
                 return self.reach(q, side, target, point="tip")
-            if tau < approach_s + around_s:
-                w = smooth((tau - approach_s) / around_s)
-                gap = _PRECONTACT + 0.1 * (1 - w)
-                return self.reach(q, side, around(centre, n, first * (1 - w), gap), point="tip")
             _, force = world.contact()
             touch = state["touch"]
             if touch is None:
@@ -126,10 +120,9 @@ class Push(Behaviour):
                 elif not miss:
                     gap = state["gap"] - _ADMITTANCE * (wanted - force) * dt
                     state["gap"] = max(gap, _DEEPEST)
-            angle = 0.0 if pull else math.pi
-            return self.reach(q, side, around(centre, n, angle, state["gap"]), point="tip")
+            return self.reach(q, side, before(centre, n, state["gap"]), point="tip")
 
-        self.add(approach_s + around_s + rise + hold + 2.2, pose)
+        self.add(approach_s + rise + hold + 2.2, pose)
 
 
 class Hit(Behaviour):
@@ -142,7 +135,7 @@ class Hit(Behaviour):
     ) -> None:  # fmt: skip
         super().__init__(ctx, start, rng)
         self.link, self.miss = link, miss
-        root = _stand_near(rng)
+        root = _stand_near(rng, link)
         self.add_walk(root)
         self.add(rng.uniform(0.2, 0.5), lambda tau: self.stand(root))
         world, side = ctx.world, ctx.subject.dominant
@@ -176,7 +169,7 @@ class Hit(Behaviour):
             pulled = plan.get("touch", at + 0.5)
             back = max(0.0, tau - pulled - reflex)
             w = smooth((tau - (at - 0.9)) / 0.6)
-            target = rest + (hand - rest) * w + away * min(1.0 * back, 0.35)
+            target = rest + (hand - rest) * w + away * min(1.5 * back, 0.6)
             return self.reach(q, side, target)
 
         self.add(3.6, pose)

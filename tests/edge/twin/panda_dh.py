@@ -3,6 +3,7 @@ parameters), so the label tests do not check the twin against its own model."""
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -41,7 +42,7 @@ def chain(q: np.ndarray) -> np.ndarray:
 def distance_to_chain(point: np.ndarray, points: np.ndarray) -> float:
     """Distance from ``point`` to the polyline through ``points``."""
     best = math.inf
-    for a, b in zip(points[:-1], points[1:], strict=True):
+    for a, b in itertools.pairwise(points):
         ab = b - a
         s = 0.0 if ab @ ab == 0 else float(np.clip((point - a) @ ab / (ab @ ab), 0, 1))
         best = min(best, float(np.linalg.norm(point - (a + s * ab))))
