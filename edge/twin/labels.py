@@ -18,11 +18,12 @@ Safety state of one camera frame, first rule that holds:
 6. otherwise None (no state applies: e.g. working at a bench far from the robot).
 
 Distances to a link are to its collision capsule's surface. Contact: a telemetry sample is
-in contact while the person's geoms press link 5 or 6 with more than ``CONTACT_MIN_N``; one
+in contact while the person's hand presses link 5 or 6 with more than ``CONTACT_MIN_N``; one
 contact event runs from its first such sample (``onset``) until the force has stayed under
-it for ``CONTACT_RELEASE_S`` (so a bounce or a hand feeling for the surface does not split one contact, and
-even a 10 ms tap is labelled on several 50 ms batches). Its class is ``intentional_link{5,6}`` when the
-person's behaviour meant it (a push or guiding pull), ``incidental_link{5,6}`` otherwise.
+it for ``CONTACT_RELEASE_S`` (so a bounce, or a hand feeling for the surface, does not split
+one contact, and even a 10 ms tap is labelled on several 50 ms batches). Its class is
+``intentional_link{5,6}`` when the person's behaviour meant it (a push),
+``incidental_link{5,6}`` otherwise.
 """
 
 from __future__ import annotations
