@@ -32,7 +32,7 @@ from edge.twin.labels import ContactTracker, SafetyInputs, safety_state
 from edge.twin.recorder import Recorder
 from edge.twin.recording import RecordingWriter
 from edge.twin.robot_motion import SLOW
-from edge.twin.scenario import SCENARIOS, Scenario
+from edge.twin.scenario import BEHAVIOURS, SCENARIOS, Scenario
 from edge.twin.scene import Layout
 from edge.twin.world import PERSON_HZ, TELEMETRY_HZ, World
 from shared.skeleton import Joint
@@ -87,6 +87,9 @@ class TwinConfig:
             raise TwinError(f"start: expected Unix seconds >= 0, got {self.start}")
         if not (0 <= self.joint_noise <= 0.1 and 0 <= self.dropout < 1):
             raise TwinError("joint noise: expected 0..0.1 m; dropout: expected 0 <= p < 1")
+        unknown = [name for name in self.script if name not in BEHAVIOURS]
+        if unknown:
+            raise TwinError(f"script: unknown behaviour(s) {unknown}; known: {sorted(BEHAVIOURS)}")
 
     @property
     def view_id(self) -> int:
@@ -186,7 +189,12 @@ def _simulate(config, world: World, scenario: Scenario, recorder: Recorder, trac
             hidden = behaviour.hidden_at(t_rel - began)
             if hidden:
                 world.hide_person()
-        while trackers and math.floor(frame_i * 1000 / config.fps + 1e-9) == k:
+        # frames at start + i / fps for i / fps < duration (30 per second at 30 fps)
+        while (
+            trackers
+            and math.floor(frame_i * 1000 / config.fps + 1e-9) == k
+            and frame_i / config.fps < config.duration - 1e-9
+        ):
             t = config.start + frame_i / config.fps
             joints = person.joints()
             pelvis = joints[Joint.SPINE_BASE, :2]
