@@ -17,7 +17,7 @@ $(VENV)/.stamp-demo: pyproject.toml | $(PY)
 	touch $@
 
 $(VENV)/.stamp-test: pyproject.toml | $(PY)
-	$(PIP) install -q -e '.[train,dev,postgres,openvino]'
+	$(PIP) install -q -e '.[train,dev,postgres,openvino,twin]'
 	touch $@
 
 demo: $(VENV)/.stamp-demo
