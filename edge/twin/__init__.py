@@ -6,10 +6,15 @@ Only the simulation modules import mujoco (the ``twin`` extra); ``edge.twin.reco
 ``hrc sim replay`` read recordings without a simulator installed.
 
 MuJoCo picks its OpenGL backend when it is first imported, so the headless default is set
-here, before any twin module imports it: EGL unless ``MUJOCO_GL`` says otherwise (``osmesa``
-with Debian's ``libosmesa6`` is the fallback; docs/twin.md).
+here, before any twin module imports it: ``MUJOCO_GL`` when set, else EGL where libEGL is
+installed, else OSMesa (Debian's ``libosmesa6``) where that is (docs/twin.md).
 """
 
+import ctypes.util
 import os
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+if "MUJOCO_GL" not in os.environ:
+    if ctypes.util.find_library("EGL") or not ctypes.util.find_library("OSMesa"):
+        os.environ["MUJOCO_GL"] = "egl"
+    else:
+        os.environ["MUJOCO_GL"] = "osmesa"

@@ -20,8 +20,9 @@ def _read(path):
 
 def test_the_same_seed_gives_byte_identical_labels_telemetry_and_bodies(tmp_path):
     config = TwinConfig(seed=4, duration=2.0, cameras=1, scenario="mixed", width=64, height=36)
-    a, b = _read(record(config, tmp_path / "a.mcap").path), _read(
-        record(config, tmp_path / "b.mcap").path
+    a, b = (
+        _read(record(config, tmp_path / "a.mcap").path),
+        _read(record(config, tmp_path / "b.mcap").path),
     )
     assert len(a) == len(b)
     for x, y in zip(a, b, strict=True):
