@@ -40,10 +40,11 @@ def test_record_then_info_shows_channels_labels_subject_and_cameras(tmp_path):
     info = _hrc("info", str(out))
     assert info.returncode == 0, info.stderr
     text = info.stdout
-    for expected in ("hrc/cell-1/camera/cam0/frame: 30", "hrc/cell-1/camera/cam1/frame: 30",
-                     "hrc/cell-1/robot/panda/joints: 20", "hrc/cell-1/labels: 80",
-                     "subjects: S00001", "cameras: cam0, cam1", "contact: no_contact=20"):  # fmt: skip
-        assert expected in text, text
+    expected = ("hrc/cell-1/camera/cam0/frame: 30", "hrc/cell-1/camera/cam1/frame: 30",
+                "hrc/cell-1/robot/panda/joints: 20", "hrc/cell-1/labels: 80",
+                "subjects: S00001", "cameras: cam0, cam1", "contact: no_contact=20")  # fmt: skip
+    for line in expected:
+        assert line in text, text
 
 
 def test_a_training_dataset_refuses_held_out_seeds_in_one_line(tmp_path):
