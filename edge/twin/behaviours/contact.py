@@ -47,13 +47,15 @@ def _unit(v: np.ndarray) -> np.ndarray:
     return v / max(float(np.linalg.norm(v)), 1e-9)
 
 
-def _stand_near(rng: np.random.Generator, link: int) -> tuple[float, float, float]:
+def _stand_near(
+    rng: np.random.Generator, link: int, radius: tuple[float, float] = (0.7, 0.85)
+) -> tuple[float, float, float]:
     # The forearm (link 5) is reached from the side: from the front the wrist is in the way.
     side = (
         rng.uniform(0.6, 0.9) * rng.choice([-1.0, 1.0]) if link == 5 else rng.uniform(-0.35, 0.35)
     )
     angle = -math.pi / 2 + side
-    r = rng.uniform(0.7, 0.85)
+    r = rng.uniform(*radius)
     return facing_robot(ROBOT_BASE[0] + r * math.cos(angle), ROBOT_BASE[1] + r * math.sin(angle))
 
 
@@ -135,7 +137,7 @@ class Hit(Behaviour):
     ) -> None:  # fmt: skip
         super().__init__(ctx, start, rng)
         self.link, self.miss = link, miss
-        root = _stand_near(rng, link)
+        root = _stand_near(rng, link, radius=(0.8, 0.95))  # clear of the path, arm's reach
         self.add_walk(root)
         self.add(rng.uniform(0.2, 0.5), lambda tau: self.stand(root))
         world, side = ctx.world, ctx.subject.dominant
@@ -167,9 +169,9 @@ class Hit(Behaviour):
             if "touch" not in plan and world.contact()[1] > CONTACT_MIN_N:
                 plan["touch"] = tau
             pulled = plan.get("touch", at + 0.5)
-            back = max(0.0, tau - pulled - reflex)
-            w = smooth((tau - (at - 0.9)) / 0.6)
-            target = rest + (hand - rest) * w + away * min(1.5 * back, 0.6)
+            # out to the waiting point, then (after the reflex) snatched back to the body
+            w = smooth((tau - (at - 0.9)) / 0.6) * (1 - smooth((tau - pulled - reflex) / 0.25))
+            target = rest + (hand - rest) * w + away * 0.1 * (tau > pulled + reflex)
             return self.reach(q, side, target)
 
         self.add(3.6, pose)
