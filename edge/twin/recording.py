@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import math
+import struct
 from collections import Counter
 from collections.abc import Iterator
 from dataclasses import dataclass, fields
@@ -289,7 +290,7 @@ class RecordingReader:
             header = self._reader.get_header()
             summary = self._reader.get_summary()
             metadata = {m.name: dict(m.metadata) for m in self._reader.iter_metadata()}
-        except (McapError, ValueError, EOFError, OSError, KeyError) as exc:
+        except (McapError, ValueError, EOFError, OSError, KeyError, struct.error) as exc:
             self._stream.close()
             raise RecordingError(f"{self.path}: not a readable MCAP recording: {exc}") from exc
         if header.profile != PROFILE or summary is None or METADATA_NAME not in metadata:
@@ -336,7 +337,7 @@ class RecordingReader:
                         raise RecordingError(f"{self.path}: {channel.topic}: {exc}") from exc
                 else:
                     yield WireMessage(channel.topic, message.log_time, bytes(message.data))
-        except (McapError, EOFError, OSError) as exc:
+        except (McapError, EOFError, OSError, struct.error) as exc:
             raise RecordingError(f"{self.path}: cannot read the messages: {exc}") from exc
 
     def messages(self) -> Iterator[WireMessage]:
