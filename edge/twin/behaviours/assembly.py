@@ -85,54 +85,53 @@ class BracketFixing(Behaviour):
         self.add(rng.uniform(2.0, 4.0), pose)
 
 
-class RobotGuiding(Behaviour):
+class _Gesture(Behaviour):
+    """Turn to face the robot where one stands and gesture with the dominant arm: ``arm``
+    gives its joint angles at phase ``w`` (0..1) of a periodic motion of ``rates`` Hz."""
+
+    rates: tuple[float, float] = (1.0, 1.5)
+
+    def __init__(self, ctx: Ctx, start: np.ndarray, rng: np.random.Generator) -> None:
+        super().__init__(ctx, start, rng)
+        x, y, _ = self.end_root()
+        root = facing_robot(x, y)
+        self.add_walk(root)
+        side = ctx.subject.dominant
+        rate = rng.uniform(*self.rates) * self.speed
+
+        def pose(tau: float) -> np.ndarray:
+            w = 0.5 + 0.5 * math.sin(2 * math.pi * rate * tau)
+            angles = {f"{joint.format(side)}": v for joint, v in self.arm(w).items()}
+            return self.stand(root, **angles, **self.sway(tau))
+
+        self.add(rng.uniform(2.0, 4.0), pose)
+
+    def arm(self, w: float) -> dict[str, float]:
+        raise NotImplementedError
+
+
+class RobotGuiding(_Gesture):
+    """Dominant arm raised, forearm beckoning the robot closer."""
+
     action = Action.ROBOT_GUIDING.value
     robot_program = "handover"
+    rates = (0.9, 1.6)
 
-    def __init__(self, ctx: Ctx, start: np.ndarray, rng: np.random.Generator) -> None:
-        super().__init__(ctx, start, rng)
-        x, y, _ = self.end_root()
-        root = facing_robot(x, y)
-        self.add_walk(root)
-        side = ctx.subject.dominant
-        rate = rng.uniform(0.9, 1.6) * self.speed
-
-        def pose(tau: float) -> np.ndarray:
-            beckon = 0.5 + 0.5 * math.sin(2 * math.pi * rate * tau)
-            angles = {
-                f"shoulder_{side}_flex": 1.25,
-                f"shoulder_{side}_abduct": 0.15,
-                f"elbow_{side}": 0.35 + 1.1 * beckon,
-                f"wrist_{side}_flex": 0.3 * beckon,
-            }
-            return self.stand(root, **angles, **self.sway(tau))  # fmt: skip
-
-        self.add(rng.uniform(2.0, 4.0), pose)
+    def arm(self, w: float) -> dict[str, float]:
+        return {"shoulder_{}_flex": 1.25, "shoulder_{}_abduct": 0.15,
+                "elbow_{}": 0.35 + 1.1 * w, "wrist_{}_flex": 0.3 * w}  # fmt: skip
 
 
-class RobotLeaving(Behaviour):
+class RobotLeaving(_Gesture):
+    """Dominant palm out, waving the robot away."""
+
     action = Action.ROBOT_LEAVING.value
     robot_program = "tool_storage"
+    rates = (1.0, 1.8)
 
-    def __init__(self, ctx: Ctx, start: np.ndarray, rng: np.random.Generator) -> None:
-        super().__init__(ctx, start, rng)
-        x, y, _ = self.end_root()
-        root = facing_robot(x, y)
-        self.add_walk(root)
-        side = ctx.subject.dominant
-        rate = rng.uniform(1.0, 1.8) * self.speed
-
-        def pose(tau: float) -> np.ndarray:
-            push = 0.5 + 0.5 * math.sin(2 * math.pi * rate * tau)
-            angles = {
-                f"shoulder_{side}_flex": 0.9 + 0.35 * push,
-                f"shoulder_{side}_abduct": 0.25 * push,
-                f"elbow_{side}": 1.2 - 0.9 * push,
-                f"wrist_{side}_flex": -0.9,
-            }
-            return self.stand(root, **angles, **self.sway(tau))  # fmt: skip
-
-        self.add(rng.uniform(2.0, 4.0), pose)
+    def arm(self, w: float) -> dict[str, float]:
+        return {"shoulder_{}_flex": 0.9 + 0.35 * w, "shoulder_{}_abduct": 0.25 * w,
+                "elbow_{}": 1.2 - 0.9 * w, "wrist_{}_flex": -0.9}  # fmt: skip
 
 
 class StationChanging(Behaviour):

@@ -133,31 +133,38 @@ class Leave(Behaviour):
         return self.away_from <= t < self.away_from + self.away_for
 
 
-class CameraFaultBehaviour(Behaviour):
-    """A camera fails (black, frozen or saturated) while the operator works at the bench."""
-
-    robot_program = "pick_and_place"
+class _AtTheBench(Behaviour):
+    """The operator walks to the work bench and works there for 2-4 s while something goes
+    wrong with one of ``cameras`` cameras (``trouble``)."""
 
     def __init__(self, ctx: Ctx, start: np.ndarray, rng: np.random.Generator, cameras: int = 1):
         super().__init__(ctx, start, rng)
         spot = Layout.WORK_SPOT
         self.add_walk(spot)
+        self.trouble(rng, int(rng.integers(max(cameras, 1))))
+        self.add(rng.uniform(2.0, 4.0), lambda tau: _working(self, spot, tau))
+
+    def trouble(self, rng: np.random.Generator, camera: int) -> None:
+        raise NotImplementedError
+
+
+class CameraFaultBehaviour(_AtTheBench):
+    """A camera fails: black, frozen or saturated."""
+
+    robot_program = "pick_and_place"
+
+    def trouble(self, rng: np.random.Generator, camera: int) -> None:
         kind = list(CameraFault)[int(rng.integers(len(CameraFault)))]
-        self.fault = (int(rng.integers(max(cameras, 1))), kind.value)
-        self.add(rng.uniform(2.0, 4.0), lambda tau: _working(self, spot, tau))
+        self.fault = (camera, kind.value)
 
 
-class Occlusion(Behaviour):
-    """A panel stands in front of one camera (heavy occlusion) while the operator works."""
+class Occlusion(_AtTheBench):
+    """A panel stands in front of one camera (heavy occlusion)."""
 
     robot_program = "pick_and_place"
 
-    def __init__(self, ctx: Ctx, start: np.ndarray, rng: np.random.Generator, cameras: int = 1):
-        super().__init__(ctx, start, rng)
-        spot = Layout.WORK_SPOT
-        self.add_walk(spot)
-        self.occlude = int(rng.integers(max(cameras, 1)))
-        self.add(rng.uniform(2.0, 4.0), lambda tau: _working(self, spot, tau))
+    def trouble(self, rng: np.random.Generator, camera: int) -> None:
+        self.occlude = camera
 
 
 #: The safety behaviours the scenarios draw from (the fail causes last).
