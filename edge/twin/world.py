@@ -43,7 +43,7 @@ TELEMETRY_HZ = 200
 PERSON_HZ = 200
 DT = 1.0 / CONTROL_HZ
 #: Measurement noise of the arm's sensors (standard deviations).
-Q_NOISE, DQ_NOISE, TAU_NOISE = 2e-5, 2e-3, 0.06
+Q_NOISE, DQ_NOISE, TAU_NOISE = 2e-5, 5e-4, 0.06  # the Panda filters dq
 _NOISE_BLOCK = CONTROL_HZ
 
 

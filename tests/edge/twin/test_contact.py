@@ -9,7 +9,7 @@ from edge.twin.labels import CONTACT_RELEASE_S
 from shared.vocab import ContactType
 
 #: No-contact |tau_ext| bound of the observer (tests/edge/twin/test_robot.py).
-QUIET = 2.0
+QUIET = 1.0
 
 
 def _events(recording):
@@ -43,7 +43,7 @@ def test_incidental_contacts_are_short_peaks_and_intentional_ones_are_held(conta
             held.append(e["end"] - e["onset"] >= 0.3)  # a push is held
     assert np.mean(short) >= 2 / 3 and np.mean(held) >= 2 / 3, (short, held)
     # light touches like a real Panda's recorded taps (1.2-1.4 N m) as well as hard hits
-    assert min(peaks) < QUIET < 5.0 < max(peaks), peaks
+    assert min(peaks) < 1.5 and max(peaks) > 5.0, peaks
 
 
 def test_batch_labels_follow_the_contact_events_with_their_exact_onsets(contact_recording):

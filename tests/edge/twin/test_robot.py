@@ -12,7 +12,7 @@ from edge.twin.world import World
 
 #: With no contact, |tau_ext| stays under this on every joint while the arm runs its program
 #: (identification errors, friction and sensor noise; docs/twin.md).
-NO_CONTACT_BOUND = 2.0
+NO_CONTACT_BOUND = 1.0
 #: A known external force is recovered within 10 % of the largest expected torque plus this.
 WRENCH_TOLERANCE = 0.4
 
