@@ -25,9 +25,11 @@ def test_a_replayed_recording_gives_one_prediction_per_tick(tiny_models, tmp_pat
     processes.append(cloud)
     edge = Edge(tmp_path, tiny_models, cloud)
     processes.append(edge)
+    # --realtime: the replay's own 30 fps, as cameras send it (at --max-rate an edge that
+    # falls behind coalesces ticks, by design: ingest's ticks_skipped)
     sim = subprocess.run(
         [*HRC, "sim", "replay", str(recording), "--zenoh-connect", edge.endpoint,
-         "--max-rate", "--block-frames", "--wait-subscribers", "20"],
+         "--realtime", "--block-frames", "--wait-subscribers", "20"],
         env=clean_env(), capture_output=True, text=True, timeout=180,
     )  # fmt: skip
     assert sim.returncode == 0, sim.stdout + sim.stderr
@@ -35,11 +37,18 @@ def test_a_replayed_recording_gives_one_prediction_per_tick(tiny_models, tmp_pat
     for camera in ("cam0", "cam1"):
         wait_until(lambda c=camera: edge.metric("hrc_edge_frames_received_total", camera=c)
                    == 90, timeout=60, what=f"{camera}'s frames")  # fmt: skip
-        ticks = 90 // STRIDE
+        due = 90 // STRIDE  # ticks the camera's frames made due
+
+        def accounted(c=camera, n=due):
+            ran = edge.metric("hrc_edge_ticks_total", camera=c)
+            return ran + edge.metric("hrc_edge_ticks_skipped_total", camera=c) >= n and ran
+
+        wait_until(accounted, timeout=120, what=f"{camera}'s ticks")
+        ticks = edge.metric("hrc_edge_ticks_total", camera=camera)
+        assert ticks + edge.metric("hrc_edge_ticks_skipped_total", camera=camera) == due
         wait_until(lambda c=camera, n=ticks: len([p for p in edge.produced
                                                   if p.camera_id == c]) >= n,
                    timeout=60, what=f"{camera}'s predictions")  # fmt: skip
-        assert edge.metric("hrc_edge_ticks_total", camera=camera) == ticks
         predictions = [p for p in edge.produced if p.camera_id == camera]
-        assert len(predictions) == ticks
+        assert len(predictions) == ticks  # one prediction per tick, no more
         assert len({p.id for p in predictions}) == ticks
