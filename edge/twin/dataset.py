@@ -43,7 +43,7 @@ PLAN: tuple[tuple[str, float, int], ...] = (
     ("production", 60.0, 2),
     ("daily", 60.0, 2),
     ("safety", 20.0, 2),
-    ("contact", 240.0, 0),
+    ("contact", 300.0, 0),
 )
 #: What every dataset recording shares (depth off: no model reads it; Kinect-like noise).
 RECORDING = {"depth": False, "joint_noise": 0.01}
