@@ -64,6 +64,12 @@ class Recorder:
         self.frames = 0
         self.batches = 0
 
+    def _label(self, key: str, seq: int, t: float, **fields) -> None:
+        """The labels message of the message just written (subject and action filled in)."""
+        action, action_id = self._action
+        self.writer.write_label(Label(key=key, seq=seq, t=t, subject=self.subject,
+                                      action=action, action_id=action_id, **fields))  # fmt: skip
+
     def action(self, label: str | None, action_id: int | None) -> None:
         """The operator's current action (labels of everything that follows)."""
         self._action = (label, action_id)
@@ -90,18 +96,7 @@ class Recorder:
                 calibration_id=cam.spec.calibration().id,
             )  # fmt: skip
         self.writer.write_wire(cam.frame_key, t, encode_frame(message))
-        action, action_id = self._action
-        self.writer.write_label(
-            Label(
-                key=cam.frame_key,
-                seq=cam.seq,
-                t=t,
-                subject=self.subject,
-                action=action,
-                action_id=action_id,
-                safety=safety,
-            )
-        )
+        self._label(cam.frame_key, cam.seq, t, safety=safety)
         cam.last = message
         cam.seq += 1
         self.frames += 1
@@ -128,20 +123,8 @@ class Recorder:
         )
         t = float(batch.t[-1])
         self.writer.write_wire(self.joints_key, t, encode_joints(batch))
-        action, action_id = self._action
         contact, onset = self._contact
-        self.writer.write_label(
-            Label(
-                key=self.joints_key,
-                seq=self._joints_seq,
-                t=t,
-                subject=self.subject,
-                action=action,
-                action_id=action_id,
-                contact=contact,
-                contact_onset=onset,
-            )
-        )
+        self._label(self.joints_key, self._joints_seq, t, contact=contact, contact_onset=onset)
         self._joints_seq += 1
         self._samples = []
         self.batches += 1
