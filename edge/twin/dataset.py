@@ -13,7 +13,8 @@ Seeds >= ``HELD_OUT_SEEDS`` (90000) are the product's held-out evaluation set: a
 dataset refuses them, and ``held_out=True`` makes an evaluation set from them only (every
 split ``held_out``).
 
-Sharding and resuming: recording ``k`` of the plan belongs to shard ``k mod n``; each is
+Sharding and resuming: subject ``k`` of the plan (all its recordings) belongs to shard
+``k mod n``; each recording is
 written to a temporary name and renamed when complete, then described by a sidecar
 ``<name>.json`` (sha256, seed, subject, views, scenario, split). A shard skips recordings
 whose sidecar exists and whose file still has that sha256, so an interrupted shard resumes
@@ -159,7 +160,8 @@ def write_dataset(
     except OSError as exc:
         raise TwinError(f"{out}: cannot create the dataset directory: {exc}") from exc
     i, n = shard
-    mine = [e for k, e in enumerate(entries) if k % n == i]
+    # Whole subjects per shard (the plan is subject-major), so shards cost about the same.
+    mine = [e for k, e in enumerate(entries) if (k // len(PLAN)) % n == i]
     for k, entry in enumerate(mine):
         if _done(out, entry):
             progress(f"[{k + 1}/{len(mine)}] {entry.name}: done already")
