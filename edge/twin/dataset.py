@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import re
 import time
 from collections.abc import Callable
@@ -207,5 +208,8 @@ def write_index(out: Path, entries: list[DatasetEntry]) -> dict:
         "missing": missing,
         "recordings": recordings,
     }
-    (out / "index.json").write_text(json.dumps(index, indent=1) + "\n")
+    # Shards running in parallel each rewrite it: write aside, then rename (atomic).
+    partial = out / f".index.{os.getpid()}.json"
+    partial.write_text(json.dumps(index, indent=1) + "\n")
+    partial.replace(out / "index.json")
     return index
