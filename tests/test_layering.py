@@ -41,9 +41,18 @@ ALLOWED: dict[str, set[str]] = {
     | {"edge.preprocess", "edge.inference", "edge.pipeline", "edge.delivery"},
     "edge.sources": _BELOW_RUNTIME | {"edge.preprocess"},
     "edge.nets": _BELOW_RUNTIME,
+    # The twin writes recordings of wire messages: the codecs and shared/ are all it needs.
+    "edge.twin": _BELOW_RUNTIME,
     # Training builds its inputs through the runtime's own functions (one path, no copies).
     "edge.train": _BELOW_RUNTIME
-    | {"edge.preprocess", "edge.inference", "edge.pipeline", "edge.sources", "edge.nets"},
+    | {
+        "edge.preprocess",
+        "edge.inference",
+        "edge.pipeline",
+        "edge.sources",
+        "edge.nets",
+        "edge.twin",
+    },
     # Benchmarks compose the torch-free parts; the torch model benchmark is edge.train.bench.
     "edge.benchmarks": _BELOW_RUNTIME
     | {

@@ -15,6 +15,7 @@ TARGETS = {
     "edge": "edge.benchmarks.runtime",
     "models": "edge.train.bench",
     "preprocess": "edge.benchmarks.preprocess",
+    "twin": "edge.twin.bench",
 }
 
 
