@@ -39,7 +39,8 @@ ALLOWED: dict[str, set[str]] = {
     "edge.pipeline": _BELOW_RUNTIME | {"edge.preprocess", "edge.inference"},
     "edge.service": _BELOW_RUNTIME
     | {"edge.preprocess", "edge.inference", "edge.pipeline", "edge.delivery"},
-    "edge.sources": _BELOW_RUNTIME | {"edge.preprocess"},
+    # Replay reads the twin's recording format (edge.twin.recording and .errors need only mcap).
+    "edge.sources": _BELOW_RUNTIME | {"edge.preprocess", "edge.twin"},
     "edge.nets": _BELOW_RUNTIME,
     # The twin writes recordings of wire messages: the codecs and shared/ are all it needs.
     "edge.twin": _BELOW_RUNTIME,

@@ -101,11 +101,18 @@ def _defines(source: str, name: str) -> bool:
     return name in names
 
 
+#: Dotted names that are not modules: the MCAP schema and metadata names of the twin's
+#: recording format (docs/twin.md).
+_NOT_MODULES = {"hrc.twin", "hrc.twin.Label", "hrc.twin.contacts"}
+
+
 def _module_problems(doc: Path, text: str) -> list[str]:
     problems = []
     for dotted in sorted(set(_MODULE.findall(text))):
         parts = dotted.rstrip(".").split(".")
-        if parts[-1] in _SUFFIXES:  # a file name: cloud.md
+        if parts[-1] in _SUFFIXES or dotted in _NOT_MODULES:  # a file name: cloud.md
+            continue
+        if parts[-1].endswith("_"):  # a family: shared.wire.encode_*
             continue
         here = ROOT / parts[0]
         for i, part in enumerate(parts[1:], start=1):
