@@ -15,6 +15,7 @@ from shared.messages import (
     Pose2D,
     Prediction,
     PredictionBatch,
+    RobotState,
     SafetyEstimate,
 )
 from shared.vocab import (
@@ -23,6 +24,7 @@ from shared.vocab import (
     Action,
     CommandKind,
     ContactType,
+    ContactUnknown,
     Reason,
     RobotPlan,
     SafetyLevel,
@@ -43,6 +45,7 @@ __all__ = [
     "CommandKind",
     "ContactEstimate",
     "ContactType",
+    "ContactUnknown",
     "Estimate",
     "IngestReply",
     "Instruction",
@@ -51,6 +54,7 @@ __all__ = [
     "PredictionBatch",
     "Reason",
     "RobotPlan",
+    "RobotState",
     "SafetyEstimate",
     "SafetyLevel",
     "SafetyState",

@@ -1,7 +1,21 @@
 """Messages that cross the edge/cloud/robot boundary, REST API version ``v1``.
 
 These pydantic models are the contract of ``/v1`` (issue 2, DESIGN.md section 8). Changing a
-field here changes the wire: add optional fields freely, anything else needs ``/v2``.
+field here changes the wire.
+
+Compatibility rule. Every model refuses unknown fields (``extra="forbid"``: a typo is an
+error, not a silent default), so a message with a field its reader does not know is
+refused. Hence:
+
+- a new field is always optional (absent means what the message meant before it existed);
+- it is added on the *reading* side before any writer sends it: first deploy the readers
+  that accept it (the cloud for ``Prediction``/``PredictionBatch``; robot clients and other
+  consumers for ``Instruction``/``Basis``), then the writers that send it (the edge; the
+  cloud). A new enum value is the same kind of change;
+- removing, renaming or retyping a field, or changing what absence means, needs ``/v2``.
+
+Fields added this way (issue 8): ``PredictionBatch.sent_at``, ``Prediction.contact_unknown``,
+``Basis.contact_unknown`` and ``Basis.robots``; reasons ``latched`` and ``not_owner``.
 """
 
 from __future__ import annotations
@@ -19,12 +33,14 @@ from pydantic import (
     Field,
     Strict,
     StringConstraints,
+    model_validator,
 )
 
 from shared.vocab import (
     Action,
     CommandKind,
     ContactType,
+    ContactUnknown,
     Reason,
     RobotPlan,
     SafetyLevel,
@@ -47,6 +63,7 @@ __all__ = [
     "Pose2D",
     "Prediction",
     "PredictionBatch",
+    "RobotState",
     "SafetyEstimate",
 ]
 
@@ -114,7 +131,17 @@ class Prediction(_Strict):
     captured_at: WireTime = Field(description="Capture time of the newest frame, RFC 3339.")
     action: ActionEstimate | None = None
     safety: SafetyEstimate | None = None
-    contact: ContactEstimate | None = None
+    contact: ContactEstimate | None = Field(
+        default=None,
+        description="The contact classifier's result; null when the cell has no robot "
+        "telemetry or contact is unknown (then contact_unknown says why).",
+    )
+    contact_unknown: ContactUnknown | None = Field(
+        default=None,
+        description="Why contact is unknown: robot telemetry was expected but is missing, "
+        "stale, out of order, or the contact model failed. Only with contact null; never "
+        "read as no_contact.",
+    )
     operator_position: tuple[Finite, Finite, Finite] | None = Field(
         default=None, description="Operator (SpineBase) in world coordinates, metres."
     )
@@ -125,9 +152,21 @@ class Prediction(_Strict):
         "no telemetry.",
     )
 
+    @model_validator(mode="after")
+    def _contact_or_reason(self) -> Prediction:
+        if self.contact is not None and self.contact_unknown is not None:
+            raise ValueError("contact and contact_unknown exclude each other")
+        return self
+
 
 class PredictionBatch(_Strict):
     predictions: list[Prediction] = Field(min_length=1, max_length=MAX_BATCH)
+    sent_at: WireTime | None = Field(
+        default=None,
+        description="The edge's clock when it sent this batch, RFC 3339. The cloud keeps a "
+        "per-edge clock offset from it and judges captured_at on its own clock; without it "
+        "the offset is taken as 0 (and counted).",
+    )
 
 
 class Pose2D(_Strict):
@@ -158,6 +197,13 @@ class CameraState(_Strict):
     prediction_id: str | None = None
 
 
+class RobotState(_Strict):
+    """A robot the cell is configured with: whether its telemetry (contact) is fresh."""
+
+    fresh: bool
+    prediction_id: str | None = None
+
+
 class Basis(_Strict):
     """What an instruction rests on, for audit and for the robot's operator display."""
 
@@ -165,14 +211,29 @@ class Basis(_Strict):
     production_action: Action | None = None
     communication_action: Action | None = None
     safety_state: SafetyState | None = None
-    contact: ContactType | None = None
+    contact: ContactType | None = Field(
+        default=None, description="Null when contact is unknown (contact_unknown) or unused."
+    )
+    contact_unknown: ContactUnknown | None = Field(
+        default=None,
+        description="Why contact is unknown: the cell's telemetry is expected (configured or "
+        "seen once) but missing, stale, or reported unknown by the edge. The level is then "
+        "at least caution, danger under interaction or dangerous_observation.",
+    )
     contact_threshold: bool | None = None
     threshold_raised: bool = Field(
         default=False,
         description="P2 eq. (1) fired while the classifier said no_contact, so the level was "
         "raised to at least caution (fail toward stopping).",
     )
-    cameras: dict[str, CameraState] = Field(default_factory=dict)
+    cameras: dict[str, CameraState] = Field(
+        default_factory=dict,
+        description="Every camera seen or configured; a configured camera that is silent is "
+        "listed with state null or fresh false.",
+    )
+    robots: dict[str, RobotState] = Field(
+        default_factory=dict, description="The cell's configured robots and their telemetry."
+    )
     prediction_ids: list[str] = Field(default_factory=list)
     rules_version: int | None = None
     tree_version: int | None = None

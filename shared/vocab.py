@@ -16,6 +16,7 @@ __all__ = [
     "Action",
     "CommandKind",
     "ContactType",
+    "ContactUnknown",
     "Reason",
     "RobotPlan",
     "SafetyLevel",
@@ -63,6 +64,18 @@ class ContactType(StrEnum):
     INCIDENTAL_LINK6 = "incidental_link6"
 
 
+class ContactUnknown(StrEnum):
+    """Why contact is unknown (``contact: null`` with this reason; DESIGN.md section 8).
+
+    Not a class of the contact network: the state of a prediction or an instruction whose
+    robot telemetry was expected but gave nothing usable. Unknown is never ``no_contact``."""
+
+    MISSING = "missing"  # telemetry expected (configured or seen once) but none arrived
+    STALE = "stale"  # the newest telemetry is older than allowed
+    OUT_OF_ORDER = "out_of_order"  # robot sample times went backwards (a robot clock step)
+    MODEL_FAILED = "model_failed"  # the contact model gave nothing usable (error, NaN)
+
+
 class SafetyLevel(StrEnum):
     """CDM output levels, least to most dangerous."""
 
@@ -103,6 +116,8 @@ class Reason(StrEnum):
     DANGER = "danger"  # the CDM says danger: protective stop
     STALE = "stale"  # no fresh prediction within stale_after: fail-safe stop
     NO_DATA = "no_data"  # the cell has never reported: fail-safe stop
+    LATCHED = "latched"  # a danger stop held until acknowledged (cells with latched stops)
+    NOT_OWNER = "not_owner"  # another engine decides this cell; this process only stops it
 
 
 def labels_of(enum: type[StrEnum]) -> list[str]:

@@ -7,7 +7,16 @@ import pydantic
 import pytest
 
 import shared
-from shared import Action, ContactType, Prediction, SafetyState
+from shared import (
+    Action,
+    Basis,
+    ContactType,
+    ContactUnknown,
+    Prediction,
+    PredictionBatch,
+    Reason,
+    SafetyState,
+)
 from shared.skeleton import AZURE_KINECT_JOINTS, AZURE_TO_NTU, NTU_EDGES, NUM_JOINTS, Joint
 from shared.vocab import COMMUNICATION_ACTIONS, PAPER_CODES, PRODUCTION_ACTIONS
 
@@ -78,3 +87,24 @@ def test_prediction_accepts_labels_and_refuses_unknown_ones():
 def test_prediction_refuses_bad_fields(field, value):
     with pytest.raises(pydantic.ValidationError):
         _prediction(**{field: value})
+
+
+def test_contact_may_be_unknown_with_a_reason_but_not_both_known_and_unknown():
+    p = _prediction(contact_unknown="stale")
+    assert p.contact is None and p.contact_unknown is ContactUnknown.STALE
+    with pytest.raises(pydantic.ValidationError, match="exclude each other"):
+        _prediction(contact={"label": "no_contact", "confidence": 0.9}, contact_unknown="missing")
+    with pytest.raises(pydantic.ValidationError, match="contact_unknown"):
+        _prediction(contact_unknown="no_contact")  # not a reason: a class of the network
+
+
+def test_the_fields_added_in_issue_8_are_optional_so_older_writers_stay_valid():
+    old = {"predictions": [_prediction().model_dump(mode="json", exclude={"contact_unknown"})]}
+    batch = PredictionBatch.model_validate(old)
+    assert batch.sent_at is None and batch.predictions[0].contact_unknown is None
+    sent = PredictionBatch.model_validate({**old, "sent_at": "2026-01-01T00:00:01Z"})
+    assert sent.sent_at == datetime(2026, 1, 1, 0, 0, 1, tzinfo=UTC)
+    with pytest.raises(pydantic.ValidationError, match="sent_at"):
+        PredictionBatch.model_validate({**old, "sent_at": 1767225601.0})  # a number: not RFC 3339
+    basis = Basis(reason=Reason.STALE)
+    assert basis.contact_unknown is None and basis.robots == {}
