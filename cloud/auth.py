@@ -9,8 +9,10 @@ A token may be stored in the clear or as ``sha256:<hex>`` of its UTF-8 bytes; ei
 digests are kept in memory and a presented token is compared against every entry with
 ``hmac.compare_digest`` (no early exit, so timing does not say which entry came close).
 Roles: ``admin`` may do everything; ``edge`` posts predictions (for the cells it lists, or
-any cell when it lists none); ``robot`` reads the instructions of the cells it lists (at
-least one). The HTTP mapping (401/403) lives in ``cloud.deps``.
+any cell when it lists none; as the ``edge_id`` it names, or any edge id when it names
+none); ``robot`` reads the instructions of the cells it lists (at least one). The HTTP
+mapping (401/403) lives in ``cloud.deps``; a prediction outside an edge token's cells or
+edge id is refused on its own (422 naming its index, ``cloud.api.predictions``).
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ class Principal:
     role: Role
     cells: frozenset[str] | None
     name: str
+    edge_id: str | None = None  # an edge token bound to one edge: its predictions only
 
     def may_access_cell(self, cell_id: str) -> bool:
         return self.cells is None or cell_id in self.cells
@@ -58,11 +61,16 @@ class TokenEntry(BaseModel):
     role: Role
     cells: list[Id] = Field(default_factory=list)
     name: str | None = None
+    edge_id: Id | None = Field(
+        default=None, description="edge tokens: the only edge_id its predictions may carry"
+    )
 
     @model_validator(mode="after")
     def _robot_needs_cells(self) -> TokenEntry:
         if self.role is Role.ROBOT and not self.cells:
             raise ValueError("a robot token must list the cells it may read")
+        if self.edge_id is not None and self.role is not Role.EDGE:
+            raise ValueError("only an edge token may name an edge_id")
         if self.token.startswith(_SHA_PREFIX):
             hexpart = self.token[len(_SHA_PREFIX) :]
             if len(hexpart) != 64 or any(c not in "0123456789abcdefABCDEF" for c in hexpart):
@@ -101,7 +109,8 @@ class TokenTable:
                 cells = None
             else:
                 cells = frozenset(e.cells)
-            self._entries.append((digest, Principal(e.role, cells, e.name or f"{e.role}#{i}")))
+            name = e.name or f"{e.role}#{i}"
+            self._entries.append((digest, Principal(e.role, cells, name, e.edge_id)))
 
     def __len__(self) -> int:
         return len(self._entries)

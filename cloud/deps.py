@@ -1,13 +1,14 @@
 """Request dependencies: the app's services, and the one place auth is decided.
 
 401 (with ``WWW-Authenticate: Bearer``) when the token is missing or unknown; 403 when the
-token's role may not call the route, or a robot (or cell-scoped edge) token names a cell it
-does not own.
+token's role may not call the route, or a robot token names a cell it does not own in the
+path. (An edge token's predictions for other cells or edge ids are refused one by one with
+422 by ``cloud.admission``, so that one bad prediction never blocks a batch.)
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Annotated
 
@@ -29,7 +30,6 @@ __all__ = [
     "EdgeDep",
     "Services",
     "ServicesDep",
-    "ensure_cells",
 ]
 
 CellId = Annotated[
@@ -86,13 +86,6 @@ def _authorizer(*roles: Role, cell_scoped: bool = False) -> Callable[..., Princi
         return principal
 
     return authorize
-
-
-def ensure_cells(services: Services, principal: Principal, cells: Iterable[str]) -> None:
-    """403 unless ``principal`` may touch every one of ``cells``."""
-    refused = sorted({c for c in cells if not principal.may_access_cell(c)})
-    if refused:
-        raise _deny(services, 403, f"token {principal.name} may not post for cells {refused}")
 
 
 AdminDep = Annotated[Principal, Depends(_authorizer(Role.ADMIN))]

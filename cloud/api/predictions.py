@@ -3,15 +3,15 @@
 from __future__ import annotations
 
 import asyncio
-from datetime import UTC
 from typing import Annotated
 
 from fastapi import APIRouter, Query
 from fastapi.concurrency import run_in_threadpool
 from fastapi.exceptions import RequestValidationError
 
+from cloud.admission import refusals
 from cloud.api.common import errors
-from cloud.deps import AdminDep, CellId, EdgeDep, ServicesDep, ensure_cells
+from cloud.deps import AdminDep, CellId, EdgeDep, ServicesDep
 from cloud.schemas import AuditEntry, AuditPage
 from shared.messages import IngestReply, PredictionBatch
 
@@ -29,8 +29,9 @@ async def post_predictions(
     """1..1000 predictions (``shared.messages.MAX_BATCH``). A repeated id (in the batch, or
     from any earlier batch) is counted in ``duplicates`` and changes nothing. The reply
     holds the current instruction of every cell the batch names."""
-    ensure_cells(services, principal, (p.cell_id for p in batch.predictions))
-    _check_utc(batch)
+    refused = refusals(batch, principal)
+    if refused:
+        raise RequestValidationError(refused)
     result = await asyncio.wrap_future(services.engine.ingest(batch.predictions))
     return IngestReply(
         accepted=result.accepted,
@@ -38,24 +39,6 @@ async def post_predictions(
         late=result.late,
         instructions=result.instructions,
     )
-
-
-def _check_utc(batch: PredictionBatch) -> None:
-    # RFC 3339 allows 0001-01-01T00:00:00+01:00, which has no UTC form in Python.
-    bad = []
-    for i, p in enumerate(batch.predictions):
-        try:
-            p.captured_at.astimezone(UTC)
-        except OverflowError:
-            bad.append(
-                {
-                    "loc": ("body", "predictions", i, "captured_at"),
-                    "msg": "captured_at has no UTC equivalent in years 1..9999",
-                    "type": "datetime_range",
-                }
-            )
-    if bad:
-        raise RequestValidationError(bad)
 
 
 @router.get(

@@ -24,6 +24,7 @@ from cloud.settings import Settings
 ADMIN = "admin-token-for-tests"
 EDGE = "edge-token-for-tests"
 EDGE_CELL_1 = "edge-token-cell-1-only"
+EDGE_7 = "edge-token-bound-to-edge-7"
 ROBOT_1 = "robot-token-cell-1"
 ROBOT_2 = "robot-token-cell-2"
 
@@ -40,6 +41,7 @@ def write_tokens(path: Path) -> Path:
                     {"token": "sha256:" + hashlib.sha256(EDGE.encode()).hexdigest(),
                      "role": "edge"},
                     {"token": EDGE_CELL_1, "role": "edge", "cells": ["cell-1"]},
+                    {"token": EDGE_7, "role": "edge", "edge_id": "edge-7"},
                     {"token": ROBOT_1, "role": "robot", "cells": ["cell-1"]},
                     {"token": ROBOT_2, "role": "robot", "cells": ["cell-2"]},
                 ]
@@ -142,13 +144,14 @@ def prediction(
     threshold: bool | None = None,
     captured_at: datetime | None = None,
     id: str | None = None,
+    edge_id: str = "edge-1",
 ) -> dict[str, Any]:
     """A wire prediction (dict), unique id, captured now unless given."""
     p: dict[str, Any] = {
         "id": id or uuid.uuid4().hex,
         "cell_id": cell_id,
         "camera_id": camera_id,
-        "edge_id": "edge-1",
+        "edge_id": edge_id,
         "captured_at": (captured_at or datetime.now(UTC)).isoformat(),
     }
     if action:

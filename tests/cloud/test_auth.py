@@ -10,7 +10,16 @@ from cloud.app import load_tokens
 from cloud.auth import Role, TokenTable, hash_token, read_tokens_file
 from cloud.errors import ConfigError
 from cloud.settings import Settings
-from tests.cloud.conftest import ADMIN, EDGE, EDGE_CELL_1, ROBOT_1, ROBOT_2, post, prediction
+from tests.cloud.conftest import (
+    ADMIN,
+    EDGE,
+    EDGE_7,
+    EDGE_CELL_1,
+    ROBOT_1,
+    ROBOT_2,
+    post,
+    prediction,
+)
 
 PROTECTED = [
     ("POST", "/v1/predictions"),
@@ -78,11 +87,40 @@ def test_a_robot_reads_only_its_own_cells(server):
         assert c.get("/v1/cells/cell-1/instruction").status_code == 403
 
 
-def test_a_cell_scoped_edge_token_posts_only_for_its_cells(server):
+def _refused(r) -> list[tuple[list, str]]:
+    assert r.status_code == 422, r.text
+    return [(e["loc"], e["msg"]) for e in r.json()["detail"]]
+
+
+def test_a_cell_scoped_edge_token_posts_only_for_its_cells_refused_per_prediction(server):
+    # 422 naming the index (the uplink splits the batch and parks that one), never a 403
+    # for the whole batch, which an edge would retry forever.
     with server.client(EDGE_CELL_1) as c:
         assert post(c, prediction("cell-1")).status_code == 200
-        r = post(c, prediction("cell-1"), prediction("cell-2"))
-        assert r.status_code == 403 and "cell-2" in r.json()["detail"]
+        refused = _refused(post(c, prediction("cell-1"), prediction("cell-2")))
+    assert [loc for loc, _ in refused] == [["body", "predictions", 1, "cell_id"]]
+    assert "cell-2" in refused[0][1]
+
+
+def test_an_edge_token_bound_to_an_edge_id_refuses_predictions_of_another_edge(server):
+    cell = "cell-bound"
+    mine = prediction(cell, edge_id="edge-7")
+    with server.client(EDGE_7) as c, server.client() as admin:
+        refused = _refused(post(c, mine, prediction(cell, edge_id="edge-1"), mine))
+        assert [loc for loc, _ in refused] == [["body", "predictions", 1, "edge_id"]]
+        assert "edge-7" in refused[0][1] and "edge-1" in refused[0][1]
+        assert admin.get(f"/v1/cells/{cell}/predictions").json()["predictions"] == []
+        assert post(c, mine).json()["accepted"] == 1
+
+
+def test_a_bound_edge_token_entry_names_its_edge_id_and_refuses_a_bad_one(tmp_path):
+    path = tmp_path / "tokens.json"
+    path.write_text(json.dumps({"tokens": [{"token": "t", "role": "edge", "edge_id": "e-1"}]}))
+    assert TokenTable(read_tokens_file(path)).authenticate("t").edge_id == "e-1"
+    path.write_text(json.dumps({"tokens": [{"token": "t", "role": "robot", "cells": ["c"],
+                                            "edge_id": "e-1"}]}))  # fmt: skip
+    with pytest.raises(ConfigError, match="edge_id"):
+        read_tokens_file(path)
 
 
 def test_admin_may_do_everything_and_a_hashed_token_works(server):
