@@ -8,11 +8,12 @@ path. (An edge token's predictions for other cells or edge ids are refused one b
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Coroutine
 from dataclasses import dataclass
-from typing import Annotated
+from typing import Annotated, Any
 
-from fastapi import Depends, HTTPException, Path, Request
+from fastapi import Depends, HTTPException, Path, Request, Response
+from fastapi.routing import APIRoute
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from cloud.auth import Principal, Role, TokenTable
@@ -25,6 +26,7 @@ from cloud.store import Store
 __all__ = [
     "AdminDep",
     "AnyRoleDep",
+    "AuthFirstRoute",
     "CellId",
     "CellReaderDep",
     "EdgeDep",
@@ -64,14 +66,15 @@ def _deny(services: Services, status: int, detail: str) -> HTTPException:
     return HTTPException(status_code=status, detail=detail, headers=headers)
 
 
+_PRINCIPAL = "hrc.principal"  # request scope key: the principal AuthFirstRoute found
+
+
 def _authorizer(*roles: Role, cell_scoped: bool = False) -> Callable[..., Principal]:
     allowed = ", ".join(r.value for r in roles)
 
-    async def authorize(
-        request: Request,
-        services: ServicesDep,
-        credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
-    ) -> Principal:
+    async def check(request: Request) -> Principal:
+        services: Services = request.app.state.services
+        credentials = await _bearer(request)
         if credentials is None:
             raise _deny(services, 401, "missing bearer token (Authorization: Bearer <token>)")
         principal = services.tokens.authenticate(credentials.credentials)
@@ -85,7 +88,33 @@ def _authorizer(*roles: Role, cell_scoped: bool = False) -> Callable[..., Princi
                 raise _deny(services, 403, f"token {principal.name} may not access cell {cell_id}")
         return principal
 
+    async def authorize(
+        request: Request,
+        _credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
+    ) -> Principal:
+        found = request.scope.get(_PRINCIPAL)
+        return found if found is not None else await check(request)
+
+    authorize.check = check  # type: ignore[attr-defined]  (found by AuthFirstRoute)
     return authorize
+
+
+class AuthFirstRoute(APIRoute):
+    """A route that decides auth before FastAPI reads and parses the body (FastAPI parses the
+    JSON body before it solves any dependency): a caller without a valid token or role costs
+    no parsing and learns nothing about the body. Every router of ``cloud.api`` uses it."""
+
+    def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
+        handler = super().get_route_handler()
+        checks = [c for d in self.dependant.dependencies if (c := getattr(d.call, "check", None))]
+        if not checks:
+            return handler
+
+        async def auth_first(request: Request) -> Response:
+            request.scope[_PRINCIPAL] = await checks[0](request)
+            return await handler(request)
+
+        return auth_first
 
 
 AdminDep = Annotated[Principal, Depends(_authorizer(Role.ADMIN))]

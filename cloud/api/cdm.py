@@ -8,10 +8,10 @@ from fastapi import APIRouter
 
 from cloud.api.common import errors
 from cloud.cdm import RuleTable
-from cloud.deps import AdminDep, AnyRoleDep, ServicesDep
+from cloud.deps import AdminDep, AnyRoleDep, AuthFirstRoute, ServicesDep
 from cloud.schemas import CdmRulesIn, CdmRulesOut, EvaluateIn, EvaluateOut
 
-router = APIRouter(prefix="/cdm", tags=["cdm"])
+router = APIRouter(prefix="/cdm", tags=["cdm"], route_class=AuthFirstRoute)
 
 
 def _out(table: RuleTable) -> CdmRulesOut:

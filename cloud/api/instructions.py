@@ -10,10 +10,10 @@ from fastapi import APIRouter, Header, Query
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 
 from cloud.api.common import errors
-from cloud.deps import CellId, CellReaderDep, ServicesDep
+from cloud.deps import AuthFirstRoute, CellId, CellReaderDep, ServicesDep
 from shared.messages import Instruction
 
-router = APIRouter(tags=["instructions"])
+router = APIRouter(tags=["instructions"], route_class=AuthFirstRoute)
 
 _SEQ_MAX = 2**63 - 1
 After = Annotated[

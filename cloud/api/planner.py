@@ -8,7 +8,7 @@ from fastapi import APIRouter
 
 from cloud import id3
 from cloud.api.common import errors
-from cloud.deps import AdminDep, AnyRoleDep, ServicesDep
+from cloud.deps import AdminDep, AnyRoleDep, AuthFirstRoute, ServicesDep
 from cloud.planner import Planner
 from cloud.schemas import (
     DecideIn,
@@ -18,7 +18,7 @@ from cloud.schemas import (
     PlannerTreeOut,
 )
 
-router = APIRouter(prefix="/planner", tags=["planner"])
+router = APIRouter(prefix="/planner", tags=["planner"], route_class=AuthFirstRoute)
 
 
 def _out(planner: Planner) -> PlannerTreeOut:

@@ -11,11 +11,11 @@ from fastapi.exceptions import RequestValidationError
 
 from cloud.admission import refusals
 from cloud.api.common import errors
-from cloud.deps import AdminDep, CellId, EdgeDep, ServicesDep
+from cloud.deps import AdminDep, AuthFirstRoute, CellId, EdgeDep, ServicesDep
 from cloud.schemas import AuditEntry, AuditPage
 from shared.messages import IngestReply, PredictionBatch
 
-router = APIRouter(tags=["predictions"])
+router = APIRouter(tags=["predictions"], route_class=AuthFirstRoute)
 
 
 @router.post(

@@ -182,3 +182,25 @@ def test_dev_mode_adds_the_dev_token_as_admin(tmp_path):
     table = load_tokens(Settings(tokens_file=path, dev=True, dev_token="d"))
     assert table.authenticate("d").role is Role.ADMIN
     assert table.authenticate("e").role is Role.EDGE
+
+
+BODY_ROUTES = [
+    ("POST", "/v1/predictions"),
+    ("PUT", "/v1/cdm/rules"),
+    ("POST", "/v1/cdm/evaluate"),
+    ("PUT", "/v1/planner/examples"),
+    ("POST", "/v1/planner/decide"),
+]
+
+
+@pytest.mark.parametrize("method,path", BODY_ROUTES)
+def test_auth_is_decided_before_the_body_is_parsed(server, method, path):
+    # A caller without a valid token learns nothing about the body and costs no parsing.
+    broken = {"content": b"{not json", "headers": {"Content-Type": "application/json"}}
+    with server.client(None) as c:
+        assert c.request(method, path, **broken).status_code == 401
+    wrong_role = ROBOT_1 if method == "POST" and path == "/v1/predictions" else EDGE
+    if path in ("/v1/cdm/evaluate", "/v1/planner/decide"):
+        return  # every role may call these
+    with server.client(wrong_role) as c:
+        assert c.request(method, path, **broken).status_code == 403
