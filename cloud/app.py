@@ -9,6 +9,7 @@ usual way (``cloud.serve``).
 from __future__ import annotations
 
 import asyncio
+import sys
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 
@@ -32,6 +33,12 @@ from cloud.store import Store
 from shared.messages import API_VERSION, MAX_BATCH
 
 __all__ = ["create_app", "load_tokens"]
+
+_DEV_WARNING = (
+    "hrc cloud: dev mode (--dev or HRC_CLOUD_DEV=true): the dev token is an admin token "
+    "(also accepted for edge posts; with --dev it is printed as HRC_DEV_TOKEN=...); "
+    "not for production"
+)
 
 
 def load_tokens(settings: Settings) -> TokenTable:
@@ -62,6 +69,9 @@ def create_app(
     the engine (``hrc cloud`` prints its URL line then)."""
     settings = settings or get_settings()
     tokens = load_tokens(settings)
+    if settings.dev:
+        # However it was turned on (--dev or HRC_CLOUD_DEV), say so where operators look.
+        print(_DEV_WARNING, file=sys.stderr, flush=True)
     cells = CellsConfig.from_file(settings.cells_file)
     metrics = Metrics()
 

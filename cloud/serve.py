@@ -89,12 +89,6 @@ def run(settings: Settings, *, dev: bool = False, out: TextIO | None = None) -> 
         app = create_app(settings, on_ready=ready)
         if token is not None:
             print(f"HRC_DEV_TOKEN={token}", file=out, flush=True)
-            print(
-                "hrc cloud: --dev: one admin token (also accepted for edge posts) is printed "
-                "above as HRC_DEV_TOKEN=...; not for production",
-                file=sys.stderr,
-                flush=True,
-            )
         server = Server(server_config(app, settings))
         server.run(sockets=[sock])
     finally:

@@ -111,3 +111,13 @@ def test_with_a_tokens_file_it_serves_without_dev_and_prints_no_token(run_cloud,
     proc.stop()
     out = proc.p.stdout.read() if proc.p.stdout else ""
     assert "HRC_DEV_TOKEN" not in out
+
+
+def test_dev_mode_from_the_environment_warns_as_loudly_as_the_flag(run_cloud):
+    proc = run_cloud(HRC_CLOUD_DEV="true", HRC_CLOUD_DEV_TOKEN="env-dev-token")
+    url = proc.value("HRC_CLOUD_URL")
+    with httpx.Client(base_url=url, headers=auth("env-dev-token"), timeout=10) as c:
+        assert c.get("/v1/cdm/rules").status_code == 200  # dev mode is on
+    proc.stop()
+    err = proc.p.stderr.read()
+    assert "dev mode" in err and "admin token" in err and "not for production" in err
