@@ -11,7 +11,8 @@ The paper's table, as DESIGN.md section 8 reads it (its second row "Intentional 
 
 (P2's column "Danger Situation" is our ``dangerous_observation``.) A ``RuleTable`` is that
 table or a replacement an admin PUT, with a version; every (contact, state) cell must be
-filled with a known level, so a lookup can never miss.
+filled with a known level, so a lookup can never miss, and incidental contact (a collision)
+is ``danger`` under every state (DESIGN.md section 8): no table may soften that.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ from dataclasses import dataclass
 
 from shared.vocab import ContactType, SafetyLevel, SafetyState
 
-__all__ = ["PAPER_RULES", "RuleTable"]
+__all__ = ["ALWAYS_DANGER", "PAPER_RULES", "RuleTable", "softened"]
 
 _S, _C, _D = SafetyLevel.SAFE, SafetyLevel.CAUTION, SafetyLevel.DANGER
 
@@ -46,6 +47,25 @@ PAPER_RULES: dict[ContactType, dict[SafetyState, SafetyLevel]] = {
 }
 
 
+#: Contact types whose every cell must be danger (P2: an incidental contact is a collision).
+ALWAYS_DANGER: tuple[ContactType, ...] = (
+    ContactType.INCIDENTAL_LINK5,
+    ContactType.INCIDENTAL_LINK6,
+)
+
+
+def softened(
+    rules: Mapping[ContactType, Mapping[SafetyState, SafetyLevel]],
+) -> list[tuple[ContactType, SafetyState]]:
+    """The cells of ``ALWAYS_DANGER`` rows that are not danger (empty: the table is safe)."""
+    return [
+        (c, s)
+        for c in ALWAYS_DANGER
+        for s in SafetyState
+        if c in rules and rules[c].get(s, SafetyLevel.DANGER) is not SafetyLevel.DANGER
+    ]
+
+
 @dataclass(frozen=True)
 class RuleTable:
     """A complete CDM table and its version (1 = the paper's, +1 per replacement)."""
@@ -61,6 +81,13 @@ class RuleTable:
     @classmethod
     def from_wire(cls, version: int, rules: Mapping[str, Mapping[str, str]]) -> RuleTable:
         """Parse labels (raises ValueError naming the unknown label or the missing cell)."""
+        return cls(version, cls.parse_wire(rules))
+
+    @staticmethod
+    def parse_wire(
+        rules: Mapping[str, Mapping[str, str]],
+    ) -> dict[ContactType, dict[SafetyState, SafetyLevel]]:
+        """The labels of a wire table as enums, not yet checked for completeness."""
         parsed: dict[ContactType, dict[SafetyState, SafetyLevel]] = {}
         for contact, row in rules.items():
             c = _label(ContactType, contact, "contact")
@@ -68,10 +95,19 @@ class RuleTable:
                 _label(SafetyState, s, "safety state"): _label(SafetyLevel, lvl, "level")
                 for s, lvl in row.items()
             }
-        return cls(version, parsed)
+        return parsed
 
     def level(self, safety: SafetyState, contact: ContactType) -> SafetyLevel:
         return self.rules[contact][safety]
+
+    @staticmethod
+    def hardened(rules: Mapping[ContactType, Mapping[SafetyState, SafetyLevel]]) -> dict:
+        """``rules`` with every cell of ``ALWAYS_DANGER`` set to danger (for tables stored
+        before that rule existed)."""
+        fixed = {c: dict(row) for c, row in rules.items()}
+        for c, s in softened(rules):
+            fixed[c][s] = SafetyLevel.DANGER
+        return fixed
 
     def to_wire(self) -> dict[str, dict[str, str]]:
         """Rows and columns in vocabulary order, labels as strings."""
@@ -98,6 +134,11 @@ def _problems(rules: Mapping[ContactType, Mapping[SafetyState, SafetyLevel]]) ->
         for s in SafetyState:
             if not isinstance(row.get(s), SafetyLevel):
                 problems.append(f"cell ({c.value}, {s.value}) missing or not a level")
+    problems.extend(
+        f"cell ({c.value}, {s.value}) is {rules[c][s].value}: incidental contact must be danger"
+        for c, s in softened(rules)
+        if isinstance(rules[c].get(s), SafetyLevel)
+    )
     extra = [k for k in rules if not isinstance(k, ContactType)]
     if extra:
         problems.append(f"unknown rows {extra!r}")

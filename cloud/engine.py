@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 
 from cloud import id3
-from cloud.cdm import PAPER_RULES, RuleTable
+from cloud.cdm import PAPER_RULES, RuleTable, softened
 from cloud.cells import CellsConfig, CellState
 from cloud.decision import Context, derive, issue, no_data_instruction, same_decision
 from cloud.errors import OverloadedError, StoreError
@@ -101,8 +101,23 @@ class Engine:
         Returns the current instruction of every known cell."""
         stored_rules = self._store.latest_rules()
         stored_planner = self._store.latest_planner()
+        hardened = None
         if stored_rules is not None:
-            self.rules = RuleTable.from_wire(stored_rules.version, stored_rules.rules)
+            parsed = RuleTable.parse_wire(stored_rules.rules)
+            if softened(parsed):
+                # Stored before incidental contact had to be danger: decide with a corrected
+                # copy, stored as the next version, never with the softer one.
+                hardened = RuleTable(stored_rules.version + 1, RuleTable.hardened(parsed))
+                log.error(
+                    "engine: CDM rules version %d had incidental contact below danger at %s; "
+                    "stored the corrected table as version %d",
+                    stored_rules.version,
+                    [f"{c.value}/{s.value}" for c, s in softened(parsed)],
+                    hardened.version,
+                )
+                self.rules = hardened
+            else:
+                self.rules = RuleTable(stored_rules.version, parsed)
         if stored_planner is not None:
             self.planner = Planner(
                 stored_planner.version,
@@ -113,7 +128,7 @@ class Engine:
             self._states[inst.cell_id] = CellState(inst.cell_id, instruction=inst)
         now = self._clock()
         with self._store.transaction() as conn:
-            if stored_rules is None:
+            if stored_rules is None or hardened is not None:
                 self._store.add_rules(conn, self.rules.version, self.rules.to_wire())
             if stored_planner is None:
                 self._store.add_planner(

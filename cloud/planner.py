@@ -2,7 +2,8 @@
 
 The built-in examples are P1 table V, with its row 3 "Bracket fixing (A3)" read as A2
 (DESIGN.md section 8; A3 is a communication action). An admin may replace the examples
-(``PUT /v1/planner/examples``); each replacement is retrained into a new tree version.
+(``PUT /v1/planner/examples``); each replacement is retrained into a new tree version. A
+path that ends in a value the examples never had at that node gives no plan (``hold``).
 """
 
 from __future__ import annotations
@@ -50,11 +51,16 @@ class Planner:
         examples = tuple(examples)
         return cls(version, examples, id3.train(examples, FEATURES))
 
-    def decide(self, features: Mapping[str, str]) -> tuple[RobotPlan, list[id3.Step]]:
+    def decide(self, features: Mapping[str, str]) -> tuple[RobotPlan | None, list[id3.Step]]:
+        """The plan and the path to it; None when the path met a value (or a missing
+        feature) that no example at that node had: the tree's default there would be a
+        guess, and a guess is not a plan (the robot holds; DESIGN.md section 8)."""
         decision, path = id3.decide(self.tree, features)
+        if not all(step.matched for step in path):
+            return None, path
         return RobotPlan(decision), path
 
-    def plan(self, production: Action, communication: Action) -> RobotPlan:
+    def plan(self, production: Action, communication: Action) -> RobotPlan | None:
         return self.decide({PRODUCTION: production.value, COMMUNICATION: communication.value})[0]
 
     def examples_wire(self) -> list[dict[str, Any]]:

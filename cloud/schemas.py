@@ -148,7 +148,10 @@ class PathStep(_Body):
 
 
 class DecideOut(_Body):
-    decision: RobotPlan
+    decision: RobotPlan | None = Field(
+        description="Null when the path met a value (or a missing feature) no example had at "
+        "that node: no plan, the robot holds (the node's default would be a guess)."
+    )
     path: list[PathStep]
     tree_version: int
 

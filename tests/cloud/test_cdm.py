@@ -97,3 +97,49 @@ def test_evaluate_refuses_unknown_labels_with_422(server):
         r = c.post("/v1/cdm/evaluate", json={"safety": "dancing", "contact": "no_contact"})
     assert r.status_code == 422
     assert r.json()["detail"][0]["loc"] == ["body", "safety"]
+
+
+def test_a_table_where_incidental_contact_is_not_danger_is_refused():
+    rules = {c: dict(row) for c, row in PAPER_RULES.items()}
+    rules[ContactType.INCIDENTAL_LINK5][SafetyState.INTERACTION] = SafetyLevel.CAUTION
+    with pytest.raises(ValueError, match=r"incidental_link5, interaction.*must be danger"):
+        RuleTable(2, rules)
+
+
+@pytest.mark.parametrize("contact", ["incidental_link5", "incidental_link6"])
+def test_put_rules_refuses_incidental_contact_that_is_not_danger_with_422(make_server, contact):
+    live = make_server()
+    with live.client() as c:
+        rules = c.get("/v1/cdm/rules").json()["rules"]
+        rules[contact]["passing"] = "safe"
+        r = c.put("/v1/cdm/rules", json={"rules": rules})
+        assert r.status_code == 422
+        detail = r.json()["detail"]
+        assert any(e["loc"] == ["body", "rules", contact, "passing"] for e in detail), detail
+        assert "danger" in detail[0]["msg"]
+        assert c.get("/v1/cdm/rules").json()["version"] == 1  # nothing changed
+
+
+def test_a_stored_table_with_incidental_contact_not_danger_is_corrected_on_start(make_server):
+    # A table stored before this rule existed: the engine stores a corrected version (toward
+    # danger) instead of deciding with it.
+    live = make_server()
+    url = live.settings.database_url
+    live.stop()
+    from cloud.store import Store
+
+    bad = RuleTable(1, PAPER_RULES).to_wire()
+    bad["incidental_link6"]["observation"] = "caution"
+    store = Store(url)
+    with store.transaction() as conn:
+        store.add_rules(conn, 2, bad)
+    store.close()
+    again = make_server(database_url=url)
+    with again.client() as c:
+        body = c.get("/v1/cdm/rules").json()
+        level = c.post(
+            "/v1/cdm/evaluate", json={"safety": "observation", "contact": "incidental_link6"}
+        ).json()
+    assert body["version"] == 3
+    assert body["rules"]["incidental_link6"]["observation"] == "danger"
+    assert level == {"level": "danger", "rules_version": 3}

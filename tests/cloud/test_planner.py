@@ -51,14 +51,40 @@ def test_built_in_tree_is_trained_on_table_v_and_splits_on_communication_first(s
     assert guiding["default"] == "RP2"
 
 
-def test_a_missing_feature_takes_the_nodes_default(server):
+def test_a_missing_feature_gives_no_decision_not_the_nodes_majority(server):
     with server.client() as c:
         r = c.post(
             "/v1/planner/decide", json={"features": {"communication_action": "robot_guiding"}}
         )
     body = r.json()
-    assert body["decision"] == "RP2"
+    assert body["decision"] is None  # the tree's default (RP2) would be a guess
     assert body["path"][-1] == {"attribute": "production_action", "value": None, "matched": False}
+
+
+# Three examples: the root splits on production (gain tie, first in order), so station
+# changing (A5) is a value the tree has never seen; its majority would be RP1 (a move).
+PARTIAL = [
+    ("part_picking", "robot_guiding", "RP2"),
+    ("bracket_fixing", "robot_guiding", "RP3"),
+    ("part_picking", "robot_leaving", "RP1"),
+]
+
+
+def test_a_path_that_ends_in_an_unseen_value_holds_instead_of_the_majority_plan(make_server):
+    live = make_server()
+    examples = [{"features": _features(p, c), "decision": d} for p, c, d in PARTIAL]
+    with live.client(EDGE) as edge, live.client() as admin:
+        assert admin.put("/v1/planner/examples", json={"examples": examples}).status_code == 200
+        decided = admin.post(
+            "/v1/planner/decide", json={"features": _features("station_changing", "robot_leaving")}
+        ).json()
+        assert decided["decision"] is None
+        assert decided["path"] == [
+            {"attribute": "production_action", "value": "station_changing", "matched": False}]  # fmt: skip
+        inst = _instruction_after(edge, "cell-1", "station_changing", "robot_leaving")
+    assert inst["plan"] is None
+    assert inst["command"]["kind"] == "hold" and inst["command"]["speed_scale"] == 0.0
+    assert inst["basis"]["reason"] == "no_plan"
 
 
 def test_put_examples_retrains_a_new_version(make_server):
