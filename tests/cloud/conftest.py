@@ -140,6 +140,7 @@ def prediction(
     action: str | None = None,
     safety: str | None = None,
     contact: str | None = None,
+    contact_unknown: str | None = None,
     position: list[float] | None = None,
     threshold: bool | None = None,
     captured_at: datetime | None = None,
@@ -160,6 +161,8 @@ def prediction(
         p["safety"] = {"label": safety, "confidence": 0.8}
     if contact:
         p["contact"] = {"label": contact, "confidence": 0.7}
+    if contact_unknown:
+        p["contact_unknown"] = contact_unknown
     if position is not None:
         p["operator_position"] = position
     if threshold is not None:

@@ -7,11 +7,18 @@ from datetime import UTC, datetime, timedelta
 import pytest
 
 from cloud.cdm import PAPER_RULES, RuleTable
-from cloud.cells import DEFAULT_CELL, CellState
+from cloud.cells import DEFAULT_CELL, CellConfig, CellState
 from cloud.decision import Context, derive, fuse_cameras
 from cloud.planner import TABLE_V, Planner
-from shared.messages import Prediction
-from shared.vocab import CommandKind, ContactType, Reason, SafetyLevel, SafetyState
+from shared.messages import CameraState, Prediction, RobotState
+from shared.vocab import (
+    CommandKind,
+    ContactType,
+    ContactUnknown,
+    Reason,
+    SafetyLevel,
+    SafetyState,
+)
 
 T0 = 1_000_000.0
 CAPTURED = datetime(2026, 1, 1, tzinfo=UTC)
@@ -96,14 +103,65 @@ def test_no_safety_state_counts_as_fail_and_missing_contact_as_no_contact():
     assert d.safety_level is SafetyLevel.CAUTION  # CDM(fail, no_contact)
 
 
-def test_a_stale_contact_no_longer_counts():
+def test_a_stale_contact_is_unknown_not_no_contact():
+    # The probe: a dead telemetry feed gave safe at full speed. Telemetry seen once is
+    # expected from then on; when it stops, contact is unknown: at least caution.
     s = CellState("cell-1")
     feed(s, T0, safety="passing", contact="incidental_link5")
     assert derive(s, ctx(), T0 + 1).safety_level is SafetyLevel.DANGER
     feed(s, T0 + 2.5, safety="passing")
     d = derive(s, ctx(), T0 + 2.5)
-    assert d.basis.contact is ContactType.NO_CONTACT
-    assert d.safety_level is SafetyLevel.SAFE
+    assert d.basis.contact is None and d.basis.contact_unknown is ContactUnknown.STALE
+    assert d.safety_level is SafetyLevel.CAUTION
+
+
+ARM = CellConfig(
+    tool_storage=DEFAULT_CELL.tool_storage, handover=DEFAULT_CELL.handover,
+    follow_distance=1.0, robots=("arm",), cameras=("cam-1", "cam-2"),
+)  # fmt: skip
+
+
+def test_a_configured_robot_makes_contact_expected_from_the_first_prediction():
+    s = planned_state(safety="passing")  # no telemetry at all
+    assert derive(s, ctx(), T0).safety_level is SafetyLevel.SAFE  # nothing expected
+    d = derive(s, ctx(cell=ARM), T0)
+    assert d.basis.contact_unknown is ContactUnknown.MISSING and d.basis.contact is None
+    assert d.safety_level is SafetyLevel.CAUTION
+    assert d.command.kind is CommandKind.MOVE and d.command.speed_scale == 0.3
+    assert d.basis.robots == {"arm": RobotState(fresh=False)}
+
+
+@pytest.mark.parametrize(
+    "state,level",
+    [
+        ("passing", SafetyLevel.CAUTION),
+        ("observation", SafetyLevel.CAUTION),
+        ("fail", SafetyLevel.CAUTION),
+        ("interaction", SafetyLevel.DANGER),
+        ("dangerous_observation", SafetyLevel.DANGER),
+    ],
+)
+def test_unknown_contact_is_at_least_caution_and_danger_near_the_robot(state, level):
+    s = CellState("cell-1")
+    feed(s, T0, safety=state, contact_unknown="model_failed")
+    d = derive(s, ctx(), T0)
+    assert d.safety_level is level
+    assert d.basis.contact_unknown is ContactUnknown.MODEL_FAILED
+
+
+def test_fresh_known_contact_from_a_configured_robot_is_used_and_shown_fresh():
+    s = planned_state(safety="interaction", contact="intentional_link6")
+    d = derive(s, ctx(cell=ARM), T0)
+    assert d.basis.contact is ContactType.INTENTIONAL_LINK6 and d.basis.contact_unknown is None
+    assert d.safety_level is SafetyLevel.SAFE  # CDM(interaction, intentional) = safe
+    assert d.basis.robots["arm"].fresh is True
+
+
+def test_a_configured_camera_that_never_reported_shows_in_the_basis_as_silent():
+    s = planned_state(safety="passing", contact="no_contact")
+    d = derive(s, ctx(cell=ARM), T0)
+    assert d.basis.cameras["cam-2"] == CameraState(state=None, fresh=False)
+    assert d.basis.cameras["cam-1"].fresh is True
 
 
 def test_communication_older_than_its_ttl_gives_hold_and_its_expiry_is_a_deadline():
@@ -134,7 +192,7 @@ def test_a_late_prediction_changes_nothing():
     assert feed(s, T0, safety="passing", captured=CAPTURED + timedelta(seconds=10))
     assert not feed(s, T0 + 0.5, safety="dangerous_observation", captured=CAPTURED)
     assert s.cameras["cam-1"].value is SafetyState.PASSING
-    assert s.last_received == T0
+    assert s.last_at == T0
 
 
 def obs(state, received=T0):

@@ -236,3 +236,65 @@ def test_shutdown_answers_waiting_long_polls_instead_of_waiting_for_them(make_se
     assert not live.thread.is_alive()
     assert result["r"].status_code == 200
     assert result["r"].json()["seq"] == 0
+
+
+def _metric(live, name: str) -> float:
+    with live.client(None) as c:
+        for line in c.get("/metrics").text.splitlines():
+            if line.startswith(name + " "):
+                return float(line.split()[1])
+    return 0.0
+
+
+def test_long_polls_and_streams_beyond_the_concurrency_limit_get_503(make_server):
+    live = make_server(max_waiters=2)
+    done = []
+
+    def wait_long():
+        with httpx.Client(base_url=live.url, headers=auth(ROBOT_1), timeout=30) as c:
+            done.append(c.get("/v1/cells/cell-1/instruction", params={"after": 0, "wait": 5}))
+
+    threads = [threading.Thread(target=wait_long) for _ in range(2)]
+    for t in threads:
+        t.start()
+    wait_until(lambda: _waiters(live) >= 2)
+    with live.client(ROBOT_1) as c:
+        r = c.get("/v1/cells/cell-1/instruction", params={"after": 0, "wait": 5})
+        assert r.status_code == 503 and r.headers["retry-after"] == "1"
+        assert c.get("/v1/cells/cell-1/instructions/stream").status_code == 503
+        assert c.get("/v1/cells/cell-1/instruction").status_code == 200  # a plain read is fine
+    for t in threads:
+        t.join(15)
+    assert [r.status_code for r in done] == [200, 200]
+
+
+def test_a_stream_whose_client_stops_reading_is_dropped_at_the_write_deadline(make_server):
+    import socket
+    from urllib.parse import urlsplit
+
+    live = make_server(write_timeout=0.5)
+    # 1000 cameras make every instruction about 250 kB, so a reader that stops reading
+    # fills the socket buffers within a few instructions.
+    cams = [f"camera-{i:04d}-" + "x" * 50 for i in range(1000)]
+    with live.client(EDGE) as edge:
+        post(edge, *[prediction("cell-1", cam, safety="passing", id=f"{cam}-{'y' * 60}")
+                     for cam in cams])  # fmt: skip
+        host, port = urlsplit(live.url).hostname, urlsplit(live.url).port
+        sock = socket.socket()
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)
+        sock.connect((host, port))
+        sock.sendall(
+            f"GET /v1/cells/cell-1/instructions/stream HTTP/1.1\r\nHost: {host}\r\n"
+            f"Authorization: Bearer {ROBOT_1}\r\n\r\n".encode()
+        )  # and never reads
+        try:
+            wait_until(lambda: _waiters(live) >= 1)
+            for _ in range(60):
+                post(edge, prediction("cell-1", cams[0], safety="passing"))
+                if _metric(live, "hrc_cloud_write_timeouts_total") >= 1:
+                    break
+            wait_until(lambda: _metric(live, "hrc_cloud_write_timeouts_total") >= 1,
+                       what="the stalled stream dropped")  # fmt: skip
+            wait_until(lambda: _waiters(live) == 0, what="its slot freed")
+        finally:
+            sock.close()

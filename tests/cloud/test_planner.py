@@ -79,8 +79,8 @@ def test_a_path_that_ends_in_an_unseen_value_holds_instead_of_the_majority_plan(
             "/v1/planner/decide", json={"features": _features("station_changing", "robot_leaving")}
         ).json()
         assert decided["decision"] is None
-        assert decided["path"] == [
-            {"attribute": "production_action", "value": "station_changing", "matched": False}]  # fmt: skip
+        step = {"attribute": "production_action", "value": "station_changing", "matched": False}
+        assert decided["path"] == [step]
         inst = _instruction_after(edge, "cell-1", "station_changing", "robot_leaving")
     assert inst["plan"] is None
     assert inst["command"]["kind"] == "hold" and inst["command"]["speed_scale"] == 0.0

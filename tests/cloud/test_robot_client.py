@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 import threading
+import time
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
@@ -13,7 +14,8 @@ import httpx
 import pytest
 
 from cloud.serve import bind
-from shared.robot_client import RobotClient, RobotClientError
+from shared.messages import Command, Pose2D
+from shared.robot_client import RobotClient, RobotClientError, local_stop
 from shared.vocab import CommandKind, Reason
 from tests.cloud.conftest import EDGE, ROBOT_1, post, prediction
 from tests.cloud.test_instructions import _waiters
@@ -69,17 +71,74 @@ def test_a_cell_going_stale_stops_the_robot_and_the_clouds_stop_follows(make_ser
 
 def test_an_instruction_that_expired_while_the_caller_was_busy_gives_a_local_stop(make_server):
     live = make_server()
-    late = [datetime.now(UTC)]
+    mono = [time.monotonic()]
     with (
         live.client(EDGE) as edge,
-        RobotClient(live.url, ROBOT_1, "cell-1", clock=lambda: late[0]) as robot,
+        RobotClient(live.url, ROBOT_1, "cell-1", monotonic=lambda: mono[0]) as robot,
     ):
         _plan(edge)
         assert robot.next().command.kind is CommandKind.MOVE
-        late[0] = datetime.now(UTC) + timedelta(seconds=60)
+        assert robot.time_left() > 0
+        mono[0] += 60  # the robot's own clock: a minute passed in the caller's loop
+        assert robot.time_left() == 0
         inst = robot.next()
     assert robot.last_was_local and inst.command.kind is CommandKind.STOP
     assert inst.basis.reason is Reason.STALE
+
+
+def test_the_cloud_says_how_long_an_answer_stays_valid(make_server):
+    live = make_server(stale_after=5.0)
+    with live.client(EDGE) as edge, live.client(ROBOT_1) as robot:
+        _plan(edge)
+        r = robot.get("/v1/cells/cell-1/instruction")
+    assert 0 < float(r.headers["hrc-valid-for"]) <= 5.0
+
+
+class Hanging:
+    """A cloud that answers once with an instruction valid for ``ttl`` seconds, then accepts
+    every request and never answers (until ``release`` is set)."""
+
+    def __init__(self, ttl: float) -> None:
+        self.ttl = ttl
+        self.release = threading.Event()
+        self.calls = 0
+
+    def __call__(self, request: httpx.Request) -> httpx.Response:
+        self.calls += 1
+        if self.calls > 1:
+            self.release.wait(30)
+        now = datetime.now(UTC)
+        move = Command(kind=CommandKind.MOVE, target=Pose2D(x=1, y=0), speed_scale=1.0)
+        until = now + timedelta(seconds=self.ttl)
+        body = local_stop("cell-1", self.calls, now).model_copy(
+            update={"valid_until": until, "command": move}
+        )
+        return httpx.Response(
+            200, content=body.model_dump_json(), headers={"Hrc-Valid-For": str(self.ttl)}
+        )
+
+
+@pytest.mark.parametrize("wall_clock_error", [timedelta(0), timedelta(hours=-1)])
+def test_a_cloud_that_accepts_and_never_answers_cannot_hold_the_robot_past_the_deadline(
+    wall_clock_error,
+):
+    # The probe: a server that accepts and never answers held next() for 12 s, 11 s after the
+    # instruction expired. The deadline is the robot's own monotonic clock from the time to
+    # live at receipt, so a robot whose wall clock is an hour behind stops in time as well.
+    cloud = Hanging(ttl=0.5)
+    robot = RobotClient(
+        "http://cloud", "t", "cell-1", wait=10, transport=httpx.MockTransport(cloud),
+        clock=lambda: datetime.now(UTC) + wall_clock_error,
+    )  # fmt: skip
+    try:
+        assert robot.next().command.kind is CommandKind.MOVE
+        inst = robot.next()  # the cloud never answers this one
+        still_hanging = not cloud.release.is_set()
+    finally:
+        cloud.release.set()
+        robot.close()
+    assert still_hanging  # next() came back on its own deadline, not the server's
+    assert robot.last_was_local and inst.command.kind is CommandKind.STOP
 
 
 def test_an_unreachable_cloud_gives_a_local_stop_not_an_exception():

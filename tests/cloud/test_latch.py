@@ -1,0 +1,104 @@
+"""Optional latched stop (off by default): a cell configured with ``latch_danger`` keeps a
+danger stop until an authenticated acknowledgement, even when perception says safe again;
+acknowledgements are audited."""
+
+from __future__ import annotations
+
+import json
+
+from cloud.store import Store
+from tests.cloud.conftest import ADMIN, EDGE, ROBOT_1, ROBOT_2, post, prediction
+
+
+def _cells_file(tmp_path, latch: bool):
+    path = tmp_path / "cells.json"
+    path.write_text(json.dumps({"cells": {"cell-1": {
+        "tool_storage": {"x": 1, "y": 0}, "handover": {"x": 2, "y": 0}, "follow_distance": 1,
+        "latch_danger": latch}}}))  # fmt: skip
+    return path
+
+
+def _plan():
+    return [
+        prediction("cell-1", action="part_picking", safety="passing"),
+        prediction("cell-1", action="robot_leaving", safety="passing"),
+    ]
+
+
+def _danger_then_safe(edge):
+    first = post(edge, *_plan()).json()["instructions"][0]
+    danger = post(edge, prediction("cell-1", safety="dangerous_observation"))
+    safe = post(edge, prediction("cell-1", safety="passing"))
+    return first, danger.json()["instructions"][0], safe.json()["instructions"][0]
+
+
+def test_without_latching_a_danger_stop_ends_when_perception_is_safe_again(make_server, tmp_path):
+    live = make_server(cells_file=_cells_file(tmp_path, latch=False))
+    with live.client(EDGE) as edge:
+        _, danger, safe = _danger_then_safe(edge)
+    assert danger["command"]["kind"] == "stop"
+    assert safe["command"]["kind"] == "move"
+
+
+def test_a_latched_danger_stop_holds_until_acknowledged_and_the_ack_is_audited(
+    make_server, tmp_path
+):
+    live = make_server(cells_file=_cells_file(tmp_path, latch=True))
+    with live.client(EDGE) as edge, live.client(ADMIN) as admin:
+        first, danger, safe = _danger_then_safe(edge)
+        assert first["command"]["kind"] == "move"
+        assert danger["command"]["kind"] == "stop" and danger["basis"]["reason"] == "danger"
+        assert safe["command"]["kind"] == "stop" and safe["basis"]["reason"] == "latched"
+        assert safe["safety_level"] == "danger"
+        assert safe["basis"]["safety_state"] == "passing"  # what perception says now
+        r = admin.post("/v1/cells/cell-1/acknowledge")
+        assert r.status_code == 200, r.text
+        after = r.json()
+        assert after["command"]["kind"] == "move" and after["seq"] > safe["seq"]
+        again = admin.post("/v1/cells/cell-1/acknowledge")
+        assert again.status_code == 409 and "not latched" in again.json()["detail"]
+    live.stop()
+    store = Store(live.settings.database_url)
+    try:
+        acks = store.acknowledgements("cell-1")
+    finally:
+        store.close()
+    assert [(a.cell_id, a.by, a.latched_seq) for a in acks] == [
+        ("cell-1", "admin#0", danger["seq"])
+    ]
+
+
+def test_an_acknowledgement_while_perception_still_says_danger_is_refused(make_server, tmp_path):
+    live = make_server(cells_file=_cells_file(tmp_path, latch=True))
+    with live.client(EDGE) as edge, live.client(ADMIN) as admin:
+        post(edge, prediction("cell-1", safety="dangerous_observation"))
+        r = admin.post("/v1/cells/cell-1/acknowledge")
+        assert r.status_code == 409 and "danger" in r.json()["detail"]
+        assert admin.get("/v1/cells/cell-1/instruction").json()["command"]["kind"] == "stop"
+
+
+def test_a_latched_stop_survives_a_restart(make_server, tmp_path):
+    cells = _cells_file(tmp_path, latch=True)
+    live = make_server(cells_file=cells)
+    with live.client(EDGE) as edge:
+        _danger_then_safe(edge)
+    live.stop()
+    again = make_server(cells_file=cells)
+    with again.client(EDGE) as edge:
+        inst = post(edge, *_plan()).json()["instructions"][0]
+    assert inst["command"]["kind"] == "stop" and inst["basis"]["reason"] == "latched"
+
+
+def test_only_admin_or_an_allowed_role_may_acknowledge_and_only_its_own_cells(
+    make_server, tmp_path
+):
+    cells = _cells_file(tmp_path, latch=True)
+    live = make_server(cells_file=cells)
+    with live.client(ROBOT_1) as robot, live.client(EDGE) as edge:
+        _danger_then_safe(edge)
+        assert robot.post("/v1/cells/cell-1/acknowledge").status_code == 403
+    live.stop()
+    allowed = make_server(cells_file=cells, acknowledge_roles=["robot"])
+    with allowed.client(ROBOT_1) as robot, allowed.client(ROBOT_2) as other:
+        assert other.post("/v1/cells/cell-1/acknowledge").status_code == 403  # not its cell
+        assert robot.post("/v1/cells/cell-1/acknowledge").status_code == 200

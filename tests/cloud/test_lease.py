@@ -1,0 +1,160 @@
+"""One engine per cell (DESIGN.md section 8): on SQLite one engine per database file (a second
+process exits non-zero with one line), on PostgreSQL a lease per cell (advisory locks). A
+process that cannot own a cell answers it only with a stop; seq stays strictly increasing
+across restarts and owner changes (an owner epoch in the seq)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import httpx
+import pytest
+from sqlalchemy import text
+
+from cloud.lease import AdvisoryLease, lock_key
+from cloud.store import Store, metadata
+from tests.cloud.conftest import EDGE, ROBOT_1, auth, post, prediction, start_live, write_tokens
+from tests.cloud.test_cli import Proc, _env
+from tests.polling import wait_until
+
+# ---- SQLite: one engine per database file ------------------------------------------------
+
+
+def test_a_second_hrc_cloud_on_the_same_sqlite_file_exits_non_zero_with_one_line(tmp_path):
+    # The probe: two workers answered the same cell with seq 9 stop and seq 3 hold alternately.
+    env = _env(tmp_path, HRC_CLOUD_TOKENS_FILE=str(write_tokens(tmp_path / "tokens.json")))
+    first = Proc(["cloud", "--port", "0"], env, tmp_path)
+    try:
+        url = first.value("HRC_CLOUD_URL")
+        second = Proc(["cloud", "--port", "0"], env, tmp_path)
+        assert second.p.wait(30) == 1
+        err = second.p.stderr.read().strip().splitlines()
+        assert len(err) == 1, err
+        assert "cli.db" in err[0] and "another" in err[0] and "one engine" in err[0]
+        with httpx.Client(base_url=url, headers=auth(EDGE), timeout=10) as c:
+            assert post(c, prediction("cell-1", safety="passing")).status_code == 200
+    finally:
+        first.stop()
+
+
+@pytest.mark.slow
+def test_uvicorn_with_two_workers_on_one_sqlite_file_stops_instead_of_splitting_cells(tmp_path):
+    env = _env(tmp_path, HRC_CLOUD_TOKENS_FILE=str(write_tokens(tmp_path / "tokens.json")))
+    proc = subprocess.run(
+        [sys.executable, "-m", "uvicorn", "--factory", "cloud.app:create_app",
+         "--workers", "2", "--port", "0", "--host", "127.0.0.1"],
+        env=env, cwd=tmp_path, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert "one engine per database file" in proc.stderr
+    assert "failed to start, stopping the parent process" in proc.stderr
+
+
+# ---- PostgreSQL: a lease per cell ----------------------------------------------------------
+
+
+@pytest.fixture
+def pg_url():
+    url = os.environ.get("HRC_TEST_POSTGRES_URL")
+    if not url:
+        pytest.skip("HRC_TEST_POSTGRES_URL is not set (no PostgreSQL server)")
+    store = Store(url)
+    metadata.drop_all(store.engine)
+    store.close()
+    return url
+
+
+def _holder_of(url: str, cell: str) -> list[int]:
+    """Backend pids holding the cell's advisory lock (pg_locks splits a bigint key)."""
+    key = lock_key(cell) & 0xFFFFFFFFFFFFFFFF
+    store = Store(url)
+    try:
+        with store.engine.connect() as conn:
+            return list(conn.execute(text(
+                "SELECT pid FROM pg_locks WHERE locktype = 'advisory' AND granted "
+                "AND classid::bigint = :hi AND objid::bigint = :lo AND objsubid = 1"),
+                {"hi": key >> 32, "lo": key & 0xFFFFFFFF}).scalars())  # fmt: skip
+    finally:
+        store.close()
+
+
+def _kill_backends(url: str, pids: list[int]) -> None:
+    store = Store(url)
+    try:
+        with store.engine.connect() as conn:
+            for pid in pids:
+                conn.execute(text("SELECT pg_terminate_backend(:p)"), {"p": pid})
+    finally:
+        store.close()
+
+
+@pytest.mark.postgres
+def test_two_leases_on_one_postgres_never_own_the_same_cell_and_epochs_increase(pg_url):
+    a_store, b_store = Store(pg_url), Store(pg_url)
+    a_store.create_schema()
+    a, b = AdvisoryLease(a_store, "owner-a"), AdvisoryLease(b_store, "owner-b")
+    try:
+        a.open(), b.open()
+        assert a.claim(["cell-x", "cell-y"]) == {"cell-x": 0, "cell-y": 0}
+        assert b.claim(["cell-x"]) == {"cell-x": None}
+        assert a.owns("cell-x") and not b.owns("cell-x")
+        a.close()  # a's session ends: PostgreSQL releases its locks
+        assert b.claim(["cell-x"]) == {"cell-x": 1}
+        assert b.owns("cell-x")
+    finally:
+        a.close(), b.close()
+        a_store.close(), b_store.close()
+
+
+def _instruction(client) -> dict:
+    return client.get("/v1/cells/cell-1/instruction").json()
+
+
+@pytest.mark.postgres
+def test_a_second_engine_on_postgres_only_stops_a_cell_it_cannot_own_and_can_take_it_over(
+    pg_url, tmp_path
+):
+    from cloud.settings import Settings
+
+    tokens = write_tokens(tmp_path / "t.json")
+    settings = Settings(database_url=pg_url, tokens_file=tokens, stale_after=1.0)
+    a = start_live(settings)
+    b = None
+    try:
+        with a.client(EDGE) as edge:
+            moving = post(edge, prediction("cell-1", action="part_picking", safety="passing"),
+                          prediction("cell-1", action="robot_leaving", safety="passing"))  # fmt: skip
+            last_a = moving.json()["instructions"][0]
+            assert last_a["command"]["kind"] == "move"
+        b = start_live(settings)
+        with b.client(ROBOT_1) as robot_b, b.client(EDGE) as edge_b, a.client(ROBOT_1) as robot_a:
+            refused = _instruction(robot_b)
+            assert refused["command"]["kind"] == "stop"
+            assert refused["basis"]["reason"] == "not_owner" and refused["seq"] == 0
+            r = post(edge_b, prediction("cell-1", safety="passing"))
+            assert r.status_code == 503 and "another engine" in r.json()["detail"]
+            # a's lease session dies (a cut connection, a killed replica's socket)
+            holders = _holder_of(pg_url, "cell-1")
+            assert len(holders) == 1
+            _kill_backends(pg_url, holders)
+
+            def owner():
+                views = {"a": _instruction(robot_a), "b": _instruction(robot_b)}
+                owners = {k: v for k, v in views.items() if v["basis"]["reason"] != "not_owner"}
+                return owners if len(owners) == 1 and len(_holder_of(pg_url, "cell-1")) else None
+
+            ((name, taken),) = wait_until(
+                owner, timeout=15, what="one engine owning the cell"
+            ).items()
+            other = robot_b if name == "a" else robot_a
+            assert _instruction(other)["basis"]["reason"] == "not_owner"
+            assert taken["command"]["kind"] == "stop"  # its new owner has no fresh perception
+            assert taken["seq"] > last_a["seq"] and taken["seq"] >> 32 == 1  # owner epoch 1
+            with (a if name == "a" else b).client(EDGE) as edge_owner:
+                now = post(edge_owner, prediction("cell-1", safety="passing")).json()
+            assert now["instructions"][0]["seq"] == taken["seq"] + 1
+    finally:
+        a.stop()
+        if b is not None:
+            b.stop()
