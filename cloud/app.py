@@ -9,6 +9,7 @@ usual way (``cloud.serve``).
 from __future__ import annotations
 
 import asyncio
+import logging
 import sys
 from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
@@ -23,17 +24,20 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from cloud.api import include_routes
 from cloud.auth import Role, TokenEntry, TokenTable, read_tokens_file
 from cloud.cells import CellsConfig
+from cloud.clock import EdgeClocks
 from cloud.deps import Services
 from cloud.engine import Engine
-from cloud.errors import ConfigError, OverloadedError, StoreError
+from cloud.errors import ConfigError, ConflictError, NotOwnerError, OverloadedError, StoreError
 from cloud.hub import Hub
+from cloud.lease import FileLock, open_lease
 from cloud.metrics import Metrics
 from cloud.settings import Settings, get_settings
 from cloud.store import Store
 from shared.messages import API_VERSION, MAX_BATCH
 
-__all__ = ["create_app", "load_tokens"]
+__all__ = ["WriteDeadline", "create_app", "load_tokens"]
 
+log = logging.getLogger(__name__)
 _DEV_WARNING = (
     "hrc cloud: dev mode (--dev or HRC_CLOUD_DEV=true): the dev token is an admin token "
     "(also accepted for edge posts; with --dev it is printed as HRC_DEV_TOKEN=...); "
@@ -63,10 +67,15 @@ def load_tokens(settings: Settings) -> TokenTable:
 
 
 def create_app(
-    settings: Settings | None = None, *, on_ready: Callable[[], None] | None = None
+    settings: Settings | None = None,
+    *,
+    on_ready: Callable[[], None] | None = None,
+    file_lock: FileLock | None = None,
 ) -> FastAPI:
     """A new app. ``on_ready`` runs once the lifespan has opened the database and started
-    the engine (``hrc cloud`` prints its URL line then)."""
+    the engine (``hrc cloud`` prints its URL line then). ``file_lock``: the SQLite file's
+    lock when the caller took it already (``hrc cloud`` does, to refuse in one line); the
+    lifespan takes it otherwise, and a second engine on the file fails to start."""
     settings = settings or get_settings()
     tokens = load_tokens(settings)
     if settings.dev:
@@ -78,23 +87,29 @@ def create_app(
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         store = Store(settings.database_url)
-        store.create_schema()
-        hub = Hub(settings.stale_after)
+        hub = Hub(settings.stale_after, max_waiters=settings.max_waiters)
         loop = asyncio.get_running_loop()
 
         def publish(instructions):
             loop.call_soon_threadsafe(hub.publish, instructions)
 
-        engine = Engine(store, settings, cells, metrics, publish)
+        engine, lease = None, None
         try:
+            lease = open_lease(store, settings.stale_after, lock=file_lock)
+            store.create_schema()
+            engine = Engine(store, settings, cells, metrics, publish, lease=lease)
             hub.publish(engine.start())
-            app.state.services = Services(settings, tokens, metrics, store, engine, hub)
+            clocks = EdgeClocks()
+            app.state.services = Services(settings, tokens, metrics, store, engine, hub, clocks)
             if on_ready is not None:
                 on_ready()
             yield
         finally:
             hub.close()
-            engine.stop()
+            if engine is not None:
+                engine.stop()
+            elif lease is not None:
+                lease.close()
             store.close()
 
     app = FastAPI(
@@ -106,7 +121,51 @@ def create_app(
     )
     include_routes(app)
     _install_handlers(app, metrics)
+    app.add_middleware(WriteDeadline, timeout=settings.write_timeout, metrics=metrics)
     return app
+
+
+class _ClientStalled(Exception):
+    """A response write did not finish within the write deadline."""
+
+
+class WriteDeadline:
+    """Every write of a response must finish within ``timeout`` seconds, else the response
+    is dropped (counted in ``hrc_cloud_write_timeouts_total``): a long-poll or SSE client
+    that stops reading would otherwise hold its slot, a task and buffered bytes forever."""
+
+    def __init__(self, app, timeout: float, metrics: Metrics) -> None:
+        self.app = app
+        self.timeout = timeout
+        self.metrics = metrics
+
+    async def __call__(self, scope, receive, send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+
+        async def send_within(message) -> None:
+            try:
+                await asyncio.wait_for(send(message), self.timeout)
+            except TimeoutError:
+                raise _ClientStalled() from None
+
+        try:
+            await self.app(scope, receive, send_within)
+        except Exception as exc:
+            if not _stalled(exc):
+                raise
+            self.metrics.write_timeouts.inc()
+            log.warning("dropped a response to %s: not read within %s s", scope.get("path"),
+                        self.timeout)  # fmt: skip
+
+
+def _stalled(exc: BaseException) -> bool:
+    if isinstance(exc, _ClientStalled):
+        return True
+    if isinstance(exc, BaseExceptionGroup):
+        return any(_stalled(e) for e in exc.exceptions)
+    return _stalled(exc.__cause__) if exc.__cause__ is not None else False
 
 
 def _install_handlers(app: FastAPI, metrics: Metrics) -> None:
@@ -156,6 +215,15 @@ def _install_handlers(app: FastAPI, metrics: Metrics) -> None:
     async def overloaded(request: Request, exc: OverloadedError) -> JSONResponse:
         metrics.rejected.labels("503").inc()
         return JSONResponse({"detail": str(exc)}, status_code=503, headers={"Retry-After": "1"})
+
+    @app.exception_handler(NotOwnerError)
+    async def not_owner(request: Request, exc: NotOwnerError) -> JSONResponse:
+        metrics.rejected.labels("503").inc()
+        return JSONResponse({"detail": str(exc)}, status_code=503, headers={"Retry-After": "1"})
+
+    @app.exception_handler(ConflictError)
+    async def conflict(request: Request, exc: ConflictError) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=409)
 
     @app.exception_handler(StoreError)
     async def store_failed(request: Request, exc: StoreError) -> JSONResponse:

@@ -13,6 +13,11 @@ The paper's table, as DESIGN.md section 8 reads it (its second row "Intentional 
 table or a replacement an admin PUT, with a version; every (contact, state) cell must be
 filled with a known level, so a lookup can never miss, and incidental contact (a collision)
 is ``danger`` under every state (DESIGN.md section 8): no table may soften that.
+
+Unknown contact (``contact=None``: the cell's telemetry is expected but missing, stale or
+reported unknown) is not a row of the table: it is at least ``caution`` (the no_contact row
+or worse), and ``danger`` under ``interaction`` and ``dangerous_observation``, where the
+operator is at the robot and an unseen contact could be a collision.
 """
 
 from __future__ import annotations
@@ -22,7 +27,7 @@ from dataclasses import dataclass
 
 from shared.vocab import ContactType, SafetyLevel, SafetyState
 
-__all__ = ["ALWAYS_DANGER", "PAPER_RULES", "RuleTable", "softened"]
+__all__ = ["ALWAYS_DANGER", "PAPER_RULES", "UNKNOWN_CONTACT_DANGER", "RuleTable", "softened"]
 
 _S, _C, _D = SafetyLevel.SAFE, SafetyLevel.CAUTION, SafetyLevel.DANGER
 
@@ -51,6 +56,12 @@ PAPER_RULES: dict[ContactType, dict[SafetyState, SafetyLevel]] = {
 ALWAYS_DANGER: tuple[ContactType, ...] = (
     ContactType.INCIDENTAL_LINK5,
     ContactType.INCIDENTAL_LINK6,
+)
+
+
+#: Safety states in which unknown contact is danger: the operator is at the robot.
+UNKNOWN_CONTACT_DANGER: frozenset[SafetyState] = frozenset(
+    {SafetyState.INTERACTION, SafetyState.DANGEROUS_OBSERVATION}
 )
 
 
@@ -97,8 +108,14 @@ class RuleTable:
             }
         return parsed
 
-    def level(self, safety: SafetyState, contact: ContactType) -> SafetyLevel:
-        return self.rules[contact][safety]
+    def level(self, safety: SafetyState, contact: ContactType | None) -> SafetyLevel:
+        """The CDM level; ``contact=None`` is unknown contact (see the module docstring)."""
+        if contact is not None:
+            return self.rules[contact][safety]
+        if safety in UNKNOWN_CONTACT_DANGER:
+            return SafetyLevel.DANGER
+        known = self.rules[ContactType.NO_CONTACT][safety]
+        return known if known.rank >= SafetyLevel.CAUTION.rank else SafetyLevel.CAUTION
 
     @staticmethod
     def hardened(rules: Mapping[ContactType, Mapping[SafetyState, SafetyLevel]]) -> dict:

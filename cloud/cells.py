@@ -1,21 +1,28 @@
-"""Per-cell configuration (robot poses) and per-cell live state (what the edges reported).
+"""Per-cell configuration (robot poses, expected sources, latching) and per-cell live state
+(what the edges reported).
 
-``CellState`` is owned by the decision engine's thread: only it mutates a state, and it
-mutates a clone first so that a failed database commit leaves the live state untouched.
-Every time here is the server's receive time (epoch seconds), never an edge's clock.
+``CellState`` is owned by the decision engine's thread: only it mutates a state. Every time
+here is a capture time on the server's clock (epoch seconds: ``captured_at`` mapped with
+the edge's clock offset, ``cloud.clock``), never an edge's own clock.
 
 The cells file (``HRC_CLOUD_CELLS_FILE``), JSON::
 
     {"default": {"tool_storage": {"x": 0, "y": 0, "theta": 0},
                  "handover": {"x": 1.5, "y": 0, "theta": 0}, "follow_distance": 1.0},
-     "cells": {"cell-1": {"tool_storage": {...}, "handover": {...}, "follow_distance": 0.8}}}
+     "cells": {"cell-1": {"tool_storage": {...}, "handover": {...}, "follow_distance": 0.8,
+                          "cameras": ["kinect-a", "kinect-b"], "robots": ["panda"],
+                          "latch_danger": true}}}
+
+``cameras`` and ``robots`` are the cell's expected sources: a silent one shows in the
+instruction's basis and in ``hrc_cloud_source_up``, and a configured robot makes the cell's
+contact expected from its first prediction (missing telemetry is then unknown contact, not
+``no_contact``). ``latch_danger`` holds a danger stop until it is acknowledged.
 """
 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field, replace
-from datetime import datetime
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Generic, TypeVar
 
@@ -23,7 +30,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from cloud.errors import ConfigError
 from shared.messages import Id, Instruction, Pose2D, Prediction
-from shared.vocab import COMMUNICATION_ACTIONS, Action, ContactType, SafetyState
+from shared.vocab import COMMUNICATION_ACTIONS, Action, ContactType, ContactUnknown, SafetyState
 
 __all__ = ["DEFAULT_CELL", "CellConfig", "CellState", "CellsConfig", "Observed"]
 
@@ -36,6 +43,17 @@ class CellConfig(BaseModel):
     tool_storage: Pose2D = Field(description="RP1: where the toolboxes are.")
     handover: Pose2D = Field(description="RP2: where the robot hands the toolbox over.")
     follow_distance: float = Field(gt=0, le=20, description="RP3: distance kept to the operator.")
+    cameras: tuple[Id, ...] = Field(
+        default=(), description="Cameras expected in this cell (a silent one is shown)."
+    )
+    robots: tuple[Id, ...] = Field(
+        default=(), description="Robots of this cell: their telemetry (contact) is expected."
+    )
+    latch_danger: bool = Field(
+        default=False,
+        description="Hold a danger stop until POST /v1/cells/{cell}/acknowledge (off: the stop "
+        "ends when perception says safe again).",
+    )
 
 
 #: For cells the file does not name. Deployments should configure every cell.
@@ -64,6 +82,11 @@ class CellsConfig:
     def for_cell(self, cell_id: str) -> CellConfig:
         return self._cells.get(cell_id, self.default)
 
+    @property
+    def named(self) -> list[str]:
+        """The cells the file names (the engine claims them at start)."""
+        return sorted(self._cells)
+
     @classmethod
     def from_file(cls, path: Path | None) -> CellsConfig:
         if path is None:
@@ -86,10 +109,10 @@ T = TypeVar("T")
 
 @dataclass(frozen=True)
 class Observed(Generic[T]):
-    """A value some prediction reported, when the server received it, and which one."""
+    """A value some prediction reported, when it was captured (server clock), and which one."""
 
     value: T
-    received: float
+    at: float
     prediction_id: str
 
 
@@ -98,45 +121,57 @@ class CellState:
     """What the cloud currently knows of one cell."""
 
     cell_id: str
-    last_received: float | None = None  # newest applied prediction, any camera
+    last_at: float | None = None  # newest applied capture time, any camera
     production: Observed[Action] | None = None
     communication: Observed[Action] | None = None
     cameras: dict[str, Observed[SafetyState]] = field(default_factory=dict)
-    contact: Observed[ContactType] | None = None
+    #: the newest contact result: a type, or why it is unknown (the edge said so)
+    contact: Observed[ContactType | ContactUnknown] | None = None
     threshold: Observed[bool] | None = None
     operator: Observed[tuple[float, float, float]] | None = None
-    #: newest captured_at applied per camera: an older one is late (a retry or a spool replay)
-    last_captured: dict[str, datetime] = field(default_factory=dict)
+    #: newest capture time applied per camera: an older one is late (a retry, a replay)
+    last_captured: dict[str, float] = field(default_factory=dict)
+    #: robot telemetry was reported once for this cell (persisted): it is expected from now on
+    telemetry_seen: bool = False
+    #: a danger stop held until acknowledged (cells with ``latch_danger``); the seq it began
+    latched_seq: int | None = None
     instruction: Instruction | None = None
     #: when derivation must run again even without new input (a freshness deadline)
     next_change: float | None = None
 
-    def clone(self) -> CellState:
-        return replace(self, cameras=dict(self.cameras), last_captured=dict(self.last_captured))
-
-    def apply(self, p: Prediction, received: float) -> bool:
-        """Fold one prediction in. Returns False (and changes nothing) when it is late: its
-        camera already delivered a prediction captured after it. Comparing captured_at only
-        within one camera keeps edge clock offsets out of it."""
+    def apply(self, p: Prediction, at: float) -> bool:
+        """Fold one prediction captured at ``at`` (server clock) in. Returns False (and
+        changes nothing) when it is late: its camera already delivered a prediction
+        captured after it."""
         newest = self.last_captured.get(p.camera_id)
-        if newest is not None and p.captured_at < newest:
+        if newest is not None and at < newest:
             return False
-        self.last_captured[p.camera_id] = p.captured_at
-        self.last_received = (
-            received if self.last_received is None else max(self.last_received, received)
-        )
+        self.last_captured[p.camera_id] = at
+        self.last_at = at if self.last_at is None else max(self.last_at, at)
         if p.action is not None:
-            obs = Observed(p.action.label, received, p.id)
+            obs = Observed(p.action.label, at, p.id)
             if p.action.label in COMMUNICATION_ACTIONS:
                 self.communication = obs
             else:
                 self.production = obs
         if p.safety is not None:
-            self.cameras[p.camera_id] = Observed(p.safety.label, received, p.id)
+            self.cameras[p.camera_id] = Observed(p.safety.label, at, p.id)
         if p.contact is not None:
-            self.contact = Observed(p.contact.label, received, p.id)
+            self.contact = Observed(p.contact.label, at, p.id)
+        elif p.contact_unknown is not None:
+            self.contact = Observed(p.contact_unknown, at, p.id)
         if p.contact_threshold is not None:
-            self.threshold = Observed(p.contact_threshold, received, p.id)
+            self.threshold = Observed(p.contact_threshold, at, p.id)
         if p.operator_position is not None:
-            self.operator = Observed(tuple(p.operator_position), received, p.id)
+            self.operator = Observed(tuple(p.operator_position), at, p.id)
         return True
+
+    @staticmethod
+    def carries_telemetry(p: Prediction) -> bool:
+        """Whether ``p`` says the cell has robot telemetry (a contact result or its absence
+        with a reason, or P2 eq. (1))."""
+        return (
+            p.contact is not None
+            or p.contact_unknown is not None
+            or p.contact_threshold is not None
+        )

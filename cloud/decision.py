@@ -2,7 +2,7 @@
 
 ``derive`` is a pure function of (state, context, now): the engine calls it after new input
 and at the next freshness deadline it returns, so a cell degrades to a stop on time even
-when nobody asks.
+when nobody asks. Every time is a capture time on the server's clock (``cloud.clock``).
 """
 
 from __future__ import annotations
@@ -13,8 +13,16 @@ from datetime import UTC, datetime
 from cloud.cdm import RuleTable
 from cloud.cells import CellConfig, CellState, Observed
 from cloud.planner import Planner
-from shared.messages import Basis, CameraState, Command, Instruction, Pose2D
-from shared.vocab import CommandKind, ContactType, Reason, RobotPlan, SafetyLevel, SafetyState
+from shared.messages import Basis, CameraState, Command, Instruction, Pose2D, RobotState
+from shared.vocab import (
+    CommandKind,
+    ContactType,
+    ContactUnknown,
+    Reason,
+    RobotPlan,
+    SafetyLevel,
+    SafetyState,
+)
 
 __all__ = [
     "STATE_TIE_ORDER",
@@ -24,6 +32,7 @@ __all__ = [
     "fuse_cameras",
     "issue",
     "no_data_instruction",
+    "not_owner_instruction",
     "same_decision",
 ]
 
@@ -68,20 +77,22 @@ class Derived:
 
 
 def _fresh(obs: Observed | None, now: float, window: float) -> bool:
-    return obs is not None and now < obs.received + window
+    return obs is not None and now < obs.at + window
 
 
 def fuse_cameras(
     cameras: dict[str, Observed[SafetyState]],
-    contact: ContactType,
+    contact: ContactType | None,
     rules: RuleTable,
     now: float,
     stale_after: float,
+    expected: tuple[str, ...] = (),
 ) -> tuple[SafetyState, Observed[SafetyState] | None, dict[str, CameraState]]:
     """The cell's safety state from its cameras: ``fail`` is ignored while another camera is
     fresh and not failing; otherwise the most dangerous fresh state (highest CDM level under
-    ``contact``, ties by ``STATE_TIE_ORDER``); no fresh state at all is ``fail``."""
-    fresh = {cam: o for cam, o in cameras.items() if now < o.received + stale_after}
+    ``contact``, None = unknown; ties by ``STATE_TIE_ORDER``); no fresh state is ``fail``.
+    The report lists every camera seen and every ``expected`` one (silent: state null)."""
+    fresh = {cam: o for cam, o in cameras.items() if now < o.at + stale_after}
     working = {cam: o for cam, o in fresh.items() if o.value is not SafetyState.FAIL}
     candidates = working or fresh
     chosen = None
@@ -90,39 +101,60 @@ def fuse_cameras(
             candidates.values(),
             key=lambda o: (rules.level(o.value, contact).rank, -_TIE_RANK[o.value]),
         )
-    report = {
-        cam: CameraState(state=o.value, fresh=cam in fresh, prediction_id=o.prediction_id)
-        for cam, o in sorted(cameras.items())
-    }
-    return (chosen.value if chosen else SafetyState.FAIL), chosen, report
+    report = {cam: CameraState(state=None, fresh=False) for cam in expected}
+    report.update(
+        {
+            cam: CameraState(state=o.value, fresh=cam in fresh, prediction_id=o.prediction_id)
+            for cam, o in cameras.items()
+        }
+    )
+    return (chosen.value if chosen else SafetyState.FAIL), chosen, dict(sorted(report.items()))
+
+
+def _contact(
+    state: CellState, ctx: Context, now: float
+) -> tuple[ContactType | None, ContactUnknown | None, Observed | None]:
+    """(contact, why unknown, the observation used). Unknown when telemetry is expected
+    (configured robots, or seen once) and the newest result is stale, missing or an
+    unknown the edge reported; ``no_contact`` only when no telemetry is expected."""
+    obs = state.contact
+    if _fresh(obs, now, ctx.stale_after):
+        if isinstance(obs.value, ContactUnknown):
+            return None, obs.value, obs
+        return obs.value, None, obs
+    if ctx.cell.robots or state.telemetry_seen or obs is not None:
+        return None, (ContactUnknown.STALE if obs is not None else ContactUnknown.MISSING), None
+    return ContactType.NO_CONTACT, None, None
 
 
 def derive(state: CellState, ctx: Context, now: float) -> Derived:
     """The cell's instruction content at ``now`` and when it must be derived again
     (the earliest future freshness deadline); the steps are listed in docs/cloud.md."""
     versions = {"rules_version": ctx.rules.version, "tree_version": ctx.planner.version}
-    if state.last_received is None or now >= state.last_received + ctx.stale_after:
-        cams = {
-            cam: CameraState(state=o.value, fresh=False, prediction_id=o.prediction_id)
-            for cam, o in sorted(state.cameras.items())
-        }
-        basis = Basis(reason=Reason.STALE, cameras=cams, **versions)
-        return Derived(SafetyLevel.DANGER, None, _STOP, basis, None, None)
-
     window = ctx.stale_after
-    used: list[Observed] = []
-    deadlines = [state.last_received + window]
+    robots = {r: RobotState(fresh=False) for r in ctx.cell.robots}
+    if state.last_at is None or now >= state.last_at + window:
+        cams = fuse_cameras(state.cameras, None, ctx.rules, now, window, ctx.cell.cameras)[2]
+        basis = Basis(reason=Reason.STALE, cameras=cams, robots=robots, **versions)
+        return _latched(state, Derived(SafetyLevel.DANGER, None, _STOP, basis, None, None))
 
-    contact = ContactType.NO_CONTACT
-    if _fresh(state.contact, now, window):
-        contact = state.contact.value
-        used.append(state.contact)
+    used: list[Observed] = []
+    deadlines = [state.last_at + window]
+
+    contact, unknown, contact_obs = _contact(state, ctx, now)
+    if contact_obs is not None:
+        used.append(contact_obs)
+        if contact is not None:
+            robots = {r: RobotState(fresh=True, prediction_id=contact_obs.prediction_id)
+                      for r in robots}  # fmt: skip
     threshold = None
     if _fresh(state.threshold, now, window):
         threshold = state.threshold.value
         used.append(state.threshold)
 
-    safety, chosen, cameras = fuse_cameras(state.cameras, contact, ctx.rules, now, window)
+    safety, chosen, cameras = fuse_cameras(
+        state.cameras, contact, ctx.rules, now, window, ctx.cell.cameras
+    )
     if chosen is not None:
         used.append(chosen)
     level = ctx.rules.level(safety, contact)
@@ -140,34 +172,48 @@ def derive(state: CellState, ctx: Context, now: float) -> Derived:
     if _fresh(state.communication, now, ctx.communication_ttl):
         communication = state.communication.value
         used.append(state.communication)
-        deadlines.append(state.communication.received + ctx.communication_ttl)
+        deadlines.append(state.communication.at + ctx.communication_ttl)
     if state.production is not None:
         used.append(state.production)
 
     plan = None
     if production is not None and communication is not None:
-        plan = ctx.planner.plan(production, communication)
+        plan = ctx.planner.plan(production, communication)  # None: an unseen value, hold
 
     command, reason = _command(level, plan, state, ctx, now, used)
 
     for obs in (state.contact, state.threshold, state.operator, *state.cameras.values()):
         if _fresh(obs, now, window):
-            deadlines.append(obs.received + window)
+            deadlines.append(obs.at + window)
     basis = Basis(
         reason=reason,
         production_action=production,
         communication_action=communication,
         safety_state=safety,
         contact=contact,
+        contact_unknown=unknown,
         contact_threshold=threshold,
         threshold_raised=raised,
         cameras=cameras,
+        robots=robots,
         prediction_ids=sorted({o.prediction_id for o in used}),
         **versions,
     )
     future = [d for d in deadlines if d > now]
+    derived = Derived(
+        level, plan, command, basis, state.last_at + window, min(future) if future else None
+    )
+    return _latched(state, derived)
+
+
+def _latched(state: CellState, derived: Derived) -> Derived:
+    """While the cell's danger stop is latched, a stop whatever perception says (the basis
+    still shows it), until an acknowledgement clears the latch."""
+    if state.latched_seq is None:
+        return derived
+    basis = derived.basis.model_copy(update={"reason": Reason.LATCHED})
     return Derived(
-        level, plan, command, basis, state.last_received + window, min(future) if future else None
+        SafetyLevel.DANGER, derived.plan, _STOP, basis, derived.valid_until, derived.next_change
     )
 
 
@@ -214,13 +260,17 @@ def issue(cell_id: str, seq: int, derived: Derived, now: float, stale_after: flo
     )
 
 
+#: Reasons of stops that rest on no fresh perception (their valid_until is not compared).
+_RESTING = (Reason.STALE, Reason.NO_DATA, Reason.LATCHED)
+
+
 def same_decision(current: Instruction | None, derived: Derived) -> bool:
     """Whether ``derived`` would repeat ``current`` (then seq stays and nothing is sent)."""
     if current is None:
         return False
     if derived.valid_until is not None and current.valid_until != _utc(derived.valid_until):
         return False
-    if derived.valid_until is None and current.basis.reason not in (Reason.STALE, Reason.NO_DATA):
+    if derived.valid_until is None and current.basis.reason not in _RESTING:
         return False
     return (
         current.safety_level is derived.safety_level
@@ -230,8 +280,17 @@ def same_decision(current: Instruction | None, derived: Derived) -> bool:
     )
 
 
+def _stop(cell_id: str, reason: Reason, now: float, stale_after: float) -> Instruction:
+    derived = Derived(SafetyLevel.DANGER, None, _STOP, Basis(reason=reason), None, None)
+    return issue(cell_id, 0, derived, now, stale_after)
+
+
 def no_data_instruction(cell_id: str, now: float, stale_after: float) -> Instruction:
     """What a read of a cell that never reported gets: a stop, seq 0."""
-    basis = Basis(reason=Reason.NO_DATA)
-    derived = Derived(SafetyLevel.DANGER, None, _STOP, basis, None, None)
-    return issue(cell_id, 0, derived, now, stale_after)
+    return _stop(cell_id, Reason.NO_DATA, now, stale_after)
+
+
+def not_owner_instruction(cell_id: str, now: float, stale_after: float) -> Instruction:
+    """What a process that cannot own the cell (another engine holds its lease) answers for
+    it: a stop, seq 0, reason ``not_owner``."""
+    return _stop(cell_id, Reason.NOT_OWNER, now, stale_after)

@@ -17,6 +17,7 @@ from fastapi.routing import APIRoute
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
 from cloud.auth import Principal, Role, TokenTable
+from cloud.clock import EdgeClocks
 from cloud.engine import Engine
 from cloud.hub import Hub
 from cloud.metrics import Metrics
@@ -49,6 +50,7 @@ class Services:
     store: Store
     engine: Engine
     hub: Hub
+    clocks: EdgeClocks
 
 
 async def get_services(request: Request) -> Services:
@@ -121,3 +123,5 @@ AdminDep = Annotated[Principal, Depends(_authorizer(Role.ADMIN))]
 EdgeDep = Annotated[Principal, Depends(_authorizer(Role.ADMIN, Role.EDGE))]
 CellReaderDep = Annotated[Principal, Depends(_authorizer(Role.ADMIN, Role.ROBOT, cell_scoped=True))]
 AnyRoleDep = Annotated[Principal, Depends(_authorizer(*Role))]
+#: Any role, for a cell in the path the token may access (the route decides the role).
+AnyCellRoleDep = Annotated[Principal, Depends(_authorizer(*Role, cell_scoped=True))]

@@ -1,13 +1,18 @@
-"""The decision engine: the one thread that changes cell state, decides, and writes.
+"""The decision engine: the one thread that changes cell state, decides and publishes.
 
-Requests hand it jobs through a bounded queue (bounded by the predictions waiting:
-``queue_size``; a job that does not fit is refused with ``OverloadedError``, counted, never
-queued). The thread takes every job waiting (up to ``group_max_predictions``) and handles
-them as one group in one database transaction: insert the predictions whose id is new,
-fold them into clones of the cells' states, derive the instructions, save the changed ones,
-commit; only then do the clones become the live state and the changes get published. It
-also wakes at the earliest freshness deadline of any cell, so a cell whose perception goes
-stale is given its stop within milliseconds even when nobody posts or reads.
+It never waits for the database. Requests hand it jobs through a bounded queue (bounded by
+the predictions waiting: ``queue_size``; a job that does not fit is refused with
+``OverloadedError``, counted, never queued). The writer thread (``cloud.writer``) commits a
+group of jobs at a time; only when a group's transaction has committed does the engine fold
+its new predictions into the cells' states, derive, publish, and resolve the jobs' futures
+(a POST is acknowledged after a durable commit, and its reply is never ahead of a read).
+The engine also wakes at the earliest freshness deadline of any cell and derives from
+memory: a cell whose perception goes stale gets its stop within milliseconds, published at
+once, persisted best-effort (``Owed``), whether or not the database answers.
+
+Ownership (``cloud.lease``): the engine decides only cells it owns; seq is
+``epoch * 2**32 + n`` (``cloud.records``), so it is strictly increasing per cell across
+restarts and owners. A cell another engine owns is answered with a ``not_owner`` stop.
 """
 
 from __future__ import annotations
@@ -18,25 +23,36 @@ import queue
 import threading
 import time
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import Future
+from concurrent.futures import Future, InvalidStateError
 from dataclasses import dataclass, field
-from datetime import UTC, datetime
 
-from cloud import id3
+from cloud import id3, records
 from cloud.cdm import PAPER_RULES, RuleTable, softened
 from cloud.cells import CellsConfig, CellState
-from cloud.decision import Context, derive, issue, no_data_instruction, same_decision
-from cloud.errors import OverloadedError, StoreError
+from cloud.decision import (
+    Context,
+    derive,
+    issue,
+    no_data_instruction,
+    not_owner_instruction,
+    same_decision,
+)
+from cloud.engine_jobs import Ack, Control, Ingest, Versions, ack_refusal
+from cloud.errors import NotOwnerError, OverloadedError
+from cloud.lease import Lease, open_lease
 from cloud.metrics import Metrics
 from cloud.planner import TABLE_V, Planner
 from cloud.settings import Settings
 from cloud.store import Store
+from cloud.writer import Batch, Outcome, Owed, Writer
 from shared.messages import Instruction, Prediction
+from shared.vocab import Reason
 
 __all__ = ["Engine", "IngestResult"]
 
 log = logging.getLogger(__name__)
-_RETRY_AFTER_ERROR = 0.2  # seconds before deadlines missed by a failed commit are retried
+_RETRY_MIN, _RETRY_MAX = 0.2, 2.0  # seconds between retries of owed writes after a failure
+_STOP_WITHIN = 4.0  # seconds a stop waits for the last writes
 
 
 @dataclass(frozen=True)
@@ -44,21 +60,21 @@ class IngestResult:
     accepted: int
     duplicates: int
     late: int
+    old: int
     instructions: list[Instruction]
 
 
 @dataclass
-class _Ingest:
-    predictions: Sequence[Prediction]
-    received: float
+class _Done:
+    jobs: list
+    owed: Owed
     future: Future = field(default_factory=Future)
 
 
 @dataclass
-class _Control:
-    rules: RuleTable | None = None  # version is assigned by the engine
-    examples: list[id3.Example] | None = None
-    future: Future = field(default_factory=Future)
+class _Lease:
+    lost: set[str] = field(default_factory=set)
+    gained: dict[str, int] = field(default_factory=dict)
 
 
 _STOP = object()
@@ -75,6 +91,7 @@ class Engine:
         metrics: Metrics,
         publish: Callable[[list[Instruction]], None],
         clock: Callable[[], float] = time.time,
+        lease: Lease | None = None,
     ) -> None:
         self._store = store
         self._settings = settings
@@ -82,23 +99,57 @@ class Engine:
         self._metrics = metrics
         self._publish = publish
         self._clock = clock
+        self.lease = lease
         self._states: dict[str, CellState] = {}
+        self._contested: set[str] = set()  # cells we want but another engine owns
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
-        self._pending = 0  # predictions (control jobs count 1) queued, under _lock
+        self._pending = 0  # predictions (other jobs count 1) queued, under _lock
         self._lock = threading.Lock()
         self._heap: list[tuple[float, str]] = []
         self._thread: threading.Thread | None = None
+        self._writer: Writer | None = None
+        self._backlog: list = []
+        self._inflight: _Done | None = None
+        self._inflight_since = 0.0  # monotonic
+        self._owed = Owed()
+        self._retry_at = 0.0  # monotonic: owed writes wait until then after a failure
+        self._retry_delay = _RETRY_MIN
+        self.write_error: str | None = None  # the last batch failed (why, for the log)
         self.rules: RuleTable = RuleTable(1, PAPER_RULES)
         self.planner: Planner = Planner.trained(1, TABLE_V)
         metrics.queue_depth.set_function(lambda: self._pending)
         metrics.cells.set_function(lambda: len(self._states))
+        metrics.cells_not_owned.set_function(lambda: len(self._contested))
+        metrics.writes_owed.set_function(lambda: len(self._owed.instructions))
 
     # ---- life cycle (called from the app's lifespan) ------------------------------------
 
     def start(self) -> list[Instruction]:
-        """Load versions and every cell's last instruction, re-derive them (after a restart
-        a cell has no fresh perception: a stop, with seq continuing), start the thread.
-        Returns the current instruction of every known cell."""
+        """Load versions, claim the known cells (stored and configured), give every owned
+        cell its first instruction of the new epoch (no fresh perception yet: a stop), start
+        the threads. Returns the current instruction of every known cell."""
+        self._load_versions()
+        if self.lease is None:
+            self.lease = open_lease(self._store, self._settings.stale_after)
+        known = {i.cell_id for i in self._store.load_instructions()}
+        known |= set(self._cells.named) | set(records.load_latches(self._store))
+        now = self._clock()
+        for cell, epoch in self.lease.claim(sorted(known)).items():
+            if epoch is None:
+                self._contested.add(cell)
+            else:
+                self._states[cell] = self._new_state(cell)
+        changed = [i for s in self._states.values() if (i := self._rederive(s, now))]
+        with self._store.transaction() as conn:
+            self._store.save_instructions(conn, changed)
+        self._count(changed)
+        self._writer = Writer(self._store, self.lease)
+        self.lease.start_keeper(self._wanted, self._on_lost, self._on_gained)
+        self._thread = threading.Thread(target=self._run, name="hrc-engine", daemon=True)
+        self._thread.start()
+        return [*changed, *(self.current(c) for c in sorted(self._contested))]
+
+    def _load_versions(self) -> None:
         stored_rules = self._store.latest_rules()
         stored_planner = self._store.latest_planner()
         hardened = None
@@ -110,11 +161,9 @@ class Engine:
                 hardened = RuleTable(stored_rules.version + 1, RuleTable.hardened(parsed))
                 log.error(
                     "engine: CDM rules version %d had incidental contact below danger at %s; "
-                    "stored the corrected table as version %d",
-                    stored_rules.version,
-                    [f"{c.value}/{s.value}" for c, s in softened(parsed)],
-                    hardened.version,
-                )
+                    "stored the corrected table as version %d", stored_rules.version,
+                    [f"{c.value}/{s.value}" for c, s in softened(parsed)], hardened.version,
+                )  # fmt: skip
                 self.rules = hardened
             else:
                 self.rules = RuleTable(stored_rules.version, parsed)
@@ -124,9 +173,6 @@ class Engine:
                 tuple(Planner.examples_from_wire(stored_planner.examples)),
                 id3.from_wire(stored_planner.tree),
             )
-        for inst in self._store.load_instructions():
-            self._states[inst.cell_id] = CellState(inst.cell_id, instruction=inst)
-        now = self._clock()
         with self._store.transaction() as conn:
             if stored_rules is None or hardened is not None:
                 self._store.add_rules(conn, self.rules.version, self.rules.to_wire())
@@ -135,30 +181,38 @@ class Engine:
                     conn, self.planner.version, self.planner.examples_wire(),
                     id3.to_wire(self.planner.tree),
                 )  # fmt: skip
-            changed = [
-                i
-                for s in self._states.values()
-                if (i := self._rederive(s, now, self.rules, self.planner))
-            ]
-            self._store.save_instructions(conn, changed)
-        self._count(changed)
-        self._thread = threading.Thread(target=self._run, name="hrc-engine", daemon=True)
-        self._thread.start()
-        return [s.instruction for s in self._states.values() if s.instruction is not None]
 
     def stop(self, timeout: float = 5.0) -> None:
+        """Stop the thread after one last try (within ``timeout``) to store what is owed."""
         if self._thread is not None:
             self._queue.put(_STOP)
-            self._thread.join(timeout)
+            self._thread.join(timeout + 1)
             self._thread = None
+        if self._writer is not None:
+            self._writer.close(wait=False)
+        if self.lease is not None:
+            self.lease.close()
 
     @property
     def alive(self) -> bool:
         return self._thread is not None and self._thread.is_alive()
 
+    def problem(self) -> str | None:
+        """Why the engine is not ready (None: ready); never a database's own message."""
+        if not self.alive:
+            return "engine stopped"
+        if self.lease is not None and self.lease.problem:
+            return self.lease.problem
+        stalled = time.monotonic() - self._inflight_since > self._settings.stale_after
+        if self._inflight is not None and stalled:
+            return "database writes are stalled"
+        if self.write_error is not None:
+            return "database writes are failing"
+        return None
+
     # ---- submitting (any thread) ---------------------------------------------------------
 
-    def _submit(self, job: _Ingest | _Control, weight: int) -> Future:
+    def _submit(self, job, weight: int) -> Future:
         with self._lock:
             if self._pending + weight > self._settings.queue_size and self._pending > 0:
                 raise OverloadedError(
@@ -169,230 +223,322 @@ class Engine:
         self._queue.put(job)
         return job.future
 
-    def ingest(self, predictions: Sequence[Prediction], received: float | None = None) -> Future:
-        """Queue a batch; the future's result is an ``IngestResult``."""
+    def ingest(
+        self,
+        predictions: Sequence[Prediction],
+        captured: Sequence[float] | None = None,
+        received: float | None = None,
+    ) -> Future:
+        """Queue a batch; ``captured`` are the capture times on the server's clock (default:
+        ``received``). The future's result is an ``IngestResult``."""
         received = self._clock() if received is None else received
-        return self._submit(_Ingest(predictions, received), len(predictions))
+        captured = [received] * len(predictions) if captured is None else list(captured)
+        return self._submit(Ingest(predictions, captured, received), len(predictions))
 
     def replace_rules(self, rules: Mapping) -> Future:
         """Queue a new CDM table; the future's result is the stored ``RuleTable``."""
-        return self._submit(_Control(rules=RuleTable(self.rules.version + 1, rules)), 1)
+        return self._submit(Control(rules=RuleTable(self.rules.version + 1, rules)), 1)
 
     def replace_examples(self, examples: list[id3.Example]) -> Future:
         """Queue new planner examples; the future's result is the retrained ``Planner``."""
-        return self._submit(_Control(examples=examples), 1)
+        return self._submit(Control(examples=examples), 1)
+
+    def acknowledge(self, cell_id: str, by: str) -> Future:
+        """Queue the release of a cell's latched stop; the result is its new instruction."""
+        return self._submit(Ack(cell_id, by), 1)
 
     def current(self, cell_id: str) -> Instruction:
+        if cell_id in self._contested:
+            return not_owner_instruction(cell_id, self._clock(), self._settings.stale_after)
         state = self._states.get(cell_id)
         if state is None or state.instruction is None:
             return no_data_instruction(cell_id, self._clock(), self._settings.stale_after)
         return state.instruction
 
+    # ---- lease events (the lease keeper's thread) ------------------------------------------
+
+    def _wanted(self) -> set[str]:
+        return set(self._contested)
+
+    def _on_lost(self, cells: set[str]) -> None:
+        self._queue.put(_Lease(lost=set(cells)))
+
+    def _on_gained(self, epochs: dict[str, int]) -> None:
+        self._queue.put(_Lease(gained=dict(epochs)))
+
     # ---- the thread ------------------------------------------------------------------------
 
     def _run(self) -> None:
+        stopping, deadline = False, 0.0
         while True:
-            jobs = self._take()
-            stop = any(j is _STOP for j in jobs)
-            jobs = [j for j in jobs if j is not _STOP]
-            weight = sum(len(j.predictions) if isinstance(j, _Ingest) else 1 for j in jobs)
+            for msg in self._take():
+                if msg is _STOP:
+                    stopping, deadline = True, time.monotonic() + _STOP_WITHIN
+                elif isinstance(msg, _Done):
+                    self._finish(msg)
+                elif isinstance(msg, _Lease):
+                    self._lease_changed(msg)
+                else:
+                    self._receive(msg)
             try:
-                self._process(jobs)
+                self._expire(self._clock())
+                if self._inflight is None:
+                    self._dispatch(force=stopping)
             except Exception:  # a bug must not kill the thread that issues stops
-                log.exception("engine: unexpected error; the group's requests failed")
-                for j in jobs:
-                    if not j.future.done():
-                        j.future.set_exception(RuntimeError("engine error"))
-            finally:
-                with self._lock:
-                    self._pending -= weight
-            if stop:
-                return
+                log.exception("engine: unexpected error")
+            if stopping:
+                late = time.monotonic() > deadline
+                if self._inflight is None and (not self._owed or late):
+                    if self._owed:
+                        n = len(self._owed.instructions)
+                        log.error("engine: stopping, %d instructions not stored", n)
+                    self._fail_backlog()
+                    return
+                if late:
+                    log.error("engine: stopping with a database write still in flight")
+                    self._fail_backlog()
+                    return
 
     def _take(self) -> list:
-        timeout = None
+        timeout = 1.0 if self._inflight is not None else None
         if self._heap:
-            timeout = max(0.0, self._heap[0][0] - self._clock())
+            t = max(0.0, self._heap[0][0] - self._clock())
+            timeout = t if timeout is None else min(timeout, t)
+        if self._owed and self._inflight is None:
+            t = max(0.0, self._retry_at - time.monotonic())
+            timeout = t if timeout is None else min(timeout, t)
         try:
             first = self._queue.get(timeout=timeout)
         except queue.Empty:
             return []
-        jobs, n = [first], 0
-        while n < self._settings.group_max_predictions:
+        msgs = [first]
+        while len(msgs) < 10_000:
             try:
-                job = self._queue.get_nowait()
+                msgs.append(self._queue.get_nowait())
             except queue.Empty:
                 break
-            jobs.append(job)
-            n += len(job.predictions) if isinstance(job, _Ingest) else 1
-        return jobs
+        return msgs
 
-    def _due(self, now: float) -> set[str]:
+    def _receive(self, job) -> None:
+        cells = job.cells()
+        refused = sorted(c for c in cells if c in self._contested)
+        if refused:
+            self._resolve(job, exc=NotOwnerError(refused))
+        elif isinstance(job, Ack) and (
+            why := ack_refusal(job, self._states, self._context, self._clock())
+        ):
+            self._resolve(job, exc=why)
+        else:
+            self._backlog.append(job)
+
+    def _dispatch(self, force: bool = False) -> None:
+        """Hand the writer the jobs waiting and what is owed (one batch)."""
+        jobs, works, weight = [], [], 0
+        seen: set[str] = set()
+        versions = Versions(self.rules.version, self.planner.version)
+        while self._backlog and weight < self._settings.group_max_predictions:
+            job = self._backlog.pop(0)
+            if not job.future.set_running_or_notify_cancel():
+                self._release(job)  # the request gave up waiting before we began
+                continue
+            try:
+                work = job.work(self._store, seen, self._settings.stale_after, versions)
+            except Exception as exc:  # e.g. examples that cannot be trained
+                self._resolve(job, exc=exc)
+                continue
+            jobs.append(job)
+            works.append(work)
+            weight += job.weight
+        owed_due = self._owed and (force or time.monotonic() >= self._retry_at)
+        if not works and not owed_due:
+            return
+        owed = self._owed.take() if owed_due else Owed()
+        claims = {c for w in works for c in w.cells if not self.lease.owns(c)}
+        done = _Done(jobs, owed)
+        self._inflight, self._inflight_since = done, time.monotonic()
+        future = self._writer.submit(Batch(claims, owed, works))
+        future.add_done_callback(lambda f: self._queue.put(_Done(jobs, owed, f)))
+
+    def _finish(self, done: _Done) -> None:
+        self._inflight = None
+        try:
+            outcome: Outcome = done.future.result()
+        except Exception as exc:  # the writer itself broke (a bug), or shut down
+            log.exception("engine: writer failed")
+            outcome = Outcome({}, exc, [exc] * len(done.jobs))
+        for cell, epoch in outcome.claimed.items():
+            if epoch is None:
+                self._contest({cell})
+        if outcome.owed_error is not None:
+            self._owed.restore(done.owed)
+        if outcome.failed:
+            self._metrics.write_failures.inc()
+            self.write_error = "database writes are failing"
+            self._retry_at = time.monotonic() + self._retry_delay
+            self._retry_delay = min(_RETRY_MAX, self._retry_delay * 2)
+        else:
+            self.write_error = None
+            self._retry_delay = _RETRY_MIN
+        now = self._clock()
+        touched: set[str] = set()
+        rederive_all = False
+        for job, result in zip(done.jobs, outcome.results, strict=True):
+            if isinstance(result, Exception):
+                continue
+            if isinstance(job, Ingest):
+                touched |= self._apply(job, result)
+            elif isinstance(job, Control):
+                self.rules, self.planner = job.commit(self.rules, self.planner)
+                rederive_all = True
+            elif isinstance(job, Ack) and job.cell_id in self._states:
+                self._states[job.cell_id].latched_seq = None
+                touched.add(job.cell_id)
+        cells = set(self._states) if rederive_all else touched
+        changed = [i for c in sorted(cells) if (i := self._rederive(self._states[c], now))]
+        self._emit(changed)
+        for job, result in zip(done.jobs, outcome.results, strict=True):
+            if isinstance(result, Exception):
+                self._resolve(job, exc=result)
+            elif isinstance(job, Ingest):
+                self._resolve(job, job.result(result, self.current))
+            elif isinstance(job, Control):
+                self._resolve(job, job.value())
+            else:
+                self._resolve(job, self.current(job.cell_id))
+
+    def _apply(self, job: Ingest, inserted: set[str]) -> set[str]:
+        """Fold a committed job's new predictions into the states; the cells touched."""
+        touched = set()
+        for row, at in job.items:
+            p = row.prediction
+            if p.id not in inserted or row.status != "applied":
+                continue
+            state = self._state(p.cell_id)
+            if state is None:
+                continue
+            if CellState.carries_telemetry(p) and not state.telemetry_seen:
+                state.telemetry_seen = True
+                self._owed.telemetry.add(p.cell_id)
+            if not state.apply(p, at):
+                job.late.add(p.id)
+                self._owed.late.append(p.id)
+            touched.add(p.cell_id)
+        self._metrics.predictions.labels("accepted").inc(len(inserted))
+        self._metrics.predictions.labels("duplicate").inc(len(job.predictions) - len(inserted))
+        self._metrics.predictions.labels("late").inc(len(job.late))
+        self._metrics.predictions.labels("old").inc(job.old_count(inserted))
+        return touched
+
+    def _state(self, cell: str) -> CellState | None:
+        state = self._states.get(cell)
+        if state is None and self.lease.owns(cell):
+            state = self._states[cell] = self._new_state(cell)
+        return state
+
+    def _new_state(self, cell: str) -> CellState:
+        """A cell just taken: no perception; telemetry expectation and latch from the claim."""
+        claim = self.lease.claim_of(cell)
+        if claim is None:
+            return CellState(cell)
+        return CellState(cell, telemetry_seen=claim.telemetry_seen, latched_seq=claim.latched_seq)
+
+    def _expire(self, now: float) -> None:
+        """Cells whose freshness deadline passed: derived from memory, published now."""
         due = set()
         while self._heap and self._heap[0][0] <= now:
             t, cell = heapq.heappop(self._heap)
             state = self._states.get(cell)
             if state is not None and state.next_change == t:
                 due.add(cell)
-        return due
+        self._emit([i for c in sorted(due) if (i := self._rederive(self._states[c], now))])
 
-    def _process(self, jobs: list) -> None:
-        started = time.perf_counter()
-        for job in jobs:
-            if isinstance(job, _Control) and job.future.set_running_or_notify_cancel():
-                self._control(job)
-        ingests = [
-            j for j in jobs if isinstance(j, _Ingest) and j.future.set_running_or_notify_cancel()
-        ]
+    def _lease_changed(self, msg: _Lease) -> None:
+        self._contest(msg.lost)
         now = self._clock()
-        due = self._due(now)
-        if ingests or due:
-            failed = self._group(ingests, due, now)
-            if failed is not None and len(ingests) > 1:
-                # One bad request must not fail the others it was grouped with: redo them
-                # one transaction each, so only the culprit gets the error.
-                for job in ingests:
-                    self._group([job], set(), self._clock())
-            self._metrics.group_seconds.observe(time.perf_counter() - started)
+        for cell in msg.gained:
+            if cell in self._contested and self.lease.owns(cell):
+                self._contested.discard(cell)
+                self._states[cell] = self._new_state(cell)
+        self._emit([i for c in sorted(msg.gained) if c in self._states
+                    and (i := self._rederive(self._states[c], now))])  # fmt: skip
 
-    def _group(self, jobs: list[_Ingest], due: set[str], now: float) -> Exception | None:
-        """One transaction for ``jobs`` and the ``due`` cells. Resolves the jobs' futures on
-        success; on failure returns the exception, changes nothing and resolves nothing
-        (except for a single job, whose future gets the exception)."""
-        seen: set[str] = set()
-        fresh: list[list[Prediction]] = []
-        items: list[tuple[Prediction, datetime]] = []
-        for job in jobs:
-            mine = []
-            when = datetime.fromtimestamp(job.received, UTC)
-            for p in job.predictions:
-                if p.id not in seen:
-                    seen.add(p.id)
-                    mine.append(p)
-                    items.append((p, when))
-            fresh.append(mine)
-        working: dict[str, CellState] = {}
-        late: list[str] = []
-        try:
-            with self._store.transaction() as conn:
-                inserted = self._store.insert_predictions(conn, items)
-                for job, mine in zip(jobs, fresh, strict=True):
-                    for p in mine:
-                        if p.id in inserted and not self._working(working, p.cell_id).apply(
-                            p, job.received
-                        ):
-                            late.append(p.id)
-                self._store.mark_not_applied(conn, late)
-                for cell in due:
-                    self._working(working, cell)
-                changed = [
-                    i
-                    for s in working.values()
-                    if (i := self._rederive(s, now, self.rules, self.planner))
-                ]
-                self._store.save_instructions(conn, changed)
-        except Exception as exc:
-            if isinstance(exc, StoreError):
-                log.error("engine: %s", exc)
-            else:
-                log.exception("engine: unexpected error in a group of %d requests", len(jobs))
-            self._metrics.engine_errors.inc()
-            for cell in due:  # the stop is still owed: try again shortly
-                heapq.heappush(self._heap, (now + _RETRY_AFTER_ERROR, cell))
-                self._states[cell].next_change = now + _RETRY_AFTER_ERROR
-            if len(jobs) == 1:
-                jobs[0].future.set_exception(exc)
-            return exc
-        self._commit(working, changed)
-        accepted_total = 0
-        for job, mine in zip(jobs, fresh, strict=True):
-            accepted = sum(1 for p in mine if p.id in inserted)
-            accepted_total += accepted
-            cells = dict.fromkeys(p.cell_id for p in job.predictions)
-            job.future.set_result(
-                IngestResult(
-                    accepted=accepted,
-                    duplicates=len(job.predictions) - accepted,
-                    late=sum(1 for p in mine if p.id in late),
-                    instructions=[self.current(c) for c in cells],
-                )
-            )
-        self._metrics.predictions.labels("accepted").inc(accepted_total)
-        self._metrics.predictions.labels("duplicate").inc(
-            sum(len(j.predictions) for j in jobs) - accepted_total
-        )
-        self._metrics.predictions.labels("late").inc(len(late))
-        return None
-
-    def _control(self, job: _Control) -> None:
-        rules, planner = self.rules, self.planner
-        try:
-            if job.rules is not None:
-                rules = RuleTable(self.rules.version + 1, job.rules.rules)
-            if job.examples is not None:
-                planner = Planner.trained(self.planner.version + 1, job.examples)
-        except Exception as exc:
-            job.future.set_exception(exc)
+    def _contest(self, cells: set[str]) -> None:
+        """These cells are (now) another engine's: forget them, answer them with stops."""
+        if not cells:
             return
         now = self._clock()
-        working = {c: s.clone() for c, s in self._states.items()}
-        try:
-            with self._store.transaction() as conn:
-                if rules is not self.rules:
-                    self._store.add_rules(conn, rules.version, rules.to_wire())
-                if planner is not self.planner:
-                    self._store.add_planner(
-                        conn, planner.version, planner.examples_wire(), id3.to_wire(planner.tree)
-                    )
-                changed = [
-                    i for s in working.values() if (i := self._rederive(s, now, rules, planner))
-                ]
-                self._store.save_instructions(conn, changed)
-        except StoreError as exc:
-            self._metrics.engine_errors.inc()
-            job.future.set_exception(exc)
-            return
-        self.rules, self.planner = rules, planner
-        self._commit(working, changed)
-        job.future.set_result(rules if job.rules is not None else planner)
+        for cell in cells:
+            self._states.pop(cell, None)
+            self._owed.instructions.pop(cell, None)
+            self._contested.add(cell)
+        stops = [not_owner_instruction(c, now, self._settings.stale_after) for c in sorted(cells)]
+        self._publish(stops)
 
     # ---- helpers (engine thread only) -----------------------------------------------------
 
-    def _working(self, working: dict[str, CellState], cell: str) -> CellState:
-        state = working.get(cell)
-        if state is None:
-            live = self._states.get(cell)
-            state = working[cell] = live.clone() if live else CellState(cell)
-        return state
-
-    def _rederive(
-        self, state: CellState, now: float, rules: RuleTable, planner: Planner
-    ) -> Instruction | None:
+    def _context(self, cell_id: str) -> Context:
         s = self._settings
-        ctx = Context(
-            rules, planner, self._cells.for_cell(state.cell_id), s.stale_after,
+        return Context(
+            self.rules, self.planner, self._cells.for_cell(cell_id), s.stale_after,
             s.communication_ttl, s.caution_speed_scale, s.contact_threshold_caution,
         )  # fmt: skip
+
+    def _rederive(self, state: CellState, now: float) -> Instruction | None:
+        epoch = self.lease.epoch(state.cell_id)
+        if epoch is None:
+            return None  # not ours (any more): the lease keeper's message follows
+        ctx = self._context(state.cell_id)
         derived = derive(state, ctx, now)
         state.next_change = derived.next_change
-        if same_decision(state.instruction, derived):
+        if state.next_change is not None:
+            heapq.heappush(self._heap, (state.next_change, state.cell_id))
+        base = epoch << records.EPOCH_SHIFT
+        prev = state.instruction.seq if state.instruction else 0
+        if prev >= base and same_decision(state.instruction, derived):
             return None
-        seq = (state.instruction.seq if state.instruction else 0) + 1
-        state.instruction = issue(state.cell_id, seq, derived, now, s.stale_after)
+        seq = prev + 1 if prev >= base else base + 1
+        if (
+            ctx.cell.latch_danger
+            and state.latched_seq is None
+            and derived.basis.reason is Reason.DANGER
+        ):
+            state.latched_seq = seq
+            self._owed.latches[state.cell_id] = seq
+        state.instruction = issue(state.cell_id, seq, derived, now, self._settings.stale_after)
         return state.instruction
 
-    def _commit(self, working: dict[str, CellState], changed: list[Instruction]) -> None:
-        for cell, state in working.items():
-            old = self._states.get(cell)
-            self._states[cell] = state
-            if state.next_change is not None and (
-                old is None or old.next_change != state.next_change
-            ):
-                heapq.heappush(self._heap, (state.next_change, cell))
+    def _emit(self, changed: list[Instruction]) -> None:
+        """Publish now; persist best-effort with the next batch."""
+        if not changed:
+            return
+        for inst in changed:
+            self._owed.instructions[inst.cell_id] = inst
         self._count(changed)
-        if changed:
-            self._publish(changed)
+        self._publish(changed)
+
+    def _resolve(self, job, result=None, exc: Exception | None = None) -> None:
+        try:
+            if exc is not None:
+                job.future.set_exception(exc)
+            else:
+                job.future.set_result(result)
+        except InvalidStateError:
+            pass  # the request gave up (its deadline) and cancelled it
+        self._release(job)
+
+    def _release(self, job) -> None:
+        with self._lock:
+            self._pending -= job.weight
+
+    def _fail_backlog(self) -> None:
+        for job in self._backlog:
+            if job.future.set_running_or_notify_cancel():
+                self._resolve(job, exc=OverloadedError("the service is shutting down; retry"))
+            else:
+                self._release(job)
+        self._backlog.clear()
 
     def _count(self, changed: list[Instruction]) -> None:
         for i in changed:
             self._metrics.instructions.labels(i.basis.reason.value).inc()
+            self._metrics.observe_sources(i, self._cells.for_cell(i.cell_id))

@@ -3,7 +3,9 @@
 CloudError
 ├── ConfigError      settings, the tokens file or the cells file cannot be used
 ├── StoreError       the database failed (the driver's exception is the ``__cause__``)
-├── OverloadedError  the decision engine's bounded queue is full (HTTP 503, retry later)
+├── OverloadedError  the engine's queue is full or did not answer in time (503, retry)
+├── NotOwnerError    another engine owns the cell (its lease): 503, retry (maybe elsewhere)
+├── ConflictError    the request contradicts the cell's state (409), e.g. nothing to acknowledge
 └── TrainingError    the planner's examples cannot be trained into a tree
 """
 
@@ -11,7 +13,15 @@ from __future__ import annotations
 
 from shared.errors import HrcError
 
-__all__ = ["CloudError", "ConfigError", "OverloadedError", "StoreError", "TrainingError"]
+__all__ = [
+    "CloudError",
+    "ConfigError",
+    "ConflictError",
+    "NotOwnerError",
+    "OverloadedError",
+    "StoreError",
+    "TrainingError",
+]
 
 
 class CloudError(HrcError):
@@ -28,6 +38,21 @@ class StoreError(CloudError):
 
 class OverloadedError(CloudError):
     """The decision engine's queue is full; the request was refused, not queued."""
+
+
+class NotOwnerError(CloudError):
+    """Another engine holds the lease of these cells: this one may not decide them."""
+
+    def __init__(self, cells: list[str]) -> None:
+        super().__init__(
+            f"cells {cells} are decided by another engine (their lease is held elsewhere); "
+            "retry later"
+        )
+        self.cells = cells
+
+
+class ConflictError(CloudError):
+    """The request contradicts the cell's current state (HTTP 409)."""
 
 
 class TrainingError(CloudError):

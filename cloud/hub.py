@@ -2,7 +2,9 @@
 
 The engine thread hands every change to ``publish`` through ``loop.call_soon_threadsafe``,
 before it resolves the futures of the requests that caused it, so a client that got its POST
-reply reads the instruction that reply named (or a newer one).
+reply reads the instruction that reply named (or a newer one). A ``not_owner`` stop marks a
+cell another engine owns: it is then read as a fresh ``not_owner`` stop (seq 0) until this
+engine publishes the cell again. At most ``max_waiters`` long-polls and streams wait at once.
 """
 
 from __future__ import annotations
@@ -11,8 +13,10 @@ import asyncio
 import time
 from collections.abc import Callable
 
-from cloud.decision import no_data_instruction
+from cloud.decision import no_data_instruction, not_owner_instruction
+from cloud.errors import OverloadedError
 from shared.messages import Instruction
+from shared.vocab import Reason
 
 __all__ = ["Hub"]
 
@@ -24,13 +28,21 @@ class Hub:
     reads of arbitrary cell ids leave nothing behind.
     """
 
-    def __init__(self, stale_after: float, clock: Callable[[], float] = time.time) -> None:
+    def __init__(
+        self,
+        stale_after: float,
+        clock: Callable[[], float] = time.time,
+        max_waiters: int = 1000,
+    ) -> None:
         self._stale_after = stale_after
         self._clock = clock
         self._current: dict[str, Instruction] = {}
+        self._not_owned: set[str] = set()
         self._events: dict[str, asyncio.Event] = {}
         self._waiting: dict[str, int] = {}
-        self.waiters = 0
+        self.max_waiters = max_waiters
+        self.waiters = 0  # callers inside ``changed``
+        self.slots = 0  # long-polls and streams admitted (``admit``)
         self.closing = False
 
     def close(self) -> None:
@@ -42,19 +54,40 @@ class Hub:
 
     def publish(self, instructions: list[Instruction]) -> None:
         for inst in instructions:
-            old = self._current.get(inst.cell_id)
-            if old is None or inst.seq > old.seq:
-                self._current[inst.cell_id] = inst
-            event = self._events.pop(inst.cell_id, None)
+            cell = inst.cell_id
+            old = self._current.get(cell)
+            if inst.basis.reason is Reason.NOT_OWNER:
+                self._not_owned.add(cell)
+                self._current.pop(cell, None)
+            elif old is None or cell in self._not_owned or inst.seq > old.seq:
+                self._not_owned.discard(cell)
+                self._current[cell] = inst
+            event = self._events.pop(cell, None)
             if event is not None:
                 event.set()
 
     def get(self, cell_id: str) -> Instruction:
-        """The cell's instruction; a cell that never reported gets a stop with seq 0."""
+        """The cell's instruction; a cell that never reported gets a stop with seq 0, one
+        another engine owns a ``not_owner`` stop with seq 0."""
+        if cell_id in self._not_owned:
+            return not_owner_instruction(cell_id, self._clock(), self._stale_after)
         inst = self._current.get(cell_id)
         if inst is None:
             return no_data_instruction(cell_id, self._clock(), self._stale_after)
         return inst
+
+    def admit(self) -> None:
+        """Take a slot for a long-poll or stream (``release`` gives it back); raises
+        ``OverloadedError`` (503) when all ``max_waiters`` are taken."""
+        if self.slots >= self.max_waiters:
+            raise OverloadedError(
+                f"too many long-polls and streams ({self.slots}, limit {self.max_waiters}); "
+                "retry later"
+            )
+        self.slots += 1
+
+    def release(self) -> None:
+        self.slots -= 1
 
     async def newer_than(self, cell_id: str, after: int, timeout: float) -> Instruction:
         """The first instruction with seq > ``after``, or the current one after ``timeout``."""

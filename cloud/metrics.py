@@ -4,6 +4,9 @@ from __future__ import annotations
 
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, generate_latest
 
+from cloud.cells import CellConfig
+from shared.messages import Instruction
+
 __all__ = ["Metrics"]
 
 
@@ -14,7 +17,8 @@ class Metrics:
         self.predictions = Counter(
             "hrc_cloud_predictions",
             "Predictions received, by result: accepted (stored), duplicate (id seen before, "
-            "ignored), late (stored but older than its camera's newest, not applied).",
+            "ignored), late (stored but older than its camera's newest, not applied), old "
+            "(stored, captured more than stale_after before it arrived: never applied).",
             ["result"],
             registry=r,
         )
@@ -22,6 +26,55 @@ class Metrics:
             "hrc_cloud_requests_rejected",
             "Requests refused before any work, by HTTP status (401/403/413/422/503).",
             ["status"],
+            registry=r,
+        )
+        self.refused = Counter(
+            "hrc_cloud_predictions_refused",
+            "Predictions refused one by one (422 naming them), by reason: future (captured "
+            "after it was received, beyond the tolerance), cell (a cell the token may not "
+            "post for), edge (another edge_id than the token's), time (no UTC form).",
+            ["reason"],
+            registry=r,
+        )
+        self.without_sent_at = Counter(
+            "hrc_cloud_batches_without_sent_at",
+            "Prediction batches without sent_at: their edge clock offset is taken as 0.",
+            registry=r,
+        )
+        self.edge_offset = Gauge(
+            "hrc_cloud_edge_clock_offset_seconds",
+            "Per edge: seconds added to its times to put them on the server's clock.",
+            ["edge"],
+            registry=r,
+        )
+        self.ingest_timeouts = Counter(
+            "hrc_cloud_ingest_timeouts",
+            "Requests answered 503 because the engine did not commit them within ingest_timeout.",
+            registry=r,
+        )
+        self.write_failures = Counter(
+            "hrc_cloud_write_failures", "Database write batches that failed.", registry=r
+        )
+        self.writes_owed = Gauge(
+            "hrc_cloud_writes_owed",
+            "Instructions published but not yet stored (the database is slow or failing).",
+            registry=r,
+        )
+        self.cells_not_owned = Gauge(
+            "hrc_cloud_cells_not_owned",
+            "Known cells another engine owns (answered here only with not_owner stops).",
+            registry=r,
+        )
+        self.source_up = Gauge(
+            "hrc_cloud_source_up",
+            "Configured sources of a cell: 1 while fresh, 0 while silent.",
+            ["cell", "kind", "source"],
+            registry=r,
+        )
+        self.write_timeouts = Counter(
+            "hrc_cloud_write_timeouts",
+            "Responses (long-polls, SSE streams) dropped because the client did not read "
+            "within write_timeout.",
             registry=r,
         )
         self.instructions = Counter(
@@ -46,6 +99,17 @@ class Metrics:
         self.waiters = Gauge(
             "hrc_cloud_instruction_waiters", "Long-polls and SSE streams waiting.", registry=r
         )
+
+    def observe_sources(self, inst: Instruction, cell: CellConfig) -> None:
+        """Set ``source_up`` of the cell's configured cameras and robots from ``inst``."""
+        for cam in cell.cameras:
+            state = inst.basis.cameras.get(cam)
+            self.source_up.labels(inst.cell_id, "camera", cam).set(int(bool(state and state.fresh)))
+        for robot in cell.robots:
+            state = inst.basis.robots.get(robot)
+            self.source_up.labels(inst.cell_id, "robot", robot).set(
+                int(bool(state and state.fresh))
+            )
 
     def render(self) -> bytes:
         return generate_latest(self.registry)

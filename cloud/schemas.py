@@ -86,7 +86,10 @@ class CdmRulesOut(_Body):
 
 class EvaluateIn(_Body):
     safety: SafetyState
-    contact: ContactType
+    contact: ContactType | None = Field(
+        description="Null: contact unknown (at least caution; danger under interaction or "
+        "dangerous_observation)."
+    )
 
 
 class EvaluateOut(_Body):
@@ -161,8 +164,17 @@ class DecideOut(_Body):
 
 class AuditEntry(_Body):
     prediction: Prediction
-    received_at: datetime = Field(description="Server receive time (freshness is judged by it).")
-    applied: bool = Field(description="False: late (older than its camera's newest), not used.")
+    received_at: datetime = Field(description="Server receive time.")
+    applied: bool = Field(description="False: late or old (see status), never used.")
+    status: Literal["applied", "late", "old"] | None = Field(
+        default=None,
+        description="applied; late (older than its camera's newest); old (captured more than "
+        "stale_after before it arrived, on the server's clock). Null in older rows.",
+    )
+    captured_server_at: datetime | None = Field(
+        default=None,
+        description="captured_at on the server's clock (freshness is judged by it).",
+    )
 
 
 class AuditPage(_Body):

@@ -20,6 +20,7 @@ from pydantic import SecretStr
 
 from cloud.app import create_app
 from cloud.errors import ConfigError
+from cloud.lease import FileLock
 from cloud.settings import Settings
 
 __all__ = ["Server", "bind", "run", "url_of"]
@@ -79,18 +80,29 @@ def run(settings: Settings, *, dev: bool = False, out: TextIO | None = None) -> 
             else secrets.token_urlsafe(32)
         )
         settings = settings.model_copy(update={"dev": True, "dev_token": SecretStr(token)})
-    sock = bind(settings.host, settings.port)
+    # One engine per SQLite file: refuse here, in one line, before anything starts.
+    lock = FileLock.for_url(settings.database_url)
+    if lock is not None:
+        lock.acquire()
+    try:
+        sock = bind(settings.host, settings.port)
+    except ConfigError:
+        if lock is not None:
+            lock.release()
+        raise
     url = url_of(sock)
 
     def ready() -> None:
         print(f"HRC_CLOUD_URL={url}", file=out, flush=True)
 
     try:
-        app = create_app(settings, on_ready=ready)
+        app = create_app(settings, on_ready=ready, file_lock=lock)
         if token is not None:
             print(f"HRC_DEV_TOKEN={token}", file=out, flush=True)
         server = Server(server_config(app, settings))
         server.run(sockets=[sock])
     finally:
         sock.close()
+        if lock is not None:
+            lock.release()
     return 0 if server.started else 1

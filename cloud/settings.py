@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 from pathlib import Path
+from typing import Literal
 
 from pydantic import AliasChoices, Field, SecretStr, ValidationError, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -65,6 +66,35 @@ class Settings(BaseSettings):
     )
     group_max_predictions: int = Field(
         default=5000, ge=1, description="Most predictions committed in one transaction."
+    )
+    ingest_timeout: float = Field(
+        default=4.0,
+        gt=0,
+        le=60,
+        description="A POST not committed within this gets 503 (retry; ids make it safe). "
+        "Below the edge uplink's own timeout (5 s), so the edge hears a clear answer.",
+    )
+    future_tolerance: float = Field(
+        default=1.0,
+        ge=0,
+        le=60,
+        description="A capture time (on the server's clock) later than its arrival by more "
+        "than this is refused (422, counted).",
+    )
+    max_waiters: int = Field(
+        default=1000, ge=1, description="Long-polls and SSE streams at once; more get 503."
+    )
+    write_timeout: float = Field(
+        default=10.0,
+        gt=0,
+        le=300,
+        description="A response the client does not read within this is dropped (a stalled "
+        "long-poll or SSE reader must not hold a slot or memory).",
+    )
+    acknowledge_roles: tuple[Literal["admin", "robot", "edge"], ...] = Field(
+        default=("admin",),
+        description="Roles that may acknowledge a latched stop (admin always; robot and edge "
+        "tokens only for their own cells).",
     )
 
     @field_validator("database_url")

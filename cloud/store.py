@@ -1,11 +1,14 @@
 """Persistence (SQLAlchemy 2 Core): the prediction audit trail, each cell's latest
-instruction, and every version of the CDM rules and of the planner (examples + tree).
+instruction, and every version of the CDM rules and of the planner (examples + tree); the
+tables of ``cloud.records`` (owner epochs, telemetry seen, latches, acknowledgements).
 
-SQLite (WAL, ``synchronous=NORMAL``) by default, any SQLAlchemy URL otherwise; PostgreSQL is
-tested. One engine per process, created by ``Store`` and disposed by ``close``. Writes come
-from the decision engine's thread in one transaction per group of requests
-(``transaction``); reads for the API come from worker threads with their own connections.
-Driver and SQLAlchemy errors leave this module as ``StoreError`` (cause kept).
+SQLite (WAL, ``synchronous=FULL``: a batch is acknowledged only after its commit reached the
+disk) by default, PostgreSQL at scale (both tested). One engine per process, created by
+``Store`` and disposed by ``close``. Writes come from the database writer thread
+(``cloud.writer``) in one transaction per group of requests (``transaction``); reads for
+the API come from worker threads with their own connections. Driver and SQLAlchemy errors
+leave this module as ``StoreError`` (cause kept). Tables are created on start; columns
+added since (``_ADDED_COLUMNS``) are added to an older database then.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from sqlalchemy import (
     create_engine,
     event,
     insert,
+    inspect,
     select,
     text,
     update,
@@ -44,7 +48,7 @@ from sqlalchemy.pool import StaticPool
 from cloud.errors import StoreError
 from shared.messages import Instruction, Prediction
 
-__all__ = ["PredictionRecord", "Store", "StoredPlanner", "StoredRules"]
+__all__ = ["PredictionRecord", "Store", "Stored", "StoredPlanner", "StoredRules", "aware"]
 
 metadata = MetaData()
 _BigId = BigInteger().with_variant(Integer, "sqlite")  # SQLite autoincrements INTEGER only
@@ -61,6 +65,10 @@ predictions = Table(
     Column("received_at", DateTime(timezone=True), nullable=False),
     Column("applied", Boolean, nullable=False),
     Column("body", Text, nullable=False),
+    # why it was (not) applied: applied | late | old (NULL in rows from before issue 8)
+    Column("status", String(16), nullable=True),
+    # captured_at on the server's clock (the edge's clock offset applied)
+    Column("captured_server_at", DateTime(timezone=True), nullable=True),
     Index("ix_predictions_cell_num", "cell_id", "num"),
 )
 cell_instructions = Table(
@@ -88,11 +96,64 @@ planner_versions = Table(
 )
 
 
+# ---- per-cell safety records (their queries are in cloud.records) -------------------------
+cell_leases = Table(  # the owner epoch of every cell: the high bits of its seq
+    "cell_leases",
+    metadata,
+    Column("cell_id", String(64), primary_key=True),
+    Column("epoch", BigInteger, nullable=False),
+    Column("owner", String(128), nullable=False),
+    Column("acquired_at", DateTime(timezone=True), nullable=False),
+)
+cell_telemetry = Table(  # cells whose robot telemetry was seen once: expected from then on
+    "cell_telemetry",
+    metadata,
+    Column("cell_id", String(64), primary_key=True),
+    Column("first_seen_at", DateTime(timezone=True), nullable=False),
+)
+cell_latches = Table(  # latched danger stops waiting for an acknowledgement
+    "cell_latches",
+    metadata,
+    Column("cell_id", String(64), primary_key=True),
+    Column("seq", BigInteger, nullable=False),
+    Column("latched_at", DateTime(timezone=True), nullable=False),
+)
+acknowledgements = Table(  # audit: who released which latched stop, when
+    "acknowledgements",
+    metadata,
+    Column("num", _BigId, primary_key=True, autoincrement=True),
+    Column("cell_id", String(64), nullable=False),
+    Column("by", String(128), nullable=False),
+    Column("at", DateTime(timezone=True), nullable=False),
+    Column("latched_seq", BigInteger, nullable=False),
+    Index("ix_acknowledgements_cell", "cell_id", "num"),
+)
+
+#: Columns added to existing tables after their first release: (table, column, SQL type).
+_ADDED_COLUMNS = (
+    ("predictions", "status", "VARCHAR(16)"),
+    ("predictions", "captured_server_at", "TIMESTAMP WITH TIME ZONE"),
+)
+
+
 @dataclass(frozen=True)
 class PredictionRecord:
     prediction: Prediction
     received_at: datetime
     applied: bool
+    status: str | None = None
+    captured_server_at: datetime | None = None
+
+
+@dataclass(frozen=True)
+class Stored:
+    """A prediction to insert: when it was received and captured (server clock), and
+    ``status`` (``applied`` until the engine says late, or ``old`` from the start)."""
+
+    prediction: Prediction
+    received_at: datetime
+    captured_server_at: datetime
+    status: str
 
 
 @dataclass(frozen=True)
@@ -108,8 +169,9 @@ class StoredPlanner:
     tree: dict[str, Any]
 
 
-def _aware(t: datetime) -> datetime:
-    # SQLite hands timestamps back without a zone; they were written in UTC.
+def aware(t: datetime) -> datetime:
+    """``t`` with UTC attached when it has no zone (SQLite hands timestamps back without
+    one; they were written in UTC)."""
     return t if t.tzinfo is not None else t.replace(tzinfo=UTC)
 
 
@@ -150,18 +212,26 @@ class Store:
         self.engine.dispose()
 
     @contextmanager
-    def _errors(self, what: str) -> Iterator[None]:
+    def translate_errors(self, what: str) -> Iterator[None]:
         try:
             yield
         except SQLAlchemyError as exc:
             raise StoreError(f"database: {what} failed: {type(exc).__name__}: {exc}") from exc
 
     def create_schema(self) -> None:
-        with self._errors("creating tables"):
+        with self.translate_errors("creating tables"):
             metadata.create_all(self.engine)
+            with self.engine.begin() as conn:
+                have = {
+                    t: {c["name"] for c in inspect(conn).get_columns(t)}
+                    for t in {t for t, _, _ in _ADDED_COLUMNS}
+                }
+                for table, column, kind in _ADDED_COLUMNS:
+                    if column not in have[table]:
+                        conn.exec_driver_sql(f"ALTER TABLE {table} ADD COLUMN {column} {kind}")
 
     def ping(self) -> None:
-        with self._errors("ping"), self.engine.connect() as conn:
+        with self.translate_errors("ping"), self.engine.connect() as conn:
             conn.execute(text("SELECT 1"))
 
     @contextmanager
@@ -170,7 +240,7 @@ class Store:
 
         For the single writer (the engine, one transaction at a time): it keeps one
         connection open between transactions and replaces it after a database error."""
-        with self._errors("write transaction"):
+        with self.translate_errors("write transaction"):
             if self._writer is None:
                 self._writer = self.engine.connect()
             conn = self._writer
@@ -184,26 +254,26 @@ class Store:
 
     # ---- predictions -------------------------------------------------------------------
 
-    def insert_predictions(
-        self, conn: Connection, items: Sequence[tuple[Prediction, datetime]]
-    ) -> set[str]:
-        """Insert (prediction, received_at) rows whose id is new; returns the inserted ids.
+    def insert_predictions(self, conn: Connection, items: Sequence[Stored]) -> set[str]:
+        """Insert the rows whose id is new; returns the inserted ids.
 
         ``items`` must not repeat an id (the engine removes in-batch repeats first)."""
         if not items:
             return set()
         rows = [
             {
-                "id": p.id,
-                "cell_id": p.cell_id,
-                "camera_id": p.camera_id,
-                "edge_id": p.edge_id,
-                "captured_at": p.captured_at.astimezone(UTC),
-                "received_at": received,
-                "applied": True,
-                "body": p.model_dump_json(),
+                "id": s.prediction.id,
+                "cell_id": s.prediction.cell_id,
+                "camera_id": s.prediction.camera_id,
+                "edge_id": s.prediction.edge_id,
+                "captured_at": s.prediction.captured_at.astimezone(UTC),
+                "received_at": s.received_at,
+                "applied": s.status == "applied",
+                "body": s.prediction.model_dump_json(),
+                "status": s.status,
+                "captured_server_at": s.captured_server_at,
             }
-            for p, received in items
+            for s in items
         ]
         if self._insert_new is not None:
             return {r[0] for r in conn.execute(self._insert_new, rows)}
@@ -214,33 +284,43 @@ class Store:
             conn.execute(insert(predictions), new)
         return {r["id"] for r in new}
 
-    def mark_not_applied(self, conn: Connection, ids: Iterable[str]) -> None:
+    def mark_late(self, conn: Connection, ids: Iterable[str]) -> None:
         ids = list(ids)
         if ids:
-            conn.execute(update(predictions).where(predictions.c.id.in_(ids)).values(applied=False))
+            conn.execute(
+                update(predictions)
+                .where(predictions.c.id.in_(ids))
+                .values(applied=False, status="late")
+            )
 
     def predictions_of(self, cell_id: str, limit: int) -> list[PredictionRecord]:
         """The newest ``limit`` stored predictions of a cell, newest first."""
+        c = predictions.c
         q = (
-            select(predictions.c.body, predictions.c.received_at, predictions.c.applied)
-            .where(predictions.c.cell_id == cell_id)
-            .order_by(predictions.c.num.desc())
+            select(c.body, c.received_at, c.applied, c.status, c.captured_server_at)
+            .where(c.cell_id == cell_id)
+            .order_by(c.num.desc())
             .limit(limit)
         )
-        with self._errors("reading predictions"), self.engine.connect() as conn:
+        with self.translate_errors("reading predictions"), self.engine.connect() as conn:
             rows = conn.execute(q).all()
         return [
-            PredictionRecord(Prediction.model_validate_json(b), _aware(r), bool(a))
-            for b, r, a in rows
-        ]
+            PredictionRecord(
+                Prediction.model_validate_json(b), aware(r), bool(a), st,
+                aware(at) if at is not None else None,
+            )
+            for b, r, a, st, at in rows
+        ]  # fmt: skip
 
     def count_predictions(self) -> int:
-        with self._errors("counting predictions"), self.engine.connect() as conn:
+        with self.translate_errors("counting predictions"), self.engine.connect() as conn:
             return int(conn.execute(text("SELECT count(*) FROM predictions")).scalar_one())
 
     # ---- instructions ------------------------------------------------------------------
 
     def save_instructions(self, conn: Connection, items: Iterable[Instruction]) -> None:
+        """Upsert each cell's instruction unless the stored one has a higher or equal seq (an
+        engine that lost a cell never overwrites its new owner's row)."""
         rows = [
             {
                 "cell_id": i.cell_id,
@@ -256,16 +336,19 @@ class Store:
             conn.execute(self._upsert_instruction, rows)
             return
         for r in rows:
-            done = conn.execute(
-                update(cell_instructions)
-                .where(cell_instructions.c.cell_id == r["cell_id"])
-                .values(seq=r["seq"], body=r["body"], updated_at=r["updated_at"])
-            )
-            if done.rowcount == 0:
+            where = cell_instructions.c.cell_id == r["cell_id"]
+            exists = conn.execute(select(cell_instructions.c.seq).where(where)).first()
+            if exists is None:
                 conn.execute(insert(cell_instructions), [r])
+            elif exists[0] < r["seq"]:
+                conn.execute(
+                    update(cell_instructions)
+                    .where(where)
+                    .values(seq=r["seq"], body=r["body"], updated_at=r["updated_at"])
+                )
 
     def load_instructions(self) -> list[Instruction]:
-        with self._errors("loading instructions"), self.engine.connect() as conn:
+        with self.translate_errors("loading instructions"), self.engine.connect() as conn:
             bodies = conn.scalars(select(cell_instructions.c.body)).all()
         return [Instruction.model_validate_json(b) for b in bodies]
 
@@ -279,7 +362,7 @@ class Store:
 
     def latest_rules(self) -> StoredRules | None:
         q = select(cdm_rules.c.version, cdm_rules.c.rules).order_by(cdm_rules.c.version.desc())
-        with self._errors("loading rules"), self.engine.connect() as conn:
+        with self.translate_errors("loading rules"), self.engine.connect() as conn:
             row = conn.execute(q.limit(1)).first()
         return StoredRules(row[0], json.loads(row[1])) if row else None
 
@@ -295,13 +378,13 @@ class Store:
     def latest_planner(self) -> StoredPlanner | None:
         q = select(planner_versions.c.version, planner_versions.c.examples, planner_versions.c.tree)
         q = q.order_by(planner_versions.c.version.desc()).limit(1)
-        with self._errors("loading planner"), self.engine.connect() as conn:
+        with self.translate_errors("loading planner"), self.engine.connect() as conn:
             row = conn.execute(q).first()
         return StoredPlanner(row[0], json.loads(row[1]), json.loads(row[2])) if row else None
 
     def versions(self) -> tuple[list[int], list[int]]:
         """All stored rule versions and planner versions (ascending)."""
-        with self._errors("listing versions"), self.engine.connect() as conn:
+        with self.translate_errors("listing versions"), self.engine.connect() as conn:
             r = conn.scalars(select(cdm_rules.c.version).order_by(cdm_rules.c.version)).all()
             p = conn.scalars(
                 select(planner_versions.c.version).order_by(planner_versions.c.version)
@@ -327,6 +410,7 @@ def _write_statements(dialect: str):
     upsert = upsert.on_conflict_do_update(
         index_elements=["cell_id"],
         set_={c: getattr(upsert.excluded, c) for c in ("seq", "body", "updated_at")},
+        where=cell_instructions.c.seq < upsert.excluded.seq,
     )
     return insert_new, upsert
 
@@ -334,10 +418,11 @@ def _write_statements(dialect: str):
 def _sqlite_pragmas(dbapi_conn, _record) -> None:
     cur = dbapi_conn.cursor()
     try:
-        # WAL lets API readers run beside the engine's writes; NORMAL skips the fsync per
-        # commit (a power cut may lose the last commits, never corrupt the file).
+        # WAL lets API readers run beside the engine's writes. FULL syncs every commit: the
+        # edge deletes what we acknowledged, so an acknowledged batch must survive a power
+        # cut (group commit keeps the cost to one fsync per group).
         cur.execute("PRAGMA journal_mode=WAL")
-        cur.execute("PRAGMA synchronous=NORMAL")
+        cur.execute("PRAGMA synchronous=FULL")
         cur.execute("PRAGMA busy_timeout=5000")
     finally:
         cur.close()

@@ -15,7 +15,8 @@ refused. Hence:
 - removing, renaming or retyping a field, or changing what absence means, needs ``/v2``.
 
 Fields added this way (issue 8): ``PredictionBatch.sent_at``, ``Prediction.contact_unknown``,
-``Basis.contact_unknown`` and ``Basis.robots``; reasons ``latched`` and ``not_owner``.
+``IngestReply.old``, ``Basis.contact_unknown`` and ``Basis.robots``; reasons ``latched`` and
+``not_owner``; the ``Hrc-Valid-For`` response header (``VALID_FOR_HEADER``).
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ __all__ = [
     "API_PREFIX",
     "API_VERSION",
     "MAX_BATCH",
+    "VALID_FOR_HEADER",
     "ActionEstimate",
     "Basis",
     "CameraState",
@@ -71,6 +73,9 @@ API_VERSION = "v1"
 API_PREFIX = f"/{API_VERSION}"
 #: Most predictions one POST may carry; more is 413.
 MAX_BATCH = 1000
+#: Response header of an instruction read: seconds it stays valid from the moment it was sent
+#: (a robot keeps that deadline on its own monotonic clock, whatever its wall clock says).
+VALID_FOR_HEADER = "Hrc-Valid-For"
 
 #: Identifiers of cells, cameras, edges and robots: safe in URLs, zenoh keys and file names.
 Id = Annotated[str, StringConstraints(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")]
@@ -261,5 +266,11 @@ class IngestReply(_Strict):
         ge=0,
         description="Of the accepted: stored but not applied, because their camera had "
         "already delivered a prediction captured later (a retry or spool replay).",
+    )
+    old: int = Field(
+        default=0,
+        ge=0,
+        description="Of the accepted: stored but never applied, because they were captured "
+        "more than stale_after before they arrived (on the server's clock): a spool backlog.",
     )
     instructions: list[Instruction]

@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import asyncio
-
 from fastapi import APIRouter
 from fastapi.exceptions import RequestValidationError
 
-from cloud.api.common import errors
+from cloud.api.common import engine_answer, errors
 from cloud.cdm import RuleTable, softened
 from cloud.deps import AdminDep, AnyRoleDep, AuthFirstRoute, ServicesDep
 from cloud.schemas import CdmRulesIn, CdmRulesOut, EvaluateIn, EvaluateOut
@@ -41,7 +39,7 @@ async def put_rules(body: CdmRulesIn, _: AdminDep, services: ServicesDep) -> Cdm
     if refused:
         raise RequestValidationError(refused)
     table = RuleTable.from_wire(0, wire)
-    stored = await asyncio.wrap_future(services.engine.replace_rules(table.rules))
+    stored = await engine_answer(services, services.engine.replace_rules(table.rules))
     return _out(stored)
 
 

@@ -1,18 +1,40 @@
-"""OpenAPI descriptions of the error responses the routes share."""
+"""What the routes share: OpenAPI descriptions of the error responses, and waiting for the
+engine with a deadline."""
 
 from __future__ import annotations
 
+import asyncio
+from concurrent.futures import Future
 from typing import Any
 
+from cloud.deps import Services
+from cloud.errors import OverloadedError
 from cloud.schemas import ErrorBody
 
-__all__ = ["errors"]
+__all__ = ["engine_answer", "errors"]
+
+
+async def engine_answer(services: Services, future: Future) -> Any:
+    """The engine's answer, or ``OverloadedError`` (503, retry) when it does not come within
+    ``ingest_timeout``: no request waits on a stuck database. A job the engine had not
+    begun is cancelled; one it had may still complete (a retry is then a duplicate)."""
+    timeout = services.settings.ingest_timeout
+    try:
+        return await asyncio.wait_for(asyncio.wrap_future(future), timeout)
+    except TimeoutError:
+        services.metrics.ingest_timeouts.inc()
+        raise OverloadedError(
+            f"not committed within {timeout} s (the database is slow or locked); retry"
+        ) from None
+
 
 _TEXT = {
     401: "Missing or unknown bearer token.",
     403: "The token's role or cells do not allow this.",
+    409: "The request contradicts the cell's state (e.g. nothing to acknowledge).",
     413: "Body larger than the limit, or more than 1000 predictions.",
-    503: "The decision engine is overloaded or the database failed; retry later.",
+    503: "The engine is overloaded, did not commit in time, does not own the cell, or the "
+    "database failed; retry later.",
 }
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+
 from fastapi import APIRouter, Response
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse
@@ -12,6 +14,7 @@ from cloud.errors import StoreError
 from cloud.schemas import Health
 
 router = APIRouter(tags=["health"])
+log = logging.getLogger(__name__)
 
 
 @router.get("/healthz", summary="The process is up")
@@ -21,16 +24,22 @@ async def healthz() -> Health:
 
 @router.get(
     "/readyz",
-    summary="The database answers and the decision engine runs",
+    summary="The engine runs, the database answers and takes writes, leases hold",
     responses={503: {"model": Health, "description": "Not ready."}},
 )
 async def readyz(services: ServicesDep) -> Health:
-    if not services.engine.alive:
-        return JSONResponse({"status": "not ready", "detail": "engine stopped"}, status_code=503)
-    try:
-        await run_in_threadpool(services.store.ping)
-    except StoreError as exc:
-        return JSONResponse({"status": "not ready", "detail": str(exc)}, status_code=503)
+    """503 when the engine stopped, its writes fail or stall (longer than ``stale_after``),
+    the cell lease connection is lost, or the database does not answer. The detail names
+    which, never the database's own message (this route needs no token; the log has it)."""
+    problem = services.engine.problem()
+    if problem is None:
+        try:
+            await run_in_threadpool(services.store.ping)
+        except StoreError as exc:
+            log.error("readyz: %s", exc)
+            problem = "database unavailable"
+    if problem is not None:
+        return JSONResponse({"status": "not ready", "detail": problem}, status_code=503)
     return Health(status="ready")
 
 

@@ -1,17 +1,25 @@
-"""A cell's instruction: plain read, long-poll, and server-sent events."""
+"""A cell's instruction: plain read, long-poll, and server-sent events.
+
+Every plain or long-poll answer carries ``Hrc-Valid-For: <seconds>``: how long the
+instruction stays valid from the moment it was sent (``valid_until`` minus the server's now,
+never negative), so a robot can keep the deadline on its own monotonic clock whatever its
+wall clock says (``shared.robot_client``). Long-polls and streams take one of
+``max_waiters`` slots (503 when none is free).
+"""
 
 from __future__ import annotations
 
 import asyncio
-from collections.abc import AsyncIterable
+import time
+from collections.abc import AsyncIterable, AsyncIterator
 from typing import Annotated
 
-from fastapi import APIRouter, Header, Query
+from fastapi import APIRouter, Depends, Header, Query, Response
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 
 from cloud.api.common import errors
 from cloud.deps import AuthFirstRoute, CellId, CellReaderDep, ServicesDep
-from shared.messages import Instruction
+from shared.messages import VALID_FOR_HEADER, Instruction
 
 router = APIRouter(tags=["instructions"], route_class=AuthFirstRoute)
 
@@ -22,37 +30,61 @@ After = Annotated[
 ]
 
 
+def _valid_for(inst: Instruction, response: Response) -> Instruction:
+    left = max(0.0, inst.valid_until.timestamp() - time.time())
+    response.headers[VALID_FOR_HEADER] = f"{left:.3f}"
+    return inst
+
+
+async def _slot(services: ServicesDep) -> AsyncIterator[None]:
+    """One of the hub's waiter slots for the request's whole life (503 when none is free)."""
+    services.hub.admit()
+    try:
+        yield
+    finally:
+        services.hub.release()
+
+
 @router.get(
     "/cells/{cell_id}/instruction",
-    responses=errors(401, 403),
+    responses=errors(401, 403, 503),
     summary="The cell's current instruction; with after and wait, a long-poll",
 )
 async def get_instruction(
     cell_id: CellId,
     _: CellReaderDep,
     services: ServicesDep,
+    response: Response,
     after: After = None,
     wait: Annotated[float, Query(ge=0, le=30, description="Seconds to wait for seq > after.")] = 0,
 ) -> Instruction:
     """Without ``after`` (or with ``wait=0``) the current instruction at once. With both, it
     answers as soon as the cell's seq exceeds ``after``, else with the current one when
     ``wait`` runs out. A cell that never reported reads as a stop with reason ``no_data``
-    and seq 0. A robot must stop when ``valid_until`` passes without a newer instruction."""
+    and seq 0; one another engine owns as a stop with reason ``not_owner`` and seq 0. A
+    robot must stop when ``valid_until`` passes without a newer instruction; the
+    ``Hrc-Valid-For`` header says how many seconds that is from now."""
     if after is None or wait <= 0:
-        return services.hub.get(cell_id)
-    return await services.hub.newer_than(cell_id, after, min(wait, services.settings.long_poll_max))
+        return _valid_for(services.hub.get(cell_id), response)
+    services.hub.admit()
+    try:
+        wait = min(wait, services.settings.long_poll_max)
+        return _valid_for(await services.hub.newer_than(cell_id, after, wait), response)
+    finally:
+        services.hub.release()
 
 
 @router.get(
     "/cells/{cell_id}/instructions/stream",
     response_class=EventSourceResponse,
-    responses=errors(401, 403, json_ref=True),
+    responses=errors(401, 403, 503, json_ref=True),
     summary="The cell's instructions as server-sent events (event: instruction, id: seq)",
 )
 async def stream_instructions(
     cell_id: CellId,
     _: CellReaderDep,
     services: ServicesDep,
+    _waiting: Annotated[None, Depends(_slot)],
     after: After = None,
     last_event_id: Annotated[str | None, Header(max_length=32)] = None,
 ) -> AsyncIterable[ServerSentEvent]:
@@ -67,8 +99,9 @@ async def stream_instructions(
     end = loop.time() + services.settings.stream_max_seconds
     while True:
         inst = hub.get(cell_id)
-        if inst.seq > last or (inst.seq < last and inst.seq > 0):
-            # (a seq below the client's means the server's history was reset: resend)
+        if inst.seq != last:
+            # (a seq below the client's: the server's history was reset, or this engine no
+            # longer owns the cell and answers with a not_owner stop (seq 0): send it)
             last = inst.seq
             yield ServerSentEvent(data=inst, event="instruction", id=str(inst.seq))
         remaining = end - loop.time()

@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import asyncio
-
 from fastapi import APIRouter
 
 from cloud import id3
-from cloud.api.common import errors
+from cloud.api.common import engine_answer, errors
 from cloud.deps import AdminDep, AnyRoleDep, AuthFirstRoute, ServicesDep
 from cloud.planner import Planner
 from cloud.schemas import (
@@ -45,7 +43,7 @@ async def put_examples(
     body: PlannerExamplesIn, _: AdminDep, services: ServicesDep
 ) -> PlannerTreeOut:
     examples = [id3.Example(e.features.model_dump(), e.decision.value) for e in body.examples]
-    planner = await asyncio.wrap_future(services.engine.replace_examples(examples))
+    planner = await engine_answer(services, services.engine.replace_examples(examples))
     return _out(planner)
 
 

@@ -188,11 +188,12 @@ def test_threshold_fired_with_no_contact_class_raises_safe_to_caution():
 
 
 def test_a_late_prediction_changes_nothing():
+    # (times are capture times on the server's clock: a retry captured before the newest)
     s = CellState("cell-1")
-    assert feed(s, T0, safety="passing", captured=CAPTURED + timedelta(seconds=10))
-    assert not feed(s, T0 + 0.5, safety="dangerous_observation", captured=CAPTURED)
+    assert feed(s, T0 + 1.0, safety="passing")
+    assert not feed(s, T0 + 0.5, safety="dangerous_observation")
     assert s.cameras["cam-1"].value is SafetyState.PASSING
-    assert s.last_at == T0
+    assert s.last_at == T0 + 1.0
 
 
 def obs(state, received=T0):

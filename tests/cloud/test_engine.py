@@ -31,7 +31,7 @@ class HeldStore(Store):
             self._held = True
             self.entered.set()
             self.release.wait(10)
-        if any(p.id.startswith("poison") for p, _ in items):
+        if any(row.prediction.id.startswith("poison") for row in items):
             raise StoreError("database: injected failure")
         return super().insert_predictions(conn, items)
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 
+from cloud.records import acknowledgements_of
 from cloud.store import Store
 from tests.cloud.conftest import ADMIN, EDGE, ROBOT_1, ROBOT_2, post, prediction
 
@@ -60,7 +61,7 @@ def test_a_latched_danger_stop_holds_until_acknowledged_and_the_ack_is_audited(
     live.stop()
     store = Store(live.settings.database_url)
     try:
-        acks = store.acknowledgements("cell-1")
+        acks = acknowledgements_of(store, "cell-1")
     finally:
         store.close()
     assert [(a.cell_id, a.by, a.latched_seq) for a in acks] == [

@@ -11,9 +11,9 @@ import sys
 
 import httpx
 import pytest
+from cloud.lease import AdvisoryLease, lock_key
 from sqlalchemy import text
 
-from cloud.lease import AdvisoryLease, lock_key
 from cloud.store import Store, metadata
 from tests.cloud.conftest import EDGE, ROBOT_1, auth, post, prediction, start_live, write_tokens
 from tests.cloud.test_cli import Proc, _env
@@ -123,8 +123,9 @@ def test_a_second_engine_on_postgres_only_stops_a_cell_it_cannot_own_and_can_tak
     b = None
     try:
         with a.client(EDGE) as edge:
-            moving = post(edge, prediction("cell-1", action="part_picking", safety="passing"),
-                          prediction("cell-1", action="robot_leaving", safety="passing"))  # fmt: skip
+            plan = [prediction("cell-1", action=a, safety="passing")
+                    for a in ("part_picking", "robot_leaving")]  # fmt: skip
+            moving = post(edge, *plan)
             last_a = moving.json()["instructions"][0]
             assert last_a["command"]["kind"] == "move"
         b = start_live(settings)

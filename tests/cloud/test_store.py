@@ -7,7 +7,7 @@ from datetime import UTC, datetime, timedelta, timezone
 import pytest
 
 from cloud.errors import StoreError
-from cloud.store import Store
+from cloud.store import Store, Stored, metadata
 from shared.messages import Basis, Command, Instruction, Prediction
 from shared.vocab import CommandKind, Reason, SafetyLevel
 
@@ -28,6 +28,10 @@ def _instruction(cell: str, seq: int) -> Instruction:
     )  # fmt: skip
 
 
+def _row(p: Prediction, status: str = "applied") -> Stored:
+    return Stored(p, NOW, NOW - timedelta(seconds=1), status)
+
+
 @pytest.fixture
 def store(database_url):
     s = Store(database_url)
@@ -38,10 +42,10 @@ def store(database_url):
 
 def test_insert_returns_only_new_ids_and_keeps_the_first_copy(store):
     with store.transaction() as conn:
-        assert store.insert_predictions(conn, [(_p("a"), NOW), (_p("b", offset_h=5), NOW)]) == {
+        assert store.insert_predictions(conn, [_row(_p("a")), _row(_p("b", offset_h=5))]) == {
             "a", "b"}  # fmt: skip
     with store.transaction() as conn:
-        assert store.insert_predictions(conn, [(_p("a", "cell-9"), NOW), (_p("c"), NOW)]) == {"c"}
+        assert store.insert_predictions(conn, [_row(_p("a", "cell-9")), _row(_p("c"))]) == {"c"}
     records = store.predictions_of("cell-1", 10)
     assert [r.prediction.id for r in records] == ["c", "b", "a"]  # newest first
     assert records[1].prediction.captured_at == NOW  # same instant, offset kept in the body
@@ -51,23 +55,52 @@ def test_insert_returns_only_new_ids_and_keeps_the_first_copy(store):
 
 def test_a_failed_transaction_stores_nothing_and_the_next_one_works(store):
     with pytest.raises(RuntimeError), store.transaction() as conn:
-        store.insert_predictions(conn, [(_p("x"), NOW)])
+        store.insert_predictions(conn, [_row(_p("x"))])
         raise RuntimeError("boom")
     assert store.count_predictions() == 0
     with store.transaction() as conn:
-        assert store.insert_predictions(conn, [(_p("x"), NOW)]) == {"x"}
+        assert store.insert_predictions(conn, [_row(_p("x"))]) == {"x"}
 
 
-def test_not_applied_flag_and_instruction_upsert(store):
+def test_statuses_and_the_server_clock_capture_time_are_kept_for_the_audit(store):
     with store.transaction() as conn:
-        store.insert_predictions(conn, [(_p("late"), NOW)])
-        store.mark_not_applied(conn, ["late"])
+        store.insert_predictions(conn, [_row(_p("late")), _row(_p("old"), "old"), _row(_p("ok"))])
+        store.mark_late(conn, ["late"])
+    got = {r.prediction.id: r for r in store.predictions_of("cell-1", 10)}
+    assert [(got[i].applied, got[i].status) for i in ("late", "old", "ok")] == [
+        (False, "late"), (False, "old"), (True, "applied")]  # fmt: skip
+    assert got["ok"].captured_server_at == NOW - timedelta(seconds=1)
+
+
+def test_an_instruction_upsert_never_lowers_the_stored_seq(store):
+    # An engine that lost a cell must not overwrite its new owner's newer instruction.
+    with store.transaction() as conn:
         store.save_instructions(conn, [_instruction("cell-1", 1), _instruction("cell-2", 1)])
     with store.transaction() as conn:
         store.save_instructions(conn, [_instruction("cell-1", 7)])
-    assert store.predictions_of("cell-1", 1)[0].applied is False
+    with store.transaction() as conn:
+        store.save_instructions(conn, [_instruction("cell-1", 5), _instruction("cell-2", 2)])
     assert sorted((i.cell_id, i.seq) for i in store.load_instructions()) == [
-        ("cell-1", 7), ("cell-2", 1)]  # fmt: skip
+        ("cell-1", 7), ("cell-2", 2)]  # fmt: skip
+
+
+def test_a_database_from_before_the_audit_columns_gets_them_on_start(database_url):
+    from sqlalchemy import Column, Integer, MetaData, Table, Text
+
+    old = Store(database_url)
+    try:
+        metadata.drop_all(old.engine)
+        legacy = MetaData()
+        Table("predictions", legacy, Column("num", Integer, primary_key=True),
+              Column("id", Text), Column("body", Text))  # fmt: skip
+        legacy.create_all(old.engine)
+        old.create_schema()
+        with old.engine.connect() as conn:
+            names = {r[0] for r in conn.exec_driver_sql(
+                "SELECT * FROM predictions LIMIT 0").cursor.description}  # fmt: skip
+    finally:
+        old.close()
+    assert {"status", "captured_server_at"} <= names
 
 
 def test_versions_are_kept_and_the_latest_is_loaded(store):

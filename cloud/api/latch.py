@@ -1,0 +1,35 @@
+"""``POST /v1/cells/{cell_id}/acknowledge``: release a cell's latched danger stop (cells
+configured with ``latch_danger``; off by default). Audited: who, when, which stop."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, HTTPException
+
+from cloud.api.common import engine_answer, errors
+from cloud.auth import Role
+from cloud.deps import AnyCellRoleDep, AuthFirstRoute, CellId, ServicesDep
+from shared.messages import Instruction
+
+router = APIRouter(tags=["instructions"], route_class=AuthFirstRoute)
+
+
+@router.post(
+    "/cells/{cell_id}/acknowledge",
+    responses=errors(401, 403, 409, 503),
+    summary="Release the cell's latched danger stop (admin, or a role allowed to)",
+)
+async def acknowledge(
+    cell_id: CellId, principal: AnyCellRoleDep, services: ServicesDep
+) -> Instruction:
+    """Allowed for admin and the roles in ``HRC_CLOUD_ACKNOWLEDGE_ROLES`` (for their own
+    cells). 409 when the cell is not latched, or perception still says danger (the latch
+    stays). Stored (who, when, the seq that latched) before the latch is released; the answer
+    is the cell's new instruction."""
+    allowed = {Role.ADMIN, *(Role(r) for r in services.settings.acknowledge_roles)}
+    if principal.role not in allowed:
+        services.metrics.rejected.labels("403").inc()
+        raise HTTPException(
+            403, f"role {principal.role} may not acknowledge (allowed: "
+            f"{', '.join(sorted(allowed))})"
+        )  # fmt: skip
+    return await engine_answer(services, services.engine.acknowledge(cell_id, principal.name))

@@ -1,0 +1,92 @@
+"""Per-edge clock offsets: the edge's times mapped onto the server's clock (DESIGN.md
+section 8, "Time and freshness").
+
+Each batch carries the edge's ``sent_at``. ``received - sent_at`` is the edge's clock offset
+plus the network and queueing delay of that batch, and the delay is never negative, so the
+*minimum* over a window of batches is the best estimate of the offset (NTP's minimum-delay
+filter): a slow batch cannot make old perception look fresher than its fastest neighbour
+says. ``captured_at + offset`` is then the capture time on the server's clock.
+
+The window holds the last ``window_samples`` samples younger than ``window_seconds``. A clock
+that steps *forward* lowers the minimum at once. One that steps *back* raises every new
+sample above the minimum; after ``step_samples`` consecutive samples more than ``step``
+above it, the window restarts from them (counted in ``steps``), so a stepped clock is
+adopted within a few batches instead of a whole window (until then its predictions look
+old: a stop, the safe side). Batches without ``sent_at`` are taken at offset 0 and leave the
+estimate alone. At most ``max_edges`` edges are tracked (the least recently seen go).
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict, deque
+from dataclasses import dataclass, field
+
+__all__ = ["EdgeClocks"]
+
+
+@dataclass
+class _Edge:
+    samples: deque[tuple[float, float]] = field(default_factory=deque)  # (received, offset)
+    above: int = 0  # consecutive samples more than ``step`` above the minimum
+
+
+class EdgeClocks:
+    """Thread-safe; ``offset`` is called once per batch and edge."""
+
+    def __init__(
+        self,
+        *,
+        window_samples: int = 64,
+        window_seconds: float = 120.0,
+        step: float = 1.0,
+        step_samples: int = 8,
+        max_edges: int = 1024,
+    ) -> None:
+        self.window_samples = window_samples
+        self.window_seconds = window_seconds
+        self.step = step
+        self.step_samples = step_samples
+        self.max_edges = max_edges
+        self.steps = 0  # clock steps adopted
+        self._edges: OrderedDict[str, _Edge] = OrderedDict()
+        self._lock = threading.Lock()
+
+    def __len__(self) -> int:
+        return len(self._edges)
+
+    def offset(self, edge_id: str, sent_at: float | None, received: float) -> float:
+        """Record this batch's sample (when ``sent_at`` is given) and return the seconds to
+        add to the edge's times to put them on the server's clock (0 without ``sent_at``)."""
+        if sent_at is None:
+            return 0.0
+        sample = received - sent_at
+        with self._lock:
+            edge = self._edges.get(edge_id)
+            if edge is None:
+                edge = self._edges[edge_id] = _Edge()
+                while len(self._edges) > self.max_edges:
+                    self._edges.popitem(last=False)
+            else:
+                self._edges.move_to_end(edge_id)
+            samples = edge.samples
+            while samples and (
+                len(samples) >= self.window_samples
+                or samples[0][0] < received - self.window_seconds
+            ):
+                samples.popleft()
+            low = min((o for _, o in samples), default=sample)
+            edge.above = edge.above + 1 if sample > low + self.step else 0
+            samples.append((received, sample))
+            if edge.above >= self.step_samples:
+                # The edge's clock stepped back: keep only the samples since the step.
+                for _ in range(len(samples) - edge.above):
+                    samples.popleft()
+                edge.above = 0
+                self.steps += 1
+            return min(o for _, o in samples)
+
+    def snapshot(self) -> dict[str, float]:
+        """The current offset of every tracked edge (for metrics)."""
+        with self._lock:
+            return {e: min(o for _, o in v.samples) for e, v in self._edges.items() if v.samples}

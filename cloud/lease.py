@@ -1,0 +1,315 @@
+"""One decision engine per cell (DESIGN.md section 8): who may derive a cell's instructions.
+
+- **SQLite** (``FileLease``): one engine per database file. An exclusive ``flock`` on
+  ``<database>.lock`` is held for the process's life; a second process (a second
+  ``hrc cloud``, or ``uvicorn --workers 2``) fails to start with one line naming the file
+  and the pid holding it. Every cell belongs to the holder.
+- **PostgreSQL** (``AdvisoryLease``): a lease per cell, a session-level advisory lock
+  (``pg_try_advisory_lock(lock_key(cell))``) held on one dedicated connection. PostgreSQL
+  releases a session's locks when the session ends, so a killed process's cells are free as
+  soon as its connection drops; a keeper thread checks the connection every
+  ``check_interval`` (a lost connection loses every cell at once: the engine then answers
+  them with ``not_owner`` stops) and retries the cells it wants but does not own every
+  ``retry_interval``, which is how a cell is taken over. Both are fractions of
+  ``stale_after`` (docs/cloud.md, "One engine per cell", has the scale-out design).
+
+Every claim takes a new owner epoch for the cell (``cloud.records.bump_epochs``): the high
+bits of its seq. An engine never answers a cell it does not own with anything but a stop.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import hashlib
+import logging
+import os
+import socket
+import threading
+import time
+import uuid
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+from sqlalchemy import Connection, text
+from sqlalchemy.engine import make_url
+from sqlalchemy.exc import SQLAlchemyError
+
+from cloud import records
+from cloud.errors import ConfigError, StoreError
+from cloud.store import Store
+
+__all__ = [
+    "AdvisoryLease",
+    "FileLease",
+    "FileLock",
+    "Lease",
+    "lock_key",
+    "new_owner_id",
+    "open_lease",
+]
+
+log = logging.getLogger(__name__)
+
+
+def new_owner_id() -> str:
+    """host:pid:random, stored with each epoch (who took the cell, for the audit)."""
+    return f"{socket.gethostname()[:64]}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
+
+
+def lock_key(cell_id: str) -> int:
+    """The cell's advisory lock key: 64 bits of sha256, signed (PostgreSQL's bigint)."""
+    digest = hashlib.sha256(b"hrc-cell-lease\0" + cell_id.encode()).digest()
+    return int.from_bytes(digest[:8], "big", signed=True)
+
+
+class Lease:
+    """Which cells this process owns and with which epoch. Thread-safe."""
+
+    def __init__(self, store: Store, owner: str | None = None) -> None:
+        self.store = store
+        self.owner = owner or new_owner_id()
+        self._claims: dict[str, records.Claim] = {}
+        self._lock = threading.Lock()
+        self.problem: str | None = None  # set while the lease cannot be trusted
+
+    def open(self) -> None:
+        """Acquire what the process needs before it serves (``ConfigError`` if it may not)."""
+
+    def close(self) -> None:
+        with self._lock:
+            self._claims.clear()
+
+    def owns(self, cell_id: str) -> bool:
+        return cell_id in self._claims
+
+    def epoch(self, cell_id: str) -> int | None:
+        claim = self._claims.get(cell_id)
+        return claim.epoch if claim is not None else None
+
+    def claim_of(self, cell_id: str) -> records.Claim | None:
+        """What was learnt when the cell was taken (None: not owned)."""
+        return self._claims.get(cell_id)
+
+    def owned(self) -> set[str]:
+        with self._lock:
+            return set(self._claims)
+
+    def claim(self, cells: Iterable[str]) -> dict[str, int | None]:
+        """Own ``cells``: the epoch of each cell owned now (claimed now or before), None for
+        each another engine owns. Raises ``StoreError`` when the database fails."""
+        raise NotImplementedError
+
+    def start_keeper(
+        self,
+        wanted: Callable[[], set[str]],
+        on_lost: Callable[[set[str]], None],
+        on_gained: Callable[[dict[str, int]], None],
+    ) -> None:
+        """Watch the lease in the background (only where ownership can change)."""
+
+
+class FileLock:
+    """An exclusive ``flock`` on ``<database>.lock``, holding the owner's pid."""
+
+    def __init__(self, database: str) -> None:
+        self.database = database
+        self.path = Path(database + ".lock")
+        self._fd: int | None = None
+
+    @classmethod
+    def for_url(cls, url: str) -> FileLock | None:
+        """The lock of a SQLite file URL; None for other databases and in-memory SQLite."""
+        parsed = make_url(url)
+        if parsed.get_backend_name() != "sqlite" or parsed.database in (None, "", ":memory:"):
+            return None
+        return cls(parsed.database)
+
+    def acquire(self) -> FileLock:
+        """Take the lock (again a no-op); ``ConfigError`` in one line when another holds it."""
+        if self._fd is not None:
+            return self
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "?"
+            os.close(fd)
+            raise ConfigError(
+                f"database file {self.database} is in use by another engine (pid {holder}, "
+                f"lock {self.path}): one engine per database file; stop that one, or share "
+                "a PostgreSQL database (a lease per cell) instead"
+            ) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, str(os.getpid()).encode(), 0)
+        self._fd = fd
+        return self
+
+    def release(self) -> None:
+        if self._fd is not None:
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+            self._fd = None
+
+
+class FileLease(Lease):
+    """SQLite: the whole database file, by ``FileLock`` (none for an in-memory database)."""
+
+    def __init__(self, store: Store, lock: FileLock | None, owner: str | None = None) -> None:
+        super().__init__(store, owner)
+        self.lock = lock
+
+    def open(self) -> None:
+        if self.lock is not None:
+            self.lock.acquire()
+
+    def close(self) -> None:
+        super().close()
+        if self.lock is not None:
+            self.lock.release()
+
+    def claim(self, cells: Iterable[str]) -> dict[str, int | None]:
+        cells = list(cells)
+        with self._lock:
+            new = sorted({c for c in cells if c not in self._claims})
+            if new:
+                self._claims.update(records.bump_epochs(self.store, new, self.owner))
+            return {c: self._claims[c].epoch for c in cells}
+
+
+class AdvisoryLease(Lease):
+    """PostgreSQL: a session-level advisory lock per cell on one dedicated connection."""
+
+    def __init__(
+        self,
+        store: Store,
+        owner: str | None = None,
+        *,
+        check_interval: float = 0.5,
+        retry_interval: float = 1.0,
+    ) -> None:
+        super().__init__(store, owner)
+        self.check_interval = check_interval
+        self.retry_interval = retry_interval
+        self._conn: Connection | None = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+
+    def open(self) -> None:
+        with self._lock:
+            self._connect()
+
+    def _connect(self) -> None:
+        try:
+            conn = self.store.engine.connect().execution_options(isolation_level="AUTOCOMMIT")
+            conn.execute(text("SELECT set_config('application_name', :n, false)"),
+                         {"n": f"hrc-lease {self.owner}"[:63]})  # fmt: skip
+        except SQLAlchemyError as exc:
+            self.problem = "cannot reach the database for cell leases"
+            raise StoreError(f"database: lease connection failed: {exc}") from exc
+        self._conn = conn
+        self.problem = None
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(5)
+        with self._lock:
+            self._claims.clear()
+            if self._conn is not None:
+                # (an error: the session is gone already, and its locks with it)
+                with contextlib.suppress(SQLAlchemyError):
+                    self._conn.execute(text("SELECT pg_advisory_unlock_all()"))
+                self._drop_connection()
+            self.problem = None
+
+    def claim(self, cells: Iterable[str]) -> dict[str, int | None]:
+        cells = list(cells)
+        with self._lock:
+            new = sorted({c for c in cells if c not in self._claims})
+            granted = []
+            try:
+                if new and self._conn is None:
+                    self._connect()
+                for cell in new:
+                    got = self._conn.execute(
+                        text("SELECT pg_try_advisory_lock(:k)"), {"k": lock_key(cell)}
+                    ).scalar_one()
+                    if got:
+                        granted.append(cell)
+                if granted:
+                    self._claims.update(records.bump_epochs(self.store, granted, self.owner))
+            except (SQLAlchemyError, StoreError) as exc:
+                self._drop_connection()
+                raise StoreError(f"database: claiming cells failed: {exc}") from exc
+            return {c: self.epoch(c) for c in cells}
+
+    def check(self) -> set[str]:
+        """Whether the lease connection is alive; the cells lost if it is not."""
+        with self._lock:
+            try:
+                if self._conn is None:
+                    self._connect()
+                else:
+                    self._conn.execute(text("SELECT 1"))
+                return set()
+            except (SQLAlchemyError, StoreError):
+                lost = set(self._claims)
+                self._drop_connection()
+                return lost
+
+    def _drop_connection(self) -> None:
+        # Without the session its locks are gone: nothing here is owned any more.
+        self._claims.clear()
+        self.problem = "the cell lease connection was lost"
+        if self._conn is not None:
+            with contextlib.suppress(SQLAlchemyError):
+                self._conn.invalidate()  # closes the session, never back into the pool
+                self._conn.close()
+            self._conn = None
+
+    def start_keeper(self, wanted, on_lost, on_gained) -> None:
+        def keep() -> None:
+            next_retry = 0.0
+            while not self._stop.is_set():
+                lost = self.check()
+                if lost:
+                    log.error("lease: the lease connection dropped; lost %d cells", len(lost))
+                    on_lost(lost)
+                if self._conn is not None and time.monotonic() >= next_retry:
+                    next_retry = time.monotonic() + self.retry_interval
+                    missing = wanted() - self.owned()
+                    if missing:
+                        try:
+                            got = {c: e for c, e in self.claim(missing).items() if e is not None}
+                        except StoreError as exc:
+                            log.error("lease: %s", exc)
+                            got = {}
+                        if got:
+                            on_gained(got)
+                self._stop.wait(self.check_interval)
+
+        self._thread = threading.Thread(target=keep, name="hrc-lease", daemon=True)
+        self._thread.start()
+
+
+def open_lease(
+    store: Store, stale_after: float, lock: FileLock | None = None, owner: str | None = None
+) -> Lease:
+    """The lease for ``store``'s database, opened (``ConfigError`` when another engine holds
+    the SQLite file; other databases than SQLite and PostgreSQL cannot keep one engine per
+    cell and are refused). ``lock``: a ``FileLock`` the caller already holds."""
+    if store.dialect == "sqlite":
+        lease: Lease = FileLease(store, lock or FileLock.for_url(str(store.engine.url)), owner)
+    elif store.dialect == "postgresql":
+        lease = AdvisoryLease(
+            store, owner, check_interval=stale_after / 4, retry_interval=stale_after / 2
+        )
+    else:
+        raise ConfigError(
+            f"database {store.dialect}: one engine per cell needs SQLite (a file lock) or "
+            "PostgreSQL (advisory locks)"
+        )
+    lease.open()
+    return lease
