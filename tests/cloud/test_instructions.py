@@ -204,12 +204,16 @@ def test_sse_stream_resumes_after_last_event_id(make_server):
 
 
 def test_sse_stream_pushes_the_stale_stop(make_server):
-    live = make_server(stale_after=0.4)
+    live = make_server(stale_after=0.4, stream_max_seconds=20)
+    got: list[dict] = []
+    reader = threading.Thread(target=lambda: got.extend(_read_events(live.url, ROBOT_1, 3)))
+    reader.start()
+    wait_until(lambda: _waiters(live) >= 1)  # the stream is open (it sent no_data first)
     with live.client(EDGE) as edge:
         post(edge, prediction("cell-1", safety="passing"))
-    events = _read_events(live.url, ROBOT_1, 2)
-    reasons = [json.loads(e["data"])["basis"]["reason"] for e in events]
-    assert reasons == ["plan", "stale"] or reasons == ["no_plan", "stale"]
+    reader.join(20)
+    reasons = [json.loads(e["data"])["basis"]["reason"] for e in got]
+    assert reasons == ["no_data", "no_plan", "stale"]
 
 
 def test_an_sse_stream_ends_after_its_maximum_duration(make_server):

@@ -1,5 +1,6 @@
-"""Restarts: a new server on the same database continues seq and keeps predictions, examples,
-rule and tree versions; a repeated id stays a duplicate across the restart."""
+"""Restarts: a new server on the same database keeps predictions, examples, rule and tree
+versions, and numbers every cell's instructions in a new owner epoch (seq = epoch * 2**32 +
+n, strictly increasing); a repeated id stays a duplicate across the restart."""
 
 from __future__ import annotations
 
@@ -30,8 +31,8 @@ def test_everything_survives_a_restart_and_seq_continues(make_server, database_u
     second = make_server(database_url=database_url)
     with second.client(EDGE) as edge, second.client() as admin, second.client(ROBOT_1) as robot:
         after = robot.get("/v1/cells/cell-1/instruction").json()
-        # no perception since the restart: a stop, numbered after the last one
-        assert after["seq"] == before["seq"] + 1
+        # no perception since the restart: a stop, numbered in the next owner epoch
+        assert after["seq"] == (1 << 32) + 1 > before["seq"]
         assert after["basis"]["reason"] == "stale" and after["command"]["kind"] == "stop"
         assert admin.get("/v1/cdm/rules").json() == {"version": 2, "rules": rules}
         assert admin.get("/v1/planner/tree").json() == tree_before
