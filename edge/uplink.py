@@ -36,6 +36,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from datetime import UTC, datetime
 
 import httpx
 
@@ -275,7 +276,15 @@ class Uplink:
         )
 
     def _post(self, batch: list[SpoolItem]) -> tuple[int, str, object]:
-        body = b'{"predictions":[' + b",".join(item.body for item in batch) + b"]}"
+        # sent_at: the cloud maps captured_at onto its own clock with it (per-edge offset).
+        sent_at = datetime.now(UTC).isoformat().encode()
+        body = (
+            b'{"predictions":['
+            + b",".join(item.body for item in batch)
+            + b'],"sent_at":"'
+            + sent_at
+            + b'"}'
+        )
         self._last_headers: httpx.Headers | None = None
         started = time.perf_counter()
         try:

@@ -23,6 +23,7 @@ class CloudStub:
         self.token = token
         self.received: list[dict] = []  # every accepted prediction, arrival order
         self.batches: list[int] = []  # sizes of accepted POSTs
+        self.sent_at: list = []  # each accepted POST's sent_at (None when it had none)
         self.statuses: list[int] = []
         self.status_override: int | None = None  # e.g. 503: answer this to every POST
         self.reject_ids: set[str] = set()  # a batch containing one of these gets 422
@@ -85,6 +86,7 @@ class CloudStub:
                 batch = PredictionBatch.model_validate_json(body)
             except ValidationError as exc:
                 return self._status(422, {"detail": str(exc)})
+            self.sent_at.append(batch.sent_at)
             bad = [p.id for p in batch.predictions if p.id in self.reject_ids]
             if bad:
                 return self._status(422, {"detail": f"refused ids {bad}"})

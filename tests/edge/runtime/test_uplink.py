@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from datetime import UTC, datetime
+
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
@@ -47,6 +49,18 @@ def test_predictions_reach_the_cloud_in_order_and_in_batches(cloud, tmp_path):
     wait_until(lambda: up.spool.depth == 0, what="empty spool")
     wait_until(lambda: _value(up.metrics, "hrc_edge_uplink_sent_total") == 50, what="the count")
     up.stop()
+
+
+def test_every_post_says_when_the_edge_sent_it_so_the_cloud_can_map_its_clock(cloud, tmp_path):
+    up = _uplink(cloud, tmp_path)
+    up.start()
+    before = datetime.now(UTC)
+    for i in range(3):
+        up.put(prediction(i))
+        wait_until(lambda i=i: len(cloud.received) == i + 1, what=f"prediction {i}")
+    up.stop()
+    assert len(cloud.sent_at) >= 1
+    assert all(s is not None and before <= s <= datetime.now(UTC) for s in cloud.sent_at)
 
 
 def test_nothing_is_lost_and_order_is_kept_while_the_cloud_is_down(cloud, tmp_path):
