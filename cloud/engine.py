@@ -17,7 +17,6 @@ restarts and owners. A cell another engine owns is answered with a ``not_owner``
 
 from __future__ import annotations
 
-import heapq
 import logging
 import queue
 import threading
@@ -27,41 +26,26 @@ from concurrent.futures import Future, InvalidStateError
 from dataclasses import dataclass, field
 
 from cloud import id3, records
-from cloud.cdm import PAPER_RULES, RuleTable, softened
-from cloud.cells import CellsConfig, CellState
-from cloud.decision import (
-    Context,
-    derive,
-    issue,
-    no_data_instruction,
-    not_owner_instruction,
-    same_decision,
-)
-from cloud.engine_jobs import Ack, Control, Ingest, Versions, ack_refusal
+from cloud.cdm import PAPER_RULES, RuleTable
+from cloud.cellbook import CellBook
+from cloud.cells import CellsConfig
+from cloud.decision import no_data_instruction
+from cloud.engine_jobs import Ack, Control, Ingest, IngestResult, Versions, ack_refusal
 from cloud.errors import NotOwnerError, OverloadedError
 from cloud.lease import Lease, open_lease
 from cloud.metrics import Metrics
 from cloud.planner import TABLE_V, Planner
 from cloud.settings import Settings
 from cloud.store import Store
+from cloud.versions import load_versions
 from cloud.writer import Batch, Outcome, Owed, Writer
 from shared.messages import Instruction, Prediction
-from shared.vocab import Reason
 
 __all__ = ["Engine", "IngestResult"]
 
 log = logging.getLogger(__name__)
 _RETRY_MIN, _RETRY_MAX = 0.2, 2.0  # seconds between retries of owed writes after a failure
 _STOP_WITHIN = 4.0  # seconds a stop waits for the last writes
-
-
-@dataclass(frozen=True)
-class IngestResult:
-    accepted: int
-    duplicates: int
-    late: int
-    old: int
-    instructions: list[Instruction]
 
 
 @dataclass
@@ -100,12 +84,10 @@ class Engine:
         self._publish = publish
         self._clock = clock
         self.lease = lease
-        self._states: dict[str, CellState] = {}
-        self._contested: set[str] = set()  # cells we want but another engine owns
+        self.book: CellBook | None = None  # made by start(), with the lease
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._pending = 0  # predictions (other jobs count 1) queued, under _lock
         self._lock = threading.Lock()
-        self._heap: list[tuple[float, str]] = []
         self._thread: threading.Thread | None = None
         self._writer: Writer | None = None
         self._backlog: list = []
@@ -118,8 +100,8 @@ class Engine:
         self.rules: RuleTable = RuleTable(1, PAPER_RULES)
         self.planner: Planner = Planner.trained(1, TABLE_V)
         metrics.queue_depth.set_function(lambda: self._pending)
-        metrics.cells.set_function(lambda: len(self._states))
-        metrics.cells_not_owned.set_function(lambda: len(self._contested))
+        metrics.cells.set_function(lambda: len(self.book.states) if self.book else 0)
+        metrics.cells_not_owned.set_function(lambda: len(self.book.contested) if self.book else 0)
         metrics.writes_owed.set_function(lambda: len(self._owed.instructions))
 
     # ---- life cycle (called from the app's lifespan) ------------------------------------
@@ -128,59 +110,25 @@ class Engine:
         """Load versions, claim the known cells (stored and configured), give every owned
         cell its first instruction of the new epoch (no fresh perception yet: a stop), start
         the threads. Returns the current instruction of every known cell."""
-        self._load_versions()
+        self.rules, self.planner = load_versions(self._store)
         if self.lease is None:
             self.lease = open_lease(self._store, self._settings.stale_after)
+        self.book = CellBook(
+            self._settings, self._cells, self.lease, self._metrics, self._owed, self._publish,
+            lambda: (self.rules, self.planner), self._clock,
+        )  # fmt: skip
         known = {i.cell_id for i in self._store.load_instructions()}
         known |= set(self._cells.named) | set(records.load_latches(self._store))
-        now = self._clock()
-        for cell, epoch in self.lease.claim(sorted(known)).items():
-            if epoch is None:
-                self._contested.add(cell)
-            else:
-                self._states[cell] = self._new_state(cell)
-        changed = [i for s in self._states.values() if (i := self._rederive(s, now))]
+        changed = self.book.take(self.lease.claim(sorted(known)))
         with self._store.transaction() as conn:
             self._store.save_instructions(conn, changed)
-        self._count(changed)
+        self.book.emit(changed)
+        self._owed.take()  # stored just now
         self._writer = Writer(self._store, self.lease)
         self.lease.start_keeper(self._wanted, self._on_lost, self._on_gained)
         self._thread = threading.Thread(target=self._run, name="hrc-engine", daemon=True)
         self._thread.start()
-        return [*changed, *(self.current(c) for c in sorted(self._contested))]
-
-    def _load_versions(self) -> None:
-        stored_rules = self._store.latest_rules()
-        stored_planner = self._store.latest_planner()
-        hardened = None
-        if stored_rules is not None:
-            parsed = RuleTable.parse_wire(stored_rules.rules)
-            if softened(parsed):
-                # Stored before incidental contact had to be danger: decide with a corrected
-                # copy, stored as the next version, never with the softer one.
-                hardened = RuleTable(stored_rules.version + 1, RuleTable.hardened(parsed))
-                log.error(
-                    "engine: CDM rules version %d had incidental contact below danger at %s; "
-                    "stored the corrected table as version %d", stored_rules.version,
-                    [f"{c.value}/{s.value}" for c, s in softened(parsed)], hardened.version,
-                )  # fmt: skip
-                self.rules = hardened
-            else:
-                self.rules = RuleTable(stored_rules.version, parsed)
-        if stored_planner is not None:
-            self.planner = Planner(
-                stored_planner.version,
-                tuple(Planner.examples_from_wire(stored_planner.examples)),
-                id3.from_wire(stored_planner.tree),
-            )
-        with self._store.transaction() as conn:
-            if stored_rules is None or hardened is not None:
-                self._store.add_rules(conn, self.rules.version, self.rules.to_wire())
-            if stored_planner is None:
-                self._store.add_planner(
-                    conn, self.planner.version, self.planner.examples_wire(),
-                    id3.to_wire(self.planner.tree),
-                )  # fmt: skip
+        return [*changed, *(self.current(c) for c in sorted(self.book.contested))]
 
     def stop(self, timeout: float = 5.0) -> None:
         """Stop the thread after one last try (within ``timeout``) to store what is owed."""
@@ -248,17 +196,14 @@ class Engine:
         return self._submit(Ack(cell_id, by), 1)
 
     def current(self, cell_id: str) -> Instruction:
-        if cell_id in self._contested:
-            return not_owner_instruction(cell_id, self._clock(), self._settings.stale_after)
-        state = self._states.get(cell_id)
-        if state is None or state.instruction is None:
+        if self.book is None:
             return no_data_instruction(cell_id, self._clock(), self._settings.stale_after)
-        return state.instruction
+        return self.book.current(cell_id)
 
     # ---- lease events (the lease keeper's thread) ------------------------------------------
 
     def _wanted(self) -> set[str]:
-        return set(self._contested)
+        return set(self.book.contested)
 
     def _on_lost(self, cells: set[str]) -> None:
         self._queue.put(_Lease(lost=set(cells)))
@@ -277,11 +222,12 @@ class Engine:
                 elif isinstance(msg, _Done):
                     self._finish(msg)
                 elif isinstance(msg, _Lease):
-                    self._lease_changed(msg)
+                    self.book.contest(msg.lost)
+                    self.book.gained(msg.gained)
                 else:
                     self._receive(msg)
             try:
-                self._expire(self._clock())
+                self.book.expire(self._clock())
                 if self._inflight is None:
                     self._dispatch(force=stopping)
             except Exception:  # a bug must not kill the thread that issues stops
@@ -301,8 +247,9 @@ class Engine:
 
     def _take(self) -> list:
         timeout = 1.0 if self._inflight is not None else None
-        if self._heap:
-            t = max(0.0, self._heap[0][0] - self._clock())
+        deadline = self.book.next_deadline
+        if deadline is not None:
+            t = max(0.0, deadline - self._clock())
             timeout = t if timeout is None else min(timeout, t)
         if self._owed and self._inflight is None:
             t = max(0.0, self._retry_at - time.monotonic())
@@ -321,11 +268,11 @@ class Engine:
 
     def _receive(self, job) -> None:
         cells = job.cells()
-        refused = sorted(c for c in cells if c in self._contested)
+        refused = sorted(c for c in cells if c in self.book.contested)
         if refused:
             self._resolve(job, exc=NotOwnerError(refused))
         elif isinstance(job, Ack) and (
-            why := ack_refusal(job, self._states, self._context, self._clock())
+            why := ack_refusal(job, self.book.states, self.book.context, self._clock())
         ):
             self._resolve(job, exc=why)
         else:
@@ -366,9 +313,7 @@ class Engine:
         except Exception as exc:  # the writer itself broke (a bug), or shut down
             log.exception("engine: writer failed")
             outcome = Outcome({}, exc, [exc] * len(done.jobs))
-        for cell, epoch in outcome.claimed.items():
-            if epoch is None:
-                self._contest({cell})
+        self.book.contest({c for c, epoch in outcome.claimed.items() if epoch is None})
         if outcome.owed_error is not None:
             self._owed.restore(done.owed)
         if outcome.failed:
@@ -386,16 +331,16 @@ class Engine:
             if isinstance(result, Exception):
                 continue
             if isinstance(job, Ingest):
-                touched |= self._apply(job, result)
+                touched |= self.book.apply(job, result)
             elif isinstance(job, Control):
                 self.rules, self.planner = job.commit(self.rules, self.planner)
                 rederive_all = True
-            elif isinstance(job, Ack) and job.cell_id in self._states:
-                self._states[job.cell_id].latched_seq = None
+            elif isinstance(job, Ack) and job.cell_id in self.book.states:
+                self.book.states[job.cell_id].latched_seq = None
                 touched.add(job.cell_id)
-        cells = set(self._states) if rederive_all else touched
-        changed = [i for c in sorted(cells) if (i := self._rederive(self._states[c], now))]
-        self._emit(changed)
+        states = self.book.states
+        cells = set(states) if rederive_all else touched & set(states)
+        self.book.emit([i for c in sorted(cells) if (i := self.book.rederive(states[c], now))])
         for job, result in zip(done.jobs, outcome.results, strict=True):
             if isinstance(result, Exception):
                 self._resolve(job, exc=result)
@@ -406,115 +351,7 @@ class Engine:
             else:
                 self._resolve(job, self.current(job.cell_id))
 
-    def _apply(self, job: Ingest, inserted: set[str]) -> set[str]:
-        """Fold a committed job's new predictions into the states; the cells touched."""
-        touched = set()
-        for row, at in job.items:
-            p = row.prediction
-            if p.id not in inserted or row.status != "applied":
-                continue
-            state = self._state(p.cell_id)
-            if state is None:
-                continue
-            if CellState.carries_telemetry(p) and not state.telemetry_seen:
-                state.telemetry_seen = True
-                self._owed.telemetry.add(p.cell_id)
-            if not state.apply(p, at):
-                job.late.add(p.id)
-                self._owed.late.append(p.id)
-            touched.add(p.cell_id)
-        self._metrics.predictions.labels("accepted").inc(len(inserted))
-        self._metrics.predictions.labels("duplicate").inc(len(job.predictions) - len(inserted))
-        self._metrics.predictions.labels("late").inc(len(job.late))
-        self._metrics.predictions.labels("old").inc(job.old_count(inserted))
-        return touched
-
-    def _state(self, cell: str) -> CellState | None:
-        state = self._states.get(cell)
-        if state is None and self.lease.owns(cell):
-            state = self._states[cell] = self._new_state(cell)
-        return state
-
-    def _new_state(self, cell: str) -> CellState:
-        """A cell just taken: no perception; telemetry expectation and latch from the claim."""
-        claim = self.lease.claim_of(cell)
-        if claim is None:
-            return CellState(cell)
-        return CellState(cell, telemetry_seen=claim.telemetry_seen, latched_seq=claim.latched_seq)
-
-    def _expire(self, now: float) -> None:
-        """Cells whose freshness deadline passed: derived from memory, published now."""
-        due = set()
-        while self._heap and self._heap[0][0] <= now:
-            t, cell = heapq.heappop(self._heap)
-            state = self._states.get(cell)
-            if state is not None and state.next_change == t:
-                due.add(cell)
-        self._emit([i for c in sorted(due) if (i := self._rederive(self._states[c], now))])
-
-    def _lease_changed(self, msg: _Lease) -> None:
-        self._contest(msg.lost)
-        now = self._clock()
-        for cell in msg.gained:
-            if cell in self._contested and self.lease.owns(cell):
-                self._contested.discard(cell)
-                self._states[cell] = self._new_state(cell)
-        self._emit([i for c in sorted(msg.gained) if c in self._states
-                    and (i := self._rederive(self._states[c], now))])  # fmt: skip
-
-    def _contest(self, cells: set[str]) -> None:
-        """These cells are (now) another engine's: forget them, answer them with stops."""
-        if not cells:
-            return
-        now = self._clock()
-        for cell in cells:
-            self._states.pop(cell, None)
-            self._owed.instructions.pop(cell, None)
-            self._contested.add(cell)
-        stops = [not_owner_instruction(c, now, self._settings.stale_after) for c in sorted(cells)]
-        self._publish(stops)
-
     # ---- helpers (engine thread only) -----------------------------------------------------
-
-    def _context(self, cell_id: str) -> Context:
-        s = self._settings
-        return Context(
-            self.rules, self.planner, self._cells.for_cell(cell_id), s.stale_after,
-            s.communication_ttl, s.caution_speed_scale, s.contact_threshold_caution,
-        )  # fmt: skip
-
-    def _rederive(self, state: CellState, now: float) -> Instruction | None:
-        epoch = self.lease.epoch(state.cell_id)
-        if epoch is None:
-            return None  # not ours (any more): the lease keeper's message follows
-        ctx = self._context(state.cell_id)
-        derived = derive(state, ctx, now)
-        state.next_change = derived.next_change
-        if state.next_change is not None:
-            heapq.heappush(self._heap, (state.next_change, state.cell_id))
-        base = epoch << records.EPOCH_SHIFT
-        prev = state.instruction.seq if state.instruction else 0
-        if prev >= base and same_decision(state.instruction, derived):
-            return None
-        seq = prev + 1 if prev >= base else base + 1
-        if (
-            ctx.cell.latch_danger
-            and state.latched_seq is None
-            and derived.basis.reason is Reason.DANGER
-        ):
-            state.latched_seq = seq
-            self._owed.latches[state.cell_id] = seq
-        state.instruction = issue(state.cell_id, seq, derived, now, self._settings.stale_after)
-        return state.instruction
-
-    def _emit(self, changed: list[Instruction]) -> None:
-        """Publish now; persist best-effort with the next batch."""
-        if not changed:
-            return
-        for inst in changed:
-            self._owed.instructions[inst.cell_id] = inst
-        self._count(changed)
-        self._publish(changed)
 
     def _resolve(self, job, result=None, exc: Exception | None = None) -> None:
         try:
@@ -537,8 +374,3 @@ class Engine:
             else:
                 self._release(job)
         self._backlog.clear()
-
-    def _count(self, changed: list[Instruction]) -> None:
-        for i in changed:
-            self._metrics.instructions.labels(i.basis.reason.value).inc()
-            self._metrics.observe_sources(i, self._cells.for_cell(i.cell_id))

@@ -10,7 +10,6 @@ from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
-from typing import TYPE_CHECKING
 
 from cloud import id3, records
 from cloud.cdm import RuleTable
@@ -23,14 +22,20 @@ from cloud.writer import Work
 from shared.messages import Instruction, Prediction
 from shared.vocab import Reason
 
-if TYPE_CHECKING:
-    from cloud.engine import IngestResult
-
-__all__ = ["Ack", "Control", "Ingest", "Stored", "Versions", "ack_refusal"]
+__all__ = ["Ack", "Control", "Ingest", "IngestResult", "Versions", "ack_refusal"]
 
 
 def _utc(t: float) -> datetime:
     return datetime.fromtimestamp(t, UTC)
+
+
+@dataclass(frozen=True)
+class IngestResult:
+    accepted: int
+    duplicates: int
+    late: int
+    old: int
+    instructions: list[Instruction]
 
 
 @dataclass
@@ -77,8 +82,6 @@ class Ingest:
         )
 
     def result(self, inserted: set[str], current: Callable[[str], Instruction]) -> IngestResult:
-        from cloud.engine import IngestResult
-
         cells = dict.fromkeys(p.cell_id for p in self.predictions)
         return IngestResult(
             accepted=len(inserted),

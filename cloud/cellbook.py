@@ -1,0 +1,193 @@
+"""The engine's book of cells: every owned cell's state, its freshness deadlines, how its
+instructions are numbered, and the cells another engine owns. Engine thread only.
+
+Numbering: seq = epoch * 2**32 + n (``cloud.records``): the first instruction after the cell
+was taken (a start, a takeover) is ``epoch * 2**32 + 1`` whatever was issued before, then +1
+on every change. Every change is published at once and owed to the database (``Owed``), so
+a decision never waits for a write.
+"""
+
+from __future__ import annotations
+
+import heapq
+from collections.abc import Callable
+
+from cloud import records
+from cloud.cdm import RuleTable
+from cloud.cells import CellsConfig, CellState
+from cloud.decision import (
+    Context,
+    derive,
+    issue,
+    no_data_instruction,
+    not_owner_instruction,
+    same_decision,
+)
+from cloud.engine_jobs import Ingest
+from cloud.lease import Lease
+from cloud.metrics import Metrics
+from cloud.planner import Planner
+from cloud.settings import Settings
+from cloud.writer import Owed
+from shared.messages import Instruction
+from shared.vocab import Reason
+
+__all__ = ["CellBook"]
+
+
+class CellBook:
+    def __init__(
+        self,
+        settings: Settings,
+        cells: CellsConfig,
+        lease: Lease,
+        metrics: Metrics,
+        owed: Owed,
+        publish: Callable[[list[Instruction]], None],
+        versions: Callable[[], tuple[RuleTable, Planner]],
+        clock: Callable[[], float],
+    ) -> None:
+        self._settings = settings
+        self._cells = cells
+        self._lease = lease
+        self._metrics = metrics
+        self._owed = owed
+        self._publish = publish
+        self._versions = versions
+        self._clock = clock
+        self.states: dict[str, CellState] = {}
+        self.contested: set[str] = set()  # cells we want but another engine owns
+        self._heap: list[tuple[float, str]] = []
+
+    @property
+    def next_deadline(self) -> float | None:
+        return self._heap[0][0] if self._heap else None
+
+    def current(self, cell_id: str) -> Instruction:
+        s = self._settings.stale_after
+        if cell_id in self.contested:
+            return not_owner_instruction(cell_id, self._clock(), s)
+        state = self.states.get(cell_id)
+        if state is None or state.instruction is None:
+            return no_data_instruction(cell_id, self._clock(), s)
+        return state.instruction
+
+    def take(self, claimed: dict[str, int | None]) -> list[Instruction]:
+        """Cells just claimed (None: owned elsewhere): the first instructions of the owned."""
+        now = self._clock()
+        for cell, epoch in claimed.items():
+            if epoch is None:
+                self.contested.add(cell)
+            else:
+                self.states[cell] = self._new_state(cell)
+        return [i for c, e in claimed.items() if e is not None
+                and (i := self.rederive(self.states[c], now))]  # fmt: skip
+
+    def state(self, cell: str) -> CellState | None:
+        """The cell's state; a new one for a cell owned since (None: not owned)."""
+        state = self.states.get(cell)
+        if state is None and self._lease.owns(cell):
+            state = self.states[cell] = self._new_state(cell)
+        return state
+
+    def _new_state(self, cell: str) -> CellState:
+        """A cell just taken: no perception; telemetry expectation and latch from the claim."""
+        claim = self._lease.claim_of(cell)
+        if claim is None:
+            return CellState(cell)
+        return CellState(cell, telemetry_seen=claim.telemetry_seen, latched_seq=claim.latched_seq)
+
+    def apply(self, job: Ingest, inserted: set[str]) -> set[str]:
+        """Fold a committed job's new predictions into the states; the cells touched."""
+        touched = set()
+        for row, at in job.items:
+            p = row.prediction
+            if p.id not in inserted or row.status != "applied":
+                continue
+            state = self.state(p.cell_id)
+            if state is None:
+                continue
+            if CellState.carries_telemetry(p) and not state.telemetry_seen:
+                state.telemetry_seen = True
+                self._owed.telemetry.add(p.cell_id)
+            if not state.apply(p, at):
+                job.late.add(p.id)
+                self._owed.late.append(p.id)
+            touched.add(p.cell_id)
+        m = self._metrics.predictions
+        m.labels("accepted").inc(len(inserted))
+        m.labels("duplicate").inc(len(job.predictions) - len(inserted))
+        m.labels("late").inc(len(job.late))
+        m.labels("old").inc(job.old_count(inserted))
+        return touched
+
+    def expire(self, now: float) -> None:
+        """Cells whose freshness deadline passed: derived from memory, published now."""
+        due = set()
+        while self._heap and self._heap[0][0] <= now:
+            t, cell = heapq.heappop(self._heap)
+            state = self.states.get(cell)
+            if state is not None and state.next_change == t:
+                due.add(cell)
+        self.emit([i for c in sorted(due) if (i := self.rederive(self.states[c], now))])
+
+    def gained(self, cells: dict[str, int]) -> None:
+        """The lease keeper took these contested cells: they start over, stopped."""
+        taken = {c: e for c, e in cells.items() if c in self.contested and self._lease.owns(c)}
+        self.contested -= set(taken)
+        self.emit(self.take(taken))
+
+    def contest(self, cells: set[str]) -> None:
+        """These cells are (now) another engine's: forget them, answer them with stops."""
+        if not cells:
+            return
+        now = self._clock()
+        for cell in cells:
+            self.states.pop(cell, None)
+            self._owed.instructions.pop(cell, None)
+            self.contested.add(cell)
+        stops = [not_owner_instruction(c, now, self._settings.stale_after) for c in sorted(cells)]
+        self._publish(stops)
+
+    def context(self, cell_id: str) -> Context:
+        s = self._settings
+        rules, planner = self._versions()
+        return Context(
+            rules, planner, self._cells.for_cell(cell_id), s.stale_after,
+            s.communication_ttl, s.caution_speed_scale, s.contact_threshold_caution,
+        )  # fmt: skip
+
+    def rederive(self, state: CellState, now: float) -> Instruction | None:
+        """Derive the cell now; its new instruction, or None when nothing changed."""
+        epoch = self._lease.epoch(state.cell_id)
+        if epoch is None:
+            return None  # not ours (any more): the lease keeper's message follows
+        ctx = self.context(state.cell_id)
+        derived = derive(state, ctx, now)
+        state.next_change = derived.next_change
+        if state.next_change is not None:
+            heapq.heappush(self._heap, (state.next_change, state.cell_id))
+        base = epoch << records.EPOCH_SHIFT
+        prev = state.instruction.seq if state.instruction else 0
+        if prev >= base and same_decision(state.instruction, derived):
+            return None
+        seq = prev + 1 if prev >= base else base + 1
+        if (
+            ctx.cell.latch_danger
+            and state.latched_seq is None
+            and derived.basis.reason is Reason.DANGER
+        ):
+            state.latched_seq = seq
+            self._owed.latches[state.cell_id] = seq
+        state.instruction = issue(state.cell_id, seq, derived, now, self._settings.stale_after)
+        return state.instruction
+
+    def emit(self, changed: list[Instruction]) -> None:
+        """Publish now; persist best-effort with the next batch."""
+        if not changed:
+            return
+        for inst in changed:
+            self._owed.instructions[inst.cell_id] = inst
+            self._metrics.instructions.labels(inst.basis.reason.value).inc()
+            self._metrics.observe_sources(inst, self._cells.for_cell(inst.cell_id))
+        self._publish(changed)
