@@ -231,6 +231,7 @@ class Engine:
                 if self._inflight is None:
                     self._dispatch(force=stopping)
             except Exception:  # a bug must not kill the thread that issues stops
+                self._metrics.engine_errors.inc()
                 log.exception("engine: unexpected error")
             if stopping:
                 late = time.monotonic() > deadline
@@ -308,6 +309,7 @@ class Engine:
 
     def _finish(self, done: _Done) -> None:
         self._inflight = None
+        self._metrics.group_seconds.observe(time.monotonic() - self._inflight_since)
         try:
             outcome: Outcome = done.future.result()
         except Exception as exc:  # the writer itself broke (a bug), or shut down

@@ -84,11 +84,11 @@ class Metrics:
             registry=r,
         )
         self.engine_errors = Counter(
-            "hrc_cloud_engine_errors", "Engine groups that failed (database errors).", registry=r
+            "hrc_cloud_engine_errors", "Unexpected errors in the engine thread.", registry=r
         )
         self.group_seconds = Histogram(
             "hrc_cloud_engine_group_seconds",
-            "Time to process one engine group (one transaction).",
+            "Time from handing a write batch to the writer to its commit (or failure).",
             buckets=(0.0005, 0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0),
             registry=r,
         )

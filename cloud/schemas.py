@@ -2,7 +2,8 @@
 
 Bodies that edges and robots exchange with the cloud live in ``shared.messages``. The CDM
 table models are generated from the vocabularies, so the schema itself requires every
-(contact, safety state) cell and allows only known labels.
+(contact, safety state) cell, allows only known labels, and only ``danger`` in the rows of
+incidental contact (``cloud.cdm.ALWAYS_DANGER``).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from typing import Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
+from cloud.cdm import ALWAYS_DANGER
 from shared.messages import Prediction
 from shared.vocab import (
     COMMUNICATION_ACTIONS,
@@ -67,11 +69,19 @@ CdmRow = create_model(
        for s in SafetyState},
 )  # fmt: skip
 CdmRow.__doc__ = "One contact type's row: a level for every safety state."
+CdmDangerRow = create_model(
+    "CdmDangerRow",
+    __config__=_STRICT,
+    **{s.value: (Literal[SafetyLevel.DANGER], Field(description="incidental contact: danger"))
+       for s in SafetyState},
+)  # fmt: skip
+CdmDangerRow.__doc__ = "An incidental contact's row: danger under every safety state."
 CdmTable = create_model(
     "CdmTable",
     __config__=_STRICT,
-    **{c.value: (CdmRow, Field(description=f"row for contact {c.value}")) for c in ContactType},
-)
+    **{c.value: (CdmDangerRow if c in ALWAYS_DANGER else CdmRow,
+                 Field(description=f"row for contact {c.value}")) for c in ContactType},
+)  # fmt: skip
 CdmTable.__doc__ = "The whole CDM table: a row for every contact type."
 
 

@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 from fastapi import APIRouter
-from fastapi.exceptions import RequestValidationError
 
 from cloud.api.common import engine_answer, errors
-from cloud.cdm import RuleTable, softened
+from cloud.cdm import RuleTable
 from cloud.deps import AdminDep, AnyRoleDep, AuthFirstRoute, ServicesDep
 from cloud.schemas import CdmRulesIn, CdmRulesOut, EvaluateIn, EvaluateOut
 
@@ -30,15 +29,7 @@ async def get_rules(_: AnyRoleDep, services: ServicesDep) -> CdmRulesOut:
 async def put_rules(body: CdmRulesIn, _: AdminDep, services: ServicesDep) -> CdmRulesOut:
     """Stored as a new version; every cell's instruction is re-derived with it. A table in
     which incidental contact is not danger under every state is refused (422)."""
-    wire = body.rules.model_dump(mode="json")
-    refused = [
-        {"loc": ("body", "rules", c.value, s.value), "type": "incidental_not_danger",
-         "msg": f"incidental contact must be danger, got {wire[c.value][s.value]}"}
-        for c, s in softened(RuleTable.parse_wire(wire))
-    ]  # fmt: skip
-    if refused:
-        raise RequestValidationError(refused)
-    table = RuleTable.from_wire(0, wire)
+    table = RuleTable.from_wire(0, body.rules.model_dump(mode="json"))
     stored = await engine_answer(services, services.engine.replace_rules(table.rules))
     return _out(stored)
 

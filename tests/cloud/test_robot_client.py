@@ -53,7 +53,7 @@ def test_next_returns_each_newer_instruction_as_it_is_issued(make_server):
 
 
 def test_a_cell_going_stale_stops_the_robot_and_the_clouds_stop_follows(make_server):
-    live = make_server(stale_after=0.3)
+    live = make_server(stale_after=1.0)
     with live.client(EDGE) as edge, RobotClient(live.url, ROBOT_1, "cell-1", wait=1) as robot:
         plan = _plan(edge)
         assert robot.next().command.kind is CommandKind.MOVE

@@ -16,7 +16,8 @@ from cloud.settings import Settings
 from tests.cloud.conftest import ADMIN, start_live, write_tokens
 
 # 413 is this API's answer to a batch over 1000 predictions (and to an oversized body);
-# everything else keeps schemathesis' defaults, and no 5xx is ever expected.
+# everything else keeps schemathesis' defaults (but for the exception below), and no 5xx is
+# ever expected.
 CONFIG = schemathesis.Config.from_str(
     f"""
 [auth.openapi.HTTPBearer]
@@ -24,6 +25,14 @@ bearer = "{ADMIN}"
 
 [checks.negative_data_rejection]
 expected-statuses = [400, 401, 403, 404, 405, 406, 409, 413, 415, 422, 428, 429]
+
+# A schema-valid prediction may still be refused, naming it, when its capture time lies in
+# the future on the server's clock (generated dates reach year 9999): JSON Schema cannot
+# say "not after now".
+[[operations]]
+include-path = "/v1/predictions"
+include-method = "POST"
+checks.positive_data_acceptance.expected-statuses = [200, 401, 403, 404, 409, 422, 429]
 """
 )
 schema = schemathesis.openapi.from_dict(

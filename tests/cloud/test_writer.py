@@ -22,7 +22,8 @@ def _db_path(live) -> Path:
 def locked(path: Path, release_after: float | None = None):
     """Another process's write transaction holding the SQLite file (what a stuck migration,
     a backup tool or a second writer does), until the block ends or ``release_after`` s."""
-    conn = sqlite3.connect(path, isolation_level=None, timeout=0, check_same_thread=False)
+    # (timeout: wait for a write of the service's own that is under way)
+    conn = sqlite3.connect(path, isolation_level=None, timeout=10, check_same_thread=False)
     conn.execute("BEGIN EXCLUSIVE")
     state = {"held": True}
     guard = threading.Lock()
