@@ -46,6 +46,9 @@ __all__ = ["Engine", "IngestResult"]
 log = logging.getLogger(__name__)
 _RETRY_MIN, _RETRY_MAX = 0.2, 2.0  # seconds between retries of owed writes after a failure
 _STOP_WITHIN = 4.0  # seconds a stop waits for the last writes
+# Owed writes alone wait this long for a batch of requests to ride along with (one commit,
+# one fsync, instead of one more per request); never longer.
+_OWED_LINGER = 0.05
 
 
 @dataclass
@@ -95,6 +98,7 @@ class Engine:
         self._inflight_since = 0.0  # monotonic
         self._owed = Owed()
         self._retry_at = 0.0  # monotonic: owed writes wait until then after a failure
+        self._owed_since: float | None = None  # monotonic: when the oldest owed write arose
         self._retry_delay = _RETRY_MIN
         self.write_error: str | None = None  # the last batch failed (why, for the log)
         self.rules: RuleTable = RuleTable(1, PAPER_RULES)
@@ -253,7 +257,7 @@ class Engine:
             t = max(0.0, deadline - self._clock())
             timeout = t if timeout is None else min(timeout, t)
         if self._owed and self._inflight is None:
-            t = max(0.0, self._retry_at - time.monotonic())
+            t = max(0.0, self._owed_due_at() - time.monotonic())
             timeout = t if timeout is None else min(timeout, t)
         try:
             first = self._queue.get(timeout=timeout)
@@ -297,15 +301,26 @@ class Engine:
             jobs.append(job)
             works.append(work)
             weight += job.weight
-        owed_due = self._owed and (force or time.monotonic() >= self._retry_at)
+        now = time.monotonic()
+        owed_due = bool(self._owed) and (
+            force or (now >= self._retry_at and (bool(works) or now >= self._owed_due_at()))
+        )
         if not works and not owed_due:
             return
-        owed = self._owed.take() if owed_due else Owed()
+        owed = Owed()
+        if owed_due:
+            owed, self._owed_since = self._owed.take(), None
         claims = {c for w in works for c in w.cells if not self.lease.owns(c)}
         done = _Done(jobs, owed)
         self._inflight, self._inflight_since = done, time.monotonic()
         future = self._writer.submit(Batch(claims, owed, works))
         future.add_done_callback(lambda f: self._queue.put(_Done(jobs, owed, f)))
+
+    def _owed_due_at(self) -> float:
+        """When owed writes go on their own (monotonic)."""
+        if self._owed_since is None:
+            self._owed_since = time.monotonic()
+        return max(self._retry_at, self._owed_since + _OWED_LINGER)
 
     def _finish(self, done: _Done) -> None:
         self._inflight = None
