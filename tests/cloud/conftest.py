@@ -174,12 +174,9 @@ def post(client: httpx.Client, *predictions: dict[str, Any]) -> httpx.Response:
     return client.post("/v1/predictions", json={"predictions": list(predictions)})
 
 
-@pytest.fixture(params=["sqlite", pytest.param("postgresql", marks=pytest.mark.postgres)])
-def database_url(request: pytest.FixtureRequest, tmp_path: Path) -> str:
-    """A fresh, empty database: a SQLite file, or (marked ``postgres``) the server named by
-    HRC_TEST_POSTGRES_URL with every table dropped first."""
-    if request.param == "sqlite":
-        return f"sqlite:///{tmp_path / 'cloud.db'}"
+def empty_postgres() -> str:
+    """The server named by HRC_TEST_POSTGRES_URL with every table dropped (skips the test
+    when there is none)."""
     import os
 
     url = os.environ.get("HRC_TEST_POSTGRES_URL")
@@ -191,3 +188,11 @@ def database_url(request: pytest.FixtureRequest, tmp_path: Path) -> str:
     metadata.drop_all(store.engine)
     store.close()
     return url
+
+
+@pytest.fixture(params=["sqlite", pytest.param("postgresql", marks=pytest.mark.postgres)])
+def database_url(request: pytest.FixtureRequest, tmp_path: Path) -> str:
+    """A fresh, empty database: a SQLite file, or (marked ``postgres``) ``empty_postgres``."""
+    if request.param == "sqlite":
+        return f"sqlite:///{tmp_path / 'cloud.db'}"
+    return empty_postgres()

@@ -5,17 +5,25 @@ across restarts and owner changes (an owner epoch in the seq)."""
 
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 
 import httpx
 import pytest
-from cloud.lease import AdvisoryLease, lock_key
 from sqlalchemy import text
 
-from cloud.store import Store, metadata
-from tests.cloud.conftest import EDGE, ROBOT_1, auth, post, prediction, start_live, write_tokens
+from cloud.lease import AdvisoryLease, lock_key
+from cloud.store import Store
+from tests.cloud.conftest import (
+    EDGE,
+    ROBOT_1,
+    auth,
+    empty_postgres,
+    post,
+    prediction,
+    start_live,
+    write_tokens,
+)
 from tests.cloud.test_cli import Proc, _env
 from tests.polling import wait_until
 
@@ -56,13 +64,7 @@ def test_uvicorn_with_two_workers_on_one_sqlite_file_stops_instead_of_splitting_
 
 @pytest.fixture
 def pg_url():
-    url = os.environ.get("HRC_TEST_POSTGRES_URL")
-    if not url:
-        pytest.skip("HRC_TEST_POSTGRES_URL is not set (no PostgreSQL server)")
-    store = Store(url)
-    metadata.drop_all(store.engine)
-    store.close()
-    return url
+    return empty_postgres()
 
 
 def _holder_of(url: str, cell: str) -> list[int]:

@@ -53,6 +53,15 @@ def _plan(cell="cell-1"):
     ]
 
 
+def _stale_stop(robot, what: str) -> dict:
+    """The cell's stale stop, once it is served (polling, within 8 s)."""
+    return wait_until(
+        lambda: (i := robot.get("/v1/cells/cell-1/instruction").json())["basis"]["reason"]
+        == "stale" and i,
+        timeout=8, what=what,
+    )  # fmt: skip
+
+
 def test_with_the_database_locked_the_stale_stop_is_served_and_readyz_fails(make_server):
     # The probe: with the database locked for 12 s a GET kept serving `move` 7 s past
     # valid_until, and /readyz stayed 200.
@@ -61,19 +70,14 @@ def test_with_the_database_locked_the_stale_stop_is_served_and_readyz_fails(make
         moving = post(edge, *_plan()).json()["instructions"][0]
         assert moving["command"]["kind"] == "move"
         with locked(_db_path(live)) as lock:
-            stop = wait_until(
-                lambda: (i := robot.get("/v1/cells/cell-1/instruction").json())["command"][
-                    "kind"
-                ] == "stop" and i,
-                timeout=8, what="the stale stop while the database is locked",
-            )  # fmt: skip
+            stop = _stale_stop(robot, "the stale stop while the database is locked")
             assert lock["held"]
             not_ready = wait_until(
                 lambda: (r := anon.get("/readyz")).status_code == 503 and r, timeout=8,
                 what="/readyz failing while writes fail",
             )  # fmt: skip
             assert lock["held"]
-        assert stop["basis"]["reason"] == "stale" and stop["seq"] == moving["seq"] + 1
+        assert stop["command"]["kind"] == "stop" and stop["seq"] == moving["seq"] + 1
         detail = not_ready.json()["detail"]
         assert "writ" in detail and "locked" not in detail and "sqlite" not in detail.lower()
         wait_until(lambda: anon.get("/readyz").status_code == 200, what="ready again")
@@ -105,12 +109,7 @@ def test_seq_keeps_increasing_across_a_restart_after_a_stop_served_only_from_mem
     with live.client(EDGE) as edge, live.client(ROBOT_1) as robot:
         first = post(edge, *_plan()).json()["instructions"][0]
         with locked(_db_path(live)):
-            stop = wait_until(
-                lambda: (i := robot.get("/v1/cells/cell-1/instruction").json())["basis"][
-                    "reason"
-                ] == "stale" and i,
-                timeout=8, what="the stale stop from memory",
-            )  # fmt: skip
+            stop = _stale_stop(robot, "the stale stop from memory")
             stopper = threading.Thread(target=live.stop)  # shuts down with the write owed
             stopper.start()
             stopper.join(20)
