@@ -25,6 +25,8 @@ from shared.vocab import (
 )
 
 __all__ = [
+    "AcknowledgementOut",
+    "AcknowledgementPage",
     "AuditEntry",
     "AuditPage",
     "CdmRulesIn",
@@ -190,3 +192,14 @@ class AuditEntry(_Body):
 class AuditPage(_Body):
     cell_id: str
     predictions: list[AuditEntry]
+
+
+class AcknowledgementOut(_Body):
+    by: str = Field(description="The name of the token that acknowledged.")
+    at: datetime
+    latched_seq: int = Field(description="The seq of the danger stop that latched.")
+
+
+class AcknowledgementPage(_Body):
+    cell_id: str
+    acknowledgements: list[AcknowledgementOut]

@@ -1,13 +1,19 @@
 """``POST /v1/cells/{cell_id}/acknowledge``: release a cell's latched danger stop (cells
-configured with ``latch_danger``; off by default). Audited: who, when, which stop."""
+configured with ``latch_danger``; off by default). Audited: who, when, which stop
+(``GET /v1/cells/{cell_id}/acknowledgements``, admin)."""
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException
+from typing import Annotated
 
+from fastapi import APIRouter, HTTPException, Query
+from fastapi.concurrency import run_in_threadpool
+
+from cloud import records
 from cloud.api.common import engine_answer, errors
 from cloud.auth import Role
-from cloud.deps import AnyCellRoleDep, AuthFirstRoute, CellId, ServicesDep
+from cloud.deps import AdminDep, AnyCellRoleDep, AuthFirstRoute, CellId, ServicesDep
+from cloud.schemas import AcknowledgementOut, AcknowledgementPage
 from shared.messages import Instruction
 
 router = APIRouter(tags=["instructions"], route_class=AuthFirstRoute)
@@ -33,3 +39,23 @@ async def acknowledge(
             f"{', '.join(sorted(allowed))})"
         )  # fmt: skip
     return await engine_answer(services, services.engine.acknowledge(cell_id, principal.name))
+
+
+@router.get(
+    "/cells/{cell_id}/acknowledgements",
+    responses=errors(401, 403, 503),
+    summary="Who released the cell's latched stops, and when (audit, admin), oldest first",
+)
+async def get_acknowledgements(
+    cell_id: CellId,
+    _: AdminDep,
+    services: ServicesDep,
+    limit: Annotated[int, Query(ge=1, le=1000)] = 100,
+) -> AcknowledgementPage:
+    acks = await run_in_threadpool(records.acknowledgements_of, services.store, cell_id, limit)
+    return AcknowledgementPage(
+        cell_id=cell_id,
+        acknowledgements=[
+            AcknowledgementOut(by=a.by, at=a.at, latched_seq=a.latched_seq) for a in acks
+        ],
+    )

@@ -32,6 +32,8 @@ PROTECTED = [
     ("GET", "/v1/planner/tree"),
     ("PUT", "/v1/planner/examples"),
     ("POST", "/v1/planner/decide"),
+    ("POST", "/v1/cells/cell-1/acknowledge"),
+    ("GET", "/v1/cells/cell-1/acknowledgements"),
 ]
 
 

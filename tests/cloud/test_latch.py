@@ -58,6 +58,8 @@ def test_a_latched_danger_stop_holds_until_acknowledged_and_the_ack_is_audited(
         assert after["command"]["kind"] == "move" and after["seq"] > safe["seq"]
         again = admin.post("/v1/cells/cell-1/acknowledge")
         assert again.status_code == 409 and "not latched" in again.json()["detail"]
+        audit = admin.get("/v1/cells/cell-1/acknowledgements").json()["acknowledgements"]
+        assert [(a["by"], a["latched_seq"]) for a in audit] == [("admin#0", danger["seq"])]
     live.stop()
     store = Store(live.settings.database_url)
     try:
