@@ -99,6 +99,7 @@ class Engine:
         self._owed = Owed()
         self._retry_at = 0.0  # monotonic: owed writes wait until then after a failure
         self._owed_since: float | None = None  # monotonic: when the oldest owed write arose
+        self._contested_view: frozenset[str] = frozenset()  # for the lease keeper
         self._retry_delay = _RETRY_MIN
         self.write_error: str | None = None  # the last batch failed (why, for the log)
         self.rules: RuleTable = RuleTable(1, PAPER_RULES)
@@ -128,6 +129,7 @@ class Engine:
             self._store.save_instructions(conn, changed)
         self.book.emit(changed)
         self._owed.take()  # stored just now
+        self._contested_view = frozenset(self.book.contested)
         self._writer = Writer(self._store, self.lease)
         self.lease.start_keeper(self._wanted, self._on_lost, self._on_gained)
         self._thread = threading.Thread(target=self._run, name="hrc-engine", daemon=True)
@@ -207,7 +209,7 @@ class Engine:
     # ---- lease events (the lease keeper's thread) ------------------------------------------
 
     def _wanted(self) -> set[str]:
-        return set(self.book.contested)
+        return set(self._contested_view)  # (the keeper's thread: a snapshot, never the set)
 
     def _on_lost(self, cells: set[str]) -> None:
         self._queue.put(_Lease(lost=set(cells)))
@@ -232,6 +234,8 @@ class Engine:
                     self._receive(msg)
             try:
                 self.book.expire(self._clock())
+                if self._contested_view != self.book.contested:
+                    self._contested_view = frozenset(self.book.contested)
                 if self._inflight is None:
                     self._dispatch(force=stopping)
             except Exception:  # a bug must not kill the thread that issues stops
@@ -354,6 +358,7 @@ class Engine:
                 rederive_all = True
             elif isinstance(job, Ack) and job.cell_id in self.book.states:
                 self.book.states[job.cell_id].latched_seq = None
+                self._owed.latches.pop(job.cell_id, None)  # the ack deleted the row
                 touched.add(job.cell_id)
         states = self.book.states
         cells = set(states) if rederive_all else touched & set(states)
