@@ -72,6 +72,9 @@ class Lease:
         self._claims: dict[str, records.Claim] = {}
         self._lock = threading.Lock()
         self.problem: str | None = None  # set while the lease cannot be trusted
+        #: writes check the cells' stored epochs (``records.fenced``): where ownership can
+        #: change under a running engine
+        self.fencing = False
 
     def open(self) -> None:
         """Acquire what the process needs before it serves (``ConfigError`` if it may not)."""
@@ -99,6 +102,12 @@ class Lease:
         """Own ``cells``: the epoch of each cell owned now (claimed now or before), None for
         each another engine owns. Raises ``StoreError`` when the database fails."""
         raise NotImplementedError
+
+    def forget(self, cells: Iterable[str]) -> None:
+        """Another engine took these cells (a write found a newer epoch): not ours."""
+        with self._lock:
+            for cell in cells:
+                self._claims.pop(cell, None)
 
     def start_keeper(
         self,
@@ -190,6 +199,7 @@ class AdvisoryLease(Lease):
         retry_interval: float = 1.0,
     ) -> None:
         super().__init__(store, owner)
+        self.fencing = True
         self.check_interval = check_interval
         self.retry_interval = retry_interval
         self._conn: Connection | None = None

@@ -39,6 +39,7 @@ __all__ = [
     "acknowledgements_of",
     "add_telemetry_seen",
     "bump_epochs",
+    "fenced",
     "load_latches",
     "load_telemetry_seen",
     "set_latches",
@@ -114,6 +115,18 @@ def bump_epochs(store: Store, cells: Iterable[str], owner: str) -> dict[str, Cla
                 conn.execute(insert(cell_leases), [{"cell_id": cell, **row}])
             out[cell] = Claim(epoch, cell in seen, latched.get(cell))
     return out
+
+
+def fenced(conn: Connection, epochs: dict[str, int | None]) -> set[str]:
+    """The cells whose stored epoch is not the one given (another engine took them since):
+    the fencing check of a write. The rows are read ``FOR SHARE`` (PostgreSQL), so an epoch
+    bump by a new owner waits until this transaction has committed."""
+    if not epochs:
+        return set()
+    c = cell_leases.c
+    q = select(c.cell_id, c.epoch).where(c.cell_id.in_(sorted(epochs))).with_for_update(read=True)
+    stored = dict(conn.execute(q).all())
+    return {cell for cell, epoch in epochs.items() if epoch is None or stored.get(cell) != epoch}
 
 
 def load_telemetry_seen(store: Store) -> set[str]:

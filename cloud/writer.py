@@ -33,6 +33,10 @@ __all__ = ["Batch", "Outcome", "Owed", "Work", "Writer"]
 log = logging.getLogger(__name__)
 
 
+class _Fenced(NotOwnerError):
+    """A write found that another engine has taken its cells since we claimed them."""
+
+
 @dataclass
 class Owed:
     """Writes the engine owes the database; lost in a crash, repaired by the next ones."""
@@ -126,30 +130,50 @@ class Writer:
                 results[i] = claim_error
             else:
                 runnable.append(i)
+        writes = {i: self._fenced(batch.works[i]) for i in runnable}
+        owed_error = None
         try:
             with self._store.transaction() as conn:
                 if batch.owed:
                     batch.owed.write(self._store, conn)
-                done = [(i, batch.works[i].write(conn)) for i in runnable]
+                done = [(i, writes[i](conn)) for i in runnable]
             for i, value in done:
                 results[i] = value
-            return Outcome(claimed, None, results)
         except Exception as exc:
-            self._log(exc, "a batch")
-            first = exc
-        owed_error = None
-        if batch.owed:
-            owed_error = self._alone(lambda conn: batch.owed.write(self._store, conn))
-            owed_error = owed_error if isinstance(owed_error, Exception) else None
-        alone = len(runnable) > 1 or bool(batch.owed)  # else ``first`` was that one's error
-        for i in runnable:
-            results[i] = self._alone(batch.works[i].write) if alone else first
+            if not isinstance(exc, _Fenced):
+                self._log(exc, "a batch")
+            if batch.owed:
+                owed_error = self._alone(lambda conn: batch.owed.write(self._store, conn))
+                owed_error = owed_error if isinstance(owed_error, Exception) else None
+            alone = len(runnable) > 1 or bool(batch.owed)  # else ``exc`` was that one's error
+            for i in runnable:
+                results[i] = self._alone(writes[i]) if alone else exc
+        for r in results:
+            if isinstance(r, _Fenced):
+                self._lease.forget(r.cells)
+                claimed.update(dict.fromkeys(r.cells))
         return Outcome(claimed, owed_error, results)
+
+    def _fenced(self, work: Work) -> Callable[[Connection], Any]:
+        """``work.write``, first checking in its transaction that its cells are still ours
+        (where the lease says ownership can change under us)."""
+        if not (self._lease.fencing and work.cells):
+            return work.write
+
+        def write(conn: Connection) -> Any:
+            lost = records.fenced(conn, {c: self._lease.epoch(c) for c in work.cells})
+            if lost:
+                raise _Fenced(sorted(lost))
+            return work.write(conn)
+
+        return write
 
     def _alone(self, write: Callable[[Connection], Any]) -> Any:
         try:
             with self._store.transaction() as conn:
                 return write(conn)
+        except _Fenced as exc:
+            return exc
         except Exception as exc:
             self._log(exc, "a write")
             return exc

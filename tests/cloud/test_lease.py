@@ -12,8 +12,10 @@ import httpx
 import pytest
 from sqlalchemy import text
 
+from cloud.errors import NotOwnerError
 from cloud.lease import AdvisoryLease, lock_key
 from cloud.store import Store
+from cloud.writer import Batch, Owed, Work, Writer
 from tests.cloud.conftest import (
     EDGE,
     ROBOT_1,
@@ -109,6 +111,32 @@ def test_two_leases_on_one_postgres_never_own_the_same_cell_and_epochs_increase(
         a_store.close(), b_store.close()
 
 
+@pytest.mark.postgres
+def test_a_write_for_a_cell_taken_over_meanwhile_is_fenced_off_by_its_epoch(pg_url):
+    # a's lease session dies and b takes the cell before a's keeper has noticed: a's next
+    # write for it must not happen (its writer connection still works).
+    a_store, b_store = Store(pg_url), Store(pg_url)
+    a_store.create_schema()
+    a, b = AdvisoryLease(a_store, "owner-a"), AdvisoryLease(b_store, "owner-b")
+    writer = Writer(a_store, a)
+    ran = []
+    try:
+        a.open(), b.open()
+        assert a.claim(["cell-x"]) == {"cell-x": 0}
+        _kill_backends(pg_url, _holder_of(pg_url, "cell-x"))
+        assert b.claim(["cell-x"]) == {"cell-x": 1}
+        assert a.owns("cell-x")  # a has not noticed yet
+        work = Work(lambda conn: ran.append(1), frozenset({"cell-x"}))
+        outcome = writer.submit(Batch(set(), Owed(), [work])).result(30)
+    finally:
+        writer.close(wait=True)
+        a.close(), b.close()
+        a_store.close(), b_store.close()
+    assert ran == []
+    assert isinstance(outcome.results[0], NotOwnerError)
+    assert outcome.claimed == {"cell-x": None} and not a.owns("cell-x")
+
+
 def _instruction(client) -> dict:
     return client.get("/v1/cells/cell-1/instruction").json()
 
@@ -143,9 +171,10 @@ def test_a_second_engine_on_postgres_only_stops_a_cell_it_cannot_own_and_can_tak
             _kill_backends(pg_url, holders)
 
             def owner():
+                # (until a's keeper notices, a may still show its last instruction, epoch 0)
                 views = {"a": _instruction(robot_a), "b": _instruction(robot_b)}
                 owners = {k: v for k, v in views.items() if v["basis"]["reason"] != "not_owner"}
-                return owners if len(owners) == 1 and len(_holder_of(pg_url, "cell-1")) else None
+                return owners if [v["seq"] >> 32 for v in owners.values()] == [1] else None
 
             ((name, taken),) = wait_until(
                 owner, timeout=15, what="one engine owning the cell"
@@ -153,7 +182,7 @@ def test_a_second_engine_on_postgres_only_stops_a_cell_it_cannot_own_and_can_tak
             other = robot_b if name == "a" else robot_a
             assert _instruction(other)["basis"]["reason"] == "not_owner"
             assert taken["command"]["kind"] == "stop"  # its new owner has no fresh perception
-            assert taken["seq"] > last_a["seq"] and taken["seq"] >> 32 == 1  # owner epoch 1
+            assert taken["seq"] > last_a["seq"]  # in owner epoch 1
             with (a if name == "a" else b).client(EDGE) as edge_owner:
                 now = post(edge_owner, prediction("cell-1", safety="passing")).json()
             assert now["instructions"][0]["seq"] == taken["seq"] + 1
