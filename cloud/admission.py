@@ -76,7 +76,8 @@ def admit(
         if principal.edge_id is not None and p.edge_id != principal.edge_id:
             msg = f"token {principal.name} posts as edge {principal.edge_id}, not {p.edge_id}"
             bad.append(("edge", _refusal(i, "edge_id", msg, "edge_mismatch")))
-        captured.append(min(at, received))
+        # never after its arrival; a time mapped before 1970 is old all the same
+        captured.append(max(0.0, min(at, received)))
     if bad:
         for reason, _ in bad:
             metrics.refused.labels(reason).inc()

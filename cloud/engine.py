@@ -112,9 +112,10 @@ class Engine:
     # ---- life cycle (called from the app's lifespan) ------------------------------------
 
     def start(self) -> list[Instruction]:
-        """Load versions, claim the known cells (stored and configured), give every owned
-        cell its first instruction of the new epoch (no fresh perception yet: a stop), start
-        the threads. Returns the current instruction of every known cell."""
+        """Load versions, claim the known cells (stored, ever claimed, configured, latched),
+        give every owned cell its first instruction of the new epoch (no fresh perception
+        yet: a stop), start the threads. Returns the current instruction of every known
+        cell."""
         self.rules, self.planner = load_versions(self._store)
         if self.lease is None:
             self.lease = open_lease(self._store, self._settings.stale_after)
@@ -123,6 +124,7 @@ class Engine:
             lambda: (self.rules, self.planner), self._clock,
         )  # fmt: skip
         known = {i.cell_id for i in self._store.load_instructions()}
+        known |= records.claimed_cells(self._store)
         known |= set(self._cells.named) | set(records.load_latches(self._store))
         changed = self.book.take(self.lease.claim(sorted(known)))
         with self._store.transaction() as conn:

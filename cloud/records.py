@@ -39,6 +39,7 @@ __all__ = [
     "acknowledgements_of",
     "add_telemetry_seen",
     "bump_epochs",
+    "claimed_cells",
     "fenced",
     "load_latches",
     "load_telemetry_seen",
@@ -127,6 +128,12 @@ def fenced(conn: Connection, epochs: dict[str, int | None]) -> set[str]:
     q = select(c.cell_id, c.epoch).where(c.cell_id.in_(sorted(epochs))).with_for_update(read=True)
     stored = dict(conn.execute(q).all())
     return {cell for cell, epoch in epochs.items() if epoch is None or stored.get(cell) != epoch}
+
+
+def claimed_cells(store: Store) -> set[str]:
+    """Every cell an engine ever claimed (it has an epoch)."""
+    with store.translate_errors("loading claimed cells"), store.engine.connect() as conn:
+        return set(conn.scalars(select(cell_leases.c.cell_id)))
 
 
 def load_telemetry_seen(store: Store) -> set[str]:

@@ -147,3 +147,13 @@ def test_the_number_of_edges_tracked_is_bounded():
         clocks.offset(e, 0.0, 5.0)
     assert len(clocks) == 2
     assert clocks.offset("a", None, 6.0) == 0.0
+
+
+def test_a_sent_at_millennia_ahead_maps_old_captures_to_old_not_to_an_error(server):
+    # (found by schemathesis: the offset put the capture time before year 1)
+    cell = new_cell()
+    p = prediction(cell, safety="passing", captured_at=datetime(964, 2, 7, tzinfo=UTC))
+    with server.client(EDGE) as c:
+        r = _post(c, p, sent_at=datetime(5230, 12, 28, tzinfo=UTC))
+    assert r.status_code == 200, r.text
+    assert r.json()["old"] == 1
