@@ -36,6 +36,7 @@ def test_a_second_hrc_cloud_on_the_same_sqlite_file_exits_non_zero_with_one_line
     # The probe: two workers answered the same cell with seq 9 stop and seq 3 hold alternately.
     env = _env(tmp_path, HRC_CLOUD_TOKENS_FILE=str(write_tokens(tmp_path / "tokens.json")))
     first = Proc(["cloud", "--port", "0"], env, tmp_path)
+    second = None
     try:
         url = first.value("HRC_CLOUD_URL")
         second = Proc(["cloud", "--port", "0"], env, tmp_path)
@@ -47,6 +48,8 @@ def test_a_second_hrc_cloud_on_the_same_sqlite_file_exits_non_zero_with_one_line
             assert post(c, prediction("cell-1", safety="passing")).status_code == 200
     finally:
         first.stop()
+        if second is not None and second.p.poll() is None:  # (it started: a failure)
+            second.stop()
 
 
 @pytest.mark.slow
