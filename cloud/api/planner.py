@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import asyncio
-
 from fastapi import APIRouter
 
 from cloud import id3
-from cloud.api.common import errors
-from cloud.deps import AdminDep, AnyRoleDep, ServicesDep
+from cloud.api.common import engine_answer, errors
+from cloud.deps import AdminDep, AnyRoleDep, AuthFirstRoute, ServicesDep
 from cloud.planner import Planner
 from cloud.schemas import (
     DecideIn,
@@ -18,7 +16,7 @@ from cloud.schemas import (
     PlannerTreeOut,
 )
 
-router = APIRouter(prefix="/planner", tags=["planner"])
+router = APIRouter(prefix="/planner", tags=["planner"], route_class=AuthFirstRoute)
 
 
 def _out(planner: Planner) -> PlannerTreeOut:
@@ -47,8 +45,8 @@ async def put_examples(
     """Stored as a new version (recorded as the caller's). The dashboard's editor calls this
     same function."""
     examples = [id3.Example(e.features.model_dump(), e.decision.value) for e in body.examples]
-    planner = await asyncio.wrap_future(
-        services.engine.replace_examples(examples, actor=principal.name)
+    planner = await engine_answer(
+        services, services.engine.replace_examples(examples, actor=principal.name)
     )
     return _out(planner)
 

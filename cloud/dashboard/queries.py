@@ -18,7 +18,7 @@ from sqlalchemy import select
 from cloud.store import (
     PredictionRecord,
     Store,
-    _aware,  # the store's one reading of SQLite's zone-less timestamps
+    aware,  # the store's one reading of SQLite's zone-less timestamps
     cdm_rules,
     config_changes,
     instruction_history,
@@ -85,7 +85,7 @@ def predictions_by_id(store: Store, ids: Iterable[str]) -> dict[str, PredictionR
             q = select(p.body, p.received_at, p.applied).where(p.id.in_(wanted[i : i + _IN_CHUNK]))
             for body, received, applied in conn.execute(q):
                 pred = Prediction.model_validate_json(body)
-                found[pred.id] = PredictionRecord(pred, _aware(received), bool(applied))
+                found[pred.id] = PredictionRecord(pred, aware(received), bool(applied))
     return found
 
 
@@ -95,7 +95,7 @@ def changes(store: Store, limit: int) -> list[ChangeRecord]:
     q = select(c.at, c.actor, c.kind, c.version).order_by(c.num.desc()).limit(limit)
     with store.reading("reading changes") as conn:
         rows = conn.execute(q).all()
-    return [ChangeRecord(_aware(at), actor, kind, v) for at, actor, kind, v in rows]
+    return [ChangeRecord(aware(at), actor, kind, v) for at, actor, kind, v in rows]
 
 
 def _versions(store: Store, table, body, what: str, limit: int) -> list[VersionRecord]:
@@ -103,7 +103,7 @@ def _versions(store: Store, table, body, what: str, limit: int) -> list[VersionR
     q = select(c.version, body, c.created_at).order_by(c.version.desc()).limit(limit)
     with store.reading(f"reading {what} versions") as conn:
         rows = conn.execute(q).all()
-    return [VersionRecord(v, json.loads(b), _aware(t)) for v, b, t in rows]
+    return [VersionRecord(v, json.loads(b), aware(t)) for v, b, t in rows]
 
 
 def rules_history(store: Store, limit: int) -> list[VersionRecord]:

@@ -178,3 +178,13 @@ def test_a_key_that_does_not_match_the_certificate_is_refused_in_one_line(
     assert proc.p.wait(30) == 1
     err = proc.p.stderr.read().strip().splitlines()
     assert len(err) == 1 and "certificate" in err[0], err
+
+
+def test_dev_mode_from_the_environment_warns_as_loudly_as_the_flag(run_cloud):
+    proc = run_cloud(HRC_CLOUD_DEV="true", HRC_CLOUD_DEV_TOKEN="env-dev-token")
+    url = proc.value("HRC_CLOUD_URL")
+    with httpx.Client(base_url=url, headers=auth("env-dev-token"), timeout=10) as c:
+        assert c.get("/v1/cdm/rules").status_code == 200  # dev mode is on
+    proc.stop()
+    err = proc.p.stderr.read()
+    assert "dev mode" in err and "admin token" in err and "not for production" in err
