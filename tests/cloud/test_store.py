@@ -179,7 +179,7 @@ def test_history_seconds_zero_keeps_no_history(database_url):
 def test_predictions_are_found_by_id_in_any_number(store):
     from cloud.dashboard.queries import predictions_by_id
 
-    items = [(_p(f"id-{i}"), NOW) for i in range(1200)]  # more than one IN (...) chunk
+    items = [_row(_p(f"id-{i}")) for i in range(1200)]  # more than one IN (...) chunk
     with store.transaction() as conn:
         store.insert_predictions(conn, items)
     found = predictions_by_id(store, [f"id-{i}" for i in range(0, 1200, 7)] + ["unknown"])

@@ -208,7 +208,8 @@ def test_the_tile_turns_red_within_a_second_of_a_danger_instruction_and_stale_wh
     with cloud.feeding(calm):
         expect(tile(page, "cell-1")).to_have_attribute("data-state", "safe", timeout=10_000)
         expect(tile(page, "cell-2")).to_have_attribute("data-state", "caution")
-        expect(tile(page, "assembly-4")).to_have_attribute("data-state", "no_data")  # configured
+        # A configured cell is claimed at start: a stale stop ("no perception since start").
+        expect(tile(page, "assembly-4")).to_have_attribute("data-state", "stale")
         # cam-2's danger outweighs cam-1's passing while it is fresh (the most dangerous counts)
         cloud.post(prediction("cell-1", "cam-2", safety="dangerous_observation"))
         # The one timed check, as the issue asks: from the POST's reply to the red tile.
