@@ -162,6 +162,26 @@ class EdgeMetrics:
         self.handoff_depth = Gauge(
             p + "uplink_handoff_depth", "Predictions in the in-memory handoff.", registry=r
         )
+        # --- live view (edge.service.live) ------------------------------------------------
+        self.live_requests = Counter(
+            p + "live_requests",
+            "Live view requests answered, by what (page, static, state, image).",
+            ["what"],
+            registry=r,
+        )
+        self.live_refused = Counter(
+            p + "live_refused",
+            "Live view requests refused, by reason (off, remote, host, busy).",
+            ["reason"],
+            registry=r,
+        )
+        self.live_render_seconds = Histogram(
+            p + "live_render_seconds",
+            "Time to decode, draw and encode one live view picture (on the viewer's thread).",
+            ["kind"],
+            buckets=LATENCY_BUCKETS,
+            registry=r,
+        )
 
     def describe_models(self, models: Any) -> None:
         """Fill ``hrc_edge_model_info{model,...}`` from an ``edge.inference.models.ModelSet``."""

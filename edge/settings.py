@@ -68,6 +68,18 @@ class EdgeSettings(BaseSettings):
     http_host: str = "127.0.0.1"
     http_port: int = Field(default=9107, ge=0, le=65535, description="0 picks a free port.")
 
+    # --- live view (docs/live.md): operators' images, so off and local by default ----------
+    live: bool = Field(
+        default=False, description="Serve /live on the HTTP port (frames, crops, telemetry)."
+    )
+    live_allow_remote: bool = Field(
+        default=False,
+        description="Let other machines than this one open /live (default: loopback only).",
+    )
+    live_seconds: float = Field(
+        default=5.0, gt=0, le=60, description="Seconds of telemetry and decisions shown."
+    )
+
     # --- Algorithm 1 (DESIGN.md section 5) --------------------------------------------------
     # Model-shaped values come from the manifests (edge.inference.shapes); these settings are
     # optional overrides that must agree with them (None: take the manifest's).

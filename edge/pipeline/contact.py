@@ -34,6 +34,7 @@ from edge.errors import EdgeError
 from edge.inference.models import OnnxModel
 from edge.metrics import EdgeMetrics
 from edge.model_contract import CONTACT_FEATURES
+from edge.pipeline.live import ContactDecision, LiveCapture
 from shared.messages import ContactEstimate
 from shared.vocab import ContactType
 from shared.wire import JointSamples
@@ -113,6 +114,14 @@ class RobotBuffer:
         fired = bool((np.abs(rows[:, 7:14]) > self._thresholds).any())
         return (rows if n == window else None), last_t, fired
 
+    def recent_tau_ext(self, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """A copy of the newest ``count`` (at most) samples: times [n] and tau_ext [n, 7],
+        oldest first (for the live view; the copy is taken under the lock)."""
+        with self._lock:
+            n = min(count, self.count)
+            idx = (self._next - n + np.arange(n)) % self.capacity
+            return self._times[idx].copy(), self._rows[idx, 7:14].copy()
+
 
 class ContactMonitor:
     """Per-robot buffers, the contact thread, and the latest result per cell."""
@@ -129,6 +138,7 @@ class ContactMonitor:
         capacity: int,
         max_age_s: float,
         metrics: EdgeMetrics,
+        live: LiveCapture | None = None,
     ) -> None:
         if capacity < window:
             raise EdgeError(f"telemetry buffer of {capacity} samples is shorter than W={window}")
@@ -141,6 +151,8 @@ class ContactMonitor:
         self.capacity = capacity
         self.max_age_s = max_age_s
         self.metrics = metrics
+        #: The live view's capture; None (the default) records nothing.
+        self.live = live
         self._buffers: dict[tuple[str, str], RobotBuffer] = {}
         self._since: dict[tuple[str, str], int] = {}
         self._due: set[tuple[str, str]] = set()
@@ -202,6 +214,11 @@ class ContactMonitor:
         with self._cond:
             return self._results.get((cell, robot))
 
+    def buffers(self) -> dict[tuple[str, str], RobotBuffer]:
+        """Every robot's ring buffer by (cell, robot) (a new dict; the buffers are shared)."""
+        with self._cond:
+            return dict(self._buffers)
+
     # --- the contact thread -------------------------------------------------------------------
     def start(self) -> None:
         self._thread = threading.Thread(target=self._run, name="contact", daemon=True)
@@ -253,6 +270,9 @@ class ContactMonitor:
                 estimate = ContactEstimate(
                     label=labels[best], confidence=float(np.clip(probs[row][best], 0.0, 1.0))
                 )
+            if self.live is not None:
+                row_probs = probs[row] if estimate is not None and probs is not None else None
+                self.live.record_contact(*key, _decision(last_t, now, estimate, row_probs, fired))
             if has_window:
                 row += 1
             results[key] = ContactResult(key[0], key[1], last_t, now, estimate, fired)
@@ -273,3 +293,20 @@ class ContactMonitor:
                 if self._stopping:
                     return
             self.run_due()
+
+
+def _decision(
+    sample_time: float,
+    now: float,
+    estimate: ContactEstimate | None,
+    probs: np.ndarray | None,
+    fired: bool,
+) -> ContactDecision:
+    return ContactDecision(
+        sample_time=sample_time,
+        received=now,
+        label=None if estimate is None else estimate.label.value,
+        confidence=None if estimate is None else estimate.confidence,
+        probs=None if probs is None else tuple(float(v) for v in probs),
+        threshold=fired,
+    )

@@ -43,7 +43,7 @@ from shared.wire import (
     decode_joints,
 )
 
-__all__ = ["CameraHistory", "FrameEntry", "Ingest", "TickRequest"]
+__all__ = ["CameraHistory", "FrameEntry", "Ingest", "LatestFrame", "TickRequest"]
 
 log = logging.getLogger(__name__)
 
@@ -74,6 +74,17 @@ class TickRequest:
     due_at: float  # time.monotonic() when the tick became due
 
 
+@dataclass(frozen=True)
+class LatestFrame:
+    """A camera's newest frame and its calibration (references, for the live view)."""
+
+    cell: str
+    camera: str
+    frame: FrameEntry
+    calibration: Calibration | None
+    received_at: float  # time.monotonic() when the frame arrived
+
+
 class CameraHistory:
     """The bounded histories and tick bookkeeping of one camera (thread-safe)."""
 
@@ -85,6 +96,7 @@ class CameraHistory:
         self.ticks = 0
         self.due_at: float | None = None
         self.last_seq: int | None = None
+        self.last_at: float | None = None  # time.monotonic() of the newest frame
         self.calibrations: collections.OrderedDict[str, Calibration] = collections.OrderedDict()
         self.lock = threading.Lock()
 
@@ -190,6 +202,7 @@ class Ingest:
             else:
                 duplicate = False
                 camera.last_seq = frame.seq
+                camera.last_at = now
                 if len(camera.frames) == camera.frames.maxlen:
                     self.metrics.history_evicted.labels(key.node, "rgb").inc()
                 if len(camera.skeletons) == camera.skeletons.maxlen:
@@ -289,12 +302,7 @@ class Ingest:
             with camera.lock:
                 if camera.due_at is None or not camera.frames:
                     continue
-                newest = camera.frames[-1]
-                calibration = None
-                if newest.calibration_id is not None:
-                    calibration = camera.calibrations.get(newest.calibration_id)
-                elif camera.calibrations:
-                    calibration = next(reversed(camera.calibrations.values()))
+                calibration = _calibration_of(camera, camera.frames[-1])
                 requests.append(
                     TickRequest(
                         cell=camera.cell,
@@ -310,6 +318,31 @@ class Ingest:
                 camera.due_at = None
         return requests
 
+    def latest(self) -> list[LatestFrame]:
+        """Every camera's newest frame (references taken under each camera's short lock;
+        nothing is copied or decoded). For the live view, read on its own thread."""
+        with self._cond:
+            cameras = list(self.cameras.values())
+        out = []
+        for camera in cameras:
+            with camera.lock:
+                if not camera.frames or camera.last_at is None:
+                    continue
+                newest = camera.frames[-1]
+                calibration = _calibration_of(camera, newest)
+                at = camera.last_at
+            out.append(LatestFrame(camera.cell, camera.camera, newest, calibration, at))
+        return out
+
     def depth(self) -> dict[str, int]:
         """Frames held per camera (for /readyz and logs)."""
         return {f"{c.cell}/{c.camera}": len(c.frames) for c in self.cameras.values()}
+
+
+def _calibration_of(camera: CameraHistory, frame: FrameEntry) -> Calibration | None:
+    """The frame's calibration: the one it names, else the camera's newest (lock held)."""
+    if frame.calibration_id is not None:
+        return camera.calibrations.get(frame.calibration_id)
+    if camera.calibrations:
+        return next(reversed(camera.calibrations.values()))
+    return None

@@ -51,6 +51,7 @@ from edge.metrics import EdgeMetrics
 from edge.model_contract import SAFETY_FRAMES, SAFETY_HEIGHT, SAFETY_WIDTH
 from edge.pipeline.contact import ContactMonitor
 from edge.pipeline.ingest import FrameEntry, TickRequest
+from edge.pipeline.live import LiveCapture, TickView
 from edge.preprocess.clips import FusionInput, fusion_input, safety_clip
 from edge.preprocess.errors import PreprocessError
 from edge.preprocess.projection import operator_position
@@ -84,6 +85,7 @@ class _Prepared:
     skeleton: np.ndarray | None = None  # float32 [3, N_s, 25, M]
     safety: np.ndarray | None = None  # uint8 [3, 3, 180, 320]
     operator: Body | None = None
+    fusion: FusionInput | None = None
 
 
 class Predictor:
@@ -99,8 +101,11 @@ class Predictor:
         boot: int,
         decoded_cache: int | None = None,
         decode_reduce: int | None = None,
+        live: LiveCapture | None = None,
     ) -> None:
         self.models = models
+        #: The live view's capture; None (the default) records nothing.
+        self.live = live
         self.decode_reduce = decode_reduce
         fusion, safety = models.shapes.fusion, models.shapes.safety
         # Per camera: enough for one tick's frames (N sampled + the newest for safety).
@@ -131,6 +136,7 @@ class Predictor:
         states: list[SafetyEstimate | None] = [
             SafetyEstimate(label=SafetyState.FAIL, confidence=1.0)
         ] * len(prepared)
+        probs: list[tuple[np.ndarray, np.ndarray] | None] = [None] * len(prepared)
         if seen:
             fusion = self._timed(
                 "fusion",
@@ -148,10 +154,14 @@ class Predictor:
                 if i is None:
                     continue
                 a, s = int(np.argmax(fusion[i])), int(np.argmax(safety[i]))
+                probs[k] = (fusion[i], safety[i])
                 actions[k] = ActionEstimate(label=self._actions[a], confidence=_prob(fusion[i][a]))
                 states[k] = SafetyEstimate(label=self._states[s], confidence=_prob(safety[i][s]))
         out = [self._prediction(p, actions[k], states[k]) for k, p in enumerate(prepared)]
         self.metrics.tick_seconds.observe(time.perf_counter() - started)
+        if self.live is not None:
+            for p, prediction, pair in zip(prepared, out, probs, strict=True):
+                self.live.record_tick(_tick_view(p, prediction, pair))
         return out
 
     def _timed(self, model: str, call: Callable[[], np.ndarray]) -> np.ndarray:
@@ -248,6 +258,7 @@ class Predictor:
             images, bodies, frames=s.frames, size=(s.height, s.width), calibration=r.calibration
         )
         prepared.rgb, prepared.skeleton = fusion.rgb, fusion.skeleton
+        prepared.fusion = fusion
         operator_id = fusion.body_ids[0] if fusion.body_ids else None
         prepared.operator = _find(r.frames[-1].bodies, operator_id) or r.frames[-1].bodies[0]
         self.metrics.preprocess_seconds.observe(time.perf_counter() - started)
@@ -349,6 +360,31 @@ class _DecodedHistory(Sequence[np.ndarray]):
             return np.zeros((entry.rgb.height // f, entry.rgb.width // f, 3), np.uint8)
         metrics.images_decoded.labels(r.camera).inc()
         return image
+
+
+def _tick_view(
+    p: _Prepared, prediction: Prediction, probs: tuple[np.ndarray, np.ndarray] | None
+) -> TickView:
+    """References to what the tick made, for the live view (no pixel is copied here)."""
+    r, fusion = p.request, p.fusion
+    picked = fusion.rgb_indices if fusion is not None else ()
+    return TickView(
+        cell=r.cell,
+        camera=r.camera,
+        tick=r.tick,
+        at=time.monotonic(),
+        history=len(r.frames),
+        picked_seqs=tuple(r.frames[i].seq for i in picked),
+        picked_indices=picked,
+        skeleton_history=len(r.skeletons),
+        skeleton_indices=fusion.skeleton_indices if fusion is not None else (),
+        crops=p.rgb,
+        safety=p.safety,
+        body_ids=fusion.body_ids if fusion is not None else (),
+        action_probs=None if probs is None else probs[0],
+        safety_probs=None if probs is None else probs[1],
+        prediction=prediction,
+    )
 
 
 def _find(bodies: tuple[Body, ...], body_id: str | None) -> Body | None:

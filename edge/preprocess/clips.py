@@ -47,6 +47,8 @@ class FusionInput:
     skeleton: np.ndarray  # [3, N_s, 25, M] float32
     body_ids: tuple[str, ...]  # skeleton slot order; slot 0 is the person the crop follows
     windows: tuple[CropWindow, ...]  # the crop window of each sampled RGB frame
+    rgb_indices: tuple[int, ...] = ()  # the history frames each crop comes from
+    skeleton_indices: tuple[int, ...] = ()  # the skeleton history entries of the clip
 
 
 def body_pixels(
@@ -188,6 +190,8 @@ def fusion_input(
         skeleton=skeleton,
         body_ids=tuple(ids),
         windows=tuple(by_index[i] for i in rgb_indices),
+        rgb_indices=tuple(int(i) for i in rgb_indices),
+        skeleton_indices=tuple(int(i) for i in skeleton_indices),
     )
 
 

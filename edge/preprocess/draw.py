@@ -51,10 +51,14 @@ def draw_skeletons(
     width: int = SAFETY_WIDTH,
     height: int = SAFETY_HEIGHT,
     min_state: int = 1,
+    thickness: int = 1,
+    radius: int = 2,
 ) -> np.ndarray:
     """Resize ``image`` (H, W, 3) uint8 RGB to ``width`` x ``height`` and draw the skeletons.
 
     Skeleton pixels are in ``image``'s coordinates. Returns a new (height, width, 3) uint8.
+    ``thickness`` (bones) and ``radius`` (joints) are in output pixels; the defaults are the
+    safety model's (the live view draws larger images with thicker lines).
     """
     img = np.asarray(image)
     if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8 or 0 in img.shape:
@@ -76,9 +80,11 @@ def draw_skeletons(
         at = np.stack([(at[:, 0] + 0.5) * sx - 0.5, (at[:, 1] + 0.5) * sy - 0.5], axis=1)
         fixed = _fixed(at)
         for a, b in _EDGES[usable[_EDGES].all(axis=1)]:
-            cv2.line(small, tuple(fixed[a]), tuple(fixed[b]), BONE_RGB, 1, cv2.LINE_AA, _SHIFT)
+            cv2.line(
+                small, tuple(fixed[a]), tuple(fixed[b]), BONE_RGB, thickness, cv2.LINE_AA, _SHIFT
+            )
         for j in np.flatnonzero(usable):
-            cv2.circle(small, tuple(fixed[j]), 2 << _SHIFT, JOINT_RGB, -1, cv2.LINE_AA, _SHIFT)
+            cv2.circle(small, tuple(fixed[j]), radius << _SHIFT, JOINT_RGB, -1, cv2.LINE_AA, _SHIFT)
     return small
 
 

@@ -1,8 +1,10 @@
-"""The edge's local HTTP port: ``GET /healthz``, ``/readyz``, ``/metrics``.
+"""The edge's local HTTP port: ``GET /healthz``, ``/readyz``, ``/metrics`` (and ``/live``).
 
-A stdlib ``ThreadingHTTPServer`` in a daemon thread: three read-only endpoints do not need
+A stdlib ``ThreadingHTTPServer`` in a daemon thread: a few read-only endpoints do not need
 an ASGI stack, and it keeps ``hrc edge`` light. Bind it to loopback (the default) unless a
-metrics scraper elsewhere must reach it.
+metrics scraper elsewhere must reach it. Further read-only routes (the live view,
+``edge.service.live``) plug in as a ``routes`` function that answers the requests it owns
+and returns None for the others.
 
 - ``/healthz``: 200 while the process runs its threads (liveness).
 - ``/readyz``: 200 when the models are loaded, the zenoh session is open, the worker and
@@ -16,18 +18,42 @@ from __future__ import annotations
 import json
 import logging
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Any
+from urllib.parse import parse_qs, urlsplit
 
 from prometheus_client import CONTENT_TYPE_LATEST
 
 from edge.errors import ConfigError
 from edge.metrics import EdgeMetrics
 
-__all__ = ["HealthServer"]
+__all__ = ["HealthServer", "Reply", "Request", "json_reply"]
 
 log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Request:
+    """A GET as a route sees it."""
+
+    path: str
+    query: Mapping[str, str]  # the first value of each parameter
+    client: str  # the peer's address
+    host: str | None  # the Host header
+
+
+@dataclass(frozen=True)
+class Reply:
+    status: int
+    content_type: str
+    body: bytes
+    headers: Mapping[str, str] = field(default_factory=dict)
+
+
+def json_reply(status: int, body: Any, headers: Mapping[str, str] | None = None) -> Reply:
+    return Reply(status, "application/json", json.dumps(body).encode(), headers or {})
 
 
 class HealthServer:
@@ -39,9 +65,11 @@ class HealthServer:
         port: int,
         metrics: EdgeMetrics,
         checks: Callable[[], dict[str, tuple[bool, Any]]],
+        routes: Callable[[Request], Reply | None] | None = None,
     ) -> None:
         self.metrics = metrics
         self.checks = checks
+        self.routes = routes
         server = self
 
         class Handler(BaseHTTPRequestHandler):
@@ -49,7 +77,8 @@ class HealthServer:
                 log.debug("http: " + fmt, *args)
 
             def do_GET(self) -> None:
-                path = self.path.split("?", 1)[0]
+                url = urlsplit(self.path)
+                path = url.path
                 if path == "/healthz":
                     self._send(200, "application/json", b'{"status":"ok"}')
                 elif path == "/readyz":
@@ -58,14 +87,33 @@ class HealthServer:
                 elif path == "/metrics":
                     self._send(200, CONTENT_TYPE_LATEST, server.metrics.render())
                 else:
-                    self._send(404, "application/json", b'{"detail":"not found"}')
+                    reply = server.route(
+                        Request(
+                            path=path,
+                            query={k: v[0] for k, v in parse_qs(url.query).items()},
+                            client=self.client_address[0],
+                            host=self.headers.get("Host"),
+                        )
+                    )
+                    self._send(reply.status, reply.content_type, reply.body, reply.headers)
 
-            def _send(self, status: int, content_type: str, body: bytes) -> None:
+            def _send(
+                self,
+                status: int,
+                content_type: str,
+                body: bytes,
+                headers: Mapping[str, str] | None = None,
+            ) -> None:
                 self.send_response(status)
                 self.send_header("Content-Type", content_type)
                 self.send_header("Content-Length", str(len(body)))
+                for name, value in (headers or {}).items():
+                    self.send_header(name, value)
                 self.end_headers()
-                self.wfile.write(body)
+                try:
+                    self.wfile.write(body)
+                except (BrokenPipeError, ConnectionResetError):  # the viewer left meanwhile
+                    log.debug("http: client went away before the reply was sent")
 
         try:
             self._httpd = ThreadingHTTPServer((host, port), Handler)
@@ -81,6 +129,19 @@ class HealthServer:
     @property
     def url(self) -> str:
         return f"http://{self.host}:{self.port}"
+
+    def route(self, request: Request) -> Reply:
+        """The plugged-in routes' reply, or 404; a failing route answers 500 and is logged,
+        the server keeps serving."""
+        if self.routes is not None:
+            try:
+                reply = self.routes(request)
+            except Exception:
+                log.exception("http: %s failed", request.path)
+                return json_reply(500, {"detail": "internal error"})
+            if reply is not None:
+                return reply
+        return json_reply(404, {"detail": "not found"})
 
     def readiness(self) -> tuple[int, dict[str, Any]]:
         try:

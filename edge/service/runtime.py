@@ -5,7 +5,7 @@ Threads (all daemon; ``stop()`` ends them in order):
     zenoh callbacks  -> Ingest (histories, never block) ---> contact thread (1D-CNN, eq. 1)
     worker thread    <- Ingest.take_due(): Predictor.run -> zenoh put + Uplink.put
     uplink thread    -> disk spool -> POST /v1/predictions
-    health thread    -> /healthz /readyz /metrics
+    health thread    -> /healthz /readyz /metrics (/live with --live: edge.service.live)
 
 Start-up refuses to run (``ManifestError``/``ConfigError``/``ModelError``) when the model
 directory does not match what the edge feeds, the spool is locked by another edge, the HTTP
@@ -17,6 +17,7 @@ run) and close everything.
 from __future__ import annotations
 
 import logging
+import math
 import threading
 import time
 from typing import Any
@@ -28,9 +29,11 @@ from edge.inference.models import ModelSet
 from edge.metrics import EdgeMetrics
 from edge.pipeline.contact import ContactMonitor
 from edge.pipeline.ingest import Ingest
+from edge.pipeline.live import LiveCapture
 from edge.pipeline.predictor import Predictor
 from edge.sampler import history_needed
 from edge.service.health import HealthServer
+from edge.service.live import LiveImages, LiveRoutes, LiveState
 from edge.settings import EdgeSettings
 from shared.keys import edge_prediction_key
 from shared.messages import Prediction
@@ -64,6 +67,11 @@ class EdgeRuntime:
         shapes = self.models.shapes
         #: Frames between two ticks of one camera (DESIGN.md section 5: default N).
         self.stride = s.stride if s.stride is not None else shapes.fusion.frames
+        #: What the live view shows; None (off, the default) and the pipeline records nothing.
+        self.live: LiveCapture | None = None
+        if s.live:
+            runs = math.ceil(s.live_seconds * s.telemetry_rate_hz / s.contact_stride)
+            self.live = LiveCapture(decisions=runs + 1)
         self.contact = ContactMonitor(
             self.models.contact,
             mean=shapes.contact.mean,
@@ -74,6 +82,7 @@ class EdgeRuntime:
             capacity=max(s.telemetry_buffer, shapes.contact.window),
             max_age_s=s.contact_max_age_s,
             metrics=self.metrics,
+            live=self.live,
         )
         self.ingest = Ingest(
             metrics=self.metrics,
@@ -111,6 +120,7 @@ class EdgeRuntime:
             edge_id=s.edge_id,
             boot=self.spool.boot,
             decode_reduce=s.decode_reduce,
+            live=self.live,
         )
         self.health: HealthServer | None = None
         self.session: Any = None
@@ -126,7 +136,9 @@ class EdgeRuntime:
 
         s = self.settings
         try:
-            self.health = HealthServer(s.http_host, s.http_port, self.metrics, self.readiness)
+            self.health = HealthServer(
+                s.http_host, s.http_port, self.metrics, self.readiness, self._live_routes()
+            )
             config = build_zenoh_config(
                 connect=s.zenoh_connect,
                 listen=s.zenoh_listen,
@@ -153,6 +165,33 @@ class EdgeRuntime:
             self.models.untrained or "none",
             self.health.url,
         )
+
+    def _live_routes(self) -> LiveRoutes:
+        s = self.settings
+        if self.live is None:
+            return LiveRoutes(None, None, self.metrics)
+        state = LiveState(
+            self.ingest,
+            self.live,
+            self.contact,
+            edge_id=s.edge_id,
+            seconds=s.live_seconds,
+            sample_rate_hz=s.telemetry_rate_hz,
+        )
+        images = LiveImages(self.ingest, self.live, self.metrics)
+        if s.live_allow_remote:
+            log.warning("live view: other machines may open /live (live_allow_remote)")
+        return LiveRoutes(state, images, self.metrics, allow_remote=s.live_allow_remote)
+
+    @property
+    def live_url(self) -> str | None:
+        """The live view's address when it is on and the server runs."""
+        if self.live is None or self.health is None:
+            return None
+        host = self.health.host
+        if host in ("", "0.0.0.0", "::"):  # every address: this machine's loopback is one
+            host = "127.0.0.1"
+        return f"http://{host}:{self.health.port}/live/"
 
     def stop(self, timeout: float = 5.0) -> None:
         """Stop in order; the uplink's handoff ends up in the spool for the next run."""

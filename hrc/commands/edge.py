@@ -2,8 +2,9 @@
 
 Every flag has an ``HRC_`` environment twin (``edge.settings.EdgeSettings``); a flag wins.
 Prints one line when running, with the machine-readable ``HRC_EDGE_HTTP=<url>`` of its
-health/metrics port, and stops cleanly on SIGINT or SIGTERM (the uplink's queue goes to the
-disk spool for the next run).
+health/metrics port (and ``HRC_EDGE_LIVE=<url>`` of the live view with ``--live``), and
+stops cleanly on SIGINT or SIGTERM (the uplink's queue goes to the disk spool for the next
+run).
 """
 
 from __future__ import annotations
@@ -45,6 +46,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--spool", type=Path, help="disk spool directory (one per edge)")
     p.add_argument("--http-host", help="health/metrics bind address (default 127.0.0.1)")
     p.add_argument("--http-port", type=int, help="health/metrics port; 0 picks a free one")
+    p.add_argument(
+        "--live",
+        action="store_true",
+        default=None,
+        help="serve the live view at /live on the HTTP port (operators' images: off by "
+        "default, this machine only, nothing on disk)",
+    )
+    p.add_argument(
+        "--live-allow-remote",
+        action="store_true",
+        default=None,
+        help="let other machines open /live (default: loopback clients only)",
+    )
     p.add_argument("--edge-id", help="this edge's id (default edge-1)")
     p.add_argument("--cell", action="append", dest="cells", help="cell to serve (default: all)")
     p.add_argument(
@@ -67,7 +81,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 _FLAGS = (
     "models", "precision", "backend", "ov_hint", "cloud_url", "cloud_token", "zenoh_listen",
-    "zenoh_connect", "zenoh_config", "zenoh_mode", "spool", "http_host", "http_port", "edge_id",
+    "zenoh_connect", "zenoh_config", "zenoh_mode", "spool", "http_host", "http_port", "live",
+    "live_allow_remote", "edge_id",
     "cells", "frames", "skeleton_frames", "stride", "ort_threads", "log_level",
 )  # fmt: skip
 
@@ -120,6 +135,8 @@ def _run(args: argparse.Namespace) -> int:
             flush=True,
         )
         print(f"HRC_EDGE_HTTP={health}", flush=True)
+        if runtime.live_url is not None:
+            print(f"HRC_EDGE_LIVE={runtime.live_url}", flush=True)
         stop.wait()
     finally:
         runtime.stop()
