@@ -76,13 +76,13 @@ class TickRequest:
 
 @dataclass(frozen=True)
 class LatestFrame:
-    """A camera's newest frame and its calibration (references, for the live view)."""
+    """A camera's frame and its calibration (references, for the live view)."""
 
     cell: str
     camera: str
     frame: FrameEntry
     calibration: Calibration | None
-    received_at: float  # time.monotonic() when the frame arrived
+    received_at: float  # time.monotonic() when the camera's newest frame arrived
 
 
 class CameraHistory:
@@ -322,17 +322,24 @@ class Ingest:
         """Every camera's newest frame (references taken under each camera's short lock;
         nothing is copied or decoded). For the live view, read on its own thread."""
         with self._cond:
-            cameras = list(self.cameras.values())
-        out = []
-        for camera in cameras:
-            with camera.lock:
-                if not camera.frames or camera.last_at is None:
-                    continue
-                newest = camera.frames[-1]
-                calibration = _calibration_of(camera, newest)
-                at = camera.last_at
-            out.append(LatestFrame(camera.cell, camera.camera, newest, calibration, at))
-        return out
+            keys = list(self.cameras)
+        return [frame for key in keys if (frame := self.frame_of(*key)) is not None]
+
+    def frame_of(self, cell: str, camera: str, seq: int | None = None) -> LatestFrame | None:
+        """The camera's frame ``seq`` while its history still holds it, else its newest;
+        None for a camera without frames. ``received_at`` is the newest frame's."""
+        history = self.cameras.get((cell, camera))
+        if history is None:
+            return None
+        with history.lock:
+            if not history.frames or history.last_at is None:
+                return None
+            entry = history.frames[-1]
+            if seq is not None and entry.seq != seq:
+                entry = next((e for e in reversed(history.frames) if e.seq == seq), entry)
+            calibration = _calibration_of(history, entry)
+            at = history.last_at
+        return LatestFrame(cell, camera, entry, calibration, at)
 
     def depth(self) -> dict[str, int]:
         """Frames held per camera (for /readyz and logs)."""

@@ -119,14 +119,15 @@ class LiveImages:
         )
         self._lock = threading.Lock()
 
-    def picture(self, kind: str, cell: str, camera: str) -> bytes | None:
+    def picture(
+        self, kind: str, cell: str, camera: str, version: int | None = None
+    ) -> bytes | None:
         """The JPEG of ``kind`` for a camera, None when there is nothing to show (no frame
-        yet, no tick yet, or a tick whose models did not run). Raises ``LiveBusy`` and,
-        for a frame that cannot be decoded, ``WireError``."""
+        yet, no tick yet, or a tick whose models did not run). A ``frame`` is the one of seq
+        ``version`` while the history holds it (the state named it), else the newest.
+        Raises ``LiveBusy`` and, for a frame that cannot be decoded, ``WireError``."""
         if kind == "frame":
-            latest = next(
-                (x for x in self.ingest.latest() if (x.cell, x.camera) == (cell, camera)), None
-            )
+            latest = self.ingest.frame_of(cell, camera, version)
             if latest is None:
                 return None
             return self._cached(kind, cell, camera, latest.frame.seq, lambda: _frame(latest))

@@ -52,7 +52,7 @@ HEADERS = {
 _PAGE_HEADERS = {
     **HEADERS,
     "Content-Security-Policy": "default-src 'none'; script-src 'self'; style-src 'self'; "
-    "img-src 'self'; connect-src 'self'; base-uri 'none'; form-action 'none'; "
+    "img-src 'self' data:; connect-src 'self'; base-uri 'none'; form-action 'none'; "
     "frame-ancestors 'none'",
 }
 _OFF = "the live view is off; start the edge with --live (HRC_LIVE=true) to turn it on"
@@ -151,15 +151,16 @@ class LiveRoutes:
 
     def _picture(self, images: LiveImages, kind: str, request: Request) -> Reply:
         cell, camera = request.query.get("cell"), request.query.get("camera")
-        if kind not in KINDS or not cell or not camera:
+        version = request.query.get("v", "")
+        if kind not in KINDS or not cell or not camera or not (version.isdigit() or not version):
             return json_reply(
                 422,
-                {"detail": f"expected /live/image/{{{'|'.join(KINDS)}}}?cell=C&camera=K"},
+                {"detail": f"expected /live/image/{{{'|'.join(KINDS)}}}?cell=C&camera=K[&v=N]"},
                 HEADERS,
             )
         self.metrics.live_requests.labels(what="image").inc()
         try:
-            data = images.picture(kind, cell, camera)
+            data = images.picture(kind, cell, camera, int(version) if version else None)
         except LiveBusy as exc:
             return json_reply(503, {"detail": str(exc)}, {**HEADERS, "Retry-After": "1"})
         except WireError as exc:  # the newest frame's image data is corrupt
