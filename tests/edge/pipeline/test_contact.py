@@ -137,3 +137,31 @@ def test_a_batch_older_than_the_last_sample_is_dropped_and_counted(models):
         "hrc_edge_telemetry_dropped_total", {"reason": "out_of_order"}
     )
     assert dropped == 1
+
+
+def test_with_a_live_capture_every_run_is_recorded_with_all_probabilities(models):
+    from edge.pipeline.live import LiveCapture
+
+    capture = LiveCapture()
+    mon = monitor(models)
+    mon.live = capture
+    mon.on_samples("c1", "r1", samples(195))
+    mon.run_due()  # fewer than W samples: eq. (1) only, no model result
+    mon.on_samples("c1", "r1", samples(10, t0=1001, tau_ext=[30] + [-1] * 6))
+    mon.run_due()
+    first, second = capture.contact("c1", "r1")
+    assert first.label is None and first.probs is None and first.threshold is False
+    assert second.label == mon.result("c1", "r1").estimate.label.value
+    assert len(second.probs) == len(ContactType) and second.threshold is True
+
+
+def test_recent_tau_ext_is_a_copy_of_the_newest_samples_oldest_first():
+    buf = RobotBuffer(capacity=8, thresholds=THRESHOLDS)
+    for i in range(3):
+        buf.append(samples(5, t0=1000 + i, tau_ext=[float(i)] * 7))
+    times, tau = buf.recent_tau_ext(6)
+    assert tau[:, 0].tolist() == [1, 2, 2, 2, 2, 2]
+    assert times[-1] == pytest.approx(1002 + 4 / 200)
+    tau[:] = 99.0  # the caller's copy: the buffer is unchanged
+    assert buf.recent_tau_ext(1)[1][0, 0] == 2.0
+    assert len(buf.recent_tau_ext(100)[0]) == 8  # never more than it holds

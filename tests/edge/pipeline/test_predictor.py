@@ -157,3 +157,31 @@ def test_a_camera_whose_preprocessing_fails_is_counted_and_the_others_still_pred
         "hrc_edge_tick_errors_total", {"reason": "preprocess"}
     )
     assert errors == 1
+
+
+def test_with_a_live_capture_each_tick_leaves_its_picks_crops_and_probabilities(models):
+    from edge.pipeline.live import LiveCapture
+    from edge.sampler import select_indices
+
+    capture = LiveCapture()
+    p = Predictor(models, contact=None, metrics=EdgeMetrics(), edge_id="e", boot=1, live=capture)
+    out = p.run([request("a", 60, tick=3), request("b", 20, bodies=False)])
+    seen, blind = capture.tick("cell-1", "a"), capture.tick("cell-1", "b")
+    n, ns = models.shapes.fusion.frames, models.shapes.fusion.skeleton_frames
+    assert seen.tick == 3 and seen.prediction is out[0]
+    assert seen.picked_indices == tuple(select_indices(60, n))  # Algorithm 1's, in time order
+    assert seen.picked_seqs == tuple(select_indices(60, n))  # request() numbers frames 0..59
+    assert seen.skeleton_indices == tuple(select_indices(60, ns))
+    assert seen.crops.shape == (3, n, models.shapes.fusion.height, models.shapes.fusion.width)
+    assert seen.safety.shape[:2] == (3, 3)
+    assert seen.action_probs.sum() == pytest.approx(1.0, abs=1e-5)
+    assert out[0].action.confidence == pytest.approx(float(seen.action_probs.max()))
+    # nobody in view: the view says so (no crops, no probabilities), the prediction fail
+    assert blind.crops is None and blind.action_probs is None
+    assert blind.prediction.safety.label == SafetyState.FAIL
+
+
+def test_without_a_live_capture_the_predictor_records_nothing(models):
+    p = predictor(models)
+    assert p.live is None
+    assert len(p.run([request("a", 15)])) == 1  # and nothing else to look at
