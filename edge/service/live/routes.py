@@ -100,6 +100,7 @@ class LiveRoutes:
         self.view = None if state is None or images is None else (state, images)
         self.metrics = metrics
         self.allow_remote = allow_remote
+        self._warned: set[str] = set()
         self._files = {p.name: p for p in STATIC.iterdir() if p.name.endswith(tuple(_TYPES))}
 
     def __call__(self, request: Request) -> Reply | None:
@@ -129,7 +130,9 @@ class LiveRoutes:
             return None
         if not _is_loopback(request.client):
             self.metrics.live_refused.labels(reason="remote").inc()
-            log.warning("live view refused to %s (not loopback)", request.client)
+            if request.client not in self._warned and len(self._warned) < 256:
+                self._warned.add(request.client)  # once per address: a scanner cannot flood
+                log.warning("live view refused to %s (not loopback)", request.client)
             return json_reply(403, {"detail": _REMOTE}, HEADERS)
         if not is_local_host(request.host):
             self.metrics.live_refused.labels(reason="host").inc()

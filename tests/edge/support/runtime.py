@@ -62,11 +62,21 @@ class Edge:
         return self.runtime.metrics.registry.get_sample_value(name, labels) or 0.0
 
     def get(self, path: str) -> tuple[int, bytes]:
+        status, _, body = self.fetch(path)
+        return status, body
+
+    def fetch(
+        self, path: str, headers: dict[str, str] | None = None, base: str | None = None
+    ) -> tuple[int, dict[str, str], bytes]:
+        """(status, headers, body) of a GET on the edge's HTTP port (or ``base``)."""
+        request = urllib.request.Request(
+            (base or self.runtime.health.url) + path, headers=headers or {}
+        )
         try:
-            with urllib.request.urlopen(self.runtime.health.url + path, timeout=5) as resp:
-                return resp.status, resp.read()
+            with urllib.request.urlopen(request, timeout=10) as resp:
+                return resp.status, dict(resp.headers), resp.read()
         except urllib.error.HTTPError as exc:
-            return exc.code, exc.read()
+            return exc.code, dict(exc.headers), exc.read()
 
     def close(self) -> None:
         self.session.close()
