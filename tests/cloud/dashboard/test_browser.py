@@ -4,7 +4,8 @@ shows the API's error, a robot token stays inside its cell, sign-out works, and 
 loads nothing from anywhere but the cloud. Each view's screenshot is written to
 docs/dashboard/ and listed in docs/dashboard.md, so the docs show the current pages.
 
-Skipped where chromium or Playwright is missing, unless HRC_REQUIRE_CHROMIUM=1 (CI).
+Skipped where chromium or Playwright is missing, unless HRC_REQUIRE_CHROMIUM=1 (CI); the
+harness is ``tests/browser.py``.
 """
 
 from __future__ import annotations
@@ -14,7 +15,6 @@ import os
 import queue
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -23,33 +23,15 @@ from pathlib import Path
 import httpx
 import pytest
 
+from tests.browser import browsers, require_playwright, write_screenshots
+from tests.browser import screenshot as save_screenshot
 from tests.cloud.conftest import auth, prediction
 from tests.cloud.dashboard.conftest import ADMIN, EDGE, ROBOT_1, VIEWER, write_tokens
 
-CHROMIUM = "/usr/bin/chromium"
 REPO = Path(__file__).resolve().parents[3]
 SHOTS = REPO / "docs" / "dashboard"
 DOC = REPO / "docs" / "dashboard.md"
 STALE_AFTER = 1.5
-FLAGS = [
-    "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-    "--disable-background-networking", "--disable-component-update", "--disable-sync",
-]  # fmt: skip
-
-
-def _playwright():
-    required = os.environ.get("HRC_REQUIRE_CHROMIUM") == "1"
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        if required:
-            raise
-        pytest.skip("playwright is not installed (pip install -e '.[dev]')")
-    if not Path(CHROMIUM).exists():
-        if required:
-            pytest.fail(f"{CHROMIUM} missing (apt-get install -y chromium) and required")
-        pytest.skip(f"{CHROMIUM} missing (apt-get install -y chromium)")
-    return sync_playwright
 
 
 class CloudProcess:
@@ -134,7 +116,7 @@ class Feeder:
 
 @pytest.fixture(scope="module")
 def cloud(tmp_path_factory) -> Iterator[CloudProcess]:
-    _playwright()
+    require_playwright()
     process = CloudProcess(tmp_path_factory.mktemp("browser"))
     yield process
     process.stop()
@@ -142,53 +124,30 @@ def cloud(tmp_path_factory) -> Iterator[CloudProcess]:
 
 @pytest.fixture(scope="module")
 def playwright():
-    with _playwright()() as p:
+    with require_playwright()() as p:
         yield p
 
 
 @pytest.fixture
 def new_page(playwright, cloud) -> Iterator[Callable]:
-    """Open a fresh browser (its own --user-data-dir), signed in with a token through the
-    sign-in form. Any request to another origin fails the test: the page works offline."""
-    contexts, foreign = [], []
+    """Open a fresh browser, signed in with a token through the sign-in form. Any request to
+    another origin fails the test: the page works offline."""
+    with browsers(playwright, cloud.url) as open_browser:
 
-    def open_page(token: str | None):
-        context = playwright.chromium.launch_persistent_context(
-            tempfile.mkdtemp(prefix="hrc-chromium-"), executable_path=CHROMIUM, headless=True,
-            args=FLAGS, viewport={"width": 1100, "height": 760},
-        )  # fmt: skip
-        contexts.append(context)
+        def open_page(token: str | None):
+            page = open_browser()
+            if token is not None:
+                page.goto(cloud.url + "/dashboard/login")
+                page.fill("#token", token)
+                page.click("#signin-button")
+                page.wait_for_url(cloud.url + "/dashboard/")
+            return page
 
-        def route(r):
-            if r.request.url.startswith(cloud.url):
-                r.continue_()
-            else:
-                foreign.append(r.request.url)
-                r.abort()
-
-        context.route("**/*", route)
-        page = context.pages[0] if context.pages else context.new_page()
-        page.errors = []
-        page.on("pageerror", lambda exc: page.errors.append(str(exc)))
-        if token is not None:
-            page.goto(cloud.url + "/dashboard/login")
-            page.fill("#token", token)
-            page.click("#signin-button")
-            page.wait_for_url(cloud.url + "/dashboard/")
-        return page
-
-    yield open_page
-    for context in contexts:
-        pages = list(context.pages)
-        context.close()
-        for page in pages:
-            assert page.errors == [], page.errors
-    assert foreign == [], f"the page asked for something outside the cloud: {foreign}"
+        yield open_page
 
 
 def screenshot(page, name: str) -> None:
-    SHOTS.mkdir(parents=True, exist_ok=True)
-    page.screenshot(path=str(SHOTS / f"{name}.png"), full_page=True)
+    save_screenshot(page, SHOTS / f"{name}.png")
 
 
 def tile(page, cell: str):
@@ -348,9 +307,6 @@ def test_sign_in_sets_an_http_only_strict_cookie_and_sign_out_ends_the_session(c
 
 def test_zz_the_docs_list_every_screenshot_the_run_wrote():
     """Runs last in this module: rewrites the screenshots section of docs/dashboard.md."""
-    shots = sorted(SHOTS.glob("*.png")) if SHOTS.exists() else []
-    if not shots:
-        pytest.skip("no screenshots were written in this run")
     captions = {
         "overview": "Cells overview: cell-1 red after a danger instruction, cell-2 caution "
         "(its camera reports fail), assembly-4 configured but silent (no data: stop).",
@@ -363,12 +319,4 @@ def test_zz_the_docs_list_every_screenshot_the_run_wrote():
         "forbidden": "A robot token opening another cell: 403.",
         "sign-in": "Sign-in with a wrong token.",
     }
-    lines = [f"### {s.stem}\n\n{captions.get(s.stem, '')}\n\n![{s.stem}](dashboard/{s.name})\n"
-             for s in shots]  # fmt: skip
-    text = DOC.read_text(encoding="utf-8")
-    start, end = "<!-- screenshots: begin -->", "<!-- screenshots: end -->"
-    head, _, rest = text.partition(start)
-    _, _, tail = rest.partition(end)
-    DOC.write_text(f"{head}{start}\n\n" + "\n".join(lines) + f"\n{end}{tail}", encoding="utf-8")
-    for s in shots:
-        assert s.stat().st_size < 250_000, f"{s.name} is {s.stat().st_size} bytes; keep PNGs small"
+    write_screenshots(DOC, "screenshots", SHOTS, captions)
