@@ -78,16 +78,19 @@ def browsers(playwright, origin: str) -> Iterator[Callable]:
 
 
 def screenshot(page, path: Path) -> None:
+    """The whole page; PNG, or JPEG (quality 80) for a ``.jpg`` path: pages full of camera
+    pictures stay small that way."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    page.screenshot(path=str(path), full_page=True)
+    quality = {"quality": 80} if path.suffix == ".jpg" else {}
+    page.screenshot(path=str(path), full_page=True, **quality)
 
 
 def write_screenshots(doc: Path, section: str, shots: Path, captions: dict[str, str]) -> None:
     """Rewrite the part of ``doc`` between ``<!-- {section}: begin -->`` and ``<!-- {section}:
     end -->`` with the screenshots of ``captions`` (stem -> caption) found in ``shots``, so
-    the docs show the pages as this run saw them. Skips when the run wrote none."""
-    found = sorted(shots / f"{stem}.png" for stem in captions)
-    found = [s for s in found if s.exists()]
+    the docs show the pages as this run saw them (``.png`` or ``.jpg``). Skips when the run
+    wrote none."""
+    found = sorted(s for stem in captions for s in shots.glob(f"{stem}.*") if s.stem == stem)
     if not found:
         pytest.skip("no screenshots were written in this run")
     folder = shots.relative_to(doc.parent).as_posix()
@@ -102,4 +105,4 @@ def write_screenshots(doc: Path, section: str, shots: Path, captions: dict[str, 
     doc.write_text(f"{head}{start}\n\n" + "\n".join(lines) + f"\n{end}{tail}", encoding="utf-8")
     for s in found:
         size = s.stat().st_size
-        assert size < MAX_SHOT_BYTES, f"{s.name} is {size} bytes; keep PNGs small"
+        assert size < MAX_SHOT_BYTES, f"{s.name} is {size} bytes; keep screenshots small"

@@ -170,15 +170,16 @@ class EdgeRuntime:
         s = self.settings
         if self.live is None:
             return LiveRoutes(None, None, self.metrics)
+        images = LiveImages(self.ingest, self.live, self.metrics)
         state = LiveState(
             self.ingest,
             self.live,
             self.contact,
+            images,
             edge_id=s.edge_id,
             seconds=s.live_seconds,
             sample_rate_hz=s.telemetry_rate_hz,
         )
-        images = LiveImages(self.ingest, self.live, self.metrics)
         if s.live_allow_remote:
             log.warning("live view: other machines may open /live (live_allow_remote)")
         return LiveRoutes(state, images, self.metrics, allow_remote=s.live_allow_remote)

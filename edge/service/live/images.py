@@ -9,6 +9,11 @@
 - ``strip``: the N crops of the last tick side by side, oldest first (Algorithm 1's picks).
 - ``safety``: the safety model's clip of the last tick, its frames side by side.
 
+A frame the state named stays reachable by its seq for the next few refreshes
+(``remember``, up to ``REMEMBERED`` per camera), so the picture a viewer asks for is the
+frame the state described even when the camera's history (8 frames for the tiny networks,
+a quarter of a second) has moved on meanwhile.
+
 Each picture is made once per version (frame seq or tick) and kept in a small in-memory
 cache, so that several viewers and refreshes cost one encoding; the cache holds one entry
 per camera and kind, at most ``cache_bytes`` in all (oldest out first). At most ``renders``
@@ -45,6 +50,8 @@ __all__ = [
 #: Frames wider than twice this are decoded at 1/2, 1/4 or 1/8, down to at least this width.
 DISPLAY_WIDTH = 640
 KINDS = ("frame", "crop", "strip", "safety")
+#: Frames per camera kept for the state's picture requests (references, not copies).
+REMEMBERED = 4
 _QUALITY = 85
 _GAP = 2  # pixels between the pictures of a strip
 
@@ -118,16 +125,34 @@ class LiveImages:
             collections.OrderedDict()
         )
         self._lock = threading.Lock()
+        self._named: dict[tuple[str, str], collections.OrderedDict[int, LatestFrame]] = {}
+
+    def remember(self, latest: LatestFrame) -> None:
+        """Keep a frame the state names, so that its picture can be made when asked for."""
+        with self._lock:
+            named = self._named.setdefault((latest.cell, latest.camera), collections.OrderedDict())
+            named[latest.frame.seq] = latest
+            named.move_to_end(latest.frame.seq)
+            while len(named) > REMEMBERED:
+                named.popitem(last=False)
+
+    def _frame_of(self, cell: str, camera: str, seq: int | None) -> LatestFrame | None:
+        if seq is not None:
+            with self._lock:
+                named = self._named.get((cell, camera), {}).get(seq)
+            if named is not None:
+                return named
+        return self.ingest.frame_of(cell, camera, seq)
 
     def picture(
         self, kind: str, cell: str, camera: str, version: int | None = None
     ) -> bytes | None:
         """The JPEG of ``kind`` for a camera, None when there is nothing to show (no frame
         yet, no tick yet, or a tick whose models did not run). A ``frame`` is the one of seq
-        ``version`` while the history holds it (the state named it), else the newest.
+        ``version`` while it is remembered or in the history, else the newest.
         Raises ``LiveBusy`` and, for a frame that cannot be decoded, ``WireError``."""
         if kind == "frame":
-            latest = self.ingest.frame_of(cell, camera, version)
+            latest = self._frame_of(cell, camera, version)
             if latest is None:
                 return None
             return self._cached(kind, cell, camera, latest.frame.seq, lambda: _frame(latest))

@@ -22,7 +22,7 @@ import numpy as np
 from edge.pipeline.contact import ContactMonitor
 from edge.pipeline.ingest import Ingest, LatestFrame
 from edge.pipeline.live import ContactDecision, LiveCapture, TickView
-from edge.service.live.images import display_geometry, display_skeletons
+from edge.service.live.images import LiveImages, display_geometry, display_skeletons
 from shared.vocab import Action, ContactType, SafetyState
 
 __all__ = ["LiveState"]
@@ -54,6 +54,7 @@ class LiveState:
         ingest: Ingest,
         capture: LiveCapture,
         contact: ContactMonitor | None,
+        images: LiveImages,
         *,
         edge_id: str,
         seconds: float = 5.0,
@@ -64,6 +65,7 @@ class LiveState:
         self.ingest = ingest
         self.capture = capture
         self.contact = contact
+        self.images = images
         self.edge_id = edge_id
         self.seconds = seconds
         self.samples = max(1, round(seconds * sample_rate_hz))
@@ -97,6 +99,7 @@ class LiveState:
     # --- cameras ----------------------------------------------------------------------------
     def _frame(self, latest: LatestFrame, now: float) -> dict[str, Any]:
         entry = latest.frame
+        self.images.remember(latest)  # the picture this names can be made when asked for
         width, height = entry.rgb.width, entry.rgb.height
         _, dw, dh = display_geometry(width, height)
         skeletons = display_skeletons(latest)

@@ -118,14 +118,26 @@ def test_the_frame_is_drawn_with_its_skeleton_at_the_joints_the_state_names(live
     pixels = jpeg(body)
     assert pixels.shape[:2] == (f["display"][1], f["display"][0])
     (joints,) = f["skeletons"]
-    red = [
-        pixels[round(y), round(x)]
-        for x, y in (j for j in joints if j is not None)
-        if 0 <= round(x) < pixels.shape[1] and 0 <= round(y) < pixels.shape[0]
-    ]
+    assert sum(j is not None for j in joints) == 25
     # the test frame is grey 90 everywhere: red is the joints the edge drew
-    reddish = [p for p in red if p[0] > 140 and p[1] < 110 and p[2] < 110]
-    assert len(red) > 10 and len(reddish) >= 0.8 * len(red)
+    assert _red_at(pixels, joints) >= 0.8
+
+
+def _red_at(pixels: np.ndarray, joints: list) -> float:
+    """The share of the joints (display pixels) where the picture is red (a drawn joint)."""
+    at = [pixels[round(y), round(x)] for x, y in (j for j in joints if j is not None)]
+    return sum(1 for p in at if p[0] > 140 and p[1] < 110 and p[2] < 110) / max(1, len(at))
+
+
+def test_the_frame_the_state_named_is_drawn_even_after_the_history_moved_on(live):
+    live.tick(0)
+    named = state(live)["cameras"][0]["frame"]
+    history = live.runtime.ingest.rgb_history
+    for k in range(1, history // 15 + 2):  # the named frame falls out of the history
+        live.tick(15 * k)
+    assert live.runtime.ingest.frame_of("cell-1", "cam-1", named["seq"]).frame.seq != named["seq"]
+    pixels = jpeg(live.fetch(named["image"])[2])
+    assert _red_at(pixels, named["skeletons"][0]) >= 0.8  # frame 14's joints, not the newest's
 
 
 def test_crop_strip_and_safety_pictures_are_what_the_models_got(live):

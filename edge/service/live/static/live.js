@@ -40,12 +40,26 @@
   const ago = (s) => (typeof s === "number" ? (s < 10 ? s.toFixed(1) : Math.round(s)) + " s ago" : "never");
 
   // An <img> shows the picture the state names; a failed load is retried at the next refresh.
-  function show(img, url, onShown) {
+  // What a picture shows (``about``: its frame's seq and skeletons) is kept by its URL and
+  // attached when that very picture has loaded (img.currentSrc), as a newer one may have been
+  // asked for meanwhile.
+  function show(img, url, about) {
     img.hidden = !url;
     if (!url || img.dataset.want === url) return;
     img.dataset.want = url;
-    img.onload = () => { img.dataset.shown = url; if (onShown) onShown(img); };
-    img.onerror = () => { delete img.dataset.want; };
+    if (!img.about) {
+      img.about = new Map();
+      img.onload = () => {
+        img.dataset.shown = img.currentSrc;
+        const shown = img.about.get(img.currentSrc);
+        if (shown) { img.dataset.seq = String(shown.seq); img.liveSkeletons = shown.skeletons; }
+      };
+      img.onerror = () => { delete img.dataset.want; };
+    }
+    if (about) {
+      img.about.set(new URL(url, location.href).href, about);
+      while (img.about.size > 8) img.about.delete(img.about.keys().next().value);
+    }
     img.src = url;
   }
 
@@ -120,8 +134,7 @@
       p.meta.textContent = `frame #${f.seq}, ${ago(f.age_s)}, ${f.size[0]}x${f.size[1]} ${f.encoding}, ` +
         `${f.bodies} ${f.bodies === 1 ? "body" : "bodies"}${f.calibrated ? ", calibrated" : ""}`;
       p.frameCaption.textContent = `newest frame, ${f.skeletons.length} skeleton(s) drawn by the edge`;
-      const skeletons = f.skeletons, seq = f.seq;
-      show(p.frame, f.image, (img) => { img.dataset.seq = String(seq); img.liveSkeletons = skeletons; });
+      show(p.frame, f.image, { seq: f.seq, skeletons: f.skeletons });
     }
     if (!t) {
       p.algorithm.textContent = "no tick yet";
