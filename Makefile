@@ -24,8 +24,9 @@ $(VENV)/.stamp-test: pyproject.toml $(LOCK) | $(PY)
 	touch $@
 
 # The demo builds its models on first run, so it needs torch: the same locked environment.
+# `make demo LIVE=1` also turns on the edge's live view (hrc demo --live).
 demo: $(VENV)/.stamp-test
-	$(HRC) demo
+	$(HRC) demo $(if $(LIVE),--live)
 
 # The dashboard's browser tests drive Debian's chromium; they skip where it is missing
 # (CI sets HRC_REQUIRE_CHROMIUM=1, so there they fail instead).

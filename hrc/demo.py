@@ -1,7 +1,8 @@
 """``hrc demo``: the whole system on one machine, as real processes, in one command.
 
     hrc cloud --dev            decision service, SQLite under var/demo/
-    hrc edge                   the edge, models from var/demo/models (built on first run)
+    hrc edge                   the edge, models from var/demo/models (built on first run);
+                               with --live its live view at /live (docs/live.md)
     hrc sim synthetic          a synthetic cell: two cameras and a robot (200 Hz telemetry)
     hrc sim ntu                the real NTU RGB+D clip (../shared/data/ntu) as a third camera
     robot client (this process) long-polls the cell's instruction and prints each one
@@ -56,6 +57,7 @@ class DemoOptions:
     duration: float | None = None
     ntu: Path | None = field(default_factory=lambda: recordings_dir() / NTU_SKELETON)
     rebuild_models: bool = False
+    live: bool = False
     stride: int = 15
     start_timeout: float = 120.0
     python: str = sys.executable
@@ -182,6 +184,7 @@ def run_demo(options: DemoOptions, out: TextIO | None = None) -> int:
             "HRC_CLOUD_DEV_TOKEN": token,
             "HRC_DATABASE_URL": f"sqlite:///{(var / 'cloud.db').resolve()}",
             "HRC_CLOUD_TOKEN": token,  # the edge's; the dev token is an admin token
+            "HRC_LIVE": "true" if options.live else "false",  # the demo decides, not the shell
             "PYTHONUNBUFFERED": "1",
         }
     )
@@ -211,6 +214,7 @@ def run_demo(options: DemoOptions, out: TextIO | None = None) -> int:
             ],
         )  # fmt: skip
         edge_http = edge.wait_for("HRC_EDGE_HTTP", options.start_timeout)
+        live = edge.wait_for("HRC_EDGE_LIVE", options.start_timeout) if options.live else None
         start(
             "synthetic",
             [*hrc, "sim", "synthetic", "--cell", CELL, "--camera", "cam", "--cameras", "2",
@@ -230,6 +234,10 @@ def run_demo(options: DemoOptions, out: TextIO | None = None) -> int:
         _banner(out, cloud_url, edge_http, endpoint, cameras, described, untrained, var)
         # the fragment is read by the sign-in page and never sent to a server
         _say(out, f"hrc demo: dashboard {cloud_url}/dashboard/login#token={token}")
+        if live is not None:
+            _say(out, f"hrc demo: live view {live}   (what the edge sees; this machine only)")
+        else:
+            _say(out, "hrc demo: live view off (hrc demo --live, or make demo LIVE=1)")
         ok = _follow(cloud_url, token, options, stop, out)
     except KeyboardInterrupt:
         ok = True  # Ctrl-C is the normal way out

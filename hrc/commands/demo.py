@@ -27,6 +27,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--stride", type=int, help="frames between ticks per camera (default 15)")
     p.add_argument("--ntu", type=Path, help="NTU .skeleton file (default: ../shared/data/ntu)")
     p.add_argument(
+        "--live",
+        action="store_true",
+        default=None,
+        help="turn on the edge's live view (/live: frames, skeletons, crops, telemetry) and "
+        "print its address",
+    )
+    p.add_argument(
         "--duration", type=float, help="stop after S seconds; exit 0 if instructions flowed"
     )
     p.set_defaults(func=_run)

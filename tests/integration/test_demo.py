@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 
@@ -11,18 +12,20 @@ from tests.integration.conftest import HRC, clean_env
 
 
 @pytest.mark.slow
-def test_the_demo_runs_prints_instructions_and_exits_cleanly(tiny_models, tmp_path):
+def test_the_demo_runs_prints_instructions_and_its_links_and_exits_cleanly(tiny_models, tmp_path):
     var = tmp_path / "var"
     shutil.copytree(tiny_models, var / "models")  # skip the first-run build (tested by export)
     result = subprocess.run(
         [*HRC, "demo", "--var", str(var), "--cloud-port", "0", "--zenoh-port", "0",
-         "--edge-http-port", "0", "--duration", "20"],
+         "--edge-http-port", "0", "--duration", "20", "--live"],
         env=clean_env(), capture_output=True, text=True, timeout=240,
     )  # fmt: skip
     out = result.stdout
     assert result.returncode == 0, out + result.stderr
     assert "UNTRAINED MODELS: fusion, safety, contact" in out
     assert "ntu (real NTU RGB+D clip S001C001P001R001A001)" in out
+    assert "hrc demo: dashboard http://127.0.0.1:" in out
+    assert re.search(r"hrc demo: live view http://127\.0\.0\.1:\d+/live/ ", out), out
     lines = [line for line in out.splitlines() if " cell-1 #" in line]
     assert any("cam-0=" in line and "ntu=" in line for line in lines), out
     for name in ("ntu", "synthetic", "edge", "cloud"):
