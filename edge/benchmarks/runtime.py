@@ -42,7 +42,7 @@ from edge.sources.recordings import NTU_VIDEO, recordings_dir
 from shared.messages import Prediction
 from shared.wire import Body
 
-__all__ = ["main"]
+__all__ = ["bench_body", "main", "scene_frames"]
 
 
 def _stats(samples: list[float]) -> dict[str, float]:
@@ -54,7 +54,8 @@ def _stats(samples: list[float]) -> dict[str, float]:
     }
 
 
-def _body(seq: int, width: int, height: int) -> Body:
+def bench_body(seq: int, width: int, height: int) -> Body:
+    """A tracked body of random joints in front of the camera, its pixels in the frame."""
     rng = np.random.default_rng(seq)
     joints = rng.normal(0.0, 0.25, (25, 3)).astype(np.float32)
     joints[:, 2] += 3.0
@@ -99,7 +100,7 @@ def bench_tick(
     width, height = size
     n, ns = models.shapes.fusion.frames, models.shapes.fusion.skeleton_frames
     stride = stride or n
-    images = [encode_rgb(frame, quality=90) for frame in _scene_frames(width, height)]
+    images = [encode_rgb(frame, quality=90) for frame in scene_frames(width, height)]
     predictor = Predictor(models, contact=None, metrics=EdgeMetrics(), edge_id="bench", boot=1)
     keep_rgb, keep_skel = history_needed(n), history_needed(ns)
     histories = {c: ([], []) for c in range(cameras)}
@@ -108,7 +109,7 @@ def bench_tick(
     for t in range(ticks + 2):
         for rgb, skel in histories.values():
             for _ in range(stride):
-                body = _body(seq, width, height)
+                body = bench_body(seq, width, height)
                 rgb.append(FrameEntry(seq, 1e9 + seq / 30, images[seq % 4], (body,), None))
                 skel.append((body,))
                 seq += 1
@@ -124,7 +125,7 @@ def bench_tick(
     return _stats(times)
 
 
-def _scene_frames(width: int, height: int, count: int = 4) -> list[np.ndarray]:
+def scene_frames(width: int, height: int, count: int = 4) -> list[np.ndarray]:
     """Real frames of the NTU clip (resized to width x height) when the data is there, else
     a smooth synthetic scene; JPEG cost depends on content, so not noise."""
     video = recordings_dir() / NTU_VIDEO

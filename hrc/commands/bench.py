@@ -13,6 +13,7 @@ TARGETS = {
     "cloud": "cloud.bench",
     "dashboard": "cloud.dashboard.bench",
     "edge": "edge.benchmarks.runtime",
+    "live": "edge.benchmarks.live",
     "models": "edge.train.bench",
     "preprocess": "edge.benchmarks.preprocess",
 }
