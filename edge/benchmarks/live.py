@@ -142,13 +142,14 @@ def run_live_bench(
                 }
             )
     result = _summary(phases, cameras=cameras, size=size, refresh_s=refresh_s)
-    result["pictures_made"] = {
-        kind: int(
-            metrics.registry.get_sample_value("hrc_edge_live_render_seconds_count", {"kind": kind})
-            or 0
-        )
-        for kind in ("frame", "crop", "strip", "safety")
-    }
+    made, mean_ms = {}, {}
+    for kind in ("frame", "crop", "strip", "safety"):
+        sample = metrics.registry.get_sample_value
+        count = sample("hrc_edge_live_render_seconds_count", {"kind": kind}) or 0
+        made[kind] = int(count)
+        total = sample("hrc_edge_live_render_seconds_sum", {"kind": kind}) or 0.0
+        mean_ms[kind] = round(1000 * total / count, 2) if count else None
+    result["pictures_made"], result["picture_mean_ms"] = made, mean_ms
     return result
 
 
@@ -231,8 +232,11 @@ def main(argv: list[str]) -> int:
         + f"; {args.ticks} ticks per phase, {args.rounds} x (off on viewer viewer on off); "
         f"viewer every {args.refresh} s"
     )
-    made = ", ".join(f"{n} {kind}" for kind, n in result["pictures_made"].items())
-    print(f"the viewer had these pictures made: {made}")
+    made = ", ".join(
+        f"{n} {kind} ({result['picture_mean_ms'][kind]} ms each)"
+        for kind, n in result["pictures_made"].items()
+    )
+    print(f"the viewer had these pictures made (decode, draw, encode): {made}")
     print("phase medians (ms): " + "  ".join(
         f"{p['condition']} {p['median_ms']:.1f}" for p in result["phases"]))  # fmt: skip
     header = (f"{'condition':9} {'median ms':>10} {'p90 ms':>8} {'mean ms':>8} {'x off':>6} "
