@@ -1,7 +1,7 @@
 """``hrc tokens new``: add a bearer token to the cloud's tokens file (docs/deploy.md).
 
-    hrc tokens new --role edge --cell cell-1 --name edge-1 --file secrets/tokens.json \\
-        > secrets/edge-1.token
+    hrc tokens new --role edge --cell cell-1 --name edge-1 --edge-id edge-1 \\
+        --file secrets/tokens.json > secrets/edge-1.token
 
 The clear token is printed once on stdout (nothing else goes there, so it can be redirected
 into the edge's secret file); its ``sha256:`` digest is what the tokens file keeps.
@@ -28,7 +28,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     new.add_argument("--cell", action="append", dest="cells", metavar="CELL",
                      help="a cell the token may use (repeat; robot tokens need one)")  # fmt: skip
     new.add_argument("--name", help="a name for logs and audit (unique in the file)")
-    # Each further TokenEntry field is one more option here, e.g. --edge-id.
+    new.add_argument("--edge-id", dest="edge_id", metavar="EDGE_ID",
+                     help="edge tokens: the only edge_id its predictions may carry (a token "
+                     "bound to its sender)")  # fmt: skip
+    # Each further TokenEntry field is one more option here, named like the field.
     new.set_defaults(func=_new)
 
 
@@ -45,8 +48,9 @@ def _new(args: argparse.Namespace) -> int:
     token = new_token(args.file, **fields)
     print(token, flush=True)
     cells = ", ".join(args.cells or []) or "every cell"
+    bound = f", edge id {args.edge_id}" if args.edge_id else ""
     print(
-        f"hrc tokens: added a token with role {args.role} ({cells}) to {args.file}; "
+        f"hrc tokens: added a token with role {args.role} ({cells}{bound}) to {args.file}; "
         "the token above is shown only now",
         file=sys.stderr,
     )

@@ -37,6 +37,25 @@ def test_new_token_is_printed_once_and_only_its_sha256_digest_is_written(tmp_pat
     assert principal.role is Role.EDGE and principal.cells == frozenset({"cell-1"})
 
 
+def test_an_edge_token_made_with_edge_id_is_bound_to_that_edge(tmp_path, capsys):
+    path = tmp_path / "tokens.json"
+    assert main(["tokens", "new", "--file", str(path), "--role", "edge", "--cell", "cell-1",
+                 "--name", "edge-1", "--edge-id", "edge-1"]) == 0  # fmt: skip
+    token = capsys.readouterr().out.strip()
+    assert json.loads(path.read_text())["tokens"][0]["edge_id"] == "edge-1"
+    principal = TokenTable.from_file(path).authenticate(token)
+    assert principal.edge_id == "edge-1"
+
+
+def test_an_edge_id_on_a_token_that_is_not_an_edge_token_is_refused(tmp_path, capsys):
+    path = tmp_path / "tokens.json"
+    assert main(["tokens", "new", "--file", str(path), "--role", "robot", "--cell", "cell-1",
+                 "--edge-id", "edge-1"]) == 1  # fmt: skip
+    out, err = capsys.readouterr()
+    assert out == "" and "only an edge token may name an edge_id" in err
+    assert not path.exists()
+
+
 def test_the_tokens_file_is_readable_by_the_service_user(tmp_path):
     path = tmp_path / "tokens.json"
     new_token(path, role="admin")
