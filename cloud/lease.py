@@ -10,8 +10,9 @@
   soon as its connection drops; a keeper thread checks the connection every
   ``check_interval`` (a lost connection loses every cell at once: the engine then answers
   them with ``not_owner`` stops) and retries the cells it wants but does not own every
-  ``retry_interval``, which is how a cell is taken over. Both are fractions of
-  ``stale_after`` (docs/cloud.md, "One engine per cell", has the scale-out design).
+  ``retry_interval`` (all of them in one query), which is how a cell is taken over. Both are
+  fractions of ``stale_after``, a quarter and an eighth (docs/cloud.md, "One engine per cell",
+  has the scale-out design).
 
 Every claim takes a new owner epoch for the cell (``cloud.records.bump_epochs``): the high
 bits of its seq. An engine never answers a cell it does not own with anything but a stop.
@@ -242,12 +243,13 @@ class AdvisoryLease(Lease):
             try:
                 if new and self._conn is None:
                     self._connect()
-                for cell in new:
+                if new:  # one round trip for every cell (the keeper retries them often)
+                    keys = [lock_key(c) for c in new]
                     got = self._conn.execute(
-                        text("SELECT pg_try_advisory_lock(:k)"), {"k": lock_key(cell)}
-                    ).scalar_one()
-                    if got:
-                        granted.append(cell)
+                        text("SELECT pg_try_advisory_lock(k) FROM unnest(CAST(:ks AS bigint[]))"
+                             " WITH ORDINALITY AS t(k, n) ORDER BY n"), {"ks": keys}
+                    ).scalars().all()  # fmt: skip
+                    granted = [c for c, ok in zip(new, got, strict=True) if ok]
                 if granted:
                     self._claims.update(records.bump_epochs(self.store, granted, self.owner))
             except (SQLAlchemyError, StoreError) as exc:
@@ -297,6 +299,7 @@ class AdvisoryLease(Lease):
                             log.error("lease: %s", exc)
                             got = {}
                         if got:
+                            log.warning("lease: took over %d cells: %s", len(got), sorted(got))
                             on_gained(got)
                 self._stop.wait(self.check_interval)
 
@@ -314,7 +317,7 @@ def open_lease(
         lease: Lease = FileLease(store, lock or FileLock.for_url(str(store.engine.url)), owner)
     elif store.dialect == "postgresql":
         lease = AdvisoryLease(
-            store, owner, check_interval=stale_after / 4, retry_interval=stale_after / 2
+            store, owner, check_interval=stale_after / 4, retry_interval=stale_after / 8
         )
     else:
         raise ConfigError(

@@ -87,11 +87,20 @@ def _holder_of(url: str, cell: str) -> list[int]:
 
 
 def _kill_backends(url: str, pids: list[int]) -> None:
+    """Terminate the sessions and wait until they are gone (termination is a signal: the
+    session, and its locks, end a moment after pg_terminate_backend returns)."""
     store = Store(url)
     try:
-        with store.engine.connect() as conn:
+        # (autocommit: pg_stat_activity is a snapshot per transaction)
+        with store.engine.connect().execution_options(isolation_level="AUTOCOMMIT") as conn:
             for pid in pids:
                 conn.execute(text("SELECT pg_terminate_backend(:p)"), {"p": pid})
+
+            def gone() -> bool:
+                q = text("SELECT count(*) FROM pg_stat_activity WHERE pid = ANY(:p)")
+                return conn.execute(q, {"p": list(pids)}).scalar_one() == 0
+
+            wait_until(gone, timeout=10, what="the terminated sessions gone")
     finally:
         store.close()
 
