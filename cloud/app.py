@@ -29,9 +29,11 @@ from cloud.dashboard import Dashboard, include_dashboard
 from cloud.deps import Services
 from cloud.engine import Engine
 from cloud.errors import ConfigError, ConflictError, NotOwnerError, OverloadedError, StoreError
+from cloud.forward import Forwarder, register_replica
 from cloud.hub import Hub
 from cloud.lease import FileLock, open_lease
 from cloud.metrics import Metrics
+from cloud.relay import Relay
 from cloud.settings import Settings, get_settings
 from cloud.store import Store
 from shared.messages import API_VERSION, MAX_BATCH
@@ -96,23 +98,37 @@ def create_app(
         hub = Hub(settings.stale_after, max_waiters=settings.max_waiters)
         loop = asyncio.get_running_loop()
 
+        relay: Relay | None = None
+
         def publish(instructions):
             loop.call_soon_threadsafe(hub.publish, instructions)
+            if relay is not None:
+                relay.send(instructions)
 
-        engine, lease = None, None
+        engine, lease, forwarder = None, None, None
         try:
             lease = open_lease(store, settings.stale_after, lock=file_lock)
             store.create_schema()
             engine = Engine(store, settings, cells, metrics, publish, lease=lease)
+            if store.dialect == "postgresql":  # replicas: one database, any number of them
+                relay, forwarder = _replicas(store, settings, metrics, lease.owner, engine, hub)
             hub.publish(engine.start())
+            if relay is not None:
+                relay.start()
             clocks = EdgeClocks()
-            app.state.services = Services(settings, tokens, metrics, store, engine, hub, clocks)
+            app.state.services = Services(
+                settings, tokens, metrics, store, engine, hub, clocks, forwarder
+            )
             dashboard.start(app.state.services)
             if on_ready is not None:
                 on_ready()
             yield
         finally:
             hub.close()
+            if relay is not None:
+                relay.close()
+            if forwarder is not None:
+                await forwarder.aclose()
             if engine is not None:
                 engine.stop()
             elif lease is not None:
@@ -136,6 +152,25 @@ def create_app(
     _install_handlers(app, metrics)
     app.add_middleware(WriteDeadline, timeout=settings.write_timeout, metrics=metrics)
     return app
+
+
+def _replicas(store, settings, metrics, owner, engine, hub) -> tuple[Relay, Forwarder]:
+    """The relay (instructions between replicas) and the forwarder (predictions to their
+    cells' owners) of a replica on PostgreSQL; it registers where it takes requests."""
+    loop = asyncio.get_running_loop()
+
+    def heard(instructions) -> None:  # (the relay's listener thread)
+        loop.call_soon_threadsafe(hub.publish_foreign, instructions)
+        engine.want({i.cell_id for i in instructions})
+
+    relay = Relay(store, owner, metrics, heard, engine.reload_versions, settings.stale_after)
+    engine.on_versions_stored = relay.versions_changed
+    engine.problems.append(lambda: relay.problem)
+    if settings.advertise_url is not None:
+        register_replica(store, owner, settings.advertise_url)
+    forwarder = Forwarder(store, owner, metrics, settings.ingest_timeout,
+                          settings.replica_ca_file, settings.replica_tls_name)  # fmt: skip
+    return relay, forwarder
 
 
 class _ClientStalled(Exception):

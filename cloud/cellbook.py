@@ -137,6 +137,11 @@ class CellBook:
         self.contested -= set(taken)
         self.emit(self.take(taken))
 
+    def want(self, cells: set[str]) -> None:
+        """Cells another engine decides (heard from the replica relay): contested here, so
+        the lease keeper retries them; no stop is published (the hub shows the owner's)."""
+        self.contested |= {c for c in cells if c not in self.states and not self._lease.owns(c)}
+
     def contest(self, cells: set[str]) -> None:
         """These cells are (now) another engine's: forget them, answer them with stops."""
         if not cells:

@@ -19,6 +19,7 @@ from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from cloud.auth import Principal, Role, TokenTable
 from cloud.clock import EdgeClocks
 from cloud.engine import Engine
+from cloud.forward import Forwarder
 from cloud.hub import Hub
 from cloud.metrics import Metrics
 from cloud.settings import Settings
@@ -51,6 +52,8 @@ class Services:
     engine: Engine
     hub: Hub
     clocks: EdgeClocks
+    #: replicas (PostgreSQL): sends predictions of other replicas' cells on to them
+    forwarder: Forwarder | None = None
 
 
 async def get_services(request: Request) -> Services:

@@ -62,6 +62,13 @@ class _Done:
 class _Lease:
     lost: set[str] = field(default_factory=set)
     gained: dict[str, int] = field(default_factory=dict)
+    wanted: set[str] = field(default_factory=set)  # cells another replica was heard deciding
+
+
+@dataclass
+class _Reload:
+    rules: RuleTable
+    planner: Planner
 
 
 _STOP = object()
@@ -104,6 +111,11 @@ class Engine:
         self.write_error: str | None = None  # the last batch failed (why, for the log)
         self.rules: RuleTable = RuleTable(1, PAPER_RULES)
         self.planner: Planner = Planner.trained(1, TABLE_V)
+        #: more reasons not to be ready (e.g. the replica relay's), each None when fine
+        self.problems: list[Callable[[], str | None]] = []
+        #: called (engine thread, must not block) after a new rules or planner version was
+        #: stored here: the replica relay tells the other replicas
+        self.on_versions_stored: Callable[[], None] | None = None
         metrics.queue_depth.set_function(lambda: self._pending)
         metrics.cells.set_function(lambda: len(self.book.states) if self.book else 0)
         metrics.cells_not_owned.set_function(lambda: len(self.book.contested) if self.book else 0)
@@ -164,7 +176,7 @@ class Engine:
             return "database writes are stalled"
         if self.write_error is not None:
             return "database writes are failing"
-        return None
+        return next((p for check in self.problems if (p := check())), None)
 
     # ---- submitting (any thread) ---------------------------------------------------------
 
@@ -222,6 +234,19 @@ class Engine:
     def _on_gained(self, epochs: dict[str, int]) -> None:
         self._queue.put(_Lease(gained=dict(epochs)))
 
+    # ---- other replicas (the replica relay's thread) ---------------------------------------
+
+    def want(self, cells: set[str]) -> None:
+        """Cells another replica decides: wanted here, so the lease keeper takes each one
+        over when its owner goes."""
+        self._queue.put(_Lease(wanted=set(cells)))
+
+    def reload_versions(self) -> None:
+        """Another replica stored a rules or planner version: read it (this thread) and
+        decide with it (the engine thread) if it is newer."""
+        rules, planner = load_versions(self._store)
+        self._queue.put(_Reload(rules, planner))
+
     # ---- the thread ------------------------------------------------------------------------
 
     def _run(self) -> None:
@@ -235,6 +260,9 @@ class Engine:
                 elif isinstance(msg, _Lease):
                     self.book.contest(msg.lost)
                     self.book.gained(msg.gained)
+                    self.book.want(msg.wanted)
+                elif isinstance(msg, _Reload):
+                    self._reload(msg)
                 else:
                     self._receive(msg)
             try:
@@ -361,6 +389,8 @@ class Engine:
             elif isinstance(job, Control):
                 self.rules, self.planner = job.commit(self.rules, self.planner)
                 rederive_all = True
+                if self.on_versions_stored is not None:
+                    self.on_versions_stored()
             elif isinstance(job, Ack) and job.cell_id in self.book.states:
                 self.book.states[job.cell_id].latched_seq = None
                 self._owed.latches.pop(job.cell_id, None)  # the ack deleted the row
@@ -379,6 +409,17 @@ class Engine:
                 self._resolve(job, self.current(job.cell_id))
 
     # ---- helpers (engine thread only) -----------------------------------------------------
+
+    def _reload(self, msg: _Reload) -> None:
+        newer = False
+        if msg.rules.version > self.rules.version:
+            self.rules, newer = msg.rules, True
+        if msg.planner.version > self.planner.version:
+            self.planner, newer = msg.planner, True
+        if newer:
+            now = self._clock()
+            states = self.book.states
+            self.book.emit([i for c in sorted(states) if (i := self.book.rederive(states[c], now))])
 
     def _resolve(self, job, result=None, exc: Exception | None = None) -> None:
         try:

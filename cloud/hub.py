@@ -4,7 +4,11 @@ The engine thread hands every change to ``publish`` through ``loop.call_soon_thr
 before it resolves the futures of the requests that caused it, so a client that got its POST
 reply reads the instruction that reply named (or a newer one). A ``not_owner`` stop marks a
 cell another engine owns: it is then read as a fresh ``not_owner`` stop (seq 0) until this
-engine publishes the cell again. At most ``max_waiters`` long-polls and streams wait at once.
+engine publishes the cell again, or another replica's instruction for it arrives
+(``publish_foreign``, from ``cloud.relay``): that one is shown until its ``valid_until``,
+and after it, with nothing newer heard, a ``not_owner`` stop again. Per cell the highest
+seq wins, whoever issued it, so a robot sees seq only grow on any replica. At most
+``max_waiters`` long-polls and streams wait at once.
 """
 
 from __future__ import annotations
@@ -41,6 +45,8 @@ class Hub:
         self._clock = clock
         self._current: dict[str, Instruction] = {}
         self._not_owned: set[str] = set()
+        self._foreign: set[str] = set()  # cells whose current instruction another replica issued
+        self._expiry: dict[str, asyncio.TimerHandle] = {}  # wakes waiters at a foreign deadline
         self._events: dict[str, asyncio.Event] = {}
         self._waiting: dict[str, int] = {}
         self._listeners: list[Callable[[list[Instruction]], None]] = []
@@ -55,6 +61,9 @@ class Hub:
         for event in self._events.values():
             event.set()
         self._events.clear()
+        for handle in self._expiry.values():
+            handle.cancel()
+        self._expiry.clear()
 
     def add_listener(self, listener: Callable[[list[Instruction]], None]) -> None:
         """Call ``listener`` (on the event loop, must not block) with every published batch
@@ -66,21 +75,59 @@ class Hub:
         return list(self._current.values())
 
     def publish(self, instructions: list[Instruction]) -> None:
+        """This engine's instructions (a ``not_owner`` stop: it does not own the cell)."""
         current = []
         for inst in instructions:
             cell = inst.cell_id
             old = self._current.get(cell)
             if inst.basis.reason is Reason.NOT_OWNER:
                 self._not_owned.add(cell)
-                self._current.pop(cell, None)
+                if cell not in self._foreign:
+                    self._current.pop(cell, None)
                 current.append(inst)
-            elif old is None or cell in self._not_owned or inst.seq > old.seq:
+            elif old is None or inst.seq > old.seq:
                 self._not_owned.discard(cell)
-                self._current[cell] = inst
+                self._take(inst, foreign=False)
                 current.append(inst)
-            event = self._events.pop(cell, None)
-            if event is not None:
-                event.set()
+            self._wake(cell)
+        self._tell(current)
+
+    def publish_foreign(self, instructions: list[Instruction]) -> None:
+        """Other replicas' instructions: each becomes current if its seq is the cell's highest
+        (a late or repeated one changes nothing)."""
+        current = []
+        for inst in instructions:
+            old = self._current.get(inst.cell_id)
+            if old is None or inst.seq > old.seq:
+                self._take(inst, foreign=True)
+                current.append(inst)
+                self._wake(inst.cell_id)
+        self._tell(current)
+
+    def _take(self, inst: Instruction, foreign: bool) -> None:
+        cell = inst.cell_id
+        self._current[cell] = inst
+        handle = self._expiry.pop(cell, None)
+        if handle is not None:
+            handle.cancel()
+        if not foreign:
+            self._foreign.discard(cell)
+            return
+        self._foreign.add(cell)
+        # Streams and long-polls re-read the cell when its deadline passes unrenewed.
+        delay = max(0.0, inst.valid_until.timestamp() - self._clock())
+        self._expiry[cell] = asyncio.get_running_loop().call_later(delay, self._expired, cell)
+
+    def _expired(self, cell: str) -> None:
+        self._expiry.pop(cell, None)
+        self._wake(cell)
+
+    def _wake(self, cell: str) -> None:
+        event = self._events.pop(cell, None)
+        if event is not None:
+            event.set()
+
+    def _tell(self, current: list[Instruction]) -> None:
         if current:
             for listener in self._listeners:
                 try:
@@ -90,10 +137,15 @@ class Hub:
 
     def get(self, cell_id: str) -> Instruction:
         """The cell's instruction; a cell that never reported gets a stop with seq 0, one
-        another engine owns a ``not_owner`` stop with seq 0."""
+        another engine owns its owner's instruction until that expires (then, or when none
+        was heard, a ``not_owner`` stop with seq 0)."""
+        inst = self._current.get(cell_id)
+        if cell_id in self._foreign:
+            if inst.valid_until.timestamp() > self._clock():
+                return inst
+            return not_owner_instruction(cell_id, self._clock(), self._stale_after)
         if cell_id in self._not_owned:
             return not_owner_instruction(cell_id, self._clock(), self._stale_after)
-        inst = self._current.get(cell_id)
         if inst is None:
             return no_data_instruction(cell_id, self._clock(), self._stale_after)
         return inst

@@ -96,6 +96,36 @@ class Metrics:
             "hrc_cloud_engine_queue_depth", "Jobs waiting for the engine.", registry=r
         )
         self.cells = Gauge("hrc_cloud_cells", "Cells known to the engine.", registry=r)
+        self.relay_messages = Counter(
+            "hrc_cloud_relay_messages",
+            "Notifications between replicas (PostgreSQL LISTEN/NOTIFY), by direction: sent, "
+            "received (from other replicas), invalid (ignored).",
+            ["direction"],
+            registry=r,
+        )
+        self.relay_superseded = Counter(
+            "hrc_cloud_relay_superseded",
+            "Instructions not sent to the other replicas because a newer one of their cell "
+            "replaced them in the queue first.",
+            registry=r,
+        )
+        self.relay_references = Counter(
+            "hrc_cloud_relay_references",
+            "Instructions too long for a notification, sent as a reference to the stored row.",
+            registry=r,
+        )
+        self.relay_failures = Counter(
+            "hrc_cloud_relay_failures",
+            "Failures of the relay's connections (each retried with a backoff).",
+            registry=r,
+        )
+        self.forwarded = Counter(
+            "hrc_cloud_forwarded",
+            "Requests for cells another replica owns, sent on to it, by result: ok, refused "
+            "(it answered 4xx), failed (unreachable, 5xx or no address: 503 here).",
+            ["result"],
+            registry=r,
+        )
         self.waiters = Gauge(
             "hrc_cloud_instruction_waiters", "Long-polls and SSE streams waiting.", registry=r
         )

@@ -102,6 +102,9 @@ def run(settings: Settings, *, dev: bool = False, out: TextIO | None = None) -> 
         raise
     url = url_of(sock, tls=settings.tls_certfile is not None)
 
+    if settings.advertise_url is None:  # where the other replicas forward to (PostgreSQL)
+        settings = settings.model_copy(update={"advertise_url": url})
+
     def ready() -> None:
         print(f"HRC_CLOUD_URL={url}", file=out, flush=True)
 

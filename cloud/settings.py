@@ -64,6 +64,21 @@ class Settings(BaseSettings):
         default=None, description="PEM certificate (chain) to serve HTTPS; with tls_keyfile."
     )
     tls_keyfile: Path | None = Field(default=None, description="PEM private key of tls_certfile.")
+    advertise_url: str | None = Field(
+        default=None,
+        description="Replicas on PostgreSQL: the URL the other replicas reach this one at "
+        "(forwarded predictions); None: the URL it listens on.",
+    )
+    replica_ca_file: Path | None = Field(
+        default=None,
+        description="The CA of the other replicas' HTTPS certificates (None: the system's).",
+    )
+    replica_tls_name: str | None = Field(
+        default=None,
+        description="The name the other replicas' certificates are checked against when "
+        "their advertise_url is an address the certificate does not name (a pod IP); None: "
+        "the URL's host.",
+    )
     docs: bool | None = Field(
         default=None,
         description="Serve /docs, /redoc and /openapi.json; None: only in dev mode.",

@@ -131,6 +131,13 @@ cell_leases = Table(  # the owner epoch of every cell: the high bits of its seq
     Column("owner", String(128), nullable=False),
     Column("acquired_at", DateTime(timezone=True), nullable=False),
 )
+cloud_replicas = Table(  # where each replica (lease owner) takes forwarded requests
+    "cloud_replicas",
+    metadata,
+    Column("owner", String(128), primary_key=True),
+    Column("url", String(512), nullable=False),
+    Column("started_at", DateTime(timezone=True), nullable=False),
+)
 cell_telemetry = Table(  # cells whose robot telemetry was seen once: expected from then on
     "cell_telemetry",
     metadata,

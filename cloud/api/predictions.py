@@ -5,12 +5,14 @@ from __future__ import annotations
 import time
 from typing import Annotated
 
-from fastapi import APIRouter, Query
+from fastapi import APIRouter, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
 from cloud.admission import admit
 from cloud.api.common import engine_answer, errors
 from cloud.deps import AdminDep, AuthFirstRoute, CellId, EdgeDep, ServicesDep
+from cloud.errors import NotOwnerError
+from cloud.forward import FORWARDED_BY, ForwardRefused
 from cloud.schemas import AuditEntry, AuditPage
 from shared.messages import IngestReply, PredictionBatch
 
@@ -23,27 +25,45 @@ router = APIRouter(tags=["predictions"], route_class=AuthFirstRoute)
     summary="Ingest a batch of edge predictions (idempotent by prediction id)",
 )
 async def post_predictions(
-    batch: PredictionBatch, principal: EdgeDep, services: ServicesDep
+    batch: PredictionBatch, principal: EdgeDep, services: ServicesDep, request: Request
 ) -> IngestReply:
     """1..1000 predictions (``shared.messages.MAX_BATCH``). A repeated id (in the batch, or
     from any earlier batch) is counted in ``duplicates`` and changes nothing. A prediction
     captured more than ``stale_after`` before it arrived (on the server's clock, with the
     edge's clock offset from ``sent_at``) is stored but never applied (``old``). The reply
     comes after the batch is durably committed and holds the current instruction of every
-    cell the batch names; 503 when that does not happen within ``ingest_timeout``."""
+    cell the batch names; 503 when that does not happen within ``ingest_timeout``. With
+    replicas (PostgreSQL), the predictions of cells another replica owns are sent on to it
+    and its reply merged in (``cloud.forward``)."""
     received = time.time()
     s = services.settings
     captured = admit(batch, principal, services.clocks, received, s.future_tolerance,
                      services.metrics)  # fmt: skip
-    future = services.engine.ingest(batch.predictions, captured, received)
-    result = await engine_answer(services, future)
-    return IngestReply(
-        accepted=result.accepted,
-        duplicates=result.duplicates,
-        late=result.late,
-        old=result.old,
-        instructions=result.instructions,
-    )
+    at = {p.id: c for p, c in zip(batch.predictions, captured, strict=True)}
+
+    async def local(part: PredictionBatch) -> IngestReply:
+        future = services.engine.ingest(part.predictions, [at[p.id] for p in part.predictions],
+                                        received)  # fmt: skip
+        result = await engine_answer(services, future)
+        return IngestReply(
+            accepted=result.accepted,
+            duplicates=result.duplicates,
+            late=result.late,
+            old=result.old,
+            instructions=result.instructions,
+        )
+
+    try:
+        return await local(batch)
+    except NotOwnerError as refused:
+        if services.forwarder is None or FORWARDED_BY in request.headers:
+            raise
+        try:
+            return await services.forwarder.forward(
+                batch, refused, request.headers["authorization"], local
+            )
+        except ForwardRefused as no:
+            return Response(no.body, no.status, media_type=no.content_type)
 
 
 @router.get(

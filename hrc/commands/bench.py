@@ -15,6 +15,7 @@ TARGETS = {
     "edge": "edge.benchmarks.runtime",
     "models": "edge.train.bench",
     "preprocess": "edge.benchmarks.preprocess",
+    "replicas": "cloud.replicas_bench",
     "twin": "edge.twin.bench",
 }
 
