@@ -153,14 +153,18 @@ def _instruction(client) -> dict:
     return client.get("/v1/cells/cell-1/instruction").json()
 
 
+def _owns(live, cell: str) -> bool:
+    return live.server.config.app.state.services.engine.lease.owns(cell)
+
+
 @pytest.mark.postgres
-def test_a_second_engine_on_postgres_only_stops_a_cell_it_cannot_own_and_can_take_it_over(
+def test_a_second_engine_on_postgres_shows_the_owners_instruction_and_can_take_the_cell_over(
     pg_url, tmp_path
 ):
     from cloud.settings import Settings
 
     tokens = write_tokens(tmp_path / "t.json")
-    settings = Settings(database_url=pg_url, tokens_file=tokens, stale_after=1.0)
+    settings = Settings(database_url=pg_url, tokens_file=tokens, stale_after=5.0)
     a = start_live(settings)
     b = None
     try:
@@ -172,9 +176,10 @@ def test_a_second_engine_on_postgres_only_stops_a_cell_it_cannot_own_and_can_tak
             assert last_a["command"]["kind"] == "move"
         b = start_live(settings)
         with b.client(ROBOT_1) as robot_b, b.client(EDGE) as edge_b, a.client(ROBOT_1) as robot_a:
-            refused = _instruction(robot_b)
-            assert refused["command"]["kind"] == "stop"
-            assert refused["basis"]["reason"] == "not_owner" and refused["seq"] == 0
+            # b decides nothing for the cell: it shows what its owner issued (LISTEN/NOTIFY)
+            wait_until(lambda: _instruction(robot_b) == last_a, what="b showing a's instruction")
+            assert not _owns(b, "cell-1")
+            # and has no address of a to forward to (these servers advertise none): 503
             r = post(edge_b, prediction("cell-1", safety="passing"))
             assert r.status_code == 503 and "another engine" in r.json()["detail"]
             # a's lease session dies (a cut connection, a killed replica's socket)
@@ -183,19 +188,19 @@ def test_a_second_engine_on_postgres_only_stops_a_cell_it_cannot_own_and_can_tak
             _kill_backends(pg_url, holders)
 
             def owner():
-                # (until a's keeper notices, a may still show its last instruction, epoch 0)
-                views = {"a": _instruction(robot_a), "b": _instruction(robot_b)}
-                owners = {k: v for k, v in views.items() if v["basis"]["reason"] != "not_owner"}
-                return owners if [v["seq"] >> 32 for v in owners.values()] == [1] else None
+                owners = [live for live in (a, b) if _owns(live, "cell-1")]
+                if len(owners) != 1:
+                    return None
+                robot = robot_a if owners[0] is a else robot_b
+                inst = _instruction(robot)
+                return (owners[0], inst) if inst["seq"] >> 32 == 1 else None
 
-            ((name, taken),) = wait_until(
-                owner, timeout=15, what="one engine owning the cell"
-            ).items()
-            other = robot_b if name == "a" else robot_a
-            assert _instruction(other)["basis"]["reason"] == "not_owner"
+            new_owner, taken = wait_until(owner, timeout=15, what="one engine owning the cell")
             assert taken["command"]["kind"] == "stop"  # its new owner has no fresh perception
             assert taken["seq"] > last_a["seq"]  # in owner epoch 1
-            with (a if name == "a" else b).client(EDGE) as edge_owner:
+            other = robot_b if new_owner is a else robot_a
+            wait_until(lambda: _instruction(other) == taken, what="the other showing it")
+            with new_owner.client(EDGE) as edge_owner:
                 now = post(edge_owner, prediction("cell-1", safety="passing")).json()
             assert now["instructions"][0]["seq"] == taken["seq"] + 1
     finally:

@@ -25,6 +25,7 @@ DOCKERFILES = sorted((ROOT / "docker").glob("*.Dockerfile"))
 COMPOSE = ROOT / "deploy" / "docker-compose.yml"
 SITE_COMPOSE = ROOT / "deploy" / "site-compose.yml"
 CI_COMPOSE = ROOT / "deploy" / "compose.ci.yml"
+REPLICAS_COMPOSE = ROOT / "deploy" / "compose.replicas.yml"
 SERVICE_UID = "10001"
 
 
@@ -35,7 +36,7 @@ def _compose(path: Path = COMPOSE) -> dict:
 def _services() -> dict[str, dict]:
     """Every service of the one-cell and the site compose files (names made unique)."""
     out = {}
-    for path in (COMPOSE, SITE_COMPOSE):
+    for path in (COMPOSE, SITE_COMPOSE, REPLICAS_COMPOSE):
         for name, service in _compose(path)["services"].items():
             out[f"{path.stem}:{name}"] = service
     return out
@@ -74,7 +75,14 @@ def test_compose_file_is_valid_for_docker_compose():
 
 
 @pytest.mark.skipif(shutil.which("docker-compose") is None, reason="docker-compose not installed")
-@pytest.mark.parametrize("files", [["site-compose.yml"], ["docker-compose.yml", "compose.ci.yml"]])
+@pytest.mark.parametrize(
+    "files",
+    [
+        ["site-compose.yml"],
+        ["docker-compose.yml", "compose.ci.yml"],
+        ["docker-compose.yml", "compose.replicas.yml"],
+    ],
+)
 def test_the_site_and_ci_compose_files_are_valid_for_docker_compose(files):
     env = {
         "PATH": "/usr/bin:/bin",

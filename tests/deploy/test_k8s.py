@@ -41,14 +41,21 @@ def test_a_schema_violation_is_caught():
         kubernetes_validate.validate(broken, KUBERNETES_VERSION, strict=True)
 
 
-def test_the_cloud_runs_one_replica_replaced_never_alongside_itself_behind_a_service():
+def test_the_cloud_runs_replicas_behind_one_service_each_reachable_by_the_others():
     cloud = _kind("Deployment", "hrc-cloud")
-    assert cloud["spec"]["replicas"] == 1  # until the per-cell lease (docs/scaling.md)
-    assert cloud["spec"]["strategy"]["type"] == "Recreate"
+    assert cloud["spec"]["replicas"] > 1  # cells divided by the per-cell lease
+    assert cloud["spec"]["strategy"]["rollingUpdate"]["maxUnavailable"] == 0
     service = _kind("Service", "hrc-cloud")
     assert service["spec"]["selector"] == cloud["spec"]["selector"]["matchLabels"]
-    probe = cloud["spec"]["template"]["spec"]["containers"][0]["readinessProbe"]["httpGet"]
+    assert "sessionAffinity" not in service["spec"]  # any replica answers any request
+    container = cloud["spec"]["template"]["spec"]["containers"][0]
+    probe = container["readinessProbe"]["httpGet"]
     assert probe["path"] == "/readyz" and probe["scheme"] == "HTTPS"
+    env = {e["name"]: e.get("value") for e in container["env"]}
+    assert env["HRC_CLOUD_ADVERTISE_URL"] == "https://$(POD_IP):8443"
+    assert env["HRC_CLOUD_REPLICA_TLS_NAME"] == service["metadata"]["name"]
+    pdb = _kind("PodDisruptionBudget", "hrc-cloud")
+    assert pdb["spec"]["selector"] == cloud["spec"]["selector"]
 
 
 def test_the_edge_runs_on_selected_nodes_only_as_the_service_user():

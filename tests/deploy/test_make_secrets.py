@@ -69,3 +69,13 @@ def test_a_second_run_into_the_same_folder_is_refused_and_changes_nothing(secret
     )  # fmt: skip
     assert done.returncode == 1 and "not empty" in done.stderr
     assert (secrets / "tokens.json").read_bytes() == before
+
+
+def test_the_replicas_database_password_is_in_files_only_the_cloud_and_postgres_read(secrets):
+    password = (secrets / "postgres" / "password").read_text().strip()
+    assert len(password) >= 32
+    host, port, db, user, same = (secrets / "pgpass").read_text().strip().split(":")
+    assert (host, db, user, same) == ("127.0.0.1", "hrc", "hrc", password)
+    # libpq ignores a password file that anyone else may read
+    assert (secrets / "pgpass").stat().st_mode & 0o077 == 0
+    assert (secrets / "postgres" / "password").stat().st_mode & 0o077 == 0
