@@ -164,13 +164,16 @@ class Hub:
         self.slots -= 1
 
     async def newer_than(self, cell_id: str, after: int, timeout: float) -> Instruction:
-        """The first instruction with seq > ``after``, or the current one after ``timeout``."""
+        """The first instruction with seq > ``after``, or the current one after ``timeout``;
+        also the ``not_owner`` stop the cell falls back to when the other replica's
+        instruction it showed expires unrenewed (its owner is gone: the robot must hear it)."""
         loop = asyncio.get_running_loop()
         deadline = loop.time() + timeout
+        shown = self.get(cell_id).seq
         while True:
             inst = self.get(cell_id)
             remaining = deadline - loop.time()
-            if inst.seq > after or remaining <= 0 or self.closing:
+            if inst.seq > after or remaining <= 0 or self.closing or (shown and not inst.seq):
                 return inst
             await self.changed(cell_id, remaining)
 
