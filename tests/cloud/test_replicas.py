@@ -6,14 +6,16 @@ no accepted prediction is lost."""
 
 from __future__ import annotations
 
+import json
 import threading
 from pathlib import Path
 
 import httpx
 import pytest
+from sqlalchemy import select
 
 from cloud.replicas_bench import Edges, Replica, RoundRobin, batch, owner_pid, prediction
-from cloud.store import Store
+from cloud.store import Store, instruction_history
 from tests.cloud.conftest import ADMIN, EDGE, auth, empty_postgres, write_tokens
 from tests.polling import wait_until
 
@@ -53,6 +55,14 @@ def start_replicas(tmp_path: Path):
 def replicas(start_replicas):
     """Two replicas whose instructions do not go stale during a test (10 s)."""
     return start_replicas(10.0)
+
+
+def _stored(store: Store, cell: str, seq: int) -> dict | None:
+    """The instruction ``seq`` of ``cell`` as the history stored it."""
+    h = instruction_history.c
+    with store.engine.connect() as conn:
+        body = conn.scalar(select(h.body).where(h.cell_id == cell, h.seq == seq))
+    return json.loads(body) if body else None
 
 
 def _post(url: str, *predictions: dict) -> httpx.Response:
@@ -157,11 +167,13 @@ def test_a_killed_replicas_cells_are_taken_over_with_growing_seq_and_no_accepted
         seqs = [i["seq"] for i in seen[cell] if i["seq"] != 0]
         assert seqs == sorted(seqs), f"{cell}: seq went down: {seqs}"
         assert len(set(seqs)) > 2
-    for cell in ("cell-1", "cell-3"):  # a's: after a's last instruction a stop, then b's
+    for cell in ("cell-1", "cell-3"):  # a's: b took them in a later epoch, from a stop
         epochs = [i["seq"] >> EPOCH for i in seen[cell] if i["seq"] != 0]
         assert epochs[0] < epochs[-1]
-        last_of_a = max(k for k, i in enumerate(seen[cell]) if i["seq"] >> EPOCH == epochs[0])
-        assert any(i["command"]["kind"] == "stop" for i in seen[cell][last_of_a + 1 :])
+        seq = (epochs[-1] << EPOCH) + 1
+        first = wait_until(lambda cell=cell, seq=seq: _stored(store, cell, seq),
+                           what="b's first instruction stored")  # fmt: skip
+        assert first["command"]["kind"] == "stop"  # (robots may have read a newer one first)
     stored = set()
     for cell in cells:
         r = httpx.get(f"{b.url}/v1/cells/{cell}/predictions?limit=1000", headers=auth(ADMIN))
