@@ -16,6 +16,7 @@ TARGETS = {
     "live": "edge.benchmarks.live",
     "models": "edge.train.bench",
     "preprocess": "edge.benchmarks.preprocess",
+    "replicas": "cloud.replicas_bench",
     "twin": "edge.twin.bench",
 }
 
