@@ -68,6 +68,12 @@ class EdgeMetrics:
             ["reason"],
             registry=r,
         )
+        self.telemetry_resyncs = Counter(
+            p + "telemetry_resyncs",
+            "Robot telemetry buffers restarted after the robot's clock stepped back.",
+            ["robot"],
+            registry=r,
+        )
         # --- ticks and models --------------------------------------------------------------
         self.model_info = Info(
             p + "model",

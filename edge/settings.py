@@ -99,7 +99,20 @@ class EdgeSettings(BaseSettings):
         description="P2 eq. (1) epsilon per joint, Nm (7 values).",
     )
     contact_max_age_s: float = Field(
-        default=1.0, gt=0, description="A contact result older than this is not reported."
+        default=1.0,
+        gt=0,
+        description="Telemetry or a contact result older than this makes contact unknown.",
+    )
+    robots: Annotated[list[str], NoDecode] = Field(
+        default_factory=list,
+        description="Robots whose telemetry is expected from the start, as cell/robot: their "
+        "cell's contact is unknown (missing) until they are heard.",
+    )
+    telemetry_resync_step_s: float = Field(
+        default=1.0, gt=0, description="A robot clock step back this large restarts its buffer."
+    )
+    robot_expire_s: float = Field(
+        default=60.0, gt=0, description="A robot silent this long loses its buffer slot."
     )
 
     decode_reduce: Literal[1, 2, 4, 8] | None = Field(
@@ -159,7 +172,9 @@ class EdgeSettings(BaseSettings):
             raise ValueError(f"cloud_token_file {path}: cannot read it ({exc})") from exc
         return {**data, "cloud_token": token}
 
-    @field_validator("zenoh_listen", "zenoh_connect", "cells", "contact_thresholds", mode="before")
+    @field_validator(
+        "zenoh_listen", "zenoh_connect", "cells", "contact_thresholds", "robots", mode="before"
+    )
     @classmethod
     def _lists(cls, value: Any) -> Any:
         return split_comma_list(value)
@@ -179,6 +194,15 @@ class EdgeSettings(BaseSettings):
         for cell in value:
             if cell != "*" and not _ID.match(cell):
                 raise ValueError(f"got cell {cell!r}, expected '*' or [A-Za-z0-9_.-]{{1,64}}")
+        return value
+
+    @field_validator("robots")
+    @classmethod
+    def _robots(cls, value: list[str]) -> list[str]:
+        for name in value:
+            cell, _, robot = name.partition("/")
+            if not (_ID.match(cell) and _ID.match(robot)):
+                raise ValueError(f"got robot {name!r}, expected cell/robot ids")
         return value
 
     @field_validator("contact_thresholds")

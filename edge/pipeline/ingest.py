@@ -14,9 +14,9 @@ normal operation, not loss). A camera is due for a tick every ``stride`` frames;
 whose previous tick has not been taken yet is not queued twice (the later tick covers it;
 ``ticks_skipped`` counts what was coalesced).
 
-Bounds on what the network can make us hold: at most ``max_cameras`` cameras and
-``max_robots`` robots (further ids are dropped, counted ``too_many_cameras``/``too_many_robots``)
-and ``max_calibrations`` calibrations per camera.
+Bounds on what the network can make us hold: at most ``max_cameras`` cameras (further ids
+are dropped, counted ``too_many_cameras``), ``max_calibrations`` calibrations per camera;
+robots are bounded by the contact monitor (``edge.pipeline.contact``).
 """
 
 from __future__ import annotations
@@ -102,7 +102,6 @@ class Ingest:
         skeleton_history: int,
         stride: int,
         max_cameras: int = 32,
-        max_robots: int = 16,
         max_calibrations: int = 4,
     ) -> None:
         self.metrics = metrics
@@ -112,10 +111,8 @@ class Ingest:
         self.skeleton_history = skeleton_history
         self.stride = stride
         self.max_cameras = max_cameras
-        self.max_robots = max_robots
         self.max_calibrations = max_calibrations
         self.cameras: dict[tuple[str, str], CameraHistory] = {}
-        self._robots: set[tuple[str, str]] = set()
         self._due: collections.OrderedDict[tuple[str, str], None] = collections.OrderedDict()
         self._cond = threading.Condition()
         self._subscribers: list[Any] = []
@@ -247,12 +244,6 @@ class Ingest:
             self.metrics.telemetry_dropped.labels(reason=reason).inc()
             log.debug("telemetry on %s dropped: %s", key_expr, exc)
             return
-        robot = (key.cell, key.node)
-        if robot not in self._robots:
-            if len(self._robots) >= self.max_robots:
-                self.metrics.telemetry_dropped.labels(reason="too_many_robots").inc()
-                return
-            self._robots.add(robot)
         if self.contact is not None:
             self.contact.on_samples(key.cell, key.node, samples)
 

@@ -49,7 +49,7 @@ from edge.images import decode_rgb
 from edge.inference.models import ModelSet
 from edge.metrics import EdgeMetrics
 from edge.model_contract import SAFETY_FRAMES, SAFETY_HEIGHT, SAFETY_WIDTH
-from edge.pipeline.contact import ContactMonitor
+from edge.pipeline.contact import ContactMonitor, ContactReading
 from edge.pipeline.ingest import FrameEntry, TickRequest
 from edge.preprocess.clips import FusionInput, fusion_input, safety_clip
 from edge.preprocess.errors import PreprocessError
@@ -168,9 +168,9 @@ class Predictor:
     ) -> Prediction:
         r = p.request
         newest = r.frames[-1]
-        contact, threshold = (None, None)
+        contact = ContactReading.no_telemetry()
         if self.contact is not None:
-            contact, threshold = self.contact.latest(r.cell)
+            contact = self.contact.latest(r.cell)
         position = None
         if p.operator is not None and r.calibration is not None:
             try:
@@ -190,9 +190,10 @@ class Predictor:
             captured_at=datetime.fromtimestamp(newest.t, UTC),
             action=action,
             safety=safety,
-            contact=contact,
+            contact=contact.estimate,
+            contact_unknown=contact.unknown,
             operator_position=position,
-            contact_threshold=threshold,
+            contact_threshold=contact.threshold,
         )
 
     # --- pre-processing ---------------------------------------------------------------------

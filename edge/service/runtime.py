@@ -74,6 +74,9 @@ class EdgeRuntime:
             capacity=max(s.telemetry_buffer, shapes.contact.window),
             max_age_s=s.contact_max_age_s,
             metrics=self.metrics,
+            expected=[tuple(name.split("/", 1)) for name in s.robots],
+            resync_step_s=s.telemetry_resync_step_s,
+            expire_after_s=s.robot_expire_s,
         )
         self.ingest = Ingest(
             metrics=self.metrics,

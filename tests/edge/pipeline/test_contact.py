@@ -9,11 +9,12 @@ import pytest
 
 from edge.inference.models import ModelSet
 from edge.metrics import EdgeMetrics
-from edge.pipeline.contact import ContactMonitor, RobotBuffer
+from edge.pipeline.contact import ContactMonitor, ContactReading, RobotBuffer
 from edge.settings import DEFAULT_CONTACT_THRESHOLDS
-from shared.vocab import ContactType
+from shared.vocab import ContactType, ContactUnknown
 from shared.wire import JointSamples
 from tests.edge.support.onnx_models import write_model_dir
+from tests.polling import wait_until
 
 THRESHOLDS = np.asarray(DEFAULT_CONTACT_THRESHOLDS, np.float32)
 
@@ -69,13 +70,14 @@ def monitor(models, **kw) -> ContactMonitor:
     return ContactMonitor(
         models.contact,
         mean=kw.pop("mean", models.shapes.contact.mean),
-        std=models.shapes.contact.std,
+        std=kw.pop("std", models.shapes.contact.std),
         thresholds=list(DEFAULT_CONTACT_THRESHOLDS),
         window=200,
         stride=10,
         capacity=kw.pop("capacity", 1000),
         max_age_s=kw.pop("max_age_s", 5.0),
         metrics=EdgeMetrics(),
+        **kw,
     )
 
 
@@ -97,9 +99,9 @@ def test_threshold_and_model_disagreeing_are_both_reported(models):
     # All features -1 (the test model says no_contact) but tau_ext beyond eq. (1)'s epsilon.
     mon.on_samples("c1", "r1", samples(200, tau_ext=[-30] + [-1] * 6))
     mon.run_due()
-    estimate, threshold = mon.latest("c1")
-    assert estimate.label == ContactType.NO_CONTACT
-    assert threshold is True
+    reading = mon.latest("c1")
+    assert reading.estimate.label == ContactType.NO_CONTACT
+    assert reading.threshold is True
 
 
 def test_the_manifest_normalisation_is_applied_before_the_model(models):
@@ -107,16 +109,20 @@ def test_the_manifest_normalisation_is_applied_before_the_model(models):
     shifted.on_samples("c1", "r1", samples(200, value=-1.0))
     shifted.run_due()
     # (-1 - -2) / 1 = +1: the test graph's last class; unnormalised it would be no_contact.
-    assert shifted.latest("c1")[0].label == ContactType.INCIDENTAL_LINK6
+    assert shifted.latest("c1").estimate.label == ContactType.INCIDENTAL_LINK6
 
 
-def test_a_stale_or_missing_result_reports_nothing_rather_than_no_contact(models):
-    mon = monitor(models, max_age_s=0.0001)
-    assert mon.latest("c1") == (None, None)
+def test_a_cell_without_expected_telemetry_reports_nothing_at_all(models):
+    assert monitor(models).latest("c1") == ContactReading(None, None, None)
+
+
+def test_stale_telemetry_is_unknown_stale_never_an_old_no_contact(models):
+    mon = monitor(models, max_age_s=0.05)
     mon.on_samples("c1", "r1", samples(200))
     mon.run_due()
-    time.sleep(0.001)  # older than max_age_s: the only way to age a result
-    assert mon.latest("c1") == (None, None)
+    assert mon.latest("c1").estimate.label == ContactType.NO_CONTACT
+    time.sleep(0.1)  # older than max_age_s: the only way to age a result
+    assert mon.latest("c1") == ContactReading(None, None, ContactUnknown.STALE)
 
 
 def test_a_contact_on_one_robot_of_the_cell_wins_over_no_contact_on_another(models):
@@ -125,15 +131,125 @@ def test_a_contact_on_one_robot_of_the_cell_wins_over_no_contact_on_another(mode
     mon.on_samples("c1", "touched", samples(200, value=1.0))
     mon.on_samples("c2", "other", samples(200, value=-1.0))
     mon.run_due()
-    assert mon.latest("c1")[0].label == ContactType.INCIDENTAL_LINK6
-    assert mon.latest("c2")[0].label == ContactType.NO_CONTACT
+    assert mon.latest("c1").estimate.label == ContactType.INCIDENTAL_LINK6
+    assert mon.latest("c2").estimate.label == ContactType.NO_CONTACT
 
 
-def test_a_batch_older_than_the_last_sample_is_dropped_and_counted(models):
+def _metric(mon: ContactMonitor, name: str, **labels: str) -> float:
+    return mon.metrics.registry.get_sample_value(name, labels) or 0.0
+
+
+def test_a_configured_robot_never_heard_is_unknown_missing(models):
+    mon = monitor(models, expected=[("c1", "r1")])
+    assert mon.latest("c1") == ContactReading(None, None, ContactUnknown.MISSING)
+    assert mon.latest("c2") == ContactReading(None, None, None)  # nothing expected there
+
+
+def test_fewer_than_w_samples_is_unknown_missing_with_equation_1_beside_it(models):
     mon = monitor(models)
-    mon.on_samples("c1", "r1", samples(10, t0=1000))
-    mon.on_samples("c1", "r1", samples(10, t0=999))
-    dropped = mon.metrics.registry.get_sample_value(
-        "hrc_edge_telemetry_dropped_total", {"reason": "out_of_order"}
-    )
-    assert dropped == 1
+    mon.on_samples("c1", "r1", samples(50, tau_ext=[30] * 7))
+    mon.run_due()
+    assert mon.latest("c1") == ContactReading(None, True, ContactUnknown.MISSING)
+
+
+def test_a_robot_clock_step_back_resynchronises_instead_of_dropping_forever(models):
+    mon = monitor(models)
+    mon.on_samples("c1", "r1", samples(200, t0=5000.0))
+    mon.run_due()
+    assert mon.latest("c1").estimate is not None
+    # The robot's clock steps back an hour: its new samples are not dropped forever.
+    mon.on_samples("c1", "r1", samples(100, t0=1400.0))
+    mon.run_due()
+    assert mon.latest("c1") == ContactReading(None, False, ContactUnknown.OUT_OF_ORDER)
+    assert _metric(mon, "hrc_edge_telemetry_resyncs_total", robot="r1") == 1
+    mon.on_samples("c1", "r1", samples(100, t0=1401.0))
+    mon.run_due()
+    reading = mon.latest("c1")
+    assert reading.unknown is None
+    assert reading.estimate.label == ContactType.NO_CONTACT
+    assert mon.result("c1", "r1").sample_time == pytest.approx(1401.0 + 99 / 200)
+
+
+def test_a_small_step_back_that_persists_resynchronises_once_telemetry_would_be_stale(models):
+    mon = monitor(models, max_age_s=0.05)
+    mon.on_samples("c1", "r1", samples(200, t0=1000.0))
+    mon.run_due()
+    # 0.5 s back: dropped as out of order (a reordered batch looks the same) ...
+    assert not mon.on_samples("c1", "r1", samples(10, t0=1000.5))
+    time.sleep(0.1)
+    assert mon.latest("c1") == ContactReading(None, None, ContactUnknown.OUT_OF_ORDER)
+    # ... until nothing was accepted for max_age: then the new timeline is taken.
+    assert mon.on_samples("c1", "r1", samples(10, t0=1000.6))
+    assert _metric(mon, "hrc_edge_telemetry_resyncs_total", robot="r1") == 1
+
+
+def test_a_reordered_batch_is_dropped_and_counted_without_a_resync(models):
+    mon = monitor(models)
+    mon.on_samples("c1", "r1", samples(200, t0=1000.0))
+    assert not mon.on_samples("c1", "r1", samples(10, t0=1000.9))
+    assert _metric(mon, "hrc_edge_telemetry_resyncs_total", robot="r1") == 0
+    assert _metric(mon, "hrc_edge_telemetry_dropped_total", reason="out_of_order") == 1
+
+
+def test_a_contact_model_that_raises_gives_unknown_model_failed(models):
+    mon = monitor(models)
+    mon.window = 100  # the model takes 200 samples: onnxruntime refuses the input
+    mon.on_samples("c1", "r1", samples(200))
+    mon.run_due()
+    assert mon.latest("c1").unknown == ContactUnknown.MODEL_FAILED
+    assert _metric(mon, "hrc_edge_tick_errors_total", reason="contact_model") == 1
+
+
+def test_non_finite_contact_outputs_give_unknown_model_failed_not_a_label(models):
+    # A zero std in the manifest's normalisation: infinite inputs, NaN probabilities.
+    mon = monitor(models, std=np.zeros(28, np.float32))
+    mon.on_samples("c1", "r1", samples(200))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mon.run_due()
+    assert mon.latest("c1").unknown == ContactUnknown.MODEL_FAILED
+    assert mon.latest("c1").estimate is None
+
+
+def test_unknown_on_one_robot_is_not_hidden_by_no_contact_on_another(models):
+    mon = monitor(models, expected=[("c1", "silent")])
+    mon.on_samples("c1", "calm", samples(200, value=-1.0))
+    mon.run_due()
+    assert mon.latest("c1").unknown == ContactUnknown.MISSING
+    mon.on_samples("c1", "touched", samples(200, value=1.0))  # incidental: danger anyway
+    mon.run_due()
+    assert mon.latest("c1").estimate.label == ContactType.INCIDENTAL_LINK6
+
+
+def test_a_silent_robot_loses_its_slot_but_its_cell_stays_expected(models):
+    mon = monitor(models, max_robots=1, expire_after_s=0.05)
+    mon.on_samples("c1", "r1", samples(200))
+    assert not mon.on_samples("c2", "r2", samples(200))  # no slot left: counted
+    assert _metric(mon, "hrc_edge_telemetry_dropped_total", reason="too_many_robots") == 1
+    time.sleep(0.1)
+    assert mon.expire() == [("c1", "r1")]
+    assert mon.latest("c1") == ContactReading(None, None, ContactUnknown.MISSING)
+    assert mon.on_samples("c2", "r2", samples(200))
+
+
+def test_the_contact_thread_survives_an_exception_and_keeps_computing(models, monkeypatch):
+    mon = monitor(models)
+    take = RobotBuffer.take
+    calls = {"n": 0}
+
+    def flaky(self, window):
+        calls["n"] += 1
+        if calls["n"] == 1:
+            raise RuntimeError("a bug in the window code")
+        return take(self, window)
+
+    monkeypatch.setattr(RobotBuffer, "take", flaky)
+    mon.start()
+    try:
+        mon.on_samples("c1", "r1", samples(200))
+        wait_until(lambda: _metric(mon, "hrc_edge_tick_errors_total", reason="contact_internal"))
+        mon.on_samples("c1", "r1", samples(10, t0=1001))
+        wait_until(lambda: mon.result("c1", "r1") is not None, what="a contact result")
+        assert mon.alive
+        assert mon.latest("c1").estimate.label == ContactType.NO_CONTACT
+    finally:
+        mon.stop()

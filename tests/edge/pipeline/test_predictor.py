@@ -157,3 +157,26 @@ def test_a_camera_whose_preprocessing_fails_is_counted_and_the_others_still_pred
         "hrc_edge_tick_errors_total", {"reason": "preprocess"}
     )
     assert errors == 1
+
+
+def test_expected_telemetry_that_is_missing_makes_the_prediction_say_contact_unknown(models):
+    from edge.pipeline.contact import ContactMonitor
+    from shared.vocab import ContactUnknown
+
+    contact = ContactMonitor(
+        models.contact,
+        mean=models.shapes.contact.mean,
+        std=models.shapes.contact.std,
+        thresholds=[25.0] * 7,
+        window=models.shapes.contact.window,
+        stride=10,
+        capacity=2000,
+        max_age_s=1.0,
+        metrics=EdgeMetrics(),
+        expected=[("cell-1", "robot-1")],
+    )
+    p = Predictor(models, contact=contact, metrics=EdgeMetrics(), edge_id="edge-9", boot=7)
+    out = p.run([request("a", 15)])[0]
+    assert out.contact is None
+    assert out.contact_unknown == ContactUnknown.MISSING
+    assert out.contact_threshold is None
