@@ -155,6 +155,17 @@ class EdgeMetrics:
             "Predictions dropped from the full disk spool (oldest first).",
             registry=r,
         )
+        self.spool_errors = Counter(
+            p + "spool_errors",
+            "SQLite errors of the disk spool, by kind (disk_full, io, corrupt, locked, ...).",
+            ["kind"],
+            registry=r,
+        )
+        self.spool_recovered = Counter(
+            p + "spool_recovered",
+            "Unusable spool files moved aside at start (a new spool was opened).",
+            registry=r,
+        )
         self.parked = Counter(
             p + "predictions_parked",
             "Predictions the cloud refused (4xx), set aside in the spool's parked table.",

@@ -148,6 +148,9 @@ class EdgeSettings(BaseSettings):
     uplink_batch: int = Field(default=200, ge=1, le=1000, description="Predictions per POST.")
     uplink_linger_ms: float = Field(default=20.0, ge=0, le=60_000)
     uplink_timeout_s: float = Field(default=5.0, gt=0, le=600)
+    uplink_live_s: float = Field(
+        default=2.0, gt=0, le=3600, description="Predictions this young go before the backlog."
+    )
     uplink_backoff_base_s: float = Field(default=0.2, gt=0, le=60)
     uplink_backoff_max_s: float = Field(default=5.0, gt=0, le=600)
     spool_max_items: int = Field(default=200_000, ge=1)

@@ -25,7 +25,14 @@ oldest, counted).
 One spool belongs to one edge process: an exclusive ``flock`` on ``LOCK`` refuses a second.
 ``boot`` is a counter bumped at every open, part of the prediction ids
 (``edge.pipeline.predictor``), so ids of a restarted edge never collide with those of an
-earlier run.
+earlier run (a per-run random nonce beside it covers a wiped spool).
+
+A spool file that SQLite cannot open or whose ``PRAGMA quick_check`` fails at start is moved
+aside (``spool.sqlite3.corrupt-<UTC time>``, with its ``-wal``/``-shm``, kept for forensics)
+and a new one is opened; ``recovered`` says what happened (the runtime counts it and shows it
+in ``/readyz``). What the corrupt file held is not replayed: a human may salvage it.
+SQLite errors while running (disk full, I/O error, a page gone bad) propagate as
+``sqlite3.Error``; the caller keeps its data and retries (``edge.delivery.uplink``).
 """
 
 from __future__ import annotations
@@ -42,7 +49,7 @@ from pathlib import Path
 
 from edge.errors import ConfigError
 
-__all__ = ["Spool", "SpoolItem"]
+__all__ = ["Spool", "SpoolItem", "error_kind"]
 
 log = logging.getLogger(__name__)
 
@@ -115,18 +122,17 @@ class Spool:
                 f"spool directory {self.directory} is locked by another edge process; "
                 "expected one spool per edge (give each edge its own --spool)"
             ) from exc
+        self.path = self.directory / "spool.sqlite3"
+        self.recovered: str | None = None
         try:
-            self._db = sqlite3.connect(
-                self.directory / "spool.sqlite3", check_same_thread=False, isolation_level=None
-            )
-            self._db.execute("PRAGMA journal_mode=WAL")
-            self._db.execute("PRAGMA synchronous=FULL")
-            self._db.executescript(_SCHEMA)
-            self.boot = self._bump_boot()
-            row = self._db.execute(
-                "SELECT COUNT(*), COALESCE(SUM(size), 0) FROM pending"
-            ).fetchone()
-        except sqlite3.Error as exc:
+            try:
+                row = self._open()
+            except sqlite3.DatabaseError as exc:
+                if error_kind(exc) != "corrupt":
+                    raise
+                self.recovered = self._move_aside(exc)
+                row = self._open()
+        except (sqlite3.Error, OSError) as exc:
             self._release_lock()
             raise ConfigError(f"spool {self.directory} is unusable: {exc}") from exc
         self._items, self._bytes = int(row[0]), int(row[1])
@@ -145,6 +151,22 @@ class Spool:
     def parked_count(self) -> int:
         with self._lock:
             return int(self._db.execute("SELECT COUNT(*) FROM parked").fetchone()[0])
+
+    @property
+    def last_seq(self) -> int:
+        """The newest seq ever given (0 for a new spool): items appended later are above it."""
+        with self._lock:
+            row = self._db.execute("SELECT seq FROM sqlite_sequence WHERE name = 'pending'")
+            found = row.fetchone()
+        return int(found[0]) if found else 0
+
+    def peek_after(self, seq: int, n: int) -> list[SpoolItem]:
+        """The ``n`` oldest waiting predictions appended after ``seq``, oldest first."""
+        with self._lock:
+            rows = self._db.execute(
+                "SELECT seq, id, body FROM pending WHERE seq > ? ORDER BY seq LIMIT ?", (seq, n)
+            ).fetchall()
+        return [SpoolItem(int(s), str(i), bytes(b)) for s, i, b in rows]
 
     def peek(self, n: int) -> list[SpoolItem]:
         """The ``n`` oldest waiting predictions, oldest first."""
@@ -187,6 +209,20 @@ class Spool:
                 self._rollback_and_recount()
                 raise
         return dropped
+
+    def probe(self) -> None:
+        """A write of a few predictions' size (raises ``sqlite3.Error`` while the spool cannot
+        take that much: a full disk must not look healed by a write that fits in place)."""
+        with self._lock:
+            try:
+                self._db.execute("BEGIN IMMEDIATE")
+                self._db.execute(
+                    "INSERT OR REPLACE INTO meta (key, value) VALUES ('probe', ?)", ("p" * 8192,)
+                )
+                self._db.execute("COMMIT")
+            except sqlite3.Error:
+                self._rollback_and_recount()
+                raise
 
     def remove(self, seqs: list[int]) -> None:
         """Delete delivered predictions."""
@@ -247,6 +283,35 @@ class Spool:
                 self._release_lock()
 
     # --- internals ---------------------------------------------------------------------------
+    def _open(self) -> tuple[int, int]:
+        """Connect, check, create the schema, bump ``boot``; (items, bytes) waiting."""
+        self._db = sqlite3.connect(self.path, check_same_thread=False, isolation_level=None)
+        try:
+            check = self._db.execute("PRAGMA quick_check").fetchall()
+            if check != [("ok",)]:
+                raise sqlite3.DatabaseError(f"quick_check: {'; '.join(r[0] for r in check[:3])}")
+            self._db.execute("PRAGMA journal_mode=WAL")
+            self._db.execute("PRAGMA synchronous=FULL")
+            self._db.executescript(_SCHEMA)
+            self.boot = self._bump_boot()
+            return self._db.execute(
+                "SELECT COUNT(*), COALESCE(SUM(size), 0) FROM pending"
+            ).fetchone()
+        except sqlite3.Error:
+            self._db.close()
+            raise
+
+    def _move_aside(self, exc: sqlite3.Error) -> str:
+        stamp = time.strftime("%Y%m%dT%H%M%SZ", time.gmtime())
+        aside = self.path.with_name(f"{self.path.name}.corrupt-{stamp}")
+        for suffix in ("", "-wal", "-shm"):
+            src = Path(f"{self.path}{suffix}")
+            if src.exists():
+                os.replace(src, f"{aside}{suffix}")
+        message = f"spool {self.path} was unusable ({exc}); moved aside to {aside.name}"
+        log.error("%s; a new spool was opened (its predictions are not replayed)", message)
+        return message
+
     def _bump_boot(self) -> int:
         self._db.execute("BEGIN IMMEDIATE")
         row = self._db.execute("SELECT value FROM meta WHERE key = 'boot'").fetchone()
@@ -304,6 +369,29 @@ class Spool:
             fcntl.flock(self._lock_fd, fcntl.LOCK_UN)
         finally:
             os.close(self._lock_fd)
+
+
+def error_kind(exc: sqlite3.Error) -> str:
+    """A short name for what went wrong: ``disk_full``, ``io``, ``corrupt``, ``locked``,
+    ``readonly``, else SQLite's own error name (``sqlite_errorname``) in lower case."""
+    name = getattr(exc, "sqlite_errorname", None)
+    if name is None:  # raised by us (quick_check) or a driver error without a code
+        return "corrupt" if isinstance(exc, sqlite3.DatabaseError) else "error"
+    for prefix, kind in _KINDS:
+        if name.startswith(prefix):
+            return kind
+    return name.lower().removeprefix("sqlite_")
+
+
+_KINDS = (
+    ("SQLITE_FULL", "disk_full"),
+    ("SQLITE_IOERR", "io"),
+    ("SQLITE_CORRUPT", "corrupt"),
+    ("SQLITE_NOTADB", "corrupt"),
+    ("SQLITE_BUSY", "locked"),
+    ("SQLITE_LOCKED", "locked"),
+    ("SQLITE_READONLY", "readonly"),
+)
 
 
 def _chunks(values: list[int], size: int) -> list[list[int]]:

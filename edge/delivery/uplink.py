@@ -9,8 +9,22 @@
                           cloud  (idempotent by prediction id)
 
 ``put()`` never blocks inference: it appends to a bounded in-memory deque under a short lock.
-The uplink thread moves what arrived into the spool (waiting up to ``linger`` for a batch to
-fill), then posts the oldest waiting predictions and deletes them once the cloud answers 2xx.
+The uplink thread copies what arrived into the spool (waiting up to ``linger`` for a batch to
+fill) and removes it from the handoff only once the spool's commit succeeded; then it posts
+and deletes what the cloud acknowledged (2xx).
+
+Order: live predictions first, the backlog behind them, oldest first. Predictions spooled in
+the last ``live_s`` seconds are live (the cloud applies only fresh ones, DESIGN.md section 8):
+they are posted before older ones, so after an outage the cell's state is current at once and
+the backlog (stored in the audit trail, never applied) drains behind.
+
+Spool errors (SQLite: disk full, I/O error, a bad page): counted by kind
+(``spool_errors{kind}``), logged once per kind until the spool works again, retried after a
+backoff, shown in ``/readyz`` (``spool_error``). Meanwhile nothing is lost that the handoff
+can hold: its predictions are posted straight from memory and leave it only on the cloud's
+2xx (a prediction the cloud refuses cannot be parked then: it is dropped, counted as
+``predictions_parked{status}`` with ``uplink_errors{kind="unparked"}`` and logged). When the
+handoff is full its oldest prediction is dropped, counted (``uplink_handoff_dropped``).
 
 Responses (the cloud's contract, issue 2):
 - 2xx: delivered; the reply's ``duplicates`` are retries the cloud already had.
@@ -32,6 +46,7 @@ import collections
 import json
 import logging
 import random
+import sqlite3
 import threading
 import time
 from collections.abc import Callable
@@ -40,7 +55,7 @@ from datetime import UTC, datetime
 
 import httpx
 
-from edge.delivery.spool import Spool, SpoolItem
+from edge.delivery.spool import Spool, SpoolItem, error_kind
 from edge.metrics import EdgeMetrics
 from shared.messages import API_PREFIX, Prediction
 
@@ -62,6 +77,7 @@ class UplinkConfig:
     backoff_base_s: float = 0.2
     backoff_max_s: float = 5.0
     handoff_max: int = 1000
+    live_s: float = 2.0
 
 
 def backoff_delay(
@@ -104,16 +120,23 @@ class Uplink:
             },
             transport=transport,
         )
-        self._handoff: collections.deque[tuple[str, bytes]] = collections.deque()
+        # (n, id, body): n counts every put, so a commit removes exactly what it stored.
+        self._handoff: collections.deque[tuple[int, str, bytes]] = collections.deque()
+        self._puts = 0
+        self._live: collections.deque[tuple[float, int]] = collections.deque()  # (t, floor seq)
+        self.spool_error: str | None = None
         self._cond = threading.Condition()
         self._stopping = False
         self._thread: threading.Thread | None = None
         self._batch_limit = config.batch
         self.failures = 0
+        self.spool_failures = 0
         self.handoff_dropped = 0
         self.last_success: float | None = None
         self.last_error: str | None = None
         self.sent = 0
+        self.heartbeat = time.monotonic()
+        self._spool_kinds_logged: set[str] = set()
         self.metrics.spool_depth.set(spool.depth)
         self.metrics.spool_bytes.set(spool.nbytes)
 
@@ -121,11 +144,13 @@ class Uplink:
     def put(self, prediction: Prediction) -> bool:
         """Hand a prediction to the uplink; never blocks. Returns False when the handoff was
         full and the OLDEST queued prediction was dropped to make room (counted, logged)."""
-        item = (prediction.id, prediction.model_dump_json().encode())
+        body = prediction.model_dump_json().encode()
         with self._cond:
+            self._puts += 1
+            item = (self._puts, prediction.id, body)
             dropped = len(self._handoff) >= self.config.handoff_max
             if dropped:
-                old_id, _ = self._handoff.popleft()
+                _, old_id, _ = self._handoff.popleft()
                 self.handoff_dropped += 1
             self._handoff.append(item)
             self._cond.notify()
@@ -147,7 +172,11 @@ class Uplink:
             self._cond.notify()
         if self._thread is not None:
             self._thread.join(timeout)
-        self._drain_to_spool()
+        if not self._drain_to_spool() and self._handoff:
+            log.error(
+                "uplink: the spool cannot store the %d predictions still in memory: lost at exit",
+                len(self._handoff),
+            )
         if self.alive:
             # A POST is still in flight; SQLite keeps the spool consistent, the process exits.
             log.warning("uplink: still busy after %.1f s; the spool stays as it is", timeout)
@@ -165,12 +194,17 @@ class Uplink:
 
     # --- the thread --------------------------------------------------------------------------
     def _run(self) -> None:
-        next_try = 0.0
+        next_try = 0.0  # the next POST (after a failure: backoff)
+        next_spool = 0.0  # the next spool commit (after a spool error: backoff)
         while True:
             with self._cond:
-                if not self._handoff and not self._stopping:
-                    wait = None if self.spool.depth == 0 else max(0.0, next_try - time.monotonic())
-                    self._cond.wait(wait)
+                now = time.monotonic()
+                ready = self._handoff and (self.spool_error is None or now >= next_spool)
+                if not ready and not self._stopping:
+                    due = [t - now for t in (next_try, next_spool) if t > now]
+                    busy = self.spool.depth or self._handoff
+                    # Never longer than 1 s: the thread beats for the supervisor.
+                    self._cond.wait(min(*due, 1.0) if due else (0.0 if busy else 1.0))
                 if self._handoff and self.config.linger_s > 0 and not self._stopping:
                     # Let a batch fill: ticks of several cameras arrive close together.
                     deadline = time.monotonic() + self.config.linger_s
@@ -180,51 +214,142 @@ class Uplink:
                             break
                         self._cond.wait(left)
                 stopping = self._stopping
-            self._drain_to_spool()
-            if time.monotonic() >= next_try and self.spool.depth:
+            self.heartbeat = now = time.monotonic()
+            if self.spool_error is None or now >= next_spool or stopping:
+                if not self._drain_to_spool():
+                    self.spool_failures += 1
+                    next_spool = now + backoff_delay(
+                        self.spool_failures, self.config.backoff_base_s, self.config.backoff_max_s
+                    )
+                else:
+                    self.spool_failures = 0
+            if time.monotonic() >= next_try and (self.spool.depth or self._handoff):
                 try:
-                    self._deliver_waiting(stopping)
+                    if self.spool_error is None:
+                        self._deliver_waiting(stopping)
+                    else:
+                        self._deliver_from_memory()
                     self.failures = 0
                     next_try = 0.0
-                except _Retry as retry:
+                except (_Retry, sqlite3.Error) as exc:
+                    if isinstance(exc, sqlite3.Error):
+                        self._spool_failed(exc)
                     self.failures += 1
                     delay = backoff_delay(
                         self.failures, self.config.backoff_base_s, self.config.backoff_max_s
                     )
-                    next_try = time.monotonic() + max(delay, retry.retry_after)
+                    retry_after = exc.retry_after if isinstance(exc, _Retry) else 0.0
+                    next_try = time.monotonic() + max(delay, retry_after)
             if stopping:
                 return
 
-    def _drain_to_spool(self) -> None:
+    def _drain_to_spool(self) -> bool:
+        """Commit the handoff to the spool; True when it is empty now. On a spool error the
+        predictions stay in the handoff (counted, retried by the caller)."""
         with self._cond:
             items = list(self._handoff)
-            self._handoff.clear()
+        if not items and self.spool_error is not None:
+            try:  # nothing to store: check whether the spool can write again
+                self.spool.probe()
+            except sqlite3.Error as exc:
+                self._spool_failed(exc)
+                return False
+            self._spool_ok()
         if items:
-            dropped = self.spool.append(items)
+            try:
+                floor = self.spool.last_seq
+                dropped = self.spool.append([(pid, body) for _, pid, body in items])
+            except sqlite3.Error as exc:
+                self._spool_failed(exc)
+                return False
+            self._spool_ok()
+            self._live.append((time.monotonic(), floor))
+            self._live_floor()
+            last = items[-1][0]
+            with self._cond:  # put() may have dropped some meanwhile: remove by number
+                while self._handoff and self._handoff[0][0] <= last:
+                    self._handoff.popleft()
             if dropped:
                 self.metrics.spool_dropped.inc(dropped)
         self.metrics.handoff_depth.set(len(self._handoff))
         self.metrics.spool_depth.set(self.spool.depth)
         self.metrics.spool_bytes.set(self.spool.nbytes)
+        return not self._handoff
+
+    def _live_floor(self) -> int | None:
+        """The spool seq above which predictions are live (spooled within ``live_s``)."""
+        now = time.monotonic()
+        while self._live and now - self._live[0][0] > self.config.live_s:
+            self._live.popleft()
+        return self._live[0][1] if self._live else None
+
+    def _spool_failed(self, exc: sqlite3.Error) -> None:
+        kind = error_kind(exc)
+        self.metrics.spool_errors.labels(kind=kind).inc()
+        message = f"spool {kind}: {exc}"
+        if kind not in self._spool_kinds_logged:  # once per kind until the spool works again
+            self._spool_kinds_logged.add(kind)
+            log.error("uplink: %s; predictions stay in memory and go out from there", message)
+        self.spool_error = message
+
+    def _spool_ok(self) -> None:
+        if self.spool_error is not None:
+            log.warning("uplink: the spool works again (%s before)", self.spool_error)
+        self.spool_error = None
+        self._spool_kinds_logged.clear()
+
+    def _deliver_from_memory(self) -> None:
+        """The spool is failing: post the handoff's oldest predictions from memory; they
+        leave it on 2xx only (``_Retry`` otherwise)."""
+        with self._cond:
+            batch = [SpoolItem(n, pid, body) for n, pid, body in list(self._handoff)]
+        batch = batch[: self._batch_limit]
+        if batch:
+            self._deliver(batch, self._forget, self._drop_unparked)
+
+    def _forget(self, numbers: list[int]) -> None:
+        gone = set(numbers)
+        with self._cond:
+            self._handoff = collections.deque(i for i in self._handoff if i[0] not in gone)
+        self.metrics.handoff_depth.set(len(self._handoff))
+
+    def _drop_unparked(self, item: SpoolItem, status: int, reason: str) -> None:
+        self._forget([item.seq])
+        self.metrics.uplink_errors.labels(kind="unparked").inc()
+        log.error(
+            "cloud refused prediction %s with HTTP %d and the spool cannot park it: dropped (%s)",
+            item.id,
+            status,
+            reason[:300],
+        )
 
     def _deliver_waiting(self, once: bool) -> None:
-        """Post the spool's oldest predictions until it is empty (or new items arrive)."""
+        """Post the spool's live predictions, then its oldest, until it is empty (or new
+        items arrive)."""
         while self.spool.depth:
-            batch = self.spool.peek(self._batch_limit)
+            floor = self._live_floor()
+            batch = [] if floor is None else self.spool.peek_after(floor, self._batch_limit)
+            batch = batch or self.spool.peek(self._batch_limit)
             if not batch:
                 return
-            self._deliver(batch)
+            self._deliver(batch, self.spool.remove, self.spool.park)
             self.metrics.spool_depth.set(self.spool.depth)
             self.metrics.spool_bytes.set(self.spool.nbytes)
             with self._cond:
                 if self._handoff or once:
                     return  # spool the newcomers first so a crash cannot lose them
 
-    def _deliver(self, batch: list[SpoolItem]) -> None:
-        """Deliver ``batch`` (oldest first) or raise ``_Retry``; bad items are parked."""
+    def _deliver(
+        self,
+        batch: list[SpoolItem],
+        remove: Callable[[list[int]], None],
+        park: Callable[[SpoolItem, int, str], None],
+    ) -> None:
+        """Deliver ``batch`` or raise ``_Retry``; on 2xx ``remove`` its seqs, bad items go
+        to ``park`` (the spool's, or dropping from memory while the spool fails)."""
         status, reply_text, reply = self._post(batch)
         if 200 <= status < 300:
-            self.spool.remove([item.seq for item in batch])
+            remove([item.seq for item in batch])
             accepted = len(batch)
             dups = 0
             if isinstance(reply, dict):
@@ -245,8 +370,8 @@ class Uplink:
                 len(batch),
                 self._batch_limit,
             )
-            self._deliver(batch[: len(batch) // 2])
-            self._deliver(batch[len(batch) // 2 :])
+            self._deliver(batch[: len(batch) // 2], remove, park)
+            self._deliver(batch[len(batch) // 2 :], remove, park)
             return
         if status in _CONFIG_STATUSES:
             kind = _CONFIG_STATUSES[status]
@@ -261,11 +386,11 @@ class Uplink:
         # Any other 4xx: a bad prediction somewhere in the batch.
         if len(batch) > 1:
             half = len(batch) // 2
-            self._deliver(batch[:half])
-            self._deliver(batch[half:])
+            self._deliver(batch[:half], remove, park)
+            self._deliver(batch[half:], remove, park)
             return
         item = batch[0]
-        self.spool.park(item, status, reply_text)
+        park(item, status, reply_text)
         self.metrics.parked.labels(status=str(status)).inc()
         self.metrics.uplink_errors.labels(kind="rejected").inc()
         log.error(

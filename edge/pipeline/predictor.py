@@ -27,9 +27,11 @@ not the model) and action null, and the models are not run for that camera. The 
 ignores one camera's ``fail`` while another sees the cell, and otherwise slows the robot:
 failing toward caution, never toward motion (DESIGN.md section 9).
 
-Prediction ids are ``{edge}:{boot}:{cell}:{camera}:{tick}``: deterministic, so a retry
-sends the same id (the cloud dedups), and ``boot`` (persisted in the spool, bumped at every
-start) keeps a restarted edge from reusing the ids of an earlier run.
+Prediction ids are ``{edge}:{boot}.{nonce}:{cell}:{camera}:{tick}``: fixed once built, so a
+retry sends the same id (the cloud dedups); ``boot`` (persisted in the spool, bumped at every
+start) orders runs for a human, and ``nonce`` (random per run, 8 hex digits) keeps ids unique
+when the spool was wiped (boot starts again at 1) or two boxes share an ``edge_id``, so the
+cloud never drops a new prediction as a duplicate of an old one.
 """
 
 from __future__ import annotations
@@ -67,14 +69,15 @@ log = logging.getLogger(__name__)
 _MAX_ID = 128
 
 
-def prediction_id(edge: str, boot: int, cell: str, camera: str, tick: int) -> str:
+def prediction_id(edge: str, boot: int, cell: str, camera: str, tick: int, nonce: str = "") -> str:
     """The idempotency key of one tick's prediction (see the module doc)."""
-    pid = f"{edge}:{boot}:{cell}:{camera}:{tick}"
+    run = f"{boot}.{nonce}" if nonce else str(boot)
+    pid = f"{edge}:{run}:{cell}:{camera}:{tick}"
     if len(pid) <= _MAX_ID:
         return pid
     # Ids are at most 64 characters each, so only extreme names get here: keep it unique.
     digest = hashlib.sha256(f"{cell}/{camera}".encode()).hexdigest()[:16]
-    return f"{edge}:{boot}:{digest}:{tick}"
+    return f"{edge}:{run}:{digest}:{tick}"
 
 
 @dataclass
@@ -97,6 +100,7 @@ class Predictor:
         metrics: EdgeMetrics,
         edge_id: str,
         boot: int,
+        nonce: str = "",
         decoded_cache: int | None = None,
         decode_reduce: int | None = None,
     ) -> None:
@@ -110,6 +114,7 @@ class Predictor:
         self.metrics = metrics
         self.edge_id = edge_id
         self.boot = boot
+        self.nonce = nonce
         self._actions = list(Action)
         self._states = list(SafetyState)
 
@@ -183,7 +188,7 @@ class Predictor:
         self.metrics.ticks.labels(r.camera).inc()
         self.metrics.predictions.labels(r.camera).inc()
         return Prediction(
-            id=prediction_id(self.edge_id, self.boot, r.cell, r.camera, r.tick),
+            id=prediction_id(self.edge_id, self.boot, r.cell, r.camera, r.tick, self.nonce),
             cell_id=r.cell,
             camera_id=r.camera,
             edge_id=self.edge_id,

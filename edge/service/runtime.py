@@ -17,6 +17,7 @@ run) and close everything.
 from __future__ import annotations
 
 import logging
+import secrets
 import threading
 import time
 from typing import Any
@@ -93,6 +94,8 @@ class EdgeRuntime:
             max_bytes=s.spool_max_bytes,
             parked_max_items=s.parked_max_items,
         )
+        if self.spool.recovered:
+            self.metrics.spool_recovered.inc()
         self.uplink = Uplink(
             UplinkConfig(
                 cloud_url=s.cloud_url,
@@ -103,6 +106,7 @@ class EdgeRuntime:
                 backoff_base_s=s.uplink_backoff_base_s,
                 backoff_max_s=s.uplink_backoff_max_s,
                 handoff_max=s.uplink_queue,
+                live_s=s.uplink_live_s,
             ),
             self.spool,
             self.metrics,
@@ -113,6 +117,7 @@ class EdgeRuntime:
             metrics=self.metrics,
             edge_id=s.edge_id,
             boot=self.spool.boot,
+            nonce=secrets.token_hex(4),  # ids stay unique across spool wipes and shared ids
             decode_reduce=s.decode_reduce,
         )
         self.health: HealthServer | None = None
@@ -240,11 +245,15 @@ class EdgeRuntime:
             "worker": (self._worker is not None and self._worker.is_alive(), None),
             "contact": (self.contact.alive, None),
             "uplink": (
-                self.uplink.alive and depth <= self.settings.ready_max_spool,
+                self.uplink.alive
+                and depth <= self.settings.ready_max_spool
+                and self.uplink.spool_error is None,
                 {
                     "waiting": depth,
                     "max": self.settings.ready_max_spool,
                     "last_error": self.uplink.last_error,
+                    "spool_error": self.uplink.spool_error,
+                    "spool_recovered": self.spool.recovered,
                 },
             ),
         }

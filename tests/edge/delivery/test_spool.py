@@ -78,3 +78,29 @@ def test_a_second_process_cannot_open_the_same_spool(tmp_path):
         Spool(tmp_path)
     spool.close()
     Spool(tmp_path).close()
+
+
+def test_a_corrupt_spool_at_start_is_moved_aside_and_a_new_one_opened(tmp_path):
+    spool = Spool(tmp_path)
+    spool.append(_items(3))
+    spool.close()
+    path = tmp_path / "spool.sqlite3"
+    for suffix in ("-wal", "-shm"):
+        (tmp_path / f"spool.sqlite3{suffix}").unlink(missing_ok=True)
+    path.write_bytes(b"this is not a database, a power cut wrote this page" * 100)
+    reopened = Spool(tmp_path)
+    assert reopened.recovered is not None and "moved aside" in reopened.recovered
+    assert reopened.depth == 0
+    aside = list(tmp_path.glob("spool.sqlite3.corrupt-*"))
+    assert len(aside) == 1 and aside[0].read_bytes().startswith(b"this is not a database")
+    reopened.append(_items(2))
+    assert [i.id for i in reopened.peek(5)] == [pid for pid, _ in _items(2)]
+    reopened.close()
+
+
+def test_a_healthy_spool_is_not_reported_as_recovered(tmp_path):
+    Spool(tmp_path).close()
+    spool = Spool(tmp_path)
+    assert spool.recovered is None
+    assert not list(tmp_path.glob("*.corrupt-*"))
+    spool.close()

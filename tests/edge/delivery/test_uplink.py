@@ -12,7 +12,12 @@ from edge.delivery.spool import Spool
 from edge.delivery.uplink import Uplink, UplinkConfig, backoff_delay
 from edge.metrics import EdgeMetrics
 from tests.edge.support.cloud_stub import CloudStub
-from tests.edge.support.helpers import prediction, wait_until
+from tests.edge.support.helpers import (
+    fill_spool_disk,
+    free_spool_disk,
+    prediction,
+    wait_until,
+)
 
 
 @pytest.fixture
@@ -176,3 +181,62 @@ def test_backoff_is_full_jitter_below_the_exponential_cap(failures, base, cap):
     assert backoff_delay(failures, base, cap, rng=lambda lo, hi: hi) == pytest.approx(ceiling)
     assert backoff_delay(failures, base, cap, rng=lambda lo, hi: lo) == 0.0
     assert 0.0 <= backoff_delay(failures, base, cap) <= ceiling
+
+
+def test_a_full_spool_disk_loses_nothing_the_cloud_can_take_and_is_reported(cloud, tmp_path):
+    up = _uplink(cloud, tmp_path)
+    fill_spool_disk(up.spool)
+    up.start()
+    bulky = [
+        prediction(i).model_copy(update={"id": f"e1:1:cam-1:{i}:" + "x" * 100}) for i in range(60)
+    ]
+    for p in bulky:
+        up.put(p)
+    wait_until(lambda: len(cloud.received) == 60, what="60 predictions, straight from memory")
+    assert cloud.ids() == [p.id for p in bulky]
+    assert _value(up.metrics, "hrc_edge_spool_errors_total", kind="disk_full") >= 1
+    assert up.spool_error is not None and "disk_full" in up.spool_error
+    free_spool_disk(up.spool)  # space again
+    up.put(prediction(100))
+    wait_until(lambda: up.spool_error is None, what="the spool working again")
+    wait_until(lambda: len(cloud.received) == 61, what="the next prediction")
+    up.stop()
+
+
+def test_with_the_spool_failing_and_the_cloud_down_predictions_wait_in_memory(cloud, tmp_path):
+    cloud.stop()
+    up = _uplink(cloud, tmp_path)
+    fill_spool_disk(up.spool)
+    up.start()
+    bulky = [
+        prediction(i).model_copy(update={"id": f"e1:1:cam-1:{i}:" + "x" * 100}) for i in range(40)
+    ]
+    for p in bulky:
+        up.put(p)
+    wait_until(
+        lambda: _value(up.metrics, "hrc_edge_uplink_errors_total", kind="network") >= 2,
+        what="failed attempts",
+    )
+    assert up.pending >= 40  # none left the handoff: the commit never succeeded
+    cloud.start()
+    wait_until(lambda: len(cloud.received) == 40, what="all 40 after recovery")
+    assert sorted(cloud.ids()) == sorted(p.id for p in bulky)
+    up.stop()
+
+
+def test_live_predictions_go_before_the_backlog_which_drains_oldest_first(cloud, tmp_path):
+    cloud.stop()
+    first = _uplink(cloud, tmp_path)
+    first.start()
+    for i in range(30):
+        first.put(prediction(i))
+    first.stop()  # an earlier run's backlog: 30 on disk
+    cloud.start()
+    second = _uplink(cloud, tmp_path, batch=10, live_s=60.0)
+    second.put(prediction(1000))  # live: handed over before the thread starts
+    second.start()
+    wait_until(lambda: len(cloud.received) == 31, what="live + backlog")
+    ids = cloud.ids()
+    assert ids[0] == prediction(1000).id
+    assert ids[1:] == [prediction(i).id for i in range(30)]
+    second.stop()

@@ -72,8 +72,19 @@ def test_ids_are_deterministic_per_edge_boot_camera_and_tick(models):
     again = p.run([request("a", 15, tick=4)])[0]
     assert first.id == again.id == "edge-9:7:cell-1:a:4"
     assert prediction_id("e", 8, "cell-1", "a", 4) != prediction_id("e", 7, "cell-1", "a", 4)
-    long = prediction_id("e" * 64, 1, "c" * 64, "k" * 64, 3)
+    long = prediction_id("e" * 64, 1, "c" * 64, "k" * 64, 3, "0123abcd")
     assert len(long) <= 128
+
+
+def test_ids_of_two_runs_differ_by_their_nonce_even_with_the_same_edge_and_boot(models):
+    # A wiped spool starts boot at 1 again; two boxes may share an edge_id.
+    runs = [
+        Predictor(models, contact=None, metrics=EdgeMetrics(), edge_id="e", boot=1, nonce=n)
+        for n in ("1a2b3c4d", "9f8e7d6c")
+    ]
+    first, second = (p.run([request("a", 15, tick=0)])[0].id for p in runs)
+    assert first != second
+    assert first == "e:1.1a2b3c4d:cell-1:a:0"
 
 
 def test_captured_at_is_the_newest_frame_time(models):

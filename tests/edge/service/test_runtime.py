@@ -20,7 +20,12 @@ from shared.messages import Prediction
 from shared.wire import JointSamples, encode_calibration, encode_frame, encode_joints
 from tests.edge.support.cloud_stub import CloudStub
 from tests.edge.support.frames import calibration, frame
-from tests.edge.support.helpers import MatchedPublishers, wait_until
+from tests.edge.support.helpers import (
+    MatchedPublishers,
+    fill_spool_disk,
+    free_spool_disk,
+    wait_until,
+)
 from tests.edge.support.onnx_models import write_model_dir
 
 
@@ -108,7 +113,9 @@ def test_frames_become_predictions_in_the_cloud_and_on_zenoh(edge, cloud):
         for i in range(15 * tick, 15 * tick + 15):
             edge.put(frames_key(), encode_frame(frame(i, 1000 + i / 30, calibration_id="cal-1")))
         wait_until(lambda n=tick + 1: len(cloud.received) == n, what=f"prediction {tick}")
-    assert cloud.ids() == [f"edge-1:1:cell-1:cam-1:{i}" for i in range(3)]
+    nonce = edge.runtime.predictor.nonce
+    assert len(nonce) == 8
+    assert cloud.ids() == [f"edge-1:1.{nonce}:cell-1:cam-1:{i}" for i in range(3)]
     assert all(p["operator_position"] is not None for p in cloud.received)
     wait_until(lambda: len(local) == 3, what="the zenoh copies")
     assert [p.id for p in local] == cloud.ids()
@@ -242,3 +249,37 @@ def test_the_tick_stride_and_histories_default_to_the_models_own_sizes(tmp_path,
         assert runtime.contact.window == 100
     finally:
         runtime.stop()
+
+
+def test_ids_of_a_restart_on_a_wiped_spool_never_repeat_the_earlier_ones(tmp_path, cloud):
+    ids = []
+    for run in range(2):
+        e = Edge(tmp_path / f"run{run}", cloud)  # a fresh spool each time: boot 1 twice
+        try:
+            e.tick(0)
+            wait_until(lambda: len(cloud.received) > len(ids), what="a prediction")
+            ids.append(cloud.received[-1]["id"])
+        finally:
+            e.close()
+    assert ids[0].split(":")[1].startswith("1.") and ids[1].split(":")[1].startswith("1.")
+    assert ids[0] != ids[1]
+    assert cloud.statuses.count(200) >= 2
+
+
+def test_readyz_fails_and_says_why_while_the_spool_cannot_write(edge, cloud):
+    cloud.stop()  # predictions stay in the spool until it is full
+    fill_spool_disk(edge.runtime.spool)
+    ticks = iter(range(0, 15 * 40, 15))
+
+    def full() -> bool:  # the pending table's own page takes a few predictions more
+        edge.tick(next(ticks))
+        return edge.get("/readyz")[0] == 503
+
+    wait_until(full, timeout=60, what="/readyz failing")
+    body = json.loads(edge.get("/readyz")[1])
+    assert "disk_full" in body["checks"]["uplink"]["detail"]["spool_error"]
+    cloud.start()
+    wait_until(lambda: len(cloud.received) >= 1, what="predictions, from spool and memory")
+    free_spool_disk(edge.runtime.spool)
+    edge.tick(next(ticks))
+    wait_until(lambda: edge.get("/readyz")[0] == 200, what="/readyz ready again")

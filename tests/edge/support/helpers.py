@@ -38,3 +38,25 @@ class MatchedPublishers:
             wait_until(lambda: pub.matching_status.matching, what=f"{self._who} on {key}")
             self._pubs[key] = pub
         pub.put(payload)
+
+
+def fill_spool_disk(spool) -> None:
+    """Make the spool's disk full for real (SQLITE_FULL on the next write): the database may
+    not grow beyond its pages, and a filler table takes the free space left in them."""
+    import sqlite3
+
+    db = spool._db
+    db.execute("CREATE TABLE IF NOT EXISTS filler (b BLOB)")
+    pages = db.execute("PRAGMA page_count").fetchone()[0]
+    db.execute(f"PRAGMA max_page_count={pages}")
+    for size in (4096, 512, 64, 8, 1):
+        try:
+            while True:
+                db.execute("INSERT INTO filler VALUES (?)", (b"x" * size,))
+        except sqlite3.OperationalError:
+            continue
+
+
+def free_spool_disk(spool) -> None:
+    spool._db.execute("PRAGMA max_page_count=1073741823")
+    spool._db.execute("DROP TABLE IF EXISTS filler")
