@@ -159,6 +159,9 @@ class EdgeSettings(BaseSettings):
     ready_max_spool: int = Field(
         default=10_000, ge=1, description="/readyz fails while more items than this wait."
     )
+    stall_after_s: float = Field(
+        default=30.0, gt=0, description="/healthz fails when a thread has not looped this long."
+    )
     log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = "INFO"
 
     @model_validator(mode="before")

@@ -4,10 +4,13 @@ A stdlib ``ThreadingHTTPServer`` in a daemon thread: three read-only endpoints d
 an ASGI stack, and it keeps ``hrc edge`` light. Bind it to loopback (the default) unless a
 metrics scraper elsewhere must reach it.
 
-- ``/healthz``: 200 while the process runs its threads (liveness).
-- ``/readyz``: 200 when the models are loaded, the zenoh session is open, the worker and
-  uplink threads are alive and the uplink is not hopelessly behind (spool depth under
-  ``ready_max_spool``); else 503. The JSON body says which check failed.
+- ``/healthz``: 200 while the process is alive and working: no critical thread dead or
+  stalled (``edge.service.supervisor``); else 503 naming it (a liveness probe restarts it).
+- ``/readyz``: 200 when the models are loaded, the zenoh session is open (and connected to a
+  router or peer when endpoints are configured), the worker, contact and uplink threads run,
+  the spool writes and the uplink is not hopelessly behind (spool depth under
+  ``ready_max_spool``); else 503. The JSON body says which check failed, and per camera
+  the age of its newest frame.
 - ``/metrics``: Prometheus text exposition of ``edge.metrics.EdgeMetrics``.
 """
 
@@ -39,9 +42,11 @@ class HealthServer:
         port: int,
         metrics: EdgeMetrics,
         checks: Callable[[], dict[str, tuple[bool, Any]]],
+        liveness: Callable[[], tuple[bool, Any]] | None = None,
     ) -> None:
         self.metrics = metrics
         self.checks = checks
+        self.liveness = liveness
         server = self
 
         class Handler(BaseHTTPRequestHandler):
@@ -51,7 +56,8 @@ class HealthServer:
             def do_GET(self) -> None:
                 path = self.path.split("?", 1)[0]
                 if path == "/healthz":
-                    self._send(200, "application/json", b'{"status":"ok"}')
+                    status, body = server.health()
+                    self._send(status, "application/json", json.dumps(body).encode())
                 elif path == "/readyz":
                     status, body = server.readiness()
                     self._send(status, "application/json", json.dumps(body).encode())
@@ -81,6 +87,16 @@ class HealthServer:
     @property
     def url(self) -> str:
         return f"http://{self.host}:{self.port}"
+
+    def health(self) -> tuple[int, dict[str, Any]]:
+        if self.liveness is None:
+            return 200, {"status": "ok"}
+        try:
+            ok, detail = self.liveness()
+        except Exception as exc:  # a check must never take the endpoint down
+            log.exception("liveness check failed")
+            return 503, {"status": "failing", "error": f"{type(exc).__name__}: {exc}"}
+        return (200 if ok else 503), {"status": "ok" if ok else "failing", **detail}
 
     def readiness(self) -> tuple[int, dict[str, Any]]:
         try:

@@ -6,6 +6,9 @@ Threads (all daemon; ``stop()`` ends them in order):
     worker thread    <- Ingest.take_due(): Predictor.run -> zenoh put + Uplink.put
     uplink thread    -> disk spool -> POST /v1/predictions
     health thread    -> /healthz /readyz /metrics
+    supervisor       -> watches worker, contact, uplink and the zenoh session
+                        (``edge.service.supervisor``): a dead one sets ``failure``, and
+                        ``wait()`` returns it so ``hrc edge`` exits non-zero
 
 Start-up refuses to run (``ManifestError``/``ConfigError``/``ModelError``) when the model
 directory does not match what the edge feeds, the spool is locked by another edge, the HTTP
@@ -32,6 +35,7 @@ from edge.pipeline.ingest import Ingest
 from edge.pipeline.predictor import Predictor
 from edge.sampler import history_needed
 from edge.service.health import HealthServer
+from edge.service.supervisor import Supervisor, Watched
 from edge.settings import EdgeSettings
 from shared.keys import edge_prediction_key
 from shared.messages import Prediction
@@ -125,7 +129,16 @@ class EdgeRuntime:
         self._publishers: dict[str, Any] = {}
         self._stopping = threading.Event()
         self._worker: threading.Thread | None = None
+        self._worker_beat = time.monotonic()
         self.started_at: float | None = None
+        self.supervisor = Supervisor(stall_after_s=s.stall_after_s)
+        for part in (
+            Watched("worker", self._worker_alive, lambda: self._worker_beat),
+            Watched("contact", lambda: self.contact.alive, lambda: self.contact.heartbeat),
+            Watched("uplink", lambda: self.uplink.alive, lambda: self.uplink.heartbeat),
+            Watched("zenoh", self._session_open),
+        ):
+            self.supervisor.watch(part)
 
     # --- lifecycle ----------------------------------------------------------------------------
     def start(self) -> None:
@@ -134,7 +147,9 @@ class EdgeRuntime:
 
         s = self.settings
         try:
-            self.health = HealthServer(s.http_host, s.http_port, self.metrics, self.readiness)
+            self.health = HealthServer(
+                s.http_host, s.http_port, self.metrics, self.readiness, self.supervisor.liveness
+            )
             config = build_zenoh_config(
                 connect=s.zenoh_connect,
                 listen=s.zenoh_listen,
@@ -152,6 +167,7 @@ class EdgeRuntime:
         self._worker.start()
         self.ingest.subscribe(self.session)
         self.health.start()
+        self.supervisor.start()
         self.started_at = time.monotonic()
         log.info(
             "edge %s (boot %d) running: models %s; untrained: %s; http %s",
@@ -165,6 +181,7 @@ class EdgeRuntime:
     def stop(self, timeout: float = 5.0) -> None:
         """Stop in order; the uplink's handoff ends up in the spool for the next run."""
         self._stopping.set()
+        self.supervisor.stop()
         self.ingest.close()
         if self._worker is not None:
             self._worker.join(timeout)
@@ -185,13 +202,26 @@ class EdgeRuntime:
             self.spool.depth,
         )
 
-    def run(self, stop: threading.Event) -> None:
-        """Start, wait for ``stop``, stop."""
+    def run(self, stop: threading.Event) -> str | None:
+        """Start, ``wait(stop)``, stop; returns the failure that ended it, if any."""
         self.start()
         try:
-            stop.wait()
+            return self.wait(stop)
         finally:
             self.stop()
+
+    def wait(self, stop: threading.Event) -> str | None:
+        """Block until ``stop`` is set (None) or a critical part died (its failure)."""
+        while not stop.wait(0.2):
+            if self.supervisor.failed.is_set():
+                return self.supervisor.failure
+        return None
+
+    def _worker_alive(self) -> bool:
+        return self._worker is not None and self._worker.is_alive()
+
+    def _session_open(self) -> bool:
+        return self.session is not None and not self.session.is_closed()
 
     def _close_partial(self) -> None:
         if self.health is not None:
@@ -202,6 +232,7 @@ class EdgeRuntime:
     # --- worker -------------------------------------------------------------------------------
     def _work(self) -> None:
         while not self._stopping.is_set():
+            self._worker_beat = time.monotonic()
             if not self.ingest.wait_due(0.25):
                 continue
             requests = self.ingest.take_due()
@@ -238,17 +269,17 @@ class EdgeRuntime:
     # --- readiness ----------------------------------------------------------------------------
     def readiness(self) -> dict[str, tuple[bool, Any]]:
         depth = self.uplink.pending
-        session_open = self.session is not None and not self.session.is_closed()
+        threads = self.supervisor.states()
         return {
             "models": (True, self.models.describe()),
-            "zenoh": (session_open, "open" if session_open else "closed"),
-            "worker": (self._worker is not None and self._worker.is_alive(), None),
-            "contact": (self.contact.alive, None),
+            "zenoh": self._zenoh_readiness(),
+            **{name: threads[name] for name in ("worker", "contact")},
             "uplink": (
-                self.uplink.alive
+                threads["uplink"][0]
                 and depth <= self.settings.ready_max_spool
                 and self.uplink.spool_error is None,
                 {
+                    "thread": threads["uplink"][1],
                     "waiting": depth,
                     "max": self.settings.ready_max_spool,
                     "last_error": self.uplink.last_error,
@@ -257,3 +288,17 @@ class EdgeRuntime:
                 },
             ),
         }
+
+    def _zenoh_readiness(self) -> tuple[bool, Any]:
+        """Open, and connected to a router or peer when endpoints to connect to are given."""
+        if not self._session_open():
+            return False, "closed"
+        if not self.settings.zenoh_connect:
+            return True, "open"
+        try:
+            routers = [str(z) for z in self.session.info.routers_zid()]
+            peers = [str(z) for z in self.session.info.peers_zid()]
+        except Exception as exc:  # zenoh.ZError on a session going down
+            return False, f"info failed: {exc}"
+        connected = bool(routers or peers)
+        return connected, {"routers": len(routers), "peers": len(peers), "connected": connected}

@@ -76,6 +76,7 @@ def _run(args: argparse.Namespace) -> int:
     import logging
     import os
     import signal
+    import sys
     import threading
 
     from pydantic import ValidationError
@@ -120,8 +121,11 @@ def _run(args: argparse.Namespace) -> int:
             flush=True,
         )
         print(f"HRC_EDGE_HTTP={health}", flush=True)
-        stop.wait()
+        failure = runtime.wait(stop)
     finally:
         runtime.stop()
+    if failure is not None:  # a critical thread died: exit non-zero so it is restarted
+        print(f"hrc edge: failed: {failure}", file=sys.stderr, flush=True)
+        return 3
     print(f"hrc edge: stopped; {runtime.spool.depth} predictions kept in the spool", flush=True)
     return 0
