@@ -47,6 +47,7 @@ from datetime import UTC, datetime
 
 import numpy as np
 
+from edge.errors import EdgeError
 from edge.images import decode_rgb
 from edge.inference.models import ModelSet
 from edge.metrics import EdgeMetrics
@@ -67,6 +68,7 @@ __all__ = ["Predictor", "prediction_id", "tick_fusion_input", "tick_safety_input
 
 log = logging.getLogger(__name__)
 _MAX_ID = 128
+_FAIL = SafetyEstimate(label=SafetyState.FAIL, confidence=1.0)
 
 
 def prediction_id(edge: str, boot: int, cell: str, camera: str, tick: int, nonce: str = "") -> str:
@@ -120,37 +122,47 @@ class Predictor:
 
     # --- the tick ------------------------------------------------------------------------------
     def run(self, requests: list[TickRequest]) -> list[Prediction]:
-        """One prediction per request, in request order. A camera whose pre-processing fails
-        is counted (``tick_errors{reason="preprocess"}``), logged and left out; the other
-        cameras of the batch still get theirs. A model failure raises ``ModelError``."""
+        """One prediction per request, in request order; never raises for one camera's data.
+
+        Bad numbers never become labels (DESIGN.md section 9): a camera whose pre-processing
+        fails (an undecodable image, joints beyond ``MAX_JOINT_M``, any error building its
+        inputs) or whose model outputs are not finite gets an explicit ``fail`` prediction
+        (safety ``fail`` with confidence 1, action null), counted as
+        ``tick_errors{reason}`` (``preprocess``, ``non_finite``); the other cameras of the
+        batch keep theirs. A model call that raises fails every camera of that batch
+        (``tick_errors{reason="model"}``)."""
         started = time.perf_counter()
-        prepared = []
-        for r in requests:
-            try:
-                prepared.append(self._prepare(r))
-            except HrcError as exc:
-                self.metrics.tick_errors.labels(reason="preprocess").inc()
-                log.error("tick %d of %s/%s skipped: %s", r.tick, r.cell, r.camera, exc)
+        prepared = [self._prepare_or_fail(r) for r in requests]
         seen = [p for p in prepared if p.rgb is not None]
         actions: list[ActionEstimate | None] = [None] * len(prepared)
-        states: list[SafetyEstimate | None] = [
-            SafetyEstimate(label=SafetyState.FAIL, confidence=1.0)
-        ] * len(prepared)
+        states: list[SafetyEstimate] = [_FAIL] * len(prepared)
         if seen:
-            fusion = self._timed(
-                "fusion",
-                lambda: self.models.fusion.run(
-                    rgb=np.stack([p.rgb for p in seen]),
-                    skeleton=np.stack([p.skeleton for p in seen]),
-                ),
-            )
-            safety = self._timed(
-                "safety", lambda: self.models.safety.run(frames=np.stack([p.safety for p in seen]))
-            )
+            try:
+                fusion = self._timed(
+                    "fusion",
+                    lambda: self.models.fusion.run(
+                        rgb=np.stack([p.rgb for p in seen]),
+                        skeleton=np.stack([p.skeleton for p in seen]),
+                    ),
+                )
+                safety = self._timed(
+                    "safety",
+                    lambda: self.models.safety.run(frames=np.stack([p.safety for p in seen])),
+                )
+            except EdgeError as exc:
+                self.metrics.tick_errors.labels(reason="model").inc(len(seen))
+                log.error("models failed for %s: %s", [p.request.camera for p in seen], exc)
+                seen = []
             rows = {id(p): i for i, p in enumerate(seen)}
             for k, p in enumerate(prepared):
                 i = rows.get(id(p))
                 if i is None:
+                    continue
+                if not (np.isfinite(fusion[i]).all() and np.isfinite(safety[i]).all()):
+                    self.metrics.tick_errors.labels(reason="non_finite").inc()
+                    log.error(
+                        "tick %d of %s: non-finite model outputs", p.request.tick, p.request.camera
+                    )
                     continue
                 a, s = int(np.argmax(fusion[i])), int(np.argmax(safety[i]))
                 actions[k] = ActionEstimate(label=self._actions[a], confidence=_prob(fusion[i][a]))
@@ -158,6 +170,19 @@ class Predictor:
         out = [self._prediction(p, actions[k], states[k]) for k, p in enumerate(prepared)]
         self.metrics.tick_seconds.observe(time.perf_counter() - started)
         return out
+
+    def _prepare_or_fail(self, r: TickRequest) -> _Prepared:
+        """The camera's model inputs, or no inputs (an explicit ``fail``) when they cannot be
+        built; a bug is logged with its trace, and still only fails this camera."""
+        try:
+            return self._prepare(r)
+        except (HrcError, ValueError) as exc:
+            self.metrics.tick_errors.labels(reason="preprocess").inc()
+            log.error("tick %d of %s/%s: fail: %s", r.tick, r.cell, r.camera, exc)
+        except Exception:
+            self.metrics.tick_errors.labels(reason="preprocess").inc()
+            log.exception("tick %d of %s/%s: fail: pre-processing raised", r.tick, r.cell, r.camera)
+        return _Prepared(request=r)
 
     def _timed(self, model: str, call: Callable[[], np.ndarray]) -> np.ndarray:
         started = time.perf_counter()
@@ -169,7 +194,7 @@ class Predictor:
             )
 
     def _prediction(
-        self, p: _Prepared, action: ActionEstimate | None, safety: SafetyEstimate | None
+        self, p: _Prepared, action: ActionEstimate | None, safety: SafetyEstimate
     ) -> Prediction:
         r = p.request
         newest = r.frames[-1]
@@ -236,6 +261,7 @@ class Predictor:
         prepared = _Prepared(request=r)
         if not r.frames[-1].bodies:
             return prepared  # nobody in view: safety fail, no model run (module doc)
+        _check_joints(r.skeletons)  # every frame's bodies: the RGB history is a suffix
         started = time.perf_counter()
         f, s = self.models.shapes.fusion, self.models.shapes.safety
         images = _DecodedHistory(r, self)
@@ -319,7 +345,8 @@ class _DecodedHistory(Sequence[np.ndarray]):
     ``decoded_cache`` frames (default N + 3, one tick's worth), so a frame sampled again at
     the next tick is not decoded twice; the LRU bounds the memory (a 1080p frame is 6 MB).
     A frame that cannot be decoded is counted once (``frames_dropped{reason="bad_image"}``)
-    and stands in as black."""
+    and raises ``PreprocessError``: the camera's tick is a ``fail``, never a guess from a
+    black image."""
 
     def __init__(self, request: TickRequest, predictor: Predictor) -> None:
         self._r = request
@@ -351,10 +378,22 @@ class _DecodedHistory(Sequence[np.ndarray]):
                 entry.cache["bad"] = True
                 metrics.frames_dropped.labels(reason="bad_image").inc()
                 log.warning("frame %s of %s/%s: %s", entry.seq, r.cell, r.camera, exc)
-            f = self._p.reduction(entry)
-            return np.zeros((entry.rgb.height // f, entry.rgb.width // f, 3), np.uint8)
+            raise PreprocessError(f"frame {entry.seq}: undecodable image: {exc}") from exc
         metrics.images_decoded.labels(r.camera).inc()
         return image
+
+
+#: Metres: a joint farther than this from the camera is not a person in a factory cell
+#: (depth sensors reach about 10 m); such a skeleton is a sensor or encoding error.
+MAX_JOINT_M = 20.0
+
+
+def _check_joints(skeletons: Sequence[Sequence[Body]]) -> None:
+    joints = [b.joints for bodies in skeletons for b in bodies]
+    if joints:
+        worst = float(np.abs(np.stack(joints)).max())
+        if worst > MAX_JOINT_M:
+            raise PreprocessError(f"a joint {worst:.1f} m from the camera (at most {MAX_JOINT_M})")
 
 
 def _find(bodies: tuple[Body, ...], body_id: str | None) -> Body | None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from datetime import UTC, datetime
 
 import numpy as np
@@ -157,17 +158,63 @@ def test_small_frames_are_decoded_at_full_size(models):
     assert predictor(models).reduction(r.frames[0]) == 1
 
 
-def test_a_camera_whose_preprocessing_fails_is_counted_and_the_others_still_predict(models):
+def _errors(metrics, reason):
+    return metrics.registry.get_sample_value("hrc_edge_tick_errors_total", {"reason": reason})
+
+
+def _is_fail(p) -> bool:
+    return p.action is None and p.safety.label == SafetyState.FAIL and p.safety.confidence == 1.0
+
+
+def test_a_camera_whose_preprocessing_fails_gets_fail_and_the_others_still_predict(models):
     metrics = EdgeMetrics()
     good = request("good", 15)
     broken = request("broken", 15)
     broken = TickRequest(**{**broken.__dict__, "skeletons": []})  # nothing to sample from
     out = predictor(models, metrics).run([broken, good])
-    assert [p.camera_id for p in out] == ["good"]
-    errors = metrics.registry.get_sample_value(
-        "hrc_edge_tick_errors_total", {"reason": "preprocess"}
+    assert [p.camera_id for p in out] == ["broken", "good"]
+    assert _is_fail(out[0])
+    assert out[1].action is not None and out[1].safety.label != SafetyState.FAIL
+    assert _errors(metrics, "preprocess") == 1
+
+
+def _with_frame(r: TickRequest, index: int, **changes) -> TickRequest:
+    frames = list(r.frames)
+    frames[index] = dataclasses.replace(frames[index], **changes)
+    return TickRequest(**{**r.__dict__, "frames": frames})
+
+
+def test_an_undecodable_image_gives_fail_never_a_guess_from_a_black_frame(models):
+    metrics = EdgeMetrics()
+    r = request("torn", 15)
+    torn = dataclasses.replace(r.frames[-1].rgb, encoding="raw", data=b"\x00" * 100)
+    out = predictor(models, metrics).run([_with_frame(r, -1, rgb=torn), request("ok", 15)])
+    assert _is_fail(out[0])
+    assert not _is_fail(out[1])
+    assert (
+        metrics.registry.get_sample_value("hrc_edge_frames_dropped_total", {"reason": "bad_image"})
+        == 1
     )
-    assert errors == 1
+
+
+def test_joints_beyond_a_physical_range_give_fail(models):
+    metrics = EdgeMetrics()
+    r = request("far", 15)
+    far = dataclasses.replace(r.frames[5].bodies[0], joints=r.frames[5].bodies[0].joints * 100)
+    skeletons = list(r.skeletons)
+    skeletons[5] = (far,)
+    bad = TickRequest(**{**r.__dict__, "skeletons": skeletons})
+    out = predictor(models, metrics).run([bad, request("ok", 15)])
+    assert _is_fail(out[0]) and not _is_fail(out[1])
+    assert _errors(metrics, "preprocess") == 1
+
+
+def test_non_finite_model_outputs_give_fail_not_a_label(tmp_path):
+    broken = ModelSet.load(write_model_dir(tmp_path, nan_models=("fusion",)))
+    metrics = EdgeMetrics()
+    out = predictor(broken, metrics).run([request("a", 15), request("b", 15)])
+    assert all(_is_fail(p) for p in out)
+    assert _errors(metrics, "non_finite") == 2
 
 
 def test_expected_telemetry_that_is_missing_makes_the_prediction_say_contact_unknown(models):

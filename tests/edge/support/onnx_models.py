@@ -33,6 +33,7 @@ def write_model(
     trained: bool = False,
     dtypes: dict[str, str] | None = None,
     architecture_version: int | None = None,
+    nan_weights: bool = False,
 ) -> Manifest:
     classes = len(labels)
     dtypes = dtypes or {}
@@ -59,9 +60,10 @@ def write_model(
     for i, other in enumerate(means[1:]):
         nodes.append(helper.make_node("Add", [total, other], [f"sum{i}"]))
         total = f"sum{i}"
-    initializers.append(
-        numpy_helper.from_array(np.arange(classes, dtype=np.float32)[None, :] * 10, "w")
-    )
+    weights = np.arange(classes, dtype=np.float32)[None, :] * 10
+    if nan_weights:  # a broken export: every output is NaN
+        weights[:] = np.nan
+    initializers.append(numpy_helper.from_array(weights, "w"))
     nodes.append(helper.make_node("Mul", [total, "w"], ["logits"]))
     nodes.append(helper.make_node("Softmax", ["logits"], ["probs"], axis=1))
     graph = helper.make_graph(
@@ -115,6 +117,7 @@ def write_model_dir(
     contact_mean: list[float] | None = None,
     fusion_labels: list[str] | None = None,
     architecture_versions: dict[str, int] | None = None,
+    nan_models: tuple[str, ...] = (),
 ) -> Path:
     """A model directory as ``hrc export`` writes one (manifest keys, dtypes, versions) with
     the tiny graphs of ``write_model``."""
@@ -139,6 +142,7 @@ def write_model_dir(
         },
         dtypes={"rgb": "uint8", "skeleton": "float32"},
         architecture_version=versions.get("fusion"),
+        nan_weights="fusion" in nan_models,
     )
     write_model(
         directory,
