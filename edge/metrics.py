@@ -53,6 +53,18 @@ class EdgeMetrics:
             ["camera", "stream"],
             registry=r,
         )
+        self.history_resets = Counter(
+            p + "history_resets",
+            "Camera histories cleared because of a gap or a step back in frame times.",
+            ["camera"],
+            registry=r,
+        )
+        self.camera_frame_age = Gauge(
+            p + "camera_frame_age_seconds",
+            "Seconds since the camera's newest frame arrived (cameras with a slot).",
+            ["cell", "camera"],
+            registry=r,
+        )
         self.images_decoded = Counter(
             p + "images_decoded", "Camera images decoded (JPEG/PNG/raw).", ["camera"], registry=r
         )

@@ -84,6 +84,21 @@ class EdgeSettings(BaseSettings):
         default=None, ge=1, le=6, description="M: bodies per skeleton input (manifest's)."
     )
 
+    history_max_bytes: int = Field(
+        default=256 * 1024 * 1024, ge=1024, description="Encoded image bytes kept per camera."
+    )
+    frame_max_skew_s: float = Field(
+        default=5.0, gt=0, description="Frames timed farther than this from the edge are dropped."
+    )
+    camera_gap_s: float = Field(
+        default=2.0, gt=0, description="A gap in frame times this long resets the history."
+    )
+    camera_expire_s: float = Field(
+        default=60.0, gt=0, description="A camera silent this long loses its slot."
+    )
+    camera_stale_s: float = Field(
+        default=2.0, gt=0, description="/readyz fails while a camera's newest frame is older."
+    )
     max_cameras: int = Field(default=32, ge=1, le=1024, description="Cameras tracked at most.")
 
     # --- contact (P2 2.3, 2.4.2) ------------------------------------------------------------

@@ -15,8 +15,19 @@ whose previous tick has not been taken yet is not queued twice (the later tick c
 ``ticks_skipped`` counts what was coalesced).
 
 Bounds on what the network can make us hold: at most ``max_cameras`` cameras (further ids
-are dropped, counted ``too_many_cameras``), ``max_calibrations`` calibrations per camera;
-robots are bounded by the contact monitor (``edge.pipeline.contact``).
+are dropped, counted ``too_many_cameras``), ``max_calibrations`` calibrations per camera,
+``history_max_bytes`` of encoded images per camera (the oldest frames leave first, counted
+as ``history_evicted{stream="rgb"}``); robots are bounded by the contact monitor
+(``edge.pipeline.contact``).
+
+Old frames never mix with new (DESIGN.md section 9):
+- a frame whose time is more than ``max_skew_s`` from the edge's clock (future or past) is
+  dropped and counted (``frames_dropped{reason="clock"}``): the camera's clock is wrong or
+  the frame is a replay; judging it would date the prediction wrongly;
+- a frame more than ``gap_s`` after (or any time before) the camera's previous frame resets
+  the camera's histories (``history_resets{camera}``): a tick never samples across a gap;
+- a camera silent for ``expire_after_s`` loses its slot (``expire()``, called by the worker);
+  ``frame_ages()`` feeds ``hrc_edge_camera_frame_age_seconds`` and ``/readyz``.
 """
 
 from __future__ import annotations
@@ -25,6 +36,7 @@ import collections
 import logging
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -86,7 +98,18 @@ class CameraHistory:
         self.due_at: float | None = None
         self.last_seq: int | None = None
         self.calibrations: collections.OrderedDict[str, Calibration] = collections.OrderedDict()
+        self.bytes = 0  # encoded image bytes in ``frames``
+        self.last_t: float | None = None  # the newest frame's time (Unix seconds)
+        self.received_at = time.monotonic()  # when the newest frame arrived
         self.lock = threading.Lock()
+
+    def reset(self) -> None:
+        """Forget the histories (a gap or a time step): the next tick starts afresh."""
+        self.frames.clear()
+        self.skeletons.clear()
+        self.bytes = 0
+        self.since_tick = 0
+        self.due_at = None
 
 
 class Ingest:
@@ -103,6 +126,11 @@ class Ingest:
         stride: int,
         max_cameras: int = 32,
         max_calibrations: int = 4,
+        history_max_bytes: int = 256 * 1024 * 1024,
+        max_skew_s: float = 5.0,
+        gap_s: float = 2.0,
+        expire_after_s: float = 60.0,
+        clock: Callable[[], float] = time.time,
     ) -> None:
         self.metrics = metrics
         self.contact = contact
@@ -112,6 +140,11 @@ class Ingest:
         self.stride = stride
         self.max_cameras = max_cameras
         self.max_calibrations = max_calibrations
+        self.history_max_bytes = history_max_bytes
+        self.max_skew_s = max_skew_s
+        self.gap_s = gap_s
+        self.expire_after_s = expire_after_s
+        self.clock = clock  # the edge's wall clock, that frame times are judged against
         self.cameras: dict[tuple[str, str], CameraHistory] = {}
         self._due: collections.OrderedDict[tuple[str, str], None] = collections.OrderedDict()
         self._cond = threading.Condition()
@@ -176,6 +209,10 @@ class Ingest:
         except WireError as exc:
             self._drop_frame(exc.reason.value, exc)
             return
+        skew = frame.t - self.clock()
+        if abs(skew) > self.max_skew_s:
+            self._drop_frame("clock", f"{key_expr} seq {frame.seq}: {skew:+.1f} s from the edge")
+            return
         camera = self._camera(key.cell, key.node)
         if camera is None:
             self._drop_frame("too_many_cameras", key_expr)
@@ -187,13 +224,25 @@ class Ingest:
             else:
                 duplicate = False
                 camera.last_seq = frame.seq
-                if len(camera.frames) == camera.frames.maxlen:
+                if camera.last_t is not None and not (
+                    camera.last_t <= frame.t <= camera.last_t + self.gap_s
+                ):
+                    camera.reset()  # a gap or a step back: never sample across it
+                    self.metrics.history_resets.labels(key.node).inc()
+                camera.last_t, camera.received_at = frame.t, now
+                size = len(frame.rgb.data)
+                while camera.frames and (
+                    len(camera.frames) == camera.frames.maxlen
+                    or camera.bytes + size > self.history_max_bytes
+                ):
+                    camera.bytes -= len(camera.frames.popleft().rgb.data)
                     self.metrics.history_evicted.labels(key.node, "rgb").inc()
                 if len(camera.skeletons) == camera.skeletons.maxlen:
                     self.metrics.history_evicted.labels(key.node, "skeleton").inc()
                 camera.frames.append(
                     FrameEntry(frame.seq, frame.t, frame.rgb, frame.bodies, frame.calibration_id)
                 )
+                camera.bytes += size
                 camera.skeletons.append(frame.bodies)
                 camera.since_tick += 1
                 due = camera.since_tick >= self.stride
@@ -276,7 +325,9 @@ class Ingest:
             self._due.clear()
         requests = []
         for key in keys:
-            camera = self.cameras[key]
+            camera = self.cameras.get(key)
+            if camera is None:
+                continue  # expired meanwhile
             with camera.lock:
                 if camera.due_at is None or not camera.frames:
                     continue
@@ -300,6 +351,25 @@ class Ingest:
                 camera.ticks += 1
                 camera.due_at = None
         return requests
+
+    def frame_ages(self) -> dict[tuple[str, str], float]:
+        """Seconds since each camera's newest frame arrived (edge monotonic clock)."""
+        now = time.monotonic()
+        return {key: now - c.received_at for key, c in list(self.cameras.items())}
+
+    def expire(self) -> list[tuple[str, str]]:
+        """Forget cameras silent for ``expire_after_s`` (frees their slots); their keys."""
+        now = time.monotonic()
+        with self._cond:
+            gone = [k for k, c in self.cameras.items() if now - c.received_at > self.expire_after_s]
+            for key in gone:
+                del self.cameras[key]
+                self._due.pop(key, None)
+        for cell, camera in gone:
+            log.warning(
+                "camera %s/%s silent for %.0f s: slot expired", cell, camera, self.expire_after_s
+            )
+        return gone
 
     def depth(self) -> dict[str, int]:
         """Frames held per camera (for /readyz and logs)."""

@@ -120,6 +120,10 @@ class Predictor:
         self._actions = list(Action)
         self._states = list(SafetyState)
 
+    def forget(self, cell: str, camera: str) -> None:
+        """Drop a camera's decoded frames (its slot expired)."""
+        self._decoded.pop((cell, camera), None)
+
     # --- the tick ------------------------------------------------------------------------------
     def run(self, requests: list[TickRequest]) -> list[Prediction]:
         """One prediction per request, in request order; never raises for one camera's data.

@@ -91,6 +91,10 @@ class EdgeRuntime:
             skeleton_history=history_needed(shapes.fusion.skeleton_frames) + s.frame_history_extra,
             stride=self.stride,
             max_cameras=s.max_cameras,
+            history_max_bytes=s.history_max_bytes,
+            max_skew_s=s.frame_max_skew_s,
+            gap_s=s.camera_gap_s,
+            expire_after_s=s.camera_expire_s,
         )
         self.spool = Spool(
             s.spool,
@@ -233,6 +237,7 @@ class EdgeRuntime:
     def _work(self) -> None:
         while not self._stopping.is_set():
             self._worker_beat = time.monotonic()
+            self._housekeeping()
             if not self.ingest.wait_due(0.25):
                 continue
             requests = self.ingest.take_due()
@@ -251,6 +256,14 @@ class EdgeRuntime:
             for prediction in predictions:
                 self._publish(prediction)
                 self.uplink.put(prediction)
+
+    def _housekeeping(self) -> None:
+        """Expire silent cameras and refresh ``hrc_edge_camera_frame_age_seconds``."""
+        for cell, camera in self.ingest.expire():
+            self.predictor.forget(cell, camera)
+            self.metrics.camera_frame_age.remove(cell, camera)
+        for (cell, camera), age in self.ingest.frame_ages().items():
+            self.metrics.camera_frame_age.labels(cell, camera).set(age)
 
     def _publish(self, prediction: Prediction) -> None:
         """The local copy on zenoh, ``hrc/{cell}/edge/{edge}/prediction`` (JSON)."""
@@ -273,6 +286,7 @@ class EdgeRuntime:
         return {
             "models": (True, self.models.describe()),
             "zenoh": self._zenoh_readiness(),
+            "cameras": self._camera_readiness(),
             **{name: threads[name] for name in ("worker", "contact")},
             "uplink": (
                 threads["uplink"][0]
@@ -288,6 +302,12 @@ class EdgeRuntime:
                 },
             ),
         }
+
+    def _camera_readiness(self) -> tuple[bool, Any]:
+        """Every camera with a slot sent a frame within ``camera_stale_s`` (ages in seconds)."""
+        ages = {f"{c}/{k}": round(a, 3) for (c, k), a in self.ingest.frame_ages().items()}
+        stale = sorted(name for name, age in ages.items() if age > self.settings.camera_stale_s)
+        return not stale, {"frame_age_s": ages, "stale": stale}
 
     def _zenoh_readiness(self) -> tuple[bool, Any]:
         """Open, and connected to a router or peer when endpoints to connect to are given."""

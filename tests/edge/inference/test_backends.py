@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import re
 import sys
+import time
 import urllib.request
 from pathlib import Path
 
@@ -339,7 +340,7 @@ def test_the_edge_runtime_runs_on_openvino_end_to_end(
         )
         for tick in range(2):  # a tick every N = 4 frames; each waits for its prediction
             for i in range(4 * tick, 4 * tick + 4):
-                edge.put(frames_key(), encode_frame(frame(i, 1000.0 + i / 30)))
+                edge.put(frames_key(), encode_frame(frame(i, time.time())))
             wait_until(lambda n=tick + 1: len(cloud.received) == n, what=f"prediction {tick}")
         got = cloud.received[0]
         assert got["action"]["label"] in {

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import socket
+import time
 import urllib.error
 import urllib.request
 
@@ -63,7 +64,7 @@ class Edge:
         """Publish one tick's 15 frames and wait until the edge ran that tick."""
         before = self.metric("hrc_edge_ticks_total", camera=camera)
         for i in range(first_seq, first_seq + 15):
-            self.put(frames_key(camera), encode_frame(frame(i, 1000.0 + i / 30)))
+            self.put(frames_key(camera), encode_frame(frame(i, time.time())))
         wait_until(
             lambda: self.metric("hrc_edge_ticks_total", camera=camera) > before, what="a tick"
         )
@@ -111,7 +112,7 @@ def test_frames_become_predictions_in_the_cloud_and_on_zenoh(edge, cloud):
     wait_until(lambda: edge.metric("hrc_edge_calibrations_received_total", camera="cam-1"))
     for tick in range(3):  # three ticks of 15 frames; each waits for its prediction
         for i in range(15 * tick, 15 * tick + 15):
-            edge.put(frames_key(), encode_frame(frame(i, 1000 + i / 30, calibration_id="cal-1")))
+            edge.put(frames_key(), encode_frame(frame(i, time.time(), calibration_id="cal-1")))
         wait_until(lambda n=tick + 1: len(cloud.received) == n, what=f"prediction {tick}")
     nonce = edge.runtime.predictor.nonce
     assert len(nonce) == 8
@@ -142,13 +143,13 @@ def test_malformed_frames_are_counted_by_reason_and_good_frames_keep_flowing(edg
     seq = 0
     for k, payload in enumerate(bad.values()):
         for _ in range(5):  # good frames between the bad ones
-            edge.put(frames_key(), encode_frame(frame(seq, 1000.0 + seq / 30)))
+            edge.put(frames_key(), encode_frame(frame(seq, time.time())))
             seq += 1
         edge.put(frames_key(), payload)
         if seq % 15 == 0:
             wait_until(lambda n=seq // 15: len(cloud.received) == n, what=f"tick {k}")
     for _ in range(15):
-        edge.put(frames_key(), encode_frame(frame(seq, 1000.0 + seq / 30)))
+        edge.put(frames_key(), encode_frame(frame(seq, time.time())))
         seq += 1
     wait_until(lambda: len(cloud.received) == 3, what="ticks from the good frames")
     assert edge.metric("hrc_edge_ticks_total", camera="cam-1") == 3
@@ -283,3 +284,18 @@ def test_readyz_fails_and_says_why_while_the_spool_cannot_write(edge, cloud):
     free_spool_disk(edge.runtime.spool)
     edge.tick(next(ticks))
     wait_until(lambda: edge.get("/readyz")[0] == 200, what="/readyz ready again")
+
+
+def test_readyz_names_a_camera_whose_frames_stopped_and_the_age_is_a_metric(tmp_path, cloud):
+    e = Edge(tmp_path, cloud, camera_stale_s=0.5)
+    try:
+        e.tick(0)
+        assert e.get("/readyz")[0] == 200
+        text = e.get("/metrics")[1].decode()
+        assert 'hrc_edge_camera_frame_age_seconds{camera="cam-1",cell="cell-1"}' in text
+        wait_until(lambda: e.get("/readyz")[0] == 503, what="the silent camera named")
+        cameras = json.loads(e.get("/readyz")[1])["checks"]["cameras"]
+        assert cameras["detail"]["stale"] == ["cell-1/cam-1"]
+        assert cameras["detail"]["frame_age_s"]["cell-1/cam-1"] > 0.5
+    finally:
+        e.close()
