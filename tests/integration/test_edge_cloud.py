@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import subprocess
 import threading
+import time
 
 import msgpack
 import numpy as np
@@ -27,7 +28,7 @@ def tick(edge: Edge, first_seq: int, camera_key: str = KEY) -> None:
     """Publish one tick's 15 frames and wait until the edge has run it."""
     before = edge.metric("hrc_edge_ticks_total", camera=camera_key.split("/")[3])
     for i in range(first_seq, first_seq + 15):
-        edge.put(camera_key, encode_frame(frame(i, 1_700_000_000.0 + i / 30)))
+        edge.put(camera_key, encode_frame(frame(i, time.time())))
     wait_until(
         lambda: edge.metric("hrc_edge_ticks_total", camera=camera_key.split("/")[3]) > before,
         timeout=30,
