@@ -14,7 +14,9 @@ from collections.abc import Sequence
 
 from shared.errors import HrcError
 
-COMMANDS = ("demo", "cloud", "edge", "sim", "twin", "export", "bench", "calibrate", "tokens")
+COMMANDS = (
+    "demo", "cloud", "edge", "sim", "twin", "export", "bench", "calibrate", "tokens", "faults",
+)  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:

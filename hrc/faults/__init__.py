@@ -1,0 +1,1 @@
+"""The fault-injection suite (``hrc faults``): real processes, one fault each, measured."""

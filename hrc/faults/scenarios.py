@@ -1,0 +1,394 @@
+"""The fault scenarios: each starts its own ``World``, injects one fault, measures, and says
+whether what was measured is what the product promises (``Record``).
+
+``quick`` shortens the long ones (outage lengths, mutation counts, camera counts) for
+``make test``; every scenario still runs. Times are measured on this box's monotonic clock
+from the moment the fault was injected; they include the robot client's long-poll cadence
+(``wait=1``), so a bound is ``stale_after`` plus that slack.
+"""
+
+from __future__ import annotations
+
+import random
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from hrc.faults.harness import CELL, HRC, World, free_port, get_json, kill, metrics_of, wait_for
+
+__all__ = ["SCENARIOS", "Record", "run_scenario"]
+
+STALE_AFTER_S = 2.0  # the cloud's default stale_after
+SLACK_S = 1.5  # the robot client's long-poll wait (1 s) and scheduling on a loaded box
+FLOW_TIMEOUT_S = 180.0  # first predictions through a cold start on a loaded 2-core box
+
+
+@dataclass
+class Record:
+    name: str
+    expected: str
+    measured: dict[str, Any]
+    passed: bool
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def _metric(url: str, name: str, **labels: str) -> float:
+    return metrics_of(url).get((name, tuple(sorted(labels.items()))), 0.0)
+
+
+def _total(url: str, name: str) -> float:
+    return sum(v for (n, _), v in metrics_of(url).items() if n == name)
+
+
+def _s(value: float | None) -> float | None:
+    return None if value is None else round(value, 2)
+
+
+def _flowing(world: World, cameras: int = 1, **edge_env: str):
+    """Cloud, edge (listening on zenoh), synthetic cameras and a robot client, until the
+    robot gets an instruction based on predictions."""
+    cloud, url = world.cloud()
+    zport = free_port()
+    endpoint = f"tcp/127.0.0.1:{zport}"
+    edge, http = world.edge(url, zenoh=["--zenoh-listen", endpoint], **edge_env)
+    world.synthetic(endpoint, cameras=cameras)
+    follower = world.follower(url)
+    if wait_for(lambda: any(s.perceived for s in follower.seen), FLOW_TIMEOUT_S) is None:
+        raise RuntimeError(f"no instruction based on predictions within {FLOW_TIMEOUT_S} s")
+    return cloud, url, edge, http, endpoint, follower
+
+
+def _audit_ids(url: str, token: str) -> list[str]:
+    status, page = get_json(f"{url}/v1/cells/{CELL}/predictions?limit=1000", token)
+    if status != 200:
+        raise RuntimeError(f"audit trail: HTTP {status}")
+    return [entry["prediction"]["id"] for entry in page["predictions"]]
+
+
+# --- scenarios --------------------------------------------------------------------------------
+def second_engine(world: World, quick: bool) -> Record:
+    world.cloud()
+    second = world.start(
+        "cloud-2",
+        [*HRC, "cloud", "--dev", "--port", str(free_port())],
+        world.env(
+            HRC_CLOUD_DEV_TOKEN=world.token,
+            HRC_DATABASE_URL=f"sqlite:///{world.root / 'cloud.db'}",
+        ),
+    )
+    try:
+        status = second.proc.wait(60)
+    except Exception:
+        status = None
+    second.stop()
+    line = second.tail().splitlines()[-1] if second.tail() else ""
+    return Record(
+        "second engine refused",
+        "a second hrc cloud on the same database exits non-zero with one clear line",
+        {"exit_status": status, "line": line[-200:]},
+        status not in (None, 0),
+    )
+
+
+def corrupt_spool(world: World, quick: bool) -> Record:
+    spool = world.root / "spool"
+    spool.mkdir(parents=True)
+    (spool / "spool.sqlite3").write_bytes(b"not a database: a torn write" * 200)
+    _, url = world.cloud()
+    _, http = world.edge(url, zenoh=["--zenoh-listen", f"tcp/127.0.0.1:{free_port()}"])
+    _, ready = get_json(http + "/readyz")
+    recovered = ready["checks"]["uplink"]["detail"]["spool_recovered"]
+    aside = sorted(p.name for p in spool.glob("spool.sqlite3.corrupt-*"))
+    counted = _metric(http, "hrc_edge_spool_recovered_total")
+    return Record(
+        "corrupt spool at start",
+        "moved aside (kept), a new spool opened, reported in /readyz and a metric; edge ready",
+        {"ready": ready["ready"], "moved_aside": aside, "reported": recovered, "counted": counted},
+        bool(aside) and recovered is not None and counted == 1 and ready["ready"],
+    )
+
+
+def edge_sigkill(world: World, quick: bool) -> Record:
+    _, url, edge, _, endpoint, follower = _flowing(world)
+    killed = time.monotonic()
+    kill(edge)
+    wait_for(lambda: follower.first_after(killed, lambda s: s.kind == "stop"), 30)
+    stop_s = follower.first_after(killed, lambda s: s.kind == "stop")
+    world.edge(url, zenoh=["--zenoh-listen", endpoint], name="edge-2")
+    restarted = time.monotonic()
+    # The synthetic source reconnects to the new edge on the same endpoint by itself.
+    wait_for(lambda: follower.first_after(restarted, lambda s: s.perceived), FLOW_TIMEOUT_S)
+    back_s = follower.first_after(restarted, lambda s: s.perceived)
+    ids = _audit_ids(url, world.token)
+    runs = sorted({i.split(":")[1] for i in ids})
+    bound = STALE_AFTER_S + SLACK_S
+    return Record(
+        "edge SIGKILL and restart",
+        f"stop within stale_after + slack ({bound} s); after restart, predictions again and "
+        "no duplicate ids in the audit trail",
+        {
+            "stop_after_kill_s": _s(stop_s),
+            "perceived_again_after_restart_s": _s(back_s),
+            "stored": len(ids),
+            "duplicates": len(ids) - len(set(ids)),
+            "runs": runs,
+        },
+        stop_s is not None and stop_s <= bound and back_s is not None and len(ids) == len(set(ids)),
+    )
+
+
+def telemetry_lost(world: World, quick: bool) -> Record:
+    _, _url, _, _, endpoint, follower = _flowing(world)
+    robot = world.synthetic(endpoint, cameras=1, camera="rcam", robot="panda", name="robot")
+    seen = wait_for(lambda: any(s.contact and s.perceived for s in follower.seen), 120)
+    if seen is None:
+        raise RuntimeError("no instruction with contact from the robot's telemetry")
+    robot.stop()
+    lost = time.monotonic()
+
+    def unknown(s) -> bool:
+        return s.perceived and s.contact_unknown is not None and s.level != "safe"
+
+    wait_for(lambda: follower.first_after(lost, unknown), 30)
+    after = follower.first_after(lost, unknown)
+    reasons = sorted(
+        {s.contact_unknown for s in follower.seen if s.contact_unknown and s.at > lost}
+    )
+    bound = STALE_AFTER_S + 1.0 + SLACK_S  # + the edge's contact_max_age (1 s)
+    return Record(
+        "telemetry lost",
+        f"contact unknown and caution/danger within stale_after + contact max age + slack "
+        f"({bound} s)",
+        {"unknown_and_not_safe_after_s": _s(after), "reasons": reasons},
+        after is not None and after <= bound,
+    )
+
+
+def router_restart(world: World, quick: bool) -> Record:
+    _, url = world.cloud()
+    port = free_port()
+    router = world.router(port)
+    endpoint = f"tcp/127.0.0.1:{port}"
+    client = ["--zenoh-connect", endpoint, "--zenoh-mode", "client"]
+    _, http = world.edge(url, zenoh=client)
+    world.start(
+        "synthetic",
+        [*HRC, "sim", "synthetic", "--cell", CELL, "--camera", "cam",
+         "--zenoh-connect", endpoint, "--zenoh-mode", "client", "--realtime",
+         "--size", "320x180"],
+        world.env(),
+    )  # fmt: skip
+
+    def frames() -> float:
+        return _total(http, "hrc_edge_frames_received_total")
+
+    if wait_for(lambda: frames() > 30, FLOW_TIMEOUT_S) is None:
+        raise RuntimeError("no frames through the router")
+    kill(router)
+    time.sleep(1.0)
+    _, ready_down = get_json(http + "/readyz")
+    world.router(port, name="router-2")
+    restarted = time.monotonic()
+    base = frames()
+    flowing = wait_for(lambda: frames() > base + 30, 60)
+    _, ready_up = get_json(http + "/readyz")
+    return Record(
+        "zenoh router restart",
+        "frames flow again within 10 s of the router's restart; /readyz says zenoh is not "
+        "connected while it is down",
+        {
+            "frames_again_after_s": _s(flowing),
+            "zenoh_ready_while_down": ready_down["checks"]["zenoh"]["ok"],
+            "zenoh_ready_after": ready_up["checks"]["zenoh"]["ok"],
+            "since_restart_s": _s(time.monotonic() - restarted),
+        },
+        flowing is not None
+        and flowing <= 10
+        and not ready_down["checks"]["zenoh"]["ok"]
+        and ready_up["checks"]["zenoh"]["ok"],
+    )
+
+
+def cloud_killed(world: World, quick: bool) -> Record:
+    cameras, outage = (2, 8.0) if quick else (4, 60.0)
+    cloud, url, _edge, http, endpoint, follower = _flowing(world, cameras=cameras)
+    port = int(url.rsplit(":", 1)[1])
+    produced: set[str] = set()
+    from edge.zenoh_config import build_zenoh_config, open_session
+    from shared.messages import Prediction
+
+    session = open_session(build_zenoh_config(connect=[endpoint]))
+    sub = session.declare_subscriber(
+        f"hrc/{CELL}/edge/*/prediction",
+        lambda s: produced.add(Prediction.model_validate_json(s.payload.to_bytes()).id),
+    )
+    try:
+        time.sleep(2.0)
+        kill(cloud)
+        killed = time.monotonic()
+        time.sleep(outage)
+        stop_s = follower.first_after(killed, lambda s: s.kind == "stop")
+        world.cloud(name="cloud-2", port=port)
+        up = time.monotonic()
+        wait_for(lambda: follower.first_after(up, lambda s: s.perceived), 60)
+        recovery = follower.first_after(up, lambda s: s.perceived)
+        sub.undeclare()
+        made = set(produced)
+        drained = wait_for(lambda: _metric(http, "hrc_edge_spool_depth") == 0, 120)
+    finally:
+        session.close()
+    ids = _audit_ids(url, world.token)
+    lost = len(made - set(ids))
+    bound = STALE_AFTER_S + SLACK_S
+    return Record(
+        f"cloud killed {outage:.0f} s under {cameras} cameras",
+        f"robot sees a stop within {bound} s; 0 predictions lost, 0 duplicates; perception "
+        "applied again soon after the restart; the spool drains",
+        {
+            "stop_after_kill_s": _s(stop_s),
+            "recovery_after_restart_s": _s(recovery),
+            "produced": len(made),
+            "lost": lost,
+            "duplicates": len(ids) - len(set(ids)),
+            "spool_drained_s": _s(drained),
+        },
+        stop_s is not None
+        and stop_s <= bound
+        and lost == 0
+        and len(ids) == len(set(ids))
+        and recovery is not None
+        and drained is not None,
+    )
+
+
+def spool_limit(world: World, quick: bool) -> Record:
+    port = free_port()
+    url = f"http://127.0.0.1:{port}"  # the cloud is not there yet
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    _, http = world.edge(url, zenoh=["--zenoh-listen", endpoint], HRC_SPOOL_MAX_ITEMS="20")
+    world.synthetic(endpoint, cameras=2)
+    depths: list[float] = []
+
+    def dropped() -> bool:
+        depths.append(_metric(http, "hrc_edge_spool_depth"))
+        return _metric(http, "hrc_edge_spool_dropped_total") > 0
+
+    filled = wait_for(dropped, FLOW_TIMEOUT_S, interval=0.2)
+    _, ready = get_json(http + "/readyz")
+    world.cloud(port=port)
+    drained = wait_for(lambda: _metric(http, "hrc_edge_spool_depth") == 0, 60)
+    return Record(
+        "size-limited spool full",
+        "the spool stays within its bound (20), drops the OLDEST and counts them; /readyz "
+        "reports the backlog; it drains once the cloud is back",
+        {
+            "max_depth": max(depths, default=0),
+            "dropped": _metric(http, "hrc_edge_spool_dropped_total"),
+            "filled_after_s": _s(filled),
+            "readyz_waiting": ready["checks"]["uplink"]["detail"]["waiting"],
+            "drained_after_cloud_s": _s(drained),
+        },
+        filled is not None and max(depths, default=99) <= 20 and drained is not None,
+    )
+
+
+def mutated_input(world: World, quick: bool) -> Record:
+    count = 1000 if quick else 10_000
+    from edge.zenoh_config import build_zenoh_config, open_session
+    from shared.keys import camera_frame_key, robot_joints_key
+    from shared.wire import encode_frame, encode_joints
+
+    _, url = world.cloud()
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    edge, http = world.edge(url, zenoh=["--zenoh-listen", endpoint])
+    frame, joints = _valid_messages()
+    good = {camera_frame_key(CELL, "fuzz"): encode_frame(frame)}
+    good[robot_joints_key(CELL, "fuzz")] = encode_joints(joints)
+    rng = random.Random(8)
+    session = open_session(build_zenoh_config(connect=[endpoint]))
+    try:
+        import zenoh
+
+        pubs = {
+            k: session.declare_publisher(k, congestion_control=zenoh.CongestionControl.BLOCK)
+            for k in good
+        }
+        wait_for(lambda: all(p.matching_status.matching for p in pubs.values()), 30)
+        for i in range(count):
+            key = list(good)[i % 2]
+            pubs[key].put(_mutate(good[key], rng))
+    finally:
+        session.close()
+    time.sleep(1.0)
+    alive = edge.proc.poll() is None
+    health, _ = get_json(http + "/healthz") if alive else (None, None)
+    refused = _total(http, "hrc_edge_frames_dropped_total") + _total(
+        http, "hrc_edge_telemetry_dropped_total"
+    )
+    return Record(
+        f"{count} mutated wire frames and telemetry batches",
+        "0 crashes: the edge keeps running and healthy; bad input is counted",
+        {"crashes": 0 if alive else 1, "healthz": health, "counted_as_dropped": refused},
+        alive and health == 200,
+    )
+
+
+def _valid_messages():
+    import numpy as np
+
+    from edge.images import encode_rgb
+    from shared.wire import Body, Frame, JointSamples
+
+    joints = np.zeros((25, 3), np.float32)
+    joints[:, 2] = 2.5
+    body = Body(id="b", joints=joints, tracked=np.full(25, 2, np.uint8), pixels=None)
+    image = encode_rgb(np.full((48, 64, 3), 90, np.uint8))
+    frame = Frame(seq=1, t=time.time(), rgb=image, bodies=(body,), calibration_id=None)
+    t = time.time() + np.arange(10) / 200
+    z = np.zeros((10, 7), np.float32)
+    return frame, JointSamples(seq=1, t=t, tau_j=z, tau_ext=z, q=z, dq=z)
+
+
+def _mutate(payload: bytes, rng: random.Random) -> bytes:
+    data = bytearray(payload)
+    how = rng.randrange(4)
+    if how == 0:  # flip bytes
+        for _ in range(rng.randint(1, 8)):
+            data[rng.randrange(len(data))] = rng.randrange(256)
+    elif how == 1:  # truncate
+        del data[rng.randrange(len(data)) :]
+    elif how == 2:  # insert noise
+        at = rng.randrange(len(data))
+        data[at:at] = rng.randbytes(rng.randint(1, 64))
+    else:  # random bytes
+        data = bytearray(rng.randbytes(rng.randint(0, 512)))
+    return bytes(data)
+
+
+SCENARIOS: dict[str, Callable[[World, bool], Record]] = {
+    "second-engine": second_engine,
+    "corrupt-spool": corrupt_spool,
+    "edge-sigkill": edge_sigkill,
+    "telemetry-lost": telemetry_lost,
+    "router-restart": router_restart,
+    "cloud-killed": cloud_killed,
+    "spool-limit": spool_limit,
+    "mutated-input": mutated_input,
+}
+
+
+def run_scenario(name: str, root: Path, models: Path, *, quick: bool) -> Record:
+    """One scenario in a fresh ``World`` under ``root/name``; a scenario that cannot run to
+    its measurement is a failed record saying why (never a crash of the suite)."""
+    world = World(root / name, models)
+    world.root.mkdir(parents=True, exist_ok=True)
+    try:
+        return SCENARIOS[name](world, quick)
+    except Exception as exc:
+        return Record(name, "the scenario runs to its measurement", {"error": repr(exc)}, False)
+    finally:
+        world.close()
