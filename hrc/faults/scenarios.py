@@ -114,6 +114,7 @@ def corrupt_spool(world: World, quick: bool) -> Record:
 
 def edge_sigkill(world: World, quick: bool) -> Record:
     _, url, edge, _, endpoint, follower = _flowing(world)
+    time.sleep(3.0)  # some predictions on the record before the fault
     killed = time.monotonic()
     kill(edge)
     wait_for(lambda: follower.first_after(killed, lambda s: s.kind == "stop"), 30)
@@ -142,13 +143,14 @@ def edge_sigkill(world: World, quick: bool) -> Record:
 
 
 def telemetry_lost(world: World, quick: bool) -> Record:
-    _, _url, _, _, endpoint, follower = _flowing(world)
+    _, _url, _, http, endpoint, follower = _flowing(world)
     robot = world.synthetic(endpoint, cameras=1, camera="rcam", robot="panda", name="robot")
-    seen = wait_for(lambda: any(s.contact and s.perceived for s in follower.seen), 120)
-    if seen is None:
-        raise RuntimeError("no instruction with contact from the robot's telemetry")
+    runs = lambda: _metric(http, "hrc_edge_contact_runs_total", robot="panda")  # noqa: E731
+    if wait_for(lambda: runs() > 20, 120) is None:
+        raise RuntimeError("the contact model never ran on the robot's telemetry")
+    time.sleep(1.0)
+    lost = time.monotonic()  # before the source's shutdown: the bound includes it
     robot.stop()
-    lost = time.monotonic()
 
     def unknown(s) -> bool:
         return s.perceived and s.contact_unknown is not None and s.level != "safe"
