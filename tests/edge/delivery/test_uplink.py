@@ -102,14 +102,19 @@ def test_server_errors_are_retried_until_the_cloud_accepts(cloud, tmp_path):
     up.stop()
 
 
-def test_a_restarted_edge_replays_its_spool_in_order(cloud, tmp_path):
+def _backlog(cloud: CloudStub, spool_dir, n: int) -> None:
+    """An earlier run that never reached the cloud: ``n`` predictions left on disk."""
     cloud.stop()
-    first = _uplink(cloud, tmp_path)
+    first = _uplink(cloud, spool_dir)
     first.start()
-    for i in range(25):
+    for i in range(n):
         first.put(prediction(i))
     first.stop()  # the cloud never answered: everything must be on disk now
     cloud.start()
+
+
+def test_a_restarted_edge_replays_its_spool_in_order(cloud, tmp_path):
+    _backlog(cloud, tmp_path, 25)
     second = _uplink(cloud, tmp_path)
     assert second.spool.depth == 25
     second.start()
@@ -225,13 +230,7 @@ def test_with_the_spool_failing_and_the_cloud_down_predictions_wait_in_memory(cl
 
 
 def test_live_predictions_go_before_the_backlog_which_drains_oldest_first(cloud, tmp_path):
-    cloud.stop()
-    first = _uplink(cloud, tmp_path)
-    first.start()
-    for i in range(30):
-        first.put(prediction(i))
-    first.stop()  # an earlier run's backlog: 30 on disk
-    cloud.start()
+    _backlog(cloud, tmp_path, 30)
     second = _uplink(cloud, tmp_path, batch=10, live_s=60.0)
     second.put(prediction(1000))  # live: handed over before the thread starts
     second.start()
