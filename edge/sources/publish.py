@@ -143,7 +143,10 @@ def publish(
     ``count`` counts frames, or telemetry batches for a source without camera keys.
     ``wait_subscribers_s`` > 0 first waits (at most that long) for a subscriber on every key.
     ``block_frames`` makes frames wait for a congested link instead of being dropped (for
-    replays that must deliver every frame, and tests). ``t0`` fixes the clock's start.
+    replays that must deliver every frame, and tests). ``t0`` fixes the clock's start;
+    without it a ``realtime`` source stamps each message with the time it goes out (the
+    schedule's time plus how far publishing is behind), so a slow source never dates frames
+    in the past (the edge drops frames far from its clock).
     Returns what was published. Raises ``SourceError`` if the source or zenoh fails.
     """
     stop = stop or threading.Event()
@@ -185,7 +188,12 @@ def publish(
                     put(key, payload)
                     stats.calibrations += 1
                 next_latch += calibration_every_s
-            message = _stamped(item.message, stats.per_key.get(item.key, 0), base + pass_offset)
+            offset = base + pass_offset
+            if realtime and t0 is None:
+                # Live pacing stamps the time it really goes out: a source that falls behind
+                # (a loaded box) then publishes fewer frames, never frames dated in the past.
+                offset += max(0.0, time.monotonic() - wall_start - at)
+            message = _stamped(item.message, stats.per_key.get(item.key, 0), offset)
             payload = _encode(message)
             put(item.key, payload)
             if isinstance(message, Frame):
