@@ -27,9 +27,11 @@ not the model) and action null, and the models are not run for that camera. The 
 ignores one camera's ``fail`` while another sees the cell, and otherwise slows the robot:
 failing toward caution, never toward motion (DESIGN.md section 9).
 
-Prediction ids are ``{edge}:{boot}:{cell}:{camera}:{tick}``: deterministic, so a retry
-sends the same id (the cloud dedups), and ``boot`` (persisted in the spool, bumped at every
-start) keeps a restarted edge from reusing the ids of an earlier run.
+Prediction ids are ``{edge}:{boot}.{nonce}:{cell}:{camera}:{tick}``: fixed once built, so a
+retry sends the same id (the cloud dedups); ``boot`` (persisted in the spool, bumped at every
+start) orders runs for a human, and ``nonce`` (random per run, 8 hex digits) keeps ids unique
+when the spool was wiped (boot starts again at 1) or two boxes share an ``edge_id``, so the
+cloud never drops a new prediction as a duplicate of an old one.
 """
 
 from __future__ import annotations
@@ -45,11 +47,12 @@ from datetime import UTC, datetime
 
 import numpy as np
 
+from edge.errors import EdgeError
 from edge.images import decode_rgb
 from edge.inference.models import ModelSet
 from edge.metrics import EdgeMetrics
 from edge.model_contract import SAFETY_FRAMES, SAFETY_HEIGHT, SAFETY_WIDTH
-from edge.pipeline.contact import ContactMonitor
+from edge.pipeline.contact import ContactMonitor, ContactReading
 from edge.pipeline.ingest import FrameEntry, TickRequest
 from edge.pipeline.live import LiveCapture, TickView
 from edge.preprocess.clips import FusionInput, fusion_input, safety_clip
@@ -66,16 +69,18 @@ __all__ = ["Predictor", "prediction_id", "tick_fusion_input", "tick_safety_input
 
 log = logging.getLogger(__name__)
 _MAX_ID = 128
+_FAIL = SafetyEstimate(label=SafetyState.FAIL, confidence=1.0)
 
 
-def prediction_id(edge: str, boot: int, cell: str, camera: str, tick: int) -> str:
+def prediction_id(edge: str, boot: int, cell: str, camera: str, tick: int, nonce: str = "") -> str:
     """The idempotency key of one tick's prediction (see the module doc)."""
-    pid = f"{edge}:{boot}:{cell}:{camera}:{tick}"
+    run = f"{boot}.{nonce}" if nonce else str(boot)
+    pid = f"{edge}:{run}:{cell}:{camera}:{tick}"
     if len(pid) <= _MAX_ID:
         return pid
     # Ids are at most 64 characters each, so only extreme names get here: keep it unique.
     digest = hashlib.sha256(f"{cell}/{camera}".encode()).hexdigest()[:16]
-    return f"{edge}:{boot}:{digest}:{tick}"
+    return f"{edge}:{run}:{digest}:{tick}"
 
 
 @dataclass
@@ -99,6 +104,7 @@ class Predictor:
         metrics: EdgeMetrics,
         edge_id: str,
         boot: int,
+        nonce: str = "",
         decoded_cache: int | None = None,
         decode_reduce: int | None = None,
         live: LiveCapture | None = None,
@@ -115,43 +121,58 @@ class Predictor:
         self.metrics = metrics
         self.edge_id = edge_id
         self.boot = boot
+        self.nonce = nonce
         self._actions = list(Action)
         self._states = list(SafetyState)
 
+    def forget(self, cell: str, camera: str) -> None:
+        """Drop a camera's decoded frames (its slot expired)."""
+        self._decoded.pop((cell, camera), None)
+
     # --- the tick ------------------------------------------------------------------------------
     def run(self, requests: list[TickRequest]) -> list[Prediction]:
-        """One prediction per request, in request order. A camera whose pre-processing fails
-        is counted (``tick_errors{reason="preprocess"}``), logged and left out; the other
-        cameras of the batch still get theirs. A model failure raises ``ModelError``."""
+        """One prediction per request, in request order; never raises for one camera's data.
+
+        Bad numbers never become labels (DESIGN.md section 9): a camera whose pre-processing
+        fails (an undecodable image, joints beyond ``MAX_JOINT_M``, any error building its
+        inputs) or whose model outputs are not finite gets an explicit ``fail`` prediction
+        (safety ``fail`` with confidence 1, action null), counted as
+        ``tick_errors{reason}`` (``preprocess``, ``non_finite``); the other cameras of the
+        batch keep theirs. A model call that raises fails every camera of that batch
+        (``tick_errors{reason="model"}``)."""
         started = time.perf_counter()
-        prepared = []
-        for r in requests:
-            try:
-                prepared.append(self._prepare(r))
-            except HrcError as exc:
-                self.metrics.tick_errors.labels(reason="preprocess").inc()
-                log.error("tick %d of %s/%s skipped: %s", r.tick, r.cell, r.camera, exc)
+        prepared = [self._prepare_or_fail(r) for r in requests]
         seen = [p for p in prepared if p.rgb is not None]
         actions: list[ActionEstimate | None] = [None] * len(prepared)
-        states: list[SafetyEstimate | None] = [
-            SafetyEstimate(label=SafetyState.FAIL, confidence=1.0)
-        ] * len(prepared)
+        states: list[SafetyEstimate] = [_FAIL] * len(prepared)
         probs: list[tuple[np.ndarray, np.ndarray] | None] = [None] * len(prepared)
         if seen:
-            fusion = self._timed(
-                "fusion",
-                lambda: self.models.fusion.run(
-                    rgb=np.stack([p.rgb for p in seen]),
-                    skeleton=np.stack([p.skeleton for p in seen]),
-                ),
-            )
-            safety = self._timed(
-                "safety", lambda: self.models.safety.run(frames=np.stack([p.safety for p in seen]))
-            )
+            try:
+                fusion = self._timed(
+                    "fusion",
+                    lambda: self.models.fusion.run(
+                        rgb=np.stack([p.rgb for p in seen]),
+                        skeleton=np.stack([p.skeleton for p in seen]),
+                    ),
+                )
+                safety = self._timed(
+                    "safety",
+                    lambda: self.models.safety.run(frames=np.stack([p.safety for p in seen])),
+                )
+            except EdgeError as exc:
+                self.metrics.tick_errors.labels(reason="model").inc(len(seen))
+                log.error("models failed for %s: %s", [p.request.camera for p in seen], exc)
+                seen = []
             rows = {id(p): i for i, p in enumerate(seen)}
             for k, p in enumerate(prepared):
                 i = rows.get(id(p))
                 if i is None:
+                    continue
+                if not (np.isfinite(fusion[i]).all() and np.isfinite(safety[i]).all()):
+                    self.metrics.tick_errors.labels(reason="non_finite").inc()
+                    log.error(
+                        "tick %d of %s: non-finite model outputs", p.request.tick, p.request.camera
+                    )
                     continue
                 a, s = int(np.argmax(fusion[i])), int(np.argmax(safety[i]))
                 probs[k] = (fusion[i], safety[i])
@@ -164,6 +185,19 @@ class Predictor:
                 self.live.record_tick(_tick_view(p, prediction, pair))
         return out
 
+    def _prepare_or_fail(self, r: TickRequest) -> _Prepared:
+        """The camera's model inputs, or no inputs (an explicit ``fail``) when they cannot be
+        built; a bug is logged with its trace, and still only fails this camera."""
+        try:
+            return self._prepare(r)
+        except (HrcError, ValueError) as exc:
+            self.metrics.tick_errors.labels(reason="preprocess").inc()
+            log.error("tick %d of %s/%s: fail: %s", r.tick, r.cell, r.camera, exc)
+        except Exception:
+            self.metrics.tick_errors.labels(reason="preprocess").inc()
+            log.exception("tick %d of %s/%s: fail: pre-processing raised", r.tick, r.cell, r.camera)
+        return _Prepared(request=r)
+
     def _timed(self, model: str, call: Callable[[], np.ndarray]) -> np.ndarray:
         started = time.perf_counter()
         try:
@@ -174,13 +208,13 @@ class Predictor:
             )
 
     def _prediction(
-        self, p: _Prepared, action: ActionEstimate | None, safety: SafetyEstimate | None
+        self, p: _Prepared, action: ActionEstimate | None, safety: SafetyEstimate
     ) -> Prediction:
         r = p.request
         newest = r.frames[-1]
-        contact, threshold = (None, None)
+        contact = ContactReading.no_telemetry()
         if self.contact is not None:
-            contact, threshold = self.contact.latest(r.cell)
+            contact = self.contact.latest(r.cell)
         position = None
         if p.operator is not None and r.calibration is not None:
             try:
@@ -193,16 +227,17 @@ class Predictor:
         self.metrics.ticks.labels(r.camera).inc()
         self.metrics.predictions.labels(r.camera).inc()
         return Prediction(
-            id=prediction_id(self.edge_id, self.boot, r.cell, r.camera, r.tick),
+            id=prediction_id(self.edge_id, self.boot, r.cell, r.camera, r.tick, self.nonce),
             cell_id=r.cell,
             camera_id=r.camera,
             edge_id=self.edge_id,
             captured_at=datetime.fromtimestamp(newest.t, UTC),
             action=action,
             safety=safety,
-            contact=contact,
+            contact=contact.estimate,
+            contact_unknown=contact.unknown,
             operator_position=position,
-            contact_threshold=threshold,
+            contact_threshold=contact.threshold,
         )
 
     # --- pre-processing ---------------------------------------------------------------------
@@ -240,6 +275,7 @@ class Predictor:
         prepared = _Prepared(request=r)
         if not r.frames[-1].bodies:
             return prepared  # nobody in view: safety fail, no model run (module doc)
+        _check_joints(r.skeletons)  # every frame's bodies: the RGB history is a suffix
         started = time.perf_counter()
         f, s = self.models.shapes.fusion, self.models.shapes.safety
         images = _DecodedHistory(r, self)
@@ -324,7 +360,8 @@ class _DecodedHistory(Sequence[np.ndarray]):
     ``decoded_cache`` frames (default N + 3, one tick's worth), so a frame sampled again at
     the next tick is not decoded twice; the LRU bounds the memory (a 1080p frame is 6 MB).
     A frame that cannot be decoded is counted once (``frames_dropped{reason="bad_image"}``)
-    and stands in as black."""
+    and raises ``PreprocessError``: the camera's tick is a ``fail``, never a guess from a
+    black image."""
 
     def __init__(self, request: TickRequest, predictor: Predictor) -> None:
         self._r = request
@@ -356,8 +393,7 @@ class _DecodedHistory(Sequence[np.ndarray]):
                 entry.cache["bad"] = True
                 metrics.frames_dropped.labels(reason="bad_image").inc()
                 log.warning("frame %s of %s/%s: %s", entry.seq, r.cell, r.camera, exc)
-            f = self._p.reduction(entry)
-            return np.zeros((entry.rgb.height // f, entry.rgb.width // f, 3), np.uint8)
+            raise PreprocessError(f"frame {entry.seq}: undecodable image: {exc}") from exc
         metrics.images_decoded.labels(r.camera).inc()
         return image
 
@@ -385,6 +421,19 @@ def _tick_view(
         safety_probs=None if probs is None else probs[1],
         prediction=prediction,
     )
+
+
+#: Metres: a joint farther than this from the camera is not a person in a factory cell
+#: (depth sensors reach about 10 m); such a skeleton is a sensor or encoding error.
+MAX_JOINT_M = 20.0
+
+
+def _check_joints(skeletons: Sequence[Sequence[Body]]) -> None:
+    joints = [b.joints for bodies in skeletons for b in bodies]
+    if joints:
+        worst = float(np.abs(np.stack(joints)).max())
+        if worst > MAX_JOINT_M:
+            raise PreprocessError(f"a joint {worst:.1f} m from the camera (at most {MAX_JOINT_M})")
 
 
 def _find(bodies: tuple[Body, ...], body_id: str | None) -> Body | None:

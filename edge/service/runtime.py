@@ -6,6 +6,9 @@ Threads (all daemon; ``stop()`` ends them in order):
     worker thread    <- Ingest.take_due(): Predictor.run -> zenoh put + Uplink.put
     uplink thread    -> disk spool -> POST /v1/predictions
     health thread    -> /healthz /readyz /metrics (/live with --live: edge.service.live)
+    supervisor       -> watches worker, contact, uplink and the zenoh session
+                        (``edge.service.supervisor``): a dead one sets ``failure``, and
+                        ``wait()`` returns it so ``hrc edge`` exits non-zero
 
 Start-up refuses to run (``ManifestError``/``ConfigError``/``ModelError``) when the model
 directory does not match what the edge feeds, the spool is locked by another edge, the HTTP
@@ -18,6 +21,7 @@ from __future__ import annotations
 
 import logging
 import math
+import secrets
 import threading
 import time
 from typing import Any
@@ -34,6 +38,7 @@ from edge.pipeline.predictor import Predictor
 from edge.sampler import history_needed
 from edge.service.health import HealthServer
 from edge.service.live import LiveImages, LiveRoutes, LiveState
+from edge.service.supervisor import Supervisor, Watched
 from edge.settings import EdgeSettings
 from shared.keys import edge_prediction_key
 from shared.messages import Prediction
@@ -83,6 +88,9 @@ class EdgeRuntime:
             max_age_s=s.contact_max_age_s,
             metrics=self.metrics,
             live=self.live,
+            expected=[tuple(name.split("/", 1)) for name in s.robots],
+            resync_step_s=s.telemetry_resync_step_s,
+            expire_after_s=s.robot_expire_s,
         )
         self.ingest = Ingest(
             metrics=self.metrics,
@@ -92,6 +100,10 @@ class EdgeRuntime:
             skeleton_history=history_needed(shapes.fusion.skeleton_frames) + s.frame_history_extra,
             stride=self.stride,
             max_cameras=s.max_cameras,
+            history_max_bytes=s.history_max_bytes,
+            max_skew_s=s.frame_max_skew_s,
+            gap_s=s.camera_gap_s,
+            expire_after_s=s.camera_expire_s,
         )
         self.spool = Spool(
             s.spool,
@@ -99,6 +111,8 @@ class EdgeRuntime:
             max_bytes=s.spool_max_bytes,
             parked_max_items=s.parked_max_items,
         )
+        if self.spool.recovered:
+            self.metrics.spool_recovered.inc()
         self.uplink = Uplink(
             UplinkConfig(
                 cloud_url=s.cloud_url,
@@ -109,6 +123,7 @@ class EdgeRuntime:
                 backoff_base_s=s.uplink_backoff_base_s,
                 backoff_max_s=s.uplink_backoff_max_s,
                 handoff_max=s.uplink_queue,
+                live_s=s.uplink_live_s,
             ),
             self.spool,
             self.metrics,
@@ -119,6 +134,7 @@ class EdgeRuntime:
             metrics=self.metrics,
             edge_id=s.edge_id,
             boot=self.spool.boot,
+            nonce=secrets.token_hex(4),  # ids stay unique across spool wipes and shared ids
             decode_reduce=s.decode_reduce,
             live=self.live,
         )
@@ -127,7 +143,16 @@ class EdgeRuntime:
         self._publishers: dict[str, Any] = {}
         self._stopping = threading.Event()
         self._worker: threading.Thread | None = None
+        self._worker_beat = time.monotonic()
         self.started_at: float | None = None
+        self.supervisor = Supervisor(stall_after_s=s.stall_after_s)
+        for part in (
+            Watched("worker", self._worker_alive, lambda: self._worker_beat),
+            Watched("contact", lambda: self.contact.alive, lambda: self.contact.heartbeat),
+            Watched("uplink", lambda: self.uplink.alive, lambda: self.uplink.heartbeat),
+            Watched("zenoh", self._session_open),
+        ):
+            self.supervisor.watch(part)
 
     # --- lifecycle ----------------------------------------------------------------------------
     def start(self) -> None:
@@ -137,7 +162,12 @@ class EdgeRuntime:
         s = self.settings
         try:
             self.health = HealthServer(
-                s.http_host, s.http_port, self.metrics, self.readiness, self._live_routes()
+                s.http_host,
+                s.http_port,
+                self.metrics,
+                self.readiness,
+                routes=self._live_routes(),
+                liveness=self.supervisor.liveness,
             )
             config = build_zenoh_config(
                 connect=s.zenoh_connect,
@@ -156,6 +186,7 @@ class EdgeRuntime:
         self._worker.start()
         self.ingest.subscribe(self.session)
         self.health.start()
+        self.supervisor.start()
         self.started_at = time.monotonic()
         log.info(
             "edge %s (boot %d) running: models %s; untrained: %s; http %s",
@@ -197,6 +228,7 @@ class EdgeRuntime:
     def stop(self, timeout: float = 5.0) -> None:
         """Stop in order; the uplink's handoff ends up in the spool for the next run."""
         self._stopping.set()
+        self.supervisor.stop()
         self.ingest.close()
         if self._worker is not None:
             self._worker.join(timeout)
@@ -217,13 +249,26 @@ class EdgeRuntime:
             self.spool.depth,
         )
 
-    def run(self, stop: threading.Event) -> None:
-        """Start, wait for ``stop``, stop."""
+    def run(self, stop: threading.Event) -> str | None:
+        """Start, ``wait(stop)``, stop; returns the failure that ended it, if any."""
         self.start()
         try:
-            stop.wait()
+            return self.wait(stop)
         finally:
             self.stop()
+
+    def wait(self, stop: threading.Event) -> str | None:
+        """Block until ``stop`` is set (None) or a critical part died (its failure)."""
+        while not stop.wait(0.2):
+            if self.supervisor.failed.is_set():
+                return self.supervisor.failure
+        return None
+
+    def _worker_alive(self) -> bool:
+        return self._worker is not None and self._worker.is_alive()
+
+    def _session_open(self) -> bool:
+        return self.session is not None and not self.session.is_closed()
 
     def _close_partial(self) -> None:
         if self.health is not None:
@@ -234,6 +279,8 @@ class EdgeRuntime:
     # --- worker -------------------------------------------------------------------------------
     def _work(self) -> None:
         while not self._stopping.is_set():
+            self._worker_beat = time.monotonic()
+            self._housekeeping()
             if not self.ingest.wait_due(0.25):
                 continue
             requests = self.ingest.take_due()
@@ -253,6 +300,14 @@ class EdgeRuntime:
                 self._publish(prediction)
                 self.uplink.put(prediction)
 
+    def _housekeeping(self) -> None:
+        """Expire silent cameras and refresh ``hrc_edge_camera_frame_age_seconds``."""
+        for cell, camera in self.ingest.expire():
+            self.predictor.forget(cell, camera)
+            self.metrics.camera_frame_age.remove(cell, camera)
+        for (cell, camera), age in self.ingest.frame_ages().items():
+            self.metrics.camera_frame_age.labels(cell, camera).set(age)
+
     def _publish(self, prediction: Prediction) -> None:
         """The local copy on zenoh, ``hrc/{cell}/edge/{edge}/prediction`` (JSON)."""
         if self.session is None:
@@ -270,18 +325,43 @@ class EdgeRuntime:
     # --- readiness ----------------------------------------------------------------------------
     def readiness(self) -> dict[str, tuple[bool, Any]]:
         depth = self.uplink.pending
-        session_open = self.session is not None and not self.session.is_closed()
+        threads = self.supervisor.states()
         return {
             "models": (True, self.models.describe()),
-            "zenoh": (session_open, "open" if session_open else "closed"),
-            "worker": (self._worker is not None and self._worker.is_alive(), None),
-            "contact": (self.contact.alive, None),
+            "zenoh": self._zenoh_readiness(),
+            "cameras": self._camera_readiness(),
+            **{name: threads[name] for name in ("worker", "contact")},
             "uplink": (
-                self.uplink.alive and depth <= self.settings.ready_max_spool,
+                threads["uplink"][0]
+                and depth <= self.settings.ready_max_spool
+                and self.uplink.spool_error is None,
                 {
+                    "thread": threads["uplink"][1],
                     "waiting": depth,
                     "max": self.settings.ready_max_spool,
                     "last_error": self.uplink.last_error,
+                    "spool_error": self.uplink.spool_error,
+                    "spool_recovered": self.spool.recovered,
                 },
             ),
         }
+
+    def _camera_readiness(self) -> tuple[bool, Any]:
+        """Every camera with a slot sent a frame within ``camera_stale_s`` (ages in seconds)."""
+        ages = {f"{c}/{k}": round(a, 3) for (c, k), a in self.ingest.frame_ages().items()}
+        stale = sorted(name for name, age in ages.items() if age > self.settings.camera_stale_s)
+        return not stale, {"frame_age_s": ages, "stale": stale}
+
+    def _zenoh_readiness(self) -> tuple[bool, Any]:
+        """Open, and connected to a router or peer when endpoints to connect to are given."""
+        if not self._session_open():
+            return False, "closed"
+        if not self.settings.zenoh_connect:
+            return True, "open"
+        try:
+            routers = [str(z) for z in self.session.info.routers_zid()]
+            peers = [str(z) for z in self.session.info.peers_zid()]
+        except Exception as exc:  # zenoh.ZError on a session going down
+            return False, f"info failed: {exc}"
+        connected = bool(routers or peers)
+        return connected, {"routers": len(routers), "peers": len(peers), "connected": connected}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from datetime import UTC, datetime
 
 import numpy as np
@@ -72,8 +73,19 @@ def test_ids_are_deterministic_per_edge_boot_camera_and_tick(models):
     again = p.run([request("a", 15, tick=4)])[0]
     assert first.id == again.id == "edge-9:7:cell-1:a:4"
     assert prediction_id("e", 8, "cell-1", "a", 4) != prediction_id("e", 7, "cell-1", "a", 4)
-    long = prediction_id("e" * 64, 1, "c" * 64, "k" * 64, 3)
+    long = prediction_id("e" * 64, 1, "c" * 64, "k" * 64, 3, "0123abcd")
     assert len(long) <= 128
+
+
+def test_ids_of_two_runs_differ_by_their_nonce_even_with_the_same_edge_and_boot(models):
+    # A wiped spool starts boot at 1 again; two boxes may share an edge_id.
+    runs = [
+        Predictor(models, contact=None, metrics=EdgeMetrics(), edge_id="e", boot=1, nonce=n)
+        for n in ("1a2b3c4d", "9f8e7d6c")
+    ]
+    first, second = (p.run([request("a", 15, tick=0)])[0].id for p in runs)
+    assert first != second
+    assert first == "e:1.1a2b3c4d:cell-1:a:0"
 
 
 def test_captured_at_is_the_newest_frame_time(models):
@@ -146,17 +158,43 @@ def test_small_frames_are_decoded_at_full_size(models):
     assert predictor(models).reduction(r.frames[0]) == 1
 
 
-def test_a_camera_whose_preprocessing_fails_is_counted_and_the_others_still_predict(models):
+def _errors(metrics, reason):
+    return metrics.registry.get_sample_value("hrc_edge_tick_errors_total", {"reason": reason})
+
+
+def _is_fail(p) -> bool:
+    return p.action is None and p.safety.label == SafetyState.FAIL and p.safety.confidence == 1.0
+
+
+def test_a_camera_whose_preprocessing_fails_gets_fail_and_the_others_still_predict(models):
     metrics = EdgeMetrics()
     good = request("good", 15)
     broken = request("broken", 15)
     broken = TickRequest(**{**broken.__dict__, "skeletons": []})  # nothing to sample from
     out = predictor(models, metrics).run([broken, good])
-    assert [p.camera_id for p in out] == ["good"]
-    errors = metrics.registry.get_sample_value(
-        "hrc_edge_tick_errors_total", {"reason": "preprocess"}
+    assert [p.camera_id for p in out] == ["broken", "good"]
+    assert _is_fail(out[0])
+    assert out[1].action is not None and out[1].safety.label != SafetyState.FAIL
+    assert _errors(metrics, "preprocess") == 1
+
+
+def _with_frame(r: TickRequest, index: int, **changes) -> TickRequest:
+    frames = list(r.frames)
+    frames[index] = dataclasses.replace(frames[index], **changes)
+    return TickRequest(**{**r.__dict__, "frames": frames})
+
+
+def test_an_undecodable_image_gives_fail_never_a_guess_from_a_black_frame(models):
+    metrics = EdgeMetrics()
+    r = request("torn", 15)
+    torn = dataclasses.replace(r.frames[-1].rgb, encoding="raw", data=b"\x00" * 100)
+    out = predictor(models, metrics).run([_with_frame(r, -1, rgb=torn), request("ok", 15)])
+    assert _is_fail(out[0])
+    assert not _is_fail(out[1])
+    assert (
+        metrics.registry.get_sample_value("hrc_edge_frames_dropped_total", {"reason": "bad_image"})
+        == 1
     )
-    assert errors == 1
 
 
 def test_with_a_live_capture_each_tick_leaves_its_picks_crops_and_probabilities(models):
@@ -185,3 +223,46 @@ def test_without_a_live_capture_the_predictor_records_nothing(models):
     p = predictor(models)
     assert p.live is None
     assert len(p.run([request("a", 15)])) == 1  # and nothing else to look at
+
+
+def test_joints_beyond_a_physical_range_give_fail(models):
+    metrics = EdgeMetrics()
+    r = request("far", 15)
+    far = dataclasses.replace(r.frames[5].bodies[0], joints=r.frames[5].bodies[0].joints * 100)
+    skeletons = list(r.skeletons)
+    skeletons[5] = (far,)
+    bad = TickRequest(**{**r.__dict__, "skeletons": skeletons})
+    out = predictor(models, metrics).run([bad, request("ok", 15)])
+    assert _is_fail(out[0]) and not _is_fail(out[1])
+    assert _errors(metrics, "preprocess") == 1
+
+
+def test_non_finite_model_outputs_give_fail_not_a_label(tmp_path):
+    broken = ModelSet.load(write_model_dir(tmp_path, nan_models=("fusion",)))
+    metrics = EdgeMetrics()
+    out = predictor(broken, metrics).run([request("a", 15), request("b", 15)])
+    assert all(_is_fail(p) for p in out)
+    assert _errors(metrics, "non_finite") == 2
+
+
+def test_expected_telemetry_that_is_missing_makes_the_prediction_say_contact_unknown(models):
+    from edge.pipeline.contact import ContactMonitor
+    from shared.vocab import ContactUnknown
+
+    contact = ContactMonitor(
+        models.contact,
+        mean=models.shapes.contact.mean,
+        std=models.shapes.contact.std,
+        thresholds=[25.0] * 7,
+        window=models.shapes.contact.window,
+        stride=10,
+        capacity=2000,
+        max_age_s=1.0,
+        metrics=EdgeMetrics(),
+        expected=[("cell-1", "robot-1")],
+    )
+    p = Predictor(models, contact=contact, metrics=EdgeMetrics(), edge_id="edge-9", boot=7)
+    out = p.run([request("a", 15)])[0]
+    assert out.contact is None
+    assert out.contact_unknown == ContactUnknown.MISSING
+    assert out.contact_threshold is None

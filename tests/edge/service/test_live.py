@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import socket
+import time
 
 import cv2
 import numpy as np
@@ -168,7 +169,7 @@ def test_a_picture_is_made_once_per_version_however_often_it_is_asked_for(live):
 
 def test_a_frame_that_cannot_be_decoded_is_a_clear_error_and_the_view_keeps_serving(live):
     live.tick(0)
-    good = frame(15, 1001.0)
+    good = frame(15, time.time())
     broken = Image("jpeg", WIDTH, HEIGHT, good.rgb.data[:400])  # its header, half its data
     live.put(frames_key(), encode_frame(dataclasses.replace(good, rgb=broken)))
     wait_until(lambda: state(live)["cameras"][0]["frame"]["seq"] == 15)
