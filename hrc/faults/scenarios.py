@@ -267,6 +267,35 @@ def cloud_killed(world: World, quick: bool) -> Record:
     )
 
 
+def database_locked(world: World, quick: bool) -> Record:
+    import sqlite3
+
+    hold = 4.0 if quick else 10.0
+    _, url, edge, _, _, follower = _flowing(world)
+    db = sqlite3.connect(world.root / "cloud.db", timeout=30, isolation_level=None)
+    try:
+        db.execute("BEGIN EXCLUSIVE")  # no other connection writes (or, outside WAL, reads)
+        locked = time.monotonic()
+        kill(edge)  # and perception stops: the cloud must stop the robot from memory
+        wait_for(lambda: follower.first_after(locked, lambda s: s.kind == "stop"), hold)
+        stop_s = follower.first_after(locked, lambda s: s.kind == "stop")
+        left = hold - 0.5 - (time.monotonic() - locked)
+        if left > 0:
+            time.sleep(left)
+        status, _ = get_json(url + "/readyz", timeout=5)  # near the end of the lock
+    finally:
+        db.execute("ROLLBACK")
+        db.close()
+    bound = STALE_AFTER_S + SLACK_S
+    return Record(
+        f"database locked {hold:.0f} s",
+        f"stale stops still served (robot sees a stop within {bound} s of perception "
+        "stopping, while the database is locked)",
+        {"stop_after_s": _s(stop_s), "cloud_readyz_while_locked": status},
+        stop_s is not None and stop_s <= bound,
+    )
+
+
 def spool_limit(world: World, quick: bool) -> Record:
     port = free_port()
     url = f"http://127.0.0.1:{port}"  # the cloud is not there yet
@@ -379,6 +408,7 @@ SCENARIOS: dict[str, Callable[[World, bool], Record]] = {
     "router-restart": router_restart,
     "cloud-killed": cloud_killed,
     "spool-limit": spool_limit,
+    "database-locked": database_locked,
     "mutated-input": mutated_input,
 }
 
