@@ -267,6 +267,50 @@ def cloud_killed(world: World, quick: bool) -> Record:
     )
 
 
+def slow_cloud(world: World, quick: bool) -> Record:
+    from hrc.faults.proxy import DelayProxy
+
+    window = 6.0 if quick else 15.0
+    _, url = world.cloud()
+    proxy = DelayProxy(("127.0.0.1", int(url.rsplit(":", 1)[1])))
+    world.children.append(proxy)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    _, http = world.edge(proxy.url, zenoh=["--zenoh-listen", endpoint])
+    world.synthetic(endpoint, cameras=1)
+
+    def ticks() -> float:
+        return _total(http, "hrc_edge_ticks_total")
+
+    if wait_for(lambda: ticks() > 4, FLOW_TIMEOUT_S) is None:
+        raise RuntimeError("no ticks")
+
+    def rate() -> float:
+        start, t = ticks(), time.monotonic()
+        time.sleep(window)
+        return (ticks() - start) / (time.monotonic() - t)
+
+    before = rate()
+    proxy.delay_s = 5.0
+    during = rate()
+    depth = _metric(http, "hrc_edge_spool_depth")
+    proxy.delay_s = 0.0
+    drained = wait_for(lambda: _metric(http, "hrc_edge_spool_depth") == 0, 60)
+    ratio = during / before if before else 0.0
+    return Record(
+        "cloud answering in 5 s",
+        "edge inference rate unchanged (at least 0.8 of before) while every answer takes 5 s; "
+        "the spool drains after",
+        {
+            "ticks_per_s_before": round(before, 2),
+            "ticks_per_s_during": round(during, 2),
+            "ratio": round(ratio, 2),
+            "spool_depth_at_end_of_delay": depth,
+            "drained_after_s": _s(drained),
+        },
+        ratio >= 0.8 and drained is not None,
+    )
+
+
 def database_locked(world: World, quick: bool) -> Record:
     import sqlite3
 
@@ -409,6 +453,7 @@ SCENARIOS: dict[str, Callable[[World, bool], Record]] = {
     "cloud-killed": cloud_killed,
     "spool-limit": spool_limit,
     "database-locked": database_locked,
+    "slow-cloud": slow_cloud,
     "mutated-input": mutated_input,
 }
 

@@ -167,3 +167,41 @@ def test_endless_synthetic_cell_with_loop_publishes_finite_times(source_session,
     collector.wait_for_count(5)
     frames = [decode_frame(p) for _, p in collector.samples()]
     np.testing.assert_allclose([f.t - T0 for f in frames], np.arange(5) / 30, atol=1e-6)
+
+
+class _SlowSource:
+    """Three frames due 10 ms apart that each take 0.3 s to make: live pacing falls behind."""
+
+    period = float("inf")
+
+    def __init__(self) -> None:
+        from edge.sources.publish import Scheduled
+        from tests.edge.support.frames import frame
+
+        self._items = [Scheduled(i * 0.01, "hrc/cell-s/camera/slow/frame", frame(i, i * 0.01))
+                       for i in range(3)]  # fmt: skip
+
+    def keys(self) -> list[str]:
+        return ["hrc/cell-s/camera/slow/frame"]
+
+    def schedule(self):
+        import time as _time
+
+        for item in self._items:
+            _time.sleep(0.3)
+            yield item
+
+
+def test_a_live_source_that_falls_behind_stamps_when_it_publishes_not_its_schedule(
+    source_session, collect
+):
+    import time as _time
+
+    got = collect("hrc/cell-s/camera/slow/frame")
+    started = _time.time()
+    publish(source_session, _SlowSource(), realtime=True, wait_subscribers_s=20, block_frames=True)
+    got.wait_for_count(3, "/frame")
+    times = [decode_frame(p).t for _, p in got.samples("/frame")]
+    # On schedule they would be 10 ms apart; each went out at least 0.3 s after the last.
+    assert all(b - a >= 0.25 for a, b in itertools.pairwise(times))
+    assert times[-1] >= started + 0.85
