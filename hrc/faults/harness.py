@@ -39,11 +39,19 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def edge_argv(models: Path, cloud_url: str, spool: Path, zenoh: list[str]) -> list[str]:
+def hrc(skew_s: float = 0.0) -> list[str]:
+    """The ``hrc`` command, on a wall clock shifted by ``skew_s`` when it is not 0."""
+    return HRC if not skew_s else [*PYTHON, "-m", "hrc.faults.skewed", str(skew_s)]
+
+
+def edge_argv(
+    models: Path, cloud_url: str, spool: Path, zenoh: list[str], skew_s: float = 0.0
+) -> list[str]:
     """The one place that launches ``hrc edge`` for the suite (flags for untrained models
     or others go here)."""
     return [
-        *HRC, "edge", "--models", str(models), "--cloud-url", cloud_url, "--spool", str(spool),
+        *hrc(skew_s), "edge", "--models", str(models), "--cloud-url", cloud_url,
+        "--spool", str(spool),
         "--http-port", "0", "--edge-id", "faults-edge", "--cell", CELL, "--stride", "15",
         *zenoh,
     ]  # fmt: skip
@@ -174,9 +182,16 @@ class World:
         return child, child.wait_for("HRC_CLOUD_URL", 90)
 
     def edge(
-        self, cloud_url: str, *, zenoh: list[str], name: str = "edge", spool: str = "spool", **env
+        self,
+        cloud_url: str,
+        *,
+        zenoh: list[str],
+        name: str = "edge",
+        spool: str = "spool",
+        skew_s: float = 0.0,
+        **env: str,
     ) -> tuple[Child, str]:
-        argv = edge_argv(self.models, cloud_url, self.root / spool, zenoh)
+        argv = edge_argv(self.models, cloud_url, self.root / spool, zenoh, skew_s)
         defaults = {"HRC_UPLINK_BACKOFF_MAX_S": "0.5", "HRC_ORT_THREADS": "1"}
         child = self.start(name, argv, self.env(HRC_CLOUD_TOKEN=self.token, **defaults, **env))
         return child, child.wait_for("HRC_EDGE_HTTP", 120)
@@ -188,10 +203,10 @@ class World:
 
     def synthetic(
         self, endpoint: str, *, cameras: int, robot: str | None = None, camera: str = "cam",
-        name: str = "synthetic",
+        name: str = "synthetic", skew_s: float = 0.0,
     ) -> Child:  # fmt: skip
         argv = [
-            *HRC, "sim", "synthetic", "--cell", CELL, "--camera", camera, "--cameras",
+            *hrc(skew_s), "sim", "synthetic", "--cell", CELL, "--camera", camera, "--cameras",
             str(cameras), "--zenoh-connect", endpoint, "--realtime", "--size", "320x180",
         ]  # fmt: skip
         if robot:

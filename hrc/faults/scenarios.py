@@ -311,6 +311,40 @@ def slow_cloud(world: World, quick: bool) -> Record:
     )
 
 
+def edge_clock_skew(world: World, quick: bool) -> Record:
+    _, url = world.cloud()
+    follower = world.follower(url)
+    measured: dict[str, Any] = {}
+    ok = True
+    for skew in (10.0, -10.0):
+        tag = f"{skew:+.0f}s"
+        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        edge, _ = world.edge(
+            url, zenoh=["--zenoh-listen", endpoint], name=f"edge{tag}", skew_s=skew
+        )
+        source = world.synthetic(endpoint, cameras=1, name=f"synthetic{tag}", skew_s=skew)
+        started = time.monotonic()
+        wait_for(lambda t=started: follower.first_after(t, lambda s: s.perceived), FLOW_TIMEOUT_S)
+        applied = follower.first_after(started, lambda s: s.perceived)
+        time.sleep(2.0)
+        killed = time.monotonic()
+        kill(edge)
+        wait_for(lambda t=killed: follower.first_after(t, lambda s: s.kind == "stop"), 30)
+        stop_s = follower.first_after(killed, lambda s: s.kind == "stop")
+        source.stop()
+        measured[f"applied_after_start_{tag}"] = _s(applied)
+        measured[f"stop_after_kill_{tag}"] = _s(stop_s)
+        ok = ok and applied is not None and stop_s is not None
+        ok = ok and stop_s <= STALE_AFTER_S + SLACK_S
+    return Record(
+        "edge clock +-10 s",
+        "predictions from an edge (and its cameras) 10 s ahead or behind the cloud are "
+        f"applied as fresh, and its loss still stops the robot within {STALE_AFTER_S + SLACK_S} s",
+        measured,
+        ok,
+    )
+
+
 def database_locked(world: World, quick: bool) -> Record:
     import sqlite3
 
@@ -454,6 +488,7 @@ SCENARIOS: dict[str, Callable[[World, bool], Record]] = {
     "spool-limit": spool_limit,
     "database-locked": database_locked,
     "slow-cloud": slow_cloud,
+    "edge-clock": edge_clock_skew,
     "mutated-input": mutated_input,
 }
 
