@@ -267,6 +267,113 @@ def cloud_killed(world: World, quick: bool) -> Record:
     )
 
 
+def slow_cloud(world: World, quick: bool) -> Record:
+    from hrc.faults.proxy import DelayProxy
+
+    window = 6.0 if quick else 15.0
+    _, url = world.cloud()
+    proxy = DelayProxy(("127.0.0.1", int(url.rsplit(":", 1)[1])))
+    world.children.append(proxy)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    _, http = world.edge(proxy.url, zenoh=["--zenoh-listen", endpoint])
+    world.synthetic(endpoint, cameras=1)
+
+    def ticks() -> float:
+        return _total(http, "hrc_edge_ticks_total")
+
+    if wait_for(lambda: ticks() > 4, FLOW_TIMEOUT_S) is None:
+        raise RuntimeError("no ticks")
+
+    def rate() -> float:
+        start, t = ticks(), time.monotonic()
+        time.sleep(window)
+        return (ticks() - start) / (time.monotonic() - t)
+
+    before = rate()
+    proxy.delay_s = 5.0
+    during = rate()
+    depth = _metric(http, "hrc_edge_spool_depth")
+    proxy.delay_s = 0.0
+    drained = wait_for(lambda: _metric(http, "hrc_edge_spool_depth") == 0, 60)
+    ratio = during / before if before else 0.0
+    return Record(
+        "cloud answering in 5 s",
+        "edge inference rate unchanged (at least 0.8 of before) while every answer takes 5 s; "
+        "the spool drains after",
+        {
+            "ticks_per_s_before": round(before, 2),
+            "ticks_per_s_during": round(during, 2),
+            "ratio": round(ratio, 2),
+            "spool_depth_at_end_of_delay": depth,
+            "drained_after_s": _s(drained),
+        },
+        ratio >= 0.8 and drained is not None,
+    )
+
+
+def edge_clock_skew(world: World, quick: bool) -> Record:
+    _, url = world.cloud()
+    follower = world.follower(url)
+    measured: dict[str, Any] = {}
+    ok = True
+    for skew in (10.0, -10.0):
+        tag = f"{skew:+.0f}s"
+        endpoint = f"tcp/127.0.0.1:{free_port()}"
+        edge, _ = world.edge(
+            url, zenoh=["--zenoh-listen", endpoint], name=f"edge{tag}", skew_s=skew
+        )
+        source = world.synthetic(endpoint, cameras=1, name=f"synthetic{tag}", skew_s=skew)
+        started = time.monotonic()
+        wait_for(lambda t=started: follower.first_after(t, lambda s: s.perceived), FLOW_TIMEOUT_S)
+        applied = follower.first_after(started, lambda s: s.perceived)
+        time.sleep(2.0)
+        killed = time.monotonic()
+        kill(edge)
+        wait_for(lambda t=killed: follower.first_after(t, lambda s: s.kind == "stop"), 30)
+        stop_s = follower.first_after(killed, lambda s: s.kind == "stop")
+        source.stop()
+        measured[f"applied_after_start_{tag}"] = _s(applied)
+        measured[f"stop_after_kill_{tag}"] = _s(stop_s)
+        ok = ok and applied is not None and stop_s is not None
+        ok = ok and stop_s <= STALE_AFTER_S + SLACK_S
+    return Record(
+        "edge clock +-10 s",
+        "predictions from an edge (and its cameras) 10 s ahead or behind the cloud are "
+        f"applied as fresh, and its loss still stops the robot within {STALE_AFTER_S + SLACK_S} s",
+        measured,
+        ok,
+    )
+
+
+def database_locked(world: World, quick: bool) -> Record:
+    import sqlite3
+
+    hold = 4.0 if quick else 10.0
+    _, url, edge, _, _, follower = _flowing(world)
+    db = sqlite3.connect(world.root / "cloud.db", timeout=30, isolation_level=None)
+    try:
+        db.execute("BEGIN EXCLUSIVE")  # no other connection writes (or, outside WAL, reads)
+        locked = time.monotonic()
+        kill(edge)  # and perception stops: the cloud must stop the robot from memory
+        wait_for(lambda: follower.first_after(locked, lambda s: s.kind == "stop"), hold)
+        stop_s = follower.first_after(locked, lambda s: s.kind == "stop")
+        left = hold - 0.5 - (time.monotonic() - locked)
+        if left > 0:
+            time.sleep(left)
+        status, _ = get_json(url + "/readyz", timeout=5)  # near the end of the lock
+    finally:
+        db.execute("ROLLBACK")
+        db.close()
+    bound = STALE_AFTER_S + SLACK_S
+    return Record(
+        f"database locked {hold:.0f} s",
+        f"stale stops still served (robot sees a stop within {bound} s of perception "
+        "stopping, while the database is locked)",
+        {"stop_after_s": _s(stop_s), "cloud_readyz_while_locked": status},
+        stop_s is not None and stop_s <= bound,
+    )
+
+
 def spool_limit(world: World, quick: bool) -> Record:
     port = free_port()
     url = f"http://127.0.0.1:{port}"  # the cloud is not there yet
@@ -379,6 +486,9 @@ SCENARIOS: dict[str, Callable[[World, bool], Record]] = {
     "router-restart": router_restart,
     "cloud-killed": cloud_killed,
     "spool-limit": spool_limit,
+    "database-locked": database_locked,
+    "slow-cloud": slow_cloud,
+    "edge-clock": edge_clock_skew,
     "mutated-input": mutated_input,
 }
 
