@@ -301,7 +301,7 @@ class AdvisoryLease(Lease):
                         if got:
                             log.warning("lease: took over %d cells: %s", len(got), sorted(got))
                             on_gained(got)
-                self._stop.wait(self.check_interval)
+                self._stop.wait(min(self.check_interval, self.retry_interval))
 
         self._thread = threading.Thread(target=keep, name="hrc-lease", daemon=True)
         self._thread.start()

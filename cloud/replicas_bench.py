@@ -321,6 +321,31 @@ def _robot(url, token, cell, epoch, t0, deadline, stops: dict, taken: dict) -> N
             last = max(last, inst["seq"])
 
 
+def _issued_after(store: Store, cells: list[str], t0: float) -> float | None:
+    """Seconds from ``t0`` (epoch time) until the last of ``cells`` got the first
+    instruction of its new owner (its stored ``issued_at``: the server's own clock, on
+    this box; the bench's busy client threads do not delay it)."""
+    q = text(
+        "SELECT h.issued_at FROM instruction_history h JOIN cell_leases l "
+        "ON l.cell_id = h.cell_id WHERE h.cell_id = :c AND h.seq = l.epoch * 4294967296 + 1"
+    )
+    out = []
+    with store.engine.connect() as conn:
+        for cell in cells:
+            at = conn.execute(q, {"c": cell}).scalar()
+            if at is None:
+                return None
+            out.append(at.timestamp() - t0)
+    return round(max(out), 3)
+
+
+def _epoch(store: Store, cell: str) -> int:
+    with store.engine.connect() as conn:
+        return conn.execute(
+            text("SELECT epoch FROM cell_leases WHERE cell_id = :c"), {"c": cell}
+        ).scalar_one()
+
+
 def _seq(url: str, token: str, cell: str) -> int:
     r = httpx.get(f"{url}/v1/cells/{cell}/instruction",
                   headers={"Authorization": f"Bearer {token}"}, timeout=10)  # fmt: skip
@@ -377,8 +402,7 @@ def main(argv: list[str]) -> int:
             report["ingest_predictions_per_s"] = round(before / (t_before - edges.started), 1)
             mine = [c for c in cells if owner_pid(store, c) == a.p.pid]
             epochs = {c: _seq(b.url, admin, c) >> EPOCH_SHIFT for c in mine}  # a's, seen on b
-            t_kill = time.monotonic()
-            report["killed_at"] = datetime.now(UTC).isoformat()
+            t_kill, killed_at = time.monotonic(), time.time()
             a.kill()
             stops, taken, freed = {}, {}, {}
             deadline = t_kill + 10 * args.stale_after
@@ -388,10 +412,15 @@ def main(argv: list[str]) -> int:
                       for c in mine]  # fmt: skip
             for t in robots:
                 t.start()
-            while len(freed) < len(mine) and time.monotonic() < deadline:
+            claimed: dict[str, float] = {}  # the new owner's epoch stored
+            while len(claimed) < len(mine) and time.monotonic() < deadline:
                 for cell in mine:
-                    if cell not in freed and owner_pid(store, cell) != a.p.pid:
+                    holder = None if cell in claimed else owner_pid(store, cell)
+                    if cell not in freed and holder != a.p.pid:
                         freed[cell] = time.monotonic() - t_kill
+                    if cell not in claimed and _epoch(store, cell) > epochs[cell]:
+                        claimed[cell] = time.monotonic() - t_kill
+                time.sleep(0.01)
             for t in robots:
                 t.join()
             time.sleep(2.0)  # ingestion goes on after the takeover
@@ -400,8 +429,10 @@ def main(argv: list[str]) -> int:
                 "cells_of_killed_replica": len(mine),
                 "stop_seen_s_max": round(max(stops.values()), 3) if stops else None,
                 "lease_free_s_max": round(max(freed.values()), 3) if freed else None,
-                "taken_over_s_max": round(max(taken.values()), 3) if taken else None,
-                "not_taken_over": len(mine) - len(taken),
+                "claimed_s_max": round(max(claimed.values()), 3) if claimed else None,
+                "first_instruction_issued_s_max": _issued_after(store, mine, killed_at),
+                "robot_read_it_s_max": round(max(taken.values()), 3) if taken else None,
+                "not_taken_over": len(mine) - len(claimed),
             }
             stored = stored_ids(b.url, admin, cells)
             report["ingest"] = {
