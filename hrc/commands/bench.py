@@ -12,7 +12,9 @@ import importlib
 TARGETS = {
     "cloud": "cloud.bench",
     "dashboard": "cloud.dashboard.bench",
+    "e2e": "hrc.benchmarks.e2e",
     "edge": "edge.benchmarks.runtime",
+    "fleet": "hrc.benchmarks.fleet",
     "live": "edge.benchmarks.live",
     "models": "edge.train.bench",
     "preprocess": "edge.benchmarks.preprocess",

@@ -1,0 +1,366 @@
+"""``hrc bench e2e``: videos per second end to end, with real processes on loopback.
+
+Per run (every ``--cameras`` x every ``--rate``): ``hrc cloud`` (SQLite in a temporary
+folder), ``hrc edge`` with the chosen models and backend, the cameras (``hrc sim
+synthetic``: K cameras and a robot at 30 fps, 640x360 JPEG; ``--source ntu``: the real NTU
+clip as one camera, 1920x1080, beside K-1 synthetic ones; ``--recording FILE``: a twin
+recording through ``hrc sim replay``), and a robot client long-polling the cell
+(``hrc.benchmarks.robot``, its own process). After ``--warmup`` seconds it measures for
+``--duration`` seconds; then it stops them, reads what the cloud stored and what the robot
+received, and times the same models, backend and batch alone (model-only).
+
+- One video = one clip judged: one prediction of one camera tick (P1 counts videos so).
+- ``vps``: predictions that reached the cloud per second in the window.
+- ``model_only_vps``: B / (fusion + safety median ms per call at batch B = cameras), the
+  same model files, backend and threads, this run, on the box with the others stopped.
+- ``latency_ms``: capture of a tick's newest frame -> the robot client holding an
+  instruction resting on it (or on a newer prediction of that camera), p50/p99.
+- ``cpu``: percent of one core per process over the window; ``rss_mb``: the edge's RSS.
+- ``drops``: the edge's drop counters by reason from the window's start to the end of the
+  run (warm-up excluded; ``ticks_skipped``: coalesced ticks, expected at ``--rate max``),
+  and over the whole run the frames the sources published that the edge never received nor
+  counted as dropped (``lost_on_wire``).
+- Rate ``30``: cameras at 30 fps, a tick every ``stride`` frames (the fusion model's N).
+  Rate ``max``: cameras at 30 fps and stride 1, so every camera is due at every frame and
+  the edge judges videos as fast as it takes them (the sources' cost stays that of 30 fps).
+
+``--json`` prints ``{"runs": [...], "detail": [...]}``: ``runs`` in the shape of issue 11,
+``detail`` the same runs' other figures (capture -> cloud, worst-case reaction time, offered
+rate, the sources' real rate). docs/performance.md says what each number means.
+
+    hrc bench e2e --models DIR [--cameras 1,2,4,8] [--rate 30,max] [--duration 20] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import secrets
+import socket
+import sys
+import tempfile
+import time
+import urllib.request
+from dataclasses import dataclass
+from pathlib import Path
+
+from hrc.benchmarks import latency
+from hrc.benchmarks.proc import CpuClock, memory_mb
+
+__all__ = ["main", "run_once"]
+
+CELL = "bench-cell"
+FPS = 30.0
+
+
+@dataclass
+class Options:
+    models: Path
+    backend: str = "onnxruntime"
+    precision: str = "fp32"
+    ov_hint: str = "fp32"
+    threads: int = 2
+    duration: float = 20.0
+    warmup: float = 8.0
+    source: str = "synthetic"
+    recording: Path | None = None
+    size: str = "640x360"
+    model_repeat: int = 10
+    keep: Path | None = None
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _sources(opts: Options, cameras: int, endpoint: str, seconds: float) -> list[list[str]]:
+    hrc = [sys.executable, "-m", "hrc", "sim"]
+    common = ["--zenoh-connect", endpoint, "--realtime", "--wait-subscribers", "10"]
+    if opts.recording is not None:
+        return [[*hrc, "replay", str(opts.recording), "--loop", *common]]
+    synthetic = cameras
+    argv = []
+    if opts.source == "ntu":
+        from edge.sources.recordings import NTU_SKELETON, recordings_dir
+
+        ntu = recordings_dir() / NTU_SKELETON
+        argv.append([*hrc, "ntu", str(ntu), "--cell", CELL, "--camera", "ntu", "--loop",
+                     "--count", str(int(seconds * FPS)), *common])  # fmt: skip
+        synthetic -= 1
+    argv.append([*hrc, "synthetic", "--cell", CELL, "--camera", "cam", "--cameras",
+                 str(synthetic), "--robot", "panda", "--size", opts.size, "--duration",
+                 f"{seconds:.1f}", *common])  # fmt: skip
+    return argv
+
+
+def _scrape(url: str) -> dict[str, float]:
+    """The edge's drop counters by reason, summed over cameras."""
+    from prometheus_client.parser import text_string_to_metric_families
+
+    text = urllib.request.urlopen(url + "/metrics", timeout=10).read().decode()
+    out: dict[str, float] = {}
+    for family in text_string_to_metric_families(text):
+        for s in family.samples:
+            name = s.name.removeprefix("hrc_edge_")
+            if name.endswith("_dropped_total") or name in ("ticks_skipped_total",
+                                                           "tick_errors_total",
+                                                           "frames_received_total"):  # fmt: skip
+                key = name.removesuffix("_total")
+                if "reason" in s.labels:
+                    key += f":{s.labels['reason']}"
+                out[key] = out.get(key, 0.0) + s.value
+    return out
+
+
+def _stored(db: Path) -> tuple[list[latency.Seen], int]:
+    """(the predictions the cloud stored, how many said safety ``fail``)."""
+    from sqlalchemy import create_engine, select
+
+    from cloud.store import aware, predictions
+
+    engine = create_engine(f"sqlite:///{db}")
+    c = predictions.c
+    with engine.connect() as conn:
+        rows = conn.execute(select(c.id, c.camera_id, c.captured_at, c.received_at, c.body))
+        seen, fails = [], 0
+        for pid, camera, captured, received, body in rows:
+            seen.append(latency.Seen(pid, camera, aware(captured).timestamp(),
+                                     aware(received).timestamp()))  # fmt: skip
+            fails += (json.loads(body).get("safety") or {}).get("label") == "fail"
+    engine.dispose()
+    return seen, fails
+
+
+def _receipts(path: Path) -> list[latency.Receipt]:
+    out = []
+    for line in path.read_text().splitlines():
+        r = json.loads(line)
+        if not r["local"]:
+            out.append(latency.Receipt(r["t"], r["cameras"]))
+    return out
+
+
+def model_only(models, batch: int, repeat: int) -> tuple[float, dict[str, float]]:
+    """(videos/s of fusion + safety alone at ``batch``, their median ms per call)."""
+    from edge.benchmarks.runtime import bench_models
+
+    timed = bench_models(models, batch, repeat)
+    ms = {m: timed[f"{m} batch {batch}"]["median_ms"] for m in ("fusion", "safety")}
+    return batch / (sum(ms.values()) / 1000), ms
+
+
+def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict]:
+    """One run: (its row in the issue's shape, its detail)."""
+    from cloud.bench import cloud_env
+    from edge.processes import Child
+
+    stride = 1 if rate == "max" else models.shapes.fusion.frames
+    token = secrets.token_urlsafe(24)
+    with tempfile.TemporaryDirectory(prefix="hrc-e2e-") as tmp_name:
+        tmp = Path(tmp_name)
+        env = cloud_env(tmp, token, HRC_CLOUD_TOKEN=token, PYTHONUNBUFFERED="1")
+        endpoint = f"tcp/127.0.0.1:{_free_port()}"
+        children: dict[str, Child] = {}
+        sources: list[Child] = []
+        try:
+            cloud = children["cloud"] = Child(
+                "cloud", [sys.executable, "-m", "hrc", "cloud", "--port", "0"], tmp, env
+            )
+            url = cloud.wait_for("HRC_CLOUD_URL", 60)
+            edge = children["edge"] = Child("edge", [
+                sys.executable, "-m", "hrc", "edge", "--models", str(opts.models),
+                "--cloud-url", url, "--zenoh-listen", endpoint, "--spool", str(tmp / "spool"),
+                "--http-port", "0", "--edge-id", "bench-edge", "--stride", str(stride),
+                "--backend", opts.backend, "--precision", opts.precision,
+                "--ov-hint", opts.ov_hint, "--ort-threads", str(opts.threads),
+            ], tmp, env)  # fmt: skip
+            edge_http = edge.wait_for("HRC_EDGE_HTTP", 120)
+            robot = children["robot"] = Child("robot", [
+                sys.executable, "-m", "hrc.benchmarks.robot", "--cloud-url", url,
+                "--cell", CELL, "--out", str(tmp / "robot.jsonl"),
+            ], tmp, env)  # fmt: skip
+            robot.wait_for("HRC_ROBOT_READY", 60)
+            seconds = opts.warmup + opts.duration + 2.0
+            started = time.monotonic()
+            for i, argv in enumerate(_sources(opts, cameras, endpoint, seconds)):
+                sources.append(Child(f"source-{i}", argv, tmp, env))
+            time.sleep(opts.warmup)
+            procs = {name: [c.proc.pid] for name, c in children.items()}
+            procs["sources"] = [s.proc.pid for s in sources]
+            procs["bench"] = [os.getpid()]
+            clock = CpuClock(procs)
+            before = _scrape(edge_http)
+            t0 = time.time()
+            time.sleep(opts.duration)
+            cpu = clock.percent()
+            t1 = time.time()
+            rss, peak = memory_mb(edge.proc.pid)
+            for s in sources:  # they end by themselves (--duration / --count)
+                s.proc.wait(max(5.0, seconds + 30 - (time.monotonic() - started)))
+            source_wall = time.monotonic() - started
+            time.sleep(1.5)  # the last ticks reach the cloud and the robot
+            drops = _scrape(edge_http)
+            published = sum(_published(s) for s in sources)
+        finally:
+            for child in [*sources, *reversed(children.values())]:
+                child.stop()
+            if opts.keep is not None:
+                _keep(tmp, opts.keep / f"c{cameras}-{rate}")
+        seen, fails = _stored(tmp / "bench.db")
+        receipts = _receipts(tmp / "robot.jsonl")
+    received = drops.pop("frames_received", 0.0)
+    drops = {k: v - before.get(k, 0.0) for k, v in drops.items()}
+    if published:
+        drops["lost_on_wire"] = max(0.0, published - received - _frame_drops(drops))
+    window = [p for p in seen if t0 <= p.received <= t1]
+    measured = [p for p in seen if t0 <= p.captured <= t1]
+    robot_at = latency.at_robot(seen, receipts)
+    to_robot = [robot_at[p.id] - p.captured for p in measured if p.id in robot_at]
+    reaction = latency.reaction_times(
+        [p for p in seen if p.captured >= t0 - 2.0 and p.captured <= t1], robot_at, 1 / FPS
+    )
+    reaction = [r for r in reaction if r == r]
+    vps = len(window) / (t1 - t0)
+    mo_vps, model_ms = model_only(models, cameras, opts.model_repeat)
+    end_to_end = latency.summary_ms(to_robot)
+    row = {
+        "cameras": cameras,
+        "rate": rate,
+        "models": describe_models(models),
+        "backend": models.fusion.backend,
+        "vps": round(vps, 2),
+        "model_only_vps": round(mo_vps, 2),
+        "ratio": round(vps / mo_vps, 3) if mo_vps else math.nan,
+        "latency_ms": {"p50": end_to_end["p50"], "p99": end_to_end["p99"]},
+        "cpu": cpu,
+        "rss_mb": round(rss, 1),
+        "drops": {k: int(v) for k, v in sorted(drops.items()) if v},
+    }
+    frames = published or 0
+    detail = {
+        "stride": stride,
+        "offered_vps": round(cameras * FPS / stride, 2),
+        "window_s": round(t1 - t0, 2),
+        "predictions": len(window),
+        "fail_predictions": fails,
+        "capture_to_cloud_ms": latency.summary_ms([p.received - p.captured for p in measured]),
+        "capture_to_robot_ms": end_to_end,
+        "not_at_robot": len(measured) - len(to_robot),
+        "reaction_ms": latency.summary_ms(reaction),
+        "model_ms": {k: round(v, 2) for k, v in model_ms.items()},
+        "edge_peak_rss_mb": round(peak, 1),
+        "source_frames_per_camera_s": round(frames / cameras / source_wall, 1) if frames else None,
+    }
+    return row, detail
+
+
+def _frame_drops(drops: dict[str, float]) -> float:
+    return sum(v for k, v in drops.items() if k.startswith("frames_dropped"))
+
+
+def _published(source) -> int:
+    """Frames a finished ``hrc sim`` said it published (0 when it did not say)."""
+    for line in source.log_path.read_text(errors="replace").splitlines()[::-1]:
+        if line.startswith("hrc sim ") and " frames," in line:
+            return int(line.split(": ", 1)[1].split(" frames", 1)[0])
+    return 0
+
+
+def _keep(tmp: Path, dest: Path) -> None:
+    import shutil
+
+    dest.mkdir(parents=True, exist_ok=True)
+    for log in tmp.glob("*.log"):
+        shutil.copy(log, dest / log.name)
+
+
+def describe_models(models) -> str:
+    """E.g. ``fusion tiny, safety tiny, contact tiny (int8)``."""
+    parts = [f"{m.name} {m.manifest.variant}" for m in (models.fusion, models.safety,
+                                                         models.contact)]  # fmt: skip
+    return ", ".join(parts) + f" ({models.fusion.manifest.precision})"
+
+
+def table(runs: list[dict], details: list[dict]) -> str:
+    head = (f"{'cams':>4} {'rate':>4} {'vps':>7} {'model':>7} {'ratio':>6} {'p50 ms':>7} "
+            f"{'p99 ms':>7} {'react99':>7} {'reactmx':>7} {'edge%':>6} {'cloud%':>6} "
+            f"{'src%':>5} {'rss MB':>7}  drops")  # fmt: skip
+    lines = [head, "-" * len(head)]
+    for r, d in zip(runs, details, strict=True):
+        drops = " ".join(f"{k}={v}" for k, v in r["drops"].items()) or "none"
+        lines.append(
+            f"{r['cameras']:>4} {r['rate']:>4} {r['vps']:>7.2f} {r['model_only_vps']:>7.2f} "
+            f"{r['ratio']:>6.2f} {r['latency_ms']['p50']:>7.0f} {r['latency_ms']['p99']:>7.0f} "
+            f"{d['reaction_ms']['p99']:>7.0f} {d['reaction_ms']['max']:>7.0f} "
+            f"{r['cpu']['edge']:>6.0f} {r['cpu']['cloud']:>6.0f} {r['cpu']['sources']:>5.0f} "
+            f"{r['rss_mb']:>7.0f}  {drops}"
+        )
+    return "\n".join(lines)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="hrc bench e2e", description=__doc__.split("\n\n")[0])
+    p.add_argument("--models", type=Path, default=Path("var/demo/models"))
+    p.add_argument("--cameras", default="1,2,4,8", help="comma list")
+    p.add_argument("--rate", default="30,max", help="comma list of 30 and/or max")
+    p.add_argument("--duration", type=float, default=20.0, help="seconds measured per run")
+    p.add_argument("--warmup", type=float, default=8.0, help="seconds before measuring")
+    p.add_argument("--backend", choices=["onnxruntime", "openvino"], default="onnxruntime")
+    p.add_argument("--precision", choices=["fp32", "int8"], default="fp32")
+    p.add_argument("--ov-hint", choices=["fp32", "bf16"], default="fp32")
+    p.add_argument("--threads", type=int, default=2, help="the edge's intra-op threads")
+    p.add_argument("--source", choices=["synthetic", "ntu"], default="synthetic",
+                   help="ntu: the NTU clip is one of the cameras")  # fmt: skip
+    p.add_argument("--recording", type=Path, help="a twin recording (MCAP) instead")
+    p.add_argument("--size", default="640x360", help="synthetic cameras' JPEG size")
+    p.add_argument("--model-repeat", type=int, default=10, help="model-only calls timed")
+    p.add_argument("--keep-logs", type=Path, help="copy each run's process logs here")
+    p.add_argument("--json", action="store_true")
+    return p
+
+
+def main(argv: list[str]) -> int:
+    from edge.errors import EdgeError
+    from edge.inference.models import ModelSet
+
+    args = _parser().parse_args(argv)
+    cameras = [int(c) for c in args.cameras.split(",") if c.strip()]
+    rates = [r.strip() for r in args.rate.split(",") if r.strip()]
+    if not cameras or min(cameras) < 1 or set(rates) - {"30", "max"} or not rates:
+        print("hrc bench e2e: --cameras must be >= 1, --rate 30 and/or max", file=sys.stderr)
+        return 2
+    opts = Options(models=args.models, backend=args.backend, precision=args.precision,
+                   ov_hint=args.ov_hint, threads=args.threads, duration=args.duration,
+                   warmup=args.warmup, source=args.source, recording=args.recording,
+                   size=args.size, model_repeat=args.model_repeat, keep=args.keep_logs)  # fmt: skip
+    try:
+        models = ModelSet.load(args.models, threads=args.threads, precision=args.precision,
+                               backend=args.backend, ov_hint=args.ov_hint)  # fmt: skip
+        runs, details = [], []
+        for k in cameras:
+            for rate in rates:
+                row, detail = run_once(opts, models, k, rate)
+                runs.append(row)
+                details.append(detail)
+                if not args.json:
+                    print(table([row], [detail]).splitlines()[-1], file=sys.stderr, flush=True)
+    except EdgeError as exc:
+        print(f"hrc bench e2e: {exc}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps({"runs": runs, "detail": details}, indent=2))
+    else:
+        print(
+            f"hrc bench e2e: {os.cpu_count()} CPUs, {args.duration:.0f} s per run, "
+            f"{runs[0]['models']} on {runs[0]['backend']}; every process on this machine"
+        )
+        print(table(runs, details))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,35 @@
+"""``hrc bench e2e`` with the real processes: one camera, tiny models, a few seconds."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from hrc.benchmarks.e2e import main
+
+RUN_KEYS = {"cameras", "rate", "models", "backend", "vps", "model_only_vps", "ratio",
+            "latency_ms", "cpu", "rss_mb", "drops"}  # fmt: skip
+
+
+@pytest.mark.timeout(300)
+def test_e2e_json_has_the_issue_shape_and_videos_reach_the_cloud(
+    exported_models, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["--models", str(exported_models["tiny"]), "--cameras", "1", "--rate", "30",
+            "--duration", "4", "--warmup", "5", "--model-repeat", "3", "--json"]  # fmt: skip
+    assert main(argv) == 0
+    report = json.loads(capsys.readouterr().out)
+    (run,) = report["runs"]
+    assert set(run) == RUN_KEYS
+    assert run["cameras"] == 1 and run["rate"] == "30"
+    assert run["vps"] > 0 and run["model_only_vps"] > 0
+    assert run["ratio"] == pytest.approx(run["vps"] / run["model_only_vps"], rel=0.01)
+    assert set(run["latency_ms"]) == {"p50", "p99"}
+    assert 0 < run["latency_ms"]["p50"] <= run["latency_ms"]["p99"]
+    assert {"edge", "cloud", "robot", "sources"} <= set(run["cpu"])
+    assert run["cpu"]["edge"] > 0 and run["rss_mb"] > 0
+    assert all(isinstance(v, int) and v > 0 for v in run["drops"].values())
+    (detail,) = report["detail"]
+    assert detail["capture_to_robot_ms"]["n"] > 0
+    assert detail["reaction_ms"]["max"] >= detail["reaction_ms"]["p99"] > 0

@@ -1,0 +1,46 @@
+"""The end-to-end benchmark's arithmetic on hand-made records."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from hrc.benchmarks.latency import Receipt, Seen, at_robot, percentile, reaction_times, summary_ms
+
+
+def _seen(pid: str, camera: str, captured: float) -> Seen:
+    return Seen(pid, camera, captured, captured + 0.01)
+
+
+def test_a_prediction_reaches_the_robot_with_the_first_instruction_resting_on_it() -> None:
+    seen = [_seen("a1", "a", 10.0), _seen("a2", "a", 10.5)]
+    receipts = [Receipt(10.2, {"a": "a1"}), Receipt(10.8, {"a": "a2"})]
+    assert at_robot(seen, receipts) == {"a1": 10.2, "a2": 10.8}
+
+
+def test_a_superseded_prediction_counts_when_the_robot_holds_a_newer_one_of_its_camera() -> None:
+    seen = [_seen("a1", "a", 10.0), _seen("a2", "a", 10.1), _seen("b1", "b", 10.05)]
+    # the cloud answered the robot only after a2 arrived: a1 is covered by a2
+    receipts = [Receipt(9.0, {}), Receipt(10.4, {"a": "a2", "b": "b1"})]
+    assert at_robot(seen, receipts) == {"a1": 10.4, "a2": 10.4, "b1": 10.4}
+
+
+def test_a_prediction_no_instruction_covered_has_no_robot_time() -> None:
+    seen = [_seen("a1", "a", 10.0), _seen("a2", "a", 11.0)]
+    assert at_robot(seen, [Receipt(10.2, {"a": "a1"})]) == {"a1": 10.2}
+
+
+def test_the_reaction_runs_from_the_frame_after_the_previous_tick_to_the_robot() -> None:
+    seen = [_seen("a1", "a", 10.0), _seen("a2", "a", 10.5), _seen("b1", "b", 10.2)]
+    robot = {"a1": 10.3, "a2": 10.9, "b1": 10.4}
+    # a danger in the frame after a1's newest (10.0 + 1/30) is first seen by a2
+    assert reaction_times(seen, robot, 1 / 30) == [pytest.approx(10.9 - 10.0 - 1 / 30)]
+
+
+def test_percentiles_are_nearest_rank_and_nan_when_empty() -> None:
+    values = [float(v) for v in range(1, 101)]
+    assert percentile(values, 0.5) == 50.0
+    assert percentile(values, 0.99) == 99.0
+    assert math.isnan(percentile([], 0.5))
+    assert summary_ms([0.1, 0.2]) == {"p50": 100.0, "p99": 200.0, "max": 200.0, "n": 2}
