@@ -140,23 +140,29 @@ def _body(run: str, counter: list[int], n: int, cells: int) -> bytes:
 
 
 class _Connection:
-    """A minimal HTTP/1.1 keep-alive client (POST only) on asyncio streams. httpx costs the
-    load generator more CPU per request than the server it measures; this costs little, so
-    the numbers are about the server."""
+    """A minimal HTTP/1.1 keep-alive client on asyncio streams. httpx costs the load
+    generator more CPU per request than the server it measures; this costs little, so the
+    numbers are about the server."""
 
     def __init__(self, host: str, port: int, token: str) -> None:
         self._host, self._port = host, port
-        self._head = (
-            f"POST /v1/predictions HTTP/1.1\r\nHost: {host}:{port}\r\n"
-            f"Authorization: Bearer {token}\r\nContent-Type: application/json\r\n"
+        self._headers = (
+            f"Host: {host}:{port}\r\nAuthorization: Bearer {token}\r\n"
+            "Content-Type: application/json\r\n"
         ).encode()
         self._reader: asyncio.StreamReader | None = None
         self._writer: asyncio.StreamWriter | None = None
 
     async def post(self, body: bytes) -> tuple[int, bytes]:
+        return await self.request(b"POST", b"/v1/predictions", body)
+
+    async def request(self, method: bytes, target: bytes, body: bytes = b"") -> tuple[int, bytes]:
+        """(status, body) of one request; raises ``OSError``/``IncompleteReadError`` on a
+        broken connection (the caller makes a new one)."""
         if self._writer is None:
             self._reader, self._writer = await asyncio.open_connection(self._host, self._port)
-        self._writer.write(self._head + b"Content-Length: %d\r\n\r\n" % len(body) + body)
+        head = method + b" " + target + b" HTTP/1.1\r\n" + self._headers
+        self._writer.write(head + b"Content-Length: %d\r\n\r\n" % len(body) + body)
         status = int((await self._reader.readline()).split()[1])
         length = 0
         while (line := await self._reader.readline()) not in (b"\r\n", b""):

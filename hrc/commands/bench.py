@@ -14,7 +14,7 @@ TARGETS = {
     "dashboard": "cloud.dashboard.bench",
     "e2e": "hrc.benchmarks.e2e",
     "edge": "edge.benchmarks.runtime",
-    "fleet": "hrc.benchmarks.fleet",
+    "fleet": "cloud.bench_fleet",
     "live": "edge.benchmarks.live",
     "models": "edge.train.bench",
     "preprocess": "edge.benchmarks.preprocess",
