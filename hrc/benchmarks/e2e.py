@@ -97,8 +97,15 @@ def _sources(opts: Options, cameras: int, endpoint: str, seconds: float) -> list
     return argv
 
 
+#: Counters that are drops (or coalesced work) by reason; and the edge's own timers.
+_DROPS = ("ticks_skipped_total", "tick_errors_total", "frames_received_total")
+_TIMERS = ("preprocess_seconds_sum", "inference_seconds_sum", "tick_seconds_sum",
+           "uplink_post_seconds_sum")  # fmt: skip
+
+
 def _scrape(url: str) -> dict[str, float]:
-    """The edge's drop counters by reason, summed over cameras."""
+    """The edge's drop counters by reason (``frames_dropped:bad_image``) and its timers'
+    sums (``timer:inference:fusion``), summed over cameras."""
     from prometheus_client.parser import text_string_to_metric_families
 
     text = urllib.request.urlopen(url + "/metrics", timeout=10).read().decode()
@@ -106,14 +113,39 @@ def _scrape(url: str) -> dict[str, float]:
     for family in text_string_to_metric_families(text):
         for s in family.samples:
             name = s.name.removeprefix("hrc_edge_")
-            if name.endswith("_dropped_total") or name in ("ticks_skipped_total",
-                                                           "tick_errors_total",
-                                                           "frames_received_total"):  # fmt: skip
+            if name.endswith("_dropped_total") or name in _DROPS:
                 key = name.removesuffix("_total")
                 if "reason" in s.labels:
                     key += f":{s.labels['reason']}"
-                out[key] = out.get(key, 0.0) + s.value
+            elif name in _TIMERS:
+                key = "timer:" + name.removesuffix("_seconds_sum")
+                if "model" in s.labels:
+                    key += f":{s.labels['model']}"
+            else:
+                continue
+            out[key] = out.get(key, 0.0) + s.value
     return out
+
+
+def budget(cpu: dict[str, float], timers: dict[str, float], videos: int,
+           seconds: float) -> dict[str, float | None]:  # fmt: skip
+    """Per video: each process's CPU ms (``cpu_*``) and the edge's own timers, wall ms in
+    its worker and uplink (``edge_*``; ``edge_tick_other``: the tick's time outside
+    preprocessing and the two models, building predictions and handing them on)."""
+    if not videos:
+        return {}
+    per = {f"cpu_{name}": pct / 100 * seconds * 1000 / videos for name, pct in cpu.items()}
+    t = {k.removeprefix("timer:"): 1000 * v / videos for k, v in timers.items()}
+    models = t.get("inference:fusion", 0.0) + t.get("inference:safety", 0.0)
+    per.update(
+        edge_preprocess=t.get("preprocess"),
+        edge_fusion=t.get("inference:fusion"),
+        edge_safety=t.get("inference:safety"),
+        edge_contact=t.get("inference:contact"),
+        edge_tick_other=t.get("tick", 0.0) - t.get("preprocess", 0.0) - models,
+        edge_uplink_post=t.get("uplink_post"),
+    )
+    return {k: None if v is None else round(v, 2) for k, v in per.items()}
 
 
 def _stored(db: Path) -> tuple[list[latency.Seen], int]:
@@ -198,6 +230,7 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
             time.sleep(opts.duration)
             cpu = clock.percent()
             t1 = time.time()
+            at_t1 = _scrape(edge_http)
             rss, peak = memory_mb(edge.proc.pid)
             for s in sources:  # they end by themselves (--duration / --count)
                 s.proc.wait(max(5.0, seconds + 30 - (time.monotonic() - started)))
@@ -214,6 +247,8 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
         receipts = _receipts(tmp / "robot.jsonl")
     received = drops.pop("frames_received", 0.0)
     drops = {k: v - before.get(k, 0.0) for k, v in drops.items()}
+    timers = {k: v - before.get(k, 0.0) for k, v in at_t1.items() if k.startswith("timer:")}
+    drops = {k: v for k, v in drops.items() if not k.startswith("timer:")}
     if published:
         drops["lost_on_wire"] = max(0.0, published - received - _frame_drops(drops))
     window = [p for p in seen if t0 <= p.received <= t1]
@@ -253,6 +288,7 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
         "reaction_ms": latency.summary_ms(reaction),
         "model_ms": {k: round(v, 2) for k, v in model_ms.items()},
         "edge_peak_rss_mb": round(peak, 1),
+        "per_video_ms": budget(cpu, timers, len(window), t1 - t0),
         "source_frames_per_camera_s": round(frames / cameras / source_wall, 1) if frames else None,
     }
     return row, detail
