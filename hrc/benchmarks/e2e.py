@@ -48,6 +48,7 @@ from pathlib import Path
 
 from hrc.benchmarks import latency
 from hrc.benchmarks.proc import CpuClock, memory_mb
+from hrc.benchmarks.report import budget, plot, table
 
 __all__ = ["main", "run_once"]
 
@@ -125,27 +126,6 @@ def _scrape(url: str) -> dict[str, float]:
                 continue
             out[key] = out.get(key, 0.0) + s.value
     return out
-
-
-def budget(cpu: dict[str, float], timers: dict[str, float], videos: int,
-           seconds: float) -> dict[str, float | None]:  # fmt: skip
-    """Per video: each process's CPU ms (``cpu_*``) and the edge's own timers, wall ms in
-    its worker and uplink (``edge_*``; ``edge_tick_other``: the tick's time outside
-    preprocessing and the two models, building predictions and handing them on)."""
-    if not videos:
-        return {}
-    per = {f"cpu_{name}": pct / 100 * seconds * 1000 / videos for name, pct in cpu.items()}
-    t = {k.removeprefix("timer:"): 1000 * v / videos for k, v in timers.items()}
-    models = t.get("inference:fusion", 0.0) + t.get("inference:safety", 0.0)
-    per.update(
-        edge_preprocess=t.get("preprocess"),
-        edge_fusion=t.get("inference:fusion"),
-        edge_safety=t.get("inference:safety"),
-        edge_contact=t.get("inference:contact"),
-        edge_tick_other=t.get("tick", 0.0) - t.get("preprocess", 0.0) - models,
-        edge_uplink_post=t.get("uplink_post"),
-    )
-    return {k: None if v is None else round(v, 2) for k, v in per.items()}
 
 
 def _stored(db: Path) -> tuple[list[latency.Seen], int]:
@@ -321,23 +301,6 @@ def describe_models(models) -> str:
     return ", ".join(parts) + f" ({models.fusion.manifest.precision})"
 
 
-def table(runs: list[dict], details: list[dict]) -> str:
-    head = (f"{'cams':>4} {'rate':>4} {'vps':>7} {'model':>7} {'ratio':>6} {'p50 ms':>7} "
-            f"{'p99 ms':>7} {'react99':>7} {'reactmx':>7} {'edge%':>6} {'cloud%':>6} "
-            f"{'src%':>5} {'rss MB':>7}  drops")  # fmt: skip
-    lines = [head, "-" * len(head)]
-    for r, d in zip(runs, details, strict=True):
-        drops = " ".join(f"{k}={v}" for k, v in r["drops"].items()) or "none"
-        lines.append(
-            f"{r['cameras']:>4} {r['rate']:>4} {r['vps']:>7.2f} {r['model_only_vps']:>7.2f} "
-            f"{r['ratio']:>6.2f} {r['latency_ms']['p50']:>7.0f} {r['latency_ms']['p99']:>7.0f} "
-            f"{d['reaction_ms']['p99']:>7.0f} {d['reaction_ms']['max']:>7.0f} "
-            f"{r['cpu']['edge']:>6.0f} {r['cpu']['cloud']:>6.0f} {r['cpu']['sources']:>5.0f} "
-            f"{r['rss_mb']:>7.0f}  {drops}"
-        )
-    return "\n".join(lines)
-
-
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="hrc bench e2e", description=__doc__.split("\n\n")[0])
     p.add_argument("--models", type=Path, default=Path("var/demo/models"))
@@ -355,6 +318,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--size", default="640x360", help="synthetic cameras' JPEG size")
     p.add_argument("--model-repeat", type=int, default=10, help="model-only calls timed")
     p.add_argument("--keep-logs", type=Path, help="copy each run's process logs here")
+    p.add_argument("--plot", type=Path, help="also write vps against cameras as a PNG here")
     p.add_argument("--json", action="store_true")
     return p
 
@@ -387,6 +351,8 @@ def main(argv: list[str]) -> int:
     except EdgeError as exc:
         print(f"hrc bench e2e: {exc}", file=sys.stderr)
         return 1
+    if args.plot is not None:
+        plot(runs, args.plot)
     if args.json:
         print(json.dumps({"runs": runs, "detail": details}, indent=2))
     else:
