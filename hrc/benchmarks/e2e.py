@@ -39,6 +39,7 @@ import math
 import os
 import secrets
 import socket
+import subprocess
 import sys
 import tempfile
 import time
@@ -52,7 +53,6 @@ from hrc.benchmarks.report import budget, plot, table
 
 __all__ = ["main", "run_once"]
 
-CELL = "bench-cell"
 FPS = 30.0
 
 
@@ -70,6 +70,7 @@ class Options:
     size: str = "640x360"
     model_repeat: int = 10
     keep: Path | None = None
+    cell: str = "bench-cell"
 
 
 def _free_port() -> int:
@@ -89,10 +90,10 @@ def _sources(opts: Options, cameras: int, endpoint: str, seconds: float) -> list
         from edge.sources.recordings import NTU_SKELETON, recordings_dir
 
         ntu = recordings_dir() / NTU_SKELETON
-        argv.append([*hrc, "ntu", str(ntu), "--cell", CELL, "--camera", "ntu", "--loop",
+        argv.append([*hrc, "ntu", str(ntu), "--cell", opts.cell, "--camera", "ntu", "--loop",
                      "--count", str(int(seconds * FPS)), *common])  # fmt: skip
         synthetic -= 1
-    argv.append([*hrc, "synthetic", "--cell", CELL, "--camera", "cam", "--cameras",
+    argv.append([*hrc, "synthetic", "--cell", opts.cell, "--camera", "cam", "--cameras",
                  str(synthetic), "--robot", "panda", "--size", opts.size, "--duration",
                  f"{seconds:.1f}", *common])  # fmt: skip
     return argv
@@ -193,7 +194,7 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
             edge_http = edge.wait_for("HRC_EDGE_HTTP", 120)
             robot = children["robot"] = Child("robot", [
                 sys.executable, "-m", "hrc.benchmarks.robot", "--cloud-url", url,
-                "--cell", CELL, "--out", str(tmp / "robot.jsonl"),
+                "--cell", opts.cell, "--out", str(tmp / "robot.jsonl"),
             ], tmp, env)  # fmt: skip
             robot.wait_for("HRC_ROBOT_READY", 60)
             seconds = opts.warmup + opts.duration + 2.0
@@ -212,8 +213,11 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
             t1 = time.time()
             at_t1 = _scrape(edge_http)
             rss, peak = memory_mb(edge.proc.pid)
-            for s in sources:  # they end by themselves (--duration / --count)
-                s.proc.wait(max(5.0, seconds + 30 - (time.monotonic() - started)))
+            for s in sources:  # they end by themselves (--duration / --count); a replay not
+                try:
+                    s.proc.wait(max(5.0, seconds + 30 - (time.monotonic() - started)))
+                except subprocess.TimeoutExpired:
+                    s.stop()
             source_wall = time.monotonic() - started
             time.sleep(1.5)  # the last ticks reach the cloud and the robot
             drops = _scrape(edge_http)
@@ -226,11 +230,12 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
         seen, fails = _stored(tmp / "bench.db")
         receipts = _receipts(tmp / "robot.jsonl")
     received = drops.pop("frames_received", 0.0)
+    dropped_in_run = _frame_drops(drops)  # the whole run's, like published and received
     drops = {k: v - before.get(k, 0.0) for k, v in drops.items()}
     timers = {k: v - before.get(k, 0.0) for k, v in at_t1.items() if k.startswith("timer:")}
     drops = {k: v for k, v in drops.items() if not k.startswith("timer:")}
     if published:
-        drops["lost_on_wire"] = max(0.0, published - received - _frame_drops(drops))
+        drops["lost_on_wire"] = max(0.0, published - received - dropped_in_run)
     window = [p for p in seen if t0 <= p.received <= t1]
     measured = [p for p in seen if t0 <= p.captured <= t1]
     robot_at = latency.at_robot(seen, receipts)
@@ -238,8 +243,9 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
     reaction = latency.reaction_times(
         [p for p in seen if p.captured >= t0 - 2.0 and p.captured <= t1], robot_at, 1 / FPS
     )
-    reaction = [r for r in reaction if r == r]
     vps = len(window) / (t1 - t0)
+    if opts.recording is not None:  # the recording's cameras, whatever --cameras said
+        cameras = len({p.camera for p in seen}) or cameras
     mo_vps, model_ms = model_only(models, cameras, opts.model_repeat)
     end_to_end = latency.summary_ms(to_robot)
     row = {
@@ -315,6 +321,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--source", choices=["synthetic", "ntu"], default="synthetic",
                    help="ntu: the NTU clip is one of the cameras")  # fmt: skip
     p.add_argument("--recording", type=Path, help="a twin recording (MCAP) instead")
+    p.add_argument("--cell", default="bench-cell",
+                   help="the cell the robot polls (with --recording: the recording's)")  # fmt: skip
     p.add_argument("--size", default="640x360", help="synthetic cameras' JPEG size")
     p.add_argument("--model-repeat", type=int, default=10, help="model-only calls timed")
     p.add_argument("--keep-logs", type=Path, help="copy each run's process logs here")
@@ -336,7 +344,8 @@ def main(argv: list[str]) -> int:
     opts = Options(models=args.models, backend=args.backend, precision=args.precision,
                    ov_hint=args.ov_hint, threads=args.threads, duration=args.duration,
                    warmup=args.warmup, source=args.source, recording=args.recording,
-                   size=args.size, model_repeat=args.model_repeat, keep=args.keep_logs)  # fmt: skip
+                   size=args.size, model_repeat=args.model_repeat, keep=args.keep_logs,
+                   cell=args.cell)  # fmt: skip
     try:
         models = ModelSet.load(args.models, threads=args.threads, precision=args.precision,
                                backend=args.backend, ov_hint=args.ov_hint)  # fmt: skip
