@@ -215,7 +215,8 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
             rss, peak = memory_mb(edge.proc.pid)
             for s in sources:  # they end by themselves (--duration / --count); a replay not
                 try:
-                    s.proc.wait(max(5.0, seconds + 30 - (time.monotonic() - started)))
+                    grace = 0.0 if opts.recording is not None else 10.0
+                    s.proc.wait(max(0.1, started + seconds + grace - time.monotonic()))
                 except subprocess.TimeoutExpired:
                     s.stop()
             source_wall = time.monotonic() - started
