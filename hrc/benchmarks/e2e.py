@@ -1,10 +1,12 @@
 """``hrc bench e2e``: videos per second end to end, with real processes on loopback.
 
 Per run (every ``--cameras`` x every ``--rate``): ``hrc cloud`` (SQLite in a temporary
-folder), ``hrc edge`` with the chosen models and backend, the cameras (``hrc sim
-synthetic``: K cameras and a robot at 30 fps, 640x360 JPEG; ``--source ntu``: the real NTU
-clip as one camera, 1920x1080, beside K-1 synthetic ones; ``--recording FILE``: a twin
-recording through ``hrc sim replay``), and a robot client long-polling the cell
+folder), ``hrc edge`` with the chosen models and backend, the cameras (the synthetic cell's
+K cameras and robot at 30 fps, 640x360 JPEG, rendered ahead and looped by
+``hrc.benchmarks.cameras``; ``--source ntu``: the real NTU clip through ``hrc sim ntu`` as
+one camera, 1920x1080, decoded and re-encoded live, beside K-1 synthetic ones;
+``--recording FILE``: a twin recording through ``hrc sim replay``), and a robot client
+long-polling the cell
 (``hrc.benchmarks.robot``, its own process). After ``--warmup`` seconds it measures for
 ``--duration`` seconds; then it stops them, reads what the cloud stored and what the robot
 received, and times the same models, backend and batch alone (model-only).
@@ -37,6 +39,7 @@ import argparse
 import json
 import math
 import os
+import re
 import secrets
 import socket
 import subprocess
@@ -93,9 +96,9 @@ def _sources(opts: Options, cameras: int, endpoint: str, seconds: float) -> list
         argv.append([*hrc, "ntu", str(ntu), "--cell", opts.cell, "--camera", "ntu", "--loop",
                      "--count", str(int(seconds * FPS)), *common])  # fmt: skip
         synthetic -= 1
-    argv.append([*hrc, "synthetic", "--cell", opts.cell, "--camera", "cam", "--cameras",
-                 str(synthetic), "--robot", "panda", "--size", opts.size, "--duration",
-                 f"{seconds:.1f}", *common])  # fmt: skip
+    argv.append([sys.executable, "-m", "hrc.benchmarks.cameras", "--cell", opts.cell,
+                 "--cameras", str(synthetic), "--size", opts.size, "--duration", f"{seconds:.1f}",
+                 "--zenoh-connect", endpoint])  # fmt: skip
     return argv
 
 
@@ -198,9 +201,12 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
             ], tmp, env)  # fmt: skip
             robot.wait_for("HRC_ROBOT_READY", 60)
             seconds = opts.warmup + opts.duration + 2.0
-            started = time.monotonic()
             for i, argv in enumerate(_sources(opts, cameras, endpoint, seconds)):
                 sources.append(Child(f"source-{i}", argv, tmp, env))
+            for s in sources:
+                if "hrc.benchmarks.cameras" in s.proc.args:
+                    s.wait_for("HRC_CAMERAS_READY", 120)  # rendered; the clock starts now
+            started = time.monotonic()
             time.sleep(opts.warmup)
             procs = {name: [c.proc.pid] for name, c in children.items()}
             procs["sources"] = [s.proc.pid for s in sources]
@@ -286,10 +292,11 @@ def _frame_drops(drops: dict[str, float]) -> float:
 
 
 def _published(source) -> int:
-    """Frames a finished ``hrc sim`` said it published (0 when it did not say)."""
+    """Frames a finished source said it published (0 when it did not say)."""
     for line in source.log_path.read_text(errors="replace").splitlines()[::-1]:
-        if line.startswith("hrc sim ") and " frames," in line:
-            return int(line.split(": ", 1)[1].split(" frames", 1)[0])
+        said = re.match(r"hrc (?:sim \w+|bench cameras): (\d+) frames,", line)
+        if said:
+            return int(said[1])
     return 0
 
 
