@@ -37,7 +37,7 @@ from pathlib import Path
 
 from shared.messages import PredictionBatch
 
-__all__ = ["Result", "cloud_env", "main"]
+__all__ = ["Result", "cloud_env", "main", "start_servers"]
 
 GOAL_BATCH_RATE = 2000.0  # predictions/s, batched
 GOAL_SINGLE_P99_MS = 50.0  # single-prediction posts at 8 clients
@@ -171,9 +171,25 @@ class _Connection:
                 length = int(value)
         return status, await self._reader.readexactly(length)
 
+    async def request_or_none(self, method: bytes, target: bytes,
+                              body: bytes = b"") -> tuple[int, bytes] | None:  # fmt: skip
+        """``request``, or None when the connection broke (the next request opens a new one:
+        a load generator counts the error and goes on)."""
+        try:
+            return await self.request(method, target, body)
+        except (OSError, ValueError, IndexError, asyncio.IncompleteReadError):
+            self.close()
+            return None
+
+    async def post_ok(self, body: bytes, expect: bytes = b"") -> bool:
+        """True when the POST was answered 200 with ``expect`` in its body."""
+        answer = await self.request_or_none(b"POST", b"/v1/predictions", body)
+        return answer is not None and answer[0] == 200 and expect in answer[1]
+
     def close(self) -> None:
         if self._writer is not None:
             self._writer.close()
+        self._reader = self._writer = None
 
 
 async def _load(url: str, token: str, clients: int, per_post: int, duration: float,
@@ -198,13 +214,7 @@ async def _load(url: str, token: str, clients: int, per_post: int, duration: flo
                 t0 = time.perf_counter()
                 if t0 >= end:
                     return
-                try:
-                    status, reply = await conn.post(body)
-                    ok = status == 200 and expect in reply
-                except (OSError, ValueError, IndexError, asyncio.IncompleteReadError):
-                    ok = False
-                    conn.close()
-                    conn = _Connection(where.hostname, where.port, token)
+                ok = await conn.post_ok(body, expect)
                 t1 = time.perf_counter()
                 if t0 >= measure_from and t1 <= end:
                     latencies.append(t1 - t0)
@@ -297,6 +307,16 @@ def _goals(results: list[Result]) -> list[str]:
     return lines
 
 
+def start_servers(targets: list[str], env: dict[str, str]) -> dict[str, _Process]:
+    """``ceiling`` (the bare FastAPI endpoint) and/or ``cloud`` (``hrc cloud``) started with
+    ``env``, by name; ``url()`` of each waits until it listens."""
+    commands = {
+        "ceiling": [sys.executable, "-m", "hrc", "bench", "cloud", "--serve-ceiling"],
+        "cloud": [sys.executable, "-m", "hrc", "cloud", "--port", "0"],
+    }
+    return {t: _Process(commands[t], env) for t in targets}
+
+
 def cloud_env(directory: Path, token: str, **extra: str) -> dict[str, str]:
     """The environment of a benchmark's ``hrc cloud``: none of the caller's ``HRC_*``, SQLite
     in ``directory``, ``token`` the one (admin) token, then ``extra``."""
@@ -341,13 +361,9 @@ def main(argv: list[str]) -> int:
     lags: list[float] = []
     with tempfile.TemporaryDirectory(prefix="hrc-bench-") as tmp:
         env = cloud_env(Path(tmp), token, HRC_CLOUD_STALE_AFTER=str(args.stale_after))
-        commands = {
-            "ceiling": [sys.executable, "-m", "hrc", "bench", "cloud", "--serve-ceiling"],
-            "cloud": [sys.executable, "-m", "hrc", "cloud", "--port", "0"],
-        }
         # Both servers run for the whole benchmark (an idle one costs nothing) and each row
         # measures them back to back, so a change in the machine's load hits both alike.
-        servers = {t: _Process(commands[t], env) for t in targets}
+        servers = start_servers(targets, env)
         try:
             urls = {t: server.url() for t, server in servers.items()}
             for mode in modes:

@@ -35,7 +35,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from urllib.parse import urlsplit
 
-from cloud.bench import _TEMPLATE, _Connection, _percentile, _Process, cloud_env
+from cloud.bench import _TEMPLATE, _Connection, _percentile, cloud_env, start_servers
 
 __all__ = ["FleetResult", "main"]
 
@@ -99,13 +99,7 @@ async def _edge(load: _Load, host: str, port: int, token: str, cell: str, camera
                 items.append(_TEMPLATE.format(id=pid, cell=cell, camera=cam, at=at))
             body = ('{"predictions":[' + ",".join(items) + f'],"sent_at":"{at}"}}').encode()
             tick += 1
-            try:
-                status, _reply = await conn.post(body)
-                ok = status == 200
-            except (OSError, ValueError, IndexError, asyncio.IncompleteReadError):
-                ok = False
-                conn.close()
-                conn = _Connection(host, port, token)
+            ok = await conn.post_ok(body)
             t1 = time.monotonic()
             if load.measuring(t0) and t1 <= load.end:
                 load.post_latency.append(t1 - t0)
@@ -124,12 +118,7 @@ async def _robot(load: _Load, host: str, port: int, token: str, cell: str) -> No
     try:
         while time.monotonic() < load.end:
             target = path if seq is None else f"{path}?after={seq}&wait=5"
-            try:
-                status, reply = await conn.request(b"GET", target.encode())
-            except (OSError, ValueError, IndexError, asyncio.IncompleteReadError):
-                status, reply = 0, b""
-                conn.close()
-                conn = _Connection(host, port, token)
+            status, reply = await conn.request_or_none(b"GET", target.encode()) or (0, b"")
             got = time.monotonic()
             if status != 200:
                 load.robot_errors += load.measuring(got)
@@ -230,11 +219,7 @@ def main(argv: list[str]) -> int:
     with tempfile.TemporaryDirectory(prefix="hrc-fleet-") as tmp:
         # more waiters than robots, so a 503 is the server's limit, not the bench's setting
         env = cloud_env(Path(tmp), token, HRC_CLOUD_MAX_WAITERS=str(max(1000, 2 * args.robots)))
-        commands = {
-            "ceiling": [sys.executable, "-m", "hrc", "bench", "cloud", "--serve-ceiling"],
-            "cloud": [sys.executable, "-m", "hrc", "cloud", "--port", "0"],
-        }
-        servers = {t: _Process(commands[t], env) for t in targets}
+        servers = start_servers(targets, env)
         try:
             urls = {t: s.url() for t, s in servers.items()}
             for rate in rates:

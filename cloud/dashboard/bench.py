@@ -145,13 +145,7 @@ async def _run(
                                         at=datetime.now(UTC).isoformat())  # fmt: skip
                 body = ('{"predictions":[' + body + "]}").encode()
                 t0 = time.perf_counter()
-                try:
-                    status, _ = await conn.post(body)
-                    ok = status == 200
-                except (OSError, ValueError, IndexError, asyncio.IncompleteReadError):
-                    ok = False
-                    conn.close()
-                    conn = _Connection(host, port, token)
+                ok = await conn.post_ok(body)
                 t1 = time.perf_counter()
                 i = phase_of(t0)
                 if i is not None and t1 <= bounds[i][1]:
