@@ -47,6 +47,7 @@ import numpy as np
 
 from edge.images import decode_rgb
 from edge.inference.models import ModelSet
+from edge.inference.shapes import ModelShapes
 from edge.metrics import EdgeMetrics
 from edge.model_contract import SAFETY_FRAMES, SAFETY_HEIGHT, SAFETY_WIDTH
 from edge.pipeline.contact import ContactMonitor
@@ -61,7 +62,14 @@ from shared.messages import ActionEstimate, Prediction, SafetyEstimate
 from shared.vocab import Action, SafetyState
 from shared.wire import Body, WireError
 
-__all__ = ["Predictor", "prediction_id", "tick_fusion_input", "tick_safety_input"]
+__all__ = [
+    "InputBuilder",
+    "Predictor",
+    "PreparedTick",
+    "prediction_id",
+    "tick_fusion_input",
+    "tick_safety_input",
+]
 
 log = logging.getLogger(__name__)
 _MAX_ID = 128
@@ -78,12 +86,96 @@ def prediction_id(edge: str, boot: int, cell: str, camera: str, tick: int) -> st
 
 
 @dataclass
-class _Prepared:
+class PreparedTick:
+    """One tick's model inputs as the edge feeds them (None where the models do not run:
+    nobody in the newest frame)."""
+
     request: TickRequest
     rgb: np.ndarray | None = None  # uint8 [3, N, H, W]
     skeleton: np.ndarray | None = None  # float32 [3, N_s, 25, M]
     safety: np.ndarray | None = None  # uint8 [3, 3, 180, 320]
     operator: Body | None = None
+
+
+class InputBuilder:
+    """A tick's model inputs from its ``TickRequest``: the frames the sampler picks decoded
+    (LRU per camera, reduced when large), crops, skeleton clip and the safety overlay. The
+    one path the predictor and training (``edge.datasets``) take. Not thread-safe."""
+
+    def __init__(
+        self,
+        shapes: ModelShapes,
+        metrics: EdgeMetrics,
+        *,
+        decoded_cache: int | None = None,
+        decode_reduce: int | None = None,
+    ) -> None:
+        self.shapes = shapes
+        self.metrics = metrics
+        self.decode_reduce = decode_reduce
+        # Per camera: enough for one tick's frames (N sampled + the newest for safety).
+        self.decoded_cache = decoded_cache or shapes.fusion.frames + shapes.safety.frames
+        self._decoded: dict[tuple[str, str], collections.OrderedDict[int, FrameEntry]] = {}
+
+    def reduction(self, entry: FrameEntry) -> int:
+        """Decode frames at 1/f of their size when they are much larger than the models need:
+        the largest f in 1, 2, 4, 8 that keeps the image at least four fusion crops high (a
+        person a quarter of the frame high keeps full resolution) and at least the safety
+        input high. A fixed ``decode_reduce`` overrides it (1: always full size)."""
+        w, h = entry.rgb.width, entry.rgb.height
+        if self.decode_reduce is not None:
+            f = self.decode_reduce
+        else:
+            need = max(4 * self.shapes.fusion.height, self.shapes.safety.height)
+            f = next((f for f in (8, 4, 2) if h // f >= need), 1)
+        while f > 1 and min(w, h) < 8 * f:
+            f //= 2
+        return f
+
+    def _bodies_at_scale(self, entry: FrameEntry) -> tuple[Body, ...]:
+        """The frame's bodies with their colour pixels in the reduced image's coordinates."""
+        f = self.reduction(entry)
+        if f == 1 or not any(b.pixels is not None for b in entry.bodies):
+            return entry.bodies
+        key = ("bodies", f)
+        if key not in entry.cache:
+            entry.cache[key] = tuple(
+                b
+                if b.pixels is None
+                else dataclasses.replace(b, pixels=(np.asarray(b.pixels) + 0.5) / f - 0.5)
+                for b in entry.bodies
+            )
+        return entry.cache[key]
+
+    def prepare(self, r: TickRequest, *, safety: bool = True) -> PreparedTick:
+        """The inputs of one tick (``safety=False`` skips the safety clip, for callers that
+        only need the fusion input). ``PreprocessError`` when a frame cannot be used."""
+        prepared = PreparedTick(request=r)
+        if not r.frames[-1].bodies:
+            return prepared  # nobody in view: safety fail, no model run (module doc)
+        started = time.perf_counter()
+        f, s = self.shapes.fusion, self.shapes.safety
+        images = _DecodedHistory(r, self)
+        bodies = [self._bodies_at_scale(entry) for entry in r.frames]
+        fusion = tick_fusion_input(
+            images,
+            bodies,
+            r.skeletons,
+            frames=f.frames,
+            skeleton_frames=f.skeleton_frames,
+            persons=f.persons,
+            size=(f.height, f.width),
+            calibration=r.calibration,
+        )
+        if safety:
+            prepared.safety = tick_safety_input(
+                images, bodies, frames=s.frames, size=(s.height, s.width), calibration=r.calibration
+            )
+        prepared.rgb, prepared.skeleton = fusion.rgb, fusion.skeleton
+        operator_id = fusion.body_ids[0] if fusion.body_ids else None
+        prepared.operator = _find(r.frames[-1].bodies, operator_id) or r.frames[-1].bodies[0]
+        self.metrics.preprocess_seconds.observe(time.perf_counter() - started)
+        return prepared
 
 
 class Predictor:
@@ -101,11 +193,9 @@ class Predictor:
         decode_reduce: int | None = None,
     ) -> None:
         self.models = models
-        self.decode_reduce = decode_reduce
-        fusion, safety = models.shapes.fusion, models.shapes.safety
-        # Per camera: enough for one tick's frames (N sampled + the newest for safety).
-        self.decoded_cache = decoded_cache or fusion.frames + safety.frames
-        self._decoded: dict[tuple[str, str], collections.OrderedDict[int, FrameEntry]] = {}
+        self.inputs = InputBuilder(
+            models.shapes, metrics, decoded_cache=decoded_cache, decode_reduce=decode_reduce
+        )
         self.contact = contact
         self.metrics = metrics
         self.edge_id = edge_id
@@ -164,7 +254,7 @@ class Predictor:
             )
 
     def _prediction(
-        self, p: _Prepared, action: ActionEstimate | None, safety: SafetyEstimate | None
+        self, p: PreparedTick, action: ActionEstimate | None, safety: SafetyEstimate | None
     ) -> Prediction:
         r = p.request
         newest = r.frames[-1]
@@ -195,63 +285,12 @@ class Predictor:
             contact_threshold=threshold,
         )
 
-    # --- pre-processing ---------------------------------------------------------------------
+    # --- pre-processing (InputBuilder) ------------------------------------------------------
     def reduction(self, entry: FrameEntry) -> int:
-        """Decode frames at 1/f of their size when they are much larger than the models need:
-        the largest f in 1, 2, 4, 8 that keeps the image at least four fusion crops high (a
-        person a quarter of the frame high keeps full resolution) and at least the safety
-        input high. A fixed ``decode_reduce`` overrides it (1: always full size)."""
-        w, h = entry.rgb.width, entry.rgb.height
-        if self.decode_reduce is not None:
-            f = self.decode_reduce
-        else:
-            need = max(4 * self.models.shapes.fusion.height, self.models.shapes.safety.height)
-            f = next((f for f in (8, 4, 2) if h // f >= need), 1)
-        while f > 1 and min(w, h) < 8 * f:
-            f //= 2
-        return f
+        return self.inputs.reduction(entry)
 
-    def _bodies_at_scale(self, entry: FrameEntry) -> tuple[Body, ...]:
-        """The frame's bodies with their colour pixels in the reduced image's coordinates."""
-        f = self.reduction(entry)
-        if f == 1 or not any(b.pixels is not None for b in entry.bodies):
-            return entry.bodies
-        key = ("bodies", f)
-        if key not in entry.cache:
-            entry.cache[key] = tuple(
-                b
-                if b.pixels is None
-                else dataclasses.replace(b, pixels=(np.asarray(b.pixels) + 0.5) / f - 0.5)
-                for b in entry.bodies
-            )
-        return entry.cache[key]
-
-    def _prepare(self, r: TickRequest) -> _Prepared:
-        prepared = _Prepared(request=r)
-        if not r.frames[-1].bodies:
-            return prepared  # nobody in view: safety fail, no model run (module doc)
-        started = time.perf_counter()
-        f, s = self.models.shapes.fusion, self.models.shapes.safety
-        images = _DecodedHistory(r, self)
-        bodies = [self._bodies_at_scale(entry) for entry in r.frames]
-        fusion = tick_fusion_input(
-            images,
-            bodies,
-            r.skeletons,
-            frames=f.frames,
-            skeleton_frames=f.skeleton_frames,
-            persons=f.persons,
-            size=(f.height, f.width),
-            calibration=r.calibration,
-        )
-        prepared.safety = tick_safety_input(
-            images, bodies, frames=s.frames, size=(s.height, s.width), calibration=r.calibration
-        )
-        prepared.rgb, prepared.skeleton = fusion.rgb, fusion.skeleton
-        operator_id = fusion.body_ids[0] if fusion.body_ids else None
-        prepared.operator = _find(r.frames[-1].bodies, operator_id) or r.frames[-1].bodies[0]
-        self.metrics.preprocess_seconds.observe(time.perf_counter() - started)
-        return prepared
+    def _prepare(self, r: TickRequest) -> PreparedTick:
+        return self.inputs.prepare(r)
 
 
 def tick_fusion_input(
@@ -315,9 +354,9 @@ class _DecodedHistory(Sequence[np.ndarray]):
     A frame that cannot be decoded is counted once (``frames_dropped{reason="bad_image"}``)
     and stands in as black."""
 
-    def __init__(self, request: TickRequest, predictor: Predictor) -> None:
+    def __init__(self, request: TickRequest, builder: InputBuilder) -> None:
         self._r = request
-        self._p = predictor
+        self._p = builder
 
     def __len__(self) -> int:
         return len(self._r.frames)

@@ -125,7 +125,7 @@ def _big_request(width=1920, height=1080) -> TickRequest:
 
 def test_large_frames_are_decoded_reduced_and_give_the_same_crop(models):
     full = predictor(models)
-    full.decode_reduce = 1
+    full.inputs.decode_reduce = 1
     auto = predictor(models)
     r = _big_request()
     assert auto.reduction(r.frames[0]) == 4  # 1080 / 4 >= 4 crops of 64 rows
