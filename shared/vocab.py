@@ -11,11 +11,13 @@ from enum import StrEnum
 
 __all__ = [
     "COMMUNICATION_ACTIONS",
+    "NTU_CODES",
     "PAPER_CODES",
     "PRODUCTION_ACTIONS",
     "Action",
     "CommandKind",
     "ContactType",
+    "DailyAction",
     "Reason",
     "RobotPlan",
     "SafetyLevel",
@@ -41,6 +43,43 @@ COMMUNICATION_ACTIONS: frozenset[Action] = frozenset({Action.ROBOT_GUIDING, Acti
 
 #: P1's codes (A1..A5) for each action, as the paper's tables print them.
 PAPER_CODES: dict[Action, str] = {a: f"A{i + 1}" for i, a in enumerate(Action)}
+
+
+class DailyAction(StrEnum):
+    """NTU-like daily actions the digital twin performs: the transfer-learning source domain
+    (P1 III.B.1 pre-trains on NTU RGB+D). Model-output order; ``NTU_CODES`` names the NTU RGB+D
+    class each one imitates."""
+
+    DRINK = "drink"
+    WAVE = "wave"
+    POINT = "point"
+    SIT_DOWN = "sit_down"
+    STAND_UP = "stand_up"
+    WALK = "walk"
+    CLAP = "clap"
+    PICK_UP = "pick_up"
+    PHONE_CALL = "phone_call"
+    CHECK_WATCH = "check_watch"
+    BOW = "bow"
+    CROSS_HANDS = "cross_hands"
+
+
+#: The NTU RGB+D 60 class each daily action imitates (``label_map_ntu60.txt`` line numbers);
+#: ``walk`` has no single-person NTU class (A59/A60 are two-person walks), so it maps to None.
+NTU_CODES: dict[DailyAction, str | None] = {
+    DailyAction.DRINK: "A1",  # drink water
+    DailyAction.WAVE: "A23",  # hand waving
+    DailyAction.POINT: "A31",  # pointing to something with finger
+    DailyAction.SIT_DOWN: "A8",  # sitting down
+    DailyAction.STAND_UP: "A9",  # standing up (from sitting position)
+    DailyAction.WALK: None,
+    DailyAction.CLAP: "A10",  # clapping
+    DailyAction.PICK_UP: "A6",  # pickup
+    DailyAction.PHONE_CALL: "A28",  # make a phone call/answer phone
+    DailyAction.CHECK_WATCH: "A33",  # check time (from watch)
+    DailyAction.BOW: "A35",  # nod head/bow
+    DailyAction.CROSS_HANDS: "A40",  # cross hands in front (say stop)
+}
 
 
 class SafetyState(StrEnum):
