@@ -41,9 +41,23 @@ ALLOWED: dict[str, set[str]] = {
     | {"edge.preprocess", "edge.inference", "edge.pipeline", "edge.delivery"},
     "edge.sources": _BELOW_RUNTIME | {"edge.preprocess"},
     "edge.nets": _BELOW_RUNTIME,
+    # Datasets build samples through the runtime's own functions (one path, no copies).
+    "edge.datasets": _BELOW_RUNTIME
+    | {"edge.preprocess", "edge.inference", "edge.pipeline", "edge.sources"},
+    # Evaluation (torch-free) runs exported models on datasets.
+    "edge.evaluation": _BELOW_RUNTIME
+    | {"edge.preprocess", "edge.inference", "edge.pipeline", "edge.sources", "edge.datasets"},
     # Training builds its inputs through the runtime's own functions (one path, no copies).
     "edge.train": _BELOW_RUNTIME
-    | {"edge.preprocess", "edge.inference", "edge.pipeline", "edge.sources", "edge.nets"},
+    | {
+        "edge.preprocess",
+        "edge.inference",
+        "edge.pipeline",
+        "edge.sources",
+        "edge.nets",
+        "edge.datasets",
+        "edge.evaluation",
+    },
     # Benchmarks compose the torch-free parts; the torch model benchmark is edge.train.bench.
     "edge.benchmarks": _BELOW_RUNTIME
     | {
