@@ -14,7 +14,19 @@ from collections.abc import Sequence
 
 from shared.errors import HrcError
 
-COMMANDS = ("demo", "cloud", "edge", "sim", "export", "bench", "calibrate", "tokens")
+COMMANDS = (
+    "demo",
+    "cloud",
+    "edge",
+    "sim",
+    "export",
+    "train",
+    "study",
+    "eval",
+    "bench",
+    "calibrate",
+    "tokens",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

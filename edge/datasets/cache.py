@@ -151,6 +151,10 @@ def ensure(
     if missing:
         if not entry.path.is_file():
             raise RecordingError(f"recording {entry.path} is missing")
+        with entry.path.open("rb") as handle:
+            actual = hashlib.file_digest(handle, "sha256").hexdigest()
+        if actual != entry.sha256:  # samples are cached under the index's digest
+            raise RecordingError(f"{entry.path}: sha256 {actual}, the index says {entry.sha256}")
         got = extract(
             entry.path,
             shapes,

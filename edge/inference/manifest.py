@@ -44,9 +44,17 @@ class TensorSpec(_Strict):
 
 
 class TrainingInfo(_Strict):
+    """How the weights were made (``hrc train``). ``metrics`` are on the dataset's own test
+    split, read once after training (validation chose the epoch); ``dataset`` names the
+    index (path, sha256), the split kind and the seed ranges of each split; ``command`` is
+    the command line that reproduces the run."""
+
     data: str = Field(description="What the model was trained on (dataset, split, generator).")
     metrics: dict[str, float] = Field(default_factory=dict)
     epochs: int | None = None
+    dataset: dict[str, Any] | None = None
+    command: str | None = None
+    seed: int | None = None
 
 
 class Manifest(_Strict):

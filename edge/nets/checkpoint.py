@@ -4,7 +4,12 @@ A checkpoint is one ``torch.save`` file::
 
     {"architecture": {"name": "fusion", "variant": "edge", "version": 2},
      "state_dict": {...},
+     "config": {...} | None,
      "training": {"data": "...", "metrics": {...}, "epochs": 30} | None}
+
+``config`` is the network's config as trained (``model.config``): a variant's config with
+trained feeder statistics (the contact window's mean/std) differs from ``VARIANTS``; an
+export rebuilds the network from it (``checkpoint_spec``).
 
 ``load_checkpoint`` refuses (``NetError``, one line naming both sides) a file saved for
 another network, variant or architecture version (``edge.model_contract``), and a bare
@@ -15,6 +20,7 @@ are not loaded on a guess. Training code saves with ``save_checkpoint``; ``hrc e
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +31,7 @@ import torch
 from edge.nets import NetError
 from edge.nets.registry import NetSpec
 
-__all__ = ["Checkpoint", "load_checkpoint", "save_checkpoint"]
+__all__ = ["Checkpoint", "checkpoint_spec", "load_checkpoint", "save_checkpoint"]
 
 
 @dataclass(frozen=True)
@@ -41,9 +47,11 @@ class Checkpoint:
 def save_checkpoint(
     path: Path, model: torch.nn.Module, spec: NetSpec, training: dict[str, Any] | None = None
 ) -> Path:
-    """Write ``model``'s weights with ``spec``'s name, variant and architecture version
-    (atomically: a crash leaves the old file or the new one, never half of one)."""
+    """Write ``model``'s weights with ``spec``'s name, variant and architecture version and
+    the model's own config (atomically: a crash leaves the old file or the new one, never
+    half of one)."""
     path = Path(path)
+    config = getattr(model, "config", None)
     path.parent.mkdir(parents=True, exist_ok=True)
     blob = {
         "architecture": {
@@ -52,6 +60,7 @@ def save_checkpoint(
             "version": spec.architecture_version,
         },
         "state_dict": model.state_dict(),
+        "config": config.model_dump(mode="json") if config is not None else None,
         "training": training,
     }
     tmp = path.with_name(path.name + ".tmp")
@@ -60,15 +69,33 @@ def save_checkpoint(
     return path
 
 
-def load_checkpoint(path: Path, model: torch.nn.Module, spec: NetSpec) -> Checkpoint:
-    """Load ``path`` into ``model`` (built from ``spec``); ``NetError`` when the file is not a
-    checkpoint of exactly ``spec``'s network, variant and architecture version."""
-    path = Path(path)
+def _read(path: Path) -> dict[str, Any]:
     try:
         blob = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # torch.load raises many unrelated types on a corrupt file
         raise NetError(f"cannot read checkpoint {path}: {exc}") from exc
-    arch = blob.get("architecture") if isinstance(blob, dict) else None
+    return blob if isinstance(blob, dict) else {}
+
+
+def checkpoint_spec(path: Path, spec: NetSpec) -> NetSpec:
+    """``spec`` with the config the checkpoint was trained with (``spec`` itself when the
+    checkpoint records none); ``NetError`` when that config is not valid for the network."""
+    raw = _read(Path(path)).get("config")
+    if not isinstance(raw, dict):
+        return spec
+    try:
+        config = type(spec.config).model_validate(raw)
+    except ValueError as exc:
+        raise NetError(f"checkpoint {path}: its config is not a {spec.name} config: {exc}") from exc
+    return dataclasses.replace(spec, config=config)
+
+
+def load_checkpoint(path: Path, model: torch.nn.Module, spec: NetSpec) -> Checkpoint:
+    """Load ``path`` into ``model`` (built from ``spec``); ``NetError`` when the file is not a
+    checkpoint of exactly ``spec``'s network, variant and architecture version."""
+    path = Path(path)
+    blob = _read(path)
+    arch = blob.get("architecture")
     if not isinstance(arch, dict) or "state_dict" not in blob:
         raise NetError(
             f"{path} is not a checkpoint with an architecture header (a bare state dict?); "

@@ -50,6 +50,7 @@ __all__ = [
     "Tick",
     "calibration_ticks",
     "cell_set",
+    "spec_manifest",
     "synthetic_cell",
     "synthetic_cell_inputs",
     "tick_inputs",
@@ -223,29 +224,34 @@ def _contact(cell: SyntheticCell, tick: Tick, m: Manifest) -> dict[str, np.ndarr
 _BUILDERS = {"fusion": _fusion, "safety": _safety, "contact": _contact}
 
 
+def spec_manifest(spec: NetSpec) -> Manifest:
+    """The manifest ``spec`` would be exported with (its preprocessing, inputs and labels;
+    no ONNX file): what the edge would read its model-shaped parameters from."""
+    example = spec.example_inputs(batch=1)
+    return Manifest(
+        name=spec.name,
+        variant=spec.variant,
+        architecture_version=spec.architecture_version,
+        inputs=[
+            TensorSpec(name=k, shape=["B", *v.shape[1:]], dtype=str(v.numpy().dtype))
+            for k, v in example.items()
+        ],
+        outputs=[],
+        labels=spec.entry.labels,
+        preprocessing=spec.preprocessing(),
+        onnx_file="(not exported)",
+        onnx_sha256="",
+        opset=0,
+        created_at=datetime.now(UTC),
+    )
+
+
 def _as_manifest(model_name: str, manifest_or_spec: Manifest | NetSpec) -> Manifest:
     """The manifest whose preprocessing is fed; a NetSpec stands for its unexported manifest."""
     if isinstance(manifest_or_spec, Manifest):
         manifest = manifest_or_spec
     else:
-        spec = manifest_or_spec
-        example = spec.example_inputs(batch=1)
-        manifest = Manifest(
-            name=spec.name,
-            variant=spec.variant,
-            architecture_version=spec.architecture_version,
-            inputs=[
-                TensorSpec(name=k, shape=["B", *v.shape[1:]], dtype=str(v.numpy().dtype))
-                for k, v in example.items()
-            ],
-            outputs=[],
-            labels=spec.entry.labels,
-            preprocessing=spec.preprocessing(),
-            onnx_file="(not exported)",
-            onnx_sha256="",
-            opset=0,
-            created_at=datetime.now(UTC),
-        )
+        manifest = spec_manifest(manifest_or_spec)
     if manifest.name != model_name or model_name not in _BUILDERS:
         raise ConfigError(
             f"calibration inputs for model {model_name!r} asked with a manifest of "

@@ -30,7 +30,7 @@ from pydantic import ValidationError
 from edge.errors import ConfigError, ModelError
 from edge.inference.manifest import Manifest, TensorSpec, TrainingInfo, sha256_file
 from edge.nets import NetError
-from edge.nets.checkpoint import load_checkpoint
+from edge.nets.checkpoint import checkpoint_spec, load_checkpoint
 from edge.nets.registry import NetSpec, net_spec
 from edge.train import calibration_data, quantize
 
@@ -201,6 +201,11 @@ def export_model(
     if generator not in _GENERATORS:
         raise ConfigError(f"calibration generator {generator!r}: expected one of {_GENERATORS}")
     spec = net_spec(name, variant)
+    if weights is not None:  # trained feeder statistics (contact mean/std) live in its config
+        try:
+            spec = checkpoint_spec(Path(weights), spec)
+        except NetError as exc:
+            raise ConfigError(str(exc)) from exc
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     model = spec.build_seeded(0)  # untrained exports are reproducible

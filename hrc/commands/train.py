@@ -1,0 +1,91 @@
+"""``hrc train``: train one network on a twin dataset and export it with its training record.
+
+    hrc train --model fusion --variant edge --data DATASET/index.json --out models/
+    torchrun --standalone --nproc-per-node 2 "$(command -v hrc)" train --model safety ...
+
+Library: ``edge.train.trainer`` (files written, checkpoints, resume: docs/training.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+from pathlib import Path
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("train", help="train a network on a twin dataset, then export it")
+    p.add_argument("--model", required=True, choices=["fusion", "safety", "contact"])
+    p.add_argument("--variant", default="edge", help="config variant (default: edge)")
+    p.add_argument("--data", required=True, type=Path, help="the dataset's index.json (or dir)")
+    p.add_argument("--out", required=True, type=Path, help="output directory (created)")
+    p.add_argument("--epochs", type=int, default=30, help="at most this many (default 30)")
+    p.add_argument("--seed", type=int, default=0, help="torch/numpy/sampler seed (default 0)")
+    p.add_argument("--resume", action="store_true", help="continue from OUT/MODEL.last.pt")
+    p.add_argument("--batch", type=int, help="batch size (default fusion 8, safety 8, contact 64)")
+    p.add_argument("--lr", type=float, default=1e-3, help="AdamW learning rate (default 1e-3)")
+    p.add_argument("--patience", type=int, default=5, help="early stopping (default 5 epochs)")
+    p.add_argument(
+        "--split", default="cross_subject", choices=["cross_subject", "cross_view"],
+        help="which of the index's splits to train/validate/test on",
+    )  # fmt: skip
+    p.add_argument("--precision", default="auto", choices=["auto", "fp32", "bf16"])
+    p.add_argument("--workers", type=int, default=0, help="DataLoader workers (default 0)")
+    p.add_argument(
+        "--cache-workers", type=int, default=1, help="processes extracting recordings (default 1)"
+    )
+    p.add_argument("--stride", type=int, help="frames between ticks (default N, the edge's)")
+    p.add_argument("--max-steps", type=int, help="cap on steps per epoch (smoke runs)")
+    p.add_argument("--threads", type=int, help="torch intra-op threads")
+    p.add_argument("--no-augment", action="store_true", help="train without augmentation")
+    p.add_argument("--no-int8", action="store_true", help="export fp32 only")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from edge.errors import ConfigError
+
+    try:
+        from edge.train.progress import Progress
+        from edge.train.trainer import TrainConfig, train
+    except ImportError as exc:
+        raise ConfigError(
+            f"hrc train needs the train extra (pip install -e '.[train]'): {exc}"
+        ) from exc
+    try:
+        cfg = TrainConfig(
+            model=args.model,
+            variant=args.variant,
+            data=args.data,
+            out=args.out,
+            epochs=args.epochs,
+            seed=args.seed,
+            resume=args.resume,
+            batch=args.batch,
+            lr=args.lr,
+            patience=args.patience,
+            split_kind=args.split,
+            precision=args.precision,
+            workers=args.workers,
+            cache_workers=args.cache_workers,
+            stride=args.stride,
+            max_steps=args.max_steps,
+            threads=args.threads,
+            augment=not args.no_augment,
+            int8=not args.no_int8,
+            command=shlex.join(["hrc", *sys.argv[1:]]),
+        )
+    except ValueError as exc:
+        raise ConfigError(str(exc).replace("\n", " ")) from exc
+    with Progress(enabled=None if not args.quiet else False) as progress:
+        result = train(cfg, progress=progress)
+    m = result.metrics
+    print(
+        f"{args.model}/{args.variant}: {result.epochs} epochs (best {result.best_epoch}), test "
+        f"accuracy {m['test_accuracy']:.3f}, macro-F1 {m['test_macro_f1']:.3f} "
+        f"(n={int(m['test_n'])}); {result.checkpoint}"
+        + (f", {result.exported}" if result.exported else "")
+    )
+    return 0
