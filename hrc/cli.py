@@ -21,8 +21,6 @@ COMMANDS = (
     "sim",
     "export",
     "train",
-    "study",
-    "eval",
     "bench",
     "calibrate",
     "tokens",
