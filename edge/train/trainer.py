@@ -391,7 +391,11 @@ def _train(cfg: TrainConfig, world, progress: Progress | None) -> TrainResult:
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     seed_everything(cfg.seed)
+    if world.distributed and not world.main:
+        world.barrier()  # rank 0 extracts the recordings once; the others read its cache
     data = prepare(cfg, progress=lambda line: log.info("%s", line))
+    if world.distributed and world.main:
+        world.barrier()
     spec, name = data.spec, cfg.model
     net = spec.build().train()
     started = time.perf_counter()
@@ -430,7 +434,7 @@ def _train(cfg: TrainConfig, world, progress: Progress | None) -> TrainResult:
         if cfg.export:
             from edge.train.export import export_model
 
-            calibration = calibration_npz(data.validation, out / f".{name}.calibration.npz")
+            calibration = calibration_npz(data.validation, out / f".{name}.validation-samples.npz")
             try:
                 result = export_model(
                     name,
