@@ -21,6 +21,7 @@ COMMANDS = (
     "sim",
     "export",
     "train",
+    "study",
     "bench",
     "calibrate",
     "tokens",

@@ -193,9 +193,12 @@ class FusionNet(nn.Module):
         visual, grouped = self.attention4(visual, grouped)
         return visual, grouped.transpose(1, 2).reshape(-1, c, t, v)
 
-    def forward(
+    def features(
         self, rgb: torch.Tensor, skeleton: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The extractor G: each stream's globally pooled features after attention 2,
+        ``([B, stage_widths[3]], [B, gcn_widths[8]])`` (what P1's MMD compares, and what the
+        two heads classify)."""
         self._check_inputs(rgb, skeleton)
         v = self.visual.embed(self.pixels(rgb))
         v = self.visual.res4(self.visual.res3(self.visual.res2(v)))
@@ -204,7 +207,20 @@ class FusionNet(nn.Module):
         v = self.visual.res5(v)
         s = self.skeleton.shared(self.skeleton.person_max(s))
         v, s = self.attention5(v, s)
-        logits = self.visual.classify(v) + self.skeleton.classify(s)
+        return v.flatten(2).mean(dim=2), s.mean(dim=(2, 3))
+
+    def stream_logits(
+        self, visual: torch.Tensor, skeleton: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The classifier theta_c on pooled features: each stream's logits (late fusion adds
+        them; each alone is the ablation of the other stream)."""
+        return self.visual.fc(self.visual.dropout(visual)), self.skeleton.fc(skeleton)
+
+    def forward(
+        self, rgb: torch.Tensor, skeleton: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        visual, skeleton_logits = self.stream_logits(*self.features(rgb, skeleton))
+        logits = visual + skeleton_logits
         return logits, torch.softmax(logits, dim=1)
 
 

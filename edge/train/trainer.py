@@ -11,7 +11,7 @@ per-sample generators). Files in ``out`` (several models may share one directory
                        config with the trained feeder statistics, training record)
     NAME.last.pt       the resumable state of the last epoch (not shipped)
     NAME.log.jsonl     one JSON line per epoch: losses, accuracies, lr, samples/s
-    NAME.metrics.json  the test split's metrics, read once at the end
+    NAME.metrics.json  the test split's metrics (and its full report), read once at the end
     NAME.onnx/.json    the export (edge.train.export) with ``training`` filled in, and
     NAME.int8.*        the int8 copy, calibrated on validation samples
 
@@ -49,7 +49,7 @@ from edge.nets.checkpoint import save_checkpoint
 from edge.nets.registry import NetSpec, net_spec
 from edge.train import distributed
 from edge.train.data import Augment, SampleSet, contact_statistics, model_shapes
-from edge.train.loop import LogitsView, Predictions, evaluate, pick_precision, train_one_epoch
+from edge.train.loop import LogitsView, evaluate, pick_precision, train_one_epoch
 from edge.train.progress import Progress
 from shared.vocab import Action, ContactType, DailyAction, SafetyState, labels_of
 
@@ -363,8 +363,8 @@ def calibration_npz(samples: SampleSet, path: Path, n: int = 48) -> Path:
     return path
 
 
-def test_metrics(predictions: Predictions, labels: list[str]) -> dict[str, float]:
-    report = classification_report(predictions.labels, predictions.predicted, labels)
+def test_metrics(report: dict[str, Any]) -> dict[str, float]:
+    """The manifest's flat metrics from a test-split ``classification_report``."""
     out = {
         "test_accuracy": report["accuracy"],
         "test_macro_f1": report["macro_f1"],
@@ -405,8 +405,9 @@ def _train(cfg: TrainConfig, world, progress: Progress | None) -> TrainResult:
     view = LogitsView(net, cfg.model)
     # The test split, read once: validation chose the epoch.
     test = evaluate(view, loader(data.test, cfg, world, train=False), precision=precision)
+    report = classification_report(test.labels, test.predicted, data.train.labels)
     metrics = {
-        **test_metrics(test, data.train.labels),
+        **test_metrics(report),
         "val_accuracy": max((h["val_accuracy"] for h in history), default=float("nan")),
     }
     metrics["train_seconds"] = round(seconds, 1)
@@ -430,7 +431,9 @@ def _train(cfg: TrainConfig, world, progress: Progress | None) -> TrainResult:
     exported = None
     if world.main:
         save_checkpoint(checkpoint, net, spec, info.model_dump(mode="json"))
-        (out / f"{name}.metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
+        (out / f"{name}.metrics.json").write_text(
+            json.dumps({"metrics": metrics, "test": report}, indent=1) + "\n"
+        )
         if cfg.export:
             from edge.train.export import export_model
 
