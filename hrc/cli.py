@@ -22,6 +22,7 @@ COMMANDS = (
     "export",
     "train",
     "study",
+    "eval",
     "bench",
     "calibrate",
     "tokens",

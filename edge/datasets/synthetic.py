@@ -136,8 +136,9 @@ def write_synthetic_dataset(
     recordings = []
     for seed in seeds:
         name = f"s{seed:05d}_synthetic_v0.mcap"
-        write_synthetic_recording(out / name, seed=seed, duration_s=duration_s, cameras=cameras,
-                                  size=size)  # fmt: skip
+        write_synthetic_recording(
+            out / name, seed=seed, duration_s=duration_s, cameras=cameras, size=size
+        )
         recordings.append(
             {
                 "file": name,

@@ -29,18 +29,29 @@ def _fmt(value: float) -> str:
 
 def markdown(reports: dict[int, dict[str, Any]]) -> str:
     ws = sorted(reports)
-    head = "| class | " + " | ".join(f"precision W={w}" for w in ws) + " | " + " | ".join(
-        f"recall W={w}" for w in ws
-    ) + " |"  # fmt: skip
+    head = (
+        "| class | "
+        + " | ".join(f"precision W={w}" for w in ws)
+        + " | "
+        + " | ".join(f"recall W={w}" for w in ws)
+        + " |"
+    )
     lines = [head, "|---|" + "---|" * (2 * len(ws))]
     for label in (c.value for c in ContactType):
         rows = [reports[w]["per_class"][label] for w in ws]
         lines.append(
-            f"| {label} | " + " | ".join(_fmt(r["precision"]) for r in rows) + " | "
-            + " | ".join(_fmt(r["recall"]) for r in rows) + " |"
-        )  # fmt: skip
-    lines.append("| accuracy | " + " | ".join(_fmt(reports[w]["accuracy"]) for w in ws)
-                 + " |" + " |" * len(ws))  # fmt: skip
+            f"| {label} | "
+            + " | ".join(_fmt(r["precision"]) for r in rows)
+            + " | "
+            + " | ".join(_fmt(r["recall"]) for r in rows)
+            + " |"
+        )
+    lines.append(
+        "| accuracy | "
+        + " | ".join(_fmt(reports[w]["accuracy"]) for w in ws)
+        + " |"
+        + " |" * len(ws)
+    )
     lines.append("| n | " + " | ".join(str(reports[w]["n"]) for w in ws) + " |" + " |" * len(ws))
     return "\n".join(lines) + "\n"
 
@@ -50,8 +61,9 @@ def study(base: TrainConfig, out: Path, windows: tuple[int, ...] = (100, 200, 30
     out = Path(out)
     reports: dict[int, dict[str, Any]] = {}
     for w in windows:
-        run = base.model_copy(update={"model": "contact", "variant": WINDOWS[w],
-                                      "out": out / f"w{w}"})  # fmt: skip
+        run = base.model_copy(
+            update={"model": "contact", "variant": WINDOWS[w], "out": out / f"w{w}"}
+        )
         train(run)
         reports[w] = json.loads((run.out / "contact.metrics.json").read_text())["test"]
     result = {"windows": list(windows), "reports": {str(w): r for w, r in reports.items()}}

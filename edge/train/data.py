@@ -46,11 +46,19 @@ _PART = {"fusion": "fusion", "safety": "safety", "contact": "contact"}
 
 def model_shapes(specs: dict[str, NetSpec]) -> ModelShapes:
     """The model-shaped parameters a model directory of these specs would state (the
-    manifests' preprocessing, before export); models not given take their ``edge``
-    variant (only the given ones' inputs are used)."""
+    manifests' preprocessing, before export). A model not given takes the variant of the
+    same name as the given ones (the set a directory ships: all ``edge``, or all ``tiny``),
+    else ``edge``: the fusion model's N is the edge's tick stride, so it shapes every
+    camera sample."""
+    variant = next(iter(specs.values())).variant if specs else "edge"
     manifests: dict[str, Manifest] = {}
     for name in ("fusion", "safety", "contact"):
-        spec = specs.get(name) or net_spec(name, "edge")
+        spec = specs.get(name)
+        if spec is None:
+            try:
+                spec = net_spec(name, variant)
+            except ConfigError:
+                spec = net_spec(name, "edge")
         manifests[name] = spec_manifest(spec)
     return ModelShapes.of(manifests)
 

@@ -99,11 +99,22 @@ def extractor_parameters(net: nn.Module) -> list[nn.Parameter]:
 
 def _train_config(cfg: TransferConfig, data: Path, epochs: int) -> TrainConfig:
     return TrainConfig(
-        model="fusion", variant=cfg.variant, data=data, out=cfg.out, epochs=epochs,
-        seed=cfg.seed, batch=cfg.batch, lr=cfg.lr, threads=cfg.threads,
-        max_steps=cfg.max_steps, cache_workers=cfg.cache_workers, split_kind=cfg.split_kind,
-        patience=10_000, export=False, resume=cfg.resume,
-    )  # fmt: skip
+        model="fusion",
+        variant=cfg.variant,
+        data=data,
+        out=cfg.out,
+        epochs=epochs,
+        seed=cfg.seed,
+        batch=cfg.batch,
+        lr=cfg.lr,
+        threads=cfg.threads,
+        max_steps=cfg.max_steps,
+        cache_workers=cfg.cache_workers,
+        split_kind=cfg.split_kind,
+        patience=10_000,
+        export=False,
+        resume=cfg.resume,
+    )
 
 
 def _source_vocabulary(cfg: TransferConfig) -> list[str]:
@@ -124,13 +135,16 @@ def pretrain(cfg: TransferConfig) -> Path:
     net, history, best = fit(tc, data, net, name="source", world=world)
     spec = data.spec
     blob = {
-        "architecture": {"name": spec.name, "variant": spec.variant,
-                         "version": spec.architecture_version},
+        "architecture": {
+            "name": spec.name,
+            "variant": spec.variant,
+            "version": spec.architecture_version,
+        },
         "labels": labels,
         "state_dict": net.state_dict(),
         "history": history,
         "best_epoch": best,
-    }  # fmt: skip
+    }
     Path(cfg.out).mkdir(parents=True, exist_ok=True)
     torch.save(blob, path)
     return path
@@ -142,8 +156,10 @@ def load_source(path: Path, variant: str) -> tuple[nn.Module, list[str]]:
     spec = net_spec("fusion", variant)
     arch = blob["architecture"]
     if (arch["name"], arch["variant"], arch["version"]) != (
-        spec.name, spec.variant, spec.architecture_version,
-    ):  # fmt: skip
+        spec.name,
+        spec.variant,
+        spec.architecture_version,
+    ):
         raise ValueError(f"{path} holds {arch}, not fusion/{variant} v{spec.architecture_version}")
     net = with_classes(spec.build(), len(blob["labels"]))
     net.load_state_dict(blob["state_dict"])
@@ -165,8 +181,12 @@ def _scores(net: nn.Module, data: Prepared, tc: TrainConfig) -> dict[str, Any]:
         for i, label in enumerate(labels)
     }
     present = [v for v in ap.values() if not np.isnan(v)]
-    return {"ap": ap, "map": float(np.mean(present)) if present else float("nan"),
-            "accuracy": pred.accuracy, "n": len(pred.labels)}  # fmt: skip
+    return {
+        "ap": ap,
+        "map": float(np.mean(present)) if present else float("nan"),
+        "accuracy": pred.accuracy,
+        "n": len(pred.labels),
+    }
 
 
 def _stage(cfg, tc, data, net, name, params, extra=None) -> nn.Module:
@@ -179,8 +199,9 @@ def _stage(cfg, tc, data, net, name, params, extra=None) -> nn.Module:
         p.requires_grad_(False)
     for p in params:
         p.requires_grad_(True)
-    net, _, _ = fit(tc, data, net, name=name, world=distributed.World(), params=params,
-                    extra_loss=extra)  # fmt: skip
+    net, _, _ = fit(
+        tc, data, net, name=name, world=distributed.World(), params=params, extra_loss=extra
+    )
     for p in net.parameters():
         p.requires_grad_(True)
     torch.save(net.state_dict(), path)
@@ -219,8 +240,9 @@ def run_mu(cfg: TransferConfig, mu: float, source_path: Path) -> dict[str, Any]:
 
     stage2 = [*extractor_parameters(net), *heads[0].parameters(), *heads[1].parameters()]
     net = _stage(cfg, _train_config(cfg, cfg.target, e2), data, net, f"{tag}-stage2", stage2, mmd)
-    net = _stage(cfg, _train_config(cfg, cfg.target, e3), data, net, f"{tag}-stage3",
-                 head_parameters(net))  # fmt: skip
+    net = _stage(
+        cfg, _train_config(cfg, cfg.target, e3), data, net, f"{tag}-stage3", head_parameters(net)
+    )
     return {
         "mu": mu,
         "labelled": len(data.train),

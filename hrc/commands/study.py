@@ -58,12 +58,20 @@ def _imports():
 def _transfer(args: argparse.Namespace) -> int:
     _, transfer, _ = _imports()
     cfg = transfer.TransferConfig(
-        source=args.source, target=args.target, out=args.out, variant=args.variant,
-        mus=tuple(args.mu), pretrain_epochs=args.pretrain_epochs,
-        stage_epochs=tuple(args.stage_epochs), mmd_weight=args.mmd_weight, seed=args.seed,
-        threads=args.threads, max_steps=args.max_steps, cache_workers=args.cache_workers,
+        source=args.source,
+        target=args.target,
+        out=args.out,
+        variant=args.variant,
+        mus=tuple(args.mu),
+        pretrain_epochs=args.pretrain_epochs,
+        stage_epochs=tuple(args.stage_epochs),
+        mmd_weight=args.mmd_weight,
+        seed=args.seed,
+        threads=args.threads,
+        max_steps=args.max_steps,
+        cache_workers=args.cache_workers,
         resume=args.resume,
-    )  # fmt: skip
+    )
     transfer.study(cfg)
     print((args.out / "transfer.md").read_text(), end="")
     return 0
@@ -72,9 +80,15 @@ def _transfer(args: argparse.Namespace) -> int:
 def _contact_window(args: argparse.Namespace) -> int:
     contact_study, _, trainer = _imports()
     base = trainer.TrainConfig(
-        model="contact", data=args.data, out=args.out, epochs=args.epochs, seed=args.seed,
-        threads=args.threads, max_steps=args.max_steps, resume=args.resume,
-    )  # fmt: skip
+        model="contact",
+        data=args.data,
+        out=args.out,
+        epochs=args.epochs,
+        seed=args.seed,
+        threads=args.threads,
+        max_steps=args.max_steps,
+        resume=args.resume,
+    )
     contact_study.study(base, args.out)
     print((args.out / "contact_window.md").read_text(), end="")
     return 0

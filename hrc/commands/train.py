@@ -27,9 +27,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--lr", type=float, default=1e-3, help="AdamW learning rate (default 1e-3)")
     p.add_argument("--patience", type=int, default=5, help="early stopping (default 5 epochs)")
     p.add_argument(
-        "--split", default="cross_subject", choices=["cross_subject", "cross_view"],
+        "--split",
+        default="cross_subject",
+        choices=["cross_subject", "cross_view"],
         help="which of the index's splits to train/validate/test on",
-    )  # fmt: skip
+    )
     p.add_argument("--precision", default="auto", choices=["auto", "fp32", "bf16"])
     p.add_argument("--workers", type=int, default=0, help="DataLoader workers (default 0)")
     p.add_argument(

@@ -117,8 +117,9 @@ def test_contact_windows_give_what_the_contact_monitor_computes(recording, model
             result = monitor.result(cell, "robot")
             if result is not None and result.estimate is not None:
                 confidences.append(result.estimate.confidence)
-    windows = np.stack([normalise_window(r, shapes.contact.mean, shapes.contact.std)
-                        for r in got.contact_rows])  # fmt: skip
+    windows = np.stack(
+        [normalise_window(r, shapes.contact.mean, shapes.contact.std) for r in got.contact_rows]
+    )
     probs = models.contact.run(window=windows)
     assert len(confidences) == len(probs)
     np.testing.assert_allclose(probs.max(axis=1), confidences, rtol=1e-6)

@@ -18,10 +18,29 @@ def test_two_gloo_processes_train_one_model_on_their_shares_of_the_samples(datas
     hrc = Path(sys.executable).with_name("hrc")
     out = tmp_path / "out"
     command = [
-        sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", "2",
-        str(hrc), "train", "--model", "contact", "--variant", "tiny", "--data", str(dataset),
-        "--out", str(out), "--epochs", "2", "--threads", "1", "--no-int8", "--quiet",
-    ]  # fmt: skip
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--standalone",
+        "--nproc-per-node",
+        "2",
+        str(hrc),
+        "train",
+        "--model",
+        "contact",
+        "--variant",
+        "tiny",
+        "--data",
+        str(dataset),
+        "--out",
+        str(out),
+        "--epochs",
+        "2",
+        "--threads",
+        "1",
+        "--no-int8",
+        "--quiet",
+    ]
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     done = subprocess.run(command, capture_output=True, text=True, timeout=600, env=env)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]

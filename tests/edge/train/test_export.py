@@ -206,7 +206,7 @@ def test_training_info_saved_with_the_weights_lands_in_the_manifest(tmp_path):
     result = export_model("contact", "tiny", tmp_path, weights=tmp_path / "w.pt")
     manifest = load_manifest(result.fp32_path)
     assert manifest.trained
-    assert manifest.training.model_dump() == training
+    assert manifest.training.model_dump(exclude_none=True) == training
 
 
 def test_weights_of_another_variant_are_refused(tmp_path):

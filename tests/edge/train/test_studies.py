@@ -12,10 +12,18 @@ from tests.edge.train.test_trainer import dataset  # noqa: F401  (the module's f
 
 def test_the_three_stages_and_fine_tune_only_give_a_table_iv_per_mu(dataset, tmp_path):  # noqa: F811
     cfg = transfer.TransferConfig(
-        source=dataset, target=dataset, out=tmp_path, variant="tiny", mus=(0.2,),
-        pretrain_epochs=1, stage_epochs=(1, 1, 1), threads=1, max_steps=2, batch=4,
+        source=dataset,
+        target=dataset,
+        out=tmp_path,
+        variant="tiny",
+        mus=(0.2,),
+        pretrain_epochs=1,
+        stage_epochs=(1, 1, 1),
+        threads=1,
+        max_steps=2,
+        batch=4,
         source_labels="fusion",
-    )  # fmt: skip
+    )
     result = transfer.study(cfg)
     (row,) = result["rows"]
     for procedure in ("transfer", "fine_tune"):
@@ -39,8 +47,9 @@ def test_the_three_stages_and_fine_tune_only_give_a_table_iv_per_mu(dataset, tmp
 
 
 def test_the_window_study_trains_each_w_and_writes_table_3(dataset, tmp_path):  # noqa: F811
-    base = TrainConfig(model="contact", data=dataset, out=tmp_path, epochs=1, threads=1,
-                       max_steps=2, export=False)  # fmt: skip
+    base = TrainConfig(
+        model="contact", data=dataset, out=tmp_path, epochs=1, threads=1, max_steps=2, export=False
+    )
     result = contact_study.study(base, tmp_path)
     assert result["windows"] == [100, 200, 300]
     for w in (100, 200, 300):

@@ -26,8 +26,15 @@ def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def _config(dataset: Path, out: Path, **kw) -> TrainConfig:
-    base = dict(model="contact", variant="tiny", data=dataset, out=out, epochs=4, threads=1,
-                command="hrc train --model contact --variant tiny (test)")  # fmt: skip
+    base = dict(
+        model="contact",
+        variant="tiny",
+        data=dataset,
+        out=out,
+        epochs=4,
+        threads=1,
+        command="hrc train --model contact --variant tiny (test)",
+    )
     return TrainConfig(**{**base, **kw})
 
 
@@ -36,8 +43,13 @@ def test_a_tiny_contact_model_learns_and_exports_its_training_record(dataset, tm
     losses = [h["train_loss"] for h in result.history]
     assert losses[-1] < losses[0]
     assert [json.loads(line)["epoch"] for line in (tmp_path / "contact.log.jsonl").open()] == [
-        1, 2, 3, 4, 5, 6,
-    ]  # fmt: skip
+        1,
+        2,
+        3,
+        4,
+        5,
+        6,
+    ]
     manifest = load_manifest(tmp_path / "contact.json")
     training = manifest.training
     assert training is not None and training.epochs == 6
@@ -91,7 +103,16 @@ def test_fusion_and_safety_tiny_take_training_steps_on_images(dataset, tmp_path)
 
 
 def test_hrc_train_reports_a_missing_dataset_in_one_line(tmp_path, capsys):
-    code = main(["train", "--model", "contact", "--data", str(tmp_path / "none"), "--out",
-                 str(tmp_path / "out")])  # fmt: skip
+    code = main(
+        [
+            "train",
+            "--model",
+            "contact",
+            "--data",
+            str(tmp_path / "none"),
+            "--out",
+            str(tmp_path / "out"),
+        ]
+    )
     err = capsys.readouterr().err
     assert code == 1 and err.count("\n") == 1 and "cannot read the dataset index" in err

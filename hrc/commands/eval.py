@@ -1,0 +1,83 @@
+"""``hrc eval``: how good the models of a directory are on held-out twin data.
+
+    hrc eval --models models --data HELD_OUT/index.json --out docs/results [--json]
+    hrc eval --models models --data a.mcap b.mcap --out /tmp/eval
+             [--source-model STUDY/source.pt]   # + the real-data top-3 (needs torch)
+
+Writes ``results.json``, ``results.md`` and PNG figures into ``--out``; ``--json`` prints
+``{"fusion": {"accuracy", "macro_f1", "n", ...}, ...}`` for the models present. With the
+train extra installed and ``MODELS/fusion.pt`` present, the stream ablation is added.
+Library: ``edge.evaluation.run`` (docs/evaluation.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+from pathlib import Path
+
+DATA_ROOT = Path(__file__).resolve().parents[2].parent / "shared" / "data"
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("eval", help="evaluate exported models on held-out twin data")
+    p.add_argument("--models", required=True, type=Path, help="model directory")
+    p.add_argument("--data", required=True, type=Path, nargs="+", help="index.json or .mcap files")
+    p.add_argument("--out", required=True, type=Path, help="results directory (created)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--source-model", type=Path, help="source.pt of hrc study transfer")
+    p.add_argument(
+        "--real-data",
+        type=Path,
+        default=DATA_ROOT,
+        help="the shared real recordings (ntu/, kinect/)",
+    )
+    p.set_defaults(func=_run)
+
+
+def _torch_hooks(args: argparse.Namespace, variant: str | None):
+    """The ablation hook when torch and MODELS/fusion.pt are there (else none)."""
+    checkpoint = args.models / "fusion.pt"
+    if variant is None or not checkpoint.is_file():
+        return []
+    try:
+        from edge.train.torch_eval import ablation_hook
+    except ImportError:
+        return []
+    return [ablation_hook(checkpoint, variant)]
+
+
+def _command(args: argparse.Namespace) -> str:
+    """The command these results came from, rebuilt from the parsed arguments (so it is right
+    when ``hrc.cli.main`` is called with its own argv, not only from the shell)."""
+    words = ["hrc", "eval", "--models", str(args.models), "--data", *map(str, args.data)]
+    words += ["--out", str(args.out)]
+    if args.source_model is not None:
+        words += ["--source-model", str(args.source_model)]
+    if args.real_data != DATA_ROOT:
+        words += ["--real-data", str(args.real_data)]
+    if args.json:
+        words.append("--json")
+    return shlex.join(words)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from edge.evaluation.report import write
+    from edge.evaluation.run import evaluate_directory
+    from edge.inference.manifest import load_manifest
+
+    command = _command(args)
+    fusion = args.models / "fusion.json"
+    variant = load_manifest(fusion, verify_sha=False).variant if fusion.is_file() else None
+    result = evaluate_directory(args.models, args.data, args.out, hooks=_torch_hooks(args, variant))
+    if args.source_model is not None:
+        from edge.train.torch_eval import real_sanity
+
+        result["sanity"] = real_sanity(args.source_model, variant or "edge", args.real_data)
+    _, md_path = write(result, args.out, command)
+    if args.json:
+        print(json.dumps(result["summary"], indent=1))
+    else:
+        print(md_path.read_text(), end="")
+    return 0
