@@ -2,7 +2,8 @@
 
 Bodies that edges and robots exchange with the cloud live in ``shared.messages``. The CDM
 table models are generated from the vocabularies, so the schema itself requires every
-(contact, safety state) cell and allows only known labels.
+(contact, safety state) cell, allows only known labels, and only ``danger`` in the rows of
+incidental contact (``cloud.cdm.ALWAYS_DANGER``).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from typing import Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
+from cloud.cdm import ALWAYS_DANGER
 from shared.messages import Prediction
 from shared.vocab import (
     COMMUNICATION_ACTIONS,
@@ -23,6 +25,8 @@ from shared.vocab import (
 )
 
 __all__ = [
+    "AcknowledgementOut",
+    "AcknowledgementPage",
     "AuditEntry",
     "AuditPage",
     "CdmRulesIn",
@@ -67,11 +71,19 @@ CdmRow = create_model(
        for s in SafetyState},
 )  # fmt: skip
 CdmRow.__doc__ = "One contact type's row: a level for every safety state."
+CdmDangerRow = create_model(
+    "CdmDangerRow",
+    __config__=_STRICT,
+    **{s.value: (Literal[SafetyLevel.DANGER], Field(description="incidental contact: danger"))
+       for s in SafetyState},
+)  # fmt: skip
+CdmDangerRow.__doc__ = "An incidental contact's row: danger under every safety state."
 CdmTable = create_model(
     "CdmTable",
     __config__=_STRICT,
-    **{c.value: (CdmRow, Field(description=f"row for contact {c.value}")) for c in ContactType},
-)
+    **{c.value: (CdmDangerRow if c in ALWAYS_DANGER else CdmRow,
+                 Field(description=f"row for contact {c.value}")) for c in ContactType},
+)  # fmt: skip
 CdmTable.__doc__ = "The whole CDM table: a row for every contact type."
 
 
@@ -86,7 +98,10 @@ class CdmRulesOut(_Body):
 
 class EvaluateIn(_Body):
     safety: SafetyState
-    contact: ContactType
+    contact: ContactType | None = Field(
+        description="Null: contact unknown (at least caution; danger under interaction or "
+        "dangerous_observation)."
+    )
 
 
 class EvaluateOut(_Body):
@@ -148,7 +163,10 @@ class PathStep(_Body):
 
 
 class DecideOut(_Body):
-    decision: RobotPlan
+    decision: RobotPlan | None = Field(
+        description="Null when the path met a value (or a missing feature) no example had at "
+        "that node: no plan, the robot holds (the node's default would be a guess)."
+    )
     path: list[PathStep]
     tree_version: int
 
@@ -158,10 +176,30 @@ class DecideOut(_Body):
 
 class AuditEntry(_Body):
     prediction: Prediction
-    received_at: datetime = Field(description="Server receive time (freshness is judged by it).")
-    applied: bool = Field(description="False: late (older than its camera's newest), not used.")
+    received_at: datetime = Field(description="Server receive time.")
+    applied: bool = Field(description="False: late or old (see status), never used.")
+    status: Literal["applied", "late", "old"] | None = Field(
+        default=None,
+        description="applied; late (older than its camera's newest); old (captured more than "
+        "stale_after before it arrived, on the server's clock). Null in older rows.",
+    )
+    captured_server_at: datetime | None = Field(
+        default=None,
+        description="captured_at on the server's clock (freshness is judged by it).",
+    )
 
 
 class AuditPage(_Body):
     cell_id: str
     predictions: list[AuditEntry]
+
+
+class AcknowledgementOut(_Body):
+    by: str = Field(description="The name of the token that acknowledged.")
+    at: datetime
+    latched_seq: int = Field(description="The seq of the danger stop that latched.")
+
+
+class AcknowledgementPage(_Body):
+    cell_id: str
+    acknowledgements: list[AcknowledgementOut]

@@ -19,6 +19,7 @@ COMMANDS = (
     "cloud",
     "edge",
     "sim",
+    "twin",
     "export",
     "train",
     "study",

@@ -15,6 +15,7 @@ from shared.messages import (
     Pose2D,
     Prediction,
     PredictionBatch,
+    RobotState,
     SafetyEstimate,
 )
 from shared.vocab import (
@@ -23,6 +24,7 @@ from shared.vocab import (
     Action,
     CommandKind,
     ContactType,
+    ContactUnknown,
     DailyAction,
     Reason,
     RobotPlan,
@@ -44,6 +46,7 @@ __all__ = [
     "CommandKind",
     "ContactEstimate",
     "ContactType",
+    "ContactUnknown",
     "DailyAction",
     "Estimate",
     "IngestReply",
@@ -53,6 +56,7 @@ __all__ = [
     "PredictionBatch",
     "Reason",
     "RobotPlan",
+    "RobotState",
     "SafetyEstimate",
     "SafetyLevel",
     "SafetyState",

@@ -39,14 +39,25 @@ ALLOWED: dict[str, set[str]] = {
     "edge.pipeline": _BELOW_RUNTIME | {"edge.preprocess", "edge.inference"},
     "edge.service": _BELOW_RUNTIME
     | {"edge.preprocess", "edge.inference", "edge.pipeline", "edge.delivery"},
-    "edge.sources": _BELOW_RUNTIME | {"edge.preprocess"},
+    # Replay reads the twin's recording format (edge.twin.recording and .errors need only mcap).
+    "edge.sources": _BELOW_RUNTIME | {"edge.preprocess", "edge.twin"},
     "edge.nets": _BELOW_RUNTIME,
-    # Datasets build samples through the runtime's own functions (one path, no copies).
+    # The twin writes recordings of wire messages: the codecs and shared/ are all it needs.
+    "edge.twin": _BELOW_RUNTIME,
+    # Datasets build samples through the runtime's own functions (one path, no copies) and
+    # read the twin's recording format (edge.twin.recording: mcap only, never mujoco).
     "edge.datasets": _BELOW_RUNTIME
-    | {"edge.preprocess", "edge.inference", "edge.pipeline", "edge.sources"},
+    | {"edge.preprocess", "edge.inference", "edge.pipeline", "edge.sources", "edge.twin"},
     # Evaluation (torch-free) runs exported models on datasets.
     "edge.evaluation": _BELOW_RUNTIME
-    | {"edge.preprocess", "edge.inference", "edge.pipeline", "edge.sources", "edge.datasets"},
+    | {
+        "edge.preprocess",
+        "edge.inference",
+        "edge.pipeline",
+        "edge.sources",
+        "edge.datasets",
+        "edge.twin",
+    },
     # Training builds its inputs through the runtime's own functions (one path, no copies).
     "edge.train": _BELOW_RUNTIME
     | {
@@ -55,6 +66,7 @@ ALLOWED: dict[str, set[str]] = {
         "edge.pipeline",
         "edge.sources",
         "edge.nets",
+        "edge.twin",
         "edge.datasets",
         "edge.evaluation",
     },

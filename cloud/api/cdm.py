@@ -2,16 +2,14 @@
 
 from __future__ import annotations
 
-import asyncio
-
 from fastapi import APIRouter
 
-from cloud.api.common import errors
+from cloud.api.common import engine_answer, errors
 from cloud.cdm import RuleTable
-from cloud.deps import AdminDep, AnyRoleDep, ServicesDep
+from cloud.deps import AdminDep, AnyRoleDep, AuthFirstRoute, ServicesDep
 from cloud.schemas import CdmRulesIn, CdmRulesOut, EvaluateIn, EvaluateOut
 
-router = APIRouter(prefix="/cdm", tags=["cdm"])
+router = APIRouter(prefix="/cdm", tags=["cdm"], route_class=AuthFirstRoute)
 
 
 def _out(table: RuleTable) -> CdmRulesOut:
@@ -30,10 +28,11 @@ async def get_rules(_: AnyRoleDep, services: ServicesDep) -> CdmRulesOut:
 )
 async def put_rules(body: CdmRulesIn, principal: AdminDep, services: ServicesDep) -> CdmRulesOut:
     """Stored as a new version (recorded as the caller's); every cell's instruction is
-    re-derived with it. The dashboard's editor calls this same function."""
+    re-derived with it. A table in which incidental contact is not danger under every state is
+    refused (422). The dashboard's editor calls this same function."""
     table = RuleTable.from_wire(0, body.rules.model_dump(mode="json"))
-    stored = await asyncio.wrap_future(
-        services.engine.replace_rules(table.rules, actor=principal.name)
+    stored = await engine_answer(
+        services, services.engine.replace_rules(table.rules, actor=principal.name)
     )
     return _out(stored)
 

@@ -2,20 +2,19 @@
 
 from __future__ import annotations
 
-import asyncio
-from datetime import UTC
+import time
 from typing import Annotated
 
 from fastapi import APIRouter, Query
 from fastapi.concurrency import run_in_threadpool
-from fastapi.exceptions import RequestValidationError
 
-from cloud.api.common import errors
-from cloud.deps import AdminDep, CellId, EdgeDep, ServicesDep, ensure_cells
+from cloud.admission import admit
+from cloud.api.common import engine_answer, errors
+from cloud.deps import AdminDep, AuthFirstRoute, CellId, EdgeDep, ServicesDep
 from cloud.schemas import AuditEntry, AuditPage
 from shared.messages import IngestReply, PredictionBatch
 
-router = APIRouter(tags=["predictions"])
+router = APIRouter(tags=["predictions"], route_class=AuthFirstRoute)
 
 
 @router.post(
@@ -27,35 +26,24 @@ async def post_predictions(
     batch: PredictionBatch, principal: EdgeDep, services: ServicesDep
 ) -> IngestReply:
     """1..1000 predictions (``shared.messages.MAX_BATCH``). A repeated id (in the batch, or
-    from any earlier batch) is counted in ``duplicates`` and changes nothing. The reply
-    holds the current instruction of every cell the batch names."""
-    ensure_cells(services, principal, (p.cell_id for p in batch.predictions))
-    _check_utc(batch)
-    result = await asyncio.wrap_future(services.engine.ingest(batch.predictions))
+    from any earlier batch) is counted in ``duplicates`` and changes nothing. A prediction
+    captured more than ``stale_after`` before it arrived (on the server's clock, with the
+    edge's clock offset from ``sent_at``) is stored but never applied (``old``). The reply
+    comes after the batch is durably committed and holds the current instruction of every
+    cell the batch names; 503 when that does not happen within ``ingest_timeout``."""
+    received = time.time()
+    s = services.settings
+    captured = admit(batch, principal, services.clocks, received, s.future_tolerance,
+                     services.metrics)  # fmt: skip
+    future = services.engine.ingest(batch.predictions, captured, received)
+    result = await engine_answer(services, future)
     return IngestReply(
         accepted=result.accepted,
         duplicates=result.duplicates,
         late=result.late,
+        old=result.old,
         instructions=result.instructions,
     )
-
-
-def _check_utc(batch: PredictionBatch) -> None:
-    # RFC 3339 allows 0001-01-01T00:00:00+01:00, which has no UTC form in Python.
-    bad = []
-    for i, p in enumerate(batch.predictions):
-        try:
-            p.captured_at.astimezone(UTC)
-        except OverflowError:
-            bad.append(
-                {
-                    "loc": ("body", "predictions", i, "captured_at"),
-                    "msg": "captured_at has no UTC equivalent in years 1..9999",
-                    "type": "datetime_range",
-                }
-            )
-    if bad:
-        raise RequestValidationError(bad)
 
 
 @router.get(
@@ -73,7 +61,13 @@ async def get_predictions(
     return AuditPage(
         cell_id=cell_id,
         predictions=[
-            AuditEntry(prediction=r.prediction, received_at=r.received_at, applied=r.applied)
+            AuditEntry(
+                prediction=r.prediction,
+                received_at=r.received_at,
+                applied=r.applied,
+                status=r.status,
+                captured_server_at=r.captured_server_at,
+            )
             for r in records
         ],
     )

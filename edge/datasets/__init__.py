@@ -1,7 +1,7 @@
 """Datasets: twin recordings (MCAP) turned into model samples through the edge's own input path.
 
-- ``recording``: the recording format (the one module that knows it; becomes a re-export of
-  the twin's reader when that lands);
+- ``recording``: the recording format (the one module that knows it: a re-export of
+  ``edge.twin.recording``, the twin's own reader and writer);
 - ``index``: a dataset's ``index.json``, its splits, the held-out seed rule;
 - ``extract``: one pass over a recording through ``Ingest`` + ``InputBuilder`` +
   ``RobotBuffer``: every tick's inputs with its ground truth;

@@ -58,7 +58,13 @@ def write_synthetic_recording(
     assert telemetry is not None  # a robot was asked for
     subject = f"S{seed:05d}"
     seqs: dict[str, int] = {}
-    meta = {"seed": str(seed), "subject": subject, "scenario": "synthetic", "source": "synthetic"}
+    meta = {
+        "cell": cell,
+        "seed": str(seed),
+        "subject": subject,
+        "scenario": "synthetic",
+        "source": "synthetic",
+    }
     with RecordingWriter(path, cell=cell, metadata=meta) as rec:
         for item in source.schedule():
             seq = seqs.get(item.key, 0)

@@ -24,6 +24,7 @@ from cloud.settings import Settings
 ADMIN = "admin-token-for-tests"
 EDGE = "edge-token-for-tests"
 EDGE_CELL_1 = "edge-token-cell-1-only"
+EDGE_7 = "edge-token-bound-to-edge-7"
 ROBOT_1 = "robot-token-cell-1"
 ROBOT_2 = "robot-token-cell-2"
 
@@ -40,6 +41,7 @@ def write_tokens(path: Path) -> Path:
                     {"token": "sha256:" + hashlib.sha256(EDGE.encode()).hexdigest(),
                      "role": "edge"},
                     {"token": EDGE_CELL_1, "role": "edge", "cells": ["cell-1"]},
+                    {"token": EDGE_7, "role": "edge", "edge_id": "edge-7"},
                     {"token": ROBOT_1, "role": "robot", "cells": ["cell-1"]},
                     {"token": ROBOT_2, "role": "robot", "cells": ["cell-2"]},
                 ]
@@ -138,17 +140,19 @@ def prediction(
     action: str | None = None,
     safety: str | None = None,
     contact: str | None = None,
+    contact_unknown: str | None = None,
     position: list[float] | None = None,
     threshold: bool | None = None,
     captured_at: datetime | None = None,
     id: str | None = None,
+    edge_id: str = "edge-1",
 ) -> dict[str, Any]:
     """A wire prediction (dict), unique id, captured now unless given."""
     p: dict[str, Any] = {
         "id": id or uuid.uuid4().hex,
         "cell_id": cell_id,
         "camera_id": camera_id,
-        "edge_id": "edge-1",
+        "edge_id": edge_id,
         "captured_at": (captured_at or datetime.now(UTC)).isoformat(),
     }
     if action:
@@ -157,6 +161,8 @@ def prediction(
         p["safety"] = {"label": safety, "confidence": 0.8}
     if contact:
         p["contact"] = {"label": contact, "confidence": 0.7}
+    if contact_unknown:
+        p["contact_unknown"] = contact_unknown
     if position is not None:
         p["operator_position"] = position
     if threshold is not None:
@@ -168,12 +174,9 @@ def post(client: httpx.Client, *predictions: dict[str, Any]) -> httpx.Response:
     return client.post("/v1/predictions", json={"predictions": list(predictions)})
 
 
-@pytest.fixture(params=["sqlite", pytest.param("postgresql", marks=pytest.mark.postgres)])
-def database_url(request: pytest.FixtureRequest, tmp_path: Path) -> str:
-    """A fresh, empty database: a SQLite file, or (marked ``postgres``) the server named by
-    HRC_TEST_POSTGRES_URL with every table dropped first."""
-    if request.param == "sqlite":
-        return f"sqlite:///{tmp_path / 'cloud.db'}"
+def empty_postgres() -> str:
+    """The server named by HRC_TEST_POSTGRES_URL with every table dropped (skips the test
+    when there is none)."""
     import os
 
     url = os.environ.get("HRC_TEST_POSTGRES_URL")
@@ -185,3 +188,11 @@ def database_url(request: pytest.FixtureRequest, tmp_path: Path) -> str:
     metadata.drop_all(store.engine)
     store.close()
     return url
+
+
+@pytest.fixture(params=["sqlite", pytest.param("postgresql", marks=pytest.mark.postgres)])
+def database_url(request: pytest.FixtureRequest, tmp_path: Path) -> str:
+    """A fresh, empty database: a SQLite file, or (marked ``postgres``) ``empty_postgres``."""
+    if request.param == "sqlite":
+        return f"sqlite:///{tmp_path / 'cloud.db'}"
+    return empty_postgres()

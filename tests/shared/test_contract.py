@@ -7,9 +7,24 @@ import pydantic
 import pytest
 
 import shared
-from shared import Action, ContactType, Prediction, SafetyState
+from shared import (
+    Action,
+    Basis,
+    ContactType,
+    ContactUnknown,
+    Prediction,
+    PredictionBatch,
+    Reason,
+    SafetyState,
+)
 from shared.skeleton import AZURE_KINECT_JOINTS, AZURE_TO_NTU, NTU_EDGES, NUM_JOINTS, Joint
-from shared.vocab import COMMUNICATION_ACTIONS, PAPER_CODES, PRODUCTION_ACTIONS
+from shared.vocab import (
+    COMMUNICATION_ACTIONS,
+    NTU_CODES,
+    PAPER_CODES,
+    PRODUCTION_ACTIONS,
+    DailyAction,
+)
 
 
 def test_every_exported_name_exists_and_nothing_private_leaks():
@@ -30,6 +45,17 @@ def test_vocabularies_are_the_design_labels_in_model_output_order():
         "incidental_link5", "incidental_link6",
     ]  # fmt: skip
     assert PAPER_CODES[Action.BRACKET_FIXING] == "A2"
+
+
+def test_daily_actions_are_at_least_ten_ntu_like_labels_disjoint_from_the_assembly_actions():
+    assert [a.value for a in DailyAction] == [
+        "drink", "wave", "point", "sit_down", "stand_up", "walk", "clap", "pick_up",
+        "phone_call", "check_watch", "bow", "cross_hands",
+    ]  # fmt: skip
+    assert not {a.value for a in DailyAction} & {a.value for a in Action}
+    assert set(NTU_CODES) == set(DailyAction)
+    codes = [c for c in NTU_CODES.values() if c is not None]
+    assert len(codes) == len(set(codes)) and all(1 <= int(c[1:]) <= 60 for c in codes)
 
 
 def test_production_and_communication_actions_partition_the_actions():
@@ -78,3 +104,24 @@ def test_prediction_accepts_labels_and_refuses_unknown_ones():
 def test_prediction_refuses_bad_fields(field, value):
     with pytest.raises(pydantic.ValidationError):
         _prediction(**{field: value})
+
+
+def test_contact_may_be_unknown_with_a_reason_but_not_both_known_and_unknown():
+    p = _prediction(contact_unknown="stale")
+    assert p.contact is None and p.contact_unknown is ContactUnknown.STALE
+    with pytest.raises(pydantic.ValidationError, match="exclude each other"):
+        _prediction(contact={"label": "no_contact", "confidence": 0.9}, contact_unknown="missing")
+    with pytest.raises(pydantic.ValidationError, match="contact_unknown"):
+        _prediction(contact_unknown="no_contact")  # not a reason: a class of the network
+
+
+def test_the_fields_added_in_issue_8_are_optional_so_older_writers_stay_valid():
+    old = {"predictions": [_prediction().model_dump(mode="json", exclude={"contact_unknown"})]}
+    batch = PredictionBatch.model_validate(old)
+    assert batch.sent_at is None and batch.predictions[0].contact_unknown is None
+    sent = PredictionBatch.model_validate({**old, "sent_at": "2026-01-01T00:00:01Z"})
+    assert sent.sent_at == datetime(2026, 1, 1, 0, 0, 1, tzinfo=UTC)
+    with pytest.raises(pydantic.ValidationError, match="sent_at"):
+        PredictionBatch.model_validate({**old, "sent_at": 1767225601.0})  # a number: not RFC 3339
+    basis = Basis(reason=Reason.STALE)
+    assert basis.contact_unknown is None and basis.robots == {}
