@@ -82,6 +82,9 @@ class TrainConfig(BaseModel):
     weight_decay: float = Field(1e-4, ge=0)
     patience: int = Field(5, ge=1)
     split_kind: Literal["cross_subject", "cross_view"] = "cross_subject"
+    #: Only recordings of these scenarios (empty: all); the fusion net's labels come from
+    #: production and safety recordings, so daily ones need not be decoded for it.
+    scenarios: tuple[str, ...] = ()
     precision: Literal["auto", "fp32", "bf16"] = "auto"
     workers: int = Field(0, ge=0, description="DataLoader worker processes")
     cache_workers: int = Field(1, ge=1, description="processes extracting recordings")
@@ -393,7 +396,7 @@ def _train(cfg: TrainConfig, world, progress: Progress | None) -> TrainResult:
     seed_everything(cfg.seed)
     if world.distributed and not world.main:
         world.barrier()  # rank 0 extracts the recordings once; the others read its cache
-    data = prepare(cfg, progress=lambda line: log.info("%s", line))
+    data = prepare(cfg, scenarios=cfg.scenarios, progress=lambda line: log.info("%s", line))
     if world.distributed and world.main:
         world.barrier()
     spec, name = data.spec, cfg.model

@@ -32,6 +32,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         choices=["cross_subject", "cross_view"],
         help="which of the index's splits to train/validate/test on",
     )
+    p.add_argument(
+        "--scenario",
+        action="append",
+        default=[],
+        dest="scenarios",
+        help="only recordings of this scenario (repeatable; default all)",
+    )
     p.add_argument("--precision", default="auto", choices=["auto", "fp32", "bf16"])
     p.add_argument("--workers", type=int, default=0, help="DataLoader workers (default 0)")
     p.add_argument(
@@ -69,6 +76,7 @@ def _run(args: argparse.Namespace) -> int:
             lr=args.lr,
             patience=args.patience,
             split_kind=args.split,
+            scenarios=tuple(args.scenarios),
             precision=args.precision,
             workers=args.workers,
             cache_workers=args.cache_workers,
