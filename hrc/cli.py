@@ -15,7 +15,8 @@ from collections.abc import Sequence
 from shared.errors import HrcError
 
 COMMANDS = (
-    "demo", "cloud", "edge", "sim", "twin", "export", "bench", "calibrate", "tokens", "faults",
+    "demo", "cloud", "edge", "sim", "twin", "export", "train", "study", "eval", "bench",
+    "calibrate", "tokens", "faults",
 )  # fmt: skip
 
 

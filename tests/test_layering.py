@@ -44,6 +44,20 @@ ALLOWED: dict[str, set[str]] = {
     "edge.nets": _BELOW_RUNTIME,
     # The twin writes recordings of wire messages: the codecs and shared/ are all it needs.
     "edge.twin": _BELOW_RUNTIME,
+    # Datasets build samples through the runtime's own functions (one path, no copies) and
+    # read the twin's recording format (edge.twin.recording: mcap only, never mujoco).
+    "edge.datasets": _BELOW_RUNTIME
+    | {"edge.preprocess", "edge.inference", "edge.pipeline", "edge.sources", "edge.twin"},
+    # Evaluation (torch-free) runs exported models on datasets.
+    "edge.evaluation": _BELOW_RUNTIME
+    | {
+        "edge.preprocess",
+        "edge.inference",
+        "edge.pipeline",
+        "edge.sources",
+        "edge.datasets",
+        "edge.twin",
+    },
     # Training builds its inputs through the runtime's own functions (one path, no copies).
     "edge.train": _BELOW_RUNTIME
     | {
@@ -53,6 +67,8 @@ ALLOWED: dict[str, set[str]] = {
         "edge.sources",
         "edge.nets",
         "edge.twin",
+        "edge.datasets",
+        "edge.evaluation",
     },
     # Benchmarks compose the torch-free parts; the torch model benchmark is edge.train.bench.
     "edge.benchmarks": _BELOW_RUNTIME
