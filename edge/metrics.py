@@ -118,8 +118,15 @@ class EdgeMetrics:
         )
         self.tick_seconds = Histogram(
             p + "tick_seconds",
-            "Worker time for one batch of due camera ticks, preprocess to prediction.",
+            "Time both stages spent on one batch of due camera ticks, preprocess to "
+            "prediction (not the wait between them).",
             buckets=LATENCY_BUCKETS,
+            registry=r,
+        )
+        self.pipeline_blocked_seconds = Counter(
+            p + "pipeline_blocked_seconds",
+            "Seconds the prepare stage waited on a full handoff to the inference stage "
+            "(nothing is dropped; ticks coalesce in the ingest meanwhile: ticks_skipped).",
             registry=r,
         )
         self.contact_runs = Counter(

@@ -147,6 +147,15 @@ class EdgeSettings(BaseSettings):
         description="Decode frames at 1/f size; None: chosen per frame from the model sizes.",
     )
 
+    pipeline_depth: int = Field(
+        default=1,
+        ge=0,
+        le=8,
+        description="Prepared batches that may wait for the models: the next tick is decoded "
+        "while the models run (a full queue blocks the prepare stage, nothing is dropped); "
+        "0: prepare and infer serially on one worker thread.",
+    )
+
     # --- inference --------------------------------------------------------------------------
     precision: Literal["fp32", "int8"] = Field(
         default="fp32", description="Which exported files to load: NAME.json or NAME.int8.json."

@@ -69,6 +69,7 @@ from shared.wire import Body, WireError
 __all__ = [
     "InputBuilder",
     "Predictor",
+    "PreparedBatch",
     "PreparedTick",
     "prediction_id",
     "tick_fusion_input",
@@ -102,6 +103,18 @@ class PreparedTick:
     safety: np.ndarray | None = None  # uint8 [3, 3, 180, 320]
     operator: Body | None = None
     fusion: FusionInput | None = None
+
+
+@dataclass
+class PreparedBatch:
+    """The ticks of one take, prepared (``Predictor.prepare``) and waiting for the models."""
+
+    ticks: list[PreparedTick]
+    prepare_s: float = 0.0  # seconds the prepare stage spent on them
+
+    @property
+    def cameras(self) -> list[str]:
+        return [p.request.camera for p in self.ticks]
 
 
 class InputBuilder:
@@ -192,7 +205,8 @@ class InputBuilder:
 
 
 class Predictor:
-    """Turns due ticks into predictions; runs on the worker thread only (not thread-safe)."""
+    """Turns due ticks into predictions. ``run`` (or ``prepare`` and ``forget``) on one
+    thread, ``infer`` on one thread, that one or another (see ``run``)."""
 
     def __init__(
         self,
@@ -227,7 +241,8 @@ class Predictor:
 
     # --- the tick ------------------------------------------------------------------------------
     def run(self, requests: list[TickRequest]) -> list[Prediction]:
-        """One prediction per request, in request order; never raises for one camera's data.
+        """``infer(prepare(requests))``: one prediction per request, in request order; never
+        raises for one camera's data.
 
         Bad numbers never become labels (DESIGN.md section 9): a camera whose pre-processing
         fails (an undecodable image, joints beyond ``MAX_JOINT_M``, any error building its
@@ -235,9 +250,24 @@ class Predictor:
         (safety ``fail`` with confidence 1, action null), counted as
         ``tick_errors{reason}`` (``preprocess``, ``non_finite``); the other cameras of the
         batch keep theirs. A model call that raises fails every camera of that batch
-        (``tick_errors{reason="model"}``)."""
+        (``tick_errors{reason="model"}``).
+
+        The two halves may run on two threads (``edge.service.runtime``, pipeline depth >= 1):
+        ``prepare`` only on one (it owns the decode LRU), ``infer`` only on another."""
+        return self.infer(self.prepare(requests))
+
+    def prepare(self, requests: list[TickRequest]) -> PreparedBatch:
+        """Stage 1 of a tick: every request's inputs (decode, crops, skeleton clip, safety
+        clip), or an explicit ``fail`` for a camera whose inputs cannot be built."""
         started = time.perf_counter()
-        prepared = [self._prepare_or_fail(r) for r in requests]
+        ticks = [self._prepare_or_fail(r) for r in requests]
+        return PreparedBatch(ticks, time.perf_counter() - started)
+
+    def infer(self, batch: PreparedBatch) -> list[Prediction]:
+        """Stage 2 of a tick: one call per model for the batch, then the predictions (in the
+        batch's order)."""
+        started = time.perf_counter()
+        prepared = batch.ticks
         seen = [p for p in prepared if p.rgb is not None]
         actions: list[ActionEstimate | None] = [None] * len(prepared)
         states: list[SafetyEstimate] = [_FAIL] * len(prepared)
@@ -275,7 +305,8 @@ class Predictor:
                 actions[k] = ActionEstimate(label=self._actions[a], confidence=_prob(fusion[i][a]))
                 states[k] = SafetyEstimate(label=self._states[s], confidence=_prob(safety[i][s]))
         out = [self._prediction(p, actions[k], states[k]) for k, p in enumerate(prepared)]
-        self.metrics.tick_seconds.observe(time.perf_counter() - started)
+        # The tick's own work (both stages), not the time it waited between them.
+        self.metrics.tick_seconds.observe(batch.prepare_s + time.perf_counter() - started)
         if self.live is not None:
             for p, prediction, pair in zip(prepared, out, probs, strict=True):
                 self.live.record_tick(_tick_view(p, prediction, pair))

@@ -3,10 +3,12 @@
 Threads (all daemon; ``stop()`` ends them in order):
 
     zenoh callbacks  -> Ingest (histories, never block) ---> contact thread (1D-CNN, eq. 1)
-    worker thread    <- Ingest.take_due(): Predictor.run -> zenoh put + Uplink.put
+    prepare thread   <- Ingest.take_due(): Predictor.prepare (decode, crops, clips)
+                        -> handoff queue (bounded: ``pipeline_depth`` batches; full: blocks)
+    inference thread <- handoff: Predictor.infer (one call per model) -> zenoh put + Uplink.put
     uplink thread    -> disk spool -> POST /v1/predictions
     health thread    -> /healthz /readyz /metrics (/live with --live: edge.service.live)
-    supervisor       -> watches worker, contact, uplink and the zenoh session
+    supervisor       -> watches prepare, inference, contact, uplink and the zenoh session
                         (``edge.service.supervisor``): a dead one sets ``failure``, and
                         ``wait()`` returns it so ``hrc edge`` exits non-zero
 
@@ -15,12 +17,20 @@ directory does not match what the edge feeds, the spool is locked by another edg
 port is taken or the zenoh session cannot be opened. Shutdown: stop taking samples, finish
 the tick in progress, then flush the uplink's handoff into the spool (kept for the next
 run) and close everything.
+
+``pipeline_depth`` 0 runs both stages of a tick serially on one ``worker`` thread (as before
+the split; for benchmarks). At depth d >= 1 the next take is prepared while the models run on
+the last one: at most d prepared batches wait, and a prepare stage that finds the handoff full
+blocks (``pipeline_blocked_seconds``) rather than drop a batch, so ticks that fall due
+meanwhile coalesce in the ingest and are counted there (``ticks_skipped``), as with a busy
+worker. One thread per stage and a FIFO between them keep each camera's predictions in order.
 """
 
 from __future__ import annotations
 
 import logging
 import math
+import queue
 import secrets
 import threading
 import time
@@ -34,7 +44,7 @@ from edge.metrics import EdgeMetrics
 from edge.pipeline.contact import ContactMonitor
 from edge.pipeline.ingest import Ingest
 from edge.pipeline.live import LiveCapture
-from edge.pipeline.predictor import Predictor
+from edge.pipeline.predictor import Predictor, PreparedBatch
 from edge.sampler import history_needed
 from edge.service.health import HealthServer
 from edge.service.live import LiveImages, LiveRoutes, LiveState
@@ -46,6 +56,9 @@ from shared.messages import Prediction
 __all__ = ["EdgeRuntime"]
 
 log = logging.getLogger(__name__)
+
+#: What the prepare stage hands on when it ends: the inference stage ends after taking it.
+_END = None
 
 
 class EdgeRuntime:
@@ -142,12 +155,19 @@ class EdgeRuntime:
         self.session: Any = None
         self._publishers: dict[str, Any] = {}
         self._stopping = threading.Event()
-        self._worker: threading.Thread | None = None
-        self._worker_beat = time.monotonic()
+        #: The tick's threads: one serial ``worker``, or ``prepare`` and ``inference``.
+        self.stages = ("worker",) if s.pipeline_depth == 0 else ("prepare", "inference")
+        self._handoff: queue.Queue[PreparedBatch | None] = queue.Queue(maxsize=s.pipeline_depth)
+        self._threads: dict[str, threading.Thread] = {}
+        self._beats = dict.fromkeys(self.stages, time.monotonic())
         self.started_at: float | None = None
         self.supervisor = Supervisor(stall_after_s=s.stall_after_s)
+        stage_parts = [
+            Watched(name, lambda n=name: self._stage_alive(n), lambda n=name: self._beats[n])
+            for name in self.stages
+        ]
         for part in (
-            Watched("worker", self._worker_alive, lambda: self._worker_beat),
+            *stage_parts,
             Watched("contact", lambda: self.contact.alive, lambda: self.contact.heartbeat),
             Watched("uplink", lambda: self.uplink.alive, lambda: self.uplink.heartbeat),
             Watched("zenoh", self._session_open),
@@ -182,18 +202,23 @@ class EdgeRuntime:
             raise
         self.uplink.start()
         self.contact.start()
-        self._worker = threading.Thread(target=self._work, name="worker", daemon=True)
-        self._worker.start()
+        loops = {"worker": self._work, "prepare": self._prepare_loop, "inference": self._infer_loop}
+        for name in self.stages:
+            thread = self._threads[name] = threading.Thread(
+                target=loops[name], name=name, daemon=True
+            )
+            thread.start()
         self.ingest.subscribe(self.session)
         self.health.start()
         self.supervisor.start()
         self.started_at = time.monotonic()
         log.info(
-            "edge %s (boot %d) running: models %s; untrained: %s; http %s",
+            "edge %s (boot %d) running: models %s; untrained: %s; pipeline depth %d; http %s",
             s.edge_id,
             self.spool.boot,
             self.models.describe(),
             self.models.untrained or "none",
+            s.pipeline_depth,
             self.health.url,
         )
 
@@ -230,8 +255,12 @@ class EdgeRuntime:
         self._stopping.set()
         self.supervisor.stop()
         self.ingest.close()
-        if self._worker is not None:
-            self._worker.join(timeout)
+        # In order: the prepare stage ends after handing on its batch, then the inference
+        # stage after the batches queued before its end marker (nothing prepared is lost).
+        for name in self.stages:
+            thread = self._threads.get(name)
+            if thread is not None:
+                thread.join(timeout)
         self.contact.stop()
         self.uplink.stop(timeout)
         if self.session is not None:
@@ -264,8 +293,9 @@ class EdgeRuntime:
                 return self.supervisor.failure
         return None
 
-    def _worker_alive(self) -> bool:
-        return self._worker is not None and self._worker.is_alive()
+    def _stage_alive(self, name: str) -> bool:
+        thread = self._threads.get(name)
+        return thread is not None and thread.is_alive()
 
     def _session_open(self) -> bool:
         return self.session is not None and not self.session.is_closed()
@@ -276,29 +306,93 @@ class EdgeRuntime:
             self.health = None
         self.uplink.stop(0.1)
 
-    # --- worker -------------------------------------------------------------------------------
+    # --- the tick's stages --------------------------------------------------------------------
     def _work(self) -> None:
+        """``pipeline_depth`` 0: both stages on this one thread, one take after the other."""
         while not self._stopping.is_set():
-            self._worker_beat = time.monotonic()
-            self._housekeeping()
-            if not self.ingest.wait_due(0.25):
-                continue
-            requests = self.ingest.take_due()
-            if not requests:
-                continue
+            self._beats["worker"] = time.monotonic()
+            batch = self._prepare_next()
+            if batch is not None:
+                self._infer(batch)
+
+    def _prepare_loop(self) -> None:
+        try:
+            while not self._stopping.is_set():
+                self._beats["prepare"] = time.monotonic()
+                batch = self._prepare_next()
+                if batch is not None:
+                    self._hand_on(batch)
+        finally:  # also when this thread dies: the inference stage finishes what it has
+            self._hand_on(_END)
+
+    def _infer_loop(self) -> None:
+        while True:
+            self._beats["inference"] = time.monotonic()
             try:
-                predictions = self.predictor.run(requests)
-            except EdgeError as exc:
-                self.metrics.tick_errors.labels(reason=type(exc).__name__).inc()
-                log.error("tick of %s failed: %s", [r.camera for r in requests], exc)
+                batch = self._next_batch(0.25)
+            except queue.Empty:
+                if self._stopping.is_set() and not self._stage_alive("prepare"):
+                    return  # the prepare stage ended without handing on its end marker
                 continue
-            except Exception:  # a bug must not stop the edge: counted, logged with its trace
-                self.metrics.tick_errors.labels(reason="internal").inc()
-                log.exception("tick of %s failed", [r.camera for r in requests])
-                continue
-            for prediction in predictions:
-                self._publish(prediction)
-                self.uplink.put(prediction)
+            if batch is _END:
+                return
+            self._infer(batch)
+
+    def _next_batch(self, timeout: float) -> PreparedBatch | None:
+        """The oldest prepared batch; ``queue.Empty`` after ``timeout`` s without one."""
+        return self._handoff.get(timeout=timeout)
+
+    def _hand_on(self, batch: PreparedBatch | None) -> None:
+        """Queue ``batch`` for the inference stage; while the queue is full, block (counted in
+        ``pipeline_blocked_seconds``) and keep beating: waiting is not a stall."""
+        try:
+            self._handoff.put_nowait(batch)
+            return
+        except queue.Full:
+            pass
+        started = time.monotonic()
+        try:
+            while True:
+                try:
+                    self._handoff.put(batch, timeout=0.25)
+                    return
+                except queue.Full:
+                    self._beats["prepare"] = time.monotonic()
+                    if not self._stage_alive("inference"):  # supervision fails the edge
+                        log.error("inference stage gone: %s not inferred", _cameras(batch))
+                        return
+        finally:
+            self.metrics.pipeline_blocked_seconds.inc(time.monotonic() - started)
+
+    def _prepare_next(self) -> PreparedBatch | None:
+        """Housekeeping, then the next take of due ticks prepared (None: nothing due)."""
+        self._housekeeping()
+        if not self.ingest.wait_due(0.25):
+            return None
+        requests = self.ingest.take_due()
+        if not requests:
+            return None
+        try:
+            return self.predictor.prepare(requests)
+        except Exception:  # per camera it never raises; a bug must not stop the edge
+            self.metrics.tick_errors.labels(reason="internal").inc()
+            log.exception("tick of %s failed", [r.camera for r in requests])
+            return None
+
+    def _infer(self, batch: PreparedBatch) -> None:
+        try:
+            predictions = self.predictor.infer(batch)
+        except EdgeError as exc:
+            self.metrics.tick_errors.labels(reason=type(exc).__name__).inc()
+            log.error("tick of %s failed: %s", batch.cameras, exc)
+            return
+        except Exception:  # a bug must not stop the edge: counted, logged with its trace
+            self.metrics.tick_errors.labels(reason="internal").inc()
+            log.exception("tick of %s failed", batch.cameras)
+            return
+        for prediction in predictions:
+            self._publish(prediction)
+            self.uplink.put(prediction)
 
     def _housekeeping(self) -> None:
         """Expire silent cameras and refresh ``hrc_edge_camera_frame_age_seconds``."""
@@ -330,7 +424,7 @@ class EdgeRuntime:
             "models": (True, self.models.describe()),
             "zenoh": self._zenoh_readiness(),
             "cameras": self._camera_readiness(),
-            **{name: threads[name] for name in ("worker", "contact")},
+            **{name: threads[name] for name in (*self.stages, "contact")},
             "uplink": (
                 threads["uplink"][0]
                 and depth <= self.settings.ready_max_spool
@@ -365,3 +459,7 @@ class EdgeRuntime:
             return False, f"info failed: {exc}"
         connected = bool(routers or peers)
         return connected, {"routers": len(routers), "peers": len(peers), "connected": connected}
+
+
+def _cameras(batch: PreparedBatch | None) -> list[str]:
+    return [] if batch is None else batch.cameras

@@ -30,7 +30,11 @@ received, and times the same models, backend and batch alone (model-only).
 ``detail`` the same runs' other figures (capture -> cloud, worst-case reaction time, offered
 rate, the sources' real rate). docs/performance.md says what each number means.
 
-    hrc bench e2e --models DIR [--cameras 1,2,4,8] [--rate 30,max] [--duration 20] [--json]
+- ``--pipeline-depth 0,1``: each run once per depth, one after the other (0: the edge's
+  serial worker; 1: prepare and inference overlapped, ``edge.service.runtime``).
+
+    hrc bench e2e --models DIR [--cameras 1,2,4,8] [--rate 30,max] [--pipeline-depth 0,1]
+                  [--duration 20] [--json]
 """
 
 from __future__ import annotations
@@ -74,6 +78,7 @@ class Options:
     model_repeat: int = 10
     keep: Path | None = None
     cell: str = "bench-cell"
+    pipeline_depth: int = 1
 
 
 def _free_port() -> int:
@@ -105,7 +110,7 @@ def _sources(opts: Options, cameras: int, endpoint: str, seconds: float) -> list
 #: Counters that are drops (or coalesced work) by reason; and the edge's own timers.
 _DROPS = ("ticks_skipped_total", "tick_errors_total", "frames_received_total")
 _TIMERS = ("preprocess_seconds_sum", "inference_seconds_sum", "tick_seconds_sum",
-           "uplink_post_seconds_sum")  # fmt: skip
+           "uplink_post_seconds_sum", "pipeline_blocked_seconds_total")  # fmt: skip
 
 
 def _scrape(url: str) -> dict[str, float]:
@@ -123,7 +128,8 @@ def _scrape(url: str) -> dict[str, float]:
                 if "reason" in s.labels:
                     key += f":{s.labels['reason']}"
             elif name in _TIMERS:
-                key = "timer:" + name.removesuffix("_seconds_sum")
+                key = "timer:" + name.removesuffix("_sum").removesuffix("_total")
+                key = key.removesuffix("_seconds")
                 if "model" in s.labels:
                     key += f":{s.labels['model']}"
             else:
@@ -193,6 +199,7 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
                 "--http-port", "0", "--edge-id", "bench-edge", "--stride", str(stride),
                 "--backend", opts.backend, "--precision", opts.precision,
                 "--ov-hint", opts.ov_hint, "--ort-threads", str(opts.threads),
+                "--pipeline-depth", str(opts.pipeline_depth),
             ], tmp, env)  # fmt: skip
             edge_http = edge.wait_for("HRC_EDGE_HTTP", 120)
             robot = children["robot"] = Child("robot", [
@@ -258,6 +265,7 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
     row = {
         "cameras": cameras,
         "rate": rate,
+        "pipeline_depth": opts.pipeline_depth,
         "models": describe_models(models),
         "backend": models.fusion.backend,
         "vps": round(vps, 2),
@@ -326,6 +334,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--precision", choices=["fp32", "int8"], default="fp32")
     p.add_argument("--ov-hint", choices=["fp32", "bf16"], default="fp32")
     p.add_argument("--threads", type=int, default=2, help="the edge's intra-op threads")
+    p.add_argument("--pipeline-depth", default="1",
+                   help="comma list of pipeline depths (0: serial), e.g. 0,1")  # fmt: skip
     p.add_argument("--source", choices=["synthetic", "ntu"], default="synthetic",
                    help="ntu: the NTU clip is one of the cameras")  # fmt: skip
     p.add_argument("--recording", type=Path, help="a twin recording (MCAP) instead")
@@ -346,8 +356,15 @@ def main(argv: list[str]) -> int:
     args = _parser().parse_args(argv)
     cameras = [int(c) for c in args.cameras.split(",") if c.strip()]
     rates = [r.strip() for r in args.rate.split(",") if r.strip()]
+    try:
+        depths = [int(d) for d in args.pipeline_depth.split(",") if d.strip()]
+    except ValueError:
+        depths = []
     if not cameras or min(cameras) < 1 or set(rates) - {"30", "max"} or not rates:
         print("hrc bench e2e: --cameras must be >= 1, --rate 30 and/or max", file=sys.stderr)
+        return 2
+    if not depths or min(depths) < 0:
+        print("hrc bench e2e: --pipeline-depth must be integers >= 0", file=sys.stderr)
         return 2
     opts = Options(models=args.models, backend=args.backend, precision=args.precision,
                    ov_hint=args.ov_hint, threads=args.threads, duration=args.duration,
@@ -360,9 +377,11 @@ def main(argv: list[str]) -> int:
         runs, details = [], []
         for k in cameras:
             for rate in rates:
-                row, detail = run_once(opts, models, k, rate)
-                runs.append(row)
-                details.append(detail)
+                for depth in depths:  # side by side, so a comparison sees the same load
+                    opts.pipeline_depth = depth
+                    row, detail = run_once(opts, models, k, rate)
+                    runs.append(row)
+                    details.append(detail)
                 if not args.json:
                     print(table([row], [detail]).splitlines()[-1], file=sys.stderr, flush=True)
     except EdgeError as exc:

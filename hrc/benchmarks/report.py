@@ -24,19 +24,21 @@ def budget(cpu: dict[str, float], timers: dict[str, float], videos: int,
         edge_contact=t.get("inference:contact"),
         edge_tick_other=t.get("tick", 0.0) - t.get("preprocess", 0.0) - models,
         edge_uplink_post=t.get("uplink_post"),
+        edge_prepare_blocked=t.get("pipeline_blocked"),
     )
     return {k: None if v is None else round(v, 2) for k, v in per.items()}
 
 
 def table(runs: list[dict], details: list[dict]) -> str:
-    head = (f"{'cams':>4} {'rate':>4} {'vps':>7} {'model':>7} {'ratio':>6} {'p50 ms':>7} "
-            f"{'p99 ms':>7} {'react99':>7} {'reactmx':>7} {'edge%':>6} {'cloud%':>6} "
+    head = (f"{'cams':>4} {'rate':>4} {'pipe':>4} {'vps':>7} {'model':>7} {'ratio':>6} "
+            f"{'p50 ms':>7} {'p99 ms':>7} {'react99':>7} {'reactmx':>7} {'edge%':>6} {'cloud%':>6} "
             f"{'src%':>5} {'rss MB':>7}  drops")  # fmt: skip
     lines = [head, "-" * len(head)]
     for r, d in zip(runs, details, strict=True):
         drops = " ".join(f"{k}={v}" for k, v in r["drops"].items()) or "none"
         lines.append(
-            f"{r['cameras']:>4} {r['rate']:>4} {r['vps']:>7.2f} {r['model_only_vps']:>7.2f} "
+            f"{r['cameras']:>4} {r['rate']:>4} {r.get('pipeline_depth', 1):>4} "
+            f"{r['vps']:>7.2f} {r['model_only_vps']:>7.2f} "
             f"{r['ratio']:>6.2f} {r['latency_ms']['p50']:>7.0f} {r['latency_ms']['p99']:>7.0f} "
             f"{d['reaction_ms']['p99']:>7.0f} {d['reaction_ms']['max']:>7.0f} "
             f"{r['cpu']['edge']:>6.0f} {r['cpu']['cloud']:>6.0f} {r['cpu']['sources']:>5.0f} "

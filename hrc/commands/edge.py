@@ -75,6 +75,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--stride", type=int, help="frames between ticks per camera (default N of the model)"
     )
     p.add_argument("--ort-threads", type=int, help="intra-op threads of the backend")
+    p.add_argument(
+        "--pipeline-depth",
+        type=int,
+        help="prepared ticks that may wait for the models (default 1; 0: one serial worker)",
+    )
     p.add_argument("--log-level", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     p.set_defaults(func=_run)
 
@@ -83,7 +88,8 @@ _FLAGS = (
     "models", "precision", "backend", "ov_hint", "cloud_url", "cloud_token", "zenoh_listen",
     "zenoh_connect", "zenoh_config", "zenoh_mode", "spool", "http_host", "http_port", "live",
     "live_allow_remote", "edge_id",
-    "cells", "frames", "skeleton_frames", "stride", "ort_threads", "log_level",
+    "cells", "frames", "skeleton_frames", "stride", "ort_threads", "pipeline_depth",
+    "log_level",
 )  # fmt: skip
 
 

@@ -32,24 +32,27 @@ def _die(*_args, **_kwargs):
 
 
 # Each thread's loop calls one of these every pass; raising SystemExit there ends the thread.
+# (name, pipeline depth): the serial ``worker`` is there at depth 0 only, the two stages at 1.
 LOOPS = {
-    "worker": (Ingest, "wait_due"),
-    "contact": (ContactMonitor, "expire"),
-    "uplink": (Uplink, "_drain_to_spool"),
+    ("worker", 0): (Ingest, "wait_due"),
+    ("prepare", 1): (Ingest, "wait_due"),
+    ("inference", 1): (EdgeRuntime, "_next_batch"),
+    ("contact", 1): (ContactMonitor, "expire"),
+    ("uplink", 1): (Uplink, "_drain_to_spool"),
 }
 
 
 pytestmark = pytest.mark.filterwarnings("ignore::pytest.PytestUnhandledThreadExceptionWarning")
 
 
-@pytest.mark.parametrize("name", sorted(LOOPS))
+@pytest.mark.parametrize(("name", "depth"), sorted(LOOPS))
 def test_a_dead_critical_thread_fails_readiness_and_health_by_name_and_ends_the_run(
-    name, tmp_path, cloud, monkeypatch
+    name, depth, tmp_path, cloud, monkeypatch
 ):
-    e = Edge(tmp_path, cloud)
+    e = Edge(tmp_path, cloud, pipeline_depth=depth)
     try:
         assert e.get("/healthz")[0] == 200
-        cls, method = LOOPS[name]
+        cls, method = LOOPS[name, depth]
         monkeypatch.setattr(cls, method, _die)
         wait_until(lambda: e.get("/readyz")[0] == 503, what=f"/readyz failing on {name}")
         checks = json.loads(e.get("/readyz")[1])["checks"]
@@ -82,7 +85,7 @@ def test_hrc_edge_exits_non_zero_when_a_critical_thread_dies(tmp_path, cloud, mo
         ]
     )  # fmt: skip
     assert code == 3
-    assert "hrc edge: failed: worker: dead" in capsys.readouterr().err
+    assert "hrc edge: failed: prepare: dead" in capsys.readouterr().err
 
 
 def test_zenoh_is_ready_only_while_connected_to_the_configured_router(tmp_path, cloud):
