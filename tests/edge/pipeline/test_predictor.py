@@ -266,3 +266,29 @@ def test_expected_telemetry_that_is_missing_makes_the_prediction_say_contact_unk
     assert out.contact is None
     assert out.contact_unknown == ContactUnknown.MISSING
     assert out.contact_threshold is None
+
+
+def test_prepare_and_infer_on_two_threads_give_what_run_gives(models):
+    """The runtime's two stages: ``prepare`` on one thread, ``infer`` on another, a batch in
+    between; the predictions are the serial ``run``'s, field for field (ids but the nonce)."""
+    import threading
+
+    def takes():  # fresh entries per predictor: decoded pixels live on the entries
+        return [
+            [request("a", 60, tick=t), request("b", 30, tick=t), request("c", 15, bodies=False)]
+            for t in range(3)
+        ]
+
+    serial = [predictor(models).run(take) for take in takes()]
+    staged = predictor(models)
+    batches = []
+    worker = threading.Thread(target=lambda: batches.extend(staged.prepare(t) for t in takes()))
+    worker.start()
+    worker.join()
+    assert all(b.prepare_s > 0 for b in batches)
+    assert [b.cameras for b in batches] == [["a", "b", "c"]] * 3
+    piped = [staged.infer(b) for b in batches]
+    assert [[p.model_dump() for p in take] for take in piped] == [
+        [p.model_dump() for p in take] for take in serial
+    ]
+    assert piped[0][2].action is None and piped[0][0].action is not None
