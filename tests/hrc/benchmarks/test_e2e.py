@@ -8,8 +8,8 @@ import pytest
 
 from hrc.benchmarks.e2e import main
 
-RUN_KEYS = {"cameras", "rate", "models", "backend", "vps", "model_only_vps", "ratio",
-            "latency_ms", "cpu", "rss_mb", "drops"}  # fmt: skip
+RUN_KEYS = {"cameras", "rate", "pipeline_depth", "models", "backend", "vps", "model_only_vps",
+            "ratio", "latency_ms", "cpu", "rss_mb", "drops"}  # fmt: skip
 
 
 @pytest.mark.timeout(300)
@@ -17,10 +17,13 @@ def test_e2e_json_has_the_issue_shape_and_videos_reach_the_cloud(
     exported_models, capsys: pytest.CaptureFixture[str]
 ) -> None:
     argv = ["--models", str(exported_models["tiny"]), "--cameras", "1", "--rate", "30",
-            "--duration", "4", "--warmup", "5", "--model-repeat", "3", "--json"]  # fmt: skip
+            "--duration", "4", "--warmup", "5", "--model-repeat", "3", "--json",
+            "--pipeline-depth", "0,1"]  # fmt: skip
     assert main(argv) == 0
     report = json.loads(capsys.readouterr().out)
-    (run,) = report["runs"]
+    serial, run = report["runs"]  # one run per depth, in the order given
+    assert [serial["pipeline_depth"], run["pipeline_depth"]] == [0, 1]
+    assert serial["vps"] > 0
     assert set(run) == RUN_KEYS
     assert run["cameras"] == 1 and run["rate"] == "30"
     assert run["vps"] > 0 and run["model_only_vps"] > 0
@@ -30,6 +33,6 @@ def test_e2e_json_has_the_issue_shape_and_videos_reach_the_cloud(
     assert {"edge", "cloud", "robot", "sources"} <= set(run["cpu"])
     assert run["cpu"]["edge"] > 0 and run["rss_mb"] > 0
     assert all(isinstance(v, int) and v > 0 for v in run["drops"].values())
-    (detail,) = report["detail"]
+    _, detail = report["detail"]
     assert detail["capture_to_robot_ms"]["n"] > 0
     assert detail["reaction_ms"]["max"] >= detail["reaction_ms"]["p99"] > 0
