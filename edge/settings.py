@@ -39,6 +39,11 @@ class EdgeSettings(BaseSettings):
 
     # --- models and cloud -------------------------------------------------------------------
     models: Path = Field(description="Model directory: fusion/safety/contact .onnx + .json.")
+    allow_untrained: bool = Field(
+        default=False,
+        description="Run models whose manifests say training: null (random weights: their "
+        "labels mean nothing). Off: such a directory is refused. For tests and smoke runs.",
+    )
     cloud_url: str = Field(description="Base URL of the decision service, e.g. http://host:8000")
     cloud_token: SecretStr = Field(description="Bearer token with role edge (or admin).")
     cloud_token_file: Path | None = Field(

@@ -154,6 +154,7 @@ class ModelSet:
         precision: str = "fp32",
         backend: str = "onnxruntime",
         ov_hint: str = "fp32",
+        require_trained: bool = False,
     ) -> ModelSet:
         """Load and check all three models on ``backend`` (``onnxruntime`` or ``openvino``
         with precision hint ``ov_hint``). The model-shaped parameters come from the
@@ -161,7 +162,9 @@ class ModelSet:
         are optional overrides that must agree (``ConfigError`` in one line otherwise).
         ``ManifestError``/``ConfigError``/``ModelError`` say which file is wrong and how.
         The manifests are checked before any backend is touched, so both backends refuse
-        the same directories with the same errors."""
+        the same directories with the same errors. ``require_trained`` (the edge process,
+        unless ``--allow-untrained``) refuses manifests with ``training: null``: random
+        weights would put confident-looking labels on the wire."""
         directory = Path(directory)
         if not directory.is_dir():
             raise ConfigError(f"model directory {directory} does not exist")
@@ -180,6 +183,13 @@ class ModelSet:
                 raise ManifestError(
                     f"{path}: precision is {manifests[name].precision}, expected {precision}"
                 )
+        untrained = [n for n, m in manifests.items() if not m.trained]
+        if require_trained and untrained:
+            raise ConfigError(
+                f"model directory {directory}: {', '.join(untrained)} untrained (manifest "
+                "training: null, random weights); use trained models (hrc train, the "
+                "repository's models/) or pass --allow-untrained (tests and smoke runs only)"
+            )
         shapes = ModelShapes.of(manifests)
         check_overrides(
             shapes,

@@ -62,6 +62,7 @@ class EdgeRuntime:
             precision=s.precision,
             backend=s.backend,
             ov_hint=s.ov_hint,
+            require_trained=not s.allow_untrained,
         )
         self.metrics.describe_models(self.models)
         shapes = self.models.shapes

@@ -25,6 +25,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--precision", choices=["fp32", "int8"], help="which exported files to load")
     p.add_argument(
+        "--allow-untrained",
+        action="store_true",
+        default=None,
+        help="run models whose manifests say training: null (tests and smoke runs only; "
+        "refused otherwise)",
+    )
+    p.add_argument(
         "--backend",
         choices=["onnxruntime", "openvino"],
         help="inference backend (default onnxruntime; openvino needs the openvino extra)",
@@ -80,9 +87,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 _FLAGS = (
-    "models", "precision", "backend", "ov_hint", "cloud_url", "cloud_token", "zenoh_listen",
-    "zenoh_connect", "zenoh_config", "zenoh_mode", "spool", "http_host", "http_port", "live",
-    "live_allow_remote", "edge_id",
+    "models", "precision", "allow_untrained", "backend", "ov_hint", "cloud_url", "cloud_token",
+    "zenoh_listen", "zenoh_connect", "zenoh_config", "zenoh_mode", "spool", "http_host",
+    "http_port", "live", "live_allow_remote", "edge_id",
     "cells", "frames", "skeleton_frames", "stride", "ort_threads", "log_level",
 )  # fmt: skip
 

@@ -111,6 +111,7 @@ class Edge:
             *HRC, "edge", "--models", str(models), "--cloud-url", cloud.url,
             "--zenoh-listen", self.endpoint, "--spool", str(spool or directory / "spool"),
             "--http-port", "0", "--edge-id", "it-edge", "--cell", CELL, "--stride", "15",
+            "--allow-untrained",  # the tests' models are exported untrained
         ]  # fmt: skip
         env = clean_env(
             HRC_CLOUD_TOKEN=cloud.token, HRC_UPLINK_BACKOFF_MAX_S="0.5", HRC_ORT_THREADS="1"

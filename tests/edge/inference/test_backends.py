@@ -280,6 +280,7 @@ def test_hrc_edge_backend_flags_reach_the_models_and_refuse_in_one_line(tmp_path
     )
     args = ["--models", str(write_model_dir(tmp_path / "models")), "--cloud-url", "http://c:9"]
     args += ["--spool", str(tmp_path / "spool"), "--http-port", "0", "--frames", "15"]
+    args.append("--allow-untrained")
     env = {"HRC_CLOUD_TOKEN": "t", "PYTHONPATH": str(tmp_path / "shadow")}
     result = run_edge(*args, "--backend", "openvino", "--ov-hint", "bf16", env=env)
     assert result.returncode == 1

@@ -132,3 +132,15 @@ def test_a_missing_model_or_directory_is_a_config_error(tmp_path):
     (tmp_path / "contact.json").unlink()
     with pytest.raises(ConfigError, match=r"no contact\.json"):
         ModelSet.load(tmp_path, **SETTINGS)
+
+
+def test_a_directory_with_untrained_models_is_refused_when_trained_ones_are_required(tmp_path):
+    directory = write_model_dir(tmp_path)
+    with pytest.raises(ConfigError, match=r"fusion, safety untrained .* --allow-untrained"):
+        ModelSet.load(directory, require_trained=True, **SETTINGS)
+    for name in ("fusion", "safety"):
+        _edit(
+            directory / f"{name}.json",
+            lambda m: m.update(training={"data": "a test's record", "epochs": 1}),
+        )
+    assert ModelSet.load(directory, require_trained=True, **SETTINGS).untrained == []

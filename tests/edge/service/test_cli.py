@@ -42,6 +42,7 @@ def test_hrc_edge_starts_on_an_exported_directory_without_frame_flags(
         sys.executable, "-m", "hrc", "edge", "--models", str(exported_models[variant]),
         "--cloud-url", "http://127.0.0.1:9", "--spool", str(tmp_path / "spool"),
         "--http-port", "0", "--zenoh-listen", f"tcp/127.0.0.1:{_free_port()}",
+        "--allow-untrained",
     ]  # fmt: skip
     edge = Child(f"edge-{variant}", argv, tmp_path, env)
     try:
@@ -56,7 +57,7 @@ def test_a_mismatching_frame_flag_is_refused_in_one_line(tmp_path):
     models = write_model_dir(tmp_path / "models", frames=4, skeleton_frames=12)
     result = run_edge(
         "--models", str(models), "--cloud-url", "http://127.0.0.1:9", "--spool",
-        str(tmp_path / "spool"), "--http-port", "0", "--frames", "15",
+        str(tmp_path / "spool"), "--http-port", "0", "--frames", "15", "--allow-untrained",
         env={"HRC_CLOUD_TOKEN": "t", "HRC_SKELETON_FRAMES": "12"},
     )  # fmt: skip
     assert result.returncode == 1
@@ -74,7 +75,7 @@ def test_a_model_that_contradicts_its_own_manifest_exits_1_naming_the_mismatch(t
     (models / "contact.json").write_text(json.dumps(manifest))
     result = run_edge(
         "--models", str(models), "--cloud-url", "http://127.0.0.1:9", "--spool",
-        str(tmp_path / "spool"), "--http-port", "0",
+        str(tmp_path / "spool"), "--http-port", "0", "--allow-untrained",
         env={"HRC_CLOUD_TOKEN": "t"},
     )  # fmt: skip
     assert result.returncode == 1
@@ -100,3 +101,17 @@ def test_settings_come_from_the_environment_too(tmp_path):
     )
     assert result.returncode == 1
     assert "model directory" in result.stderr and "does not exist" in result.stderr
+
+
+def test_untrained_models_are_refused_in_one_line_without_allow_untrained(tmp_path):
+    models = write_model_dir(tmp_path / "models")
+    result = run_edge(
+        "--models", str(models), "--cloud-url", "http://127.0.0.1:9", "--spool",
+        str(tmp_path / "spool"), "--http-port", "0", env={"HRC_CLOUD_TOKEN": "t"},
+    )  # fmt: skip
+    assert result.returncode == 1
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert lines[0].startswith("hrc edge: ConfigError: model directory ")
+    assert "fusion, safety untrained (manifest training: null" in lines[0]
+    assert "--allow-untrained" in lines[0]

@@ -66,7 +66,8 @@ class LiveCell:
             "edge",
             [*HRC, "edge", "--models", str(models), "--cloud-url", self.cloud.url,
              "--zenoh-listen", endpoint, "--spool", str(directory / "spool"),
-             "--http-port", "0", "--edge-id", "live-edge", "--cell", CELL, "--live"],
+             "--http-port", "0", "--edge-id", "live-edge", "--cell", CELL, "--live",
+             "--allow-untrained"],
             directory,
             clean_env(HRC_CLOUD_TOKEN=self.cloud.token, HRC_ORT_THREADS="1"),
         )  # fmt: skip

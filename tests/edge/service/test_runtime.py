@@ -149,6 +149,7 @@ def test_a_model_directory_that_does_not_match_refuses_to_start(tmp_path, cloud)
         spool=tmp_path / "s",
         http_port=0,
         contact_window=200,
+        allow_untrained=True,
     )
     with pytest.raises(ConfigError, match=r"contact_window 200 .* manifest says window 100"):
         EdgeRuntime(settings)
@@ -163,7 +164,12 @@ def test_a_model_directory_that_does_not_match_refuses_to_start(tmp_path, cloud)
         )
     )
     settings = EdgeSettings(
-        models=models, cloud_url=cloud.url, cloud_token="t", spool=tmp_path / "s", http_port=0
+        models=models,
+        cloud_url=cloud.url,
+        cloud_token="t",
+        spool=tmp_path / "s",
+        http_port=0,
+        allow_untrained=True,
     )
     with pytest.raises(ManifestError, match="contact/test: architecture version is 7"):
         EdgeRuntime(settings)
@@ -172,7 +178,12 @@ def test_a_model_directory_that_does_not_match_refuses_to_start(tmp_path, cloud)
 def test_the_tick_stride_and_histories_default_to_the_models_own_sizes(tmp_path, cloud):
     models = write_model_dir(tmp_path / "models", frames=4, skeleton_frames=12, window=100)
     settings = EdgeSettings(
-        models=models, cloud_url=cloud.url, cloud_token="t", spool=tmp_path / "s", http_port=0
+        models=models,
+        cloud_url=cloud.url,
+        cloud_token="t",
+        spool=tmp_path / "s",
+        http_port=0,
+        allow_untrained=True,
     )
     runtime = EdgeRuntime(settings)
     try:

@@ -39,6 +39,7 @@ class Edge:
             http_port=0,
             uplink_backoff_base_s=0.02,
             uplink_backoff_max_s=0.2,
+            allow_untrained=overrides.pop("allow_untrained", True),  # test models are random
             **overrides,
         )
         self.runtime = EdgeRuntime(self.settings)
