@@ -53,6 +53,18 @@ class EdgeMetrics:
             ["camera", "stream"],
             registry=r,
         )
+        self.history_resets = Counter(
+            p + "history_resets",
+            "Camera histories cleared because of a gap or a step back in frame times.",
+            ["camera"],
+            registry=r,
+        )
+        self.camera_frame_age = Gauge(
+            p + "camera_frame_age_seconds",
+            "Seconds since the camera's newest frame arrived (cameras with a slot).",
+            ["cell", "camera"],
+            registry=r,
+        )
         self.images_decoded = Counter(
             p + "images_decoded", "Camera images decoded (JPEG/PNG/raw).", ["camera"], registry=r
         )
@@ -66,6 +78,12 @@ class EdgeMetrics:
             p + "telemetry_dropped",
             "Telemetry messages refused, by reason.",
             ["reason"],
+            registry=r,
+        )
+        self.telemetry_resyncs = Counter(
+            p + "telemetry_resyncs",
+            "Robot telemetry buffers restarted after the robot's clock stepped back.",
+            ["robot"],
             registry=r,
         )
         # --- ticks and models --------------------------------------------------------------
@@ -147,6 +165,17 @@ class EdgeMetrics:
         self.spool_dropped = Counter(
             p + "spool_dropped",
             "Predictions dropped from the full disk spool (oldest first).",
+            registry=r,
+        )
+        self.spool_errors = Counter(
+            p + "spool_errors",
+            "SQLite errors of the disk spool, by kind (disk_full, io, corrupt, locked, ...).",
+            ["kind"],
+            registry=r,
+        )
+        self.spool_recovered = Counter(
+            p + "spool_recovered",
+            "Unusable spool files moved aside at start (a new spool was opened).",
             registry=r,
         )
         self.parked = Counter(

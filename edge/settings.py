@@ -101,6 +101,21 @@ class EdgeSettings(BaseSettings):
         default=None, ge=1, le=6, description="M: bodies per skeleton input (manifest's)."
     )
 
+    history_max_bytes: int = Field(
+        default=256 * 1024 * 1024, ge=1024, description="Encoded image bytes kept per camera."
+    )
+    frame_max_skew_s: float = Field(
+        default=5.0, gt=0, description="Frames timed farther than this from the edge are dropped."
+    )
+    camera_gap_s: float = Field(
+        default=2.0, gt=0, description="A gap in frame times this long resets the history."
+    )
+    camera_expire_s: float = Field(
+        default=60.0, gt=0, description="A camera silent this long loses its slot."
+    )
+    camera_stale_s: float = Field(
+        default=2.0, gt=0, description="/readyz fails while a camera's newest frame is older."
+    )
     max_cameras: int = Field(default=32, ge=1, le=1024, description="Cameras tracked at most.")
 
     # --- contact (P2 2.3, 2.4.2) ------------------------------------------------------------
@@ -116,7 +131,20 @@ class EdgeSettings(BaseSettings):
         description="P2 eq. (1) epsilon per joint, Nm (7 values).",
     )
     contact_max_age_s: float = Field(
-        default=1.0, gt=0, description="A contact result older than this is not reported."
+        default=1.0,
+        gt=0,
+        description="Telemetry or a contact result older than this makes contact unknown.",
+    )
+    robots: Annotated[list[str], NoDecode] = Field(
+        default_factory=list,
+        description="Robots whose telemetry is expected from the start, as cell/robot: their "
+        "cell's contact is unknown (missing) until they are heard.",
+    )
+    telemetry_resync_step_s: float = Field(
+        default=1.0, gt=0, description="A robot clock step back this large restarts its buffer."
+    )
+    robot_expire_s: float = Field(
+        default=60.0, gt=0, description="A robot silent this long loses its buffer slot."
     )
 
     decode_reduce: Literal[1, 2, 4, 8] | None = Field(
@@ -152,6 +180,9 @@ class EdgeSettings(BaseSettings):
     uplink_batch: int = Field(default=200, ge=1, le=1000, description="Predictions per POST.")
     uplink_linger_ms: float = Field(default=20.0, ge=0, le=60_000)
     uplink_timeout_s: float = Field(default=5.0, gt=0, le=600)
+    uplink_live_s: float = Field(
+        default=2.0, gt=0, le=3600, description="Predictions this young go before the backlog."
+    )
     uplink_backoff_base_s: float = Field(default=0.2, gt=0, le=60)
     uplink_backoff_max_s: float = Field(default=5.0, gt=0, le=600)
     spool_max_items: int = Field(default=200_000, ge=1)
@@ -159,6 +190,9 @@ class EdgeSettings(BaseSettings):
     parked_max_items: int = Field(default=10_000, ge=1)
     ready_max_spool: int = Field(
         default=10_000, ge=1, description="/readyz fails while more items than this wait."
+    )
+    stall_after_s: float = Field(
+        default=30.0, gt=0, description="/healthz fails when a thread has not looped this long."
     )
     log_level: Literal["DEBUG", "INFO", "WARNING", "ERROR"] = "INFO"
 
@@ -176,7 +210,9 @@ class EdgeSettings(BaseSettings):
             raise ValueError(f"cloud_token_file {path}: cannot read it ({exc})") from exc
         return {**data, "cloud_token": token}
 
-    @field_validator("zenoh_listen", "zenoh_connect", "cells", "contact_thresholds", mode="before")
+    @field_validator(
+        "zenoh_listen", "zenoh_connect", "cells", "contact_thresholds", "robots", mode="before"
+    )
     @classmethod
     def _lists(cls, value: Any) -> Any:
         return split_comma_list(value)
@@ -196,6 +232,15 @@ class EdgeSettings(BaseSettings):
         for cell in value:
             if cell != "*" and not _ID.match(cell):
                 raise ValueError(f"got cell {cell!r}, expected '*' or [A-Za-z0-9_.-]{{1,64}}")
+        return value
+
+    @field_validator("robots")
+    @classmethod
+    def _robots(cls, value: list[str]) -> list[str]:
+        for name in value:
+            cell, _, robot = name.partition("/")
+            if not (_ID.match(cell) and _ID.match(robot)):
+                raise ValueError(f"got robot {name!r}, expected cell/robot ids")
         return value
 
     @field_validator("contact_thresholds")

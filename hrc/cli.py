@@ -15,19 +15,9 @@ from collections.abc import Sequence
 from shared.errors import HrcError
 
 COMMANDS = (
-    "demo",
-    "cloud",
-    "edge",
-    "sim",
-    "twin",
-    "export",
-    "train",
-    "study",
-    "eval",
-    "bench",
-    "calibrate",
-    "tokens",
-)
+    "demo", "cloud", "edge", "sim", "twin", "export", "train", "study", "eval", "bench",
+    "calibrate", "tokens", "faults",
+)  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -21,6 +21,7 @@ Torch-free.
 from __future__ import annotations
 
 import logging
+import math
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -98,6 +99,9 @@ class _Pass:
             rgb_history=history_needed(f.frames),
             skeleton_history=history_needed(f.skeleton_frames),
             stride=stride or f.frames,
+            # Offline: a recording's frame times are from its own day, not the edge's clock,
+            # so the live camera-clock check does not apply (gaps still reset histories).
+            max_skew_s=math.inf,
         )
         self.builder = InputBuilder(shapes, self.metrics)
         self.window = shapes.contact.window

@@ -6,8 +6,11 @@ Every network is trained on its logits (``LogitsView``: fusion's first output, t
 (``torch.autocast("cpu", dtype=torch.bfloat16)``) is used where it pays: measured on the
 2-core Sapphire Rapids box (DESIGN.md section 12) fusion ``edge`` 32 -> 40 clips/s and
 safety ``edge`` 9 -> 30 clips/s (AMX); the contact CNN takes 8 ms per batch in fp32 and
-stays fp32. ``auto`` picks bf16 for fusion and safety when the CPU has AMX or AVX-512 bf16
-instructions, fp32 otherwise.
+stays fp32. ``auto`` picks bf16 for fusion when the CPU has AMX or AVX-512 bf16 instructions,
+fp32 otherwise. Safety stays fp32 under ``auto``: on an AMX Xeon (torch 2.13's oneDNN) the bf16
+backward of its first Conv3d (3 channels in, 7x7 kernel) gives a NaN weight gradient at the
+first step, so training diverged (tests/edge/train/test_trainer.py found it); ``--precision
+bf16`` still forces it.
 """
 
 from __future__ import annotations
@@ -68,7 +71,7 @@ def pick_precision(requested: str, model: str) -> str:
         raise ConfigError(f"precision {requested!r}: expected one of {PRECISIONS}")
     if requested != "auto":
         return requested
-    return "bf16" if model in ("fusion", "safety") and _cpu_has_bf16() else "fp32"
+    return "bf16" if model == "fusion" and _cpu_has_bf16() else "fp32"
 
 
 def autocast(precision: str) -> contextlib.AbstractContextManager:

@@ -12,10 +12,13 @@ import importlib
 TARGETS = {
     "cloud": "cloud.bench",
     "dashboard": "cloud.dashboard.bench",
+    "e2e": "hrc.benchmarks.e2e",
     "edge": "edge.benchmarks.runtime",
+    "fleet": "cloud.bench_fleet",
     "live": "edge.benchmarks.live",
     "models": "edge.train.bench",
     "preprocess": "edge.benchmarks.preprocess",
+    "replicas": "cloud.replicas_bench",
     "twin": "edge.twin.bench",
 }
 

@@ -98,6 +98,7 @@ def _run(args: argparse.Namespace) -> int:
     import logging
     import os
     import signal
+    import sys
     import threading
 
     from pydantic import ValidationError
@@ -144,8 +145,11 @@ def _run(args: argparse.Namespace) -> int:
         print(f"HRC_EDGE_HTTP={health}", flush=True)
         if runtime.live_url is not None:
             print(f"HRC_EDGE_LIVE={runtime.live_url}", flush=True)
-        stop.wait()
+        failure = runtime.wait(stop)
     finally:
         runtime.stop()
+    if failure is not None:  # a critical thread died: exit non-zero so it is restarted
+        print(f"hrc edge: failed: {failure}", file=sys.stderr, flush=True)
+        return 3
     print(f"hrc edge: stopped; {runtime.spool.depth} predictions kept in the spool", flush=True)
     return 0

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -57,6 +59,7 @@ def test_fusion_and_safety_samples_equal_the_predictors_inputs_on_the_same_messa
         rgb_history=history_needed(shapes.fusion.frames),
         skeleton_history=history_needed(shapes.fusion.skeleton_frames),
         stride=shapes.fusion.frames,
+        max_skew_s=math.inf,  # the recording's times are not this machine's clock
     )
     predictor = Predictor(models, contact=None, metrics=EdgeMetrics(), edge_id="e", boot=1)
     rgb, skeleton, safety = [], [], []

@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import re
 import sys
+import time
 import urllib.request
 from pathlib import Path
 
@@ -35,11 +36,11 @@ from edge.inference.models import MODEL_NAMES, ModelSet, OnnxModel
 from edge.model_contract import ARCHITECTURE_VERSIONS
 from edge.settings import EdgeSettings
 from shared.wire import JointSamples, encode_frame, encode_joints
-from tests.edge.service.test_runtime import Edge, frames_key
 from tests.edge.support.cloud_stub import CloudStub
 from tests.edge.support.frames import frame
 from tests.edge.support.helpers import wait_until
 from tests.edge.support.onnx_models import write_model, write_model_dir
+from tests.edge.support.runtime import Edge, frames_key
 
 FP32_ATOL = 1e-5
 BF16_ATOL = 2e-3
@@ -340,7 +341,7 @@ def test_the_edge_runtime_runs_on_openvino_end_to_end(
         )
         for tick in range(2):  # a tick every N = 4 frames; each waits for its prediction
             for i in range(4 * tick, 4 * tick + 4):
-                edge.put(frames_key(), encode_frame(frame(i, 1000.0 + i / 30)))
+                edge.put(frames_key(), encode_frame(frame(i, time.time())))
             wait_until(lambda n=tick + 1: len(cloud.received) == n, what=f"prediction {tick}")
         got = cloud.received[0]
         assert got["action"]["label"] in {

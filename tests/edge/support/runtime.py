@@ -5,6 +5,7 @@ tests)."""
 from __future__ import annotations
 
 import socket
+import time
 import urllib.error
 import urllib.request
 
@@ -51,10 +52,11 @@ class Edge:
         self._publishers.put(key, payload)
 
     def tick(self, first_seq: int, camera: str = "cam-1") -> None:
-        """Publish one tick's 15 frames and wait until the edge ran that tick."""
+        """Publish one tick's 15 frames, captured now (the edge drops frames far from its clock),
+        and wait until the edge ran that tick."""
         before = self.metric("hrc_edge_ticks_total", camera=camera)
         for i in range(first_seq, first_seq + 15):
-            self.put(frames_key(camera), encode_frame(frame(i, 1000.0 + i / 30)))
+            self.put(frames_key(camera), encode_frame(frame(i, time.time())))
         wait_until(
             lambda: self.metric("hrc_edge_ticks_total", camera=camera) > before, what="a tick"
         )
