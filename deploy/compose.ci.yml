@@ -19,6 +19,9 @@ services:
       HRC_FRAMES: "4"
       HRC_SKELETON_FRAMES: "12"
       HRC_STRIDE: "15"
+      # Those tiny models are exported untrained (manifest training: null), which the edge
+      # refuses unless told; only this CI overlay says so, never docker-compose.yml.
+      HRC_ALLOW_UNTRAINED: "1"
     volumes:
       - ${HRC_MODELS_DIR:?set HRC_MODELS_DIR}:/models:ro
 

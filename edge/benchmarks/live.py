@@ -217,7 +217,10 @@ def main(argv: list[str]) -> int:
 
     args = _parser().parse_args(argv)
     width, height = (int(v) for v in args.size.lower().split("x"))
-    models = ModelSet.load(args.models, threads=args.threads, contact_threads=1)
+    # Timing only: random weights cost what trained ones do, so untrained models are allowed.
+    models = ModelSet.load(
+        args.models, threads=args.threads, contact_threads=1, require_trained=False
+    )
     result = run_live_bench(
         models, cameras=args.cameras, size=(width, height), ticks=args.ticks,
         rounds=args.rounds, refresh_s=args.refresh,

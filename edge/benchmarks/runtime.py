@@ -259,6 +259,7 @@ def main(argv: list[str]) -> int:
             precision=precision,
             backend=backend,
             ov_hint=hint,
+            require_trained=False,  # timing only: random weights cost what trained ones do
         )
         label = f"{precision} on {models.fusion.backend}"
         result["describe"][label] = models.describe()

@@ -193,6 +193,7 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
                 "--http-port", "0", "--edge-id", "bench-edge", "--stride", str(stride),
                 "--backend", opts.backend, "--precision", opts.precision,
                 "--ov-hint", opts.ov_hint, "--ort-threads", str(opts.threads),
+                "--allow-untrained",  # latency does not depend on the weights' values
             ], tmp, env)  # fmt: skip
             edge_http = edge.wait_for("HRC_EDGE_HTTP", 120)
             robot = children["robot"] = Child("robot", [
@@ -309,10 +310,12 @@ def _keep(tmp: Path, dest: Path) -> None:
 
 
 def describe_models(models) -> str:
-    """E.g. ``fusion tiny, safety tiny, contact tiny (int8)``."""
+    """E.g. ``fusion tiny, safety tiny, contact tiny (int8)``, or ``(fp32, untrained:
+    fusion, safety)`` for random weights (the run is then a latency figure only)."""
     parts = [f"{m.name} {m.manifest.variant}" for m in (models.fusion, models.safety,
                                                          models.contact)]  # fmt: skip
-    return ", ".join(parts) + f" ({models.fusion.manifest.precision})"
+    untrained = f", untrained: {', '.join(models.untrained)}" if models.untrained else ""
+    return ", ".join(parts) + f" ({models.fusion.manifest.precision}{untrained})"
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -356,7 +359,8 @@ def main(argv: list[str]) -> int:
                    cell=args.cell)  # fmt: skip
     try:
         models = ModelSet.load(args.models, threads=args.threads, precision=args.precision,
-                               backend=args.backend, ov_hint=args.ov_hint)  # fmt: skip
+                               backend=args.backend, ov_hint=args.ov_hint,
+                               require_trained=False)  # fmt: skip
         runs, details = [], []
         for k in cameras:
             for rate in rates:

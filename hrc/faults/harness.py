@@ -47,11 +47,12 @@ def hrc(skew_s: float = 0.0) -> list[str]:
 def edge_argv(
     models: Path, cloud_url: str, spool: Path, zenoh: list[str], skew_s: float = 0.0
 ) -> list[str]:
-    """The one place that launches ``hrc edge`` for the suite (flags for untrained models
-    or others go here)."""
+    """The one place that launches ``hrc edge`` for the suite. ``--allow-untrained``: the
+    suite measures fail-safe behaviour, not labels, and runs on the exported untrained
+    models (``hrc faults`` builds them); trained ones run the same."""
     return [
         *hrc(skew_s), "edge", "--models", str(models), "--cloud-url", cloud_url,
-        "--spool", str(spool),
+        "--spool", str(spool), "--allow-untrained",
         "--http-port", "0", "--edge-id", "faults-edge", "--cell", CELL, "--stride", "15",
         *zenoh,
     ]  # fmt: skip

@@ -228,6 +228,17 @@ def test_the_edge_image_bakes_the_repository_models_and_a_models_mount_replaces_
     assert any(re.search(r":/models(:ro)?$", v) for v in ci_edge["volumes"])
 
 
+def test_only_the_ci_overlay_lets_the_edge_run_untrained_models():
+    # CI mounts `hrc export --variant tiny` models (random weights); production must refuse
+    # them, so no production file and not the image may turn the refusal off.
+    assert _compose("compose.ci.yml")["services"]["edge"]["environment"]["HRC_ALLOW_UNTRAINED"]
+    for compose in ("docker-compose.yml", "site-compose.yml"):
+        for name, service in _compose(compose)["services"].items():
+            assert "HRC_ALLOW_UNTRAINED" not in service.get("environment", {}), (compose, name)
+            assert "--allow-untrained" not in str(service.get("command", "")), (compose, name)
+    assert "ALLOW_UNTRAINED" not in _dockerfile("edge.Dockerfile")
+
+
 # --- the lock --------------------------------------------------------------------------------
 
 

@@ -79,6 +79,7 @@ def test_hrc_edge_exits_non_zero_when_a_critical_thread_dies(tmp_path, cloud, mo
             "--zenoh-listen", f"tcp/127.0.0.1:{free_port()}",
             "--spool", str(tmp_path / "spool"),
             "--http-port", "0",
+            "--allow-untrained",  # the test's models are random
         ]
     )  # fmt: skip
     assert code == 3
@@ -94,6 +95,7 @@ def test_zenoh_is_ready_only_while_connected_to_the_configured_router(tmp_path, 
         zenoh_connect=[f"tcp/127.0.0.1:{port}"],
         spool=tmp_path / "spool",
         http_port=0,
+        allow_untrained=True,
     )
     runtime = EdgeRuntime(settings)
     runtime.start()
