@@ -1,8 +1,10 @@
 """``hrc demo``: the whole system on one machine, as real processes, in one command.
 
     hrc cloud --dev            decision service, SQLite under var/demo/
-    hrc edge                   the edge, models from var/demo/models (built on first run);
-                               with --live its live view at /live (docs/live.md)
+    hrc edge                   the edge on the repository's trained models/ when that is a
+                               complete trained set, else on untrained ones in
+                               var/demo/models (built on first run, run with
+                               --allow-untrained); with --live its live view at /live
     hrc sim synthetic          a synthetic cell: two cameras and a robot (200 Hz telemetry)
     hrc sim ntu                the real NTU RGB+D clip (../shared/data/ntu) as a third camera
     robot client (this process) long-polls the cell's instruction and prints each one
@@ -10,8 +12,10 @@
 Every child runs in its own process group with its output in ``var/demo/logs/<name>.log``.
 Ctrl-C (or SIGTERM, or the end of ``--duration``) stops them in reverse order: sources, edge
 (its uplink flushes to the spool), cloud; each gets SIGINT, then SIGTERM, then SIGKILL after
-timeouts. The models are built on first run with ``hrc export`` (torch, the ``train`` extra)
-in a child process; this process never imports torch. Untrained models are said so, loudly.
+timeouts. Trained models from the repository's ``models/`` need no build and no torch;
+without them the untrained models are built on first run with ``hrc export`` (torch, the
+``train`` extra) in a child process (this process never imports torch), and the demo says
+loudly that their labels mean nothing.
 """
 
 from __future__ import annotations
@@ -31,13 +35,16 @@ from typing import TextIO
 
 from edge.errors import ConfigError, EdgeError
 from edge.inference.manifest import load_manifest
+from edge.inference.models import ModelSet
 from edge.processes import Child
 from edge.sources.recordings import NTU_SKELETON, recordings_dir
 from shared.messages import Instruction
 
-__all__ = ["DemoOptions", "format_instruction", "run_demo"]
+__all__ = ["DemoOptions", "choose_models", "format_instruction", "run_demo"]
 
 MODELS = ("fusion", "safety", "contact")
+#: The trained defaults committed with the repository (next to README.md).
+REPO_MODELS = Path(__file__).resolve().parents[1] / "models"
 CELL = "cell-1"
 ROBOT = "panda"
 #: Seconds after which an unchanged instruction is printed again.
@@ -57,6 +64,10 @@ class DemoOptions:
     duration: float | None = None
     ntu: Path | None = field(default_factory=lambda: recordings_dir() / NTU_SKELETON)
     rebuild_models: bool = False
+    #: Run on this directory as it is (trained or not) instead of choosing.
+    models: Path | None = None
+    #: The trained set used when complete (the repository's models/; tests point elsewhere).
+    repo_models: Path = REPO_MODELS
     live: bool = False
     stride: int = 15
     start_timeout: float = 120.0
@@ -74,6 +85,34 @@ def _port(value: int) -> int:
 
 
 # --- models -----------------------------------------------------------------------------------
+def trained_set_problem(directory: Path) -> str | None:
+    """None when ``directory`` holds a complete trained set the edge will start on (all
+    three fp32 models load, every manifest has a training record); else why not."""
+    if not directory.is_dir():
+        return f"{directory} does not exist"
+    try:
+        # Loads the sessions too (1 thread): a set the edge would refuse is not used.
+        ModelSet.load(directory, threads=1, require_trained=True)
+    except EdgeError as exc:
+        return str(exc)
+    return None
+
+
+def choose_models(options: DemoOptions, out: TextIO) -> Path:
+    """``options.models`` if given; else the repository's trained models/ when complete;
+    else the untrained set in ``var/models`` (built when missing, see ``ensure_models``)."""
+    if options.models is not None:
+        print(f"hrc demo: using the models in {options.models} (--models)", file=out)
+        return options.models
+    problem = trained_set_problem(options.repo_models)
+    if problem is None:
+        print(f"hrc demo: using the trained models in {options.repo_models}", file=out)
+        return options.repo_models
+    if options.repo_models.exists():  # there but unusable: say why before falling back
+        print(f"hrc demo: not using {options.repo_models}: {problem}", file=out, flush=True)
+    return ensure_models(options, out)
+
+
 def ensure_models(options: DemoOptions, out: TextIO) -> Path:
     """The demo's model directory; exported with ``hrc export`` when missing or unreadable."""
     directory = options.var / "models"
@@ -171,8 +210,15 @@ def run_demo(options: DemoOptions, out: TextIO | None = None) -> int:
     var = options.var
     logs = var / "logs"
     logs.mkdir(parents=True, exist_ok=True)
-    models = ensure_models(options, out)
+    models = choose_models(options, out)
     described, untrained = model_summary(models)
+    if untrained:
+        _say(
+            out,
+            f"hrc demo: UNTRAINED MODELS in {models}: starting the edge with --allow-untrained "
+            "(production edges refuse them; trained ones: hrc train, or the repository's "
+            "models/)",
+        )
 
     cloud_port = _port(options.cloud_port)
     zenoh_port = _port(options.zenoh_port)
@@ -185,6 +231,7 @@ def run_demo(options: DemoOptions, out: TextIO | None = None) -> int:
             "HRC_DATABASE_URL": f"sqlite:///{(var / 'cloud.db').resolve()}",
             "HRC_CLOUD_TOKEN": token,  # the edge's; the dev token is an admin token
             "HRC_LIVE": "true" if options.live else "false",  # the demo decides, not the shell
+            "HRC_ALLOW_UNTRAINED": "false",  # only the edge's --allow-untrained below, if any
             "PYTHONUNBUFFERED": "1",
         }
     )
@@ -211,6 +258,7 @@ def run_demo(options: DemoOptions, out: TextIO | None = None) -> int:
                 "--zenoh-listen", endpoint, "--spool", str(var / "spool"),
                 "--http-port", str(http_port), "--edge-id", "demo-edge", "--cell", CELL,
                 "--stride", str(options.stride),
+                *(["--allow-untrained"] if untrained else []),
             ],
         )  # fmt: skip
         edge_http = edge.wait_for("HRC_EDGE_HTTP", options.start_timeout)

@@ -13,13 +13,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "demo",
         help="run the whole system locally and print the robot instructions",
-        description="Start hrc cloud --dev (SQLite), hrc edge (models built on first run), "
-        "a synthetic cell (2 cameras + robot) and the NTU RGB+D clip as a third camera; print "
-        "the cell's instructions until Ctrl-C. Port 0 picks a free port.",
+        description="Start hrc cloud --dev (SQLite), hrc edge (on the repository's trained "
+        "models/ when complete, else on untrained models built on first run), a synthetic "
+        "cell (2 cameras + robot) and the NTU RGB+D clip as a third camera; print the cell's "
+        "instructions until Ctrl-C. Port 0 picks a free port.",
     )
     p.add_argument("--var", type=Path, help="state directory (default var/demo)")
-    p.add_argument("--variant", help="fusion and safety model variant (default tiny)")
-    p.add_argument("--contact-variant", help="contact model variant (default tiny)")
+    p.add_argument(
+        "--models",
+        type=Path,
+        help="run on this model directory as it is (default: the repository's models/ if it "
+        "is a complete trained set, else untrained ones built into VAR/models)",
+    )
+    p.add_argument("--variant", help="untrained fusion and safety variant (default tiny)")
+    p.add_argument("--contact-variant", help="untrained contact variant (default tiny)")
     p.add_argument("--rebuild-models", action="store_true", default=None)
     p.add_argument("--cloud-port", type=int, help="default 8080")
     p.add_argument("--zenoh-port", type=int, help="default 7447")

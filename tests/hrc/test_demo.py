@@ -5,10 +5,10 @@ from __future__ import annotations
 
 from datetime import UTC, datetime, timedelta
 
-from hrc.demo import DemoOptions, ensure_models, format_instruction, model_summary
+from hrc.demo import DemoOptions, choose_models, ensure_models, format_instruction, model_summary
 from shared.messages import Basis, CameraState, Command, Instruction, Pose2D
 from shared.vocab import Action, CommandKind, ContactType, Reason, RobotPlan, SafetyLevel
-from tests.edge.support.onnx_models import write_model_dir
+from tests.edge.support.onnx_models import mark_trained, write_model_dir
 
 
 def test_an_instruction_prints_as_one_line_with_its_basis():
@@ -49,3 +49,44 @@ def test_existing_models_are_used_and_untrained_ones_named(tmp_path):
     described, untrained = model_summary(directory)
     assert described == {"fusion": "test", "safety": "test", "contact": "test"}
     assert untrained == ["fusion", "safety"]  # the test contact model says it is trained
+
+
+def _options(tmp_path, **kw) -> DemoOptions:
+    # python=false: a build (hrc export in a child) would fail, so a test that reaches it
+    # fails with "exporting the demo models failed" instead of building silently.
+    return DemoOptions(var=tmp_path / "var", repo_models=tmp_path / "repo", python="false", **kw)
+
+
+def test_a_complete_trained_repository_set_is_used_as_it_is(tmp_path, capsys):
+    repo = mark_trained(write_model_dir(tmp_path / "repo", frames=4, skeleton_frames=12))
+    assert choose_models(_options(tmp_path), out=None) == repo
+    assert f"using the trained models in {repo}" in capsys.readouterr().out
+    assert model_summary(repo)[1] == []  # so the edge starts without --allow-untrained
+    assert not (tmp_path / "var").exists()  # nothing built
+
+
+def test_an_untrained_or_broken_repository_set_falls_back_to_var_models_saying_why(
+    tmp_path, capsys
+):
+    built = write_model_dir(tmp_path / "var" / "models", frames=4, skeleton_frames=12)
+    write_model_dir(tmp_path / "repo", frames=4, skeleton_frames=12)  # training: null
+    assert choose_models(_options(tmp_path), out=None) == built
+    said = capsys.readouterr().out
+    assert f"not using {tmp_path / 'repo'}: " in said
+    assert "fusion, safety untrained" in said
+    mark_trained(tmp_path / "repo")
+    (tmp_path / "repo" / "safety.onnx").unlink()  # incomplete
+    assert choose_models(_options(tmp_path), out=None) == built
+    assert "safety.onnx" in capsys.readouterr().out
+
+
+def test_without_a_repository_set_the_untrained_models_are_built_quietly(tmp_path, capsys):
+    built = write_model_dir(tmp_path / "var" / "models", frames=4, skeleton_frames=12)
+    assert choose_models(_options(tmp_path), out=None) == built
+    assert "not using" not in capsys.readouterr().out
+
+
+def test_an_explicit_model_directory_wins(tmp_path):
+    mark_trained(write_model_dir(tmp_path / "repo", frames=4, skeleton_frames=12))
+    mine = tmp_path / "mine"
+    assert choose_models(_options(tmp_path, models=mine), out=None) == mine

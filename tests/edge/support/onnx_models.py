@@ -180,3 +180,16 @@ def write_model_dir(
         architecture_version=versions.get("contact"),
     )
     return directory
+
+
+def mark_trained(directory: Path, names: tuple[str, ...] = ("fusion", "safety", "contact")) -> Path:
+    """Write a training record into the named manifests of an exported or written directory,
+    so that the edge (which refuses ``training: null`` unless ``--allow-untrained``) takes it
+    as a trained set. The weights stay what they were: only for tests of that refusal."""
+    for name in names:
+        path = directory / f"{name}.json"
+        manifest = Manifest.model_validate_json(path.read_text())
+        if manifest.training is None:
+            manifest = manifest.model_copy(update={"training": TrainingInfo(data="a test's")})
+        path.write_text(manifest.model_dump_json(indent=2))
+    return directory
