@@ -23,6 +23,11 @@ def test_e2e_json_has_the_issue_shape_and_videos_reach_the_cloud(
     (run,) = report["runs"]
     assert set(run) == RUN_KEYS
     assert run["cameras"] == 1 and run["rate"] == "30"
+    # its edge ran the untrained exports (--allow-untrained), and the row says they are
+    assert (
+        run["models"] == "fusion tiny, safety tiny, contact tiny (fp32, untrained: fusion, "
+        "safety, contact)"
+    )
     assert run["vps"] > 0 and run["model_only_vps"] > 0
     assert run["ratio"] == pytest.approx(run["vps"] / run["model_only_vps"], rel=0.01)
     assert set(run["latency_ms"]) == {"p50", "p99"}
