@@ -106,9 +106,11 @@ def run_live_bench(
 
     def tick() -> float:
         nonlocal seq
-        for _ in range(n):  # one stride of new frames per camera, through the real ingest
+        # One stride of new frames per camera, through the real ingest, stamped with this
+        # clock (the ingest drops frames far from it).
+        for _ in range(n):
             for key in keys:
-                frame = Frame(seq, 1e9 + seq / 30, pictures[seq % len(pictures)],
+                frame = Frame(seq, time.time(), pictures[seq % len(pictures)],
                               (bench_body(seq, width, height),))  # fmt: skip
                 ingest.on_frame(key, encode_frame(frame))
             seq += 1
