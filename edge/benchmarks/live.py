@@ -106,9 +106,11 @@ def run_live_bench(
 
     def tick() -> float:
         nonlocal seq
-        for _ in range(n):  # one stride of new frames per camera, through the real ingest
+        # One stride of new frames per camera, through the real ingest, stamped with this
+        # clock (the ingest drops frames far from it).
+        for _ in range(n):
             for key in keys:
-                frame = Frame(seq, 1e9 + seq / 30, pictures[seq % len(pictures)],
+                frame = Frame(seq, time.time(), pictures[seq % len(pictures)],
                               (bench_body(seq, width, height),))  # fmt: skip
                 ingest.on_frame(key, encode_frame(frame))
             seq += 1
@@ -217,7 +219,10 @@ def main(argv: list[str]) -> int:
 
     args = _parser().parse_args(argv)
     width, height = (int(v) for v in args.size.lower().split("x"))
-    models = ModelSet.load(args.models, threads=args.threads, contact_threads=1)
+    # Timing only: random weights cost what trained ones do, so untrained models are allowed.
+    models = ModelSet.load(
+        args.models, threads=args.threads, contact_threads=1, require_trained=False
+    )
     result = run_live_bench(
         models, cameras=args.cameras, size=(width, height), ticks=args.ticks,
         rounds=args.rounds, refresh_s=args.refresh,
