@@ -115,3 +115,30 @@ def test_untrained_models_are_refused_in_one_line_without_allow_untrained(tmp_pa
     assert lines[0].startswith("hrc edge: ConfigError: model directory ")
     assert "fusion, safety untrained (manifest training: null" in lines[0]
     assert "--allow-untrained" in lines[0]
+
+
+def test_the_pipeline_depth_comes_from_the_flag_or_the_environment_and_must_be_at_least_0(
+    tmp_path,
+):
+    models = write_model_dir(tmp_path / "models")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("HRC_")}
+    env |= {"HRC_CLOUD_TOKEN": "t", "PYTHONUNBUFFERED": "1", "HRC_PIPELINE_DEPTH": "0"}
+    argv = [
+        sys.executable, "-m", "hrc", "edge", "--models", str(models),
+        "--cloud-url", "http://127.0.0.1:9", "--spool", str(tmp_path / "spool"),
+        "--http-port", "0", "--zenoh-listen", f"tcp/127.0.0.1:{_free_port()}",
+        "--allow-untrained",
+    ]  # fmt: skip
+    edge = Child("edge-serial", argv, tmp_path, env)
+    try:
+        edge.wait_for("HRC_EDGE_HTTP", 120)
+    finally:
+        assert edge.stop() == 0
+    assert "pipeline depth 0;" in edge.log_path.read_text()
+    result = run_edge(
+        "--models", str(models), "--cloud-url", "http://127.0.0.1:9", "--spool",
+        str(tmp_path / "spool2"), "--http-port", "0", "--allow-untrained",
+        "--pipeline-depth", "-1", env={"HRC_CLOUD_TOKEN": "t"},
+    )  # fmt: skip
+    assert result.returncode == 1
+    assert "invalid edge settings" in result.stderr and "pipeline_depth" in result.stderr
