@@ -149,7 +149,7 @@ def test_a_stalled_inference_stage_fails_health_while_the_waiting_prepare_stage_
         return infer(self, batch)
 
     monkeypatch.setattr(Predictor, "infer", hung)
-    e = Edge(tmp_path, cloud, stall_after_s=0.6, stride=1)
+    e = Edge(tmp_path, cloud, stall_after_s=2.0, stride=1)  # contact, uplink loop at 1 s
     try:
         base = time.time()
         for i in range(20):  # more ticks than the handoff holds: prepare waits on it
