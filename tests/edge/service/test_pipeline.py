@@ -79,7 +79,7 @@ def test_a_full_handoff_blocks_the_prepare_stage_and_nothing_prepared_is_lost(
 
     def slow_infer(self, batch):
         counts["max_waiting"] = max(counts["max_waiting"], e.runtime._handoff.qsize())
-        time.sleep(0.05)  # slower than the 1-frame stride at the rate below
+        time.sleep(0.2)  # far slower than preparing a take, even on a loaded box
         counts["inferred"] += 1
         return infer(self, batch)
 
@@ -91,12 +91,14 @@ def test_a_full_handoff_blocks_the_prepare_stage_and_nothing_prepared_is_lost(
     e = Edge(tmp_path, cloud, stride=1)
     try:
         assert e.runtime._handoff.maxsize == 1
-        for i in range(90):
+        blocked = lambda: e.metric("hrc_edge_pipeline_blocked_seconds_total") > 0  # noqa: E731
+        for i in range(600):  # frames until the prepare stage has waited on a full handoff
             for camera in ("cam-1", "cam-2"):
                 e.put(frames_key(camera), encode_frame(frame(i, time.time())))
-            time.sleep(0.005)
-        wait_until(lambda: e.metric("hrc_edge_pipeline_blocked_seconds_total") > 0,
-                   what="the prepare stage blocked")  # fmt: skip
+            time.sleep(0.01)
+            if blocked() and counts["prepared"] > 3:
+                break
+        assert blocked()
         assert e.metric("hrc_edge_ticks_skipped_total", camera="cam-1") > 0
     finally:
         e.close()  # drains: what was prepared is inferred before the threads end
