@@ -38,7 +38,7 @@ import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field
 from torch import nn
-from torch.utils.data import DataLoader, DistributedSampler, RandomSampler
+from torch.utils.data import DataLoader, DistributedSampler, RandomSampler, WeightedRandomSampler
 
 from edge.datasets.cache import ensure_all
 from edge.datasets.index import DatasetIndex, IndexEntry
@@ -82,6 +82,13 @@ class TrainConfig(BaseModel):
     weight_decay: float = Field(1e-4, ge=0)
     patience: int = Field(5, ge=1)
     split_kind: Literal["cross_subject", "cross_view"] = "cross_subject"
+    #: Class-balanced batches (each sample drawn with weight 1/count of its class, with
+    #: replacement) and an unweighted loss, for heavily skewed labels (safety: ~70 %
+    #: ``observation``), where class-weighted loss alone still collapsed to the majority.
+    balance: bool = False
+    #: The validation figure that picks the epoch (and drives early stopping): accuracy,
+    #: or macro-F1 where a majority-class model would win on accuracy.
+    select: Literal["accuracy", "macro_f1"] = "accuracy"
     #: Only recordings of these scenarios (empty: all); the fusion net's labels come from
     #: production and safety recordings, so daily ones need not be decoded for it.
     scenarios: tuple[str, ...] = ()
@@ -200,6 +207,15 @@ def loader(samples: SampleSet, cfg: TrainConfig, world, *, train: bool, epoch: i
                 samples, num_replicas=world.size, rank=world.rank, seed=cfg.seed, shuffle=True
             )
             sampler.set_epoch(epoch)
+        elif cfg.balance:
+            targets = samples.targets()
+            counts = np.bincount(targets, minlength=len(samples.labels)).astype(np.float64)
+            sampler = WeightedRandomSampler(
+                torch.as_tensor(1.0 / counts[targets], dtype=torch.float64),
+                num_samples=len(targets),
+                replacement=True,
+                generator=torch.Generator().manual_seed(cfg.seed * 1000 + epoch),
+            )
         else:
             sampler = RandomSampler(
                 samples, generator=torch.Generator().manual_seed(cfg.seed * 1000 + epoch)
@@ -268,8 +284,10 @@ def fit(
     trainable = params if params is not None else [p for p in net.parameters() if p.requires_grad]
     optimizer = torch.optim.AdamW(trainable, lr=cfg.lr, weight_decay=cfg.weight_decay)
     scheduler = torch.optim.lr_scheduler.CosineAnnealingLR(optimizer, T_max=cfg.epochs)
+    if cfg.balance and world.distributed:
+        raise ConfigError("--balance is not supported under torchrun yet (DistributedSampler)")
     loss_fn = nn.CrossEntropyLoss(
-        weight=class_weights(data.train.targets(), len(data.train.labels))
+        weight=None if cfg.balance else class_weights(data.train.targets(), len(data.train.labels))
     )
     state_path = out / f"{name}.last.pt"
     history: list[dict[str, Any]] = []
@@ -321,14 +339,15 @@ def fit(
             "precision": precision,
             "world_size": world.size,
         }
+        val_f1 = classification_report(val.labels, val.predicted, data.train.labels)["macro_f1"]
+        row["val_macro_f1"] = round(float(np.nan_to_num(val_f1)), 6)
         history.append(row)
-        better = val.accuracy > best["accuracy"] or (
-            val.accuracy == best["accuracy"] and val.loss < best["loss"]
-        )
+        score = row["val_macro_f1"] if cfg.select == "macro_f1" else val.accuracy
+        better = score > best["accuracy"] or (score == best["accuracy"] and val.loss < best["loss"])
         if better:
             best = {
                 "epoch": epoch,
-                "accuracy": val.accuracy,
+                "accuracy": score,  # the selected figure (accuracy or macro-F1)
                 "loss": val.loss,
                 "stale": 0,
                 "state": {k: v.clone() for k, v in net.state_dict().items()},

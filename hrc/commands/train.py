@@ -27,6 +27,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--lr", type=float, default=1e-3, help="AdamW learning rate (default 1e-3)")
     p.add_argument("--patience", type=int, default=5, help="early stopping (default 5 epochs)")
     p.add_argument(
+        "--balance",
+        action="store_true",
+        help="class-balanced batches and an unweighted loss (skewed labels)",
+    )
+    p.add_argument(
+        "--select",
+        default="accuracy",
+        choices=["accuracy", "macro_f1"],
+        help="validation figure that picks the epoch (default accuracy)",
+    )
+    p.add_argument(
         "--split",
         default="cross_subject",
         choices=["cross_subject", "cross_view"],
@@ -75,6 +86,8 @@ def _run(args: argparse.Namespace) -> int:
             batch=args.batch,
             lr=args.lr,
             patience=args.patience,
+            balance=args.balance,
+            select=args.select,
             split_kind=args.split,
             scenarios=tuple(args.scenarios),
             precision=args.precision,

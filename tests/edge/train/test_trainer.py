@@ -116,3 +116,30 @@ def test_hrc_train_reports_a_missing_dataset_in_one_line(tmp_path, capsys):
     )
     err = capsys.readouterr().err
     assert code == 1 and err.count("\n") == 1 and "cannot read the dataset index" in err
+
+
+def test_balanced_batches_draw_every_class_about_equally_and_macro_f1_picks_the_epoch(
+    dataset, tmp_path
+):
+    from edge.train.distributed import World
+    from edge.train.trainer import loader, prepare
+
+    cfg = _config(dataset, tmp_path, balance=True, select="macro_f1", epochs=2)
+    data = prepare(cfg)
+    targets = data.train.targets()
+    counts = np.bincount(targets)
+    assert counts.max() >= 2 * counts[counts > 0].min()  # skewed: no_contact dominates
+    drawn = np.concatenate(
+        [
+            y.numpy()
+            for epoch in range(3)
+            for _, y in loader(data.train, cfg, World(), train=True, epoch=epoch)
+        ]
+    )
+    share = np.bincount(drawn, minlength=len(counts))[counts > 0] / len(drawn)
+    assert np.all(np.abs(share - 1 / len(share)) < 0.1), share
+    result = train(cfg)
+    rows = result.history
+    assert all(0.0 <= r["val_macro_f1"] <= 1.0 for r in rows)
+    best = max(range(len(rows)), key=lambda i: (rows[i]["val_macro_f1"], -rows[i]["val_loss"]))
+    assert result.best_epoch == best + 1
