@@ -191,6 +191,8 @@ def test_the_build_context_leaves_out_environments_secrets_and_state():
                 source = source.replace("model[s]", "models")
                 assert not _ignored(source, patterns), f"{name} copies {source}, ignored"
     assert not _ignored("models/fusion.onnx", patterns)
+    assert not _ignored("models/fusion.json", patterns)
+    assert _ignored("models/fusion.pt", patterns)  # torch checkpoints stay out of the image
 
 
 # --- slim images -----------------------------------------------------------------------------
