@@ -71,6 +71,9 @@ class TransferConfig(BaseModel):
     seed: int = 0
     batch: int | None = None
     lr: float = 1e-3
+    #: As ``hrc train --precision``; ``fp32`` where bf16 autocast diverges (a tiny-variant
+    #: pre-training hit a NaN loss at step 151 under ``auto``'s bf16 on an AMX box).
+    precision: Literal["auto", "fp32", "bf16"] = "auto"
     threads: int | None = None
     max_steps: int | None = None
     cache_workers: int = 1
@@ -107,6 +110,7 @@ def _train_config(cfg: TransferConfig, data: Path, epochs: int) -> TrainConfig:
         seed=cfg.seed,
         batch=cfg.batch,
         lr=cfg.lr,
+        precision=cfg.precision,
         threads=cfg.threads,
         max_steps=cfg.max_steps,
         cache_workers=cfg.cache_workers,

@@ -28,6 +28,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--mmd-weight", type=float, default=1.0)
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--threads", type=int)
+    t.add_argument("--precision", default="auto", choices=["auto", "fp32", "bf16"])
     t.add_argument("--max-steps", type=int, help="cap on steps per epoch (smoke runs)")
     t.add_argument("--cache-workers", type=int, default=1)
     t.add_argument("--resume", action="store_true")
@@ -68,6 +69,7 @@ def _transfer(args: argparse.Namespace) -> int:
         mmd_weight=args.mmd_weight,
         seed=args.seed,
         threads=args.threads,
+        precision=args.precision,
         max_steps=args.max_steps,
         cache_workers=args.cache_workers,
         resume=args.resume,
