@@ -3,14 +3,15 @@
 
 Every network is trained on its logits (``LogitsView``: fusion's first output, the CNNs'
 ``logits``), so DDP wraps one ``forward`` whatever the network. bf16 autocast on the CPU
-(``torch.autocast("cpu", dtype=torch.bfloat16)``) is used where it pays: measured on the
+(``torch.autocast("cpu", dtype=torch.bfloat16)``) would pay: measured on the
 2-core Sapphire Rapids box (DESIGN.md section 12) fusion ``edge`` 32 -> 40 clips/s and
 safety ``edge`` 9 -> 30 clips/s (AMX); the contact CNN takes 8 ms per batch in fp32 and
-stays fp32. ``auto`` picks bf16 for fusion when the CPU has AMX or AVX-512 bf16 instructions,
-fp32 otherwise. Safety stays fp32 under ``auto``: on an AMX Xeon (torch 2.13's oneDNN) the bf16
-backward of its first Conv3d (3 channels in, 7x7 kernel) gives a NaN weight gradient at the
-first step, so training diverged (tests/edge/train/test_trainer.py found it); ``--precision
-bf16`` still forces it.
+stays fp32. ``auto`` is fp32 for every network; bf16 is opt-in (``--precision bf16``): on
+this box's AMX Xeon (torch 2.13's oneDNN) bf16 backward passes gave NaN gradients: safety's
+first Conv3d at the first step, a tiny fusion pre-training at step 151, a tiny fusion
+fine-tune at step 0 (tests/edge/train found the first and the last), while the shipped
+fusion ``edge`` trained 7 epochs under bf16 without one. A diverging run stops with
+``ConfigError`` at the first non-finite loss either way.
 """
 
 from __future__ import annotations
@@ -20,7 +21,6 @@ import math
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -57,21 +57,13 @@ class LogitsView(nn.Module):
         return self.net.logits(*inputs)
 
 
-def _cpu_has_bf16() -> bool:
-    try:
-        flags = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return False
-    return "amx_bf16" in flags or "avx512_bf16" in flags
-
-
 def pick_precision(requested: str, model: str) -> str:
     """``fp32`` or ``bf16`` for ``model`` (module doc for ``auto``)."""
     if requested not in PRECISIONS:
         raise ConfigError(f"precision {requested!r}: expected one of {PRECISIONS}")
     if requested != "auto":
         return requested
-    return "bf16" if model == "fusion" and _cpu_has_bf16() else "fp32"
+    return "fp32"  # bf16 only when asked for (module doc)
 
 
 def autocast(precision: str) -> contextlib.AbstractContextManager:

@@ -8,6 +8,7 @@ from datetime import UTC, datetime, timedelta
 import pytest
 
 from tests.cloud.conftest import EDGE, new_cell, post, prediction
+from tests.polling import wait_until
 
 
 def test_a_repeated_id_in_the_batch_and_across_batches_is_a_duplicate_and_changes_nothing(
@@ -65,10 +66,16 @@ def test_a_late_prediction_is_stored_but_not_applied(server):
         r = post(c, older).json()
     assert (r["accepted"], r["late"]) == (1, 1)
     assert r["instructions"][0]["basis"]["safety_state"] == "passing"
+    # The late mark is an owed write (docs/cloud.md, "Stops from memory"): stored with the
+    # next batch or after a 50 ms linger, so the audit may show it a moment after the reply.
+    expected = [(older["id"], False), (newer["id"], True)]
     with server.client() as c:
-        audit = c.get(f"/v1/cells/{cell}/predictions").json()["predictions"]
-    assert [(a["prediction"]["id"], a["applied"]) for a in audit] == [
-        (older["id"], False), (newer["id"], True)]  # fmt: skip
+
+        def audit() -> list:
+            rows = c.get(f"/v1/cells/{cell}/predictions").json()["predictions"]
+            return [(a["prediction"]["id"], a["applied"]) for a in rows]
+
+        wait_until(lambda: audit() == expected, timeout=5.0)
 
 
 def test_more_than_1000_predictions_is_413_not_422(server):
