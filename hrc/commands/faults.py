@@ -9,16 +9,18 @@ from pathlib import Path
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from hrc.faults.scenarios import SCENARIOS
+    try:
+        from hrc.faults.scenarios import SCENARIOS
 
+        names: list[str] | None = sorted(SCENARIOS)
+    except ImportError:  # the cloud image has no edge/: the suite cannot run there, hrc must
+        names = None
     p = sub.add_parser("faults", help="run the fault-injection suite and print what it measured")
     p.add_argument("--json", action="store_true", help="one JSON record per line")
     p.add_argument(
         "--quick", action="store_true", help="shorter outages and fewer inputs (make test)"
     )
-    p.add_argument(
-        "--only", action="append", choices=sorted(SCENARIOS), help="run only this scenario"
-    )
+    p.add_argument("--only", action="append", choices=names, help="run only this scenario")
     p.add_argument("--models", type=Path, help="model directory (default: built under --var)")
     p.add_argument("--var", type=Path, default=Path("var/faults"), help="logs and state")
     p.set_defaults(func=_run)

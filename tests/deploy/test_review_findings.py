@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import fnmatch
 import re
+import subprocess
+import sys
 import tomllib
 from pathlib import Path
 
@@ -266,3 +268,23 @@ def test_every_requirement_of_pyproject_is_locked_at_a_version_it_allows():
             assert requirement.specifier.contains(entry["version"], prereleases=True), (
                 f"{group}: {text} but the lock has {entry['version']}"
             )
+
+
+def test_the_cli_starts_without_the_edge_side_as_in_the_cloud_image():
+    # The cloud image carries shared/, cloud/ and hrc/ only: every command must register
+    # without importing edge/ (the stack's cloud died on `hrc.commands.faults` doing so).
+    blocker = (
+        "import sys, importlib.abc\n"
+        "class Block(importlib.abc.MetaPathFinder):\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name.split('.')[0] in {'edge', 'torch', 'onnxruntime', 'cv2', 'zenoh'}:\n"
+        "            raise ImportError(f'blocked: {name}')\n"
+        "sys.meta_path.insert(0, Block())\n"
+        "from hrc.cli import main\n"
+        "sys.exit(main(['cloud', '--help']))\n"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", blocker], capture_output=True, text=True, timeout=60, cwd=ROOT
+    )
+    assert result.returncode == 0, result.stderr
+    assert "--port" in result.stdout
