@@ -17,7 +17,7 @@ commands; the short form::
   so across machines their clocks must agree (NTP) or that row is off by their offset.
 
 Cells are ``{HRC_LOAD_PREFIX}-0 .. -(HRC_LOAD_CELLS - 1)``; edge users take them in turn,
-robots pick one at random. The token needs a role that may post predictions and read
+robots take them in turn too. The token needs a role that may post predictions and read
 instructions (an ``admin`` token, or run edges and robots as two Locust runs with their own
 ``HRC_LOAD_TOKEN``, naming the user class on the command line). Imports nothing of ours, so
 the file runs on any machine with ``pip install locust``.
@@ -43,6 +43,9 @@ PREFIX = os.environ.get("HRC_LOAD_PREFIX", "load")
 WAIT_S = 5
 _HEADERS = {"Authorization": f"Bearer {TOKEN}", "Content-Type": "application/json"}
 _next_cell = itertools.count(random.randrange(CELLS))  # workers start at different cells
+# Robots take cells round robin too, so with at least as many robots as cells every cell is
+# polled (random picks left a run's only posted cell unwatched now and then).
+_next_robot_cell = itertools.count(random.randrange(CELLS))
 
 
 def _prediction(pid: str, cell: str, camera: int, at: str) -> dict:
@@ -97,7 +100,7 @@ class RobotUser(FastHttpUser):
     wait_time = constant(0)
 
     def on_start(self) -> None:
-        self.cell = f"{PREFIX}-{random.randrange(CELLS)}"
+        self.cell = f"{PREFIX}-{next(_next_robot_cell) % CELLS}"
         self.seq: int | None = None
 
     @task
