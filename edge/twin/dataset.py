@@ -98,11 +98,18 @@ class DatasetEntry:
 def plan(
     subjects: list[int], views: list[int], *, held_out: bool = False,
     size: tuple[int, int] = (640, 360), scale: float = 1.0,
+    scenarios: tuple[str, ...] | None = None,
 ) -> list[DatasetEntry]:  # fmt: skip
     """Every recording of the dataset, in a fixed order (``scale`` shortens durations,
-    for tests and timing runs)."""
+    for tests and timing runs; ``scenarios`` keeps only those rows of ``PLAN``, each on the
+    view it has in the whole plan, so a partial set names the same recordings)."""
     if not subjects or not views:
         raise TwinError("dataset: give at least one subject seed and one view")
+    known = [s for s, _, _ in PLAN]
+    if scenarios is not None:
+        unknown = [s for s in scenarios if s not in known]
+        if unknown or not scenarios:
+            raise TwinError(f"scenarios: expected some of {known}, got {list(scenarios)}")
     reserved = [s for s in subjects if s >= HELD_OUT_SEEDS]
     if held_out and len(reserved) != len(subjects):
         raise TwinError(f"held-out: subject seeds must be >= {HELD_OUT_SEEDS}")
@@ -114,6 +121,8 @@ def plan(
     entries = []
     for s_index, seed in enumerate(subjects):
         for p_index, (scenario, seconds, cameras) in enumerate(PLAN):
+            if scenarios is not None and scenario not in scenarios:
+                continue
             view = views[(s_index * len(PLAN) + p_index) % len(views)]
             config = TwinConfig(
                 seed=seed, view=view, scenario=scenario, duration=seconds * scale,
@@ -162,7 +171,8 @@ def write_dataset(
         raise TwinError(f"{out}: cannot create the dataset directory: {exc}") from exc
     i, n = shard
     # Whole subjects per shard (the plan is subject-major), so shards cost about the same.
-    mine = [e for k, e in enumerate(entries) if (k // len(PLAN)) % n == i]
+    seeds = list(dict.fromkeys(e.config.seed for e in entries))
+    mine = [e for e in entries if seeds.index(e.config.seed) % n == i]
     for k, entry in enumerate(mine):
         if _done(out, entry):
             progress(f"[{k + 1}/{len(mine)}] {entry.name}: done already")
@@ -198,7 +208,11 @@ def write_index(out: Path, entries: list[DatasetEntry]) -> dict:
             missing.append(entry.name)
     index = {
         "format": 1,
-        "plan": [{"scenario": s, "seconds": d, "cameras": c} for s, d, c in PLAN],
+        "plan": [
+            {"scenario": s, "seconds": d, "cameras": c}
+            for s, d, c in PLAN
+            if any(e.config.scenario == s for e in entries)
+        ],
         "recording": RECORDING,
         "subjects": sorted({e.config.seed for e in entries}),
         "views": sorted({e.config.view_id for e in entries}),

@@ -54,6 +54,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     ds.add_argument("--width", type=int, default=640)
     ds.add_argument("--height", type=int, default=360)
     ds.add_argument("--scale", type=float, default=1.0, help="scale every duration (timing runs)")
+    ds.add_argument(
+        "--scenarios", default=None, metavar="S,S",
+        help="only these scenarios of the plan (e.g. safety), each on its usual view",
+    )  # fmt: skip
     ds.set_defaults(func=_dataset)
 
 
@@ -91,6 +95,7 @@ def _dataset(args: argparse.Namespace) -> int:
     entries = plan(
         parse_range(args.subjects, "subjects"), parse_range(args.views, "views"),
         held_out=args.held_out, size=(args.width, args.height), scale=args.scale,
+        scenarios=tuple(s for s in args.scenarios.split(",") if s) if args.scenarios else None,
     )  # fmt: skip
     index = write_dataset(
         args.out, entries, shard=parse_shard(args.shard), progress=lambda line: print(line)

@@ -75,3 +75,24 @@ def test_dataset_shards_build_one_indexed_set_and_resume(tmp_path):
     assert len(scenarios) == 8  # every subject in every scenario once
     contact = [e for e in index["recordings"] if e["scenario"] == "contact"]
     assert all(e["cameras"] == [] and e["frames"] == 0 for e in contact)  # no images
+
+
+def test_a_dataset_of_some_scenarios_keeps_their_views_and_shards_by_subject(tmp_path):
+    from edge.twin.dataset import plan
+
+    base = ("dataset", "--out", str(tmp_path), "--subjects", "0-2", "--views", "0-5",
+            "--scale", "0.02", "--width", "64", "--height", "36",
+            "--scenarios", "safety")  # fmt: skip
+    first = _hrc(*base, "--shard", "0/2")
+    assert first.returncode == 0 and "2/3 recordings" in first.stdout, first.stderr
+    second = _hrc(*base, "--shard", "1/2")
+    assert second.returncode == 0 and "3/3 recordings" in second.stdout, second.stderr
+    index = json.loads((tmp_path / "index.json").read_text())
+    assert [p["scenario"] for p in index["plan"]] == ["safety"]
+    whole = {(e.config.seed, e.config.view_id) for e in plan([0, 1, 2], list(range(6)))
+             if e.config.scenario == "safety"}  # fmt: skip
+    assert {(e["seed"], e["view"]) for e in index["recordings"]} == whole
+    assert {e["scenario"] for e in index["recordings"]} == {"safety"}
+    done = _hrc("dataset", "--out", str(tmp_path), "--subjects", "0", "--views", "0",
+                "--scenarios", "safety,juggling")  # fmt: skip
+    _one_line_error(done, "scenarios", "juggling")
