@@ -123,7 +123,9 @@ def plan(
         for p_index, (scenario, seconds, cameras) in enumerate(PLAN):
             if scenarios is not None and scenario not in scenarios:
                 continue
-            view = views[(s_index * len(PLAN) + p_index) % len(views)]
+            # Each scenario walks through every view as subjects go by (subject + row, not
+            # subject x rows + row: with 4 rows and 8 views that gave each scenario 2 views).
+            view = views[(s_index + p_index) % len(views)]
             config = TwinConfig(
                 seed=seed, view=view, scenario=scenario, duration=seconds * scale,
                 cameras=cameras, width=size[0], height=size[1], **RECORDING,

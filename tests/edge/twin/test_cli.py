@@ -96,3 +96,12 @@ def test_a_dataset_of_some_scenarios_keeps_their_views_and_shards_by_subject(tmp
     done = _hrc("dataset", "--out", str(tmp_path), "--subjects", "0", "--views", "0",
                 "--scenarios", "safety,juggling")  # fmt: skip
     _one_line_error(done, "scenarios", "juggling")
+
+
+def test_every_scenario_of_a_dataset_sees_every_view():
+    from edge.twin.dataset import plan
+
+    entries = plan(list(range(8)), list(range(8)))
+    for scenario in ("production", "daily", "safety"):
+        views = {e.config.view_id for e in entries if e.config.scenario == scenario}
+        assert views == set(range(8)), (scenario, views)
