@@ -5,8 +5,14 @@
                                complete trained set, else on untrained ones in
                                var/demo/models (built on first run, run with
                                --allow-untrained); with --live its live view at /live
-    hrc sim synthetic          a synthetic cell: two cameras and a robot (200 Hz telemetry)
-    hrc sim ntu                the real NTU RGB+D clip (../shared/data/ntu) as a third camera
+    hrc sim replay --loop      the cell: a scripted digital-twin recording (two cameras and
+                               the robot's 200 Hz telemetry), rendered once into
+                               var/demo/twin/ (hrc/demo_twin.py); its labels stay here and
+                               are printed next to each instruction as the truth
+    hrc sim synthetic          --source synthetic, or when the twin cannot render: a
+                               synthetic cell (two cameras and a robot)
+    hrc sim ntu                with the synthetic cell (or --ntu): the real NTU RGB+D clip
+                               (../shared/data/ntu) as one more camera
     robot client (this process) long-polls the cell's instruction and prints each one
 
 Every child runs in its own process group with its output in ``var/demo/logs/<name>.log``.
@@ -29,7 +35,7 @@ import subprocess
 import sys
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TextIO
 
@@ -38,6 +44,7 @@ from edge.inference.manifest import load_manifest
 from edge.inference.models import ModelSet
 from edge.processes import Child
 from edge.sources.recordings import NTU_SKELETON, recordings_dir
+from hrc.demo_twin import CONTACT_WINDOW_S, ReplayClock, Truth, ensure_recording
 from shared.messages import Instruction
 
 __all__ = ["DemoOptions", "choose_models", "format_instruction", "run_demo"]
@@ -49,6 +56,8 @@ CELL = "cell-1"
 ROBOT = "panda"
 #: Seconds after which an unchanged instruction is printed again.
 REPEAT_S = 5.0
+SOURCES = ("twin", "synthetic")
+DEFAULT_NTU = recordings_dir() / NTU_SKELETON
 #: Signals that end the demo like Ctrl-C (SIGHUP: the terminal went away).
 _STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
 
@@ -62,7 +71,16 @@ class DemoOptions:
     zenoh_port: int = 7447
     edge_http_port: int = 9107
     duration: float | None = None
-    ntu: Path | None = field(default_factory=lambda: recordings_dir() / NTU_SKELETON)
+    #: The cell: "twin" (a replayed twin recording; synthetic when it cannot render) or
+    #: "synthetic".
+    source: str = "twin"
+    #: Replay this twin recording instead of the demo's own (rendered into var/twin).
+    recording: Path | None = None
+    rebuild_recording: bool = False
+    #: An NTU clip as one more camera; None: the default clip with the synthetic cell, none
+    #: with the twin (its person is not the twin's operator, and every camera's action
+    #: predictions feed the cell's one plan). A missing file is said and skipped.
+    ntu: Path | None = None
     rebuild_models: bool = False
     #: Run on this directory as it is (trained or not) instead of choosing.
     models: Path | None = None
@@ -246,6 +264,31 @@ def run_demo(options: DemoOptions, out: TextIO | None = None) -> int:
         children.append(child)
         return child
 
+    if options.source not in SOURCES:
+        raise ConfigError(f"--source: expected one of {list(SOURCES)}, got {options.source!r}")
+    recording = None
+    if options.source == "twin":
+        recording = options.recording
+        if recording is None:
+            recording, why = ensure_recording(
+                var, options.python, out, rebuild=options.rebuild_recording
+            )
+            if recording is None:
+                _say(
+                    out,
+                    f"hrc demo: CANNOT RENDER THE TWIN ({why}); FALLING BACK to the synthetic "
+                    "cell and the NTU clip (hrc demo --source synthetic does this on purpose; "
+                    "rendering needs mujoco and EGL or OSMesa, docs/twin.md)",
+                )
+        elif not recording.is_file():
+            raise ConfigError(f"--recording: {recording} does not exist")
+    truth = Truth(recording) if recording is not None else None
+    if truth is not None and truth.cell != CELL:
+        raise ConfigError(f"--recording: {recording} is of cell {truth.cell!r}, not {CELL!r}")
+    ntu = options.ntu
+    if ntu is None and recording is None:
+        ntu = DEFAULT_NTU
+
     ok = False
     try:
         cloud = start("cloud", [*hrc, "cloud", "--dev", "--host", "127.0.0.1", "--port",
@@ -263,13 +306,31 @@ def run_demo(options: DemoOptions, out: TextIO | None = None) -> int:
         )  # fmt: skip
         edge_http = edge.wait_for("HRC_EDGE_HTTP", options.start_timeout)
         live = edge.wait_for("HRC_EDGE_LIVE", options.start_timeout) if options.live else None
-        start(
-            "synthetic",
-            [*hrc, "sim", "synthetic", "--cell", CELL, "--camera", "cam", "--cameras", "2",
-             "--robot", ROBOT, "--zenoh-connect", endpoint, "--realtime"],  # endless
-        )  # fmt: skip
-        ntu = options.ntu.resolve() if options.ntu is not None else None
-        cameras = "cam-0, cam-1 (synthetic)"
+        clock = None
+        if recording is not None and truth is not None:
+            replay = start(
+                "twin",
+                [*hrc, "sim", "replay", str(recording), "--zenoh-connect", endpoint,
+                 "--realtime", "--loop"],  # the replay stamps its own clock's times
+            )  # fmt: skip
+            clock = ReplayClock(
+                float(replay.wait_for("HRC_SIM_T0", options.start_timeout)),
+                float(replay.wait_for("HRC_SIM_PERIOD", options.start_timeout)),
+            )
+            cameras = (
+                f"{', '.join(sorted(truth.tracks))} (twin replay of {recording.name}, "
+                f"{clock.period:.0f} s looped; subject {truth.subject}, held out of training)"
+            )
+            robot = "the twin's Panda, its 200 Hz telemetry"
+        else:
+            start(
+                "synthetic",
+                [*hrc, "sim", "synthetic", "--cell", CELL, "--camera", "cam", "--cameras", "2",
+                 "--robot", ROBOT, "--zenoh-connect", endpoint, "--realtime"],  # endless
+            )  # fmt: skip
+            cameras = "cam-0, cam-1 (synthetic)"
+            robot = "synthetic 200 Hz telemetry"
+        ntu = ntu.resolve() if ntu is not None else None
         if ntu is not None and ntu.is_file():
             start(
                 "ntu",
@@ -279,14 +340,22 @@ def run_demo(options: DemoOptions, out: TextIO | None = None) -> int:
             cameras += f", ntu (real NTU RGB+D clip {ntu.stem})"
         else:
             _say(out, f"hrc demo: NTU clip not found at {ntu}; running without it")
-        _banner(out, cloud_url, edge_http, endpoint, cameras, described, untrained, var)
+        _banner(out, cloud_url, edge_http, endpoint, cameras, robot, described, untrained, var)
+        if clock is not None:
+            _say(
+                out,
+                "hrc demo: each line ends with the recording's truth at the replayed time "
+                "(its labels channel, read here, never published): the plan perfect "
+                "predictions would give, the action, a contact within the last "
+                f"{CONTACT_WINDOW_S:.0f} s, each camera's safety state",
+            )
         # the fragment is read by the sign-in page and never sent to a server
         _say(out, f"hrc demo: dashboard {cloud_url}/dashboard/login#token={token}")
         if live is not None:
             _say(out, f"hrc demo: live view {live}   (what the edge sees; this machine only)")
         else:
             _say(out, "hrc demo: live view off (hrc demo --live, or make demo LIVE=1)")
-        ok = _follow(cloud_url, token, options, stop, out)
+        ok = _follow(cloud_url, token, options, stop, out, truth, clock)
     except KeyboardInterrupt:
         ok = True  # Ctrl-C is the normal way out
     finally:
@@ -320,6 +389,7 @@ def _banner(
     edge_http: str,
     endpoint: str,
     cameras: str,
+    robot: str,
     described: dict[str, str],
     untrained: list[str],
     var: Path,
@@ -330,7 +400,7 @@ def _banner(
         f"hrc demo: edge     {edge_http}/metrics   {edge_http}/readyz",
         f"hrc demo: zenoh    {endpoint}",
         f"hrc demo: cameras  {CELL}: {cameras}",
-        f"hrc demo: robot    {CELL}/{ROBOT} (synthetic 200 Hz telemetry)",
+        f"hrc demo: robot    {CELL}/{ROBOT} ({robot})",
         "hrc demo: models   " + ", ".join(f"{k}={v}" for k, v in described.items()),
     ]
     if untrained:
@@ -348,6 +418,8 @@ def _follow(
     options: DemoOptions,
     stop: threading.Event,
     out: TextIO,
+    truth: Truth | None = None,
+    clock: ReplayClock | None = None,
 ) -> bool:
     """Print instructions until ``stop`` or the duration; True if any rested on predictions."""
     from shared.robot_client import RobotClient
@@ -362,6 +434,10 @@ def _follow(
             # The cloud issues a new seq for every prediction; print what changed, and the
             # unchanged state again every REPEAT_S so the output shows it is alive.
             text = line.split(" | ", 1)[0].split(" ", 3)[-1] + line.split(" | ", 1)[-1]
+            if truth is not None and clock is not None:
+                now_truth = truth.at(clock.position(time.time()))
+                line += " | " + now_truth.text()
+                text += now_truth.text().split(" ", 2)[-1]  # not its time: changes only
             now = time.monotonic()
             if text != last_text or now - last_at >= REPEAT_S:
                 if not _say(out, line):

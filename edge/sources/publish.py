@@ -24,7 +24,7 @@ from __future__ import annotations
 import dataclasses
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -137,6 +137,7 @@ def publish(
     calibration_every_s: float = 1.0,
     t0: float | None = None,
     block_frames: bool = False,
+    on_start: Callable[[float], None] | None = None,
 ) -> PublishStats:
     """Put ``source`` on ``session`` until it ends, ``count`` frames went out, or ``stop`` is set.
 
@@ -146,7 +147,9 @@ def publish(
     replays that must deliver every frame, and tests). ``t0`` fixes the clock's start;
     without it a ``realtime`` source stamps each message with the time it goes out (the
     schedule's time plus how far publishing is behind), so a slow source never dates frames
-    in the past (the edge drops frames far from its clock).
+    in the past (the edge drops frames far from its clock). ``on_start`` is called with the
+    clock's start (Unix seconds) before the first message: a pass of a looping source runs
+    from ``t0 + k * period``, so a watcher can tell where in the source the clock is.
     Returns what was published. Raises ``SourceError`` if the source or zenoh fails.
     """
     stop = stop or threading.Event()
@@ -158,6 +161,8 @@ def publish(
         stats.subscribers_matched = wait_for_subscribers(publishers, wait_subscribers_s, stop)
     base = time.time() if t0 is None else t0
     wall_start = time.monotonic()
+    if on_start is not None:
+        on_start(base)
     latched: dict[str, bytes] = {}
     next_latch = calibration_every_s
 

@@ -7,6 +7,7 @@ Kept apart from the command so that the command stays argument parsing only and 
 from __future__ import annotations
 
 import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import Literal
 
@@ -117,6 +118,7 @@ def run_source(
     block_frames: bool = False,
     stop: threading.Event | None = None,
     calibration_every_s: float = 1.0,
+    on_start: Callable[[float], None] | None = None,
 ) -> PublishStats:
     """Open a session from ``zenoh_settings``, publish ``source`` on it, close the session."""
     session = open_session(zenoh_settings.build())
@@ -131,6 +133,7 @@ def run_source(
             wait_subscribers_s=wait_subscribers_s,
             block_frames=block_frames,
             calibration_every_s=calibration_every_s,
+            on_start=on_start,
         )
     finally:
         session.close()

@@ -1,4 +1,5 @@
-"""``hrc demo``: cloud, edge, a synthetic cell and the real NTU clip, instructions printed live.
+"""``hrc demo``: cloud, edge and a replayed twin cell (or a synthetic one and the NTU clip),
+instructions printed live with the recording's truth.
 
 See ``hrc/demo.py`` and docs/demo.md. Ctrl-C stops every child process cleanly.
 """
@@ -14,9 +15,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "demo",
         help="run the whole system locally and print the robot instructions",
         description="Start hrc cloud --dev (SQLite), hrc edge (on the repository's trained "
-        "models/ when complete, else on untrained models built on first run), a synthetic "
-        "cell (2 cameras + robot) and the NTU RGB+D clip as a third camera; print the cell's "
-        "instructions until Ctrl-C. Port 0 picks a free port.",
+        "models/ when complete, else on untrained models built on first run) and the cell: "
+        "a scripted digital-twin recording (2 cameras + robot telemetry) replayed in a loop, "
+        "or with --source synthetic a synthetic cell and the NTU RGB+D clip; print the cell's "
+        "instructions (with the recording's truth) until Ctrl-C. Port 0 picks a free port.",
     )
     p.add_argument("--var", type=Path, help="state directory (default var/demo)")
     p.add_argument(
@@ -32,7 +34,27 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--zenoh-port", type=int, help="default 7447")
     p.add_argument("--edge-http-port", type=int, help="default 9107")
     p.add_argument("--stride", type=int, help="frames between ticks per camera (default 15)")
-    p.add_argument("--ntu", type=Path, help="NTU .skeleton file (default: ../shared/data/ntu)")
+    p.add_argument(
+        "--source",
+        choices=["twin", "synthetic"],
+        help="the cell: twin (default; a scripted twin recording replayed in a loop, rendered "
+        "into VAR/twin on first run; synthetic if it cannot render) or synthetic",
+    )
+    p.add_argument(
+        "--recording", type=Path, help="replay this twin recording (MCAP) instead of the demo's"
+    )
+    p.add_argument(
+        "--rebuild-recording",
+        action="store_true",
+        default=None,
+        help="render the demo's twin recording again",
+    )
+    p.add_argument(
+        "--ntu",
+        type=Path,
+        help="NTU .skeleton file as one more camera (default: ../shared/data/ntu's clip with "
+        "the synthetic cell; none with the twin)",
+    )
     p.add_argument(
         "--live",
         action="store_true",

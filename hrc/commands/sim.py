@@ -108,6 +108,14 @@ def _run(args: argparse.Namespace) -> int:
     )
     stop = threading.Event()
     replaying = args.source == "replay"
+
+    def started(t0: float) -> None:
+        # For a parent that follows the replay (hrc demo shows the recording's labels at
+        # the replayed time): position in the source = (now - T0) mod PERIOD.
+        print(f"HRC_SIM_T0={t0:.6f}", flush=True)
+        if math.isfinite(source.period):
+            print(f"HRC_SIM_PERIOD={source.period:.6f}", flush=True)
+
     try:
         stats = run_source(
             source,
@@ -120,6 +128,7 @@ def _run(args: argparse.Namespace) -> int:
             stop=stop,
             # a recording carries its calibrations every second already
             calibration_every_s=math.inf if replaying else 1.0,
+            on_start=started,
         )
     except KeyboardInterrupt:
         stop.set()

@@ -1,4 +1,5 @@
-"""``hrc demo --duration``: every process starts, instructions flow, everything stops."""
+"""``hrc demo --duration``: every process starts, instructions flow, everything stops; with
+the synthetic cell + NTU clip, and with a replayed twin recording (the default source)."""
 
 from __future__ import annotations
 
@@ -8,6 +9,8 @@ import subprocess
 
 import pytest
 
+import edge.twin  # noqa: F401  (headless GL before mujoco)
+from edge.twin.run import TwinConfig, record
 from tests.edge.support.onnx_models import mark_trained
 from tests.integration.conftest import HRC, clean_env
 
@@ -23,8 +26,9 @@ def test_the_demo_runs_prints_instructions_and_its_links_and_exits_cleanly(
     if trained:
         mark_trained(models)  # the edge then starts without --allow-untrained
     result = subprocess.run(
-        [*HRC, "demo", "--var", str(var), "--models", str(models), "--cloud-port", "0",
-         "--zenoh-port", "0", "--edge-http-port", "0", "--duration", "20", "--live"],
+        [*HRC, "demo", "--var", str(var), "--models", str(models), "--source", "synthetic",
+         "--cloud-port", "0", "--zenoh-port", "0", "--edge-http-port", "0", "--duration", "20",
+         "--live"],
         env=clean_env(), capture_output=True, text=True, timeout=240,
     )  # fmt: skip
     out = result.stdout
@@ -42,3 +46,43 @@ def test_the_demo_runs_prints_instructions_and_its_links_and_exits_cleanly(
     for name in ("ntu", "synthetic", "edge", "cloud"):
         assert f"hrc demo: {name} stopped" in out
     assert "hrc demo: edge stopped (status 0)" in out
+
+
+@pytest.mark.slow
+def test_the_demo_on_a_twin_replay_acts_on_the_twin_cameras_and_prints_the_truth(
+    tiny_models, tmp_path
+):
+    # A short scripted recording (the demo's own is 60 s; rendering it is the first run's
+    # cost, not this test's): a production action, then a gesture to the robot.
+    recording = tmp_path / "twin.mcap"
+    record(
+        TwinConfig(seed=90101, duration=6.0, cameras=2, scenario="production", width=160,
+                   height=90, depth=False, script=("part_picking", "robot_guiding")),
+        recording,
+    )  # fmt: skip
+    models = mark_trained(shutil.copytree(tiny_models, tmp_path / "models"))
+    result = subprocess.run(
+        [*HRC, "demo", "--var", str(tmp_path / "var"), "--models", str(models),
+         "--recording", str(recording), "--cloud-port", "0", "--zenoh-port", "0",
+         "--edge-http-port", "0", "--duration", "25"],
+        env=clean_env(), capture_output=True, text=True, timeout=240,
+    )  # fmt: skip
+    out = result.stdout
+    assert result.returncode == 0, out + result.stderr  # instructions rested on predictions
+    assert "UNTRAINED" not in out
+    assert "hrc demo: cameras  cell-1: cam0, cam1 (twin replay of twin.mcap" in out
+    assert "subject S90101" in out
+    assert "(the twin's Panda, its 200 Hz telemetry)" in out
+    assert "CANNOT RENDER" not in out and "ntu" not in out  # no NTU camera with the twin
+    lines = [line for line in out.splitlines() if " cell-1 #" in line]
+    # Instructions on the twin's own cameras, each with the recording's truth beside it.
+    based = [line for line in lines if re.search(r"cameras cam0=\w+.* cam1=\w+", line)]
+    assert based, out
+    assert all(re.search(r" \| truth t=\d+\.\ds (RP\d|-) action=", line) for line in lines)
+    assert any("action=part_picking" in line or "action=robot_guiding" in line
+               for line in lines), out  # fmt: skip
+    for name in ("twin", "edge", "cloud"):
+        assert f"hrc demo: {name} stopped" in out
+    assert "hrc demo: synthetic stopped" not in out
+    assert "hrc demo: edge stopped (status 0)" in out
+    assert (tmp_path / "var" / "logs" / "twin.log").is_file()

@@ -1,0 +1,94 @@
+"""The demo's twin cell: its recording's arguments, the render fallback, the replay clock and
+the truth read back from a real (small) recording's labels."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+import edge.twin  # noqa: F401  (headless GL before mujoco)
+from edge.twin.recording import RecordingReader
+from edge.twin.run import TwinConfig, record
+from hrc.demo_twin import (
+    CONTACT_WINDOW_S,
+    DEMO_SCRIPT,
+    DEMO_TWIN,
+    DemoTwin,
+    ReplayClock,
+    Truth,
+    ensure_recording,
+)
+from shared.vocab import ContactType, RobotPlan
+
+
+def test_the_demo_script_changes_the_plan_and_has_a_push_and_a_hit():
+    assert {"robot_guiding", "robot_leaving", "push5", "hit6"} <= set(DEMO_SCRIPT)
+    assert DEMO_TWIN.seed >= 90000  # a held-out operator, never trained on
+    args = DEMO_TWIN.argv(tmp := DEMO_TWIN.file_name())
+    assert args[:2] == ["twin", "record"] and args[-1] == tmp and "--no-depth" in args
+    # Another script is another file, so a changed demo renders again.
+    assert DemoTwin(script=("part_picking",)).file_name() != DEMO_TWIN.file_name()
+
+
+def test_a_render_that_fails_returns_why_and_leaves_no_file(tmp_path, capsys):
+    path, why = ensure_recording(tmp_path, "false", out=None)  # `false -m hrc ...`: exits 1
+    assert path is None and why
+    assert "rendering the demo's twin recording" in capsys.readouterr().out
+    assert list((tmp_path / "twin").iterdir()) == []  # no partial file left to replay
+
+
+def test_a_rendered_recording_is_reused(tmp_path):
+    cached = tmp_path / "twin" / DEMO_TWIN.file_name()
+    cached.parent.mkdir()
+    cached.write_bytes(b"")
+    assert ensure_recording(tmp_path, "false", out=None) == (cached, None)  # no render
+
+
+def test_the_replay_clock_wraps_at_the_period():
+    clock = ReplayClock(t0=1000.0, period=60.0)
+    assert clock.position(1012.5) == pytest.approx(12.5)
+    assert clock.position(1000.0 + 2 * 60 + 3) == pytest.approx(3.0)
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    """12 s, one tiny camera at 10 fps: a production action, a gesture, a push."""
+    path = tmp_path_factory.mktemp("demo-twin") / "r.mcap"
+    config = TwinConfig(seed=90102, duration=14.0, cameras=1, fps=10.0, width=96, height=54,
+                        depth=False, scenario="production",
+                        script=("part_picking", "robot_guiding", "push5"))  # fmt: skip
+    record(config, path)
+    return path
+
+
+def test_the_truth_is_the_recordings_labels_at_the_replayed_time(recording):
+    truth = Truth(recording)
+    with RecordingReader(recording) as reader:
+        start = reader.start_ns / 1e9
+        frames = [lab for lab in reader.labels() if lab.key.endswith("/frame")]
+        events = json.loads(reader.metadata["hrc.twin.contacts"]["events"])
+    assert truth.cell == "cell-1" and truth.subject == "S90102"
+    assert list(truth.tracks) == ["cam0"]
+    for lab in frames[::7]:
+        now = truth.at(lab.t - start)
+        assert now.action == lab.action
+        assert now.safety == {"cam0": lab.safety.value if lab.safety else None}
+    # The plan perfect predictions give: part_picking (A1) then robot_guiding (A3) -> RP2.
+    guiding = [lab.t - start for lab in frames if lab.action == "robot_guiding"]
+    assert guiding, "the script's gesture is in the recording"
+    assert truth.at(guiding[len(guiding) // 2]).plan is RobotPlan.RP2
+    assert truth.at(0.0).plan is None  # no gesture yet: no plan
+    # Contacts: shown while they last and for the contact model's window after.
+    for event in events:
+        onset, end = event["onset"] - start, event["end"] - start
+        assert truth.at((onset + end) / 2).contact is ContactType(event["contact"])
+        after = truth.at(end + CONTACT_WINDOW_S / 2)
+        assert after.contact is ContactType(event["contact"])
+        assert after.contact_ago == pytest.approx(CONTACT_WINDOW_S / 2)
+        assert "s ago)" in after.text()
+    first = min((e["onset"] - start for e in events), default=None)
+    if first is not None:
+        assert truth.at(first - 0.1).contact is ContactType.NO_CONTACT
+    text = truth.at(guiding[0]).text()
+    assert text.startswith("truth t=") and " action=robot_guiding " in text
