@@ -44,7 +44,7 @@ from edge.inference.manifest import load_manifest
 from edge.inference.models import ModelSet
 from edge.processes import Child
 from edge.sources.recordings import NTU_SKELETON, recordings_dir
-from hrc.demo_twin import CONTACT_WINDOW_S, ReplayClock, Truth, ensure_recording
+from hrc.demo_twin import CONTACT_WINDOW_S, Agreement, ReplayClock, Truth, ensure_recording
 from shared.messages import Instruction
 
 __all__ = ["DemoOptions", "choose_models", "format_instruction", "run_demo"]
@@ -338,7 +338,7 @@ def run_demo(options: DemoOptions, out: TextIO | None = None) -> int:
                  "--zenoh-connect", endpoint, "--realtime", "--loop"],
             )  # fmt: skip
             cameras += f", ntu (real NTU RGB+D clip {ntu.stem})"
-        else:
+        elif ntu is not None:
             _say(out, f"hrc demo: NTU clip not found at {ntu}; running without it")
         _banner(out, cloud_url, edge_http, endpoint, cameras, robot, described, untrained, var)
         if clock is not None:
@@ -426,6 +426,7 @@ def _follow(
 
     deadline = None if options.duration is None else time.monotonic() + options.duration
     based = 0
+    agreement = Agreement()
     last_text, last_at = "", 0.0
     with RobotClient(cloud_url, token, CELL, wait=1.0) as client:
         while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
@@ -434,6 +435,7 @@ def _follow(
             # The cloud issues a new seq for every prediction; print what changed, and the
             # unchanged state again every REPEAT_S so the output shows it is alive.
             text = line.split(" | ", 1)[0].split(" ", 3)[-1] + line.split(" | ", 1)[-1]
+            now_truth = None
             if truth is not None and clock is not None:
                 now_truth = truth.at(clock.position(time.time()))
                 line += " | " + now_truth.text()
@@ -445,6 +447,10 @@ def _follow(
                 last_text, last_at = text, now
             if ins.basis.prediction_ids and not client.last_was_local:
                 based += 1
+                if now_truth is not None:
+                    agreement.add(ins, now_truth)
     if deadline is not None:
         _say(out, f"hrc demo: {based} instructions based on edge predictions")
+    if agreement.instructions:
+        _say(out, agreement.text())
     return deadline is None or based > 0

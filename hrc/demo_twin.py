@@ -21,9 +21,10 @@ from pathlib import Path
 from typing import TextIO
 
 from cloud.planner import TABLE_V, Planner
-from shared.vocab import COMMUNICATION_ACTIONS, Action, ContactType, RobotPlan
+from shared.messages import Instruction
+from shared.vocab import COMMUNICATION_ACTIONS, Action, ContactType, RobotPlan, SafetyLevel
 
-__all__ = ["DEMO_TWIN", "DemoTwin", "ReplayClock", "Truth", "ensure_recording"]
+__all__ = ["DEMO_TWIN", "Agreement", "DemoTwin", "ReplayClock", "Truth", "ensure_recording"]
 
 #: What the operator does, in order: a production action, then a gesture to the robot, so
 #: the ID3 plan (P1 table V) changes - RP2 (A1+A3), RP2 (A2+A3), RP1 (A2+A4), a push,
@@ -235,3 +236,56 @@ class Truth:
         if production is None or communication is None:
             return None
         return self._planner.plan(production, communication)
+
+
+@dataclass
+class Agreement:
+    """The instructions (those resting on predictions) against the truth at the time each
+    arrived, for the demo's closing line. The truth is the replayed time's, the predictions
+    rest on the frames and telemetry of the last 1-2 s, so a change shows up late: this is a
+    rough score of what the viewer saw, not an evaluation (that is ``hrc eval``)."""
+
+    instructions: int = 0
+    plan_agreed: int = 0
+    truth_plans: dict[str, int] = field(default_factory=dict)
+    #: instructions while a true contact was in the window / outside one
+    in_contact: int = 0
+    out_contact: int = 0
+    #: ... of them with a contact predicted (anything but no_contact; unknown is not one)
+    predicted_in: int = 0
+    predicted_out: int = 0
+    #: ... of them at caution or danger
+    raised_in: int = 0
+    raised_out: int = 0
+
+    def add(self, ins: Instruction, truth: TruthNow) -> None:
+        self.instructions += 1
+        self.plan_agreed += ins.plan == truth.plan
+        name = truth.plan.value if truth.plan else "none"
+        self.truth_plans[name] = self.truth_plans.get(name, 0) + 1
+        predicted = ins.basis.contact not in (None, ContactType.NO_CONTACT)
+        raised = ins.safety_level is not SafetyLevel.SAFE
+        if truth.contact is ContactType.NO_CONTACT:
+            self.out_contact += 1
+            self.predicted_out += predicted
+            self.raised_out += raised
+        else:
+            self.in_contact += 1
+            self.predicted_in += predicted
+            self.raised_in += raised
+
+    def text(self) -> str:
+        plans = ", ".join(f"{k} {v}" for k, v in sorted(self.truth_plans.items()))
+        agreed = _pct(self.plan_agreed, self.instructions)
+        return (
+            f"hrc demo: against the recording's truth ({self.instructions} instructions on "
+            f"predictions): plan agreed in {self.plan_agreed} ({agreed}; "
+            f"truth: {plans}); a contact predicted in {self.predicted_in} of {self.in_contact} "
+            f"during a true contact, {self.predicted_out} of {self.out_contact} outside one; "
+            f"caution/danger in {self.raised_in} of {self.in_contact} during a contact, "
+            f"{self.raised_out} of {self.out_contact} outside one"
+        )
+
+
+def _pct(part: int, whole: int) -> str:
+    return f"{100 * part / whole:.0f} %" if whole else "-"

@@ -4,6 +4,7 @@ the truth read back from a real (small) recording's labels."""
 from __future__ import annotations
 
 import json
+from datetime import UTC, datetime, timedelta
 
 import pytest
 
@@ -14,12 +15,15 @@ from hrc.demo_twin import (
     CONTACT_WINDOW_S,
     DEMO_SCRIPT,
     DEMO_TWIN,
+    Agreement,
     DemoTwin,
     ReplayClock,
     Truth,
+    TruthNow,
     ensure_recording,
 )
-from shared.vocab import ContactType, RobotPlan
+from shared.messages import Basis, Command, Instruction
+from shared.vocab import CommandKind, ContactType, Reason, RobotPlan, SafetyLevel
 
 
 def test_the_demo_script_changes_the_plan_and_has_a_push_and_a_hit():
@@ -92,3 +96,30 @@ def test_the_truth_is_the_recordings_labels_at_the_replayed_time(recording):
         assert truth.at(first - 0.1).contact is ContactType.NO_CONTACT
     text = truth.at(guiding[0]).text()
     assert text.startswith("truth t=") and " action=robot_guiding " in text
+
+
+def _instruction(level, plan, contact) -> Instruction:
+    now = datetime(2026, 1, 1, tzinfo=UTC)
+    return Instruction(
+        cell_id="cell-1", seq=1, issued_at=now, valid_until=now + timedelta(seconds=2),
+        safety_level=level, plan=plan, command=Command(kind=CommandKind.STOP, speed_scale=0.0),
+        basis=Basis(reason=Reason.DANGER, contact=contact, prediction_ids=["p"]),
+    )  # fmt: skip
+
+
+def test_the_agreement_counts_plans_contacts_and_levels_against_the_truth():
+    def truth(plan, contact):
+        return TruthNow(1.0, None, plan, {}, contact, None)
+
+    tally = Agreement()
+    hit = ContactType.INCIDENTAL_LINK5
+    tally.add(_instruction(SafetyLevel.DANGER, RobotPlan.RP2, hit), truth(RobotPlan.RP2, hit))
+    tally.add(_instruction(SafetyLevel.SAFE, RobotPlan.RP1, ContactType.NO_CONTACT),
+              truth(RobotPlan.RP3, ContactType.NO_CONTACT))  # fmt: skip
+    tally.add(_instruction(SafetyLevel.CAUTION, None, None), truth(None, ContactType.NO_CONTACT))
+    assert (tally.instructions, tally.plan_agreed) == (3, 2)  # no plan = no plan agrees
+    assert tally.truth_plans == {"RP2": 1, "RP3": 1, "none": 1}
+    assert (tally.in_contact, tally.predicted_in, tally.raised_in) == (1, 1, 1)
+    # unknown contact (None) is not a predicted contact; its caution still counts as raised
+    assert (tally.out_contact, tally.predicted_out, tally.raised_out) == (2, 0, 1)
+    assert "plan agreed in 2 (67 %; truth: RP2 1, RP3 1, none 1)" in tally.text()

@@ -81,6 +81,7 @@ def test_the_demo_on_a_twin_replay_acts_on_the_twin_cameras_and_prints_the_truth
     assert all(re.search(r" \| truth t=\d+\.\ds (RP\d|-) action=", line) for line in lines)
     assert any("action=part_picking" in line or "action=robot_guiding" in line
                for line in lines), out  # fmt: skip
+    assert "hrc demo: against the recording's truth (" in out  # the closing tally
     for name in ("twin", "edge", "cloud"):
         assert f"hrc demo: {name} stopped" in out
     assert "hrc demo: synthetic stopped" not in out

@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from edge.sources.ntu import read_ntu_skeleton
 from shared.wire import decode_frame, decode_joints
@@ -39,6 +40,10 @@ def test_sim_ntu_process_publishes_the_clip(endpoint, collect):
     assert [f.seq for f in frames] == list(range(10))
     assert (frames[0].rgb.width, frames[0].rgb.height) == (480, 270)
     np.testing.assert_array_equal(frames[9].bodies[0].joints, skeleton[9][0].joints)
+    # The clock's start, for a parent that follows the replay (hrc demo's truth column).
+    values = dict(line.split("=", 1) for line in done.stdout.splitlines() if "=" in line)
+    assert frames[0].t == pytest.approx(float(values["HRC_SIM_T0"]), abs=1e-3)
+    assert float(values["HRC_SIM_PERIOD"]) > 0  # a clip's pass has a length
 
 
 def test_sim_synthetic_process_publishes_frames_and_telemetry(endpoint, collect):
