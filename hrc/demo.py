@@ -328,7 +328,8 @@ def run_demo(options: DemoOptions, out: TextIO | None = None) -> int:
                 [*hrc, "sim", "synthetic", "--cell", CELL, "--camera", "cam", "--cameras", "2",
                  "--robot", ROBOT, "--zenoh-connect", endpoint, "--realtime"],  # endless
             )  # fmt: skip
-            cameras = "cam-0, cam-1 (synthetic)"
+            fallback = options.source == "twin"  # the twin could not render
+            cameras = f"cam-0, cam-1 (synthetic{': THE TWIN COULD NOT RENDER' if fallback else ''})"
             robot = "synthetic 200 Hz telemetry"
         ntu = ntu.resolve() if ntu is not None else None
         if ntu is not None and ntu.is_file():

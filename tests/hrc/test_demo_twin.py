@@ -4,6 +4,7 @@ the truth read back from a real (small) recording's labels."""
 from __future__ import annotations
 
 import json
+import sys
 from datetime import UTC, datetime, timedelta
 
 import pytest
@@ -40,6 +41,14 @@ def test_a_render_that_fails_returns_why_and_leaves_no_file(tmp_path, capsys):
     assert path is None and why
     assert "rendering the demo's twin recording" in capsys.readouterr().out
     assert list((tmp_path / "twin").iterdir()) == []  # no partial file left to replay
+
+
+def test_without_opengl_the_real_render_fails_and_says_why(tmp_path, monkeypatch):
+    # MuJoCo refuses an unknown GL backend as it would a missing one: the demo then falls
+    # back to the synthetic cell (tests/integration/test_demo.py runs the other paths).
+    monkeypatch.setenv("MUJOCO_GL", "none-such")
+    path, why = ensure_recording(tmp_path, sys.executable, out=None)
+    assert path is None and "MUJOCO_GL" in why
 
 
 def test_a_rendered_recording_is_reused(tmp_path):
