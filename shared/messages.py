@@ -16,7 +16,9 @@ refused. Hence:
 
 Fields added this way (issue 8): ``PredictionBatch.sent_at``, ``Prediction.contact_unknown``,
 ``IngestReply.old``, ``Basis.contact_unknown`` and ``Basis.robots``; reasons ``latched`` and
-``not_owner``; the ``Hrc-Valid-For`` response header (``VALID_FOR_HEADER``).
+``not_owner``; the ``Hrc-Valid-For`` response header (``VALID_FOR_HEADER``). Issue 10:
+``Prediction.models`` (``ModelRef``), ``Basis.models``, ``Basis.unattributed``,
+``CameraState.model`` and ``RobotState.model``.
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ from shared.vocab import (
     CommandKind,
     ContactType,
     ContactUnknown,
+    ModelName,
     Reason,
     RobotPlan,
     SafetyLevel,
@@ -52,6 +55,7 @@ __all__ = [
     "API_PREFIX",
     "API_VERSION",
     "MAX_BATCH",
+    "SHA256_PREFIX",
     "VALID_FOR_HEADER",
     "ActionEstimate",
     "Basis",
@@ -62,6 +66,7 @@ __all__ = [
     "Id",
     "IngestReply",
     "Instruction",
+    "ModelRef",
     "Pose2D",
     "Prediction",
     "PredictionBatch",
@@ -76,6 +81,10 @@ MAX_BATCH = 1000
 #: Response header of an instruction read: seconds it stays valid from the moment it was sent
 #: (a robot keeps that deadline on its own monotonic clock, whatever its wall clock says).
 VALID_FOR_HEADER = "Hrc-Valid-For"
+
+#: Hex digits of a model file's sha256 that a ``ModelRef`` carries: 48 bits, enough to tell
+#: apart every model a fleet will ever run, short enough for every prediction row.
+SHA256_PREFIX = 12
 
 #: Identifiers of cells, cameras, edges and robots: safe in URLs, zenoh keys and file names.
 Id = Annotated[str, StringConstraints(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")]
@@ -126,6 +135,24 @@ SafetyEstimate = Estimate[SafetyState]
 ContactEstimate = Estimate[ContactType]
 
 
+class ModelRef(_Strict):
+    """One model behind a prediction: which network, which build of it, which file."""
+
+    name: ModelName
+    version: Annotated[
+        str, StringConstraints(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.+/-]+$")
+    ] = Field(
+        description="The build as its manifest states it, variant/architecture/precision, "
+        "e.g. edge/v1/int8."
+    )
+    sha256: Annotated[
+        str, StringConstraints(pattern=rf"^[0-9a-f]{{{SHA256_PREFIX}}}$", strict=True)
+    ] = Field(
+        description=f"The first {SHA256_PREFIX} lowercase hex digits of the sha256 of the "
+        "ONNX file the edge loaded (the int8 file has its own)."
+    )
+
+
 class Prediction(_Strict):
     """One edge prediction: what one camera (and the cell's robot telemetry) showed at one tick."""
 
@@ -157,11 +184,56 @@ class Prediction(_Strict):
         "no telemetry.",
     )
 
+    models: list[ModelRef] | None = Field(
+        default=None,
+        max_length=len(ModelName),
+        description="The models whose outputs this prediction carries (issue 10): fusion "
+        "with an action, contact with a contact, safety with a safety state the network "
+        "gave; [] when only rules spoke (nobody in view: safety fail). null: the edge named "
+        "none (an edge from before issue 10); the cloud stores and counts such a prediction "
+        "as unattributed.",
+    )
+
     @model_validator(mode="after")
     def _contact_or_reason(self) -> Prediction:
         if self.contact is not None and self.contact_unknown is not None:
             raise ValueError("contact and contact_unknown exclude each other")
+        if self.models is not None:
+            _check_models(self)
         return self
+
+    def model(self, name: ModelName) -> ModelRef | None:
+        """The model of ``name`` this prediction names, if any."""
+        for ref in self.models or ():
+            if ref.name is name:
+                return ref
+        return None
+
+
+def _check_models(p: Prediction) -> None:
+    # Provenance must match the outputs: a label without its model, or a model without its
+    # output, would send an incident to the wrong file.
+    names = [m.name for m in p.models or ()]
+    if len(set(names)) != len(names):
+        raise ValueError(f"models names a network twice: {[str(n) for n in names]}")
+    outputs = {
+        ModelName.FUSION: ("action", p.action is not None),
+        ModelName.CONTACT: ("contact", p.contact is not None),
+    }
+    for name, (field, present) in outputs.items():
+        if present and name not in names:
+            raise ValueError(f"{field} is set but models names no {name} model")
+        if name in names and not present:
+            raise ValueError(f"models names the {name} model but {field} is null")
+    if ModelName.SAFETY in names and p.safety is None:
+        raise ValueError("models names the safety model but safety is null")
+    if (
+        p.safety is not None
+        and p.safety.label is not SafetyState.FAIL
+        and ModelName.SAFETY not in names
+    ):
+        # fail may be a rule (nobody in view); every other state is the network's
+        raise ValueError(f"safety is {p.safety.label} but models names no safety model")
 
 
 class PredictionBatch(_Strict):
@@ -200,6 +272,11 @@ class CameraState(_Strict):
     state: SafetyState | None
     fresh: bool
     prediction_id: str | None = None
+    model: ModelRef | None = Field(
+        default=None,
+        description="The safety model that gave this state; null when a rule did (fail: "
+        "nobody in view) or the prediction named no models (see Basis.unattributed).",
+    )
 
 
 class RobotState(_Strict):
@@ -207,6 +284,9 @@ class RobotState(_Strict):
 
     fresh: bool
     prediction_id: str | None = None
+    model: ModelRef | None = Field(
+        default=None, description="The contact model whose result the decision used."
+    )
 
 
 class Basis(_Strict):
@@ -240,6 +320,17 @@ class Basis(_Strict):
         default_factory=dict, description="The cell's configured robots and their telemetry."
     )
     prediction_ids: list[str] = Field(default_factory=list)
+    models: list[ModelRef] = Field(
+        default_factory=list,
+        description="Every model whose output the decision used (the fusion model of the "
+        "actions, the safety model of the chosen camera state, the contact model), each once: "
+        "fusion, safety, contact, then by sha256.",
+    )
+    unattributed: list[str] = Field(
+        default_factory=list,
+        description="Of prediction_ids, those that named no models (an edge from before "
+        "issue 10): their models are unknown, not absent.",
+    )
     rules_version: int | None = None
     tree_version: int | None = None
 

@@ -19,6 +19,7 @@ __all__ = [
     "ContactType",
     "ContactUnknown",
     "DailyAction",
+    "ModelName",
     "Reason",
     "RobotPlan",
     "SafetyLevel",
@@ -113,6 +114,14 @@ class ContactUnknown(StrEnum):
     STALE = "stale"  # the newest telemetry is older than allowed
     OUT_OF_ORDER = "out_of_order"  # robot sample times went backwards (a robot clock step)
     MODEL_FAILED = "model_failed"  # the contact model gave nothing usable (error, NaN)
+
+
+class ModelName(StrEnum):
+    """The edge's three networks, as a prediction's provenance names them (``ModelRef``)."""
+
+    FUSION = "fusion"  # P1's fusion network: the action
+    SAFETY = "safety"  # P2's safety 3D-CNN: the safety state
+    CONTACT = "contact"  # P2's contact 1D-CNN: the contact type
 
 
 class SafetyLevel(StrEnum):

@@ -12,6 +12,8 @@ from shared import (
     Basis,
     ContactType,
     ContactUnknown,
+    ModelName,
+    ModelRef,
     Prediction,
     PredictionBatch,
     Reason,
@@ -125,3 +127,75 @@ def test_the_fields_added_in_issue_8_are_optional_so_older_writers_stay_valid():
         PredictionBatch.model_validate({**old, "sent_at": 1767225601.0})  # a number: not RFC 3339
     basis = Basis(reason=Reason.STALE)
     assert basis.contact_unknown is None and basis.robots == {}
+
+
+# ---- provenance (issue 10) -------------------------------------------------------------------
+_FUSION = {"name": "fusion", "version": "edge/v1/int8", "sha256": "0123456789ab"}
+_SAFETY = {"name": "safety", "version": "edge/v1/int8", "sha256": "abcdef012345"}
+_CONTACT = {"name": "contact", "version": "edge/v1/fp32", "sha256": "fedcba987654"}
+_ACTION = {"label": "part_picking", "confidence": 0.9}
+_STATE = {"label": "passing", "confidence": 0.8}
+
+
+def test_a_prediction_names_the_models_of_its_outputs():
+    p = _prediction(
+        action=_ACTION, safety=_STATE, contact={"label": "no_contact", "confidence": 0.7},
+        models=[_FUSION, _SAFETY, _CONTACT],
+    )  # fmt: skip
+    assert p.model(ModelName.FUSION) == ModelRef.model_validate(_FUSION)
+    assert p.model(ModelName.CONTACT).sha256 == "fedcba987654"
+    assert Prediction.model_validate_json(p.model_dump_json()) == p
+    # nobody in view: safety fail is a rule, no network spoke
+    assert _prediction(safety={"label": "fail", "confidence": 1.0}, models=[]).models == []
+
+
+@pytest.mark.parametrize(
+    "sha",
+    ["", "0123456789AB", "0123456789a", "0123456789abc", "0123456789ag", " 0123456789a", 12],
+)
+def test_a_model_ref_takes_exactly_twelve_lowercase_hex_digits(sha):
+    with pytest.raises(pydantic.ValidationError, match="sha256"):
+        ModelRef.model_validate({**_FUSION, "sha256": sha})
+
+
+@pytest.mark.parametrize(
+    "ref",
+    [
+        {**_FUSION, "name": "planner"},
+        {**_FUSION, "version": ""},
+        {**_FUSION, "version": "edge v1"},
+        {**_FUSION, "extra": 1},
+        {"name": "fusion", "sha256": "0123456789ab"},
+    ],
+)
+def test_a_model_ref_refuses_bad_names_and_versions(ref):
+    with pytest.raises(pydantic.ValidationError):
+        ModelRef.model_validate(ref)
+
+
+@pytest.mark.parametrize(
+    "fields,match",
+    [
+        ({"action": _ACTION, "safety": _STATE, "models": []}, "action is set"),
+        ({"action": _ACTION, "safety": _STATE, "models": [_FUSION]}, "no safety model"),
+        ({"safety": _STATE, "models": [_FUSION, _SAFETY]}, "action is null"),
+        (
+            {"contact": {"label": "no_contact", "confidence": 0.7}, "models": []},
+            "no contact model",
+        ),
+        ({"contact_unknown": "stale", "models": [_CONTACT]}, "contact is null"),
+        ({"models": [_SAFETY]}, "safety is null"),
+        ({"action": _ACTION, "safety": _STATE, "models": [_FUSION, _SAFETY, _FUSION]}, "twice"),
+    ],
+)
+def test_provenance_must_match_the_outputs(fields, match):
+    with pytest.raises(pydantic.ValidationError, match=match):
+        _prediction(**fields)
+
+
+def test_models_is_optional_so_older_edges_and_their_spools_stay_valid():
+    old = _prediction(action=_ACTION, safety=_STATE)  # an edge from before issue 10
+    assert old.models is None and old.model(ModelName.FUSION) is None
+    assert "models" not in old.model_dump(exclude_unset=True)
+    basis = Basis(reason=Reason.STALE)
+    assert basis.models == [] and basis.unattributed == []
