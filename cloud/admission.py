@@ -7,7 +7,8 @@ the bad predictions are alone, parks those and delivers the rest. Never a 403 fo
 which an edge would retry forever. Refused: a cell the token may not post for, another
 ``edge_id`` than the token's, a time without UTC form, and a capture time (mapped with the
 edge's clock offset, ``cloud.clock``) later than the batch's arrival by more than
-``future_tolerance``.
+``future_tolerance``. Accepted but counted (``hrc_cloud_predictions_unattributed``): a
+prediction without ``models`` (an edge from before issue 10; docs/wire.md).
 """
 
 from __future__ import annotations
@@ -82,4 +83,9 @@ def admit(
         for reason, _ in bad:
             metrics.refused.labels(reason).inc()
         raise RequestValidationError([r for _, r in bad])
+    for p in batch.predictions:
+        if p.models is None:
+            # accepted (a spooled prediction of an older edge must not be lost) but counted:
+            # no provenance is never silently fine
+            metrics.unattributed.labels(p.edge_id).inc()
     return captured

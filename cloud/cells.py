@@ -29,8 +29,15 @@ from typing import Generic, TypeVar
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from cloud.errors import ConfigError
-from shared.messages import Id, Instruction, Pose2D, Prediction
-from shared.vocab import COMMUNICATION_ACTIONS, Action, ContactType, ContactUnknown, SafetyState
+from shared.messages import Id, Instruction, ModelRef, Pose2D, Prediction
+from shared.vocab import (
+    COMMUNICATION_ACTIONS,
+    Action,
+    ContactType,
+    ContactUnknown,
+    ModelName,
+    SafetyState,
+)
 
 __all__ = ["DEFAULT_CELL", "CellConfig", "CellState", "CellsConfig", "Observed"]
 
@@ -109,11 +116,16 @@ T = TypeVar("T")
 
 @dataclass(frozen=True)
 class Observed(Generic[T]):
-    """A value some prediction reported, when it was captured (server clock), and which one."""
+    """A value some prediction reported, when it was captured (server clock), and which one;
+    ``model``: the network that gave the value (None: a rule, or no network for this kind of
+    value); ``attributed``: the prediction named its models (False: an edge from before
+    issue 10, its models unknown)."""
 
     value: T
     at: float
     prediction_id: str
+    model: ModelRef | None = None
+    attributed: bool = True
 
 
 @dataclass
@@ -148,22 +160,25 @@ class CellState:
             return False
         self.last_captured[p.camera_id] = at
         self.last_at = at if self.last_at is None else max(self.last_at, at)
+        named = p.models is not None
         if p.action is not None:
-            obs = Observed(p.action.label, at, p.id)
+            obs = Observed(p.action.label, at, p.id, p.model(ModelName.FUSION), named)
             if p.action.label in COMMUNICATION_ACTIONS:
                 self.communication = obs
             else:
                 self.production = obs
         if p.safety is not None:
-            self.cameras[p.camera_id] = Observed(p.safety.label, at, p.id)
+            self.cameras[p.camera_id] = Observed(
+                p.safety.label, at, p.id, p.model(ModelName.SAFETY), named
+            )
         if p.contact is not None:
-            self.contact = Observed(p.contact.label, at, p.id)
+            self.contact = Observed(p.contact.label, at, p.id, p.model(ModelName.CONTACT), named)
         elif p.contact_unknown is not None:
-            self.contact = Observed(p.contact_unknown, at, p.id)
+            self.contact = Observed(p.contact_unknown, at, p.id, None, named)
         if p.contact_threshold is not None:
-            self.threshold = Observed(p.contact_threshold, at, p.id)
+            self.threshold = Observed(p.contact_threshold, at, p.id, None, named)
         if p.operator_position is not None:
-            self.operator = Observed(tuple(p.operator_position), at, p.id)
+            self.operator = Observed(tuple(p.operator_position), at, p.id, None, named)
         return True
 
     @staticmethod

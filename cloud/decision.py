@@ -13,11 +13,20 @@ from datetime import UTC, datetime
 from cloud.cdm import RuleTable
 from cloud.cells import CellConfig, CellState, Observed
 from cloud.planner import Planner
-from shared.messages import Basis, CameraState, Command, Instruction, Pose2D, RobotState
+from shared.messages import (
+    Basis,
+    CameraState,
+    Command,
+    Instruction,
+    ModelRef,
+    Pose2D,
+    RobotState,
+)
 from shared.vocab import (
     CommandKind,
     ContactType,
     ContactUnknown,
+    ModelName,
     Reason,
     RobotPlan,
     SafetyLevel,
@@ -46,6 +55,7 @@ STATE_TIE_ORDER: tuple[SafetyState, ...] = (
     SafetyState.FAIL,
 )
 _TIE_RANK = {s: i for i, s in enumerate(STATE_TIE_ORDER)}
+_MODEL_ORDER = {name: i for i, name in enumerate(ModelName)}
 _STOP = Command(kind=CommandKind.STOP, target=None, speed_scale=0.0)
 _HOLD = Command(kind=CommandKind.HOLD, target=None, speed_scale=0.0)
 
@@ -104,7 +114,9 @@ def fuse_cameras(
     report = {cam: CameraState(state=None, fresh=False) for cam in expected}
     report.update(
         {
-            cam: CameraState(state=o.value, fresh=cam in fresh, prediction_id=o.prediction_id)
+            cam: CameraState(
+                state=o.value, fresh=cam in fresh, prediction_id=o.prediction_id, model=o.model
+            )
             for cam, o in cameras.items()
         }
     )
@@ -145,7 +157,8 @@ def derive(state: CellState, ctx: Context, now: float) -> Derived:
     if contact_obs is not None:
         used.append(contact_obs)
         if contact is not None:
-            robots = {r: RobotState(fresh=True, prediction_id=contact_obs.prediction_id)
+            robots = {r: RobotState(fresh=True, prediction_id=contact_obs.prediction_id,
+                                    model=contact_obs.model)
                       for r in robots}  # fmt: skip
     threshold = None
     if _fresh(state.threshold, now, window):
@@ -197,6 +210,8 @@ def derive(state: CellState, ctx: Context, now: float) -> Derived:
         cameras=cameras,
         robots=robots,
         prediction_ids=sorted({o.prediction_id for o in used}),
+        models=_models(used),
+        unattributed=sorted({o.prediction_id for o in used if not o.attributed}),
         **versions,
     )
     future = [d for d in deadlines if d > now]
@@ -204,6 +219,15 @@ def derive(state: CellState, ctx: Context, now: float) -> Derived:
         level, plan, command, basis, state.last_at + window, min(future) if future else None
     )
     return _latched(state, derived)
+
+
+def _models(used: list[Observed]) -> list[ModelRef]:
+    """The networks behind the values the decision used, each once, in a stable order
+    (fusion, safety, contact, then by sha256; the basis is compared to tell a new decision
+    from a repeat)."""
+    refs = {(_MODEL_ORDER[o.model.name], o.model.sha256, o.model.version): o.model
+            for o in used if o.model is not None}  # fmt: skip
+    return [refs[k] for k in sorted(refs)]
 
 
 def _latched(state: CellState, derived: Derived) -> Derived:

@@ -41,6 +41,14 @@ class Metrics:
             "Prediction batches without sent_at: their edge clock offset is taken as 0.",
             registry=r,
         )
+        self.unattributed = Counter(
+            "hrc_cloud_predictions_unattributed",
+            "Predictions received that name no models (no models field: an edge from "
+            "before issue 10), by edge. Accepted and stored with models NULL; an "
+            "instruction resting on one lists it in basis.unattributed.",
+            ["edge"],
+            registry=r,
+        )
         self.edge_offset = Gauge(
             "hrc_cloud_edge_clock_offset_seconds",
             "Per edge: seconds added to its times to put them on the server's clock.",

@@ -75,6 +75,10 @@ predictions = Table(
     Column("status", String(16), nullable=True),
     # captured_at on the server's clock (the edge's clock offset applied)
     Column("captured_server_at", DateTime(timezone=True), nullable=True),
+    # the models that made it, JSON [{name, version, sha256}] (issue 10): NULL when the edge
+    # named none (older edges, rows from before); a column of its own so that an incident's
+    # model can be looked up without parsing every body
+    Column("models", Text, nullable=True),
     Index("ix_predictions_cell_num", "cell_id", "num"),
 )
 cell_instructions = Table(
@@ -166,6 +170,7 @@ acknowledgements = Table(  # audit: who released which latched stop, when
 _ADDED_COLUMNS = (
     ("predictions", "status", "VARCHAR(16)"),
     ("predictions", "captured_server_at", "TIMESTAMP WITH TIME ZONE"),
+    ("predictions", "models", "TEXT"),
 )
 
 
@@ -327,6 +332,7 @@ class Store:
                 "body": s.prediction.model_dump_json(),
                 "status": s.status,
                 "captured_server_at": s.captured_server_at,
+                "models": _models_json(s.prediction),
             }
             for s in items
         ]
@@ -475,6 +481,12 @@ class Store:
                 select(planner_versions.c.version).order_by(planner_versions.c.version)
             ).all()
         return list(r), list(p)
+
+
+def _models_json(p: Prediction) -> str | None:
+    if p.models is None:
+        return None
+    return json.dumps([m.model_dump(mode="json") for m in p.models], separators=(",", ":"))
 
 
 def _write_statements(dialect: str):

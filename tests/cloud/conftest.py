@@ -146,8 +146,10 @@ def prediction(
     captured_at: datetime | None = None,
     id: str | None = None,
     edge_id: str = "edge-1",
+    models: list[dict[str, str]] | None = None,
 ) -> dict[str, Any]:
-    """A wire prediction (dict), unique id, captured now unless given."""
+    """A wire prediction (dict), unique id, captured now unless given; without ``models``
+    it names none, as an edge from before issue 10 (``model_refs`` makes a matching list)."""
     p: dict[str, Any] = {
         "id": id or uuid.uuid4().hex,
         "cell_id": cell_id,
@@ -167,7 +169,18 @@ def prediction(
         p["operator_position"] = position
     if threshold is not None:
         p["contact_threshold"] = threshold
+    if models is not None:
+        p["models"] = models
     return p
+
+
+def model_refs(
+    *names: str, sha: str = "0123456789ab", version: str = "edge/v1/fp32"
+) -> list[dict[str, str]]:
+    """Wire ``ModelRef`` dicts, one per name; ``sha`` is the stem of each sha256 prefix
+    (the name's initial replaces its first digit, so the three networks differ)."""
+    initial = {"fusion": "f", "safety": "5", "contact": "c"}
+    return [{"name": n, "version": version, "sha256": initial[n] + sha[1:]} for n in names]
 
 
 def post(client: httpx.Client, *predictions: dict[str, Any]) -> httpx.Response:

@@ -8,16 +8,16 @@ import pytest
 
 from cloud.errors import StoreError
 from cloud.store import Store, Stored, metadata
-from shared.messages import Basis, Command, Instruction, Prediction
+from shared.messages import Basis, Command, Instruction, ModelRef, Prediction, SafetyEstimate
 from shared.vocab import CommandKind, Reason, SafetyLevel
 
 NOW = datetime(2026, 3, 1, 12, 0, tzinfo=UTC)
 
 
-def _p(pid: str, cell: str = "cell-1", offset_h: int = 0) -> Prediction:
+def _p(pid: str, cell: str = "cell-1", offset_h: int = 0, **kw) -> Prediction:
     tz = timezone(timedelta(hours=offset_h))
     return Prediction(id=pid, cell_id=cell, camera_id="cam", edge_id="e",
-                      captured_at=NOW.astimezone(tz))  # fmt: skip
+                      captured_at=NOW.astimezone(tz), **kw)  # fmt: skip
 
 
 def _instruction(cell: str, seq: int) -> Instruction:
@@ -100,7 +100,7 @@ def test_a_database_from_before_the_audit_columns_gets_them_on_start(database_ur
                 "SELECT * FROM predictions LIMIT 0").cursor.description}  # fmt: skip
     finally:
         old.close()
-    assert {"status", "captured_server_at"} <= names
+    assert {"status", "captured_server_at", "models"} <= names
 
 
 def test_versions_are_kept_and_the_latest_is_loaded(store):
@@ -199,3 +199,23 @@ def test_changes_name_who_stored_which_version(store):
         (2, {"b": {}}),
         (1, {"a": {}}),
     ]
+
+
+def test_the_models_of_a_prediction_are_kept_in_a_column_of_their_own_null_when_unnamed(store):
+    import json
+
+    from sqlalchemy import select
+
+    from cloud.store import predictions
+
+    refs = [ModelRef(name="safety", version="edge/v1/int8", sha256="5123456789ab")]
+    named = _p("named", safety=SafetyEstimate(label="passing", confidence=0.8), models=refs)
+    with store.transaction() as conn:
+        store.insert_predictions(conn, [_row(named), _row(_p("old")), _row(_p("rule", models=[]))])
+    with store.engine.connect() as conn:
+        column = dict(conn.execute(select(predictions.c.id, predictions.c.models)).all())
+    assert json.loads(column["named"]) == [refs[0].model_dump(mode="json")]
+    assert column["old"] is None  # unknown, not "no model"
+    assert json.loads(column["rule"]) == []
+    got = {r.prediction.id: r.prediction for r in store.predictions_of("cell-1", 10)}
+    assert got["named"].models == refs and got["old"].models is None
