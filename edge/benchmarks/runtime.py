@@ -140,7 +140,7 @@ def scene_frames(width: int, height: int, count: int = 4) -> list[np.ndarray]:
 def _prediction(i: int) -> Prediction:
     return Prediction(
         id=f"bench:{i}", cell_id="bench-cell", camera_id="cam", edge_id="bench",
-        captured_at=datetime.now(UTC),
+        captured_at=datetime.now(UTC), models=[],
     )  # fmt: skip
 
 

@@ -30,17 +30,37 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from pydantic import ValidationError
 
 from edge.errors import ConfigError, ManifestError, ModelError
 from edge.inference.backends import open_session
 from edge.inference.manifest import Manifest, load_manifest
 from edge.inference.shapes import ModelShapes, check_overrides, expected_specs
+from shared.messages import SHA256_PREFIX, ModelRef
 
-__all__ = ["MODEL_NAMES", "ModelSet", "OnnxModel"]
+__all__ = ["MODEL_NAMES", "ModelSet", "OnnxModel", "model_ref"]
 
 log = logging.getLogger(__name__)
 
 MODEL_NAMES = ("fusion", "safety", "contact")
+
+
+def model_ref(manifest: Manifest) -> ModelRef:
+    """What a prediction names this model by (issue 10): its name, the build its manifest
+    states (variant/architecture version/precision) and the first hex digits of the sha256
+    the manifest records for its ONNX file, which ``load_manifest`` checked against the file
+    (an int8 manifest names its own file, so int8 and fp32 differ)."""
+    try:
+        return ModelRef(
+            name=manifest.name,
+            version=f"{manifest.variant}/v{manifest.architecture_version}/{manifest.precision}",
+            sha256=manifest.onnx_sha256[:SHA256_PREFIX],
+        )
+    except ValidationError as exc:
+        raise ManifestError(
+            f"{manifest.name}/{manifest.variant}: cannot name this model on the wire "
+            f"(variant, onnx_sha256): {exc}"
+        ) from exc
 
 
 class OnnxModel:
@@ -57,6 +77,8 @@ class OnnxModel:
     ) -> None:
         self.manifest = manifest
         self.name = manifest.name
+        #: The model's provenance in every prediction it contributes to (once, at load).
+        self.ref = model_ref(manifest)
         self.session = open_session(
             onnx_path, name=self.name, threads=threads, backend=backend, ov_hint=ov_hint
         )
@@ -131,6 +153,11 @@ class ModelSet:
     def untrained(self) -> list[str]:
         """Names of the models whose manifests say the weights are random."""
         return [m.name for m in (self.fusion, self.safety, self.contact) if not m.manifest.trained]
+
+    @property
+    def refs(self) -> list[ModelRef]:
+        """The provenance of the three loaded models (fusion, safety, contact)."""
+        return [m.ref for m in (self.fusion, self.safety, self.contact)]
 
     def describe(self) -> dict[str, str]:
         return {

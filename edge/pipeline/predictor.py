@@ -19,7 +19,9 @@ For each due camera (``edge.pipeline.ingest.TickRequest``):
 4. Cameras due together run as one batch per model (fusion, safety).
 5. The prediction: top action and safety state with their probabilities, the latest
    contact result of the cell's robot(s) with P2 eq. (1) beside it, the operator's SpineBase
-   in world coordinates through the camera's calibration (null without calibration).
+   in world coordinates through the camera's calibration (null without calibration), and
+   ``models``: the ``ModelRef`` (name, manifest build, sha256 prefix of the loaded file) of
+   each network whose output it carries, fixed when the models were loaded (issue 10).
 
 No body in the newest frame: the camera cannot see the operator, which is P2's ``fail``
 state (blind spot or occlusion). The prediction says safety ``fail`` (confidence 1, a rule,
@@ -234,6 +236,10 @@ class Predictor:
         self.nonce = nonce
         self._actions = list(Action)
         self._states = list(SafetyState)
+        # Provenance, fixed at load: the contact result comes from the monitor's model.
+        self._fusion_ref = models.fusion.ref
+        self._safety_ref = models.safety.ref
+        self._contact_ref = contact.model.ref if contact is not None else None
 
     def forget(self, cell: str, camera: str) -> None:
         """Drop a camera's decoded frames (its slot expired)."""
@@ -353,6 +359,13 @@ class Predictor:
                 position = (float(world[0]), float(world[1]), float(world[2]))
         self.metrics.ticks.labels(r.camera).inc()
         self.metrics.predictions.labels(r.camera).inc()
+        # Only the networks that gave this prediction's outputs: no body or bad outputs mean
+        # no fusion/safety (fail is then a rule), an unknown contact means no contact model.
+        models = []
+        if action is not None:
+            models += [self._fusion_ref, self._safety_ref]
+        if contact.estimate is not None and self._contact_ref is not None:
+            models.append(self._contact_ref)
         return Prediction(
             id=prediction_id(self.edge_id, self.boot, r.cell, r.camera, r.tick, self.nonce),
             cell_id=r.cell,
@@ -365,6 +378,7 @@ class Predictor:
             contact_unknown=contact.unknown,
             operator_position=position,
             contact_threshold=contact.threshold,
+            models=models,
         )
 
     # --- pre-processing (InputBuilder) ------------------------------------------------------

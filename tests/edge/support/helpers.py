@@ -17,6 +17,7 @@ def prediction(i: int, *, camera: str = "cam-1") -> Prediction:
         camera_id=camera,
         edge_id="e1",
         captured_at=datetime.now(UTC),
+        models=[],  # only rules spoke (no labels): provenance named, and empty
     )
 
 
