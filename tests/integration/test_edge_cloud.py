@@ -6,6 +6,7 @@ real decision service on SQLite. Each test builds what it needs (conftest.py).
 
 from __future__ import annotations
 
+import json
 import subprocess
 import threading
 import time
@@ -71,10 +72,26 @@ def test_the_ntu_clip_comes_back_from_the_cloud_as_an_instruction(tiny_models, t
         ]
 
     found = wait_until(based_on_ntu, timeout=30, what="an instruction based on the NTU camera")
-    done.set()
     ids = set(cloud.audit_ids())
     assert set(found[0].basis.prediction_ids) <= ids
     assert all(p.startswith("it-edge:") for p in found[0].basis.prediction_ids)
+    # Provenance (issue 10): the basis names the files the edge loaded, by their manifests.
+    shas = {
+        name: json.loads((tiny_models / f"{name}.json").read_text())["onnx_sha256"][:12]
+        for name in ("fusion", "safety", "contact")
+    }
+
+    def modelled():
+        return [i for i in based_on_ntu() if i.basis.cameras["ntu"].model is not None]
+
+    basis = wait_until(modelled, timeout=30, what="a basis naming the NTU camera's model")[0].basis
+    done.set()
+    assert basis.cameras["ntu"].model.sha256 == shas["safety"]
+    assert basis.models and {m.name: m.sha256 for m in basis.models}.items() <= shas.items()
+    assert basis.unattributed == []
+    audit = cloud.get(f"/v1/cells/{CELL}/predictions", limit=1000)["predictions"]
+    named = [m for e in audit for m in e["prediction"]["models"]]
+    assert named and {m["name"]: m["sha256"] for m in named}.items() <= shas.items()
     follower.join(5)
 
 
