@@ -169,6 +169,10 @@ def prediction(cell: str, safety: str = "passing", edge: str = "edge-1") -> dict
         "captured_at": datetime.now(UTC).isoformat(),
         "safety": {"label": safety, "confidence": 0.9},
         "action": {"label": "part_picking", "confidence": 0.9},
+        "models": [
+            {"name": "fusion", "version": "edge/v1/fp32", "sha256": "f0123456789a"},
+            {"name": "safety", "version": "edge/v1/fp32", "sha256": "50123456789a"},
+        ],
     }
 
 
