@@ -42,7 +42,9 @@ def test_a_configured_robot_without_telemetry_slows_the_plan_instead_of_full_spe
     assert inst["safety_level"] == "caution"
     assert inst["command"]["kind"] == "move" and inst["command"]["speed_scale"] == 0.3
     assert inst["basis"]["contact"] is None and inst["basis"]["contact_unknown"] == "missing"
-    assert inst["basis"]["robots"] == {"panda": {"fresh": False, "prediction_id": None}}
+    assert inst["basis"]["robots"] == {
+        "panda": {"fresh": False, "prediction_id": None, "model": None}
+    }
 
 
 def test_interaction_with_unknown_contact_is_a_stop(make_server, tmp_path):
@@ -63,7 +65,7 @@ def test_a_configured_camera_that_is_silent_shows_in_the_basis_and_the_metrics(
         up = 'hrc_cloud_source_up{cell="cell-1",kind="camera",source="%s"}'
         assert _metric(anon, up % "cam-1") == 1 and _metric(anon, up % "cam-2") == 0
     assert inst["basis"]["cameras"]["cam-2"] == {"state": None, "fresh": False,
-                                                 "prediction_id": None}  # fmt: skip
+                                                 "prediction_id": None, "model": None}  # fmt: skip
     assert inst["command"]["kind"] == "move"  # the other camera sees: P2 fig. 5b
 
 
