@@ -127,9 +127,9 @@ _TEMPLATE = (
     '"contact":{{"label":"no_contact","confidence":0.95}},'
     '"operator_position":[1.0,2.0,0.9],"contact_threshold":false,'
     # the provenance a current edge sends with these three outputs (issue 10)
-    '"models":[{{"name":"fusion","version":"edge/v1/int8","sha256":"f0123456789a"}},'
-    '{{"name":"safety","version":"edge/v1/int8","sha256":"50123456789a"}},'
-    '{{"name":"contact","version":"edge/v1/fp32","sha256":"c0123456789a"}}]}}'
+    '"models":[{{"name":"fusion","version":"edge-v1-int8","sha256":"f0123456789a"}},'
+    '{{"name":"safety","version":"edge-v1-int8","sha256":"50123456789a"}},'
+    '{{"name":"contact","version":"edge-v1-fp32","sha256":"c0123456789a"}}]}}'
 )
 
 

@@ -170,8 +170,8 @@ def prediction(cell: str, safety: str = "passing", edge: str = "edge-1") -> dict
         "safety": {"label": safety, "confidence": 0.9},
         "action": {"label": "part_picking", "confidence": 0.9},
         "models": [
-            {"name": "fusion", "version": "edge/v1/fp32", "sha256": "f0123456789a"},
-            {"name": "safety", "version": "edge/v1/fp32", "sha256": "50123456789a"},
+            {"name": "fusion", "version": "edge-v1-fp32", "sha256": "f0123456789a"},
+            {"name": "safety", "version": "edge-v1-fp32", "sha256": "50123456789a"},
         ],
     }
 

@@ -140,10 +140,10 @@ class ModelRef(_Strict):
 
     name: ModelName
     version: Annotated[
-        str, StringConstraints(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.+/-]+$")
+        str, StringConstraints(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.+-]+$")
     ] = Field(
-        description="The build as its manifest states it, variant/architecture/precision, "
-        "e.g. edge/v1/int8."
+        description="The build as its manifest states it, variant-v{architecture}-precision, "
+        "e.g. edge-v1-int8."
     )
     sha256: Annotated[
         str, StringConstraints(pattern=rf"^[0-9a-f]{{{SHA256_PREFIX}}}$", strict=True)

@@ -62,9 +62,9 @@ def _prediction(pid: str, cell: str, camera: int, at: str) -> dict:
         "contact_threshold": False,
         # the provenance a current edge sends with these three outputs (issue 10)
         "models": [
-            {"name": "fusion", "version": "edge/v1/int8", "sha256": "f0123456789a"},
-            {"name": "safety", "version": "edge/v1/int8", "sha256": "50123456789a"},
-            {"name": "contact", "version": "edge/v1/fp32", "sha256": "c0123456789a"},
+            {"name": "fusion", "version": "edge-v1-int8", "sha256": "f0123456789a"},
+            {"name": "safety", "version": "edge-v1-int8", "sha256": "50123456789a"},
+            {"name": "contact", "version": "edge-v1-fp32", "sha256": "c0123456789a"},
         ],
     }
 

@@ -47,13 +47,13 @@ MODEL_NAMES = ("fusion", "safety", "contact")
 
 def model_ref(manifest: Manifest) -> ModelRef:
     """What a prediction names this model by (issue 10): its name, the build its manifest
-    states (variant/architecture version/precision) and the first hex digits of the sha256
+    states (variant-v{architecture version}-precision) and the first hex digits of the sha256
     the manifest records for its ONNX file, which ``load_manifest`` checked against the file
     (an int8 manifest names its own file, so int8 and fp32 differ)."""
     try:
         return ModelRef(
             name=manifest.name,
-            version=f"{manifest.variant}/v{manifest.architecture_version}/{manifest.precision}",
+            version=f"{manifest.variant}-v{manifest.architecture_version}-{manifest.precision}",
             sha256=manifest.onnx_sha256[:SHA256_PREFIX],
         )
     except ValidationError as exc:

@@ -175,7 +175,7 @@ def prediction(
 
 
 def model_refs(
-    *names: str, sha: str = "0123456789ab", version: str = "edge/v1/fp32"
+    *names: str, sha: str = "0123456789ab", version: str = "edge-v1-fp32"
 ) -> list[dict[str, str]]:
     """Wire ``ModelRef`` dicts, one per name; ``sha`` is the stem of each sha256 prefix
     (the name's initial replaces its first digit, so the three networks differ)."""

@@ -30,7 +30,7 @@ def test_the_basis_names_the_models_behind_each_camera_and_the_contact(
     live = make_server(database_url=database_url, cells_file=_cells_file(tmp_path))
     fusion, safety, contact = model_refs("fusion", "safety", "contact")
     # cam-2 runs another (int8) safety build: each camera names its own
-    safety_2 = model_refs("safety", sha="9999999999ab", version="edge/v1/int8")[0]
+    safety_2 = model_refs("safety", sha="9999999999ab", version="edge-v1-int8")[0]
     with live.client(EDGE) as edge, live.client(ADMIN) as admin:
         sent = [
             prediction("cell-1", "cam-1", action="part_picking", safety="passing",

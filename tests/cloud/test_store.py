@@ -208,7 +208,7 @@ def test_the_models_of_a_prediction_are_kept_in_a_column_of_their_own_null_when_
 
     from cloud.store import predictions
 
-    refs = [ModelRef(name="safety", version="edge/v1/int8", sha256="5123456789ab")]
+    refs = [ModelRef(name="safety", version="edge-v1-int8", sha256="5123456789ab")]
     named = _p("named", safety=SafetyEstimate(label="passing", confidence=0.8), models=refs)
     with store.transaction() as conn:
         store.insert_predictions(conn, [_row(named), _row(_p("old")), _row(_p("rule", models=[]))])

@@ -130,9 +130,9 @@ def test_the_fields_added_in_issue_8_are_optional_so_older_writers_stay_valid():
 
 
 # ---- provenance (issue 10) -------------------------------------------------------------------
-_FUSION = {"name": "fusion", "version": "edge/v1/int8", "sha256": "0123456789ab"}
-_SAFETY = {"name": "safety", "version": "edge/v1/int8", "sha256": "abcdef012345"}
-_CONTACT = {"name": "contact", "version": "edge/v1/fp32", "sha256": "fedcba987654"}
+_FUSION = {"name": "fusion", "version": "edge-v1-int8", "sha256": "0123456789ab"}
+_SAFETY = {"name": "safety", "version": "edge-v1-int8", "sha256": "abcdef012345"}
+_CONTACT = {"name": "contact", "version": "edge-v1-fp32", "sha256": "fedcba987654"}
 _ACTION = {"label": "part_picking", "confidence": 0.9}
 _STATE = {"label": "passing", "confidence": 0.8}
 

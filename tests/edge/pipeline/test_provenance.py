@@ -53,7 +53,7 @@ def _expected(directory, suffix=".json") -> dict[ModelName, ModelRef]:
         assert actual == manifest.onnx_sha256
         out[ModelName(name)] = ModelRef(
             name=name,
-            version=f"{manifest.variant}/v{manifest.architecture_version}/{manifest.precision}",
+            version=f"{manifest.variant}-v{manifest.architecture_version}-{manifest.precision}",
             sha256=actual[:12],
         )
     return out
@@ -90,7 +90,7 @@ def test_a_prediction_names_exactly_the_loaded_files_of_the_models_that_made_it(
     assert seen.action is not None and seen.contact is not None
     assert seen.models == [expected[ModelName.FUSION], expected[ModelName.SAFETY],
                            expected[ModelName.CONTACT]]  # fmt: skip
-    assert all(m.version.endswith(f"/{precision}") for m in seen.models)
+    assert all(m.version.endswith(f"-{precision}") for m in seen.models)
     # nobody in view: fail is a rule, no fusion/safety; the contact still came from the net
     assert blind.action is None and blind.models == [expected[ModelName.CONTACT]]
 
