@@ -45,9 +45,17 @@
 
   // ---- sections ------------------------------------------------------------------------
   const KNOWN_PRED = new Set(["id", "cell_id", "camera_id", "edge_id", "captured_at", "action", "safety",
-    "contact", "operator_position", "contact_threshold", "received_at", "applied"]);
+    "contact", "operator_position", "contact_threshold", "received_at", "applied", "models"]);
 
   function estimate(e) { return e ? `${e.label} ${pct(e.confidence)}` : "-"; }
+
+  // Provenance (issue 10): null/absent is an edge that named no models, never "none".
+  function modelsText(p) {
+    if (!("id" in p)) return "";
+    if (p.models === null || p.models === undefined) return "models: unknown (the edge named none)";
+    return p.models.length ? "models: " + p.models.map((m) => `${m.name} ${m.version} ${m.sha256}`).join(", ")
+      : "models: none (rules only)";
+  }
 
   function renderCameras(latest) {
     const body = document.querySelector("#cameras tbody");
@@ -55,7 +63,8 @@
     if (!latest) return;
     for (const [cam, c] of Object.entries(latest.instruction.basis.cameras || {})) {
       const p = preds.get(c.prediction_id) || {};
-      const more = HRC.extras(p, KNOWN_PRED).map(([k, v]) => `${k}: ${v}`).join("; ");
+      const more = [...HRC.extras(p, KNOWN_PRED).map(([k, v]) => `${k}: ${v}`), modelsText(p)]
+        .filter((t) => t).join("; ");
       body.append(el("tr", { dataset: { camera: cam } },
         el("td", {}, cam),
         el("td", { class: "camera-state" }, p.safety ? estimate(p.safety) : (c.state || "-")),
@@ -84,6 +93,8 @@
       ["fused safety state", b.safety_state || "-"],
       ["level", latest.instruction.safety_level],
     ];
+    const model = withContact && withContact.contact && (withContact.models || []).find((m) => m.name === "contact");
+    if (model) items.push(["contact model", `${model.version} ${model.sha256}`]);
     if (withContact) {
       for (const [k, v] of HRC.extras(withContact, KNOWN_PRED)) if (k.startsWith("contact")) items.push([k, v]);
     }

@@ -187,7 +187,7 @@ const HRC = (() => {
 
   const KNOWN_BASIS = new Set(["reason", "production_action", "communication_action",
     "safety_state", "contact", "contact_threshold", "threshold_raised", "cameras",
-    "prediction_ids", "rules_version", "tree_version"]);
+    "prediction_ids", "rules_version", "tree_version", "models"]);
 
   // Fields of newer data this page does not know yet (e.g. a latched stop, expected sources,
   // a reason for an unknown contact): shown as they come, so nothing is hidden.

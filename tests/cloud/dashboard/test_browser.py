@@ -25,7 +25,7 @@ import pytest
 
 from tests.browser import browsers, require_playwright, write_screenshots
 from tests.browser import screenshot as save_screenshot
-from tests.cloud.conftest import auth, prediction
+from tests.cloud.conftest import auth, model_refs, prediction
 from tests.cloud.dashboard.conftest import ADMIN, EDGE, ROBOT_1, VIEWER, write_tokens
 
 REPO = Path(__file__).resolve().parents[3]
@@ -245,9 +245,10 @@ def test_a_robot_token_cannot_open_another_cell_or_the_admin_pages(cloud, new_pa
 def test_the_cell_view_shows_cameras_contact_timeline_latency_and_edges_live(cloud, new_page):
     calm = lambda: [  # noqa: E731
         prediction("cell-3", "cam-1", safety="observation", action="bracket_fixing",
-                   contact="no_contact", threshold=False),
+                   contact="no_contact", threshold=False,
+                   models=model_refs("fusion", "safety", "contact")),
         prediction("cell-3", "cam-2", safety="passing", action="robot_guiding",
-                   position=[1.0, 2.0, 0.9]),
+                   position=[1.0, 2.0, 0.9]),  # an older edge: no models
     ]  # fmt: skip
     with cloud.feeding(calm):
         page = _look_at_cell_3(cloud, new_page)
@@ -273,6 +274,11 @@ def _look_at_cell_3(cloud, new_page):
     expect(cam1.locator(".camera-action")).to_have_text("bracket_fixing 90 %")
     expect(page.locator('#contact dd[data-key="P2 eq. (1) detector"]')).to_have_text("quiet")
     expect(page.locator('#contact dd[data-key="classifier"]')).to_have_text("no_contact 70 %")
+    expect(cam1).to_contain_text("safety edge-v1-fp32 5123456789ab")
+    expect(page.locator('#cameras tr[data-camera="cam-2"]')).to_contain_text("models: unknown")
+    expect(page.locator('#contact dd[data-key="contact model"]')).to_have_text(
+        "edge-v1-fp32 c123456789ab"
+    )
     expect(page.locator('#edges tr[data-edge="edge-1"]')).to_contain_text("cam-1, cam-2")
     expect(page.locator("#latency path.series-receive")).to_have_count(1)
     newest = page.locator("#timeline .segment").first
