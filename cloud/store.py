@@ -17,6 +17,7 @@ added since (``_ADDED_COLUMNS``) are added to an older database then.
 from __future__ import annotations
 
 import json
+import re
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
@@ -52,7 +53,7 @@ from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.pool import StaticPool
 
 from cloud.errors import StoreError
-from shared.messages import Instruction, Prediction
+from shared.messages import SHA256_PREFIX, Instruction, Prediction
 
 __all__ = ["PredictionRecord", "Store", "Stored", "StoredPlanner", "StoredRules", "aware"]
 
@@ -354,8 +355,11 @@ class Store:
                 .values(applied=False, status="late")
             )
 
-    def predictions_of(self, cell_id: str, limit: int) -> list[PredictionRecord]:
-        """The newest ``limit`` stored predictions of a cell, newest first."""
+    def predictions_of(
+        self, cell_id: str, limit: int, *, model_sha256: str | None = None
+    ) -> list[PredictionRecord]:
+        """The newest ``limit`` stored predictions of a cell, newest first; with
+        ``model_sha256`` (a ``ModelRef.sha256``) only those a model of that file made."""
         c = predictions.c
         q = (
             select(c.body, c.received_at, c.applied, c.status, c.captured_server_at)
@@ -363,6 +367,11 @@ class Store:
             .order_by(c.num.desc())
             .limit(limit)
         )
+        if model_sha256 is not None:
+            if not re.fullmatch(f"[0-9a-f]{{{SHA256_PREFIX}}}", model_sha256):
+                raise ValueError(f"model_sha256 must be {SHA256_PREFIX} lowercase hex digits")
+            # the column's compact JSON (_models_json); hex digits need no LIKE escaping
+            q = q.where(c.models.like(f'%"sha256":"{model_sha256}"%'))
         with self.translate_errors("reading predictions"), self.engine.connect() as conn:
             rows = conn.execute(q).all()
         return [

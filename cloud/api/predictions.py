@@ -14,7 +14,7 @@ from cloud.deps import AdminDep, AuthFirstRoute, CellId, EdgeDep, ServicesDep
 from cloud.errors import NotOwnerError
 from cloud.forward import FORWARDED_BY, ForwardRefused
 from cloud.schemas import AuditEntry, AuditPage
-from shared.messages import IngestReply, PredictionBatch
+from shared.messages import SHA256_PREFIX, IngestReply, PredictionBatch
 
 router = APIRouter(tags=["predictions"], route_class=AuthFirstRoute)
 
@@ -76,8 +76,18 @@ async def get_predictions(
     _: AdminDep,
     services: ServicesDep,
     limit: Annotated[int, Query(ge=1, le=1000)] = 100,
+    model: Annotated[
+        str | None,
+        Query(
+            pattern=f"^[0-9a-f]{{{SHA256_PREFIX}}}$",
+            description="Only predictions one of whose models has this sha256 prefix "
+            "(ModelRef.sha256): the reverse trace of an incident.",
+        ),
+    ] = None,
 ) -> AuditPage:
-    records = await run_in_threadpool(services.store.predictions_of, cell_id, limit)
+    records = await run_in_threadpool(
+        lambda: services.store.predictions_of(cell_id, limit, model_sha256=model)
+    )
     return AuditPage(
         cell_id=cell_id,
         predictions=[

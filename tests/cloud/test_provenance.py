@@ -90,3 +90,19 @@ def test_provenance_that_does_not_match_the_outputs_is_422_naming_the_field(serv
                    for e in r.json()["detail"]), r.json()  # fmt: skip
         r = post(edge, no_fusion)
         assert r.status_code == 422 and "fusion" in r.text
+
+
+def test_the_audit_trail_finds_the_predictions_a_model_file_made(make_server, database_url):
+    server = make_server(database_url=database_url)
+    cell = "cell-1"
+    int8 = model_refs("safety", sha="1111111111ab", version="edge-v1-int8")
+    fp32 = model_refs("safety", sha="2222222222ab")
+    made = [prediction(cell, safety="passing", models=int8) for _ in range(2)]
+    other = prediction(cell, "cam-2", safety="passing", models=fp32)
+    old = prediction(cell, "cam-3", safety="passing")
+    with server.client(EDGE) as edge, server.client(ADMIN) as admin:
+        assert post(edge, *made, other, old).status_code == 200
+        found = admin.get(f"/v1/cells/{cell}/predictions", params={"model": int8[0]["sha256"]})
+        bad = admin.get(f"/v1/cells/{cell}/predictions", params={"model": "%"})
+    assert {a["prediction"]["id"] for a in found.json()["predictions"]} == {p["id"] for p in made}
+    assert bad.status_code == 422 and "model" in bad.text
