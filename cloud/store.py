@@ -17,6 +17,7 @@ added since (``_ADDED_COLUMNS``) are added to an older database then.
 from __future__ import annotations
 
 import json
+import re
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
@@ -52,7 +53,7 @@ from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.pool import StaticPool
 
 from cloud.errors import StoreError
-from shared.messages import Instruction, Prediction
+from shared.messages import SHA256_PREFIX, Instruction, Prediction
 
 __all__ = ["PredictionRecord", "Store", "Stored", "StoredPlanner", "StoredRules", "aware"]
 
@@ -75,6 +76,10 @@ predictions = Table(
     Column("status", String(16), nullable=True),
     # captured_at on the server's clock (the edge's clock offset applied)
     Column("captured_server_at", DateTime(timezone=True), nullable=True),
+    # the models that made it, JSON [{name, version, sha256}] (issue 10): NULL when the edge
+    # named none (older edges, rows from before); a column of its own so that an incident's
+    # model can be looked up without parsing every body
+    Column("models", Text, nullable=True),
     Index("ix_predictions_cell_num", "cell_id", "num"),
 )
 cell_instructions = Table(
@@ -166,6 +171,7 @@ acknowledgements = Table(  # audit: who released which latched stop, when
 _ADDED_COLUMNS = (
     ("predictions", "status", "VARCHAR(16)"),
     ("predictions", "captured_server_at", "TIMESTAMP WITH TIME ZONE"),
+    ("predictions", "models", "TEXT"),
 )
 
 
@@ -327,6 +333,7 @@ class Store:
                 "body": s.prediction.model_dump_json(),
                 "status": s.status,
                 "captured_server_at": s.captured_server_at,
+                "models": _models_json(s.prediction),
             }
             for s in items
         ]
@@ -348,8 +355,11 @@ class Store:
                 .values(applied=False, status="late")
             )
 
-    def predictions_of(self, cell_id: str, limit: int) -> list[PredictionRecord]:
-        """The newest ``limit`` stored predictions of a cell, newest first."""
+    def predictions_of(
+        self, cell_id: str, limit: int, *, model_sha256: str | None = None
+    ) -> list[PredictionRecord]:
+        """The newest ``limit`` stored predictions of a cell, newest first; with
+        ``model_sha256`` (a ``ModelRef.sha256``) only those a model of that file made."""
         c = predictions.c
         q = (
             select(c.body, c.received_at, c.applied, c.status, c.captured_server_at)
@@ -357,6 +367,11 @@ class Store:
             .order_by(c.num.desc())
             .limit(limit)
         )
+        if model_sha256 is not None:
+            if not re.fullmatch(f"[0-9a-f]{{{SHA256_PREFIX}}}", model_sha256):
+                raise ValueError(f"model_sha256 must be {SHA256_PREFIX} lowercase hex digits")
+            # the column's compact JSON (_models_json); hex digits need no LIKE escaping
+            q = q.where(c.models.like(f'%"sha256":"{model_sha256}"%'))
         with self.translate_errors("reading predictions"), self.engine.connect() as conn:
             rows = conn.execute(q).all()
         return [
@@ -475,6 +490,12 @@ class Store:
                 select(planner_versions.c.version).order_by(planner_versions.c.version)
             ).all()
         return list(r), list(p)
+
+
+def _models_json(p: Prediction) -> str | None:
+    if p.models is None:
+        return None
+    return json.dumps([m.model_dump(mode="json") for m in p.models], separators=(",", ":"))
 
 
 def _write_statements(dialect: str):
