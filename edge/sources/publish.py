@@ -9,7 +9,10 @@ them with ``shared.wire`` and puts them on zenoh.
 
 Pacing: ``realtime`` sleeps until each message is due (stream time == wall time since
 start); otherwise messages go out as fast as zenoh takes them and their timestamps keep the
-recording's spacing, so they run ahead of the wall clock.
+recording's spacing, so they run ahead of the wall clock. A live realtime source stamps the
+time a message goes out; each key's times still only go forward: after a stall the source
+catches up and its lateness shrinks, and the first message on time is stamped at least one
+sample period after its key's previous one (else the edge drops telemetry as out_of_order).
 
 Calibrations are latched: each is put again every ``calibration_every_s`` of stream time, so
 an edge that subscribes late still gets one.
@@ -117,6 +120,24 @@ def _stamped(message: Frame | JointSamples | Calibration, seq: int, offset: floa
     return message
 
 
+def _last_time(message: Frame | JointSamples) -> float:
+    return float(message.t) if isinstance(message, Frame) else float(np.asarray(message.t)[-1])
+
+
+def _behind(message, offset: float, last: float | None) -> float:
+    """How much later than ``offset`` ``message`` must be stamped so that its first time is
+    after ``last`` (its key's newest stamped time) by one sample period (1 ms for a frame);
+    0 when it already is. Calibrations carry no time."""
+    if last is None or not isinstance(message, (Frame, JointSamples)):
+        return 0.0
+    if isinstance(message, Frame):
+        first, step = float(message.t), 1e-3
+    else:
+        t = np.asarray(message.t)
+        first, step = float(t[0]), (float(t[1] - t[0]) if len(t) > 1 else 1e-3)
+    return max(0.0, last + step - (first + offset))
+
+
 def _encode(message: Frame | JointSamples | Calibration) -> bytes:
     if isinstance(message, Frame):
         return encode_frame(message)
@@ -159,6 +180,7 @@ def publish(
     base = time.time() if t0 is None else t0
     wall_start = time.monotonic()
     latched: dict[str, bytes] = {}
+    last_out: dict[str, float] = {}  # key -> the newest time it was stamped with
     next_latch = calibration_every_s
 
     def put(key: str, payload: bytes) -> None:
@@ -193,7 +215,13 @@ def publish(
                 # Live pacing stamps the time it really goes out: a source that falls behind
                 # (a loaded box) then publishes fewer frames, never frames dated in the past.
                 offset += max(0.0, time.monotonic() - wall_start - at)
+                # That lateness shrinks when the source catches up after a stall; the next
+                # message would then be dated before the previous one of its key (a telemetry
+                # batch the edge drops as out_of_order). Each key's times only go forward.
+                offset += _behind(item.message, offset, last_out.get(item.key))
             message = _stamped(item.message, stats.per_key.get(item.key, 0), offset)
+            if isinstance(message, (Frame, JointSamples)):
+                last_out[item.key] = _last_time(message)
             payload = _encode(message)
             put(item.key, payload)
             if isinstance(message, Frame):
