@@ -27,7 +27,7 @@ from __future__ import annotations
 import dataclasses
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -158,6 +158,7 @@ def publish(
     calibration_every_s: float = 1.0,
     t0: float | None = None,
     block_frames: bool = False,
+    on_put: Callable[[str, Frame | JointSamples | Calibration], None] | None = None,
 ) -> PublishStats:
     """Put ``source`` on ``session`` until it ends, ``count`` frames went out, or ``stop`` is set.
 
@@ -167,7 +168,8 @@ def publish(
     replays that must deliver every frame, and tests). ``t0`` fixes the clock's start;
     without it a ``realtime`` source stamps each message with the time it goes out (the
     schedule's time plus how far publishing is behind), so a slow source never dates frames
-    in the past (the edge drops frames far from its clock).
+    in the past (the edge drops frames far from its clock). ``on_put(key, message)`` is
+    called after each put with the message as stamped (a benchmark records capture times).
     Returns what was published. Raises ``SourceError`` if the source or zenoh fails.
     """
     stop = stop or threading.Event()
@@ -224,6 +226,8 @@ def publish(
                 last_out[item.key] = _last_time(message)
             payload = _encode(message)
             put(item.key, payload)
+            if on_put is not None:
+                on_put(item.key, message)
             if isinstance(message, Frame):
                 stats.frames += 1
                 stats.last_t = message.t

@@ -117,6 +117,7 @@ def run_source(
     block_frames: bool = False,
     stop: threading.Event | None = None,
     calibration_every_s: float = 1.0,
+    on_put=None,
 ) -> PublishStats:
     """Open a session from ``zenoh_settings``, publish ``source`` on it, close the session."""
     session = open_session(zenoh_settings.build())
@@ -131,6 +132,7 @@ def run_source(
             wait_subscribers_s=wait_subscribers_s,
             block_frames=block_frames,
             calibration_every_s=calibration_every_s,
+            on_put=on_put,
         )
     finally:
         session.close()

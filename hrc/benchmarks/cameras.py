@@ -9,19 +9,27 @@ the times they were due, so the benchmark would blame the edge for the source's 
 telemetry carry the wall-clock time they go out, as a camera stamps its exposure, with
 sequence numbers that keep increasing over the passes.
 
+For ``hrc bench reaction``: ``--times-out FILE`` writes, at the end, every capture time it
+published, as JSON ``{"frames": {camera: [t, ...]}, "telemetry": {robot: [newest t of each
+batch, ...]}}``; ``--dark-after S --darks N --dark-every P --dark-for D`` make the whole cell
+(every camera and the robot) go silent for D seconds, N times, every P seconds from S
+seconds after the start: a perception loss.
+
     python -m hrc.benchmarks.cameras --cell C --cameras K --zenoh-connect EP --duration S
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import threading
 from collections.abc import Iterator
+from pathlib import Path
 
 from edge.sources.publish import Scheduled, Source
 
-__all__ = ["Prerendered", "main"]
+__all__ = ["Dark", "Prerendered", "main"]
 
 
 class Prerendered:
@@ -44,10 +52,34 @@ class Prerendered:
         return iter(self._items)
 
 
+class Dark:
+    """``source`` with silent spans: nothing due in ``[after + i * every, ... + length)``
+    (stream seconds from the first pass's start, ``i < count``) is published. Each
+    ``schedule()`` call is the next pass (``publish`` calls it once per pass)."""
+
+    def __init__(self, source, after: float, every: float, length: float, count: int) -> None:
+        self.period = source.period
+        self._source = source
+        self._spans = [(after + i * every, after + i * every + length) for i in range(count)]
+        self._passes = 0
+
+    def keys(self) -> list[str]:
+        return self._source.keys()
+
+    def schedule(self) -> Iterator[Scheduled]:
+        offset = self._passes * self.period
+        self._passes += 1
+        for item in self._source.schedule():
+            at = offset + item.at
+            if not any(start <= at < end for start, end in self._spans):
+                yield item
+
+
 def main(argv: list[str]) -> int:
     from edge.sources.runner import run_source
     from edge.sources.synthetic import SyntheticCell, camera_ids
     from edge.zenoh_config import zenoh_settings
+    from shared.keys import camera_frame_key
 
     p = argparse.ArgumentParser(prog="python -m hrc.benchmarks.cameras")
     p.add_argument("--cell", required=True)
@@ -57,6 +89,11 @@ def main(argv: list[str]) -> int:
     p.add_argument("--loop-s", type=float, default=4.0, help="seconds rendered and looped")
     p.add_argument("--duration", type=float, required=True, help="seconds to publish")
     p.add_argument("--zenoh-connect", action="append", required=True, metavar="EP")
+    p.add_argument("--times-out", type=Path, help="write the capture times published here")
+    p.add_argument("--dark-after", type=float, default=0.0, help="first silence (s)")
+    p.add_argument("--darks", type=int, default=0, help="how many silences")
+    p.add_argument("--dark-every", type=float, default=5.0, help="seconds between silences")
+    p.add_argument("--dark-for", type=float, default=3.0, help="seconds each silence lasts")
     args = p.parse_args(argv)
     width, height = (int(v) for v in args.size.lower().split("x"))
     ids = camera_ids("cam", args.cameras) if args.cameras else []
@@ -64,6 +101,19 @@ def main(argv: list[str]) -> int:
         cell=args.cell, cameras=ids, robot=args.robot, duration_s=None, size=(width, height)
     )
     source = Prerendered(cell, args.loop_s)
+    if args.darks:
+        source = Dark(source, args.dark_after, args.dark_every, args.dark_for, args.darks)
+    names = {camera_frame_key(args.cell, c): ("frames", c) for c in ids}
+    if cell.joints_key is not None:
+        names[cell.joints_key] = ("telemetry", args.robot)
+    times: dict[str, dict[str, list[float]]] = {"frames": {}, "telemetry": {}}
+
+    def record(key: str, message) -> None:
+        if key in names:
+            kind, name = names[key]
+            t = message.t if kind == "frames" else float(message.t[-1])
+            times[kind].setdefault(name, []).append(float(t))
+
     print("HRC_CAMERAS_READY=1", flush=True)
     stop = threading.Event()
     timer = threading.Timer(args.duration, stop.set)
@@ -71,9 +121,12 @@ def main(argv: list[str]) -> int:
     try:
         stats = run_source(source, zenoh_settings(connect=args.zenoh_connect), realtime=True,
                            loop=True, count=None, wait_subscribers_s=10.0, block_frames=False,
-                           stop=stop, calibration_every_s=1.0)  # fmt: skip
+                           stop=stop, calibration_every_s=1.0,
+                           on_put=record if args.times_out else None)  # fmt: skip
     finally:
         timer.cancel()
+        if args.times_out:
+            args.times_out.write_text(json.dumps(times))
     print(f"hrc bench cameras: {stats.frames} frames, {stats.joint_samples} telemetry samples, "
           f"{stats.passes} pass(es)", flush=True)  # fmt: skip
     return 0

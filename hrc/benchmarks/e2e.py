@@ -79,6 +79,12 @@ class Options:
     keep: Path | None = None
     cell: str = "bench-cell"
     pipeline_depth: int = 1
+    #: ``hrc bench reaction``: the synthetic cameras record every capture time, and after
+    #: the window the cell goes silent ``darks`` times for ``dark_for`` s every ``dark_every`` s
+    times: bool = False
+    darks: int = 0
+    dark_every: float = 6.5
+    dark_for: float = 3.5
 
 
 def _free_port() -> int:
@@ -87,7 +93,13 @@ def _free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def _sources(opts: Options, cameras: int, endpoint: str, seconds: float) -> list[list[str]]:
+#: Seconds after the window before the first silence (the window's last ticks reach the robot).
+_DARK_MARGIN = 3.0
+
+
+def _sources(
+    opts: Options, cameras: int, endpoint: str, seconds: float, tmp: Path
+) -> list[list[str]]:
     hrc = [sys.executable, "-m", "hrc", "sim"]
     common = ["--zenoh-connect", endpoint, "--realtime", "--wait-subscribers", "10"]
     if opts.recording is not None:
@@ -104,6 +116,13 @@ def _sources(opts: Options, cameras: int, endpoint: str, seconds: float) -> list
     argv.append([sys.executable, "-m", "hrc.benchmarks.cameras", "--cell", opts.cell,
                  "--cameras", str(synthetic), "--size", opts.size, "--duration", f"{seconds:.1f}",
                  "--zenoh-connect", endpoint])  # fmt: skip
+    if opts.times:
+        argv[-1] += ["--times-out", str(tmp / "times.json")]
+    if opts.darks:
+        after = opts.warmup + opts.duration + _DARK_MARGIN
+        argv[-1] += ["--darks", str(opts.darks), "--dark-after", f"{after:.2f}",
+                     "--dark-every", str(opts.dark_every),
+                     "--dark-for", str(opts.dark_for)]  # fmt: skip
     return argv
 
 
@@ -209,7 +228,9 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
             ], tmp, env)  # fmt: skip
             robot.wait_for("HRC_ROBOT_READY", 60)
             seconds = opts.warmup + opts.duration + 2.0
-            for i, argv in enumerate(_sources(opts, cameras, endpoint, seconds)):
+            if opts.darks:
+                seconds += _DARK_MARGIN + opts.darks * opts.dark_every
+            for i, argv in enumerate(_sources(opts, cameras, endpoint, seconds, tmp)):
                 sources.append(Child(f"source-{i}", argv, tmp, env))
             for s in sources:
                 if "hrc.benchmarks.cameras" in s.proc.args:
@@ -244,6 +265,8 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
                 _keep(tmp, opts.keep / f"c{cameras}-{rate}")
         seen, fails = _stored(tmp / "bench.db")
         receipts = _receipts(tmp / "robot.jsonl")
+        stops = _stops(tmp / "robot.jsonl")
+        times = json.loads((tmp / "times.json").read_text()) if opts.times else None
     received = drops.pop("frames_received", 0.0)
     dropped_in_run = _frame_drops(drops)  # the whole run's, like published and received
     drops = {k: v - before.get(k, 0.0) for k, v in drops.items()}
@@ -293,7 +316,44 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
         "per_video_ms": budget(cpu, timers, len(window), t1 - t0),
         "source_frames_per_camera_s": round(frames / cameras / source_wall, 1) if frames else None,
     }
+    if times is not None:
+        detail.update(_reaction(times, seen, robot_at, stops, t0, t1, opts))
     return row, detail
+
+
+def _reaction(times, seen, robot_at, stops, t0: float, t1: float, opts: Options) -> dict:
+    """``hrc bench reaction``'s figures: every frame's reaction in the window, and the stop
+    after each silence (perception loss) the cell had after it."""
+    every, uncovered = latency.frame_reactions(times["frames"], seen, robot_at, t0, t1)
+    out: dict = {
+        "frames": len(every) + uncovered,
+        "frames_not_at_robot": uncovered,
+        "frame_reaction_ms": latency.summary_ms(every),
+    }
+    if opts.darks:
+        published = [t for ts in (*times["frames"].values(), *times["telemetry"].values())
+                     for t in ts]  # fmt: skip
+        gaps = [g for g in latency.silences(published, opts.dark_for / 2) if g[0] > t1]
+        stale = [s for s in stops if s.reason == "stale"]
+        got = latency.stop_reactions(gaps, stale)
+        held = [r for r in got if r is not None]
+        out["loss_stop"] = {
+            "silences": len(gaps),
+            "stopped": len(held),
+            "by_client": sum(stop.local for _, stop in held),
+            "reaction_ms": latency.summary_ms([dt for dt, _ in held]),
+        }
+    return out
+
+
+def _stops(path: Path) -> list[latency.Stop]:
+    """Every stop the robot client held, the ones it made itself included."""
+    out = []
+    for line in path.read_text().splitlines():
+        r = json.loads(line)
+        if r["command"] == "stop":
+            out.append(latency.Stop(r["t"], r["reason"], r["local"]))
+    return out
 
 
 def _frame_drops(drops: dict[str, float]) -> float:

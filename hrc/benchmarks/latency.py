@@ -6,13 +6,25 @@ cloud stamps arrival (``received_at``), the robot client stamps each instruction
 
 from __future__ import annotations
 
+import bisect
 import itertools
 import math
 from collections import defaultdict
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
-__all__ = ["Receipt", "Seen", "at_robot", "percentile", "reaction_times", "summary_ms"]
+__all__ = [
+    "Receipt",
+    "Seen",
+    "Stop",
+    "at_robot",
+    "frame_reactions",
+    "percentile",
+    "reaction_times",
+    "silences",
+    "stop_reactions",
+    "summary_ms",
+]
 
 
 @dataclass(frozen=True)
@@ -100,4 +112,72 @@ def reaction_times(
         for before, after in itertools.pairwise(preds):
             if after.id in robot:
                 out.append(robot[after.id] - (before.captured + frame_period))
+    return out
+
+
+def frame_reactions(
+    frames: dict[str, Sequence[float]],
+    seen: Iterable[Seen],
+    robot: dict[str, float],
+    start: float,
+    end: float,
+) -> tuple[list[float], int]:
+    """(reaction of every frame a camera published with capture in ``[start, end]``, how
+    many of them no instruction covered). A frame's reaction: from its capture to the robot
+    holding an instruction resting on a prediction of that camera whose newest frame is
+    that frame or a later one (``robot``: ``at_robot``'s answer), so the wait for the next
+    tick (stride, coalesced ticks), inference, uplink, decision and long-poll are inside it;
+    frames the edge dropped or never received count too (a danger they showed is seen by a
+    later tick at the earliest). ``at_robot`` times rise with capture, so the first
+    prediction at or after the frame is the one that reaches the robot first."""
+    by_camera: dict[str, list[Seen]] = defaultdict(list)
+    for p in seen:
+        by_camera[p.camera].append(p)
+    out: list[float] = []
+    uncovered = 0
+    for camera, times in frames.items():
+        preds = sorted(by_camera.get(camera, []), key=lambda p: p.captured)
+        captures = [p.captured for p in preds]
+        for t in times:
+            if not start <= t <= end:
+                continue
+            i = bisect.bisect_left(captures, t)
+            held = robot.get(preds[i].id) if i < len(preds) else None
+            if held is None:
+                uncovered += 1
+            else:
+                out.append(held - t)
+    return out, uncovered
+
+
+def silences(times: Iterable[float], gap: float) -> list[tuple[float, float]]:
+    """(last capture before, first capture after) of every pause longer than ``gap`` seconds
+    in a source's capture times (every camera and robot together)."""
+    ordered = sorted(times)
+    return [(a, b) for a, b in itertools.pairwise(ordered) if b - a > gap]
+
+
+@dataclass(frozen=True)
+class Stop:
+    """A stop the robot client held: when, why (``stale``...), and whether the client made it
+    itself (its instruction's deadline passed) or the cloud sent it."""
+
+    t: float
+    reason: str
+    local: bool
+
+
+def stop_reactions(
+    gaps: Sequence[tuple[float, float]], stops: Sequence[Stop]
+) -> list[tuple[float, Stop] | None]:
+    """Per silence: (from its last capture to the first stop the robot held after it, that
+    stop), or None when no stop came before captures resumed (a loss that did not stop the
+    robot). A danger that begins right after the last capture is seen by nothing: this is
+    the reaction to it."""
+    ordered = sorted(stops, key=lambda s: s.t)
+    times = [s.t for s in ordered]
+    out: list[tuple[float, Stop] | None] = []
+    for last, resumed in gaps:
+        i = bisect.bisect_right(times, last)
+        out.append((times[i] - last, ordered[i]) if i < len(times) and times[i] < resumed else None)
     return out

@@ -18,6 +18,7 @@ TARGETS = {
     "live": "edge.benchmarks.live",
     "models": "edge.train.bench",
     "preprocess": "edge.benchmarks.preprocess",
+    "reaction": "hrc.benchmarks.reaction",
     "replicas": "cloud.replicas_bench",
     "twin": "edge.twin.bench",
 }

@@ -6,7 +6,18 @@ import math
 
 import pytest
 
-from hrc.benchmarks.latency import Receipt, Seen, at_robot, percentile, reaction_times, summary_ms
+from hrc.benchmarks.latency import (
+    Receipt,
+    Seen,
+    Stop,
+    at_robot,
+    frame_reactions,
+    percentile,
+    reaction_times,
+    silences,
+    stop_reactions,
+    summary_ms,
+)
 
 
 def _seen(pid: str, camera: str, captured: float) -> Seen:
@@ -44,3 +55,28 @@ def test_percentiles_are_nearest_rank_and_nan_when_empty() -> None:
     assert percentile(values, 0.99) == 99.0
     assert math.isnan(percentile([], 0.5))
     assert summary_ms([0.1, 0.2]) == {"p50": 100.0, "p99": 200.0, "max": 200.0, "n": 2}
+
+
+def test_every_frame_reacts_with_the_first_prediction_at_or_after_it() -> None:
+    seen = [_seen("a1", "a", 10.0), _seen("a2", "a", 10.4)]
+    robot = {"a1": 10.2, "a2": 10.6}
+    frames = {"a": [9.9, 10.0, 10.1, 10.2, 10.3, 10.4, 10.5]}
+    got, uncovered = frame_reactions(frames, seen, robot, 9.95, 10.5)
+    # 9.9 is before the window; 10.0 rides on a1; 10.1-10.4 on a2; 10.5 has no prediction yet
+    assert got == pytest.approx([0.2, 0.5, 0.4, 0.3, 0.2])
+    assert uncovered == 1 and all(r >= 0 for r in got)
+
+
+def test_frames_of_a_camera_without_predictions_are_uncovered() -> None:
+    got, uncovered = frame_reactions({"b": [1.0, 1.1]}, [_seen("a1", "a", 1.0)], {"a1": 1.2}, 0, 2)
+    assert (got, uncovered) == ([], 2)
+
+
+def test_a_silence_is_a_pause_longer_than_the_gap_and_its_stop_is_the_first_after_it() -> None:
+    times = [1.0, 1.1, 1.2, 5.2, 5.3, 9.0]
+    gaps = silences(times, gap=1.0)
+    assert gaps == [(1.2, 5.2), (5.3, 9.0)]
+    stops = [Stop(0.5, "stale", True), Stop(3.1, "stale", True), Stop(3.2, "stale", False)]
+    got = stop_reactions(gaps, stops)
+    assert got[0] == (pytest.approx(1.9), stops[1])
+    assert got[1] is None  # no stop before captures resumed
