@@ -40,6 +40,7 @@ rate, the sources' real rate). docs/performance.md says what each number means.
 from __future__ import annotations
 
 import argparse
+import bisect
 import json
 import math
 import os
@@ -337,11 +338,20 @@ def _reaction(times, seen, robot_at, stops, t0: float, t1: float, opts: Options)
         stale = [s for s in stops if s.reason == "stale"]
         got = latency.stop_reactions(gaps, stale)
         held = [r for r in got if r is not None]
+        # from the newest frame the cloud had judged (an edge that dies or stalls while its
+        # cameras still run: the danger may be in any frame after it)
+        ticked = sorted(p.captured for p in seen)
+        from_tick = []
+        for (last, _), r in zip(gaps, got, strict=True):
+            i = bisect.bisect_right(ticked, last)
+            if r is not None and i:
+                from_tick.append(r[1].t - ticked[i - 1])
         out["loss_stop"] = {
             "silences": len(gaps),
             "stopped": len(held),
             "by_client": sum(stop.local for _, stop in held),
             "reaction_ms": latency.summary_ms([dt for dt, _ in held]),
+            "from_last_tick_ms": latency.summary_ms(from_tick),
         }
     return out
 

@@ -16,7 +16,9 @@ every ``stride`` frames, the edge, the real cloud, a robot client long-polling),
   ``stale``; the robot client also stops by itself when its instruction's deadline passes).
   From the last capture before each silence (a danger that begins right after it is seen by
   nothing) to the robot client holding that stop, the client's own stop or the cloud's,
-  whichever came first.
+  whichever came first (``reaction_ms``); and from the newest capture the cloud had
+  judged before it (``from_last_tick_ms``: an edge that dies or stalls leaves the cloud with
+  that one, and a danger may begin right after it).
 
 ``os.getloadavg()`` is printed before and after: the numbers depend on the box's load.
 
@@ -115,17 +117,18 @@ def _run(row: dict, detail: dict) -> dict:
 def table(runs: list[dict]) -> str:
     head = (f"{'cams':>4} {'stride':>6} {'frames':>6} {'f p50':>6} {'f p99':>6} "
             f"{'f max':>6} {'losses':>6} {'stops':>5} {'s p50':>6} {'s p99':>6} "
-            f"{'s max':>6}  drops")  # fmt: skip
+            f"{'s max':>6} {'t max':>6}  drops")  # fmt: skip
     lines = [head, "-" * len(head)]
     for r in runs:
         f = r["frame_reaction_ms"]
         loss = r["loss_stop"] or {"silences": 0, "stopped": 0, "reaction_ms": {}}
         s = {k: loss["reaction_ms"].get(k, float("nan")) for k in ("p50", "p99", "max")}
+        tick_max = loss.get("from_last_tick_ms", {}).get("max", float("nan"))
         drops = " ".join(f"{k}={v}" for k, v in r["drops"].items()) or "none"
         lines.append(
             f"{r['cameras']:>4} {r['stride']:>6} {r['frames']:>6} {f['p50']:>6.0f} "
             f"{f['p99']:>6.0f} {f['max']:>6.0f} {loss['silences']:>6} {loss['stopped']:>5} "
-            f"{s['p50']:>6.0f} {s['p99']:>6.0f} {s['max']:>6.0f}  {drops}"
+            f"{s['p50']:>6.0f} {s['p99']:>6.0f} {s['max']:>6.0f} {tick_max:>6.0f}  {drops}"
         )
     return "\n".join(lines)
 

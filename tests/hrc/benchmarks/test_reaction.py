@@ -31,3 +31,6 @@ def test_every_frame_has_a_reaction_and_each_perception_loss_stops_the_robot(
     assert loss["silences"] == 2 and loss["stopped"] == 2  # each loss: a stop at the robot
     assert 0 <= loss["by_client"] <= 2
     assert 0 < loss["reaction_ms"]["p50"] <= loss["reaction_ms"]["max"]
+    # the newest judged capture is no later than the newest published one
+    assert loss["from_last_tick_ms"]["n"] == 2
+    assert loss["from_last_tick_ms"]["max"] >= loss["reaction_ms"]["max"]
