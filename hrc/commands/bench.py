@@ -12,6 +12,7 @@ import importlib
 TARGETS = {
     "cloud": "cloud.bench",
     "dashboard": "cloud.dashboard.bench",
+    "detection": "hrc.benchmarks.detection",
     "e2e": "hrc.benchmarks.e2e",
     "edge": "edge.benchmarks.runtime",
     "fleet": "cloud.bench_fleet",
