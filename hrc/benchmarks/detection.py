@@ -13,7 +13,8 @@ Per incidental contact (ground truth: the labels' ``contact`` and ``contact_onse
 delay from its onset to the newest sample of the first window whose result is an incidental
 label (either link: the cloud's level is the same); a contact is missed when no such result
 comes before the window has slid past its end. Also counted: windows said incidental outside
-any incidental contact (stops without a collision), and eq. (1)'s delay for the same contacts.
+any incidental contact (stops without a collision), eq. (1)'s delay for the same contacts, and
+this box's mean wall ms per contact run (``run_ms_mean``, which adds to the delay live).
 
     hrc bench detection --models DIR [--index /work/data/small-heldout/index.json] [--json]
 """
@@ -53,9 +54,10 @@ def delays(path: Path, model, shape, thresholds: list[float], stride: int) -> di
     from shared.keys import parse_key
     from shared.wire import decode_joints
 
+    metrics = EdgeMetrics()
     monitor = ContactMonitor(model, mean=shape.mean, std=shape.std, thresholds=thresholds,
                              window=shape.window, stride=stride, capacity=2 * shape.window,
-                             max_age_s=1e9, metrics=EdgeMetrics())  # fmt: skip
+                             max_age_s=1e9, metrics=metrics)  # fmt: skip
     reader = RecordingReader(path)
     contacts: dict[float, Contact] = {}
     current: Contact | None = None
@@ -91,8 +93,11 @@ def delays(path: Path, model, shape, thresholds: list[float], stride: int) -> di
                 c.model_at = t
             if result.threshold and c.threshold_at is None:
                 c.threshold_at = t
+    run_s = metrics.registry.get_sample_value(
+        "hrc_edge_inference_seconds_sum", {"model": "contact"}
+    )
     return {"contacts": list(contacts.values()), "windows": windows,
-            "false_windows": false_windows}  # fmt: skip
+            "false_windows": false_windows, "run_s": run_s or 0.0}  # fmt: skip
 
 
 def _summary(values: list[float]) -> dict:
@@ -121,11 +126,13 @@ def main(argv: list[str]) -> int:
              if r.get("scenario") == "contact"]  # fmt: skip
     contacts: list[Contact] = []
     windows = false_windows = 0
+    run_s = 0.0
     for f in files:
         got = delays(f, model, shape, list(DEFAULT_CONTACT_THRESHOLDS), args.stride)
         contacts += got["contacts"]
         windows += got["windows"]
         false_windows += got["false_windows"]
+        run_s += got["run_s"]
     model_d = [c.model_at - c.onset for c in contacts if c.model_at is not None]
     eq1_d = [c.threshold_at - c.onset for c in contacts if c.threshold_at is not None]
     report = {
@@ -140,6 +147,8 @@ def main(argv: list[str]) -> int:
         "threshold_delay_ms": _summary(eq1_d),
         "windows": windows,
         "incidental_outside_contacts": false_windows,
+        # this box's wall time per contact run (batch 1), which adds to the delay live
+        "run_ms_mean": round(1000 * run_s / windows, 2) if windows else None,
     }
     if args.json:
         print(json.dumps(report, indent=2))
