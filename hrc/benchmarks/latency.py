@@ -115,6 +115,10 @@ def reaction_times(
     return out
 
 
+#: Seconds: the resolution of times on the wire (microseconds), far below a frame period.
+_WIRE_RESOLUTION = 1e-6
+
+
 def frame_reactions(
     frames: dict[str, Sequence[float]],
     seen: Iterable[Seen],
@@ -141,7 +145,9 @@ def frame_reactions(
         for t in times:
             if not start <= t <= end:
                 continue
-            i = bisect.bisect_left(captures, t)
+            # captured_at travels as an RFC 3339 time in microseconds: the tick's own newest
+            # frame may be stored up to half a microsecond before its float capture time
+            i = bisect.bisect_left(captures, t - _WIRE_RESOLUTION)
             held = robot.get(preds[i].id) if i < len(preds) else None
             if held is None:
                 uncovered += 1

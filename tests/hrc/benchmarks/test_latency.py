@@ -80,3 +80,10 @@ def test_a_silence_is_a_pause_longer_than_the_gap_and_its_stop_is_the_first_afte
     got = stop_reactions(gaps, stops)
     assert got[0] == (pytest.approx(1.9), stops[1])
     assert got[1] is None  # no stop before captures resumed
+
+
+def test_a_tick_frame_stored_in_microseconds_still_rides_on_its_own_tick() -> None:
+    t = 10.0333333333  # the frame's float capture time; the cloud stores 10.033333
+    seen = [_seen("a1", "a", 10.033333), _seen("a2", "a", 10.166667)]
+    got, _ = frame_reactions({"a": [t]}, seen, {"a1": 10.2, "a2": 10.3}, 10.0, 10.1)
+    assert got == [pytest.approx(10.2 - t)]
