@@ -119,6 +119,7 @@ def run_source(
     stop: threading.Event | None = None,
     calibration_every_s: float = 1.0,
     on_start: Callable[[float], None] | None = None,
+    on_put=None,
 ) -> PublishStats:
     """Open a session from ``zenoh_settings``, publish ``source`` on it, close the session."""
     session = open_session(zenoh_settings.build())
@@ -134,6 +135,7 @@ def run_source(
             block_frames=block_frames,
             calibration_every_s=calibration_every_s,
             on_start=on_start,
+            on_put=on_put,
         )
     finally:
         session.close()

@@ -12,12 +12,14 @@ import importlib
 TARGETS = {
     "cloud": "cloud.bench",
     "dashboard": "cloud.dashboard.bench",
+    "detection": "hrc.benchmarks.detection",
     "e2e": "hrc.benchmarks.e2e",
     "edge": "edge.benchmarks.runtime",
     "fleet": "cloud.bench_fleet",
     "live": "edge.benchmarks.live",
     "models": "edge.train.bench",
     "preprocess": "edge.benchmarks.preprocess",
+    "reaction": "hrc.benchmarks.reaction",
     "replicas": "cloud.replicas_bench",
     "twin": "edge.twin.bench",
 }
