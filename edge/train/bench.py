@@ -19,7 +19,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["GOALS", "main", "run_bench"]
+__all__ = ["GOALS", "ensure_exports", "main", "run_bench"]
 
 DEFAULT_BATCH = {"fusion": 1, "safety": 1, "contact": 64}
 
@@ -56,7 +56,6 @@ def _bench_one(
 ) -> dict[str, Any]:
 
     from edge.nets.registry import net_spec
-    from edge.train.export import export_model, manifest_file, onnx_file
     from edge.train.quantize import synthetic_inputs
     from edge.train.runners import RUNTIMES, count_flops, time_calls
 
@@ -64,15 +63,8 @@ def _bench_one(
     model = spec.build_seeded(0)
     params = sum(p.numel() for p in model.parameters())
     flops = count_flops(model, spec.example_inputs(batch=1))
-    out_dir = model_dir / variant
     need_int8 = any(RUNTIMES[k].needs_int8 for k in args.runtimes)
-    precisions = ["fp32", "int8"] if need_int8 else ["fp32"]
-    if not all(_reusable(out_dir / manifest_file(name, p), spec) for p in precisions):
-        export_model(
-            name, variant, out_dir, int8=need_int8, calibration_samples=8, held_out_samples=8
-        )
-    fp32_path = out_dir / onnx_file(name)
-    int8_path = out_dir / onnx_file(name, "int8") if need_int8 else None
+    fp32_path, int8_path = ensure_exports(name, variant, model_dir / variant, int8=need_int8)
 
     batch = args.batch[name]
     example = spec.example_inputs(batch=1)
@@ -113,6 +105,31 @@ def _bench_one(
         }
         result["runs"].append(entry)
     return result
+
+
+def ensure_exports(
+    name: str, variant: str, out_dir: Path, *, int8: bool, **export_options: Any
+) -> tuple[Path, Path | None]:
+    """The untrained (seed 0) fp32 ONNX file of ``name``/``variant`` in ``out_dir``, and its
+    int8 QDQ file with ``int8``: an intact earlier export of the same architecture is reused,
+    else both are exported (8 calibration and 8 held-out cell samples; ``export_options`` go
+    to ``export_model``). Speed does not depend on the weights."""
+    from edge.nets.registry import net_spec
+    from edge.train.export import export_model, manifest_file, onnx_file
+
+    spec = net_spec(name, variant)
+    precisions = ["fp32", "int8"] if int8 else ["fp32"]
+    if not all(_reusable(out_dir / manifest_file(name, p), spec) for p in precisions):
+        export_model(
+            name,
+            variant,
+            out_dir,
+            int8=int8,
+            calibration_samples=8,
+            held_out_samples=8,
+            **export_options,
+        )
+    return out_dir / onnx_file(name), (out_dir / onnx_file(name, "int8") if int8 else None)
 
 
 def _reusable(path: Path, spec: Any) -> bool:

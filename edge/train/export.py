@@ -187,6 +187,7 @@ def export_model(
     held_out_samples: int = 32,
     generator: str = "cell",
     opset: int = OPSET,
+    int8_min_conv_channels: int = quantize.MIN_INT8_CONV_CHANNELS,
 ) -> ExportResult:
     """Export ``name``/``variant`` into ``out_dir`` (created); see the module doc for files.
 
@@ -270,6 +271,7 @@ def export_model(
         held_out=held,
         calibration_source=calib_source,
         held_out_source=held_source,
+        min_conv_channels=int8_min_conv_channels,
     )
     report["fp32_onnx_sha256"] = fp32.onnx_sha256
     quantized = Manifest(

@@ -216,10 +216,11 @@ def agreement(
 MIN_INT8_CONV_CHANNELS = 16
 
 
-def _float_nodes(path: Path) -> list[str]:
+def _float_nodes(path: Path, min_conv_channels: int = MIN_INT8_CONV_CHANNELS) -> list[str]:
     """Nodes that stay float: Softmax (int8 probabilities would move in steps of 1/256),
     BatchNormalization the exporter could not fold (rank-1 weights have no channel axis to
-    quantise per channel), and convolutions with few input channels."""
+    quantise per channel), and convolutions with fewer than ``min_conv_channels`` input
+    channels per group (0: every convolution is quantised)."""
     import onnx
 
     graph = onnx.load(str(path), load_external_data=False).graph
@@ -230,7 +231,7 @@ def _float_nodes(path: Path) -> list[str]:
             keep.append(node.name)
         elif node.op_type == "Conv":
             dims = weights.get(node.input[1]) if len(node.input) > 1 else None
-            if dims is not None and len(dims) > 1 and dims[1] < MIN_INT8_CONV_CHANNELS:
+            if dims is not None and len(dims) > 1 and dims[1] < min_conv_channels:
                 keep.append(node.name)
     return keep
 
@@ -245,8 +246,14 @@ def quantize_int8(
     held_out_source: str,
     per_channel: bool = True,
     threads: int = 2,
+    min_conv_channels: int = MIN_INT8_CONV_CHANNELS,
 ) -> dict[str, Any]:
-    """Write the QDQ int8 model and return the report stored in the manifest."""
+    """Write the QDQ int8 model and return the report stored in the manifest.
+    ``min_conv_channels``: convolutions with fewer input channels per group stay float
+    (``MIN_INT8_CONV_CHANNELS`` by default, tuned for onnxruntime; 0 quantises them all,
+    which OpenVINO's AMX int8 kernels may prefer: docs/performance.md)."""
+    if min_conv_channels < 0:
+        raise ConfigError(f"min_conv_channels must be >= 0, got {min_conv_channels}")
     from onnxruntime.quantization import (
         CalibrationMethod,
         QuantFormat,
@@ -262,7 +269,7 @@ def quantize_int8(
             # Its symbolic shape inference (meant for transformers) fails on the fusion
             # graph's reshapes; the CNNs need only ONNX's own.
             quant_pre_process(str(fp32_path), str(prepared), skip_symbolic_shape=True)
-            keep_float = _float_nodes(prepared)
+            keep_float = _float_nodes(prepared, min_conv_channels)
             quantize_static(
                 str(prepared),
                 str(int8_path),
@@ -284,6 +291,7 @@ def quantize_int8(
         "weight_type": "int8",
         "per_channel": per_channel,
         "calibrate_method": "MinMax",
+        "min_conv_channels": min_conv_channels,
         "float_nodes": keep_float,
         "calibration": {
             "source": calibration_source,

@@ -18,6 +18,7 @@ TARGETS = {
     "live": "edge.benchmarks.live",
     "models": "edge.train.bench",
     "preprocess": "edge.benchmarks.preprocess",
+    "profile": "edge.train.profile",
     "replicas": "cloud.replicas_bench",
     "twin": "edge.twin.bench",
 }

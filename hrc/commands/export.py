@@ -35,6 +35,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="synthetic-cell ticks for calibration (seed 0) and held out (seed 1), each "
         "(default 32)",
     )
+    p.add_argument(
+        "--int8-min-conv-channels",
+        type=int,
+        default=None,
+        metavar="N",
+        help="with --int8: convolutions with fewer input channels per group stay float "
+        "(default 16, best on onnxruntime; 0 quantises every convolution, the stem "
+        "included: docs/performance.md measures it on OpenVINO)",
+    )
     p.add_argument("--weights", type=Path, help="torch state dict (default: random init)")
     p.set_defaults(func=_run)
 
@@ -50,6 +59,11 @@ def _run(args: argparse.Namespace) -> int:
         ) from exc
     if args.calibration is not None and not args.int8:
         raise ConfigError("--calibration is only used with --int8")
+    if args.int8_min_conv_channels is not None and not args.int8:
+        raise ConfigError("--int8-min-conv-channels is only used with --int8")
+    options = {}
+    if args.int8_min_conv_channels is not None:
+        options["int8_min_conv_channels"] = args.int8_min_conv_channels
     result = export_model(
         args.model,
         args.variant,
@@ -59,6 +73,7 @@ def _run(args: argparse.Namespace) -> int:
         weights=args.weights,
         calibration_samples=args.calibration_samples,
         held_out_samples=args.calibration_samples,
+        **options,
     )
     for manifest, path in ((result.fp32, result.fp32_path), (result.int8, result.int8_path)):
         if manifest is None or path is None:
