@@ -333,62 +333,52 @@ def profile_onnxruntime(
 # -- levers ------------------------------------------------------------------------------------
 
 
-def _median_ms(run: Callable[[], Any], calls: int) -> float:
-    run()
-    times = []
-    for _ in range(calls):
-        start = time.perf_counter()
-        run()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times) * 1e3
+Unit = tuple[Callable[[], Any], int, dict[str, Any]]  # (one timed unit, clips in it, info)
 
 
-def _ov_latency(path: Path, inputs: Inputs, threads: int, precision: str, calls: int) -> dict:
-    compiled = _ov_compile(path, inputs, threads, precision, profiling=False, hint="LATENCY")
-    request = compiled.create_infer_request()
-    ms = _median_ms(lambda: request.infer(dict(inputs)), calls)
-    batch = next(iter(inputs.values())).shape[0]
-    return {"ms_per_call": ms, "clips_per_s": batch * 1e3 / ms}
-
-
-def _ov_throughput(
-    path: Path, inputs: Inputs, threads: int, precision: str, calls: int, requests: int = 2
-) -> dict:
-    """THROUGHPUT hint, ``requests`` infer requests kept busy by an AsyncInferQueue: clips/s
-    over rounds of ``calls`` clips each, median of 3 rounds."""
+def _ov_unit(
+    path: Path,
+    inputs: Inputs,
+    threads: int,
+    precision: str,
+    hint: str = "LATENCY",
+    requests: int = 1,
+) -> Unit:
+    """One call on one infer request (LATENCY), or ``requests`` calls kept in flight by an
+    AsyncInferQueue under the THROUGHPUT hint (OpenVINO picks its streams)."""
     import openvino as ov
 
-    compiled = _ov_compile(path, inputs, threads, precision, profiling=False, hint="THROUGHPUT")
-    queue = ov.AsyncInferQueue(compiled, requests)
-    batch = next(iter(inputs.values())).shape[0]
+    compiled = _ov_compile(path, inputs, threads, precision, profiling=False, hint=hint)
     feed = dict(inputs)
+    batch = next(iter(inputs.values())).shape[0]
+    info = {
+        "streams": int(compiled.get_property("NUM_STREAMS")),
+        "optimal_requests": int(compiled.get_property("OPTIMAL_NUMBER_OF_INFER_REQUESTS")),
+        "requests": requests,
+        "batch": batch,
+    }
+    if hint == "LATENCY":
+        request = compiled.create_infer_request()
+        return (lambda: request.infer(feed)), batch, info
+    queue = ov.AsyncInferQueue(compiled, requests)
 
-    def round_() -> float:
-        start = time.perf_counter()
-        for _ in range(calls):
+    def unit() -> None:
+        for _ in range(requests):
             queue.start_async(feed)
         queue.wait_all()
-        return calls * batch / (time.perf_counter() - start)
 
-    round_()
-    rates = [round_() for _ in range(3)]
-    return {
-        "clips_per_s": statistics.median(rates),
-        "streams": int(compiled.get_property("NUM_STREAMS")),
-        "requests": requests,
-        "optimal_requests": int(compiled.get_property("OPTIMAL_NUMBER_OF_INFER_REQUESTS")),
-    }
+    return unit, batch * requests, info
 
 
-def _ort(path: Path, inputs: Inputs, threads: int, calls: int) -> dict:
+def _ort_unit(path: Path, inputs: Inputs, threads: int) -> Unit:
     from edge.train.quantize import ort_session
 
     session = ort_session(path, threads)
-    ms = _median_ms(lambda: session.run(None, dict(inputs)), calls)
-    return {"ms_per_call": ms, "clips_per_s": next(iter(inputs.values())).shape[0] * 1e3 / ms}
+    feed = dict(inputs)
+    return (lambda: session.run(None, feed)), next(iter(inputs.values())).shape[0], {}
 
 
-def _torch(name: str, variant: str, inputs: Inputs, threads: int, calls: int) -> dict:
+def _torch_unit(name: str, variant: str, inputs: Inputs, threads: int) -> Unit:
     import torch
 
     from edge.nets.registry import net_spec
@@ -397,12 +387,36 @@ def _torch(name: str, variant: str, inputs: Inputs, threads: int, calls: int) ->
     model = net_spec(name, variant).build_seeded(0)
     args = [torch.from_numpy(a) for a in inputs.values()]
 
-    def run() -> Any:
+    def unit() -> Any:
         with torch.inference_mode():
             return model(*args)
 
-    ms = _median_ms(run, calls)
-    return {"ms_per_call": ms, "clips_per_s": len(args[0]) * 1e3 / ms}
+    return unit, len(args[0]), {}
+
+
+def _interleave(levers: list[dict[str, Any]], units: dict[str, Unit], rounds: int) -> None:
+    """Warm every unit once, then ``rounds`` rounds that time each unit once, the order
+    rotated every round: on a shared box the load drifts over minutes, and interleaving
+    puts every lever under the same drift, so their ratios hold even where their absolute
+    numbers do not. Per lever the median clips/s over the rounds."""
+    keys = list(units)
+    for key in keys:
+        units[key][0]()
+    times: dict[str, list[float]] = {k: [] for k in keys}
+    for r in range(rounds):
+        for key in keys[r % len(keys) :] + keys[: r % len(keys)]:
+            start = time.perf_counter()
+            units[key][0]()
+            times[key].append(time.perf_counter() - start)
+    for entry in levers:
+        if entry["lever"] in times:
+            seconds = statistics.median(times[entry["lever"]])
+            clips = units[entry["lever"]][1]
+            entry |= units[entry["lever"]][2]
+            entry["ms_per_unit"] = seconds * 1e3
+            entry["clips_per_unit"] = clips
+            entry["clips_per_s"] = clips / seconds
+            entry["clips_per_s_rounds"] = [clips / t for t in times[entry["lever"]]]
 
 
 _ORTOV_PROBE = Path(__file__).with_name("ortov_probe.py")
@@ -424,8 +438,12 @@ def _ortov(python: str, path: Path, inputs: Inputs, threads: int, calls: int) ->
 
 
 def int8_matmul_ceiling(threads: int, size: int = 4096, calls: int = 5) -> dict[str, Any]:
-    """int8 operations per second of a QDQ ONNX MatMul ``size``^3 (uint8 activations straight
-    from the input, int8 weights) on OpenVINO: 2 * size^3 / best time of ``calls``."""
+    """int8 operations per second of a QDQ ONNX MatMul ``size``^3 on OpenVINO: float input
+    -> QuantizeLinear (uint8) -> DequantizeLinear, int8 weights -> DequantizeLinear, MatMul,
+    which OpenVINO runs as one int8 FullyConnected (an input of uint8 straight into
+    DequantizeLinear is not taken as int8: it ran bf16 here). ``gops``: 2 * size^3 over the
+    best time of that node by the profiling counters; ``gops_call``: over the best whole call
+    (which also quantises the float input)."""
     import onnx
     from onnx import TensorProto, helper
 
@@ -433,12 +451,13 @@ def int8_matmul_ceiling(threads: int, size: int = 4096, calls: int = 5) -> dict[
     weight = rng.integers(-127, 128, size=(size, size), dtype=np.int8)
     graph = helper.make_graph(
         [
-            helper.make_node("DequantizeLinear", ["x", "xs", "xz"], ["xf"]),
+            helper.make_node("QuantizeLinear", ["x", "xs", "xz"], ["xq"]),
+            helper.make_node("DequantizeLinear", ["xq", "xs", "xz"], ["xf"]),
             helper.make_node("DequantizeLinear", ["w", "ws"], ["wf"]),
             helper.make_node("MatMul", ["xf", "wf"], ["y"]),
         ],
         "int8_matmul",
-        [helper.make_tensor_value_info("x", TensorProto.UINT8, [size, size])],
+        [helper.make_tensor_value_info("x", TensorProto.FLOAT, [size, size])],
         [helper.make_tensor_value_info("y", TensorProto.FLOAT, [size, size])],
         [
             helper.make_tensor("xs", TensorProto.FLOAT, [], [0.02]),
@@ -448,24 +467,32 @@ def int8_matmul_ceiling(threads: int, size: int = 4096, calls: int = 5) -> dict[
         ],
     )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
-    x = {"x": rng.integers(0, 256, size=(size, size), dtype=np.uint8)}
+    x = {"x": rng.standard_normal((size, size), dtype=np.float32)}
     with tempfile.TemporaryDirectory(prefix="hrc-ceil-") as tmp:
         path = Path(tmp) / "matmul.onnx"
         onnx.save(model, str(path))
         compiled = _ov_compile(path, x, threads, "int8", profiling=True, hint="LATENCY")
     request = compiled.create_infer_request()
     request.infer(x)
-    best, exec_types = float("inf"), set()
+    best, best_node, exec_types = float("inf"), float("inf"), set()
     for _ in range(calls):
         start = time.perf_counter()
         request.infer(x)
         best = min(best, time.perf_counter() - start)
-        exec_types |= {r["exec_type"] for r in _ov_rows(request) if r["type"] == "FullyConnected"}
+        rows = [r for r in _ov_rows(request) if r["type"].startswith(("FullyConnected", "MatMul"))]
+        exec_types |= {r["exec_type"] for r in rows}
+        if rows:
+            best_node = min(best_node, sum(r["ms"] for r in rows) / 1e3)
+    ops = 2.0 * size**3
     return {
         "size": size,
-        "gops": 2.0 * size**3 / best / 1e9,
+        # the faster of the two readings: a ceiling is what the machine can do
+        "gops": ops / min(best, best_node) / 1e9,
+        "gops_call": ops / best / 1e9,
         "best_ms": best * 1e3,
+        "best_node_ms": best_node * 1e3,
         "exec_types": sorted(exec_types),
+        "int8": all(exec_precision(e) == "int8" for e in exec_types) and bool(exec_types),
     }
 
 
@@ -501,87 +528,106 @@ def _profile(
     return profile_onnxruntime(path, inputs, threads=args.threads, calls=args.calls, parts=parts)
 
 
-def _lever(levers: list[dict[str, Any]], key: str, what: str, run: Callable[[], dict]) -> None:
-    entry: dict[str, Any] = {"lever": key, "what": what, "loadavg_before": _load()}
-    try:
-        entry |= run()
-    except Exception as exc:  # a lever that cannot run here is reported, not fatal
-        entry["error"] = f"{type(exc).__name__}: {exc}"[:400]
-    levers.append(entry)
-
-
 def _run_levers(
     args: argparse.Namespace, fp32: Path, int8: Path | None, int8_all: Path | None
 ) -> list[dict[str, Any]]:
-    name, variant, threads, calls = args.model, args.variant, args.threads, args.calls
+    name, variant, threads = args.model, args.variant, args.threads
     one = _inputs(name, variant, 1)
-    levers: list[dict[str, Any]] = []
-    _lever(
-        levers,
-        "torch-fp32",
-        "torch eager fp32, batch 1",
-        lambda: _torch(name, variant, one, threads, calls),
-    )
-    _lever(
-        levers,
-        "ov-bf16",
-        "OpenVINO fp32 graph, bf16 hint, LATENCY",
-        lambda: _ov_latency(fp32, one, threads, "bf16", calls),
-    )
+    plan: list[tuple[str, str, Callable[[], Unit]]] = [
+        ("torch-fp32", "torch eager fp32", lambda: _torch_unit(name, variant, one, threads)),
+        (
+            "ov-bf16",
+            "OpenVINO, fp32 graph, bf16 hint",
+            lambda: _ov_unit(fp32, one, threads, "bf16"),
+        ),
+    ]
     if int8 is not None:
-        _lever(
-            levers,
-            "ov-int8",
-            "OpenVINO int8 QDQ (product quantisation), LATENCY, 1 request",
-            lambda: _ov_latency(int8, one, threads, "int8", calls),
-        )
+        plan += [
+            (
+                "ov-int8",
+                "OpenVINO int8 QDQ (default quantisation: stem and 3-channel convs "
+                "float), LATENCY, 1 request",
+                lambda: _ov_unit(int8, one, threads, "int8"),
+            ),
+            (
+                "ov-int8-throughput",
+                "as ov-int8, THROUGHPUT hint, 2 async requests",
+                lambda: _ov_unit(int8, one, threads, "int8", "THROUGHPUT", 2),
+            ),
+            (
+                "ov-int8-batch2",
+                "as ov-int8, batch 2 (2 cameras per call)",
+                lambda: _ov_unit(int8, _inputs(name, variant, 2), threads, "int8"),
+            ),
+            (
+                "ov-int8-batch4",
+                "as ov-int8, batch 4 (4 cameras per call)",
+                lambda: _ov_unit(int8, _inputs(name, variant, 4), threads, "int8"),
+            ),
+            (
+                "ov-int8-throughput-batch2",
+                "as ov-int8, batch 2, THROUGHPUT, 2 async requests",
+                lambda: _ov_unit(int8, _inputs(name, variant, 2), threads, "int8", "THROUGHPUT", 2),
+            ),
+            (
+                "ort-int8",
+                "onnxruntime CPU EP, the same int8 QDQ file",
+                lambda: _ort_unit(int8, one, threads),
+            ),
+        ]
     if int8_all is not None:
-        _lever(
-            levers,
-            "ov-int8-all",
-            "OpenVINO int8 QDQ, every conv quantised (stem too), LATENCY",
-            lambda: _ov_latency(int8_all, one, threads, "int8", calls),
-        )
-    # The later levers start from the faster of the two int8 models, as measured just now.
-    rates = {r["lever"]: r.get("clips_per_s", 0.0) for r in levers}
-    best = int8_all if rates.get("ov-int8-all", 0.0) > rates.get("ov-int8", 0.0) else int8
-    if best is not None:
-        _lever(
-            levers,
-            "ov-int8-throughput",
-            f"{best.parent.name} int8, THROUGHPUT hint, 2 async requests",
-            lambda: _ov_throughput(best, one, threads, "int8", max(4, calls)),
-        )
-        for b in (2, 4):
-            _lever(
-                levers,
-                f"ov-int8-batch{b}",
-                f"{best.parent.name} int8, batch {b} (cameras), LATENCY",
-                lambda b=b: _ov_latency(best, _inputs(name, variant, b), threads, "int8", calls),
+        plan.append(
+            (
+                "ov-int8-all",
+                "OpenVINO int8 QDQ, every conv quantised (stem too), LATENCY",
+                lambda: _ov_unit(int8_all, one, threads, "int8"),
             )
-        _lever(
-            levers,
-            "ov-int8-throughput-batch2",
-            f"{best.parent.name} int8, batch 2, THROUGHPUT, 2 async requests",
-            lambda: _ov_throughput(best, _inputs(name, variant, 2), threads, "int8", max(4, calls)),
         )
-    if int8 is not None:
-        _lever(
-            levers,
-            "ort-int8",
-            "onnxruntime CPU EP, int8 QDQ",
-            lambda: _ort(int8, one, threads, calls),
-        )
+    levers: list[dict[str, Any]] = []
+    units: dict[str, Unit] = {}
+    for key, what, make in plan:
+        entry: dict[str, Any] = {"lever": key, "what": what}
+        try:
+            units[key] = make()
+        except Exception as exc:  # a lever that cannot run here is reported, not fatal
+            entry["error"] = f"{type(exc).__name__}: {exc}"[:400]
+        levers.append(entry)
+    load_before = _load()
+    _interleave(levers, units, args.calls)
+    for entry in levers:
+        if entry["lever"] in units:
+            entry["loadavg_before"], entry["loadavg_after"] = load_before, _load()
     if args.ortov_python:
+        # Another interpreter: not interleaved; ov-int8 is timed again right before and
+        # after it, so it can be compared with what the same window gave OpenVINO itself.
         for path, label in ((int8, "ortov-int8"), (int8_all, "ortov-int8-all")):
-            if path is not None:
-                _lever(
-                    levers,
-                    label,
-                    f"onnxruntime-openvino EP ({path.parent.name} int8 QDQ)",
-                    lambda path=path: _ortov(args.ortov_python, path, one, threads, calls),
-                )
+            if path is None:
+                continue
+            entry = {
+                "lever": label,
+                "what": f"onnxruntime-openvino EP, {path.parent.name} "
+                "int8 QDQ (separate venv, not interleaved)",
+                "loadavg_before": _load(),
+            }
+            ref = units.get("ov-int8")
+            try:
+                entry |= _ortov(args.ortov_python, path, one, threads, args.calls)
+            except Exception as exc:  # reported, not fatal
+                entry["error"] = f"{type(exc).__name__}: {exc}"[:400]
+            if ref is not None:
+                entry["ov_int8_same_window_clips_per_s"] = _rate(ref, args.calls)
+            entry["loadavg_after"] = _load()
+            levers.append(entry)
     return levers
+
+
+def _rate(unit: Unit, calls: int) -> float:
+    times = []
+    for _ in range(calls):
+        start = time.perf_counter()
+        unit[0]()
+        times.append(time.perf_counter() - start)
+    return unit[1] / statistics.median(times)
 
 
 def run_profile(args: argparse.Namespace) -> dict[str, Any]:
