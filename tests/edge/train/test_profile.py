@@ -162,3 +162,32 @@ def test_min_conv_channels_zero_quantises_the_stem_too(tmp_path):
     onnx.save(helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)]), path)
     assert _float_nodes(path) == ["stem"]  # the default keeps 3-channel convs float
     assert _float_nodes(path, min_conv_channels=0) == []
+
+
+def test_levers_are_timed_in_rotated_rounds_and_report_median_clips_per_s():
+    from edge.train.profile import _interleave
+
+    order: list[str] = []
+    units = {
+        key: ((lambda key=key: order.append(key)), clips, {"info": key})
+        for key, clips in (("a", 1), ("b", 2), ("c", 4))
+    }
+    levers = [{"lever": "a"}, {"lever": "b"}, {"lever": "c"}, {"lever": "x", "error": "no"}]
+    _interleave(levers, units, rounds=3)
+    assert order[:3] == ["a", "b", "c"]  # the warm-up
+    assert order[3:] == ["a", "b", "c", "b", "c", "a", "c", "a", "b"]
+    for entry in levers[:3]:
+        assert len(entry["clips_per_s_rounds"]) == 3 and entry["info"] == entry["lever"]
+        assert entry["clips_per_s"] == pytest.approx(
+            entry["clips_per_unit"] / (entry["ms_per_unit"] / 1e3)
+        )
+    assert levers[2]["clips_per_unit"] == 4
+    assert "clips_per_s" not in levers[3]
+
+
+def test_int8_ceiling_runs_an_int8_kernel():
+    from edge.train.profile import int8_matmul_ceiling
+
+    ceiling = int8_matmul_ceiling(threads=1, size=128, calls=2)
+    assert ceiling["int8"] and ceiling["exec_types"]
+    assert ceiling["gops"] >= ceiling["gops_call"] > 0
