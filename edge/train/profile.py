@@ -639,6 +639,7 @@ def run_profile(args: argparse.Namespace) -> dict[str, Any]:
         "variant": args.variant,
         "backend": args.backend,
         "precision": args.precision,
+        "int8_all": args.int8_all,
         "threads": args.threads,
         "batch": args.batch,
         "cpu": _cpu(),
@@ -649,7 +650,7 @@ def run_profile(args: argparse.Namespace) -> dict[str, Any]:
         need_int8 = args.precision == "int8" or args.levers
         fp32, int8 = ensure_exports(args.model, args.variant, root / args.variant, int8=need_int8)
         int8_all = None
-        if args.levers:
+        if args.levers or args.int8_all:
             _, int8_all = ensure_exports(
                 args.model,
                 args.variant,
@@ -662,9 +663,9 @@ def run_profile(args: argparse.Namespace) -> dict[str, Any]:
         report["gop_by_part"] = {k: 2 * v / 1e9 for k, v in macs["by_part"].items()}
         report["gop_by_op"] = {k: 2 * v / 1e9 for k, v in macs["by_op"].items()}
         report["macs_uncounted_ops"] = macs["uncounted"]
-        path = int8 if args.precision == "int8" else fp32
+        path = (int8_all if args.int8_all else int8) if args.precision == "int8" else fp32
         assert path is not None
-        report["onnx"] = path.name
+        report["onnx"] = f"{path.parent.name}/{path.name}"
         inputs = _inputs(args.model, args.variant, args.batch)
         prof = _profile(args.backend, path, inputs, args, PartMap(fp32))
         for part in prof["parts"]:
@@ -770,6 +771,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--batch", type=int, default=1, help="clips per call of the profile")
     p.add_argument("--calls", type=int, default=5, help="timed calls per measurement (medians)")
     p.add_argument("--levers", action="store_true", help="also measure the levers (see above)")
+    p.add_argument(
+        "--int8-all",
+        action="store_true",
+        help="with --precision int8: profile the model with every conv quantised "
+        "(hrc export --int8-min-conv-channels 0; exported into DIR/VARIANT-int8-all/)",
+    )
     p.add_argument("--ceiling", action="store_true", help="measure the int8 matmul ceiling")
     p.add_argument("--ceiling-size", type=int, default=4096)
     p.add_argument(
