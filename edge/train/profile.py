@@ -594,6 +594,7 @@ def _run_levers(
         levers.append(entry)
     load_before = _load()
     _interleave(levers, units, args.calls)
+    _pair(levers, "ov-int8")
     for entry in levers:
         if entry["lever"] in units:
             entry["loadavg_before"], entry["loadavg_after"] = load_before, _load()
@@ -619,6 +620,22 @@ def _run_levers(
             entry["loadavg_after"] = _load()
             levers.append(entry)
     return levers
+
+
+def _pair(levers: list[dict[str, Any]], reference: str) -> None:
+    """Per lever its clips/s over the reference's in the same round: the median of those
+    ratios and in how many rounds it was faster (the shared box's load moves clips/s by 2-5x
+    between rounds, far more than any lever does)."""
+    ref = next((e for e in levers if e["lever"] == reference and "clips_per_s_rounds" in e), None)
+    if ref is None:
+        return
+    for entry in levers:
+        rounds = entry.get("clips_per_s_rounds")
+        if rounds is None:
+            continue
+        ratios = [a / b for a, b in zip(rounds, ref["clips_per_s_rounds"], strict=True)]
+        entry[f"paired_vs_{reference}"] = statistics.median(ratios)
+        entry[f"faster_than_{reference}_rounds"] = f"{sum(r > 1 for r in ratios)}/{len(ratios)}"
 
 
 def _rate(unit: Unit, calls: int) -> float:
@@ -752,8 +769,10 @@ def _print(report: dict[str, Any]) -> None:
         if "error" in lever:
             print(f"  {lever['lever']:<26} failed: {lever['error'][:200]}")
         else:
+            paired = lever.get("paired_vs_ov-int8")
+            paired_text = "" if paired is None else f"  x{paired:.2f} of ov-int8 (paired)"
             print(
-                f"  {lever['lever']:<26} {lever['clips_per_s']:>8.1f} clips/s  "
+                f"  {lever['lever']:<26} {lever['clips_per_s']:>8.1f} clips/s{paired_text}  "
                 f"load {lever['loadavg_before']}"
             )
     if report.get("goals"):

@@ -191,3 +191,18 @@ def test_int8_ceiling_runs_an_int8_kernel():
     ceiling = int8_matmul_ceiling(threads=1, size=128, calls=2)
     assert ceiling["int8"] and ceiling["exec_types"]
     assert ceiling["gops"] >= ceiling["gops_call"] > 0
+
+
+def test_levers_are_paired_with_the_reference_round_by_round():
+    from edge.train.profile import _pair
+
+    levers = [
+        {"lever": "ov-int8", "clips_per_s_rounds": [2.0, 4.0, 8.0]},
+        {"lever": "b", "clips_per_s_rounds": [3.0, 2.0, 12.0]},
+        {"lever": "c", "error": "no"},
+    ]
+    _pair(levers, "ov-int8")
+    assert levers[1]["paired_vs_ov-int8"] == pytest.approx(1.5)
+    assert levers[1]["faster_than_ov-int8_rounds"] == "2/3"
+    assert levers[0]["paired_vs_ov-int8"] == 1.0
+    assert "paired_vs_ov-int8" not in levers[2]
