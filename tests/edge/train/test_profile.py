@@ -48,9 +48,11 @@ def test_tiny_profile_parts_add_up_to_the_measured_total_and_carry_exec_types(
     assert sum(p["ms"] for p in parts) == pytest.approx(prof["nodes_ms_per_clip"])
     assert sum(o["ms"] for o in ops) == pytest.approx(prof["nodes_ms_per_clip"])
     assert sum(p["share"] for p in parts) == pytest.approx(1.0)
-    # The nodes' own times are the call's wall time less the runtime's overhead around them.
+    # About the measured total: the nodes' times are the call's less the runtime's overhead;
+    # on a loaded box the per-call node sums reached 1.4x the wall median
+    # (docs/performance.md), hence the loose bounds.
     assert 0.2 * prof["wall_ms_per_clip"] <= prof["node_sum_ms_per_clip_median"]
-    assert prof["node_sum_ms_per_clip_median"] <= 1.2 * prof["wall_ms_per_clip"]
+    assert prof["node_sum_ms_per_clip_median"] <= 2.0 * prof["wall_ms_per_clip"]
     for row in parts:
         assert row["exec"] and sum(row["ms_by_precision"].values()) == pytest.approx(row["ms"])
     names = {p["part"] for p in parts}
@@ -206,3 +208,29 @@ def test_levers_are_paired_with_the_reference_round_by_round():
     assert levers[1]["faster_than_ov-int8_rounds"] == "2/3"
     assert levers[0]["paired_vs_ov-int8"] == 1.0
     assert "paired_vs_ov-int8" not in levers[2]
+
+
+def test_int8_all_profiles_the_model_with_every_conv_int8_stem_included(model_dir, capsys):
+    report = _report(model_dir, capsys, "--int8-all")
+    assert report["onnx"] == "tiny-int8-all/fusion.int8.onnx"
+    manifest = json.loads((model_dir / "tiny-int8-all" / "fusion.int8.json").read_text())
+    assert manifest["quantization"]["min_conv_channels"] == 0
+    float_nodes = manifest["quantization"]["float_nodes"]
+    assert not any("Conv" in n for n in float_nodes) and any("softmax" in n for n in float_nodes)
+    stem = next(p for p in report["profile"]["parts"] if p["part"] == "visual 1: stem")
+    assert stem["ms_by_precision"].get("int8", 0) > 0
+
+
+def test_export_refuses_min_conv_channels_without_int8(tmp_path):
+    import argparse
+
+    from edge.errors import ConfigError
+    from hrc.commands import export
+
+    parser = argparse.ArgumentParser()
+    export.register(parser.add_subparsers())
+    args = parser.parse_args(
+        ["export", "--model", "fusion", "--out", str(tmp_path), "--int8-min-conv-channels", "0"]
+    )
+    with pytest.raises(ConfigError, match="only used with --int8"):
+        args.func(args)
