@@ -782,7 +782,8 @@ def _print(report: dict[str, Any]) -> None:
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="hrc bench profile", description=__doc__.split("\n\n")[0])
-    p.add_argument("--model", default="fusion", choices=["fusion", "safety", "contact"])
+    # The parts table knows the fusion network's modules; other nets would be all "other".
+    p.add_argument("--model", default="fusion", choices=["fusion"])
     p.add_argument("--variant", default="full")
     p.add_argument("--backend", default="openvino", choices=["openvino", "onnxruntime"])
     p.add_argument("--precision", default="int8", choices=["int8", "bf16", "fp32"])
