@@ -694,7 +694,9 @@ def run_profile(args: argparse.Namespace) -> dict[str, Any]:
         report["achieved_gops"] = report["gop_per_clip"] * report["clips_per_s"]
         report["loadavg_after_profile"] = _load()
         if args.levers or args.ceiling:
-            report["int8_ceiling"] = int8_matmul_ceiling(args.threads, args.ceiling_size)
+            report["int8_ceiling"] = int8_matmul_ceiling(
+                args.threads, args.ceiling_size, calls=args.ceiling_calls
+            )
             report["achieved_over_int8_ceiling"] = (
                 report["achieved_gops"] / report["int8_ceiling"]["gops"]
             )
@@ -799,6 +801,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--ceiling", action="store_true", help="measure the int8 matmul ceiling")
     p.add_argument("--ceiling-size", type=int, default=4096)
+    p.add_argument(
+        "--ceiling-calls",
+        type=int,
+        default=5,
+        help="matmul calls of the ceiling, the best counts (more find quieter slices)",
+    )
     p.add_argument(
         "--ortov-python",
         help="python of a separate venv with onnxruntime-openvino, for its lever row",
