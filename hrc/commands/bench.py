@@ -19,6 +19,7 @@ TARGETS = {
     "live": "edge.benchmarks.live",
     "models": "edge.train.bench",
     "preprocess": "edge.benchmarks.preprocess",
+    "profile": "edge.train.profile",
     "reaction": "hrc.benchmarks.reaction",
     "replicas": "cloud.replicas_bench",
     "twin": "edge.twin.bench",
