@@ -412,8 +412,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--source", choices=["synthetic", "ntu"], default="synthetic",
                    help="ntu: the NTU clip is one of the cameras")  # fmt: skip
     p.add_argument("--recording", type=Path, help="a twin recording (MCAP) instead")
-    p.add_argument("--cell", default="bench-cell",
-                   help="the cell the robot polls (with --recording: the recording's)")  # fmt: skip
+    p.add_argument(
+        "--cell", default=None,
+        help="the cell the robot polls (default: the recording's, else bench-cell)",
+    )  # fmt: skip
     p.add_argument("--size", default="640x360", help="synthetic cameras' JPEG size")
     p.add_argument("--model-repeat", type=int, default=10, help="model-only calls timed")
     p.add_argument("--keep-logs", type=Path, help="copy each run's process logs here")
@@ -439,11 +441,25 @@ def main(argv: list[str]) -> int:
     if not depths or min(depths) < 0:
         print("hrc bench e2e: --pipeline-depth must be integers >= 0", file=sys.stderr)
         return 2
+    cell = args.cell or "bench-cell"
+    if args.recording is not None:
+        # The recording fixes the cameras (one run, whatever --cameras said) and the cell the
+        # robot must poll: polling another cell saw no prediction at all (not_at_robot = all).
+        from edge.errors import EdgeError as _EdgeError
+        from edge.twin.recording import RecordingReader
+
+        try:
+            with RecordingReader(args.recording) as reader:
+                cell = args.cell or reader.cell
+        except (_EdgeError, OSError, KeyError, ValueError) as exc:
+            print(f"hrc bench e2e: {args.recording}: not a twin recording: {exc}", file=sys.stderr)
+            return 2
+        cameras = cameras[:1]
     opts = Options(models=args.models, backend=args.backend, precision=args.precision,
                    ov_hint=args.ov_hint, threads=args.threads, duration=args.duration,
                    warmup=args.warmup, source=args.source, recording=args.recording,
                    size=args.size, model_repeat=args.model_repeat, keep=args.keep_logs,
-                   cell=args.cell)  # fmt: skip
+                   cell=cell)  # fmt: skip
     try:
         models = ModelSet.load(args.models, threads=args.threads, precision=args.precision,
                                backend=args.backend, ov_hint=args.ov_hint,

@@ -41,3 +41,29 @@ def test_e2e_json_has_the_issue_shape_and_videos_reach_the_cloud(
     _, detail = report["detail"]
     assert detail["capture_to_robot_ms"]["n"] > 0
     assert detail["reaction_ms"]["max"] >= detail["reaction_ms"]["p99"] > 0
+
+
+@pytest.mark.timeout(300)
+def test_e2e_on_a_twin_recording_polls_its_cell_once_and_predictions_reach_the_robot(
+    exported_models, tmp_path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """With --recording the robot must poll the recording's cell (before, it polled
+    bench-cell: not one prediction reached it), and the recording's cameras are one run."""
+    pytest.importorskip("mujoco")
+    import edge.twin  # noqa: F401  (headless GL before mujoco)
+    from edge.twin.run import TwinConfig, record
+
+    path = tmp_path / "cell.mcap"
+    record(TwinConfig(seed=90103, duration=16.0, cameras=1, width=320, height=180,
+                      depth=False, scenario="production"), path)  # fmt: skip
+    argv = ["--models", str(exported_models["tiny"]), "--recording", str(path),
+            "--cameras", "1,2", "--rate", "30", "--duration", "5", "--warmup", "5",
+            "--model-repeat", "3", "--json"]  # fmt: skip
+    assert main(argv) == 0
+    report = json.loads(capsys.readouterr().out)
+    (run,) = report["runs"]
+    (detail,) = report["detail"]
+    assert run["cameras"] == 1
+    assert detail["predictions"] > 0
+    assert detail["capture_to_robot_ms"]["n"] > 0
+    assert detail["not_at_robot"] < detail["predictions"]
