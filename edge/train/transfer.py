@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import logging
+import pickle
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, Literal
@@ -34,6 +35,7 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field
 from torch import nn
 
+from edge.errors import ConfigError
 from edge.evaluation.metrics import average_precision
 from edge.nets.registry import net_spec
 from edge.train import distributed
@@ -154,6 +156,15 @@ def pretrain(cfg: TransferConfig) -> Path:
     return path
 
 
+def source_variant(path: Path) -> str:
+    """The fusion variant a source checkpoint holds (its architecture header)."""
+    try:
+        blob = torch.load(path, map_location="cpu", weights_only=False)
+        return str(blob["architecture"]["variant"])
+    except (OSError, KeyError, TypeError, RuntimeError, EOFError, pickle.UnpicklingError) as exc:
+        raise ConfigError(f"{path}: not a source checkpoint of hrc study transfer: {exc}") from exc
+
+
 def load_source(path: Path, variant: str) -> tuple[nn.Module, list[str]]:
     """The pre-trained source network (heads of its own labels) and those labels."""
     blob = torch.load(path, map_location="cpu", weights_only=False)
@@ -164,7 +175,7 @@ def load_source(path: Path, variant: str) -> tuple[nn.Module, list[str]]:
         spec.variant,
         spec.architecture_version,
     ):
-        raise ValueError(f"{path} holds {arch}, not fusion/{variant} v{spec.architecture_version}")
+        raise ConfigError(f"{path} holds {arch}, not fusion/{variant} v{spec.architecture_version}")
     net = with_classes(spec.build(), len(blob["labels"]))
     net.load_state_dict(blob["state_dict"])
     return net, list(blob["labels"])

@@ -73,8 +73,11 @@ def _run(args: argparse.Namespace) -> int:
     result = evaluate_directory(args.models, args.data, args.out, hooks=_torch_hooks(args, variant))
     if args.source_model is not None:
         from edge.train.torch_eval import real_sanity
+        from edge.train.transfer import source_variant
 
-        result["sanity"] = real_sanity(args.source_model, variant or "edge", args.real_data)
+        # The source model's own variant (a tiny pre-training beside edge models is usual).
+        source = source_variant(args.source_model)
+        result["sanity"] = real_sanity(args.source_model, source, args.real_data)
     _, md_path = write(result, args.out, command)
     if args.json:
         print(json.dumps(result["summary"], indent=1))

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
+from edge.errors import ConfigError
 from edge.train import contact_study, transfer
 from edge.train.trainer import TrainConfig
 from tests.edge.train.test_trainer import dataset  # noqa: F401  (the module's fixture)
@@ -44,6 +46,11 @@ def test_the_three_stages_and_fine_tune_only_give_a_table_iv_per_mu(dataset, tmp
     # The labelled share is mu of the target training samples.
     full = transfer.prepare(transfer._train_config(cfg, dataset, 1)).train
     assert row["labelled"] == round(0.2 * len(full))
+    # hrc eval --source-model reads the source's own variant (it ran tiny beside edge models)
+    assert transfer.source_variant(tmp_path / "source.pt") == "tiny"
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(ConfigError, match="not a source checkpoint"):
+        transfer.source_variant(tmp_path / "junk.pt")
 
 
 def test_the_window_study_trains_each_w_and_writes_table_3(dataset, tmp_path):  # noqa: F811
