@@ -145,7 +145,10 @@ def test_while_the_cloud_is_down_nothing_is_lost_and_the_order_is_kept(
     for k in range(1, 5):
         tick(edge, 15 * k)
     wait_until(lambda: edge.metric("hrc_edge_uplink_errors_total", kind="network") >= 1)
-    wait_until(lambda: edge.metric("hrc_edge_spool_depth") >= 1, what="a spooled prediction")
+    # All four in the spool before the cloud returns: the uplink sends live predictions before
+    # the backlog (edge/delivery/uplink.py), so one still in memory at recovery would rightly
+    # arrive first (CI once saw prediction 3 before 1); the backlog itself keeps its order.
+    wait_until(lambda: edge.metric("hrc_edge_spool_depth") == 4, what="four spooled predictions")
     cloud.start()  # same port, same database
     wait_until(lambda: len(cloud.audit_ids()) == 5, timeout=30, what="all five after recovery")
     wait_until(lambda: len(edge.produced) == 5, what="five predictions on zenoh")
