@@ -441,17 +441,16 @@ def main(argv: list[str]) -> int:
     if not depths or min(depths) < 0:
         print("hrc bench e2e: --pipeline-depth must be integers >= 0", file=sys.stderr)
         return 2
-    cell = args.cell or "bench-cell"
+    cell = args.cell or Options.cell
     if args.recording is not None:
         # The recording fixes the cameras (one run, whatever --cameras said) and the cell the
         # robot must poll: polling another cell saw no prediction at all (not_at_robot = all).
-        from edge.errors import EdgeError as _EdgeError
         from edge.twin.recording import RecordingReader
 
         try:
             with RecordingReader(args.recording) as reader:
                 cell = args.cell or reader.cell
-        except (_EdgeError, OSError, KeyError, ValueError) as exc:
+        except (EdgeError, OSError, KeyError, ValueError) as exc:
             print(f"hrc bench e2e: {args.recording}: not a twin recording: {exc}", file=sys.stderr)
             return 2
         cameras = cameras[:1]
