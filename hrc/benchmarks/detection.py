@@ -27,6 +27,8 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from hrc.benchmarks import common
+
 __all__ = ["Contact", "delays", "main"]
 
 _INCIDENTAL = ("incidental_link5", "incidental_link6")
@@ -100,12 +102,6 @@ def delays(path: Path, model, shape, thresholds: list[float], stride: int) -> di
             "false_windows": false_windows, "run_s": run_s or 0.0}  # fmt: skip
 
 
-def _summary(values: list[float]) -> dict:
-    from hrc.benchmarks.latency import summary_ms
-
-    return summary_ms(values)
-
-
 def main(argv: list[str]) -> int:
     from edge.inference.manifest import load_manifest
     from edge.inference.models import OnnxModel
@@ -136,15 +132,16 @@ def main(argv: list[str]) -> int:
     model_d = [c.model_at - c.onset for c in contacts if c.model_at is not None]
     eq1_d = [c.threshold_at - c.onset for c in contacts if c.threshold_at is not None]
     report = {
+        "machine": common.machine(),
         "model": f"contact {manifest.variant} ({'trained' if manifest.trained else 'untrained'})",
         "recordings": len(files),
         "stride": args.stride,
         "window": shape.window,
         "incidental_contacts": len(contacts),
         "detected": len(model_d),
-        "model_delay_ms": _summary(model_d),
+        "model_delay_ms": common.summary_ms(model_d),
         "threshold_detected": len(eq1_d),
-        "threshold_delay_ms": _summary(eq1_d),
+        "threshold_delay_ms": common.summary_ms(eq1_d),
         "windows": windows,
         "incidental_outside_contacts": false_windows,
         # this box's wall time per contact run (batch 1), which adds to the delay live
@@ -159,6 +156,7 @@ def main(argv: list[str]) -> int:
               f"contacts detected, delay p50 {m['p50']} ms, p99 {m['p99']} ms, max "
               f"{m['max']} ms; {false_windows}/{windows} windows said incidental outside "
               "a contact")  # fmt: skip
+        print(common.machine_line(report["machine"]))
     return 0
 
 

@@ -3,11 +3,11 @@
 Per run (every ``--cameras`` x every ``--rate``): ``hrc cloud`` (SQLite in a temporary
 folder), ``hrc edge`` with the chosen models and backend, the cameras (the synthetic cell's
 K cameras and robot at 30 fps, 640x360 JPEG, rendered ahead and looped by
-``hrc.benchmarks.cameras``; ``--source ntu``: the real NTU clip through ``hrc sim ntu`` as
+``hrc.benchmarks.e2e_cameras``; ``--source ntu``: the real NTU clip through ``hrc sim ntu`` as
 one camera, 1920x1080, decoded and re-encoded live, beside K-1 synthetic ones;
 ``--recording FILE``: a twin recording through ``hrc sim replay``), and a robot client
 long-polling the cell
-(``hrc.benchmarks.robot``, its own process). After ``--warmup`` seconds it measures for
+(``hrc.benchmarks.e2e_robot``, its own process). After ``--warmup`` seconds it measures for
 ``--duration`` seconds; then it stops them, reads what the cloud stored and what the robot
 received, and times the same models, backend and batch alone (model-only).
 
@@ -26,7 +26,8 @@ received, and times the same models, backend and batch alone (model-only).
   Rate ``max``: cameras at 30 fps and stride 1, so every camera is due at every frame and
   the edge judges videos as fast as it takes them (the sources' cost stays that of 30 fps).
 
-``--json`` prints ``{"runs": [...], "detail": [...]}``: ``runs`` in the shape of issue 11,
+``--json`` prints ``{"machine", "load_after", "runs": [...], "detail": [...]}``: ``machine``
+(``hrc.benchmarks.common.machine()``, the load before the runs), ``runs`` one row per run,
 ``detail`` the same runs' other figures (capture -> cloud, worst-case reaction time, offered
 rate, the sources' real rate). docs/performance.md says what each number means.
 
@@ -55,9 +56,9 @@ import urllib.request
 from dataclasses import dataclass
 from pathlib import Path
 
-from hrc.benchmarks import latency
-from hrc.benchmarks.proc import CpuClock, memory_mb
-from hrc.benchmarks.report import budget, plot, table
+from hrc.benchmarks import common
+from hrc.benchmarks import e2e_latency as latency
+from hrc.benchmarks.e2e_report import budget, plot, table
 
 __all__ = ["main", "run_once"]
 
@@ -114,7 +115,7 @@ def _sources(
         argv.append([*hrc, "ntu", str(ntu), "--cell", opts.cell, "--camera", "ntu", "--loop",
                      "--count", str(int(seconds * FPS)), *common])  # fmt: skip
         synthetic -= 1
-    argv.append([sys.executable, "-m", "hrc.benchmarks.cameras", "--cell", opts.cell,
+    argv.append([sys.executable, "-m", "hrc.benchmarks.e2e_cameras", "--cell", opts.cell,
                  "--cameras", str(synthetic), "--size", opts.size, "--duration", f"{seconds:.1f}",
                  "--zenoh-connect", endpoint])  # fmt: skip
     if opts.times:
@@ -188,7 +189,7 @@ def _receipts(path: Path) -> list[latency.Receipt]:
 
 def model_only(models, batch: int, repeat: int) -> tuple[float, dict[str, float]]:
     """(videos/s of fusion + safety alone at ``batch``, their median ms per call)."""
-    from edge.benchmarks.runtime import bench_models
+    from hrc.benchmarks.edge import bench_models
 
     timed = bench_models(models, batch, repeat)
     ms = {m: timed[f"{m} batch {batch}"]["median_ms"] for m in ("fusion", "safety")}
@@ -196,15 +197,14 @@ def model_only(models, batch: int, repeat: int) -> tuple[float, dict[str, float]
 
 
 def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict]:
-    """One run: (its row in the issue's shape, its detail)."""
-    from cloud.bench import cloud_env
+    """One run: (its row, its detail)."""
     from edge.processes import Child
 
     stride = 1 if rate == "max" else models.shapes.fusion.frames
     token = secrets.token_urlsafe(24)
     with tempfile.TemporaryDirectory(prefix="hrc-e2e-") as tmp_name:
         tmp = Path(tmp_name)
-        env = cloud_env(tmp, token, HRC_CLOUD_TOKEN=token, PYTHONUNBUFFERED="1")
+        env = common.cloud_env(tmp, token, HRC_CLOUD_TOKEN=token, PYTHONUNBUFFERED="1")
         endpoint = f"tcp/127.0.0.1:{_free_port()}"
         children: dict[str, Child] = {}
         sources: list[Child] = []
@@ -224,7 +224,7 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
             ], tmp, env)  # fmt: skip
             edge_http = edge.wait_for("HRC_EDGE_HTTP", 120)
             robot = children["robot"] = Child("robot", [
-                sys.executable, "-m", "hrc.benchmarks.robot", "--cloud-url", url,
+                sys.executable, "-m", "hrc.benchmarks.e2e_robot", "--cloud-url", url,
                 "--cell", opts.cell, "--out", str(tmp / "robot.jsonl"),
             ], tmp, env)  # fmt: skip
             robot.wait_for("HRC_ROBOT_READY", 60)
@@ -234,21 +234,21 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
             for i, argv in enumerate(_sources(opts, cameras, endpoint, seconds, tmp)):
                 sources.append(Child(f"source-{i}", argv, tmp, env))
             for s in sources:
-                if "hrc.benchmarks.cameras" in s.proc.args:
+                if "hrc.benchmarks.e2e_cameras" in s.proc.args:
                     s.wait_for("HRC_CAMERAS_READY", 120)  # rendered; the clock starts now
             started = time.monotonic()
             time.sleep(opts.warmup)
             procs = {name: [c.proc.pid] for name, c in children.items()}
             procs["sources"] = [s.proc.pid for s in sources]
             procs["bench"] = [os.getpid()]
-            clock = CpuClock(procs)
+            clock = common.CpuClock(procs)
             before = _scrape(edge_http)
             t0 = time.time()
             time.sleep(opts.duration)
             cpu = clock.percent()
             t1 = time.time()
             at_t1 = _scrape(edge_http)
-            rss, peak = memory_mb(edge.proc.pid)
+            rss, peak = common.memory_mb(edge.proc.pid)
             for s in sources:  # they end by themselves (--duration / --count); a replay not
                 try:
                     grace = 0.0 if opts.recording is not None else 10.0
@@ -286,7 +286,7 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
     if opts.recording is not None:  # the recording's cameras, whatever --cameras said
         cameras = len({p.camera for p in seen}) or cameras
     mo_vps, model_ms = model_only(models, cameras, opts.model_repeat)
-    end_to_end = latency.summary_ms(to_robot)
+    end_to_end = common.summary_ms(to_robot)
     row = {
         "cameras": cameras,
         "rate": rate,
@@ -308,10 +308,10 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
         "window_s": round(t1 - t0, 2),
         "predictions": len(window),
         "fail_predictions": fails,
-        "capture_to_cloud_ms": latency.summary_ms([p.received - p.captured for p in measured]),
+        "capture_to_cloud_ms": common.summary_ms([p.received - p.captured for p in measured]),
         "capture_to_robot_ms": end_to_end,
         "not_at_robot": len(measured) - len(to_robot),
-        "reaction_ms": latency.summary_ms(reaction),
+        "reaction_ms": common.summary_ms(reaction),
         "model_ms": {k: round(v, 2) for k, v in model_ms.items()},
         "edge_peak_rss_mb": round(peak, 1),
         "per_video_ms": budget(cpu, timers, len(window), t1 - t0),
@@ -329,7 +329,7 @@ def _reaction(times, seen, robot_at, stops, t0: float, t1: float, opts: Options)
     out: dict = {
         "frames": len(every) + uncovered,
         "frames_not_at_robot": uncovered,
-        "frame_reaction_ms": latency.summary_ms(every),
+        "frame_reaction_ms": common.summary_ms(every),
     }
     if opts.darks:
         published = [t for ts in (*times["frames"].values(), *times["telemetry"].values())
@@ -350,8 +350,8 @@ def _reaction(times, seen, robot_at, stops, t0: float, t1: float, opts: Options)
             "silences": len(gaps),
             "stopped": len(held),
             "by_client": sum(stop.local for _, stop in held),
-            "reaction_ms": latency.summary_ms([dt for dt, _ in held]),
-            "from_last_tick_ms": latency.summary_ms(from_tick),
+            "reaction_ms": common.summary_ms([dt for dt, _ in held]),
+            "from_last_tick_ms": common.summary_ms(from_tick),
         }
     return out
 
@@ -459,6 +459,7 @@ def main(argv: list[str]) -> int:
                    warmup=args.warmup, source=args.source, recording=args.recording,
                    size=args.size, model_repeat=args.model_repeat, keep=args.keep_logs,
                    cell=cell)  # fmt: skip
+    machine = common.machine()  # the load before the runs; "load_after" the load after them
     try:
         models = ModelSet.load(args.models, threads=args.threads, precision=args.precision,
                                backend=args.backend, ov_hint=args.ov_hint,
@@ -479,12 +480,15 @@ def main(argv: list[str]) -> int:
     if args.plot is not None:
         plot(runs, args.plot)
     if args.json:
-        print(json.dumps({"runs": runs, "detail": details}, indent=2))
+        report = {"machine": machine, "load_after": common.loadavg(), "runs": runs,
+                  "detail": details}  # fmt: skip
+        print(json.dumps(report, indent=2))
     else:
         print(
-            f"hrc bench e2e: {os.cpu_count()} CPUs, {args.duration:.0f} s per run, "
+            f"hrc bench e2e: {args.duration:.0f} s per run, "
             f"{runs[0]['models']} on {runs[0]['backend']}; every process on this machine"
         )
+        print(f"{common.machine_line(machine)}; load after {common.loadavg()}")
         print(table(runs, details))
     return 0
 

@@ -20,7 +20,8 @@ every ``stride`` frames, the edge, the real cloud, a robot client long-polling),
   judged before it (``from_last_tick_ms``: an edge that dies or stalls leaves the cloud with
   that one, and a danger may begin right after it).
 
-``os.getloadavg()`` is printed before and after: the numbers depend on the box's load.
+The machine (``hrc.benchmarks.common.machine()``) and the load average before and after are
+printed: the numbers depend on the box's load.
 
     hrc bench reaction --models DIR [--cameras 1,2,4] [--duration 20] [--darks 8] [--json]
 """
@@ -29,17 +30,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
+from hrc.benchmarks import common
 from hrc.benchmarks.e2e import Options, describe_models, run_once
 
 __all__ = ["main", "table"]
-
-
-def _loadavg() -> list[float]:
-    return [round(v, 2) for v in os.getloadavg()]
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -74,7 +71,8 @@ def main(argv: list[str]) -> int:
                    warmup=args.warmup, model_repeat=args.model_repeat, times=True,
                    darks=args.darks, dark_every=args.dark_every,
                    dark_for=args.dark_for)  # fmt: skip
-    load_before = _loadavg()
+    machine = common.machine()
+    load_before = machine["load"]
     try:
         models = ModelSet.load(args.models, threads=args.threads, require_trained=False)
         runs = []
@@ -86,15 +84,16 @@ def main(argv: list[str]) -> int:
     except EdgeError as exc:
         print(f"hrc bench reaction: {exc}", file=sys.stderr)
         return 1
-    report = {"models": describe_models(models), "cpus": os.cpu_count(),
-              "loadavg_before": load_before, "loadavg_after": _loadavg(), "fps": 30,
+    report = {"models": describe_models(models), "machine": machine,
+              "loadavg_before": load_before, "loadavg_after": common.loadavg(), "fps": 30,
               "runs": runs}  # fmt: skip
     if args.json:
         print(json.dumps(report, indent=2))
     else:
-        print(f"hrc bench reaction: {report['cpus']} CPUs, load average {load_before} before, "
+        print(f"hrc bench reaction: load average {load_before} before, "
               f"{report['loadavg_after']} after; {report['models']}; 30 fps, "
               f"{args.duration:.0f} s per run")  # fmt: skip
+        print(common.machine_line(machine))
         print(table(runs))
     return 0
 

@@ -1,4 +1,5 @@
-"""What the end-to-end benchmark computes from its records (pure functions, no processes).
+"""What ``hrc bench e2e`` and ``hrc bench reaction`` compute from their records (pure functions,
+no processes; percentiles and ``summary_ms`` are ``hrc.benchmarks.common``'s).
 
 Times are wall-clock seconds of one machine: the sources stamp frames (``captured_at``), the
 cloud stamps arrival (``received_at``), the robot client stamps each instruction it receives.
@@ -19,11 +20,9 @@ __all__ = [
     "Stop",
     "at_robot",
     "frame_reactions",
-    "percentile",
     "reaction_times",
     "silences",
     "stop_reactions",
-    "summary_ms",
 ]
 
 
@@ -44,24 +43,6 @@ class Receipt:
 
     t: float
     cameras: dict[str, str]
-
-
-def percentile(values: Sequence[float], q: float) -> float:
-    """The ``q`` quantile (0..1) by nearest rank; NaN for no values."""
-    if not values:
-        return math.nan
-    ordered = sorted(values)
-    return ordered[min(len(ordered) - 1, max(0, math.ceil(q * len(ordered)) - 1))]
-
-
-def summary_ms(seconds: Sequence[float]) -> dict[str, float]:
-    """``{"p50", "p99", "max", "n"}`` in milliseconds of a list of seconds."""
-    return {
-        "p50": round(1000 * percentile(seconds, 0.50), 1),
-        "p99": round(1000 * percentile(seconds, 0.99), 1),
-        "max": round(1000 * max(seconds), 1) if seconds else math.nan,
-        "n": len(seconds),
-    }
 
 
 def at_robot(seen: Iterable[Seen], receipts: Iterable[Receipt]) -> dict[str, float]:

@@ -1,7 +1,7 @@
 """The benchmark's robot controller: a child process that long-polls one cell with the real
 ``shared.robot_client.RobotClient`` and writes one JSON line per instruction it receives.
 
-    python -m hrc.benchmarks.robot --cloud-url URL --cell C --out FILE   (token: HRC_CLOUD_TOKEN)
+    python -m hrc.benchmarks.e2e_robot --cloud-url URL --cell C --out FILE  (token: HRC_CLOUD_TOKEN)
 
 Each line: ``{"t": wall-clock seconds when next() returned, "seq", "command", "reason",
 "local", "cameras": {camera: prediction id}}``. It runs in its own process so that its CPU
@@ -22,7 +22,7 @@ import time
 def main(argv: list[str]) -> int:
     from shared.robot_client import RobotClient
 
-    p = argparse.ArgumentParser(prog="python -m hrc.benchmarks.robot")
+    p = argparse.ArgumentParser(prog="python -m hrc.benchmarks.e2e_robot")
     p.add_argument("--cloud-url", required=True)
     p.add_argument("--cell", required=True)
     p.add_argument("--out", required=True)

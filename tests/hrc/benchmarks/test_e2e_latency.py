@@ -1,22 +1,18 @@
-"""The end-to-end benchmark's arithmetic on hand-made records."""
+"""The end-to-end and reaction benchmarks' arithmetic on hand-made records."""
 
 from __future__ import annotations
 
-import math
-
 import pytest
 
-from hrc.benchmarks.latency import (
+from hrc.benchmarks.e2e_latency import (
     Receipt,
     Seen,
     Stop,
     at_robot,
     frame_reactions,
-    percentile,
     reaction_times,
     silences,
     stop_reactions,
-    summary_ms,
 )
 
 
@@ -47,14 +43,6 @@ def test_the_reaction_runs_from_the_frame_after_the_previous_tick_to_the_robot()
     robot = {"a1": 10.3, "a2": 10.9, "b1": 10.4}
     # a danger in the frame after a1's newest (10.0 + 1/30) is first seen by a2
     assert reaction_times(seen, robot, 1 / 30) == [pytest.approx(10.9 - 10.0 - 1 / 30)]
-
-
-def test_percentiles_are_nearest_rank_and_nan_when_empty() -> None:
-    values = [float(v) for v in range(1, 101)]
-    assert percentile(values, 0.5) == 50.0
-    assert percentile(values, 0.99) == 99.0
-    assert math.isnan(percentile([], 0.5))
-    assert summary_ms([0.1, 0.2]) == {"p50": 100.0, "p99": 200.0, "max": 200.0, "n": 2}
 
 
 def test_every_frame_reacts_with_the_first_prediction_at_or_after_it() -> None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from hrc.benchmarks.report import budget
+from hrc.benchmarks.e2e_report import budget
 
 
 def test_the_budget_divides_cpu_and_edge_timers_by_the_videos_judged() -> None:

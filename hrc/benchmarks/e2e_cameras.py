@@ -15,7 +15,7 @@ batch, ...]}}``; ``--dark-after S --darks N --dark-every P --dark-for D`` make t
 (every camera and the robot) go silent for D seconds, N times, every P seconds from S
 seconds after the start: a perception loss.
 
-    python -m hrc.benchmarks.cameras --cell C --cameras K --zenoh-connect EP --duration S
+    python -m hrc.benchmarks.e2e_cameras --cell C --cameras K --zenoh-connect EP --duration S
 """
 
 from __future__ import annotations
@@ -81,7 +81,7 @@ def main(argv: list[str]) -> int:
     from edge.zenoh_config import zenoh_settings
     from shared.keys import camera_frame_key
 
-    p = argparse.ArgumentParser(prog="python -m hrc.benchmarks.cameras")
+    p = argparse.ArgumentParser(prog="python -m hrc.benchmarks.e2e_cameras")
     p.add_argument("--cell", required=True)
     p.add_argument("--cameras", type=int, default=1)
     p.add_argument("--robot", default="panda")

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from edge.sources.synthetic import SyntheticCell
-from hrc.benchmarks.cameras import Dark, Prerendered
+from hrc.benchmarks.e2e_cameras import Dark, Prerendered
 from shared.wire import Frame, JointSamples
 
 

@@ -1,0 +1,174 @@
+"""What every benchmark shares: the one percentile definition, the CPU and memory of running
+processes (read from Linux ``/proc``), the environment of a benchmark's ``hrc cloud``, and the
+machine a report was measured on.
+
+Percentiles are by NEAREST RANK everywhere, so a p99 of one benchmark compares with a p99 of
+another: of ``n`` values sorted ascending ``x[1] <= ... <= x[n]``, the ``q`` quantile
+(``0 <= q <= 1``) is ``x[max(1, ceil(q * n))]``, a value that was measured, never an
+interpolation between two. ``q = 0`` gives the minimum, ``q = 1`` the maximum, and no values
+give NaN.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "ISA_FLAGS",
+    "CpuClock",
+    "cloud_env",
+    "cpu_seconds",
+    "loadavg",
+    "machine",
+    "machine_line",
+    "memory_mb",
+    "percentile",
+    "summary_ms",
+]
+
+_TICK = os.sysconf("SC_CLK_TCK")
+
+
+def percentile(values: Sequence[float], q: float) -> float:
+    """The ``q`` quantile (``0 <= q <= 1``) of ``values`` by nearest rank: sorted ascending,
+    the value of rank ``max(1, ceil(q * n))`` (1-based); NaN for no values.
+
+    For 1..10: ``q = 0.5`` gives 5, ``0.9`` gives 9, ``0.99`` gives 10, ``0`` gives 1.
+    """
+    if not 0.0 <= q <= 1.0:
+        raise ValueError(f"a quantile is between 0 and 1, got {q}")
+    if not values:
+        return math.nan
+    ordered = sorted(values)
+    # q * n in binary floating point can land just above an integer (0.7 * 10 is
+    # 7.000000000000001): that is rank 7, not 8
+    rank = math.ceil(q * len(ordered) - 1e-9)
+    return ordered[max(1, rank) - 1]
+
+
+def summary_ms(seconds: Sequence[float]) -> dict[str, float]:
+    """``{"p50", "p99", "max", "n"}`` in milliseconds (0.1 ms) of a list of seconds."""
+    return {
+        "p50": round(1000 * percentile(seconds, 0.50), 1),
+        "p99": round(1000 * percentile(seconds, 0.99), 1),
+        "max": round(1000 * max(seconds), 1) if seconds else math.nan,
+        "n": len(seconds),
+    }
+
+
+# -- processes ----------------------------------------------------------------------------------
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds of ``pid`` (all its threads); 0 once it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+    except (FileNotFoundError, ProcessLookupError):
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / _TICK  # utime, stime (fields 14, 15)
+
+
+def memory_mb(pid: int) -> tuple[float, float]:
+    """(resident MiB now, peak resident MiB) of ``pid``."""
+    values = {}
+    with open(f"/proc/{pid}/status", encoding="ascii") as f:
+        for line in f:
+            key, _, rest = line.partition(":")
+            if key in ("VmRSS", "VmHWM"):
+                values[key] = int(rest.split()[0]) / 1024
+    return values.get("VmRSS", 0.0), values.get("VmHWM", 0.0)
+
+
+class CpuClock:
+    """CPU of named groups of processes from construction to ``percent()``."""
+
+    def __init__(self, groups: dict[str, list[int]]) -> None:
+        self.groups = groups
+        self._start = {name: sum(map(cpu_seconds, pids)) for name, pids in groups.items()}
+        self._t0 = time.monotonic()
+
+    def percent(self) -> dict[str, float]:
+        """Percent of one core per group since construction (200 = both cores of a 2-core box)."""
+        wall = time.monotonic() - self._t0
+        return {
+            name: round(100 * (sum(map(cpu_seconds, pids)) - self._start[name]) / wall, 1)
+            for name, pids in self.groups.items()
+        }
+
+
+def cloud_env(directory: Path, token: str, **extra: str) -> dict[str, str]:
+    """The environment of a benchmark's ``hrc cloud``: none of the caller's ``HRC_*``, SQLite
+    in ``directory`` (``bench.db``), ``token`` the one (admin) token, then ``extra``."""
+    tokens = directory / "tokens.json"
+    tokens.write_text(json.dumps({"tokens": [{"token": token, "role": "admin"}]}))
+    env = {k: v for k, v in os.environ.items() if not k.startswith("HRC_")}
+    env.update(
+        HRC_DATABASE_URL=f"sqlite:///{directory / 'bench.db'}", HRC_CLOUD_TOKENS_FILE=str(tokens)
+    )
+    env.update(extra)
+    return env
+
+
+# -- the machine ---------------------------------------------------------------------------------
+
+#: The instruction-set flags of ``/proc/cpuinfo`` that decide the kernels the runtimes pick.
+ISA_FLAGS = (
+    "avx2",
+    "fma",
+    "avx512f",
+    "avx512_vnni",
+    "avx512_bf16",
+    "amx_tile",
+    "amx_bf16",
+    "amx_int8",
+)
+
+
+def loadavg() -> list[float]:
+    """The 1, 5 and 15 minute load averages, to 0.01."""
+    return [round(v, 2) for v in os.getloadavg()]
+
+
+def machine() -> dict[str, Any]:
+    """What a report was measured on: ``cpu`` (model name), ``cores`` (logical CPUs this
+    process may use), ``isa`` (the ``ISA_FLAGS`` the CPU has), ``load`` (``loadavg()`` now),
+    ``python``. Every benchmark's report carries it: its numbers depend on all of these."""
+    model, flags = "", set()
+    try:
+        text = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        text = ""
+    for line in text.splitlines():
+        key, _, value = line.partition(":")
+        if key.strip() == "model name" and not model:
+            model = value.strip()
+        elif key.strip() == "flags" and not flags:
+            flags = set(value.split())
+    model = model or platform.processor() or platform.machine()
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        cores = os.cpu_count() or 1
+    return {
+        "cpu": model or "unknown",
+        "cores": cores,
+        "isa": [f for f in ISA_FLAGS if f in flags],
+        "load": loadavg(),
+        "python": platform.python_version(),
+    }
+
+
+def machine_line(info: dict[str, Any] | None = None) -> str:
+    """``machine()`` (or ``info``) as the one line a table report prints."""
+    m = info if info is not None else machine()
+    isa = " ".join(m["isa"]) or "none of " + "/".join(ISA_FLAGS[:3])
+    load = " ".join(f"{v:.2f}" for v in m["load"])
+    return f"machine: {m['cpu']}, {m['cores']} cores, {isa}; load {load}; python {m['python']}"
