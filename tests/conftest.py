@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -47,3 +48,15 @@ class ExportedModels:
 @pytest.fixture(scope="session")
 def exported_models(tmp_path_factory: pytest.TempPathFactory) -> ExportedModels:
     return ExportedModels(tmp_path_factory.mktemp("exported"))
+
+
+@pytest.fixture(scope="session")
+def openvino_installed() -> None:
+    """Skip when openvino cannot be imported, unless ``HRC_REQUIRE_OPENVINO`` is set (CI sets
+    it, so there a missing openvino fails instead of skipping silently)."""
+    try:
+        import openvino  # noqa: F401
+    except ImportError as exc:
+        if os.environ.get("HRC_REQUIRE_OPENVINO"):
+            pytest.fail(f"HRC_REQUIRE_OPENVINO is set, but openvino cannot be imported: {exc}")
+        pytest.skip(f"openvino is not installed ({exc}); pip install -e '.[openvino]'")

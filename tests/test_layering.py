@@ -70,16 +70,6 @@ ALLOWED: dict[str, set[str]] = {
         "edge.datasets",
         "edge.evaluation",
     },
-    # Benchmarks compose the torch-free parts; the torch model benchmark is edge.train.bench.
-    "edge.benchmarks": _BELOW_RUNTIME
-    | {
-        "edge.preprocess",
-        "edge.inference",
-        "edge.pipeline",
-        "edge.delivery",
-        "edge.service",
-        "edge.sources",
-    },
     "hrc": {"shared", "cloud", "edge", "edge.*"},
 }
 

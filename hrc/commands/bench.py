@@ -14,15 +14,15 @@ TARGETS = {
     "dashboard": "cloud.dashboard.bench",
     "detection": "hrc.benchmarks.detection",
     "e2e": "hrc.benchmarks.e2e",
-    "edge": "edge.benchmarks.runtime",
+    "edge": "hrc.benchmarks.edge",
     "fleet": "cloud.bench_fleet",
-    "live": "edge.benchmarks.live",
+    "live": "hrc.benchmarks.live",
     "models": "edge.train.bench",
-    "preprocess": "edge.benchmarks.preprocess",
+    "preprocess": "hrc.benchmarks.preprocess",
     "profile": "edge.train.profile",
     "reaction": "hrc.benchmarks.reaction",
     "replicas": "cloud.replicas_bench",
-    "twin": "edge.twin.bench",
+    "twin": "hrc.benchmarks.twin",
 }
 
 

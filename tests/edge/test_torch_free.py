@@ -15,7 +15,10 @@ MODULES = [
     "edge.delivery.spool",
     "edge.service.health",
     "hrc.demo",
-    "edge.benchmarks.runtime",
+    "hrc.benchmarks.edge",
+    "hrc.benchmarks.live",
+    "hrc.benchmarks.preprocess",
+    "hrc.benchmarks.twin",
     "hrc.commands.edge",
     "hrc.commands.demo",
 ]

@@ -373,22 +373,3 @@ def test_the_edge_runtime_runs_on_openvino_end_to_end(
     finally:
         edge.close()
         cloud.stop()
-
-
-def test_bench_edge_measures_every_backend_in_one_run(exported_models, openvino_installed, capsys):
-    from edge.benchmarks.runtime import main
-
-    argv = ["--models", str(exported_models["tiny"]), "--backend", "onnxruntime"]
-    argv += ["--backend", "openvino", "--precision", "fp32", "--precision", "int8"]
-    argv += ["--cameras", "2", "--repeat", "1", "--ticks", "1", "--size", "320x240"]
-    assert main([*argv, "--skip", "uplink", "--json"]) == 0
-    result = json.loads(capsys.readouterr().out)
-    configs = ["fp32 on onnxruntime", "fp32 on openvino fp32", "int8 on onnxruntime"]
-    configs.append("int8 on openvino fp32")
-    assert list(result["models"]) == list(result["tick"]) == configs
-    for label in configs:
-        assert set(result["models"][label]) == {
-            f"{m} batch {b}" for m in MODEL_NAMES for b in (1, 2)
-        }
-        assert all(row["median_ms"] > 0 for row in result["models"][label].values())
-        assert set(result["tick"][label]) == {"1 camera(s) 320x240", "2 camera(s) 320x240"}

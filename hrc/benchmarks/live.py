@@ -13,10 +13,12 @@ in three conditions:
 
 Phases of ``--ticks`` ticks run in the order off, on, viewer, viewer, on, off, repeated
 ``--rounds`` times, so the box's drift shows as spread between phases of one condition.
-Printed per condition: the tick's median, p90 and mean (pooled over its phases), the
+Printed per condition: the tick's median, p90 (nearest rank,
+``hrc.benchmarks.common.percentile``) and mean (pooled over its phases), the
 process's CPU time per tick (every thread: the viewer's work shows here, not in the tick),
 the ratio to ``off``, and the viewer's own cost per refresh.
 
+The report carries the machine and its load average (``"machine"``, a line of the table).
 Run it on a quiet machine; numbers from a shared box are indicative only.
 """
 
@@ -30,7 +32,6 @@ import threading
 import time
 from pathlib import Path
 
-from edge.benchmarks.runtime import bench_body, scene_frames
 from edge.images import encode_rgb
 from edge.metrics import EdgeMetrics
 from edge.pipeline.ingest import Ingest
@@ -38,6 +39,8 @@ from edge.pipeline.live import LiveCapture
 from edge.pipeline.predictor import Predictor
 from edge.sampler import history_needed
 from edge.service.live import LiveImages, LiveState
+from hrc.benchmarks import common
+from hrc.benchmarks.edge import bench_body, scene_frames
 from shared.keys import camera_frame_key
 from shared.wire import Frame, encode_frame
 
@@ -156,12 +159,12 @@ def run_live_bench(
 
 
 def _ms(values: list[float], q: float | None = None) -> float:
-    ordered = sorted(values)
-    if not ordered:
+    """Milliseconds: the ``q`` percentile of ``values`` (seconds), their mean without ``q``."""
+    if not values:
         return float("nan")
     if q is None:
-        return 1000 * statistics.mean(ordered)
-    return 1000 * ordered[min(len(ordered) - 1, int(q * len(ordered)))]
+        return 1000 * statistics.mean(values)
+    return 1000 * common.percentile(values, q)
 
 
 def _summary(phases: list[dict], *, cameras: int, size: tuple[int, int], refresh_s: float) -> dict:
@@ -228,6 +231,7 @@ def main(argv: list[str]) -> int:
         rounds=args.rounds, refresh_s=args.refresh,
     )  # fmt: skip
     result["models"] = models.describe()
+    result["machine"] = common.machine()
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
@@ -241,6 +245,7 @@ def main(argv: list[str]) -> int:
         f"{n} {kind} ({result['picture_mean_ms'][kind]} ms each)"
         for kind, n in result["pictures_made"].items()
     )
+    print(common.machine_line(result["machine"]))
     print(f"the viewer had these pictures made (decode, draw, encode): {made}")
     print("phase medians (ms): " + "  ".join(
         f"{p['condition']} {p['median_ms']:.1f}" for p in result["phases"]))  # fmt: skip

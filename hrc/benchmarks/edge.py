@@ -1,8 +1,8 @@
 """``hrc bench edge``: what the edge runtime costs, printed (table or ``--json``).
 
 - ``models``: time per call of each model of a model directory, batch 1 and batch
-  ``--cameras`` (several cameras due together), median and p90 of ``--repeat`` calls after
-  one warm-up call.
+  ``--cameras`` (several cameras due together), median and p90 (nearest rank,
+  ``hrc.benchmarks.common.percentile``) of ``--repeat`` calls after one warm-up call.
 - ``tick``: the worker's time for one tick of ``--cameras`` cameras (decode the sampled
   JPEG frames, crop, skeleton, overlay, fusion + safety), on a rolling history that gets
   ``--stride`` new frames of ``--size`` per tick, as in operation (decoded-frame cache on).
@@ -17,7 +17,8 @@ files: fp32, int8) x every ``--backend`` (onnxruntime, openvino) x, for openvino
 ``--ov-hint`` (fp32, bf16), one configuration loaded at a time. ``--backend onnxruntime
 --backend openvino --ov-hint fp32 --ov-hint bf16`` compares three in one run.
 
-Run it on a quiet machine; numbers from a shared box are indicative only.
+The report carries the machine and its load average (``"machine"``, the first line of the
+table). Run it on a quiet machine; numbers from a shared box are indicative only.
 """
 
 from __future__ import annotations
@@ -26,7 +27,6 @@ import argparse
 import json
 import os
 import secrets
-import statistics
 import sys
 import tempfile
 import time
@@ -39,6 +39,7 @@ from edge.images import encode_rgb, read_video_rgb
 from edge.metrics import EdgeMetrics
 from edge.pipeline.ingest import FrameEntry, TickRequest
 from edge.sources.recordings import NTU_VIDEO, recordings_dir
+from hrc.benchmarks import common
 from shared.messages import Prediction
 from shared.wire import Body
 
@@ -46,11 +47,10 @@ __all__ = ["bench_body", "main", "scene_frames"]
 
 
 def _stats(samples: list[float]) -> dict[str, float]:
-    ordered = sorted(samples)
     return {
-        "median_ms": 1000 * statistics.median(ordered),
-        "p90_ms": 1000 * ordered[min(len(ordered) - 1, int(0.9 * len(ordered)))],
-        "n": len(ordered),
+        "median_ms": 1000 * common.percentile(samples, 0.5),
+        "p90_ms": 1000 * common.percentile(samples, 0.9),
+        "n": len(samples),
     }
 
 
@@ -250,7 +250,8 @@ def main(argv: list[str]) -> int:
 
     args = _parser().parse_args(argv)
     width, height = (int(v) for v in args.size.lower().split("x"))
-    result: dict = {"models_dir": str(args.models), "describe": {}, "models": {}, "tick": {}}
+    result: dict = {"machine": common.machine(), "models_dir": str(args.models), "describe": {},
+                    "models": {}, "tick": {}}  # fmt: skip
     for precision, backend, hint in _configs(args):
         models = ModelSet.load(
             args.models,
@@ -278,6 +279,7 @@ def main(argv: list[str]) -> int:
     if args.json:
         print(json.dumps(result, indent=2))
         return 0
+    print(common.machine_line(result["machine"]))
     print(f"models {args.models}, {args.threads} thread(s)")
     for label, describe in result["describe"].items():
         print(f"  {label}: " + ", ".join(f"{k}={v}" for k, v in describe.items()))

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from edge.benchmarks.preprocess import main
+from hrc.benchmarks.preprocess import main
 
 
 def test_bench_prints_tick_numbers_as_json(capsys: pytest.CaptureFixture[str]) -> None:

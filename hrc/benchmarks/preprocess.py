@@ -2,15 +2,15 @@
 
 A tick builds the fusion input (15 crops from 1920x1080 frames, uint8, and the 50-frame
 skeleton) and the safety input (3 frames drawn and resized to 320x180, uint8; the models
-normalise the pixels in their graphs). Prints the median and p90 over
-``--repeat`` ticks, single-threaded OpenCV unless ``--threads`` says otherwise.
+normalise the pixels in their graphs). Prints the median and p90 (nearest rank,
+``hrc.benchmarks.common.percentile``) over ``--repeat`` ticks, single-threaded OpenCV unless
+``--threads`` says otherwise, and the machine with its load average (``"machine"``).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import statistics
 import time
 from pathlib import Path
 
@@ -21,16 +21,16 @@ from edge.preprocess.clips import fusion_input, safety_clip
 from edge.sampler import history_needed, select_indices
 from edge.sources.ntu import read_ntu_skeleton
 from edge.sources.recordings import recordings_dir
+from hrc.benchmarks import common
 from shared.wire import Body
 
 _DATA = recordings_dir() / "ntu"
 
 
 def _ms(samples: list[float]) -> dict[str, float]:
-    ordered = sorted(samples)
     return {
-        "median_ms": round(statistics.median(ordered) * 1e3, 2),
-        "p90_ms": round(ordered[int(0.9 * (len(ordered) - 1))] * 1e3, 2),
+        "median_ms": round(common.percentile(samples, 0.5) * 1e3, 2),
+        "p90_ms": round(common.percentile(samples, 0.9) * 1e3, 2),
     }
 
 
@@ -64,6 +64,7 @@ def main(argv: list[str] | None = None) -> int:
         fusion.append(middle - start)
         safety.append(end - middle)
     result = {
+        "machine": common.machine(),
         "frame": f"{video[0].shape[1]}x{video[0].shape[0]}",
         "cv2_threads": args.threads,
         "repeat": args.repeat,
@@ -74,6 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         print(json.dumps(result))
     else:
+        print(common.machine_line(result.pop("machine")))
         for key, value in result.items():
             print(f"{key:48s} {value}")
     return 0

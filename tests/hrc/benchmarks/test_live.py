@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from edge.benchmarks.live import main
+from hrc.benchmarks.live import main
 from tests.edge.support.onnx_models import write_model_dir
 
 

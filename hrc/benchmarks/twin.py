@@ -11,8 +11,10 @@ Rows:
 - ``mcap write``: MB/s of ``RecordingWriter`` writing 640x360 frame messages with labels
   (zstd chunks).
 
-Medians over ``--repeat`` runs after a warm-up. Numbers depend on the OpenGL in use
-(``MUJOCO_GL``, printed) and on how busy the machine is.
+Medians (nearest rank, ``hrc.benchmarks.common.percentile``) over ``--repeat`` runs after a
+warm-up. Numbers depend on the OpenGL in use (``MUJOCO_GL``, printed) and on the machine and
+its load (``"machine"``, printed). It needs the twin extra (mujoco), imported when it runs: the
+module itself imports without it.
 """
 
 from __future__ import annotations
@@ -20,12 +22,14 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+
+from hrc.benchmarks import common
 
 
 def _rate(fn, repeat: int) -> float:
@@ -35,7 +39,7 @@ def _rate(fn, repeat: int) -> float:
         start = time.perf_counter()
         fn()
         times.append(time.perf_counter() - start)
-    return 1.0 / statistics.median(times)
+    return 1.0 / common.percentile(times, 0.5)
 
 
 def _world(size: tuple[int, int]):
@@ -119,11 +123,20 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     import edge.twin  # noqa: F401  (sets the headless GL default before mujoco loads)
 
+    try:
+        import mujoco  # noqa: F401
+    except ImportError as exc:
+        print(f"hrc bench twin needs the twin extra: pip install -e '.[twin]' ({exc})",
+              file=sys.stderr)  # fmt: skip
+        return 2
+    machine = common.machine()
     rows = run(args.repeat, args.ticks)
     if args.json:
-        print(json.dumps({"mujoco_gl": os.environ.get("MUJOCO_GL"), "rows": rows}, indent=1))
+        report = {"machine": machine, "mujoco_gl": os.environ.get("MUJOCO_GL"), "rows": rows}
+        print(json.dumps(report, indent=1))
         return 0
-    print(f"hrc bench twin (MUJOCO_GL={os.environ.get('MUJOCO_GL')}, {os.cpu_count()} CPUs)")
+    print(f"hrc bench twin (MUJOCO_GL={os.environ.get('MUJOCO_GL')})")
+    print(common.machine_line(machine))
     for row in rows:
         unit = row.get("unit", "per s")
         extra = f"  ({row['ms']} ms)" if "ms" in row else ""
