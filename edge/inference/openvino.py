@@ -39,7 +39,7 @@ import numpy as np
 
 from edge.errors import ConfigError, ModelError
 
-__all__ = ["OpenVinoSession", "cpu_capabilities", "import_openvino"]
+__all__ = ["OpenVinoSession", "cpu_capabilities", "import_openvino", "openvino_core"]
 
 #: Our hint names -> OpenVINO's element types.
 _HINTS = {"fp32": "f32", "bf16": "bf16"}
@@ -64,7 +64,7 @@ def _errors(ov: ModuleType) -> tuple[type[BaseException], ...]:
 
 
 @functools.cache
-def _core() -> Any:
+def openvino_core() -> Any:
     """One ``openvino.Core`` per process (it caches plugins; creating it is not free)."""
     ov = import_openvino()
     try:
@@ -96,7 +96,7 @@ class OpenVinoSession:
         self._errors = _errors(ov)
         self.name = name
         self.hint = hint
-        core = _core()
+        core = openvino_core()
         if hint == "bf16":
             capabilities = cpu_capabilities(core)
             if "BF16" not in capabilities:

@@ -1,2 +1,3 @@
 """Training-side tools (the ``train`` extra: torch): ONNX export with manifests, int8
-quantisation, and the model benchmark (``hrc export``, ``hrc bench models``)."""
+quantisation, and the torch side of the model benchmarks (``timing.py``: ``hrc bench models``
+and ``hrc bench profile`` live in ``hrc/benchmarks/``)."""

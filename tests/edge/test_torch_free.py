@@ -19,6 +19,8 @@ MODULES = [
     "hrc.benchmarks.live",
     "hrc.benchmarks.preprocess",
     "hrc.benchmarks.twin",
+    "hrc.benchmarks.models",
+    "hrc.benchmarks.profile",
     "hrc.commands.edge",
     "hrc.commands.demo",
 ]

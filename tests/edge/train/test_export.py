@@ -287,3 +287,18 @@ def test_fp32_export_removes_an_older_int8_pair_quantised_from_another_file(tmp_
     assert (tmp_path / "contact.int8.json").is_file()
     export_model("contact", "tiny", tmp_path)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["contact.json", "contact.onnx"]
+
+
+def test_export_refuses_min_conv_channels_without_int8(tmp_path):
+    import argparse
+
+    from edge.errors import ConfigError
+    from hrc.commands import export
+
+    parser = argparse.ArgumentParser()
+    export.register(parser.add_subparsers())
+    args = parser.parse_args(
+        ["export", "--model", "fusion", "--out", str(tmp_path), "--int8-min-conv-channels", "0"]
+    )
+    with pytest.raises(ConfigError, match="only used with --int8"):
+        args.func(args)

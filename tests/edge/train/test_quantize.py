@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
+import onnx
 import pytest
+from onnx import TensorProto, helper
 
 from edge.errors import ConfigError
-from edge.train.quantize import load_dataset, split_dataset, synthetic_inputs
+from edge.train.quantize import _float_nodes, load_dataset, split_dataset, synthetic_inputs
 
 SHAPES = {"rgb": (3, 4, 32, 16), "skeleton": (3, 12, 25, 2), "window": (200, 28)}
 
@@ -68,3 +70,18 @@ def test_unreadable_dataset_is_a_config_error(tmp_path):
     (tmp_path / "d.npz").write_text("not a zip")
     with pytest.raises(ConfigError, match="cannot read calibration dataset"):
         load_dataset(tmp_path / "d.npz", {"window": (200, 28)})
+
+
+def test_min_conv_channels_zero_quantises_the_stem_too(tmp_path):
+    w = onnx.numpy_helper.from_array(np.zeros((8, 3, 7, 7), np.float32), "w")
+    graph = helper.make_graph(
+        [helper.make_node("Conv", ["x", "w"], ["y"], name="stem")],
+        "g",
+        [helper.make_tensor_value_info("x", TensorProto.FLOAT, [1, 3, 16, 16])],
+        [helper.make_tensor_value_info("y", TensorProto.FLOAT, None)],
+        [w],
+    )
+    path = tmp_path / "g.onnx"
+    onnx.save(helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)]), path)
+    assert _float_nodes(path) == ["stem"]  # the default keeps 3-channel convs float
+    assert _float_nodes(path, min_conv_channels=0) == []

@@ -4,7 +4,11 @@ For each model and variant: parameter count, GFLOPs per clip (torch FlopCounterM
 matmul/conv ops), then per back-end (torch eager fp32 and bf16 autocast, onnxruntime fp32 and
 int8 QDQ, OpenVINO fp32 / bf16 hint / int8 QDQ reading the same ONNX files) the median
 latency per call, clips/s, achieved GFLOP/s and its ratio to the matmul ceiling measured in
-the same run. Ends with where the issue's speed goals stand. Numbers, never assertions.
+the same run. Ends with where the speed goals (``GOALS``) stand. Numbers, never assertions.
+
+This module orchestrates and prints; what needs torch (building, exporting and timing the
+networks) is ``edge.train.timing``, imported when the benchmark runs (the train extra). The
+report carries the machine and its load average (``"machine"``, the table's first line).
 
     hrc bench models --models contact --variants full --batch contact=256 --json
 """
@@ -19,7 +23,9 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-__all__ = ["GOALS", "ensure_exports", "main", "run_bench"]
+from hrc.benchmarks import common
+
+__all__ = ["GOALS", "main", "run_bench"]
 
 DEFAULT_BATCH = {"fusion": 1, "safety": 1, "contact": 64}
 
@@ -40,113 +46,6 @@ def _parse_batch(items: list[str]) -> dict[str, int]:
             raise SystemExit(f"--batch takes MODEL=N with MODEL in {sorted(batch)}, got {item!r}")
         batch[name] = int(value)
     return batch
-
-
-def _cpu() -> dict[str, Any]:
-    try:
-        text = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        return {"model": "unknown", "amx": None}
-    names = [line.split(":", 1)[1].strip() for line in text.splitlines() if "model name" in line]
-    return {"model": names[0] if names else "unknown", "amx": " amx_int8" in text}
-
-
-def _bench_one(
-    name: str, variant: str, model_dir: Path, args: argparse.Namespace, ceiling: dict[str, float]
-) -> dict[str, Any]:
-
-    from edge.nets.registry import net_spec
-    from edge.train.quantize import synthetic_inputs
-    from edge.train.runners import RUNTIMES, count_flops, time_calls
-
-    spec = net_spec(name, variant)
-    model = spec.build_seeded(0)
-    params = sum(p.numel() for p in model.parameters())
-    flops = count_flops(model, spec.example_inputs(batch=1))
-    need_int8 = any(RUNTIMES[k].needs_int8 for k in args.runtimes)
-    fp32_path, int8_path = ensure_exports(name, variant, model_dir / variant, int8=need_int8)
-
-    batch = args.batch[name]
-    example = spec.example_inputs(batch=1)
-    shapes = {k: tuple(v.shape[1:]) for k, v in example.items()}
-    dtypes = {k: str(v.numpy().dtype) for k, v in example.items()}
-    inputs = synthetic_inputs(shapes, batch, seed=2, dtypes=dtypes)
-    result: dict[str, Any] = {
-        "model": name,
-        "variant": variant,
-        "params": params,
-        "gflops_per_clip": flops / 1e9,
-        "batch": batch,
-        "runs": [],
-    }
-    base = None
-    for key in args.runtimes:
-        rt = RUNTIMES[key]
-        entry: dict[str, Any] = {"runtime": key, "backend": rt.backend, "precision": rt.precision}
-        try:
-            run = rt.make(model, fp32_path, int8_path, inputs, args.threads)
-            timing = time_calls(run, inputs, repeat=args.repeat, min_time=args.min_time)
-        except Exception as exc:  # a back-end that cannot run this model is reported, not fatal
-            entry["error"] = f"{type(exc).__name__}: {exc}"[:300]
-            result["runs"].append(entry)
-            continue
-        clips = batch / timing.median_s
-        gflops = flops * clips / 1e9
-        peak = ceiling["fp32" if rt.precision == "fp32" else "bf16"]
-        base = clips if key == "torch-fp32" else base
-        entry |= {
-            "median_ms": timing.median_s * 1e3,
-            "best_ms": timing.best_s * 1e3,
-            "calls": timing.calls,
-            "clips_per_s": clips,
-            "gflops_per_s": gflops,
-            "ceiling_ratio": gflops / peak if peak else None,
-            "speedup_vs_torch_fp32": clips / base if base else None,
-        }
-        result["runs"].append(entry)
-    return result
-
-
-def ensure_exports(
-    name: str, variant: str, out_dir: Path, *, int8: bool, **export_options: Any
-) -> tuple[Path, Path | None]:
-    """The untrained (seed 0) fp32 ONNX file of ``name``/``variant`` in ``out_dir``, and its
-    int8 QDQ file with ``int8``: an intact earlier export of the same architecture is reused,
-    else both are exported (8 calibration and 8 held-out cell samples; ``export_options`` go
-    to ``export_model``). Speed does not depend on the weights."""
-    from edge.nets.registry import net_spec
-    from edge.train.export import export_model, manifest_file, onnx_file
-
-    spec = net_spec(name, variant)
-    precisions = ["fp32", "int8"] if int8 else ["fp32"]
-    if not all(_reusable(out_dir / manifest_file(name, p), spec) for p in precisions):
-        export_model(
-            name,
-            variant,
-            out_dir,
-            int8=int8,
-            calibration_samples=8,
-            held_out_samples=8,
-            **export_options,
-        )
-    return out_dir / onnx_file(name), (out_dir / onnx_file(name, "int8") if int8 else None)
-
-
-def _reusable(path: Path, spec: Any) -> bool:
-    """An earlier export of the same variant and architecture version, intact."""
-    from edge.errors import ManifestError
-    from edge.inference.manifest import load_manifest
-
-    if not path.is_file():
-        return False
-    try:
-        manifest = load_manifest(path)
-    except ManifestError:
-        return False
-    return (manifest.variant, manifest.architecture_version) == (
-        spec.variant,
-        spec.architecture_version,
-    )
 
 
 def _goals(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -184,10 +83,11 @@ def run_bench(
     """Run the benchmark described by parsed ``args``; returns the JSON-able report.
     ``on_result`` sees the header (no "model" key) and then each model's result as it ends."""
     from edge.train.runners import matmul_ceiling
+    from edge.train.timing import has_variant, time_model
 
     report: dict[str, Any] = {
         "threads": args.threads,
-        "cpu": _cpu(),
+        "machine": common.machine(),
         "ceiling_gflops": matmul_ceiling(args.threads, size=args.ceiling_size),
         "ceiling_matmul": args.ceiling_size,
         "results": [],
@@ -198,20 +98,24 @@ def run_bench(
         model_dir = Path(args.model_dir) if args.model_dir else Path(tmp)
         for name in args.models:
             for variant in args.variants:
-                if not _has_variant(name, variant):
+                if not has_variant(name, variant):
                     continue
-                result = _bench_one(name, variant, model_dir, args, report["ceiling_gflops"])
+                result = time_model(
+                    name,
+                    variant,
+                    model_dir,
+                    runtimes=args.runtimes,
+                    batch=args.batch[name],
+                    threads=args.threads,
+                    repeat=args.repeat,
+                    min_time=args.min_time,
+                    ceiling=report["ceiling_gflops"],
+                )
                 report["results"].append(result)
                 if on_result:
                     on_result(result)
     report["goals"] = _goals(report["results"])
     return report
-
-
-def _has_variant(name: str, variant: str) -> bool:
-    from edge.nets.registry import get
-
-    return variant in get(name).load().VARIANTS
 
 
 def _print_result(res: dict[str, Any]) -> None:
@@ -234,10 +138,10 @@ def _print_result(res: dict[str, Any]) -> None:
 
 def _print_header(report: dict[str, Any]) -> None:
     c = report["ceiling_gflops"]
+    print(common.machine_line(report["machine"]))
     print(
-        f"cpu: {report['cpu']['model']} (amx: {report['cpu']['amx']}), threads {report['threads']}"
-        f"; matmul {report['ceiling_matmul']}^2 ceiling: fp32 {c['fp32']:.0f} GFLOP/s, "
-        f"bf16 {c['bf16']:.0f} GFLOP/s"
+        f"threads {report['threads']}; matmul {report['ceiling_matmul']}^2 ceiling: "
+        f"fp32 {c['fp32']:.0f} GFLOP/s, bf16 {c['bf16']:.0f} GFLOP/s"
     )
     print("ceil: achieved GFLOP/s over the fp32 ceiling (fp32 rows) or bf16 ceiling (bf16/int8);")
     print("x: clips/s over torch eager fp32 of the same model in this run")

@@ -5,11 +5,10 @@ from __future__ import annotations
 import json
 
 import pytest
-import torch
-from torch import nn
 
-from edge.train.bench import main
-from edge.train.runners import count_flops
+from hrc.benchmarks.models import main
+
+pytest.importorskip("torch")  # the networks are built and exported with the train extra
 
 # contact/tiny by hand (docs/models.md): valid convs of kernel 5 with ceil pools of 2 over
 # W = 200 give conv lengths 196, 94, 43, 18 and 9 samples into the dense layer.
@@ -26,13 +25,6 @@ CONTACT_TINY_PARAMS = (
 )
 
 
-def test_flop_counter_counts_two_flops_per_multiply_add_of_linear_and_conv():
-    linear = nn.Linear(10, 20)
-    assert count_flops(linear, {"x": torch.zeros(1, 10)}) == 2 * 10 * 20
-    conv = nn.Conv1d(4, 8, 3)
-    assert count_flops(conv, {"x": torch.zeros(1, 4, 12)}) == 2 * 4 * 8 * 3 * 10
-
-
 def test_json_report_has_counted_params_and_flops_and_timed_runs(tmp_path, capsys):
     args = ["--models", "contact", "--variants", "tiny", "--json", "--repeat", "2"]
     args += ["--min-time", "0", "--ceiling-size", "256", "--model-dir", str(tmp_path)]
@@ -40,6 +32,7 @@ def test_json_report_has_counted_params_and_flops_and_timed_runs(tmp_path, capsy
     assert main(args) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["threads"] == 2 and report["ceiling_matmul"] == 256
+    assert len(report["machine"]["load"]) == 3
     assert report["ceiling_gflops"]["fp32"] > 0 and report["ceiling_gflops"]["bf16"] > 0
     (result,) = report["results"]
     assert (result["model"], result["variant"], result["batch"]) == ("contact", "tiny", 8)
@@ -62,6 +55,7 @@ def test_table_prints_the_ceiling_and_one_row_per_runtime_and_the_goal(tmp_path,
     args += ["--ceiling-size", "256", "--model-dir", str(tmp_path), "--runtimes", "ort-fp32"]
     assert main(args) == 0
     out = capsys.readouterr().out
+    assert out.startswith("machine: ")
     assert "matmul 256^2 ceiling: fp32" in out
     assert "contact/full: 0.15 M params" in out
     assert out.count("ort-fp32") >= 2  # its row and the goal line naming it

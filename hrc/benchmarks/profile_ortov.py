@@ -1,13 +1,13 @@
 """Times one ONNX model on onnxruntime's OpenVINO execution provider; run by ``hrc bench
-profile --levers --ortov-python PY`` as ``PY ortov_probe.py MODEL INPUTS.npz THREADS CALLS``.
+profile --levers --ortov-python PY`` as ``PY profile_ortov.py MODEL INPUTS.npz THREADS CALLS``.
 
 It runs in another interpreter (a venv with ``onnxruntime-openvino``, whose module is also
 named ``onnxruntime``), so it imports nothing of the product: numpy and onnxruntime only.
-Prints one JSON line: median ms per call, the providers the session got, the package version.
+Prints one JSON line: the ms of every timed call (the caller takes their median, by
+``hrc.benchmarks.common.percentile``), the providers the session got, the package version.
 """
 
 import json
-import statistics
 import sys
 import time
 
@@ -36,7 +36,7 @@ def main() -> None:
     print(
         json.dumps(
             {
-                "ms_per_call": statistics.median(times) * 1e3,
+                "call_ms": [t * 1e3 for t in times],
                 "providers": session.get_providers(),
                 "onnxruntime": ort.__version__,
             }

@@ -1,0 +1,1 @@
+"""Tests of ``hrc.commands`` (the CLI's commands)."""
