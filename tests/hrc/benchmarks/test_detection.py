@@ -25,6 +25,7 @@ def test_every_incidental_contact_is_counted_and_delays_are_after_the_onset(
     assert main(argv) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["recordings"] == 1 and report["model"] == "contact tiny (untrained)"
+    assert set(report["machine"]) >= {"cpu", "cores", "isa", "load"}
     assert report["incidental_contacts"] >= 1  # seed 5's first round has every class
     # untrained weights: any number detected, but each delay runs from the onset forward
     assert 0 <= report["detected"] <= report["incidental_contacts"]

@@ -22,6 +22,7 @@ def test_e2e_json_has_the_issue_shape_and_videos_reach_the_cloud(
     assert main(argv) == 0
     report = json.loads(capsys.readouterr().out)
     serial, run = report["runs"]  # one run per depth, in the order given
+    assert len(report["machine"]["load"]) == len(report["load_after"]) == 3
     assert [serial["pipeline_depth"], run["pipeline_depth"]] == [0, 1]
     assert serial["vps"] > 0
     assert set(run) == RUN_KEYS

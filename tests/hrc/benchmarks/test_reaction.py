@@ -19,6 +19,7 @@ def test_every_frame_has_a_reaction_and_each_perception_loss_stops_the_robot(
     assert main(argv) == 0
     report = json.loads(capsys.readouterr().out)
     assert len(report["loadavg_before"]) == len(report["loadavg_after"]) == 3
+    assert report["machine"]["load"] == report["loadavg_before"]
     (run,) = report["runs"]
     assert run["cameras"] == 1 and run["stride"] >= 1
     frames = run["frame_reaction_ms"]
