@@ -7,7 +7,6 @@ onnxruntime's intra-op threads (inter-op 1), OpenVINO's ``INFERENCE_NUM_THREADS`
 
 from __future__ import annotations
 
-import statistics
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -118,9 +117,18 @@ RUNTIMES: dict[str, Runtime] = {
 
 @dataclass(frozen=True)
 class Timing:
-    median_s: float
-    best_s: float
-    calls: int
+    """The seconds of every timed call, in order (their percentiles are the benchmark's to
+    take: ``hrc.benchmarks.common.percentile``)."""
+
+    times: tuple[float, ...]
+
+    @property
+    def best_s(self) -> float:
+        return min(self.times)
+
+    @property
+    def calls(self) -> int:
+        return len(self.times)
 
 
 def time_calls(
@@ -134,7 +142,7 @@ def time_calls(
         start = time.perf_counter()
         run(inputs)
         times.append(time.perf_counter() - start)
-    return Timing(statistics.median(times), min(times), len(times))
+    return Timing(tuple(times))
 
 
 def count_flops(model: torch.nn.Module, inputs: Mapping[str, torch.Tensor]) -> int:

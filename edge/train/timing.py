@@ -46,13 +46,13 @@ def time_model(
     threads: int,
     repeat: int,
     min_time: float,
-    ceiling: Mapping[str, float],
 ) -> dict[str, Any]:
     """One network (seed 0) on every runtime of ``runtimes`` (keys of ``RUNTIMES``): its
-    parameters, GFLOPs per clip and, per runtime, the median ms per call of ``batch`` clips,
-    clips/s, GFLOP/s and their ratio to ``ceiling`` (GFLOP/s by precision). The exports are
+    parameters, GFLOPs per clip and, per runtime, the seconds of every timed call of
+    ``batch`` clips (``call_s``, after one warm-up call: ``time_calls``). The exports are
     ``ensure_exports``' in ``model_dir / variant``. A runtime that cannot run the model is
-    an ``error`` entry, not a failure."""
+    an ``error`` entry, not a failure. What the times come to (median, clips/s, GFLOP/s) is
+    ``hrc.benchmarks.models``' arithmetic."""
     spec = net_spec(name, variant)
     model = spec.build_seeded(0)
     params = sum(p.numel() for p in model.parameters())
@@ -68,7 +68,6 @@ def time_model(
         "batch": batch,
         "runs": [],
     }
-    base = None
     for key in runtimes:
         rt = RUNTIMES[key]
         entry: dict[str, Any] = {"runtime": key, "backend": rt.backend, "precision": rt.precision}
@@ -79,19 +78,7 @@ def time_model(
             entry["error"] = f"{type(exc).__name__}: {exc}"[:300]
             result["runs"].append(entry)
             continue
-        clips = batch / timing.median_s
-        gflops = flops * clips / 1e9
-        peak = ceiling["fp32" if rt.precision == "fp32" else "bf16"]
-        base = clips if key == "torch-fp32" else base
-        entry |= {
-            "median_ms": timing.median_s * 1e3,
-            "best_ms": timing.best_s * 1e3,
-            "calls": timing.calls,
-            "clips_per_s": clips,
-            "gflops_per_s": gflops,
-            "ceiling_ratio": gflops / peak if peak else None,
-            "speedup_vs_torch_fp32": clips / base if base else None,
-        }
+        entry["call_s"] = list(timing.times)
         result["runs"].append(entry)
     return result
 

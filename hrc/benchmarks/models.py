@@ -48,6 +48,32 @@ def _parse_batch(items: list[str]) -> dict[str, int]:
     return batch
 
 
+def _rates(result: dict[str, Any], ceiling: dict[str, float]) -> None:
+    """Per run of ``result`` (``edge.train.timing.time_model``'s), its call times become the
+    median ms per call (nearest rank) and the best, clips/s and GFLOP/s at the median, their
+    ratio to the matmul ``ceiling`` of the run's precision (GFLOP/s, bf16 for int8), and
+    clips/s over torch eager fp32's when that ran before it."""
+    base = None
+    for entry in result["runs"]:
+        if "call_s" not in entry:
+            continue
+        times = entry.pop("call_s")
+        median_s = common.percentile(times, 0.5)
+        clips = result["batch"] / median_s
+        gflops = result["gflops_per_clip"] * clips
+        peak = ceiling["fp32" if entry["precision"] == "fp32" else "bf16"]
+        base = clips if entry["runtime"] == "torch-fp32" else base
+        entry |= {
+            "median_ms": median_s * 1e3,
+            "best_ms": min(times) * 1e3,
+            "calls": len(times),
+            "clips_per_s": clips,
+            "gflops_per_s": gflops,
+            "ceiling_ratio": gflops / peak if peak else None,
+            "speedup_vs_torch_fp32": clips / base if base else None,
+        }
+
+
 def _goals(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
     out = []
     for model, variant, text, target, what in GOALS:
@@ -109,8 +135,8 @@ def run_bench(
                     threads=args.threads,
                     repeat=args.repeat,
                     min_time=args.min_time,
-                    ceiling=report["ceiling_gflops"],
                 )
+                _rates(result, report["ceiling_gflops"])
                 report["results"].append(result)
                 if on_result:
                     on_result(result)
