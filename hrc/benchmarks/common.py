@@ -6,7 +6,8 @@ Percentiles are by NEAREST RANK everywhere, so a p99 of one benchmark compares w
 another: of ``n`` values sorted ascending ``x[1] <= ... <= x[n]``, the ``q`` quantile
 (``0 <= q <= 1``) is ``x[max(1, ceil(q * n))]``, a value that was measured, never an
 interpolation between two. ``q = 0`` gives the minimum, ``q = 1`` the maximum, and no values
-give NaN.
+give NaN. The definition is ``shared.stats.percentile`` (so ``hrc eval`` below the benchmarks
+uses the same one); it is re-exported here.
 """
 
 from __future__ import annotations
@@ -19,6 +20,8 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+from shared.stats import percentile
 
 __all__ = [
     "ISA_FLAGS",
@@ -34,23 +37,6 @@ __all__ = [
 ]
 
 _TICK = os.sysconf("SC_CLK_TCK")
-
-
-def percentile(values: Sequence[float], q: float) -> float:
-    """The ``q`` quantile (``0 <= q <= 1``) of ``values`` by nearest rank: sorted ascending,
-    the value of rank ``max(1, ceil(q * n))`` (1-based); NaN for no values.
-
-    For 1..10: ``q = 0.5`` gives 5, ``0.9`` gives 9, ``0.99`` gives 10, ``0`` gives 1.
-    """
-    if not 0.0 <= q <= 1.0:
-        raise ValueError(f"a quantile is between 0 and 1, got {q}")
-    if not values:
-        return math.nan
-    ordered = sorted(values)
-    # q * n in binary floating point can land just above an integer (0.7 * 10 is
-    # 7.000000000000001): that is rank 7, not 8
-    rank = math.ceil(q * len(ordered) - 1e-9)
-    return ordered[max(1, rank) - 1]
 
 
 def summary_ms(seconds: Sequence[float]) -> dict[str, float]:
