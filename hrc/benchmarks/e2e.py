@@ -197,8 +197,8 @@ def model_only(models, batch: int, repeat: int) -> tuple[float, dict[str, float]
 
 def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict]:
     """One run: (its row in the issue's shape, its detail)."""
-    from cloud.bench import cloud_env
     from edge.processes import Child
+    from hrc.benchmarks.cloud import cloud_env
 
     stride = 1 if rate == "max" else models.shapes.fusion.frames
     token = secrets.token_urlsafe(24)

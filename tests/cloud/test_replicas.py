@@ -14,8 +14,8 @@ import httpx
 import pytest
 from sqlalchemy import select
 
-from cloud.replicas_bench import Edges, Replica, RoundRobin, batch, owner_pid, prediction
 from cloud.store import Store, instruction_history
+from hrc.benchmarks.replicas import Edges, Replica, RoundRobin, batch, owner_pid, prediction
 from tests.cloud.conftest import ADMIN, EDGE, auth, empty_postgres, write_tokens
 from tests.polling import wait_until
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from cloud.bench import _Process, cloud_env
+from hrc.benchmarks.cloud import Process, cloud_env
 
 REPO = Path(__file__).resolve().parents[2]
 LOCUSTFILE = REPO / "deploy" / "loadtest" / "locustfile.py"
@@ -25,7 +25,7 @@ LOCUST = shutil.which("locust", path=str(Path(sys.executable).parent)) or "locus
 @pytest.fixture(scope="module")
 def cloud(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[str, str]]:
     token = secrets.token_urlsafe(16)
-    server = _Process([sys.executable, "-m", "hrc", "cloud", "--port", "0"],
+    server = Process([sys.executable, "-m", "hrc", "cloud", "--port", "0"],
                       cloud_env(tmp_path_factory.mktemp("cloud"), token))  # fmt: skip
     try:
         yield server.url(), token

@@ -7,14 +7,14 @@ import json
 
 import pytest
 
-from cloud import bench
+from hrc.benchmarks import cloud
 
 
 @pytest.mark.slow
 def test_bench_measures_both_targets_in_both_modes_and_prints_json(capsys):
     argv = ["--duration", "0.3", "--warmup", "0.1", "--clients", "2", "--batch", "10", "--json",
             "--stale-after", "0.3", "--stale-trials", "2"]  # fmt: skip
-    assert bench.main(argv) == 0
+    assert cloud.main(argv) == 0
     report = json.loads(capsys.readouterr().out)
     rows = {(r["target"], r["mode"]): r for r in report["results"]}
     assert set(rows) == {(t, m) for t in ("ceiling", "cloud") for m in ("single", "batch")}
@@ -28,4 +28,4 @@ def test_bench_measures_both_targets_in_both_modes_and_prints_json(capsys):
 
 def test_bench_refuses_bad_arguments():
     with pytest.raises(SystemExit):
-        bench.main(["--clients", "0"])
+        cloud.main(["--clients", "0"])

@@ -37,7 +37,16 @@ from pathlib import Path
 
 from shared.messages import PredictionBatch
 
-__all__ = ["Result", "cloud_env", "main", "start_servers"]
+__all__ = [
+    "TEMPLATE",
+    "Connection",
+    "Process",
+    "Result",
+    "cloud_env",
+    "main",
+    "percentile",
+    "start_servers",
+]
 
 GOAL_BATCH_RATE = 2000.0  # predictions/s, batched
 GOAL_SINGLE_P99_MS = 50.0  # single-prediction posts at 8 clients
@@ -84,7 +93,7 @@ def _serve_ceiling() -> int:
     return 0
 
 
-class _Process:
+class Process:
     """A server subprocess whose ``HRC_CLOUD_URL=`` stdout line tells where it listens."""
 
     def __init__(self, args: list[str], env: dict[str, str]) -> None:
@@ -120,7 +129,7 @@ class _Process:
                 self.proc.kill()
 
 
-_TEMPLATE = (
+TEMPLATE = (
     '{{"id":"{id}","cell_id":"bench-{cell}","camera_id":"cam-{camera}","edge_id":"bench",'
     '"captured_at":"{at}","action":{{"label":"part_picking","confidence":0.9}},'
     '"safety":{{"label":"passing","confidence":0.8}},'
@@ -139,11 +148,11 @@ def _body(run: str, counter: list[int], n: int, cells: int) -> bytes:
     for _ in range(n):
         i = counter[0]
         counter[0] += 1
-        items.append(_TEMPLATE.format(id=f"{run}-{i}", cell=i % cells, camera=i % 2, at=at))
+        items.append(TEMPLATE.format(id=f"{run}-{i}", cell=i % cells, camera=i % 2, at=at))
     return ('{"predictions":[' + ",".join(items) + "]}").encode()
 
 
-class _Connection:
+class Connection:
     """A minimal HTTP/1.1 keep-alive client on asyncio streams. httpx costs the load
     generator more CPU per request than the server it measures; this costs little, so the
     numbers are about the server."""
@@ -211,7 +220,7 @@ async def _load(url: str, token: str, clients: int, per_post: int, duration: flo
     end = measure_from + duration
 
     async def worker() -> None:
-        conn = _Connection(where.hostname, where.port, token)
+        conn = Connection(where.hostname, where.port, token)
         try:
             while True:
                 body = _body(run, counter, per_post, cells)
@@ -233,7 +242,7 @@ async def _load(url: str, token: str, clients: int, per_post: int, duration: flo
     return latencies, done[0], done[1], duration
 
 
-def _percentile(sorted_values: Sequence[float], q: float) -> float:
+def percentile(sorted_values: Sequence[float], q: float) -> float:
     if not sorted_values:
         return float("nan")
     k = min(len(sorted_values) - 1, max(0, round(q * (len(sorted_values) - 1))))
@@ -254,8 +263,8 @@ def _measure(target: str, url: str, token: str, mode: str, clients: int, args) -
         predictions=accepted,
         seconds=seconds,
         predictions_per_s=accepted / seconds,
-        p50_ms=_percentile(lat, 0.50) * 1000,
-        p99_ms=_percentile(lat, 0.99) * 1000,
+        p50_ms=percentile(lat, 0.50) * 1000,
+        p99_ms=percentile(lat, 0.99) * 1000,
         errors=errors,
     )
 
@@ -269,7 +278,7 @@ def _staleness(url: str, token: str, trials: int) -> list[float]:
     with httpx.Client(base_url=url, headers={"Authorization": f"Bearer {token}"}, timeout=30) as c:
         for k in range(trials):
             cell = f"stale-{uuid.uuid4().hex[:8]}-{k}"
-            body = _TEMPLATE.format(id=uuid.uuid4().hex, cell=0, camera=0,
+            body = TEMPLATE.format(id=uuid.uuid4().hex, cell=0, camera=0,
                                     at=datetime.now(UTC).isoformat())  # fmt: skip
             body = body.replace('"bench-0"', f'"{cell}"')
             r = c.post("/v1/predictions", content='{"predictions":[' + body + "]}",
@@ -311,14 +320,14 @@ def _goals(results: list[Result]) -> list[str]:
     return lines
 
 
-def start_servers(targets: list[str], env: dict[str, str]) -> dict[str, _Process]:
+def start_servers(targets: list[str], env: dict[str, str]) -> dict[str, Process]:
     """``ceiling`` (the bare FastAPI endpoint) and/or ``cloud`` (``hrc cloud``) started with
     ``env``, by name; ``url()`` of each waits until it listens."""
     commands = {
         "ceiling": [sys.executable, "-m", "hrc", "bench", "cloud", "--serve-ceiling"],
         "cloud": [sys.executable, "-m", "hrc", "cloud", "--port", "0"],
     }
-    return {t: _Process(commands[t], env) for t in targets}
+    return {t: Process(commands[t], env) for t in targets}
 
 
 def cloud_env(directory: Path, token: str, **extra: str) -> dict[str, str]:
@@ -384,7 +393,7 @@ def main(argv: list[str]) -> int:
     results.sort(key=lambda r: targets.index(r.target))
     stale = None
     if lags:
-        stale = {"trials": len(lags), "p50_ms": _percentile(lags, 0.5), "max_ms": lags[-1],
+        stale = {"trials": len(lags), "p50_ms": percentile(lags, 0.5), "max_ms": lags[-1],
                  "stale_after_s": args.stale_after}  # fmt: skip
     machine = {"cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
                "python": platform.python_version()}  # fmt: skip

@@ -36,7 +36,7 @@ from urllib.parse import urlsplit
 import httpx
 
 # The cloud benchmark's server process, HTTP client and percentile (one of each).
-from cloud.bench import _TEMPLATE, _Connection, _percentile, _Process, cloud_env
+from hrc.benchmarks.cloud import TEMPLATE, Connection, Process, cloud_env, percentile
 
 __all__ = ["Phase", "main"]
 
@@ -134,14 +134,14 @@ async def _run(
         return None
 
     async def cell(k: int) -> None:
-        conn = _Connection(host, port, token)
+        conn = Connection(host, port, token)
         counter = 0
         due = start - 0.9 + interval * k / args.cells  # spread the cells over the interval
         try:
             while due < end:
                 await asyncio.sleep(max(0.0, due - time.perf_counter()))
                 counter += 1
-                body = _TEMPLATE.format(id=f"{run_id}-{k}-{counter}", cell=k, camera=0,
+                body = TEMPLATE.format(id=f"{run_id}-{k}-{counter}", cell=k, camera=0,
                                         at=datetime.now(UTC).isoformat())  # fmt: skip
                 body = ('{"predictions":[' + body + "]}").encode()
                 t0 = time.perf_counter()
@@ -196,8 +196,8 @@ async def _run(
                 dashboards=len(cookies) if with_ else 0,
                 requests=len(lat),
                 errors=sum(1 for s in samples[i] if not s[2]),
-                p50_ms=_percentile(lat, 0.50) * 1000,
-                p99_ms=_percentile(lat, 0.99) * 1000,
+                p50_ms=percentile(lat, 0.50) * 1000,
+                p99_ms=percentile(lat, 0.99) * 1000,
                 events=events[i][0],
                 event_bytes=events[i][1],
                 server_cpu=cpu[i],
@@ -227,7 +227,7 @@ def main(argv: list[str]) -> int:
     token = secrets.token_urlsafe(24)
     with tempfile.TemporaryDirectory(prefix="hrc-bench-dashboard-") as tmp:
         env = cloud_env(Path(tmp), token)
-        server = _Process([sys.executable, "-m", "hrc", "cloud", "--port", "0"], env)
+        server = Process([sys.executable, "-m", "hrc", "cloud", "--port", "0"], env)
         try:
             url = server.url()
             cookies = _sign_in(url, token, args.dashboards)
@@ -255,8 +255,8 @@ def _report(phases: list[Phase], latencies: list[list[float]], args) -> dict:
             "phases": len(mine),
             "requests": len(lat),
             "errors": sum(phases[i].errors for i in mine),
-            "p50_ms": _percentile(lat, 0.50) * 1000,
-            "p99_ms": _percentile(lat, 0.99) * 1000,
+            "p50_ms": percentile(lat, 0.50) * 1000,
+            "p99_ms": percentile(lat, 0.99) * 1000,
             "server_cpu": _mean([phases[i].server_cpu for i in mine]),
         }
 

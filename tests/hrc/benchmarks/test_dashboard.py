@@ -7,14 +7,14 @@ import json
 
 import pytest
 
-from cloud.dashboard import bench
+from hrc.benchmarks import dashboard
 
 
 @pytest.mark.slow
 def test_bench_alternates_phases_without_and_with_dashboards_and_prints_json(capsys):
     argv = ["--cells", "4", "--rate", "4", "--dashboards", "2", "--focus", "1",
             "--duration", "1.2", "--warmup", "0.2", "--pairs", "1", "--json"]  # fmt: skip
-    assert bench.main(argv) == 0
+    assert dashboard.main(argv) == 0
     report = json.loads(capsys.readouterr().out)
     assert [p["dashboards"] for p in report["phases"]] == [0, 2, 2, 0]  # ABBA
     for p in report["phases"]:
@@ -26,4 +26,4 @@ def test_bench_alternates_phases_without_and_with_dashboards_and_prints_json(cap
 
 def test_bench_refuses_bad_arguments():
     with pytest.raises(SystemExit):
-        bench.main(["--focus", "9", "--dashboards", "2"])
+        dashboard.main(["--focus", "9", "--dashboards", "2"])

@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from cloud.bench_fleet import main
+from hrc.benchmarks.fleet import main
 
 
 @pytest.mark.timeout(180)

@@ -35,7 +35,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from urllib.parse import urlsplit
 
-from cloud.bench import _TEMPLATE, _Connection, _percentile, cloud_env, start_servers
+from hrc.benchmarks.cloud import TEMPLATE, Connection, cloud_env, percentile, start_servers
 
 __all__ = ["FleetResult", "main"]
 
@@ -80,7 +80,7 @@ class _Load:
 
 async def _edge(load: _Load, host: str, port: int, token: str, cell: str, cameras: int,
                 period: float | None, offset: float) -> None:  # fmt: skip
-    conn = _Connection(host, port, token)
+    conn = Connection(host, port, token)
     tick = 0
     next_at = time.monotonic() + offset
     try:
@@ -96,7 +96,7 @@ async def _edge(load: _Load, host: str, port: int, token: str, cell: str, camera
             for cam in range(cameras):
                 pid = f"{cell}:{tick}:{cam}"
                 load.captured[pid] = t0
-                items.append(_TEMPLATE.format(id=pid, cell=cell, camera=cam, at=at))
+                items.append(TEMPLATE.format(id=pid, cell=cell, camera=cam, at=at))
             body = ('{"predictions":[' + ",".join(items) + f'],"sent_at":"{at}"}}').encode()
             tick += 1
             ok = await conn.post_ok(body)
@@ -112,7 +112,7 @@ async def _edge(load: _Load, host: str, port: int, token: str, cell: str, camera
 
 
 async def _robot(load: _Load, host: str, port: int, token: str, cell: str) -> None:
-    conn = _Connection(host, port, token)
+    conn = Connection(host, port, token)
     path = f"/v1/cells/bench-{cell}/instruction"
     seq = None
     try:
@@ -162,11 +162,11 @@ async def _fleet(url: str, token: str, target: str, rate: str, args) -> FleetRes
         robots=robots,
         offered_per_s=None if period is None else args.edges * args.cameras / period,
         ingested_per_s=load.accepted / args.duration,
-        post_p50_ms=1000 * _percentile(post, 0.5),
-        post_p99_ms=1000 * _percentile(post, 0.99),
+        post_p50_ms=1000 * percentile(post, 0.5),
+        post_p99_ms=1000 * percentile(post, 0.99),
         post_errors=load.post_errors,
-        robot_p50_ms=1000 * _percentile(lat, 0.5) if robots else None,
-        robot_p99_ms=1000 * _percentile(lat, 0.99) if robots else None,
+        robot_p50_ms=1000 * percentile(lat, 0.5) if robots else None,
+        robot_p99_ms=1000 * percentile(lat, 0.99) if robots else None,
         instructions_per_s=load.instructions / args.duration if robots else None,
         robot_errors=load.robot_errors if robots else None,
     )
