@@ -22,18 +22,18 @@ from fastapi.routing import APIRoute
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from cloud.api import include_routes
+from cloud.api.deps import Services
+from cloud.api.hub import Hub
 from cloud.auth import Role, TokenEntry, TokenTable, read_tokens_file
 from cloud.cells import CellsConfig
 from cloud.clock import EdgeClocks
 from cloud.dashboard import Dashboard, include_dashboard
-from cloud.deps import Services
-from cloud.engine import Engine
+from cloud.engine.lease import FileLock, open_lease
+from cloud.engine.loop import Engine
 from cloud.errors import ConfigError, ConflictError, NotOwnerError, OverloadedError, StoreError
-from cloud.forward import Forwarder, register_replica
-from cloud.hub import Hub
-from cloud.lease import FileLock, open_lease
 from cloud.metrics import Metrics
-from cloud.relay import Relay
+from cloud.replicas.forward import Forwarder, register_replica
+from cloud.replicas.relay import Relay
 from cloud.settings import Settings, get_settings
 from cloud.store import Store
 from shared.messages import API_VERSION, MAX_BATCH

@@ -13,7 +13,7 @@ any cell when it lists none; as the ``edge_id`` it names, or any edge id when it
 none); ``robot`` reads the instructions of the cells it lists (at least one); ``viewer`` is
 a person who only looks: it signs in to the dashboard and reads the cells it lists (every
 cell when it lists none), never changes anything. The HTTP mapping (401/403) lives in
-``cloud.deps`` (bearer) and ``cloud.dashboard.auth`` (cookie); a prediction outside an edge
+``cloud.api.deps`` (bearer) and ``cloud.dashboard.auth`` (cookie); a prediction outside an edge
 token's cells or edge id is refused on its own (422 naming its index,
 ``cloud.api.predictions``).
 """

@@ -20,8 +20,8 @@ import uvicorn
 from pydantic import SecretStr
 
 from cloud.app import create_app
+from cloud.engine.lease import FileLock
 from cloud.errors import ConfigError
-from cloud.lease import FileLock
 from cloud.settings import Settings
 
 __all__ = ["Server", "bind", "run", "url_of"]

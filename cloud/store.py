@@ -2,13 +2,13 @@
 instruction, every version of the CDM rules and of the planner (examples + tree), who made
 each version (``config_changes``), a bounded history of instructions for the dashboard's
 timeline (``instruction_history``: the last ``history_seconds``, at most ``history_max_rows``
-rows; pruned by the writer as it appends), and the tables of ``cloud.records`` (owner
+rows; pruned by the writer as it appends), and the tables of ``cloud.engine.records`` (owner
 epochs, telemetry seen, latches, acknowledgements).
 
 SQLite (WAL, ``synchronous=FULL``: a batch is acknowledged only after its commit reached the
 disk) by default, PostgreSQL at scale (both tested). One engine per process, created by
 ``Store`` and disposed by ``close``. Writes come from the database writer thread
-(``cloud.writer``) in one transaction per group of requests (``transaction``); reads for
+(``cloud.engine.writer``) in one transaction per group of requests (``transaction``); reads for
 the API come from worker threads with their own connections. Driver and SQLAlchemy errors
 leave this module as ``StoreError`` (cause kept). Tables are created on start; columns
 added since (``_ADDED_COLUMNS``) are added to an older database then.
@@ -127,7 +127,7 @@ planner_versions = Table(
 )
 
 
-# ---- per-cell safety records (their queries are in cloud.records) -------------------------
+# ---- per-cell safety records (their queries are in cloud.engine.records) -------------------------
 cell_leases = Table(  # the owner epoch of every cell: the high bits of its seq
     "cell_leases",
     metadata,

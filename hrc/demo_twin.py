@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import TextIO
 
-from cloud.planner import TABLE_V, Planner
+from cloud.decide.planner import TABLE_V, Planner
 from shared.messages import Instruction
 from shared.vocab import COMMUNICATION_ACTIONS, Action, ContactType, RobotPlan, SafetyLevel
 

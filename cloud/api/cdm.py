@@ -5,9 +5,9 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 from cloud.api.common import engine_answer, errors
-from cloud.cdm import RuleTable
-from cloud.deps import AdminDep, AnyRoleDep, AuthFirstRoute, ServicesDep
-from cloud.schemas import CdmRulesIn, CdmRulesOut, EvaluateIn, EvaluateOut
+from cloud.api.deps import AdminDep, AnyRoleDep, AuthFirstRoute, ServicesDep
+from cloud.api.schemas import CdmRulesIn, CdmRulesOut, EvaluateIn, EvaluateOut
+from cloud.decide.cdm import RuleTable
 
 router = APIRouter(prefix="/cdm", tags=["cdm"], route_class=AuthFirstRoute)
 

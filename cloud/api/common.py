@@ -7,9 +7,9 @@ import asyncio
 from concurrent.futures import Future
 from typing import Any
 
-from cloud.deps import Services
+from cloud.api.deps import Services
+from cloud.api.schemas import ErrorBody
 from cloud.errors import OverloadedError
-from cloud.schemas import ErrorBody
 
 __all__ = ["engine_answer", "errors"]
 

@@ -9,9 +9,9 @@ from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse
 from prometheus_client import CONTENT_TYPE_LATEST
 
-from cloud.deps import ServicesDep
+from cloud.api.deps import ServicesDep
+from cloud.api.schemas import Health
 from cloud.errors import StoreError
-from cloud.schemas import Health
 
 router = APIRouter(tags=["health"])
 log = logging.getLogger(__name__)

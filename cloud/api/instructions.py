@@ -18,7 +18,7 @@ from fastapi import APIRouter, Depends, Header, Query, Response
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 
 from cloud.api.common import errors
-from cloud.deps import AuthFirstRoute, CellId, CellReaderDep, ServicesDep
+from cloud.api.deps import AuthFirstRoute, CellId, CellReaderDep, ServicesDep
 from shared.messages import VALID_FOR_HEADER, Instruction
 
 router = APIRouter(tags=["instructions"], route_class=AuthFirstRoute)

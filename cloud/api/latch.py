@@ -9,11 +9,11 @@ from typing import Annotated
 from fastapi import APIRouter, HTTPException, Query
 from fastapi.concurrency import run_in_threadpool
 
-from cloud import records
 from cloud.api.common import engine_answer, errors
+from cloud.api.deps import AdminDep, AnyCellRoleDep, AuthFirstRoute, CellId, ServicesDep
+from cloud.api.schemas import AcknowledgementOut, AcknowledgementPage
 from cloud.auth import Role
-from cloud.deps import AdminDep, AnyCellRoleDep, AuthFirstRoute, CellId, ServicesDep
-from cloud.schemas import AcknowledgementOut, AcknowledgementPage
+from cloud.engine import records
 from shared.messages import Instruction
 
 router = APIRouter(tags=["instructions"], route_class=AuthFirstRoute)

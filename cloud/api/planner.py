@@ -4,17 +4,17 @@ from __future__ import annotations
 
 from fastapi import APIRouter
 
-from cloud import id3
 from cloud.api.common import engine_answer, errors
-from cloud.deps import AdminDep, AnyRoleDep, AuthFirstRoute, ServicesDep
-from cloud.planner import Planner
-from cloud.schemas import (
+from cloud.api.deps import AdminDep, AnyRoleDep, AuthFirstRoute, ServicesDep
+from cloud.api.schemas import (
     DecideIn,
     DecideOut,
     PathStep,
     PlannerExamplesIn,
     PlannerTreeOut,
 )
+from cloud.decide import id3
+from cloud.decide.planner import Planner
 
 router = APIRouter(prefix="/planner", tags=["planner"], route_class=AuthFirstRoute)
 

@@ -8,12 +8,12 @@ from typing import Annotated
 from fastapi import APIRouter, Query, Request, Response
 from fastapi.concurrency import run_in_threadpool
 
-from cloud.admission import admit
+from cloud.api.admission import admit
 from cloud.api.common import engine_answer, errors
-from cloud.deps import AdminDep, AuthFirstRoute, CellId, EdgeDep, ServicesDep
+from cloud.api.deps import AdminDep, AuthFirstRoute, CellId, EdgeDep, ServicesDep
+from cloud.api.schemas import AuditEntry, AuditPage
 from cloud.errors import NotOwnerError
-from cloud.forward import FORWARDED_BY, ForwardRefused
-from cloud.schemas import AuditEntry, AuditPage
+from cloud.replicas.forward import FORWARDED_BY, ForwardRefused
 from shared.messages import SHA256_PREFIX, IngestReply, PredictionBatch
 
 router = APIRouter(tags=["predictions"], route_class=AuthFirstRoute)
@@ -34,7 +34,7 @@ async def post_predictions(
     comes after the batch is durably committed and holds the current instruction of every
     cell the batch names; 503 when that does not happen within ``ingest_timeout``. With
     replicas (PostgreSQL), the predictions of cells another replica owns are sent on to it
-    and its reply merged in (``cloud.forward``)."""
+    and its reply merged in (``cloud.replicas.forward``)."""
     received = time.time()
     s = services.settings
     captured = admit(batch, principal, services.clocks, received, s.future_tolerance,

@@ -19,6 +19,8 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from cloud.api import cdm as cdm_api
 from cloud.api import planner as planner_api
+from cloud.api.deps import CellId
+from cloud.api.schemas import CdmRulesIn, PlannerExamplesIn
 from cloud.auth import Role
 from cloud.dashboard import queries
 from cloud.dashboard.auth import (
@@ -43,8 +45,6 @@ from cloud.dashboard.views import (
     since,
     versions_with_diffs,
 )
-from cloud.deps import CellId
-from cloud.schemas import CdmRulesIn, PlannerExamplesIn
 from shared.messages import Id
 from shared.vocab import (
     COMMUNICATION_ACTIONS,

@@ -20,10 +20,10 @@ from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request
 
+from cloud.api.deps import Services
 from cloud.auth import Principal, Role
 from cloud.dashboard.service import Dashboard
 from cloud.dashboard.sessions import Session
-from cloud.deps import Services
 
 __all__ = [
     "COOKIE",

@@ -25,8 +25,8 @@ from collections import deque
 from collections.abc import AsyncIterator, Awaitable, Callable, Iterable
 from typing import Any
 
+from cloud.api.hub import Hub
 from cloud.auth import Principal
-from cloud.hub import Hub
 from shared.messages import Instruction
 from shared.vocab import Reason
 

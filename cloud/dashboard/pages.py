@@ -16,9 +16,9 @@ from fastapi import APIRouter, FastAPI, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from fastapi.staticfiles import StaticFiles
 
+from cloud.api.deps import CellId
 from cloud.dashboard.api import HEADERS
 from cloud.dashboard.auth import may_read_admin, session_of
-from cloud.deps import CellId
 
 __all__ = ["STATIC", "mount_static", "router"]
 

@@ -7,10 +7,10 @@ from collections.abc import Iterable
 
 from prometheus_client import Counter, Gauge
 
+from cloud.api.deps import Services
 from cloud.dashboard.feed import Feed
 from cloud.dashboard.sessions import SessionStore, SignInLimiter
 from cloud.dashboard.views import Resolver
-from cloud.deps import Services
 from cloud.metrics import Metrics
 from cloud.settings import Settings
 

@@ -12,7 +12,7 @@ every ``stride`` frames, the edge, the real cloud, a robot client long-polling),
   ticks a model needs to recognise a danger, is a property of the model and adds to it).
 - ``loss_stop``: after the window the whole cell (every camera and the robot's telemetry)
   goes silent ``--darks`` times: a perception loss, the product's model-independent route
-  to a stop (``cloud/decision.py``: no observation for ``stale_after`` -> stop, reason
+  to a stop (``cloud/decide/decision.py``: no observation for ``stale_after`` -> stop, reason
   ``stale``; the robot client also stops by itself when its instruction's deadline passes).
   From the last capture before each silence (a danger that begins right after it is seen by
   nothing) to the robot client holding that stop, the client's own stop or the cloud's,

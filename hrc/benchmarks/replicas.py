@@ -38,7 +38,7 @@ from pathlib import Path
 import httpx
 from sqlalchemy import text
 
-from cloud.lease import lock_key
+from cloud.engine.lease import lock_key
 from cloud.store import Store
 
 __all__ = ["Edges", "Replica", "RoundRobin", "main", "owner_pid"]

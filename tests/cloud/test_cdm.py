@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from cloud.cdm import PAPER_RULES, RuleTable
+from cloud.decide.cdm import PAPER_RULES, RuleTable
 from shared.vocab import ContactType, SafetyLevel, SafetyState
 from tests.cloud.conftest import ROBOT_1
 

@@ -6,10 +6,10 @@ from datetime import UTC, datetime, timedelta
 
 import pytest
 
-from cloud.cdm import PAPER_RULES, RuleTable
 from cloud.cells import DEFAULT_CELL, CellConfig, CellState
-from cloud.decision import Context, derive, fuse_cameras
-from cloud.planner import TABLE_V, Planner
+from cloud.decide.cdm import PAPER_RULES, RuleTable
+from cloud.decide.decision import Context, derive, fuse_cameras
+from cloud.decide.planner import TABLE_V, Planner
 from shared.messages import CameraState, Prediction, RobotState
 from shared.vocab import (
     CommandKind,

@@ -9,7 +9,7 @@ from datetime import UTC, datetime
 import pytest
 
 from cloud.cells import CellsConfig
-from cloud.engine import Engine, IngestResult
+from cloud.engine.loop import Engine, IngestResult
 from cloud.errors import OverloadedError, StoreError
 from cloud.metrics import Metrics
 from cloud.settings import Settings

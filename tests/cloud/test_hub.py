@@ -8,8 +8,8 @@ import asyncio
 import time
 from datetime import UTC, datetime, timedelta
 
-from cloud.decision import not_owner_instruction
-from cloud.hub import Hub
+from cloud.api.hub import Hub
+from cloud.decide.decision import not_owner_instruction
 from shared.messages import Instruction
 from shared.vocab import Reason
 from tests.cloud.test_store import _instruction

@@ -9,9 +9,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from cloud import id3
+from cloud.decide import id3
+from cloud.decide.id3 import Example, Leaf, Split
 from cloud.errors import TrainingError
-from cloud.id3 import Example, Leaf, Split
 
 
 def test_entropy_is_p1s_formula_in_bits():

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import json
 
-from cloud.records import acknowledgements_of
+from cloud.engine.records import acknowledgements_of
 from cloud.store import Store
 from tests.cloud.conftest import ADMIN, EDGE, ROBOT_1, ROBOT_2, post, prediction
 

@@ -12,10 +12,10 @@ import httpx
 import pytest
 from sqlalchemy import text
 
+from cloud.engine.lease import AdvisoryLease, lock_key
+from cloud.engine.writer import Batch, Owed, Work, Writer
 from cloud.errors import NotOwnerError
-from cloud.lease import AdvisoryLease, lock_key
 from cloud.store import Store
-from cloud.writer import Batch, Owed, Work, Writer
 from tests.cloud.conftest import (
     EDGE,
     ROBOT_1,

@@ -10,7 +10,7 @@ import psycopg
 import pytest
 
 from cloud.metrics import Metrics
-from cloud.relay import CHANNEL, MAX_PAYLOAD, Relay
+from cloud.replicas.relay import CHANNEL, MAX_PAYLOAD, Relay
 from cloud.store import Store
 from shared.messages import CameraState, Instruction
 from shared.vocab import SafetyState

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import logging
 
-from cloud import id3
-from cloud.cdm import PAPER_RULES, RuleTable, softened
-from cloud.planner import TABLE_V, Planner
+from cloud.decide import id3
+from cloud.decide.cdm import PAPER_RULES, RuleTable, softened
+from cloud.decide.planner import TABLE_V, Planner
 from cloud.store import Store
 
 __all__ = ["load_versions"]

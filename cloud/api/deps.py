@@ -3,7 +3,7 @@
 401 (with ``WWW-Authenticate: Bearer``) when the token is missing or unknown; 403 when the
 token's role may not call the route, or a robot token names a cell it does not own in the
 path. (An edge token's predictions for other cells or edge ids are refused one by one with
-422 by ``cloud.admission``, so that one bad prediction never blocks a batch.)
+422 by ``cloud.api.admission``, so that one bad prediction never blocks a batch.)
 """
 
 from __future__ import annotations
@@ -16,12 +16,12 @@ from fastapi import Depends, HTTPException, Path, Request, Response
 from fastapi.routing import APIRoute
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 
+from cloud.api.hub import Hub
 from cloud.auth import Principal, Role, TokenTable
 from cloud.clock import EdgeClocks
-from cloud.engine import Engine
-from cloud.forward import Forwarder
-from cloud.hub import Hub
+from cloud.engine.loop import Engine
 from cloud.metrics import Metrics
+from cloud.replicas.forward import Forwarder
 from cloud.settings import Settings
 from cloud.store import Store
 

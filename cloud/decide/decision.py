@@ -10,9 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from datetime import UTC, datetime
 
-from cloud.cdm import RuleTable
 from cloud.cells import CellConfig, CellState, Observed
-from cloud.planner import Planner
+from cloud.decide.cdm import RuleTable
+from cloud.decide.planner import Planner
 from shared.messages import (
     Basis,
     CameraState,

@@ -1,7 +1,7 @@
 """The requests the decision engine handles, each with its database work and its result.
 
-A job is queued by a request (``cloud.engine.Engine.ingest`` and friends), turned into a
-``cloud.writer.Work`` when the engine dispatches it, and resolved once that work committed.
+A job is queued by a request (``cloud.engine.loop.Engine.ingest`` and friends), turned into a
+``cloud.engine.writer.Work`` when the engine dispatches it, and resolved once that work committed.
 """
 
 from __future__ import annotations
@@ -11,14 +11,15 @@ from concurrent.futures import Future
 from dataclasses import dataclass, field, replace
 from datetime import UTC, datetime
 
-from cloud import id3, records
-from cloud.cdm import RuleTable
 from cloud.cells import CellState
-from cloud.decision import Context, derive
+from cloud.decide import id3
+from cloud.decide.cdm import RuleTable
+from cloud.decide.decision import Context, derive
+from cloud.decide.planner import Planner
+from cloud.engine import records
+from cloud.engine.writer import Work
 from cloud.errors import ConflictError
-from cloud.planner import Planner
 from cloud.store import Store, Stored
-from cloud.writer import Work
 from shared.messages import Instruction, Prediction
 from shared.vocab import Reason
 

@@ -1,7 +1,7 @@
 """The engine's book of cells: every owned cell's state, its freshness deadlines, how its
 instructions are numbered, and the cells another engine owns. Engine thread only.
 
-Numbering: seq = epoch * 2**32 + n (``cloud.records``): the first instruction after the cell
+Numbering: seq = epoch * 2**32 + n (``cloud.engine.records``): the first instruction after the cell
 was taken (a start, a takeover) is ``epoch * 2**32 + 1`` whatever was issued before, then +1
 on every change. Every change is published at once and owed to the database (``Owed``), so
 a decision never waits for a write.
@@ -12,10 +12,9 @@ from __future__ import annotations
 import heapq
 from collections.abc import Callable
 
-from cloud import records
-from cloud.cdm import RuleTable
 from cloud.cells import CellsConfig, CellState
-from cloud.decision import (
+from cloud.decide.cdm import RuleTable
+from cloud.decide.decision import (
     Context,
     derive,
     issue,
@@ -23,12 +22,13 @@ from cloud.decision import (
     not_owner_instruction,
     same_decision,
 )
-from cloud.engine_jobs import Ingest
-from cloud.lease import Lease
+from cloud.decide.planner import Planner
+from cloud.engine import records
+from cloud.engine.jobs import Ingest
+from cloud.engine.lease import Lease
+from cloud.engine.writer import Owed
 from cloud.metrics import Metrics
-from cloud.planner import Planner
 from cloud.settings import Settings
-from cloud.writer import Owed
 from shared.messages import Instruction
 from shared.vocab import Reason
 

@@ -5,7 +5,7 @@ before it resolves the futures of the requests that caused it, so a client that 
 reply reads the instruction that reply named (or a newer one). A ``not_owner`` stop marks a
 cell another engine owns: it is then read as a fresh ``not_owner`` stop (seq 0) until this
 engine publishes the cell again, or another replica's instruction for it arrives
-(``publish_foreign``, from ``cloud.relay``): that one is shown until its ``valid_until``,
+(``publish_foreign``, from ``cloud.replicas.relay``): that one is shown until its ``valid_until``,
 and after it, with nothing newer heard, a ``not_owner`` stop again. Per cell the highest
 seq wins, whoever issued it, so a robot sees seq only grow on any replica. At most
 ``max_waiters`` long-polls and streams wait at once.
@@ -18,7 +18,7 @@ import logging
 import time
 from collections.abc import Callable
 
-from cloud.decision import no_data_instruction, not_owner_instruction
+from cloud.decide.decision import no_data_instruction, not_owner_instruction
 from cloud.errors import OverloadedError
 from shared.messages import Instruction
 from shared.vocab import Reason

@@ -14,7 +14,7 @@
   fractions of ``stale_after``, a quarter and an eighth (docs/cloud.md, "One engine per cell",
   has the scale-out design).
 
-Every claim takes a new owner epoch for the cell (``cloud.records.bump_epochs``): the high
+Every claim takes a new owner epoch for the cell (``cloud.engine.records.bump_epochs``): the high
 bits of its seq. An engine never answers a cell it does not own with anything but a stop.
 """
 
@@ -36,7 +36,7 @@ from sqlalchemy import Connection, text
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import SQLAlchemyError
 
-from cloud import records
+from cloud.engine import records
 from cloud.errors import ConfigError, StoreError
 from cloud.store import Store
 

@@ -3,7 +3,7 @@
 Bodies that edges and robots exchange with the cloud live in ``shared.messages``. The CDM
 table models are generated from the vocabularies, so the schema itself requires every
 (contact, safety state) cell, allows only known labels, and only ``danger`` in the rows of
-incidental contact (``cloud.cdm.ALWAYS_DANGER``).
+incidental contact (``cloud.decide.cdm.ALWAYS_DANGER``).
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from typing import Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
-from cloud.cdm import ALWAYS_DANGER
+from cloud.decide.cdm import ALWAYS_DANGER
 from shared.messages import Prediction
 from shared.vocab import (
     COMMUNICATION_ACTIONS,

@@ -3,7 +3,7 @@ a slow, locked or unreachable database never delays a decision (DESIGN.md sectio
 caused by staleness are published from memory).
 
 The engine hands it a ``Batch`` at a time and gets an ``Outcome`` back (as a message on its
-own queue). A batch is, in this order: the cells to claim first (``cloud.lease``), the
+own queue). A batch is, in this order: the cells to claim first (``cloud.engine.lease``), the
 best-effort writes still owed (``Owed``: instructions, late marks, telemetry seen, latches),
 and the requests' own writes (``Work``: new predictions, a rules or planner version, an
 acknowledgement), all in one transaction. When that transaction fails, the owed writes and
@@ -22,9 +22,9 @@ from typing import Any
 
 from sqlalchemy import Connection
 
-from cloud import records
+from cloud.engine import records
+from cloud.engine.lease import Lease
 from cloud.errors import NotOwnerError, StoreError
-from cloud.lease import Lease
 from cloud.store import Store
 from shared.messages import Instruction
 

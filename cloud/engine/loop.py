@@ -2,7 +2,7 @@
 
 It never waits for the database. Requests hand it jobs through a bounded queue (bounded by
 the predictions waiting: ``queue_size``; a job that does not fit is refused with
-``OverloadedError``, counted, never queued). The writer thread (``cloud.writer``) commits a
+``OverloadedError``, counted, never queued). The writer thread (``cloud.engine.writer``) commits a
 group of jobs at a time; only when a group's transaction has committed does the engine fold
 its new predictions into the cells' states, derive, publish, and resolve the jobs' futures
 (a POST is acknowledged after a durable commit, and its reply is never ahead of a read).
@@ -10,8 +10,8 @@ The engine also wakes at the earliest freshness deadline of any cell and derives
 memory: a cell whose perception goes stale gets its stop within milliseconds, published at
 once, persisted best-effort (``Owed``), whether or not the database answers.
 
-Ownership (``cloud.lease``): the engine decides only cells it owns; seq is
-``epoch * 2**32 + n`` (``cloud.records``), so it is strictly increasing per cell across
+Ownership (``cloud.engine.lease``): the engine decides only cells it owns; seq is
+``epoch * 2**32 + n`` (``cloud.engine.records``), so it is strictly increasing per cell across
 restarts and owners. A cell another engine owns is answered with a ``not_owner`` stop.
 """
 
@@ -25,20 +25,21 @@ from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future, InvalidStateError
 from dataclasses import dataclass, field
 
-from cloud import id3, records
-from cloud.cdm import PAPER_RULES, RuleTable
-from cloud.cellbook import CellBook
 from cloud.cells import CellsConfig
-from cloud.decision import no_data_instruction
-from cloud.engine_jobs import Ack, Control, Ingest, IngestResult, Versions, ack_refusal
+from cloud.decide import id3
+from cloud.decide.cdm import PAPER_RULES, RuleTable
+from cloud.decide.decision import no_data_instruction
+from cloud.decide.planner import TABLE_V, Planner
+from cloud.engine import records
+from cloud.engine.cellbook import CellBook
+from cloud.engine.jobs import Ack, Control, Ingest, IngestResult, Versions, ack_refusal
+from cloud.engine.lease import Lease, open_lease
+from cloud.engine.versions import load_versions
+from cloud.engine.writer import Batch, Outcome, Owed, Writer
 from cloud.errors import NotOwnerError, OverloadedError
-from cloud.lease import Lease, open_lease
 from cloud.metrics import Metrics
-from cloud.planner import TABLE_V, Planner
 from cloud.settings import Settings
 from cloud.store import Store
-from cloud.versions import load_versions
-from cloud.writer import Batch, Outcome, Owed, Writer
 from shared.messages import Instruction, Prediction
 
 __all__ = ["Engine", "IngestResult"]

@@ -12,7 +12,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from cloud import id3
+from cloud.decide import id3
 from shared.vocab import Action, RobotPlan
 
 __all__ = ["FEATURES", "TABLE_V", "Planner"]
