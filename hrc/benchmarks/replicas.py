@@ -15,7 +15,7 @@ round-robin address (docs/scaling.md, "Replicas"), measured from outside:
     hrc bench replicas --database-url postgresql://hrc:hrc@127.0.0.1:55432/hrc_bench
 
 The database's tables are dropped first: give it a database of its own. The pieces
-(``RoundRobin``, ``Replica``) are what tests/cloud/test_replicas.py runs too.
+(``RoundRobin``, ``Replica``) are what tests/cloud/replicas/test_replicas.py runs too.
 """
 
 from __future__ import annotations

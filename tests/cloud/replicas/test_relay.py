@@ -14,8 +14,8 @@ from cloud.replicas.relay import CHANNEL, MAX_PAYLOAD, Relay
 from cloud.store import Store
 from shared.messages import CameraState, Instruction
 from shared.vocab import SafetyState
+from tests.cloud.api.test_hub import _foreign
 from tests.cloud.conftest import empty_postgres
-from tests.cloud.test_hub import _foreign
 from tests.polling import wait_until
 
 pytestmark = pytest.mark.postgres

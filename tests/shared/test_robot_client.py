@@ -17,8 +17,8 @@ from cloud.serve import bind
 from shared.messages import Command, Pose2D
 from shared.robot_client import RobotClient, RobotClientError, local_stop
 from shared.vocab import CommandKind, Reason
+from tests.cloud.api.test_instructions import _waiters
 from tests.cloud.conftest import EDGE, ROBOT_1, post, prediction
-from tests.cloud.test_instructions import _waiters
 from tests.polling import wait_until
 
 REPO = Path(__file__).resolve().parents[2]
