@@ -13,7 +13,8 @@ COPY requirements.lock pyproject.toml README.md /src/
 COPY shared /src/shared
 COPY cloud /src/cloud
 COPY hrc /src/hrc
-RUN install-locked /opt/hrc cloud,postgres
+# The load generators (hrc bench) stay out of the image: `hrc cloud` never imports them.
+RUN rm -rf /src/hrc/benchmarks && install-locked /opt/hrc cloud,postgres
 
 FROM ${BASE}
 # The service user owns its state directory and the data volume's mount point, so a new
