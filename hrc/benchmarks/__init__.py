@@ -17,5 +17,6 @@ One pattern:
 
 Names cross modules only when public: no module imports another's ``_private`` name. What
 needs torch (building, exporting and timing networks) stays in ``edge.train.timing``, imported
-when ``models`` or ``profile`` runs, so every module here imports without torch.
+when ``models`` or ``profile`` runs, so every module here imports without torch. The room is
+the composition layer's, never the cloud image's (it carries no load generator).
 """

@@ -41,9 +41,9 @@ def target_main(target: str) -> Main:
     """The ``main(argv) -> int`` of ``target`` (one of ``TARGETS``), its module imported now."""
     match target:
         case "cloud":
-            from cloud import bench as module
+            from hrc.benchmarks import cloud as module
         case "dashboard":
-            from cloud.dashboard import bench as module
+            from hrc.benchmarks import dashboard as module
         case "detection":
             from hrc.benchmarks import detection as module
         case "e2e":
@@ -51,7 +51,7 @@ def target_main(target: str) -> Main:
         case "edge":
             from hrc.benchmarks import edge as module
         case "fleet":
-            from cloud import bench_fleet as module
+            from hrc.benchmarks import fleet as module
         case "live":
             from hrc.benchmarks import live as module
         case "models":
@@ -63,7 +63,7 @@ def target_main(target: str) -> Main:
         case "reaction":
             from hrc.benchmarks import reaction as module
         case "replicas":
-            from cloud import replicas_bench as module
+            from hrc.benchmarks import replicas as module
         case "twin":
             from hrc.benchmarks import twin as module
         case _:
