@@ -36,18 +36,28 @@ ALLOWED: dict[str, set[str]] = {
     "edge.preprocess": _BELOW_RUNTIME,
     "edge.inference": _BELOW_RUNTIME,
     "edge.delivery": _BELOW_RUNTIME,
-    "edge.pipeline": _BELOW_RUNTIME | {"edge.preprocess", "edge.inference"},
+    # Separation monitoring: numpy geometry over skeletons and telemetry (no models).
+    "edge.separation": _BELOW_RUNTIME,
+    "edge.pipeline": _BELOW_RUNTIME | {"edge.preprocess", "edge.inference", "edge.separation"},
     "edge.service": _BELOW_RUNTIME
-    | {"edge.preprocess", "edge.inference", "edge.pipeline", "edge.delivery"},
+    | {"edge.preprocess", "edge.inference", "edge.pipeline", "edge.delivery", "edge.separation"},
     # Replay reads the twin's recording format (edge.twin.recording and .errors need only mcap).
     "edge.sources": _BELOW_RUNTIME | {"edge.preprocess", "edge.twin"},
     "edge.nets": _BELOW_RUNTIME,
-    # The twin writes recordings of wire messages: the codecs and shared/ are all it needs.
-    "edge.twin": _BELOW_RUNTIME,
+    # The twin writes recordings of wire messages: the codecs and shared/ are all it needs;
+    # it may compute the separation monitor's geometry as ground truth.
+    "edge.twin": _BELOW_RUNTIME | {"edge.separation"},
     # Datasets build samples through the runtime's own functions (one path, no copies) and
     # read the twin's recording format (edge.twin.recording: mcap only, never mujoco).
     "edge.datasets": _BELOW_RUNTIME
-    | {"edge.preprocess", "edge.inference", "edge.pipeline", "edge.sources", "edge.twin"},
+    | {
+        "edge.preprocess",
+        "edge.inference",
+        "edge.pipeline",
+        "edge.sources",
+        "edge.twin",
+        "edge.separation",
+    },
     # Evaluation (torch-free) runs exported models on datasets.
     "edge.evaluation": _BELOW_RUNTIME
     | {
@@ -57,6 +67,7 @@ ALLOWED: dict[str, set[str]] = {
         "edge.sources",
         "edge.datasets",
         "edge.twin",
+        "edge.separation",
     },
     # Training builds its inputs through the runtime's own functions (one path, no copies).
     "edge.train": _BELOW_RUNTIME
@@ -69,6 +80,7 @@ ALLOWED: dict[str, set[str]] = {
         "edge.twin",
         "edge.datasets",
         "edge.evaluation",
+        "edge.separation",
     },
     # Benchmarks compose the torch-free parts; the torch model benchmark is edge.train.bench.
     "edge.benchmarks": _BELOW_RUNTIME
@@ -164,6 +176,7 @@ def test_the_check_finds_an_upward_import_even_inside_a_function(tmp_path: Path)
 
 
 RUNTIME_MODULES = [
+    "edge.separation",
     "edge.sampler",
     "edge.images",
     "edge.preprocess.projection",

@@ -1,0 +1,237 @@
+"""SeparationMonitor: the unknown rules, the most severe camera, the speed band, a lean-in."""
+
+from __future__ import annotations
+
+import math
+import threading
+
+import numpy as np
+import pytest
+
+from edge.separation import ProtectiveParams, SeparationMonitor
+from edge.separation.protective import protective_distance
+from shared.skeleton import Joint
+from shared.vocab import SafetyLevel
+from tests.edge.separation.scene import HOME, body, calibration, panda_pose, standing
+
+FACING_ROBOT = math.pi / 2  # the person faces +y, the robot's side
+ZERO = np.zeros(7)
+
+
+def _ready(params: ProtectiveParams | None = None, **kwargs) -> SeparationMonitor:
+    mon = SeparationMonitor("cell", params or ProtectiveParams(), **kwargs)
+    mon.set_robot(panda_pose())
+    mon.update_robot("panda", 0.0, HOME, ZERO)
+    return mon
+
+
+def _frame(mon, t, y, camera="cam0", cal=None, lean=0.0, bid="b0", tracked=None):
+    cal = cal or calibration()
+    mon.update_robot("panda", t, HOME, ZERO)
+    joints = standing(0.0, y, FACING_ROBOT, lean)
+    return mon.update_camera(camera, t, 1_000.0 + t, [body(joints, cal, bid, tracked)], cal)
+
+
+def _empty(mon, t, camera="cam0"):
+    mon.update_robot("panda", t, HOME, ZERO)
+    cal = calibration()
+    return mon.update_camera(camera, t, 1_000.0 + t, [], cal)
+
+
+def test_no_robot_calibration_is_danger() -> None:
+    mon = SeparationMonitor("cell", ProtectiveParams())
+    result = mon.evaluate(0.0)
+    assert (result.level, result.speed_scale, result.reason) == (
+        SafetyLevel.DANGER,
+        0.0,
+        "no_robot_calibration",
+    )
+    # Telemetry from a robot with no pose is no calibration either.
+    mon.update_robot("panda", 0.0, HOME, ZERO)
+    assert mon.evaluate(0.0).reason == "no_robot_calibration"
+
+
+def test_missing_or_stale_telemetry_is_danger() -> None:
+    mon = SeparationMonitor("cell", ProtectiveParams(), telemetry_stale_s=0.1)
+    mon.set_robot(panda_pose())
+    assert mon.evaluate(0.0).reason == "telemetry_stale"
+    mon.update_robot("panda", 0.0, HOME, ZERO)
+    _empty(mon, 0.05)  # telemetry at 0.05 too
+    assert mon.evaluate(0.14).reason == "nobody_seen"
+    stale = mon.evaluate(0.16)
+    assert (stale.level, stale.speed_scale, stale.reason) == (
+        SafetyLevel.DANGER,
+        0.0,
+        "telemetry_stale",
+    )
+
+
+def test_non_finite_telemetry_is_dropped_and_goes_stale() -> None:
+    mon = _ready()
+    mon.update_robot("panda", 0.05, np.full(7, np.nan), ZERO)
+    _empty(mon, 0.06)  # _empty sends good telemetry at 0.06
+    mon.update_robot("panda", 0.1, np.full(7, np.nan), ZERO)
+    assert mon.evaluate(0.15).reason == "nobody_seen"
+    assert mon.evaluate(0.17).reason == "telemetry_stale"
+
+
+def test_wrong_joint_count_is_a_configuration_error() -> None:
+    mon = _ready()
+    with pytest.raises(ValueError, match="7 joints"):
+        mon.update_robot("panda", 0.0, np.zeros(6), np.zeros(6))
+
+
+def test_no_camera_at_all_is_no_fresh_view() -> None:
+    assert _ready().evaluate(0.05).reason == "no_fresh_view"
+
+
+def test_nobody_seen_is_safe() -> None:
+    mon = _ready()
+    result = _empty(mon, 0.0)
+    assert (result.level, result.speed_scale, result.reason) == (
+        SafetyLevel.SAFE,
+        1.0,
+        "nobody_seen",
+    )
+    assert result.separation_m is None and result.captured_at == pytest.approx(1_000.0)
+
+
+def test_far_person_is_clear_with_a_distance() -> None:
+    result = _frame(_ready(), 0.0, -3.5)
+    assert result.level == SafetyLevel.SAFE and result.speed_scale == 1.0
+    assert result.reason == "clear"
+    assert result.separation_m is not None and result.separation_m > 2.5
+    assert result.protective_m == pytest.approx(protective_distance(ProtectiveParams(), None, 0.0))
+    assert result.closest is not None and result.closest.robot_link.startswith("panda_")
+
+
+def test_a_stale_view_of_someone_near_is_danger() -> None:
+    mon = _ready(view_stale_s=0.2)
+    assert _frame(mon, 0.0, -1.0).level == SafetyLevel.DANGER
+    mon.update_robot("panda", 0.25, HOME, ZERO)
+    result = mon.evaluate(0.25)
+    assert (result.level, result.reason) == (SafetyLevel.DANGER, "no_fresh_view")
+    assert result.captured_at is None
+
+
+def test_someone_near_who_vanishes_keeps_danger_for_presence_s() -> None:
+    mon = _ready(presence_s=1.0)
+    assert _frame(mon, 0.0, -1.7).level == SafetyLevel.CAUTION  # inside S_p + margin
+    assert _empty(mon, 0.1).reason == "no_fresh_view"
+    assert _empty(mon, 0.9).reason == "no_fresh_view"
+    assert _empty(mon, 1.2).reason == "nobody_seen"
+
+
+def test_someone_far_who_leaves_the_view_is_nobody_seen() -> None:
+    mon = _ready()
+    assert _frame(mon, 0.0, -3.5).reason == "clear"
+    assert _empty(mon, 0.1).reason == "nobody_seen"
+
+
+def test_a_frame_without_calibration_cannot_judge_its_people() -> None:
+    mon = _ready()
+    joints = standing(0.0, -3.5, FACING_ROBOT)
+    b = body(joints, calibration())
+    result = mon.update_camera("cam0", 0.0, 1_000.0, [b], None)
+    assert (result.level, result.reason) == (SafetyLevel.DANGER, "no_camera_calibration")
+    # Someone unplaced who vanishes is held like someone near (presence_s).
+    assert mon.update_camera("cam0", 0.05, 1_000.05, [], None).reason == "no_fresh_view"
+    # Without people it has nothing to judge: nobody seen.
+    other = _ready()
+    assert other.update_camera("cam0", 0.0, 1_000.0, [], None).reason == "nobody_seen"
+
+
+def test_an_implausible_skeleton_fails_its_camera_and_gives_no_distance() -> None:
+    mon = _ready()
+    joints = standing(0.0, -3.5, FACING_ROBOT)
+    joints[Joint.HAND_LEFT] += (0.0, 0.0, -1.5)  # a 1.5 m hand
+    cal = calibration()
+    result = mon.update_camera("cam0", 0.0, 1_000.0, [body(joints, cal)], cal)
+    assert (result.level, result.speed_scale, result.reason) == (
+        SafetyLevel.DANGER,
+        0.0,
+        "implausible_skeleton",
+    )
+    assert result.separation_m is None and result.closest is None
+
+
+def test_outside_the_cell_bounds_is_implausible() -> None:
+    mon = _ready(bounds=((-5.0, -5.0, -0.5), (5.0, 5.0, 3.0)))
+    assert _frame(mon, 0.0, -3.5).reason == "clear"
+    assert _frame(mon, 0.05, -6.0).reason == "implausible_skeleton"
+
+
+def test_the_most_severe_fresh_camera_wins() -> None:
+    mon = _ready()
+    near, far = calibration(cid="near"), calibration(cid="far")
+    mon.update_robot("panda", 0.0, HOME, ZERO)
+    far_body = body(standing(2.5, -3.0, FACING_ROBOT), far, "f")
+    near_body = body(standing(0.0, -1.7, FACING_ROBOT), near, "n")
+    assert mon.update_camera("far", 0.0, 1_000.0, [far_body], far).reason == "clear"
+    both = mon.update_camera("near", 0.01, 1_000.01, [near_body], near)
+    assert both.level == SafetyLevel.CAUTION
+    assert mon.update_camera("far", 0.02, 1_000.02, [far_body], far).level == SafetyLevel.CAUTION
+    # The near camera's frame goes stale: only the far camera is fresh.
+    mon.update_robot("panda", 0.25, HOME, ZERO)
+    assert mon.update_camera("far", 0.25, 1_000.25, [far_body], far).reason == "clear"
+
+
+def test_speed_scale_falls_linearly_across_the_band() -> None:
+    params = ProtectiveParams()
+    mon = _ready(params)
+    results = [_frame(mon, 0.1 * k, y) for k, y in enumerate(np.linspace(-2.2, -1.2, 11))]
+    for r in results:
+        expected = np.clip((r.separation_m - r.protective_m) / params.margin, 0.0, 1.0)
+        assert r.speed_scale == pytest.approx(expected)
+        level = {1.0: SafetyLevel.SAFE, 0.0: SafetyLevel.DANGER}.get(r.speed_scale)
+        assert r.level == (level or SafetyLevel.CAUTION)
+    assert {r.level for r in results} == set(SafetyLevel)
+
+
+def test_lean_in_goes_from_full_speed_to_caution_to_stop() -> None:
+    """A person walks up and leans their head toward the arm: scale 1 -> (0, 1) -> 0."""
+    mon = _ready()
+    results = []
+    t = 0.0
+    for y in np.linspace(-2.6, -1.1, 46):  # walking at ~1 m/s
+        results.append(_frame(mon, t, y))
+        t += 1 / 30
+    for lean in np.linspace(0.0, 0.9, 20):
+        results.append(_frame(mon, t, -1.1, lean=lean))
+        t += 1 / 30
+    scales = [r.speed_scale for r in results]
+    assert scales[0] == 1.0 and scales[-1] == 0.0
+    assert any(0.0 < s < 1.0 for s in scales)
+    first_caution = next(i for i, s in enumerate(scales) if s < 1.0)
+    first_stop = next(i for i, s in enumerate(scales) if s == 0.0)
+    assert first_caution < first_stop
+    assert all(s == 0.0 for s in scales[first_stop:])
+    last = results[-1]
+    assert last.closest is not None and last.closest.human_part in {"head", "neck", "torso"}
+    assert last.separation_m is not None and last.separation_m < 0.5
+
+
+def test_it_is_safe_to_call_from_several_threads() -> None:
+    mon = _ready()
+    errors: list[BaseException] = []
+
+    def frames() -> None:
+        try:
+            for k in range(50):
+                _frame(mon, k * 0.01, -2.0)
+        except BaseException as exc:  # pragma: no cover - reported below
+            errors.append(exc)
+
+    def ticks() -> None:
+        try:
+            for k in range(200):
+                mon.evaluate(k * 0.0025)
+        except BaseException as exc:  # pragma: no cover
+            errors.append(exc)
+
+    threads = [threading.Thread(target=frames), threading.Thread(target=ticks)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert errors == []
