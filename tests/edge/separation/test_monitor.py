@@ -235,3 +235,100 @@ def test_it_is_safe_to_call_from_several_threads() -> None:
     for th in threads:
         th.join()
     assert errors == []
+
+
+def test_the_human_speed_is_measured_along_the_closest_pair() -> None:
+    mon = _ready()
+    results = [_frame(mon, k / 30, -2.8 + k / 30) for k in range(10)]  # 1 m/s toward the arm
+    assert results[0].v_human is None  # one frame: unknown (S_p takes it as approaching)
+    assert results[-1].v_human == pytest.approx(1.0, abs=0.1)
+    # Walking away: negative; with the conservative floor S_p still uses 1.6 m/s.
+    away = _ready()
+    last = [_frame(away, k / 30, -2.0 - k / 30) for k in range(10)][-1]
+    assert last.v_human == pytest.approx(-1.0, abs=0.1)
+    assert last.protective_m == pytest.approx(protective_distance(ProtectiveParams(), None, 0.0))
+    # With the floor only when approaching, walking away gives v_h = 0.
+    params = ProtectiveParams(v_h_floor="approaching")
+    away = _ready(params)
+    last = [_frame(away, k / 30, -2.0 - k / 30) for k in range(10)][-1]
+    assert last.protective_m == pytest.approx(protective_distance(params, -1.0, 0.0))
+
+
+def test_the_robot_moving_toward_the_person_widens_s_p() -> None:
+    params = ProtectiveParams()
+    mon = _ready(params)
+    still = _frame(mon, 0.0, -1.9)
+    # Joint 1 turns the arm about the vertical; joint 2 pitches it forward, toward the person.
+    mon.update_robot("panda", 0.01, HOME, [0, 1.0, 0, 0, 0, 0, 0])
+    moving = mon.evaluate(0.01)
+    assert moving.v_robot is not None and moving.v_robot > 0.3
+    assert moving.protective_m == pytest.approx(
+        protective_distance(params, None, moving.v_robot), abs=1e-9
+    )
+    assert moving.protective_m > still.protective_m
+    # The other way: moving away does not shrink S_p.
+    mon.update_robot("panda", 0.02, HOME, [0, -1.0, 0, 0, 0, 0, 0])
+    assert mon.evaluate(0.02).protective_m == pytest.approx(still.protective_m)
+
+
+def test_the_robot_pose_at_evaluation_is_the_newest_telemetry() -> None:
+    mon = _ready()
+    first = _frame(mon, 0.0, -1.6)
+    bent = HOME + np.array([0, 0.6, 0, 0, 0, 0, 0])  # leaning toward the person
+    mon.update_robot("panda", 0.05, bent, ZERO)
+    later = mon.evaluate(0.05)
+    assert later.separation_m < first.separation_m - 0.1
+
+
+def test_an_inferred_closest_joint_carries_the_larger_uncertainty() -> None:
+    params = ProtectiveParams()
+    states = np.full(25, 2, dtype=np.uint8)
+    states[[Joint.HEAD, Joint.NECK, Joint.SPINE_SHOULDER, Joint.SPINE_MID]] = 1
+    tracked = _frame(_ready(params), 0.0, -1.3, lean=0.6)
+    inferred = _frame(_ready(params), 0.0, -1.3, lean=0.6, tracked=states)
+    assert tracked.closest.human_part in {"head", "neck", "torso"}
+    assert inferred.protective_m - tracked.protective_m == pytest.approx(
+        params.z_d_inferred - params.z_d
+    )
+
+
+def test_a_missing_joint_is_covered_by_its_reach_sphere() -> None:
+    states = np.full(25, 2, dtype=np.uint8)
+    arm = [Joint.WRIST_RIGHT, Joint.HAND_RIGHT, Joint.HAND_TIP_RIGHT, Joint.THUMB_RIGHT]
+    states[arm] = 0
+    seen = _frame(_ready(), 0.0, -1.9)
+    unseen = _frame(_ready(), 0.0, -1.9, tracked=states)
+    assert unseen.separation_m < seen.separation_m
+    assert unseen.closest.human_part.endswith("_unseen")
+
+
+def test_frames_out_of_order_are_ignored() -> None:
+    mon = _ready()
+    cal = calibration()
+    near = body(standing(0.0, -1.0, FACING_ROBOT), cal)
+    far = body(standing(0.0, -3.5, FACING_ROBOT), cal)
+    assert mon.update_camera("cam0", 0.0, 1_000.0, [near], cal).level == SafetyLevel.DANGER
+    late = mon.update_camera("cam0", 0.01, 999.9, [far], cal)  # captured before the last
+    assert late.level == SafetyLevel.DANGER and late.captured_at == 1_000.0
+
+
+def test_several_bodies_the_nearest_decides() -> None:
+    mon = _ready()
+    cal = calibration()
+    bodies = [
+        body(standing(2.0, -3.0, FACING_ROBOT), cal, "far"),
+        body(standing(0.0, -1.7, FACING_ROBOT), cal, "near"),
+    ]
+    result = mon.update_camera("cam0", 0.0, 1_000.0, bodies, cal)
+    alone = _frame(_ready(), 0.0, -1.7)
+    assert result.separation_m == pytest.approx(alone.separation_m)
+
+
+def test_world_from_camera_places_the_joints() -> None:
+    """The same world skeleton through two different camera poses gives the same result."""
+    from tests.edge.separation.scene import yaw_transform
+
+    other = yaw_transform((2.0, -2.0, 1.5), 2.0)
+    a = _frame(_ready(), 0.0, -1.7)
+    b = _frame(_ready(), 0.0, -1.7, cal=calibration(other))
+    assert b.separation_m == pytest.approx(a.separation_m, abs=1e-5)
