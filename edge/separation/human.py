@@ -173,20 +173,22 @@ class BoneLengths:
     def __init__(self, params: HumanParams) -> None:
         self.params = params
         self._history: deque[np.ndarray] = deque(maxlen=params.median_window)
+        self._median: np.ndarray | None = None  # cached until the history changes
         self._rejected = 0
 
     def median(self) -> np.ndarray | None:
         """Median lengths ``(len(BONES),)`` (NaN for bones never measured), or None."""
         if len(self._history) < self.params.median_min:
             return None
-        with np.errstate(all="ignore"):
-            stack = np.stack(self._history)
-            if np.isnan(stack).all(axis=0).any():
-                out = np.full(stack.shape[1], np.nan)
-                ok = ~np.isnan(stack).all(axis=0)
-                out[ok] = np.nanmedian(stack[:, ok], axis=0)
-                return out
-            return np.nanmedian(stack, axis=0)
+        if self._median is None:
+            # np.sort puts NaN last: the median of each column's n valid values is in its
+            # first n rows (np.nanmedian goes through masked arrays: 10x slower here).
+            ordered = np.sort(np.stack(self._history), axis=0)
+            n = (~np.isnan(ordered)).sum(axis=0)
+            low = np.take_along_axis(ordered, np.maximum((n - 1) // 2, 0)[None], axis=0)[0]
+            high = np.take_along_axis(ordered, np.maximum(n // 2, 0)[None], axis=0)[0]
+            self._median = np.where(n > 0, (low + high) / 2, np.nan)
+        return self._median
 
     def check(self, lengths: np.ndarray, measured: np.ndarray) -> Implausible | None:
         """Check ``lengths`` of the bones where ``measured`` (both ends tracked); a plausible
@@ -220,10 +222,12 @@ class BoneLengths:
         if bad is None:
             self._rejected = 0
             self._history.append(np.where(measured, lengths, np.nan))
+            self._median = None
             return None
         self._rejected += 1
         if self._rejected >= p.median_reset_after and median is not None:
             self._history.clear()
+            self._median = None
             self._rejected = 0
         return bad
 

@@ -42,14 +42,13 @@ import math
 import threading
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from edge.separation.distance import capsule_distances
 from edge.separation.human import (
     BONES,
-    DEFAULT_BOUNDS,
     BoneLengths,
     HumanCapsules,
     HumanParams,
@@ -151,7 +150,7 @@ class SeparationMonitor:
         *,
         telemetry_stale_s: float = 0.1,
         view_stale_s: float = 0.2,
-        bounds: tuple[tuple[float, float, float], tuple[float, float, float]] = DEFAULT_BOUNDS,
+        bounds: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None,
         human: HumanParams | None = None,
         presence_s: float = 3.0,
         velocity_window_s: float = 0.25,
@@ -162,8 +161,9 @@ class SeparationMonitor:
         self.view_stale_s = float(view_stale_s)
         self.presence_s = float(presence_s)
         self.velocity_window_s = float(velocity_window_s)
-        base = human or HumanParams()
-        self.human = HumanParams(**{**base.__dict__, "bounds": bounds})
+        # ``bounds`` (the cell's box, world m) wins over ``human.bounds``; default ±10 m.
+        human = human or HumanParams()
+        self.human = human if bounds is None else replace(human, bounds=_bounds(bounds))
         self._lock = threading.RLock()
         self._poses: dict[str, RobotPose] = {}
         self._telemetry: dict[str, tuple[float, np.ndarray, np.ndarray]] = {}
@@ -386,6 +386,13 @@ class SeparationMonitor:
             captured_at=view.captured_at,
         )
         return result, float(beyond[i, j])
+
+
+def _bounds(bounds) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    low, high = (tuple(float(v) for v in corner) for corner in bounds)
+    if len(low) != 3 or len(high) != 3 or not all(a < b for a, b in zip(low, high, strict=True)):
+        raise ValueError(f"bounds: expected ((xmin, ymin, zmin), (xmax, ymax, zmax)), got {bounds}")
+    return low, high  # type: ignore[return-value]
 
 
 def _point(p: np.ndarray) -> tuple[float, float, float]:

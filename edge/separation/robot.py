@@ -93,6 +93,8 @@ class ArmModel:
     _origins: np.ndarray = field(init=False, repr=False)
     _axes: np.ndarray = field(init=False, repr=False)
     _actuated: np.ndarray = field(init=False, repr=False)
+    _k: np.ndarray = field(init=False, repr=False)  # each axis's cross-product matrix
+    _k2: np.ndarray = field(init=False, repr=False)
     _cap_a: np.ndarray = field(init=False, repr=False)
     _cap_b: np.ndarray = field(init=False, repr=False)
     _cap_r: np.ndarray = field(init=False, repr=False)
@@ -115,6 +117,11 @@ class ArmModel:
         set_(self, "_axes", axes / norms[:, None])
         actuated = np.array([j.kind == "revolute" for j in self.joints])
         set_(self, "_actuated", actuated)
+        x, y, z = self._axes[actuated].T
+        zero = np.zeros_like(x)
+        k = np.stack([zero, -z, y, z, zero, -x, -y, x, zero], axis=-1).reshape(-1, 3, 3)
+        set_(self, "_k", k)
+        set_(self, "_k2", k @ k)
         for c in self.capsule_specs:
             if not 0 <= c.link < n_links or not c.radius >= 0:
                 raise ConfigError(f"arm {self.name!r}: bad capsule {c}")
@@ -166,16 +173,15 @@ class ArmModel:
         ``(..., n_links, 4, 4)`` for a batch ``q (..., dof)``; frame 0 is the identity."""
         q = self._q(q)
         batch = q.shape[:-1]
+        # Each joint's transform in its parent: origin, then the rotation about its axis.
+        local = np.array(np.broadcast_to(self._origins, (*batch, *self._origins.shape)))
+        s, c = np.sin(q)[..., None, None], np.cos(q)[..., None, None]
+        rot = np.eye(3) + s * self._k + (1.0 - c) * self._k2  # Rodrigues, (..., dof, 3, 3)
+        local[..., self._actuated, :3, :3] = local[..., self._actuated, :3, :3] @ rot
         frames = np.empty((*batch, len(self.joints) + 1, 4, 4))
         frames[..., 0, :, :] = np.eye(4)
-        current = np.broadcast_to(np.eye(4), (*batch, 4, 4))
-        k = 0
-        for j, origin in enumerate(self._origins):
-            current = current @ origin
-            if self._actuated[j]:
-                current = current @ _axis_rotation(self._axes[j], q[..., k])
-                k += 1
-            frames[..., j + 1, :, :] = current
+        for j in range(len(self.joints)):
+            frames[..., j + 1, :, :] = frames[..., j, :, :] @ local[..., j, :, :]
         return frames
 
     def tcp(self, q, world_from_base: np.ndarray | None = None) -> np.ndarray:
@@ -268,18 +274,6 @@ class ArmModel:
         link whose origin is the TCP (default: the tip).
         """
         return _parse_urdf(Path(path), tip=tip, tcp=tcp, skip_meshes=skip_meshes)
-
-
-def _axis_rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Rotation ``(..., 4, 4)`` by ``angle (...)`` about the unit ``axis`` (Rodrigues)."""
-    angle = np.asarray(angle, dtype=np.float64)
-    c, s = np.cos(angle)[..., None, None], np.sin(angle)[..., None, None]
-    x, y, z = axis
-    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    out = np.zeros((*angle.shape, 4, 4))
-    out[..., :3, :3] = np.eye(3) + s * k + (1.0 - c) * (k @ k)
-    out[..., 3, 3] = 1.0
-    return out
 
 
 # Franka's description: joint origins (xyz, roll) and limits (rad); the twin's edge.twin.robot.

@@ -153,3 +153,22 @@ def test_a_consistent_new_body_restarts_the_median() -> None:
     results = [history.check(bigger, measured) for _ in range(PARAMS.median_reset_after + 1)]
     assert all(r is not None for r in results[: PARAMS.median_reset_after])
     assert results[-1] is None
+
+
+def test_the_running_median_is_numpys() -> None:
+    rng = np.random.default_rng(3)
+    history = BoneLengths(HumanParams(median_window=9))
+    base = bone_lengths(standing(0.0, -2.0, math.pi / 2))
+    frames = []
+    for k in range(14):
+        lengths = base * rng.uniform(0.95, 1.05, len(BONES))
+        measured = rng.random(len(BONES)) > 0.3
+        measured[0] = False  # never measured
+        assert history.check(lengths, measured) is None
+        frames.append(np.where(measured, lengths, np.nan))
+        if k + 1 >= PARAMS.median_min:
+            want = np.full(len(BONES), np.nan)
+            window = np.stack(frames[-9:])
+            ok = ~np.isnan(window).all(axis=0)
+            want[ok] = np.nanmedian(window[:, ok], axis=0)
+            np.testing.assert_allclose(history.median(), want)

@@ -332,3 +332,14 @@ def test_world_from_camera_places_the_joints() -> None:
     a = _frame(_ready(), 0.0, -1.7)
     b = _frame(_ready(), 0.0, -1.7, cal=calibration(other))
     assert b.separation_m == pytest.approx(a.separation_m, abs=1e-5)
+
+
+def test_bounds_come_from_the_argument_or_the_human_params() -> None:
+    from edge.separation import HumanParams
+
+    box = ((-5.0, -5.0, -0.5), (5.0, 5.0, 3.0))
+    assert SeparationMonitor("c", ProtectiveParams(), bounds=box).human.bounds == box
+    human = HumanParams(bounds=box)
+    assert SeparationMonitor("c", ProtectiveParams(), human=human).human.bounds == box
+    with pytest.raises(ValueError, match="bounds"):
+        SeparationMonitor("c", ProtectiveParams(), bounds=((1, 1, 1), (0, 0, 0)))
