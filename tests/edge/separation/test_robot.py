@@ -331,3 +331,29 @@ def test_bad_urdfs_are_config_errors(tmp_path: Path, text: str) -> None:
     path.write_text(text)
     with pytest.raises(ConfigError):
         ArmModel.from_urdf(path)
+
+
+def test_capsules_match_the_twin_worlds_geometry() -> None:
+    """The twin's own label geometry (``World.geometry()``) in the cell, after some motion."""
+    mujoco = pytest.importorskip("mujoco")
+    import edge.twin  # noqa: F401
+    from edge.twin.human import HumanModel, draw_subject
+    from edge.twin.scene import ROBOT_BASE, ROBOT_YAW
+    from edge.twin.world import World
+
+    rng = np.random.default_rng(0)
+    world = World(rng, HumanModel(draw_subject(rng, 1)), [])
+    world_from_base = yaw_transform(ROBOT_BASE, ROBOT_YAW)
+    for _ in range(3):
+        for _ in range(100):
+            world.tick()
+        # mj_step leaves the poses of the state before its integration: recompute them.
+        mujoco.mj_kinematics(world.model, world.data)
+        geometry = world.geometry()
+        q = world.data.qpos[:7].copy()
+        ends, radii, _ = PANDA.capsules(q, world_from_base)
+        for k, (a, b, r) in enumerate(geometry.capsules):
+            err = min(np.abs(ends[k] - [a, b]).max(), np.abs(ends[k] - [b, a]).max())
+            assert err < 1e-7 and radii[k] == pytest.approx(r)
+        tcp = PANDA.tcp(q, world_from_base)[:3, 3]
+        assert np.abs(tcp - geometry.tcp).max() < 1e-7
