@@ -6,9 +6,10 @@
   by default it applies always (``v_h = max(measured, 1.6)``), the conservative reading,
   because a person standing still can start toward the robot within one frame and the
   smoothed measurement sees it only frames later. ``v_h_floor="approaching"`` is the other
-  reading (the floor only while the measured speed toward the robot is positive, the
-  measured value floored at 0 otherwise): a smaller ``S_p`` for people standing or walking
-  away; a cell chooses it only with its risk assessment.
+  reading (the floor only while the person approaches, i.e. the measured speed toward the
+  robot exceeds ``approach_deadband``, which keeps a standing person's velocity noise from
+  toggling it; otherwise the measured value floored at 0): a smaller ``S_p`` for people
+  standing or walking away; a cell chooses it only with its risk assessment.
 - ``v_r``: the robot's speed toward the human at its closest point, floored at 0 (a robot
   moving away does not shrink the distance it needs).
 - ``T_r``, ``T_s``, ``S_s``, ``C``, ``Z_d``, ``Z_r``: ``ProtectiveParams`` (defaults and their
@@ -44,6 +45,9 @@ class ProtectiveParams:
     v_h_min: float = 1.6
     #: "always" (conservative: max(measured, v_h_min)) or "approaching" (module docstring).
     v_h_floor: str = "always"
+    #: With "approaching": a measured speed toward the robot above this (m/s) is approaching
+    #: (about twice the noise of a 5-frame slope of 1 cm joint jitter at 30 fps).
+    approach_deadband: float = 0.2
     #: Edge reaction: capture to the guard's command at the robot (s); replace by a measured p99.
     t_r: float = 0.15
     #: Robot stopping time (s) and distance (m): conservative placeholders, not Franka's data.
@@ -61,7 +65,9 @@ class ProtectiveParams:
     margin: float = 0.3
 
     def __post_init__(self) -> None:
-        for name in ("v_h_min", "t_r", "t_s", "s_s", "c", "z_d", "z_d_inferred", "z_r", "margin"):
+        names = ("v_h_min", "approach_deadband", "t_r", "t_s", "s_s", "c", "z_d",
+                 "z_d_inferred", "z_r", "margin")  # fmt: skip
+        for name in names:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"ProtectiveParams.{name}: expected a finite number >= 0")
@@ -77,9 +83,9 @@ class ProtectiveParams:
         taken as approaching)."""
         if measured is None or not math.isfinite(measured):
             return self.v_h_min
-        if self.v_h_floor == "always" or measured > 0.0:
+        if self.v_h_floor == "always" or measured > self.approach_deadband:
             return max(measured, self.v_h_min)
-        return 0.0
+        return max(measured, 0.0)
 
 
 def protective_distance(
@@ -110,7 +116,7 @@ def protective_distances(
     known = np.isfinite(v_h)
     floored = np.maximum(np.where(known, v_h, p.v_h_min), p.v_h_min)
     if p.v_h_floor == "approaching":
-        floored = np.where(known & (v_h <= 0.0), 0.0, floored)
+        floored = np.where(known & (v_h <= p.approach_deadband), np.maximum(v_h, 0.0), floored)
     vr = np.maximum(v_r, 0.0)
     return floored * (p.t_r + p.t_s) + vr * p.t_r + p.s_s + p.c + np.asarray(z_d) + p.z_r
 

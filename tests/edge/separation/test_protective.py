@@ -52,7 +52,8 @@ def test_the_human_speed_floor() -> None:
     assert always.human_speed(2.5) == 2.5
     approaching = ProtectiveParams(v_h_floor="approaching")
     assert approaching.human_speed(None) == 1.6  # unknown is approaching
-    assert approaching.human_speed(0.1) == 1.6
+    assert approaching.human_speed(0.3) == 1.6
+    assert approaching.human_speed(0.1) == 0.1  # within the deadband: measured
     assert approaching.human_speed(-0.5) == 0.0
     assert approaching.human_speed(2.0) == 2.0
 
@@ -93,7 +94,14 @@ def test_speed_scale_and_level() -> None:
 
 
 @pytest.mark.parametrize(
-    "bad", [{"t_r": -0.1}, {"margin": float("nan")}, {"v_h_floor": "never"}, {"z_d_inferred": 0.0}]
+    "bad",
+    [
+        {"t_r": -0.1},
+        {"margin": float("nan")},
+        {"v_h_floor": "never"},
+        {"z_d_inferred": 0.0},
+        {"approach_deadband": -1.0},
+    ],
 )
 def test_bad_parameters_are_refused(bad) -> None:
     with pytest.raises(ValueError):
