@@ -22,6 +22,7 @@ anthropometric range of that bone.
 
 from __future__ import annotations
 
+import functools
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -160,10 +161,17 @@ class HumanCapsules:
     reach: np.ndarray  # (K,) bool: a reach sphere around a missing limb
 
 
+_BONE_INDEX = np.asarray(BONES, dtype=np.intp)
+
+
+@functools.lru_cache(maxsize=8)
+def _bone_radii(radii: HumanRadii) -> np.ndarray:
+    return np.array([radii.of(part) for part in BONE_PARTS])
+
+
 def bone_lengths(joints: np.ndarray) -> np.ndarray:
     """Length (m) of every bone in ``BONES``: ``(len(BONES),)``."""
-    idx = np.asarray(BONES)
-    return np.linalg.norm(joints[idx[:, 0]] - joints[idx[:, 1]], axis=1)
+    return np.linalg.norm(joints[_BONE_INDEX[:, 0]] - joints[_BONE_INDEX[:, 1]], axis=1)
 
 
 class BoneLengths:
@@ -277,14 +285,14 @@ def body_capsules(
         ends.append((J.HEAD, J.HEAD))
         inferred.append(bool(inferred_joint[J.HEAD]))
         reach.append(False)
-    for k, (i, j) in enumerate(BONES):
-        if located[i] and located[j]:
-            segs.append((joints[i], joints[j]))
-            rads.append(radii.of(BONE_PARTS[k]))
-            parts.append(BONE_PARTS[k])
-            ends.append((i, j))
-            inferred.append(bool(inferred_joint[i] or inferred_joint[j]))
-            reach.append(False)
+    keep = located[_BONE_INDEX[:, 0]] & located[_BONE_INDEX[:, 1]]
+    bones = _BONE_INDEX[keep]
+    segs.extend(joints[bones])
+    rads.extend(_bone_radii(radii)[keep])
+    parts.extend(BONE_PARTS[k] for k in np.flatnonzero(keep))
+    ends.extend(bones)
+    inferred.extend(inferred_joint[bones].any(axis=1))
+    reach.extend([False] * len(bones))
     if not located.all():
         for joint, radius, part in _reach_spheres(located, params, lengths):
             segs.append((joints[joint], joints[joint]))

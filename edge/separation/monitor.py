@@ -255,7 +255,9 @@ class SeparationMonitor:
                 track.times.append(captured_at)
                 track.joints.append(np.where(located[:, None], joints, np.nan))
             velocity = _joint_velocities(track, captured_at, self.velocity_window_s)
-            capsules = body_capsules(joints, tracked, self.human, track.lengths.median())
+            # The median sizes only the reach spheres of missing joints.
+            median = None if located.all() else track.lengths.median()
+            capsules = body_capsules(joints, tracked, self.human, median)
             judged.append((capsules, velocity))
         if bad is not None:
             return _View(t, captured_at, "implausible_skeleton", True, [],
@@ -399,8 +401,11 @@ def _point(p: np.ndarray) -> tuple[float, float, float]:
     return (float(p[0]), float(p[1]), float(p[2]))
 
 
+_BONE_INDEX = np.asarray(BONES, dtype=np.intp)
+
+
 def _both_tracked(tracked: np.ndarray) -> np.ndarray:
-    idx = np.asarray(BONES)
+    idx = _BONE_INDEX
     return (tracked[idx[:, 0]] == _BONES_TRACKED) & (tracked[idx[:, 1]] == _BONES_TRACKED)
 
 

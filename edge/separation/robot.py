@@ -100,6 +100,7 @@ class ArmModel:
     _cap_r: np.ndarray = field(init=False, repr=False)
     _cap_link: np.ndarray = field(init=False, repr=False)
     _moves: np.ndarray = field(init=False, repr=False)
+    _moves_f: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not self.joints:
@@ -136,6 +137,7 @@ class ArmModel:
         for j in np.flatnonzero(actuated):
             moves[j + 1 :, q_of_joint[j]] = True
         set_(self, "_moves", moves)
+        set_(self, "_moves_f", moves.astype(np.float64))
 
     # --- description -----------------------------------------------------------------------
 
@@ -217,9 +219,10 @@ class ArmModel:
         """Velocity ``(N, 3)`` (m/s) of ``points (N, 3)`` rigidly attached to ``links (N,)``.
 
         Geometric Jacobian: ``v = sum_k dq_k z_k x (p - o_k)`` over the revolute joints ``k``
-        upstream of the point's link, with ``z_k``, ``o_k`` the joint's axis and origin.
-        Points and velocities are in the world frame through ``world_from_base`` (the base
-        frame when None)."""
+        upstream of the point's link, with ``z_k``, ``o_k`` the joint's axis and origin; summed
+        per link first as the link's twist ``(w, v0)``, so ``v = v0 + w x p``. Points and
+        velocities are in the world frame through ``world_from_base`` (the base frame when
+        None)."""
         q = self._q(q)
         dq = np.asarray(dq, dtype=np.float64).reshape(self.dof)
         if frames is None:
@@ -228,13 +231,13 @@ class ArmModel:
             frames = np.asarray(world_from_base, dtype=np.float64) @ frames
         joint_frames = frames[1:][self._actuated]  # a revolute joint's frame is its child's
         z = np.einsum("kij,kj->ki", joint_frames[:, :3, :3], self._axes[self._actuated])
-        o = joint_frames[:, :3, 3]
+        omega = z * dq[:, None]  # (dof, 3)
+        moves = self._moves_f
+        w = moves @ omega  # (n_links, 3)
+        v0 = -(moves @ _cross(omega, joint_frames[:, :3, 3]))  # the velocity at the origin
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         links = np.asarray(links, dtype=np.intp).reshape(-1)
-        omega = z * dq[:, None]  # (dof, 3)
-        lever = points[:, None, :] - o[None, :, :]  # (N, dof, 3)
-        contrib = np.cross(np.broadcast_to(omega, lever.shape), lever)
-        return np.einsum("nk,nkj->nj", self._moves[links].astype(np.float64), contrib)
+        return v0[links] + _cross(w[links], points)
 
     # --- constructors ------------------------------------------------------------------------
 
@@ -274,6 +277,16 @@ class ArmModel:
         link whose origin is the TCP (default: the tip).
         """
         return _parse_urdf(Path(path), tip=tip, tcp=tcp, skip_meshes=skip_meshes)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of ``(N, 3)`` arrays (np.cross's axis handling costs more than
+    the product at these sizes)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
 
 
 # Franka's description: joint origins (xyz, roll) and limits (rad); the twin's edge.twin.robot.
