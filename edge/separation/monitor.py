@@ -20,8 +20,9 @@ The rules (unknown is not safe), first that holds:
    them); people located -> the separation result; nobody -> no opinion. The most severe
    opinion wins (smallest ``speed_scale``, then the smallest distance beyond ``S_p``);
 4. no fresh camera sees anyone, but someone was seen inside the monitored zone (within
-   ``S_p + margin``) within ``presence_s``, or a camera went stale while it saw someone
-   within ``presence_s`` -> danger ``no_fresh_view``;
+   ``S_p + margin``, or anywhere while the robot was unknown, or unplaced by an
+   uncalibrated or failing camera) within ``presence_s``, or a camera went stale while it
+   saw someone within ``presence_s`` -> danger ``no_fresh_view``;
 5. otherwise safe ``nobody_seen``: the cameras are laid out to cover the cell, so a person
    entering it is seen on the next frame, at its edge, before reaching the zone.
 
@@ -279,12 +280,20 @@ class SeparationMonitor:
                                     captured_at=captured)  # fmt: skip
 
         robots = set(self._poses) | set(self._telemetry)
+        robot_unknown = None
         if not robots or any(r not in self._poses for r in robots):
-            return unknown("no_robot_calibration")
-        for r in robots:
-            sample = self._telemetry.get(r)
-            if sample is None or now - sample[0] > self.telemetry_stale_s:
-                return unknown("telemetry_stale")
+            robot_unknown = "no_robot_calibration"
+        elif any(
+            (sample := self._telemetry.get(r)) is None or now - sample[0] > self.telemetry_stale_s
+            for r in robots
+        ):
+            robot_unknown = "telemetry_stale"
+        if robot_unknown is not None:
+            # Where the robot is unknown, anyone in view may be near it (for rule 4 later).
+            for view in fresh.values():
+                if view.occupied:
+                    self._saw_inside(view.t)
+            return unknown(robot_unknown)
         if not fresh:
             return unknown("no_fresh_view")
         robot = self._robot_geometry()

@@ -343,3 +343,14 @@ def test_bounds_come_from_the_argument_or_the_human_params() -> None:
     assert SeparationMonitor("c", ProtectiveParams(), human=human).human.bounds == box
     with pytest.raises(ValueError, match="bounds"):
         SeparationMonitor("c", ProtectiveParams(), bounds=((1, 1, 1), (0, 0, 0)))
+
+
+def test_someone_seen_while_the_robot_was_unknown_is_held_as_near() -> None:
+    mon = SeparationMonitor("cell", ProtectiveParams(), presence_s=1.0)
+    mon.set_robot(panda_pose())
+    cal = calibration()
+    far = body(standing(0.0, -3.5, FACING_ROBOT), cal)
+    assert mon.update_camera("cam0", 0.0, 1_000.0, [far], cal).reason == "telemetry_stale"
+    # Telemetry resumes, the person has vanished: they may be anywhere near the robot.
+    assert _empty(mon, 0.1).reason == "no_fresh_view"
+    assert _empty(mon, 1.1).reason == "nobody_seen"
