@@ -89,17 +89,18 @@ def _kind(part: str) -> str:
 
 #: Anthropometric bone length ranges (m) by kind: wide (children excluded, 1.4-2.1 m adults,
 #: and the Kinect's joint placement, whose spine and shoulder joints are not anatomical).
+#: Short bones have no lower bound: noise shortens them, and a short one hides nothing.
 _LENGTH_RANGE = {
-    "torso": (0.02, 0.50),
-    "neck": (0.02, 0.30),
-    "shoulder": (0.05, 0.35),
+    "torso": (0.0, 0.50),
+    "neck": (0.0, 0.30),
+    "shoulder": (0.0, 0.35),
     "upper_arm": (0.15, 0.45),
     "forearm": (0.12, 0.40),
-    "hand": (0.005, 0.25),
-    "pelvis": (0.03, 0.25),
+    "hand": (0.0, 0.25),
+    "pelvis": (0.0, 0.25),
     "thigh": (0.25, 0.62),
     "shin": (0.25, 0.62),
-    "foot": (0.03, 0.30),
+    "foot": (0.0, 0.30),
 }
 
 
@@ -130,8 +131,11 @@ class HumanParams:
     radii: HumanRadii = field(default_factory=HumanRadii)
     bounds: tuple[tuple[float, float, float], tuple[float, float, float]] = DEFAULT_BOUNDS
     #: Tolerance on a bone's length against the subject's median: max(rel * median, abs).
+    #: ``abs`` absorbs the tracker's noise on short bones (both ends' errors add: 1-2 cm per
+    #: joint gives 1.5-3 cm on a bone); what it must catch are gross errors (a swapped or
+    #: misplaced joint, tens of centimetres).
     bone_tolerance_rel: float = 0.25
-    bone_tolerance_abs: float = 0.04
+    bone_tolerance_abs: float = 0.10
     #: Frames in the running median, and how many are needed before it replaces the ranges.
     median_window: int = 30
     median_min: int = 5

@@ -31,7 +31,9 @@ every robot capsule (``robot.py``) in the world frame; for each pair ``S_p`` (``
 with that pair's speeds and uncertainty; the pair with the least distance beyond its ``S_p``
 decides. ``v_human``: the velocity of the human's closest point (its bone's joint velocities,
 each a least-squares slope over the body's last frames of that camera within
-``velocity_window_s``, on capture times) along the direction to the robot's closest point;
+``velocity_window_s``, on capture times) along the direction to the robot's closest point
+(with ``v_h_floor="approaching"``, whether the person approaches is their torso's speed
+along it);
 ``v_robot``: the robot point's velocity (geometric Jacobian at the latest ``q, dq``) along the
 opposite direction. The robot's pose is the latest telemetry's at evaluation, so ticks
 between frames see the arm move.
@@ -66,7 +68,7 @@ from edge.separation.protective import (
 )
 from edge.separation.robot import ArmModel
 from shared.calibration import Calibration
-from shared.skeleton import NUM_JOINTS
+from shared.skeleton import NUM_JOINTS, Joint
 from shared.vocab import SafetyLevel
 from shared.wire import Body
 
@@ -348,6 +350,10 @@ class SeparationMonitor:
         h_part = [part for c, _ in view.bodies for part in c.parts]
         # Velocity of each capsule's two end joints (NaN: unknown).
         h_vel = np.concatenate([vel[c.joints] for c, vel in view.bodies])  # (H, 2, 3)
+        # Each capsule's body's torso velocity: whether that person approaches.
+        h_torso = np.concatenate(
+            [np.broadcast_to(_torso(vel), (len(c.radii), 3)) for c, vel in view.bodies]
+        )
         r_seg = np.concatenate([g[4] for g in robot])
         r_rad = np.concatenate([g[5] for g in robot])
         owner = np.concatenate([np.full(len(g[4]), k) for k, g in enumerate(robot)])
@@ -372,7 +378,10 @@ class SeparationMonitor:
             along = -np.einsum("hrj,hrj->hr", vel, toward[:, cols])
             v_r[:, cols] = np.where(norm[:, cols] > 1e-9, along, np.linalg.norm(vel, axis=-1))
         z_d = np.where(h_inf, p.z_d_inferred, p.z_d)[:, None]
-        s_p = protective_distances(p, v_h, v_r, np.broadcast_to(z_d, surface.shape))
+        torso_toward = np.einsum("hj,hrj->hr", h_torso, toward)
+        s_p = protective_distances(
+            p, v_h, v_r, np.broadcast_to(z_d, surface.shape), approach=torso_toward
+        )
         beyond = surface - s_p
         i, j = np.unravel_index(int(np.argmin(beyond)), beyond.shape)
         sep, prot = float(surface[i, j]), float(s_p[i, j])
@@ -416,6 +425,16 @@ _BONE_INDEX = np.asarray(BONES, dtype=np.intp)
 def _both_tracked(tracked: np.ndarray) -> np.ndarray:
     idx = _BONE_INDEX
     return (tracked[idx[:, 0]] == _BONES_TRACKED) & (tracked[idx[:, 1]] == _BONES_TRACKED)
+
+
+_TORSO = [int(Joint.SPINE_BASE), int(Joint.SPINE_MID), int(Joint.SPINE_SHOULDER)]
+
+
+def _torso(velocity: np.ndarray) -> np.ndarray:
+    """The torso's velocity (3,): the mean of its joints' (NaN when none is known)."""
+    v = velocity[_TORSO]
+    ok = np.isfinite(v[:, 0])
+    return v[ok].mean(axis=0) if ok.any() else np.full(3, np.nan)
 
 
 def _joint_velocities(track: _Track, now: float, window: float) -> np.ndarray:

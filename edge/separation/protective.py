@@ -2,7 +2,9 @@
 
 ``S_p = v_h (T_r + T_s) + v_r T_r + S_s + C + Z_d + Z_r``
 
-- ``v_h``: the human's speed toward the robot. ISO 13855's walking speed 1.6 m/s is a floor:
+- ``v_h``: the human's speed toward the robot (the monitor: of the closest body point; whether
+  the person approaches is judged by their torso, which does not gesture). ISO 13855's
+  walking speed 1.6 m/s is a floor:
   by default it applies always (``v_h = max(measured, 1.6)``), the conservative reading,
   because a person standing still can start toward the robot within one frame and the
   smoothed measurement sees it only frames later. ``v_h_floor="approaching"`` is the other
@@ -78,36 +80,49 @@ class ProtectiveParams:
         if self.z_d_inferred < self.z_d:
             raise ValueError("ProtectiveParams.z_d_inferred must not be below z_d")
 
-    def human_speed(self, measured: float | None) -> float:
+    def human_speed(self, measured: float | None, approach: float | None = None) -> float:
         """The ``v_h`` used in ``S_p`` for a measured speed toward the robot (None: unknown,
-        taken as approaching)."""
+        taken as approaching). ``approach``: the speed that decides whether the person
+        approaches (the monitor passes their torso's; default ``measured``)."""
         if measured is None or not math.isfinite(measured):
             return self.v_h_min
-        if self.v_h_floor == "always" or measured > self.approach_deadband:
+        if approach is None:
+            approach = measured
+        approaching = not math.isfinite(approach) or approach > self.approach_deadband
+        if self.v_h_floor == "always" or approaching:
             return max(measured, self.v_h_min)
         return max(measured, 0.0)
 
 
 def protective_distance(
-    params: ProtectiveParams, v_h: float | None, v_r: float | None, z_d: float | None = None
+    params: ProtectiveParams,
+    v_h: float | None,
+    v_r: float | None,
+    z_d: float | None = None,
+    approach: float | None = None,
 ) -> float:
     """``S_p`` (m) for the measured human speed toward the robot ``v_h`` (None: unknown), the
     robot's speed toward the human ``v_r`` (None: unknown, which is not allowed to pass as
-    0: ValueError) and the skeleton uncertainty ``z_d`` (default ``params.z_d``)."""
+    0: ValueError), the skeleton uncertainty ``z_d`` (default ``params.z_d``) and the speed
+    that decides whether the person approaches (``human_speed``)."""
     if v_r is None or not math.isfinite(v_r):
         raise ValueError("protective_distance: the robot's speed must be known")
     p = params
-    vh = p.human_speed(v_h)
+    vh = p.human_speed(v_h, approach)
     vr = max(float(v_r), 0.0)
     zd = p.z_d if z_d is None else float(z_d)
     return vh * (p.t_r + p.t_s) + vr * p.t_r + p.s_s + p.c + zd + p.z_r
 
 
 def protective_distances(
-    params: ProtectiveParams, v_h: np.ndarray, v_r: np.ndarray, z_d: np.ndarray
+    params: ProtectiveParams,
+    v_h: np.ndarray,
+    v_r: np.ndarray,
+    z_d: np.ndarray,
+    approach: np.ndarray | None = None,
 ) -> np.ndarray:
-    """``protective_distance`` over arrays (broadcast); NaN in ``v_h`` is unknown (taken as
-    approaching); ``v_r`` must be finite."""
+    """``protective_distance`` over arrays (broadcast); NaN in ``v_h`` or ``approach`` is
+    unknown (taken as approaching); ``v_r`` must be finite."""
     p = params
     v_h = np.asarray(v_h, dtype=np.float64)
     v_r = np.asarray(v_r, dtype=np.float64)
@@ -116,7 +131,9 @@ def protective_distances(
     known = np.isfinite(v_h)
     floored = np.maximum(np.where(known, v_h, p.v_h_min), p.v_h_min)
     if p.v_h_floor == "approaching":
-        floored = np.where(known & (v_h <= p.approach_deadband), np.maximum(v_h, 0.0), floored)
+        approach = v_h if approach is None else np.asarray(approach, dtype=np.float64)
+        still = known & np.isfinite(approach) & (approach <= p.approach_deadband)
+        floored = np.where(still, np.maximum(v_h, 0.0), floored)
     vr = np.maximum(v_r, 0.0)
     return floored * (p.t_r + p.t_s) + vr * p.t_r + p.s_s + p.c + np.asarray(z_d) + p.z_r
 

@@ -128,14 +128,16 @@ def test_bone_lengths_against_ranges_then_the_subjects_median() -> None:
     assert history.check(giant, measured).reason == "bone_length"
     for _ in range(PARAMS.median_min):
         assert history.check(lengths, measured) is None
-    # A 30 % longer forearm: within the range but off the subject's own median.
-    k = BONES.index((J.WRIST_LEFT, J.ELBOW_LEFT))
+    # A 30 % longer thigh: within the range but off the subject's own median.
+    k = BONES.index((J.KNEE_LEFT, J.HIP_LEFT))
     off = lengths.copy()
     off[k] *= 1.3
     problem = history.check(off, measured)
-    assert problem is not None and problem.reason == "bone_length" and "forearm" in problem.detail
+    assert problem is not None and problem.reason == "bone_length" and "thigh" in problem.detail
+    # A short bone 8 cm off is within the absolute tolerance (tracker noise on both ends).
     small = lengths.copy()
-    small[k] += 0.03  # within max(25 %, 4 cm)
+    hand = BONES.index((J.HAND_LEFT, J.WRIST_LEFT))
+    small[hand] += 0.08
     assert history.check(small, measured) is None
     # A bone not measured (an end not tracked) is not checked.
     unmeasured = measured.copy()

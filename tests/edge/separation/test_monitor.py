@@ -354,3 +354,24 @@ def test_someone_seen_while_the_robot_was_unknown_is_held_as_near() -> None:
     # Telemetry resumes, the person has vanished: they may be anywhere near the robot.
     assert _empty(mon, 0.1).reason == "no_fresh_view"
     assert _empty(mon, 1.1).reason == "nobody_seen"
+
+
+def test_a_gesture_is_not_an_approach_but_its_speed_counts() -> None:
+    """With the floor only when approaching, a hand moving toward the robot while the torso
+    stands still gives its measured speed, not the 1.6 m/s floor."""
+    params = ProtectiveParams(v_h_floor="approaching")
+    mon = _ready(params)
+    cal = calibration()
+    result = None
+    for k in range(8):
+        joints = standing(0.0, -1.9, FACING_ROBOT)
+        hand = [Joint.WRIST_RIGHT, Joint.HAND_RIGHT, Joint.HAND_TIP_RIGHT, Joint.THUMB_RIGHT]
+        joints[hand] += (0.0, 0.6 * k / 30, 0.5)  # raised and pushed toward +y at 0.6 m/s
+        mon.update_robot("panda", k / 30, HOME, ZERO)
+        result = mon.update_camera("cam0", k / 30, 1_000.0 + k / 30, [body(joints, cal)], cal)
+    assert result.closest.human_part == "hand_right"
+    assert 0.4 < result.v_human < 0.8
+    assert result.protective_m == pytest.approx(
+        protective_distance(params, result.v_human, result.v_robot, approach=0.0)
+    )
+    assert result.protective_m < protective_distance(params, 1.6, result.v_robot)

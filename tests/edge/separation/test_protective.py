@@ -56,6 +56,10 @@ def test_the_human_speed_floor() -> None:
     assert approaching.human_speed(0.1) == 0.1  # within the deadband: measured
     assert approaching.human_speed(-0.5) == 0.0
     assert approaching.human_speed(2.0) == 2.0
+    # Whether the person approaches may be judged by another speed (the monitor: the torso's).
+    assert approaching.human_speed(0.5, approach=0.0) == 0.5
+    assert approaching.human_speed(0.0, approach=0.5) == 1.6
+    assert approaching.human_speed(0.0, approach=float("nan")) == 1.6  # unknown: approaching
 
 
 def test_the_robot_moving_away_does_not_shrink_s_p() -> None:
@@ -77,6 +81,14 @@ def test_the_array_form_is_the_scalar_form() -> None:
         want = [
             protective_distance(p, None if np.isnan(h) else h, r, z)
             for h, r, z in zip(v_h, v_r, z_d, strict=True)
+        ]
+        np.testing.assert_allclose(got, want)
+        approach = rng.uniform(-1, 1, 50)
+        approach[::5] = np.nan
+        got = protective_distances(p, v_h, v_r, z_d, approach=approach)
+        want = [
+            protective_distance(p, None if np.isnan(h) else h, r, z, approach=a)
+            for h, r, z, a in zip(v_h, v_r, z_d, approach, strict=True)
         ]
         np.testing.assert_allclose(got, want)
 
