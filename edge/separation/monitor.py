@@ -72,7 +72,20 @@ from shared.skeleton import NUM_JOINTS, Joint
 from shared.vocab import SafetyLevel
 from shared.wire import Body
 
-__all__ = ["Closest", "RobotPose", "SeparationMonitor", "SeparationResult"]
+__all__ = ["REASONS", "Closest", "RobotPose", "SeparationMonitor", "SeparationResult"]
+
+#: Every ``SeparationResult.reason``: with a distance (``clear`` at full speed, ``separation``
+#: below it), nobody (``nobody_seen``), or unknown (each a danger).
+REASONS = (
+    "clear",
+    "separation",
+    "nobody_seen",
+    "no_robot_calibration",
+    "telemetry_stale",
+    "no_fresh_view",
+    "no_camera_calibration",
+    "implausible_skeleton",
+)
 
 _BONES_TRACKED = 2
 #: A body's history is dropped when its camera has not shown it for this long (s).

@@ -375,3 +375,32 @@ def test_a_gesture_is_not_an_approach_but_its_speed_counts() -> None:
         protective_distance(params, result.v_human, result.v_robot, approach=0.0)
     )
     assert result.protective_m < protective_distance(params, 1.6, result.v_robot)
+
+
+def test_every_reason_is_listed_and_each_unknown_is_a_stop() -> None:
+    from edge.separation.monitor import REASONS
+
+    seen = {}
+    mon = SeparationMonitor("cell", ProtectiveParams())
+    seen["no_robot_calibration"] = mon.evaluate(0.0)
+    mon.set_robot(panda_pose())
+    seen["telemetry_stale"] = mon.evaluate(0.0)
+    mon.update_robot("panda", 0.0, HOME, ZERO)
+    seen["no_fresh_view"] = mon.evaluate(0.0)
+    seen["nobody_seen"] = _empty(mon, 0.0)
+    seen["clear"] = _frame(mon, 0.05, -3.5)
+    seen["separation"] = _frame(mon, 0.1, -1.7)
+    b = body(standing(0.0, -1.7, FACING_ROBOT), calibration())
+    mon.update_robot("panda", 0.15, HOME, ZERO)
+    seen["no_camera_calibration"] = mon.update_camera("other", 0.15, 1_000.15, [b], None)
+    broken = standing(0.0, -1.7, FACING_ROBOT)
+    broken[Joint.KNEE_LEFT] += (0.0, 0.0, 0.6)
+    cal = calibration()
+    seen["implausible_skeleton"] = _ready().update_camera(
+        "cam0", 0.0, 1_000.0, [body(broken, cal)], cal
+    )
+    assert set(seen) == set(REASONS)
+    for reason, result in seen.items():
+        assert result.reason == reason
+        if reason not in ("clear", "separation", "nobody_seen"):
+            assert (result.level, result.speed_scale) == (SafetyLevel.DANGER, 0.0)
