@@ -110,7 +110,7 @@ class HumanRadii:
 
     head: float = 0.11  # a sphere about the Head joint
     neck: float = 0.06
-    torso: float = 0.14
+    torso: float = 0.13
     shoulder: float = 0.07
     upper_arm: float = 0.055
     forearm: float = 0.045
@@ -118,7 +118,7 @@ class HumanRadii:
     pelvis: float = 0.11
     thigh: float = 0.08
     shin: float = 0.06
-    foot: float = 0.05
+    foot: float = 0.10  # the heel behind and below the ankle joint, the toes beyond Foot
 
     def of(self, part: str) -> float:
         return float(getattr(self, _kind(part)))
