@@ -243,7 +243,8 @@ class ArmModel:
 
     @classmethod
     def panda(cls) -> ArmModel:
-        """Franka's Panda (module docstring): link capsules as the twin's, plus the hand."""
+        """Franka's Panda (module docstring): link capsules as the twin's, plus the hand; the
+        fixed base (link 0) has none, as it does not move."""
         joints = [
             JointSpec(f"panda_joint{i + 1}", f"panda_link{i + 1}", xyz, (roll, 0.0, 0.0),
                       lower=lo, upper=hi)
