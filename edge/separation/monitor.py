@@ -67,7 +67,7 @@ from edge.separation.protective import (
     speed_scale,
 )
 from edge.separation.robot import ArmModel
-from shared.calibration import Calibration
+from shared.calibration import Calibration, check_rigid_transform
 from shared.skeleton import NUM_JOINTS, Joint
 from shared.vocab import SafetyLevel
 from shared.wire import Body
@@ -103,8 +103,8 @@ class RobotPose:
 
     def __post_init__(self) -> None:
         m = np.array(self.world_from_base, dtype=np.float64)
-        if m.shape != (4, 4) or not np.isfinite(m).all():
-            raise ValueError(f"robot {self.robot!r}: world_from_base must be a finite 4x4")
+        # A scaled or sheared matrix would distort every distance: rigid only (ValueError).
+        check_rigid_transform(m, f"robot {self.robot!r} world_from_base")
         m.setflags(write=False)
         object.__setattr__(self, "world_from_base", m)
 

@@ -404,3 +404,13 @@ def test_every_reason_is_listed_and_each_unknown_is_a_stop() -> None:
         assert result.reason == reason
         if reason not in ("clear", "separation", "nobody_seen"):
             assert (result.level, result.speed_scale) == (SafetyLevel.DANGER, 0.0)
+
+
+def test_a_robot_pose_must_be_rigid() -> None:
+    from edge.separation import ArmModel, RobotPose
+
+    scaled = np.diag([2.0, 2.0, 2.0, 1.0])
+    with pytest.raises(ValueError, match="world_from_base"):
+        RobotPose("panda", scaled, ArmModel.panda())
+    with pytest.raises(ValueError, match="world_from_base"):
+        RobotPose("panda", np.eye(3), ArmModel.panda())
