@@ -23,7 +23,7 @@ _EPS = 1e-12
 
 def segment_closest_points(
     a: np.ndarray, b: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
     """Closest points between segments ``a (..., 2, 3)`` and ``b (..., 2, 3)`` (broadcast).
 
     Returns ``(distance (...), s (...), t (...), (point_a (..., 3), point_b (..., 3)))``: the
@@ -62,7 +62,7 @@ def segment_closest_points(
 
 def capsule_distances(
     a: np.ndarray, ra: np.ndarray, b: np.ndarray, rb: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """All pairs of capsules ``a (M, 2, 3)``, radii ``ra (M,)`` against ``b (N, 2, 3)``,
     ``rb (N,)``: ``(surface (M, N), axis (M, N), s (M, N), t (M, N), pa, pb)``.
 
