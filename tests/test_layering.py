@@ -80,18 +80,28 @@ ALLOWED: dict[str, set[str]] = {
     "edge.preprocess": _BELOW_RUNTIME,
     "edge.inference": _BELOW_RUNTIME,
     "edge.delivery": _BELOW_RUNTIME,
-    "edge.pipeline": _BELOW_RUNTIME | {"edge.preprocess", "edge.inference"},
+    # Separation monitoring: numpy geometry over skeletons and telemetry (no models).
+    "edge.separation": _BELOW_RUNTIME,
+    "edge.pipeline": _BELOW_RUNTIME | {"edge.preprocess", "edge.inference", "edge.separation"},
     "edge.service": _BELOW_RUNTIME
-    | {"edge.preprocess", "edge.inference", "edge.pipeline", "edge.delivery"},
+    | {"edge.preprocess", "edge.inference", "edge.pipeline", "edge.delivery", "edge.separation"},
     # Replay reads the twin's recording format (edge.twin.recording and .errors need only mcap).
     "edge.sources": _BELOW_RUNTIME | {"edge.preprocess", "edge.twin"},
     "edge.nets": _BELOW_RUNTIME,
-    # The twin writes recordings of wire messages: the codecs and shared/ are all it needs.
-    "edge.twin": _BELOW_RUNTIME,
+    # The twin writes recordings of wire messages: the codecs and shared/ are all it needs;
+    # it may compute the separation monitor's geometry as ground truth.
+    "edge.twin": _BELOW_RUNTIME | {"edge.separation"},
     # Datasets build samples through the runtime's own functions (one path, no copies) and
     # read the twin's recording format (edge.twin.recording: mcap only, never mujoco).
     "edge.datasets": _BELOW_RUNTIME
-    | {"edge.preprocess", "edge.inference", "edge.pipeline", "edge.sources", "edge.twin"},
+    | {
+        "edge.preprocess",
+        "edge.inference",
+        "edge.pipeline",
+        "edge.sources",
+        "edge.twin",
+        "edge.separation",
+    },
     # Evaluation (torch-free) runs exported models on datasets.
     "edge.evaluation": _BELOW_RUNTIME
     | {
@@ -101,6 +111,7 @@ ALLOWED: dict[str, set[str]] = {
         "edge.sources",
         "edge.datasets",
         "edge.twin",
+        "edge.separation",
     },
     # Training builds its inputs through the runtime's own functions (one path, no copies).
     "edge.train": _BELOW_RUNTIME
@@ -113,6 +124,7 @@ ALLOWED: dict[str, set[str]] = {
         "edge.twin",
         "edge.datasets",
         "edge.evaluation",
+        "edge.separation",
     },
     "hrc": {"shared"},  # hrc/__init__.py
     # Benchmarks start real processes and drive them with both sides' own pieces.
@@ -248,6 +260,7 @@ def test_no_module_of_the_cloud_is_a_benchmark() -> None:
 
 
 RUNTIME_MODULES = [
+    "edge.separation",
     "edge.sampler",
     "edge.images",
     "edge.preprocess.projection",
