@@ -4,14 +4,14 @@
 
 - ``v_h``: the human's speed toward the robot (the monitor: of the closest body point; whether
   the person approaches is judged by their torso, which does not gesture). ISO 13855's
-  walking speed 1.6 m/s is a floor:
-  by default it applies always (``v_h = max(measured, 1.6)``), the conservative reading,
-  because a person standing still can start toward the robot within one frame and the
-  smoothed measurement sees it only frames later. ``v_h_floor="approaching"`` is the other
-  reading (the floor only while the person approaches, i.e. the measured speed toward the
-  robot exceeds ``approach_deadband``, which keeps a standing person's velocity noise from
-  toggling it; otherwise the measured value floored at 0): a smaller ``S_p`` for people
-  standing or walking away; a cell chooses it only with its risk assessment.
+  walking speed 1.6 m/s is a floor while the person approaches (``v_h_floor="approaching"``,
+  the default and DESIGN.md's reading: the torso's speed toward the robot exceeds
+  ``approach_deadband``, which keeps a standing person's velocity noise from toggling it;
+  otherwise the measured value floored at 0). ``v_h_floor="always"`` applies it in every
+  frame (``v_h = max(measured, 1.6)``), more conservative because a person standing still
+  can start toward the robot within one frame and the smoothed measurement sees it only
+  frames later; it stops the robot for anyone watching within about a metre, so a cell
+  chooses it with its risk assessment (docs/separation.md has the measured trade-off).
 - ``v_r``: the robot's speed toward the human at its closest point, floored at 0 (a robot
   moving away does not shrink the distance it needs).
 - ``T_r``, ``T_s``, ``S_s``, ``C``, ``Z_d``, ``Z_r``: ``ProtectiveParams`` (defaults and their
@@ -46,7 +46,7 @@ class ProtectiveParams:
     #: ISO 13855 walking speed (m/s), the floor of v_h.
     v_h_min: float = 1.6
     #: "always" (conservative: max(measured, v_h_min)) or "approaching" (module docstring).
-    v_h_floor: str = "always"
+    v_h_floor: str = "approaching"
     #: With "approaching": a measured speed toward the robot above this (m/s) is approaching
     #: (about twice the noise of a 5-frame slope of 1 cm joint jitter at 30 fps).
     approach_deadband: float = 0.2

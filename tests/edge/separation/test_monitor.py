@@ -243,12 +243,14 @@ def test_the_human_speed_is_measured_along_the_closest_pair() -> None:
     assert results[0].v_human is None  # one frame: unknown (S_p takes it as approaching)
     assert results[-1].v_human == pytest.approx(1.0, abs=0.1)
     # Walking away: negative; with the conservative floor S_p still uses 1.6 m/s.
-    away = _ready()
+    always = ProtectiveParams(v_h_floor="always")
+    away = _ready(always)
     last = [_frame(away, k / 30, -2.0 - k / 30) for k in range(10)][-1]
     assert last.v_human == pytest.approx(-1.0, abs=0.1)
-    assert last.protective_m == pytest.approx(protective_distance(ProtectiveParams(), None, 0.0))
-    # With the floor only when approaching, walking away gives v_h = 0.
-    params = ProtectiveParams(v_h_floor="approaching")
+    assert last.protective_m == pytest.approx(protective_distance(always, None, 0.0))
+    # With the floor only when approaching (the default), walking away gives v_h = 0.
+    params = ProtectiveParams()
+    assert params.v_h_floor == "approaching"
     away = _ready(params)
     last = [_frame(away, k / 30, -2.0 - k / 30) for k in range(10)][-1]
     assert last.protective_m == pytest.approx(protective_distance(params, -1.0, 0.0))

@@ -45,12 +45,13 @@ def test_the_documented_worked_example() -> None:
 
 
 def test_the_human_speed_floor() -> None:
-    always = ProtectiveParams()
+    always = ProtectiveParams(v_h_floor="always")
     assert always.human_speed(None) == 1.6
     assert always.human_speed(0.5) == 1.6
     assert always.human_speed(-1.0) == 1.6  # conservative: also when moving away
     assert always.human_speed(2.5) == 2.5
-    approaching = ProtectiveParams(v_h_floor="approaching")
+    approaching = ProtectiveParams()  # the default: DESIGN.md's "never below 1.6 when approaching"
+    assert approaching.v_h_floor == "approaching"
     assert approaching.human_speed(None) == 1.6  # unknown is approaching
     assert approaching.human_speed(0.3) == 1.6
     assert approaching.human_speed(0.1) == 0.1  # within the deadband: measured
