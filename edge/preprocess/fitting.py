@@ -11,7 +11,7 @@ pixel and its colour-image pixel (the SDK's own mapping). That is enough to fit
   linear least squares per axis).
 
 ``ntu_projection_report`` fits on the first part of a clip and reports the pixel errors on
-the rest (``hrc calibrate FILE.skeleton`` reads the file and prints it; the numbers are in
+the rest (``hrc calibrate ntu FILE.skeleton`` reads the file and prints it; the numbers are in
 ``docs/preprocessing.md``).
 """
 

@@ -5,6 +5,7 @@
         [--width W --height H] [--view V] [--start T] [--fps F] [--no-depth]
         [--joint-noise M] [--dropout P]
     hrc twin info FILE.mcap
+    hrc twin board --out DIR [--seed S] [--views N] [--board SPEC] [--width W --height H]
     hrc twin dataset --out DIR --subjects 0-39 --views 0-7 [--shard i/n] [--held-out]
         [--width W --height H] [--scale X]
 
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -59,6 +61,16 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="only these scenarios of the plan (e.g. safety), each on its usual view",
     )  # fmt: skip
     ds.set_defaults(func=_dataset)
+    board = verbs.add_parser(
+        "board", help="renders of a ChArUco board at known poses (for hrc calibrate extrinsics)"
+    )
+    board.add_argument("--out", required=True, type=Path, metavar="DIR")
+    board.add_argument("--seed", type=int, default=0, help="the camera rig and board poses")
+    board.add_argument("--views", type=int, default=4, help="board poses (images), 1..32")
+    board.add_argument("--board", default="7x5:0.06:0.045", help="SXxSY:SQUARE_M:MARKER_M[:DICT]")
+    board.add_argument("--width", type=int, default=640)
+    board.add_argument("--height", type=int, default=360)
+    board.set_defaults(func=_board)
 
 
 def _record(args: argparse.Namespace) -> int:
@@ -104,4 +116,40 @@ def _dataset(args: argparse.Namespace) -> int:
         f"hrc twin dataset: {len(index['recordings'])}/{len(entries)} recordings in "
         f"{args.out} ({'complete' if index['complete'] else 'other shards pending'})"
     )
+    return 0
+
+
+def _board(args: argparse.Namespace) -> int:
+    import json
+
+    import cv2
+    import numpy as np
+
+    from edge.preprocess.extrinsics import CharucoBoard
+    from edge.twin.board import board_views, render_board, world_from_robot_base
+    from edge.twin.cameras import draw_rig
+    from edge.twin.errors import TwinError
+    from edge.twin.scene import Layout
+
+    if not 1 <= args.views <= 32:
+        raise TwinError(f"--views: expected 1..32, got {args.views}")
+    board = CharucoBoard.parse(args.board)
+    rng = np.random.default_rng(args.seed)
+    (camera,) = draw_rig(rng, 1, centre=Layout.CENTRE, size=(args.width, args.height))
+    world_base = world_from_robot_base()
+    poses = board_views(rng, camera, board.size_m, args.views)
+    images = [
+        render_board(board.image(), board.size_m, world_base @ pose, [camera])[0] for pose in poses
+    ]
+    args.out.mkdir(parents=True, exist_ok=True)
+    truth = camera.calibration()
+    # what a camera node knows before its pose is measured: its intrinsics, identity pose
+    intrinsics = type(truth).model_validate({**truth.model_dump(), "world_from_camera": np.eye(4)})
+    (args.out / "camera.json").write_text(intrinsics.model_dump_json(indent=1) + "\n")
+    (args.out / "truth.json").write_text(truth.model_dump_json(indent=1) + "\n")
+    (args.out / "world_from_base.json").write_text(json.dumps(world_base.tolist()) + "\n")
+    for k, (pose, image) in enumerate(zip(poses, images, strict=True)):
+        (args.out / f"pose{k}.json").write_text(json.dumps(pose.tolist()) + "\n")
+        cv2.imwrite(str(args.out / f"board{k}.png"), image[:, :, ::-1])
+    print(f"hrc twin board: {args.views} images of a {args.board} board in {args.out}")
     return 0

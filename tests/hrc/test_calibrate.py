@@ -13,7 +13,7 @@ SKELETON = recordings_dir() / "ntu" / "S001C001P001R001A001.skeleton"
 def test_calibrate_prints_the_held_out_errors_of_the_ntu_clip(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    assert main(["calibrate", str(SKELETON), "--fit-fraction", "0.5"]) == 0
+    assert main(["calibrate", "ntu", str(SKELETON), "--fit-fraction", "0.5"]) == 0
     out = capsys.readouterr().out
     assert out.startswith(f"{SKELETON.name}: fit on 52 frames, errors on the other 51")
     assert out.count("median") == 6
@@ -22,6 +22,6 @@ def test_calibrate_prints_the_held_out_errors_of_the_ntu_clip(
 def test_calibrate_on_a_missing_file_exits_1_in_one_line(
     tmp_path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert main(["calibrate", str(tmp_path / "none.skeleton")]) == 1
+    assert main(["calibrate", "ntu", str(tmp_path / "none.skeleton")]) == 1
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and err.startswith("hrc calibrate: SourceError")
