@@ -11,9 +11,9 @@ One pattern:
   ``profile_graph``, ``profile_layers``, ``profile_levers`` and ``profile_ortov`` (the
   profiler's jobs).
 - ``common.py`` is what they share: the one percentile definition (nearest rank), the CPU and
-  memory of processes, the environment of a benchmark's ``hrc cloud``, and ``machine()``
-  (CPU model, cores, ISA flags, load average), which every report carries (``"machine"`` in
-  JSON, one line of the table).
+  memory of processes, the environment of a benchmark's ``hrc cloud`` and its server process
+  (``Process``), and ``machine()`` (CPU model, cores, ISA flags, load average), which every
+  report carries (``"machine"`` in JSON, one line of the table).
 
 Names cross modules only when public: no module imports another's ``_private`` name. What
 needs torch (building, exporting and timing networks) stays in ``edge.train.timing``, imported

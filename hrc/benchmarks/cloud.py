@@ -22,12 +22,9 @@ import asyncio
 import json
 import os
 import platform
-import queue
 import secrets
-import subprocess
 import sys
 import tempfile
-import threading
 import time
 import uuid
 from collections.abc import Sequence
@@ -35,12 +32,12 @@ from dataclasses import asdict, dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
+from hrc.benchmarks.common import Process
 from shared.messages import PredictionBatch
 
 __all__ = [
     "TEMPLATE",
     "Connection",
-    "Process",
     "Result",
     "cloud_env",
     "main",
@@ -91,42 +88,6 @@ def _serve_ceiling() -> int:
     print(f"HRC_CLOUD_URL={url_of(sock)}", flush=True)
     Server(config).run(sockets=[sock])
     return 0
-
-
-class Process:
-    """A server subprocess whose ``HRC_CLOUD_URL=`` stdout line tells where it listens."""
-
-    def __init__(self, args: list[str], env: dict[str, str]) -> None:
-        self.proc = subprocess.Popen(
-            args, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
-        )
-        self._lines: queue.Queue[str] = queue.Queue()
-        threading.Thread(target=self._pump, daemon=True).start()
-
-    def _pump(self) -> None:
-        for line in self.proc.stdout:
-            self._lines.put(line.strip())
-
-    def url(self, timeout: float = 60.0) -> str:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if self.proc.poll() is not None:
-                break
-            try:
-                line = self._lines.get(timeout=0.1)
-            except queue.Empty:
-                continue
-            if line.startswith("HRC_CLOUD_URL="):
-                return line.split("=", 1)[1]
-        raise RuntimeError(f"server {self.proc.args} did not start (exit {self.proc.poll()})")
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(15)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
 
 
 TEMPLATE = (

@@ -1,6 +1,6 @@
 """What every benchmark shares: the one percentile definition, the CPU and memory of running
-processes (read from Linux ``/proc``), the environment of a benchmark's ``hrc cloud``, and the
-machine a report was measured on.
+processes (read from Linux ``/proc``), the environment of a benchmark's ``hrc cloud`` and the
+server process it runs in (``Process``), and the machine a report was measured on.
 
 Percentiles are by NEAREST RANK everywhere, so a p99 of one benchmark compares with a p99 of
 another: of ``n`` values sorted ascending ``x[1] <= ... <= x[n]``, the ``q`` quantile
@@ -16,6 +16,9 @@ import json
 import math
 import os
 import platform
+import queue
+import subprocess
+import threading
 import time
 from collections.abc import Sequence
 from pathlib import Path
@@ -26,6 +29,7 @@ from shared.stats import percentile
 __all__ = [
     "ISA_FLAGS",
     "CpuClock",
+    "Process",
     "cloud_env",
     "cpu_seconds",
     "loadavg",
@@ -101,6 +105,47 @@ def cloud_env(directory: Path, token: str, **extra: str) -> dict[str, str]:
     )
     env.update(extra)
     return env
+
+
+class Process:
+    """A server subprocess (``args``, run with ``env``) that prints ``HRC_CLOUD_URL=<url>`` on
+    its stdout once it listens, as ``hrc cloud --port 0`` does: ``url()`` waits for that line,
+    ``stop()`` ends it. Its stderr is dropped; ``proc`` is the ``subprocess.Popen``."""
+
+    def __init__(self, args: list[str], env: dict[str, str]) -> None:
+        self.proc = subprocess.Popen(
+            args, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
+        )
+        self._lines: queue.Queue[str] = queue.Queue()
+        threading.Thread(target=self._pump, daemon=True).start()
+
+    def _pump(self) -> None:
+        for line in self.proc.stdout:
+            self._lines.put(line.strip())
+
+    def url(self, timeout: float = 60.0) -> str:
+        """The URL it listens on, once it prints it (``RuntimeError`` when it exits first or
+        ``timeout`` seconds pass)."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                break
+            try:
+                line = self._lines.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            if line.startswith("HRC_CLOUD_URL="):
+                return line.split("=", 1)[1]
+        raise RuntimeError(f"server {self.proc.args} did not start (exit {self.proc.poll()})")
+
+    def stop(self) -> None:
+        """SIGTERM, and SIGKILL when it has not exited 15 s later."""
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(15)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
 
 
 # -- the machine ---------------------------------------------------------------------------------

@@ -35,8 +35,9 @@ from urllib.parse import urlsplit
 
 import httpx
 
-# The cloud benchmark's server process, HTTP client and percentile (one of each).
-from hrc.benchmarks.cloud import TEMPLATE, Connection, Process, cloud_env, percentile
+# The cloud benchmark's HTTP client and body; the server process is common's.
+from hrc.benchmarks.cloud import TEMPLATE, Connection, cloud_env, percentile
+from hrc.benchmarks.common import Process
 
 __all__ = ["Phase", "main"]
 

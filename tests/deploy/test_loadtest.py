@@ -15,7 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from hrc.benchmarks.cloud import Process, cloud_env
+from hrc.benchmarks.cloud import cloud_env
+from hrc.benchmarks.common import Process
 
 REPO = Path(__file__).resolve().parents[2]
 LOCUSTFILE = REPO / "deploy" / "loadtest" / "locustfile.py"
