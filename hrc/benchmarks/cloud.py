@@ -32,14 +32,13 @@ from dataclasses import asdict, dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
-from hrc.benchmarks.common import Process
+from hrc.benchmarks.common import Process, cloud_env
 from shared.messages import PredictionBatch
 
 __all__ = [
     "TEMPLATE",
     "Connection",
     "Result",
-    "cloud_env",
     "main",
     "percentile",
     "start_servers",
@@ -289,19 +288,6 @@ def start_servers(targets: list[str], env: dict[str, str]) -> dict[str, Process]
         "cloud": [sys.executable, "-m", "hrc", "cloud", "--port", "0"],
     }
     return {t: Process(commands[t], env) for t in targets}
-
-
-def cloud_env(directory: Path, token: str, **extra: str) -> dict[str, str]:
-    """The environment of a benchmark's ``hrc cloud``: none of the caller's ``HRC_*``, SQLite
-    in ``directory``, ``token`` the one (admin) token, then ``extra``."""
-    tokens = directory / "tokens.json"
-    tokens.write_text(json.dumps({"tokens": [{"token": token, "role": "admin"}]}))
-    env = {k: v for k, v in os.environ.items() if not k.startswith("HRC_")}
-    env.update(
-        HRC_DATABASE_URL=f"sqlite:///{directory / 'bench.db'}", HRC_CLOUD_TOKENS_FILE=str(tokens)
-    )
-    env.update(extra)
-    return env
 
 
 def main(argv: list[str]) -> int:

@@ -94,15 +94,18 @@ class CpuClock:
         }
 
 
-def cloud_env(directory: Path, token: str, **extra: str) -> dict[str, str]:
+def cloud_env(directory: Path, token: str | None, **extra: str) -> dict[str, str]:
     """The environment of a benchmark's ``hrc cloud``: none of the caller's ``HRC_*``, SQLite
-    in ``directory`` (``bench.db``), ``token`` the one (admin) token, then ``extra``."""
-    tokens = directory / "tokens.json"
-    tokens.write_text(json.dumps({"tokens": [{"token": token, "role": "admin"}]}))
+    in ``directory`` (``bench.db``), ``token`` the one (admin) token (written to
+    ``directory / "tokens.json"``), then ``extra``. With ``token`` None no tokens file is
+    written: ``extra`` names the caller's own (``HRC_CLOUD_TOKENS_FILE``), as it may name
+    another database (``HRC_DATABASE_URL``)."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("HRC_")}
-    env.update(
-        HRC_DATABASE_URL=f"sqlite:///{directory / 'bench.db'}", HRC_CLOUD_TOKENS_FILE=str(tokens)
-    )
+    env["HRC_DATABASE_URL"] = f"sqlite:///{directory / 'bench.db'}"
+    if token is not None:
+        tokens = directory / "tokens.json"
+        tokens.write_text(json.dumps({"tokens": [{"token": token, "role": "admin"}]}))
+        env["HRC_CLOUD_TOKENS_FILE"] = str(tokens)
     env.update(extra)
     return env
 

@@ -35,9 +35,9 @@ from urllib.parse import urlsplit
 
 import httpx
 
-# The cloud benchmark's HTTP client and body; the server process is common's.
-from hrc.benchmarks.cloud import TEMPLATE, Connection, cloud_env, percentile
-from hrc.benchmarks.common import Process
+# The cloud benchmark's HTTP client and body; the server process and its environment are common's.
+from hrc.benchmarks.cloud import TEMPLATE, Connection, percentile
+from hrc.benchmarks.common import Process, cloud_env
 
 __all__ = ["Phase", "main"]
 

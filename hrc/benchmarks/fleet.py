@@ -35,7 +35,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from urllib.parse import urlsplit
 
-from hrc.benchmarks.cloud import TEMPLATE, Connection, cloud_env, percentile, start_servers
+from hrc.benchmarks.cloud import TEMPLATE, Connection, percentile, start_servers
+from hrc.benchmarks.common import cloud_env
 
 __all__ = ["FleetResult", "main"]
 

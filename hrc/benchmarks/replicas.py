@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -40,6 +39,7 @@ from sqlalchemy import text
 
 from cloud.engine.lease import lock_key
 from cloud.store import Store
+from hrc.benchmarks.common import cloud_env
 
 __all__ = ["Edges", "Replica", "RoundRobin", "main", "owner_pid"]
 
@@ -117,8 +117,9 @@ class Replica:
         cwd: Path,
         extra_env: dict[str, str] | None = None,
     ) -> None:
-        env = {k: v for k, v in os.environ.items() if not k.startswith("HRC_")}
-        env.update(
+        env = cloud_env(
+            cwd,
+            None,  # the caller's tokens file (an admin and an edge token)
             HRC_DATABASE_URL=database_url,
             HRC_CLOUD_TOKENS_FILE=str(tokens),
             HRC_CLOUD_STALE_AFTER=str(stale_after),

@@ -15,8 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from hrc.benchmarks.cloud import cloud_env
-from hrc.benchmarks.common import Process
+from hrc.benchmarks.common import Process, cloud_env
 
 REPO = Path(__file__).resolve().parents[2]
 LOCUSTFILE = REPO / "deploy" / "loadtest" / "locustfile.py"

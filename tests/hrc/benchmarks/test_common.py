@@ -75,3 +75,12 @@ def test_the_cloud_env_drops_the_callers_hrc_settings(tmp_path, monkeypatch) -> 
     assert env["HRC_DATABASE_URL"] == f"sqlite:///{tmp_path / 'bench.db'}"
     assert '"token": "tok"' in (tmp_path / "tokens.json").read_text()
     assert env["PYTHONUNBUFFERED"] == "1"
+
+
+def test_the_cloud_env_without_a_token_writes_none_and_takes_the_callers(tmp_path) -> None:
+    mine = tmp_path / "mine.json"
+    env = cloud_env(tmp_path, None, HRC_CLOUD_TOKENS_FILE=str(mine),
+                    HRC_DATABASE_URL="postgresql://db/bench")  # fmt: skip
+    assert not (tmp_path / "tokens.json").exists()
+    assert env["HRC_CLOUD_TOKENS_FILE"] == str(mine)
+    assert env["HRC_DATABASE_URL"] == "postgresql://db/bench"
