@@ -123,7 +123,7 @@ class Replica:
             HRC_DATABASE_URL=database_url,
             HRC_CLOUD_TOKENS_FILE=str(tokens),
             HRC_CLOUD_STALE_AFTER=str(stale_after),
-            PYTHONPATH=str(Path(__file__).resolve().parents[1]),
+            PYTHONPATH=str(Path(__file__).resolve().parents[2]),  # the checkout it is in
             **(extra_env or {}),
         )
         self.log = cwd / "hrc-cloud.log"  # its stderr (uvicorn's and the service's log)
