@@ -27,12 +27,11 @@ import sys
 import tempfile
 import time
 import uuid
-from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
-from hrc.benchmarks.common import Process, cloud_env
+from hrc.benchmarks.common import Process, cloud_env, percentile
 from shared.messages import PredictionBatch
 
 __all__ = [
@@ -40,7 +39,6 @@ __all__ = [
     "Connection",
     "Result",
     "main",
-    "percentile",
     "start_servers",
 ]
 
@@ -202,19 +200,11 @@ async def _load(url: str, token: str, clients: int, per_post: int, duration: flo
     return latencies, done[0], done[1], duration
 
 
-def percentile(sorted_values: Sequence[float], q: float) -> float:
-    if not sorted_values:
-        return float("nan")
-    k = min(len(sorted_values) - 1, max(0, round(q * (len(sorted_values) - 1))))
-    return sorted_values[k]
-
-
 def _measure(target: str, url: str, token: str, mode: str, clients: int, args) -> Result:
     per_post = 1 if mode == "single" else args.batch
     lat, accepted, errors, seconds = asyncio.run(
         _load(url, token, clients, per_post, args.duration, args.warmup, args.cells)
     )
-    lat.sort()
     return Result(
         target=target,
         mode=mode,

@@ -35,9 +35,10 @@ from urllib.parse import urlsplit
 
 import httpx
 
-# The cloud benchmark's HTTP client and body; the server process and its environment are common's.
-from hrc.benchmarks.cloud import TEMPLATE, Connection, percentile
-from hrc.benchmarks.common import Process, cloud_env
+# The cloud benchmark's HTTP client and body; the server process, its environment and the
+# percentile are common's.
+from hrc.benchmarks.cloud import TEMPLATE, Connection
+from hrc.benchmarks.common import Process, cloud_env, percentile
 
 __all__ = ["Phase", "main"]
 
@@ -189,7 +190,7 @@ async def _run(
     await asyncio.gather(dashboards(), *(cell(k) for k in range(args.cells)))
     out, latencies = [], []
     for i, with_ in enumerate(phases):
-        lat = sorted(s[1] for s in samples[i])
+        lat = [s[1] for s in samples[i]]
         latencies.append(lat)
         out.append(
             Phase(
@@ -251,7 +252,7 @@ def _mean(values: list[float | None]) -> float | None:
 def _report(phases: list[Phase], latencies: list[list[float]], args) -> dict:
     def pooled(with_: bool) -> dict:
         mine = [i for i, p in enumerate(phases) if (p.dashboards > 0) == with_]
-        lat = sorted(x for i in mine for x in latencies[i])
+        lat = [x for i in mine for x in latencies[i]]
         return {
             "phases": len(mine),
             "requests": len(lat),

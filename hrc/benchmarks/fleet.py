@@ -35,8 +35,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from urllib.parse import urlsplit
 
-from hrc.benchmarks.cloud import TEMPLATE, Connection, percentile, start_servers
-from hrc.benchmarks.common import cloud_env
+from hrc.benchmarks.cloud import TEMPLATE, Connection, start_servers
+from hrc.benchmarks.common import cloud_env, percentile
 
 __all__ = ["FleetResult", "main"]
 
@@ -153,8 +153,7 @@ async def _fleet(url: str, token: str, target: str, rate: str, args) -> FleetRes
     for j in range(robots):
         tasks.append(_robot(load, host, port, token, f"{load.run}-{j % args.edges}"))
     await asyncio.gather(*tasks)
-    post = sorted(load.post_latency)
-    lat = sorted(load.robot_latency)
+    post, lat = load.post_latency, load.robot_latency
     return FleetResult(
         target=target,
         rate=rate,

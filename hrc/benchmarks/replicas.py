@@ -39,7 +39,7 @@ from sqlalchemy import text
 
 from cloud.engine.lease import lock_key
 from cloud.store import Store
-from hrc.benchmarks.common import cloud_env
+from hrc.benchmarks.common import cloud_env, percentile
 
 __all__ = ["Edges", "Replica", "RoundRobin", "main", "owner_pid"]
 
@@ -266,15 +266,15 @@ def wait_for(check: Callable[[], object], timeout: float, interval: float = 0.01
     return None
 
 
-def _pcts(values: list[float]) -> dict[str, float | None]:
-    if not values:
+def _summary(seconds: list[float]) -> dict[str, float | None]:
+    """``n`` and, in ms, the p50, p95 (nearest rank, ``common.percentile``) and max."""
+    if not seconds:
         return {"n": 0, "p50_ms": None, "p95_ms": None, "max_ms": None}
-    v = sorted(values)
     return {
-        "n": len(v),
-        "p50_ms": round(1000 * v[len(v) // 2], 2),
-        "p95_ms": round(1000 * v[min(len(v) - 1, int(0.95 * len(v)))], 2),
-        "max_ms": round(1000 * v[-1], 2),
+        "n": len(seconds),
+        "p50_ms": round(1000 * percentile(seconds, 0.50), 2),
+        "p95_ms": round(1000 * percentile(seconds, 0.95), 2),
+        "max_ms": round(1000 * max(seconds), 2),
     }
 
 
@@ -305,7 +305,7 @@ def _cross_latency(owner: Replica, other: Replica, token: str, cell: str, n: int
             to_reply.append(t1 - t0)
             if got.get("seq", 0) >= seq:
                 to_other.append(got["t"] - t0)
-    return {"to_owner_reply": _pcts(to_reply), "to_long_poll_on_other": _pcts(to_other)}
+    return {"to_owner_reply": _summary(to_reply), "to_long_poll_on_other": _summary(to_other)}
 
 
 def _robot(url, token, cell, epoch, t0, deadline, stops: dict, taken: dict) -> None:
