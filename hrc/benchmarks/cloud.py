@@ -10,7 +10,8 @@ for ``--duration`` seconds after a warm-up and reports predictions/s and the p50
 latency. The load generator shares the machine with the servers, as it would on a 2-core
 box; the ceiling pays the same client costs, so the gap between the two rows is the
 decision service's own cost. Last, it measures how long after ``valid_until`` a waiting
-long-poll receives the cloud's stale stop.
+long-poll receives the cloud's stale stop. The report carries the machine
+(``common.machine()``, its load before the servers start; the table's first line).
 
     hrc bench cloud [--duration 3] [--clients 1,8,64] [--batch 100] [--json]
 """
@@ -20,8 +21,6 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
-import os
-import platform
 import secrets
 import sys
 import tempfile
@@ -31,7 +30,7 @@ from dataclasses import asdict, dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
-from hrc.benchmarks.common import Process, cloud_env, percentile
+from hrc.benchmarks.common import Process, cloud_env, machine, machine_line, percentile
 from shared.messages import PredictionBatch
 
 __all__ = [
@@ -306,6 +305,7 @@ def main(argv: list[str]) -> int:
     if set(modes) - {"single", "batch"} or set(targets) - {"ceiling", "cloud"}:
         parser.error("modes: single,batch; targets: ceiling,cloud")
 
+    measured_on = machine()  # its load before the servers start
     token = secrets.token_urlsafe(24)
     results: list[Result] = []
     lags: list[float] = []
@@ -332,15 +332,14 @@ def main(argv: list[str]) -> int:
     if lags:
         stale = {"trials": len(lags), "p50_ms": percentile(lags, 0.5), "max_ms": lags[-1],
                  "stale_after_s": args.stale_after}  # fmt: skip
-    machine = {"cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
-               "python": platform.python_version()}  # fmt: skip
     if args.json:
-        print(json.dumps({"machine": machine, "duration_s": args.duration, "batch": args.batch,
+        print(json.dumps({"machine": measured_on, "duration_s": args.duration, "batch": args.batch,
                           "results": [asdict(r) for r in results], "staleness": stale,
                           "goals": _goals(results)}, indent=2))  # fmt: skip
     else:
-        print(f"hrc bench cloud: {machine['cpus']} CPUs, {args.duration:.1f} s per row, "
-              f"batch {args.batch}, server and load generator on this machine")  # fmt: skip
+        print(machine_line(measured_on))
+        print(f"hrc bench cloud: {args.duration:.1f} s per row, batch {args.batch}, "
+              "server and load generator on this machine")  # fmt: skip
         print(_table(results))
         if stale:
             print(

@@ -10,7 +10,8 @@ cell each, the heavier cell view), in the order ABBA ABBA ... so that a drift of
 load hits both conditions alike. Each phase measures the POST latency after ``--warmup``
 seconds; the report gives p50/p99 per phase and pooled per condition, the ratio of the
 pooled p99s and the events the dashboards received. Load generator, SSE clients and server
-share the machine.
+share the machine; the report carries it (``common.machine()``, its load before the server
+starts; the table's first line).
 
     hrc bench dashboard [--cells 50] [--rate 2] [--dashboards 5] [--focus 2]
                         [--duration 10] [--pairs 3] [--json]
@@ -22,7 +23,6 @@ import argparse
 import asyncio
 import json
 import os
-import platform
 import secrets
 import sys
 import tempfile
@@ -38,7 +38,7 @@ import httpx
 # The cloud benchmark's HTTP client and body; the server process, its environment and the
 # percentile are common's.
 from hrc.benchmarks.cloud import TEMPLATE, Connection
-from hrc.benchmarks.common import Process, cloud_env, percentile
+from hrc.benchmarks.common import Process, cloud_env, machine, machine_line, percentile
 
 __all__ = ["Phase", "main"]
 
@@ -226,6 +226,7 @@ def main(argv: list[str]) -> int:
     if not 0 <= args.focus <= args.dashboards or not 0 <= args.warmup < args.duration:
         parser.error("--focus must be 0..dashboards and --warmup below --duration")
 
+    measured_on = machine()  # its load before the server starts
     token = secrets.token_urlsafe(24)
     with tempfile.TemporaryDirectory(prefix="hrc-bench-dashboard-") as tmp:
         env = cloud_env(Path(tmp), token)
@@ -236,7 +237,7 @@ def main(argv: list[str]) -> int:
             phases, latencies = asyncio.run(_run(url, token, cookies, args, server.proc.pid))
         finally:
             server.stop()
-    report = _report(phases, latencies, args)
+    report = _report(phases, latencies, args, measured_on)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -249,7 +250,7 @@ def _mean(values: list[float | None]) -> float | None:
     return sum(known) / len(known) if known else None
 
 
-def _report(phases: list[Phase], latencies: list[list[float]], args) -> dict:
+def _report(phases: list[Phase], latencies: list[list[float]], args, measured_on: dict) -> dict:
     def pooled(with_: bool) -> dict:
         mine = [i for i, p in enumerate(phases) if (p.dashboards > 0) == with_]
         lat = [x for i in mine for x in latencies[i]]
@@ -269,10 +270,8 @@ def _report(phases: list[Phase], latencies: list[list[float]], args) -> dict:
     groups = [phases[k : k + 4] for k in range(0, len(phases), 4)]
     per_group = [(g[1].p99_ms + g[2].p99_ms) / (g[0].p99_ms + g[3].p99_ms) for g in groups]
     seconds = args.duration * with_["phases"]
-    machine = {"cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
-               "python": platform.python_version()}  # fmt: skip
     return {
-        "machine": machine,
+        "machine": measured_on,
         "load": {
             "cells": args.cells,
             "rate_per_cell": args.rate,
@@ -298,8 +297,9 @@ def _pct(x: float | None) -> str:
 
 
 def _print(report: dict, args) -> None:
-    m, load = report["machine"], report["load"]
-    print(f"hrc bench dashboard: {m['cpus']} CPUs; {load['cells']} cells x "
+    load = report["load"]
+    print(machine_line(report["machine"]))
+    print(f"hrc bench dashboard: {load['cells']} cells x "
           f"{load['rate_per_cell']:g} predictions/s, {load['dashboards']} dashboards "
           f"({load['focus']} cell views), {load['duration_s']:g} s phases, ABBA x "
           f"{load['pairs']}; server, load and SSE clients on this machine")  # fmt: skip

@@ -15,7 +15,9 @@ Measured per row, after ``--warmup``, for ``--duration`` seconds:
   and instructions received per second.
 
 The ceiling row gets the same edges (robots have nothing to poll there), so the gap is the
-decision service's own cost. The load generator shares the machine with the server.
+decision service's own cost. The load generator shares the machine with the server. The
+report carries the machine (``common.machine()``, its load before the servers start; the
+table's first line).
 
     hrc bench fleet [--edges 50] [--robots 200] [--cameras 2] [--rate 2,max] [--duration 10]
 """
@@ -36,7 +38,7 @@ from pathlib import Path
 from urllib.parse import urlsplit
 
 from hrc.benchmarks.cloud import TEMPLATE, Connection, start_servers
-from hrc.benchmarks.common import cloud_env, percentile
+from hrc.benchmarks.common import cloud_env, machine, machine_line, percentile
 
 __all__ = ["FleetResult", "main"]
 
@@ -214,6 +216,7 @@ def main(argv: list[str]) -> int:
         p.error("--rate: positive numbers or max; --edges, --cameras >= 1; --robots >= 0")
     if not targets or set(targets) - {"ceiling", "cloud"}:
         p.error("--targets: ceiling,cloud")
+    measured_on = machine()  # its load before the servers start
     token = secrets.token_urlsafe(24)
     results: list[FleetResult] = []
     with tempfile.TemporaryDirectory(prefix="hrc-fleet-") as tmp:
@@ -231,8 +234,10 @@ def main(argv: list[str]) -> int:
             for s in servers.values():
                 s.stop()
     if args.json:
-        print(json.dumps({"results": [asdict(r) for r in results]}, indent=2))
+        print(json.dumps({"machine": measured_on, "results": [asdict(r) for r in results]},
+                         indent=2))  # fmt: skip
     else:
+        print(machine_line(measured_on))
         print(
             f"hrc bench fleet: {args.edges} edges x {args.cameras} cameras, {args.robots} "
             f"robots, {args.duration:.0f} s per row; server and load on this machine"

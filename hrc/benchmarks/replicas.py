@@ -14,8 +14,10 @@ round-robin address (docs/scaling.md, "Replicas"), measured from outside:
 
     hrc bench replicas --database-url postgresql://hrc:hrc@127.0.0.1:55432/hrc_bench
 
-The database's tables are dropped first: give it a database of its own. The pieces
-(``RoundRobin``, ``Replica``) are what tests/cloud/replicas/test_replicas.py runs too.
+The database's tables are dropped first: give it a database of its own. The report carries
+the machine (``common.machine()``, its load before the replicas start; the first line of the
+text). The pieces (``RoundRobin``, ``Replica``) are what tests/cloud/replicas/test_replicas.py
+runs too.
 """
 
 from __future__ import annotations
@@ -39,7 +41,7 @@ from sqlalchemy import text
 
 from cloud.engine.lease import lock_key
 from cloud.store import Store
-from hrc.benchmarks.common import cloud_env, percentile
+from hrc.benchmarks.common import cloud_env, machine, machine_line, percentile
 
 __all__ = ["Edges", "Replica", "RoundRobin", "main", "owner_pid"]
 
@@ -379,7 +381,8 @@ def main(argv: list[str]) -> int:
     store = Store(args.database_url)
     metadata.drop_all(store.engine)
     cells = [f"cell-{i}" for i in range(1, args.cells + 1)]
-    report: dict = {"cells": args.cells, "edges": args.edges, "stale_after": args.stale_after}
+    report: dict = {"machine": machine()}  # its load before the replicas start
+    report.update(cells=args.cells, edges=args.edges, stale_after=args.stale_after)
     with ExitStack() as stack:
         if args.keep:
             tmp = tempfile.mkdtemp(prefix="hrc-bench-replicas-")
@@ -456,6 +459,7 @@ def main(argv: list[str]) -> int:
     if args.json:
         print(json.dumps(report))
     else:
+        print(machine_line(report.pop("machine")))
         for key, value in report.items():
             print(f"{key}: {json.dumps(value)}")
     return 0

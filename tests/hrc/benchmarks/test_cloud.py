@@ -8,6 +8,7 @@ import json
 import pytest
 
 from hrc.benchmarks import cloud
+from hrc.benchmarks.common import machine
 
 
 @pytest.mark.slow
@@ -17,6 +18,7 @@ def test_bench_measures_both_targets_in_both_modes_and_prints_json(capsys):
     assert cloud.main(argv) == 0
     report = json.loads(capsys.readouterr().out)
     rows = {(r["target"], r["mode"]): r for r in report["results"]}
+    assert set(report["machine"]) == set(machine())  # cpu, cores, isa, load, python
     assert set(rows) == {(t, m) for t in ("ceiling", "cloud") for m in ("single", "batch")}
     for row in rows.values():
         assert row["clients"] == 2 and row["errors"] == 0

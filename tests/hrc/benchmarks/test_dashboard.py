@@ -8,6 +8,7 @@ import json
 import pytest
 
 from hrc.benchmarks import dashboard
+from hrc.benchmarks.common import machine
 
 
 @pytest.mark.slow
@@ -16,6 +17,7 @@ def test_bench_alternates_phases_without_and_with_dashboards_and_prints_json(cap
             "--duration", "1.2", "--warmup", "0.2", "--pairs", "1", "--json"]  # fmt: skip
     assert dashboard.main(argv) == 0
     report = json.loads(capsys.readouterr().out)
+    assert set(report["machine"]) == set(machine())  # cpu, cores, isa, load, python
     assert [p["dashboards"] for p in report["phases"]] == [0, 2, 2, 0]  # ABBA
     for p in report["phases"]:
         assert p["requests"] > 0 and p["errors"] == 0 and p["p99_ms"] >= p["p50_ms"] > 0

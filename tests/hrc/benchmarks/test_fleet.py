@@ -6,6 +6,7 @@ import json
 
 import pytest
 
+from hrc.benchmarks.common import machine
 from hrc.benchmarks.fleet import main
 
 
@@ -16,7 +17,9 @@ def test_fleet_ingests_and_robots_receive_instructions_resting_on_the_prediction
     argv = ["--edges", "3", "--robots", "6", "--rate", "2", "--duration", "3",
             "--warmup", "1", "--json"]  # fmt: skip
     assert main(argv) == 0
-    rows = {r["target"]: r for r in json.loads(capsys.readouterr().out)["results"]}
+    report = json.loads(capsys.readouterr().out)
+    assert set(report["machine"]) == set(machine())  # cpu, cores, isa, load, python
+    rows = {r["target"]: r for r in report["results"]}
     assert set(rows) == {"ceiling", "cloud"}
     cloud = rows["cloud"]
     assert cloud["offered_per_s"] == 12  # 3 edges x 2 cameras x 2 ticks/s
