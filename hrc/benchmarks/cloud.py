@@ -10,7 +10,8 @@ for ``--duration`` seconds after a warm-up and reports predictions/s and the p50
 latency. The load generator shares the machine with the servers, as it would on a 2-core
 box; the ceiling pays the same client costs, so the gap between the two rows is the
 decision service's own cost. Last, it measures how long after ``valid_until`` a waiting
-long-poll receives the cloud's stale stop.
+long-poll receives the cloud's stale stop. The report carries the machine
+(``common.machine()``, its load before the servers start; the table's first line).
 
     hrc bench cloud [--duration 3] [--clients 1,8,64] [--batch 100] [--json]
 """
@@ -20,31 +21,23 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
-import os
-import platform
-import queue
 import secrets
-import subprocess
 import sys
 import tempfile
-import threading
 import time
 import uuid
-from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 
+from hrc.benchmarks.common import Process, cloud_env, machine, machine_line, percentile
 from shared.messages import PredictionBatch
 
 __all__ = [
     "TEMPLATE",
     "Connection",
-    "Process",
     "Result",
-    "cloud_env",
     "main",
-    "percentile",
     "start_servers",
 ]
 
@@ -93,49 +86,13 @@ def _serve_ceiling() -> int:
     return 0
 
 
-class Process:
-    """A server subprocess whose ``HRC_CLOUD_URL=`` stdout line tells where it listens."""
-
-    def __init__(self, args: list[str], env: dict[str, str]) -> None:
-        self.proc = subprocess.Popen(
-            args, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True
-        )
-        self._lines: queue.Queue[str] = queue.Queue()
-        threading.Thread(target=self._pump, daemon=True).start()
-
-    def _pump(self) -> None:
-        for line in self.proc.stdout:
-            self._lines.put(line.strip())
-
-    def url(self, timeout: float = 60.0) -> str:
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if self.proc.poll() is not None:
-                break
-            try:
-                line = self._lines.get(timeout=0.1)
-            except queue.Empty:
-                continue
-            if line.startswith("HRC_CLOUD_URL="):
-                return line.split("=", 1)[1]
-        raise RuntimeError(f"server {self.proc.args} did not start (exit {self.proc.poll()})")
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(15)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-
-
 TEMPLATE = (
     '{{"id":"{id}","cell_id":"bench-{cell}","camera_id":"cam-{camera}","edge_id":"bench",'
     '"captured_at":"{at}","action":{{"label":"part_picking","confidence":0.9}},'
     '"safety":{{"label":"passing","confidence":0.8}},'
     '"contact":{{"label":"no_contact","confidence":0.95}},'
     '"operator_position":[1.0,2.0,0.9],"contact_threshold":false,'
-    # the provenance a current edge sends with these three outputs (issue 10)
+    # the provenance a current edge sends with these three outputs
     '"models":[{{"name":"fusion","version":"edge-v1-int8","sha256":"f0123456789a"}},'
     '{{"name":"safety","version":"edge-v1-int8","sha256":"50123456789a"}},'
     '{{"name":"contact","version":"edge-v1-fp32","sha256":"c0123456789a"}}]}}'
@@ -242,19 +199,11 @@ async def _load(url: str, token: str, clients: int, per_post: int, duration: flo
     return latencies, done[0], done[1], duration
 
 
-def percentile(sorted_values: Sequence[float], q: float) -> float:
-    if not sorted_values:
-        return float("nan")
-    k = min(len(sorted_values) - 1, max(0, round(q * (len(sorted_values) - 1))))
-    return sorted_values[k]
-
-
 def _measure(target: str, url: str, token: str, mode: str, clients: int, args) -> Result:
     per_post = 1 if mode == "single" else args.batch
     lat, accepted, errors, seconds = asyncio.run(
         _load(url, token, clients, per_post, args.duration, args.warmup, args.cells)
     )
-    lat.sort()
     return Result(
         target=target,
         mode=mode,
@@ -330,19 +279,6 @@ def start_servers(targets: list[str], env: dict[str, str]) -> dict[str, Process]
     return {t: Process(commands[t], env) for t in targets}
 
 
-def cloud_env(directory: Path, token: str, **extra: str) -> dict[str, str]:
-    """The environment of a benchmark's ``hrc cloud``: none of the caller's ``HRC_*``, SQLite
-    in ``directory``, ``token`` the one (admin) token, then ``extra``."""
-    tokens = directory / "tokens.json"
-    tokens.write_text(json.dumps({"tokens": [{"token": token, "role": "admin"}]}))
-    env = {k: v for k, v in os.environ.items() if not k.startswith("HRC_")}
-    env.update(
-        HRC_DATABASE_URL=f"sqlite:///{directory / 'bench.db'}", HRC_CLOUD_TOKENS_FILE=str(tokens)
-    )
-    env.update(extra)
-    return env
-
-
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="hrc bench cloud", description=__doc__.split("\n\n")[0])
     parser.add_argument("--duration", type=float, default=3.0, help="seconds measured per row")
@@ -369,6 +305,7 @@ def main(argv: list[str]) -> int:
     if set(modes) - {"single", "batch"} or set(targets) - {"ceiling", "cloud"}:
         parser.error("modes: single,batch; targets: ceiling,cloud")
 
+    measured_on = machine()  # its load before the servers start
     token = secrets.token_urlsafe(24)
     results: list[Result] = []
     lags: list[float] = []
@@ -395,15 +332,14 @@ def main(argv: list[str]) -> int:
     if lags:
         stale = {"trials": len(lags), "p50_ms": percentile(lags, 0.5), "max_ms": lags[-1],
                  "stale_after_s": args.stale_after}  # fmt: skip
-    machine = {"cpus": os.cpu_count(), "processor": platform.processor() or platform.machine(),
-               "python": platform.python_version()}  # fmt: skip
     if args.json:
-        print(json.dumps({"machine": machine, "duration_s": args.duration, "batch": args.batch,
+        print(json.dumps({"machine": measured_on, "duration_s": args.duration, "batch": args.batch,
                           "results": [asdict(r) for r in results], "staleness": stale,
                           "goals": _goals(results)}, indent=2))  # fmt: skip
     else:
-        print(f"hrc bench cloud: {machine['cpus']} CPUs, {args.duration:.1f} s per row, "
-              f"batch {args.batch}, server and load generator on this machine")  # fmt: skip
+        print(machine_line(measured_on))
+        print(f"hrc bench cloud: {args.duration:.1f} s per row, batch {args.batch}, "
+              "server and load generator on this machine")  # fmt: skip
         print(_table(results))
         if stale:
             print(

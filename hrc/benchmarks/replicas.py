@@ -14,15 +14,16 @@ round-robin address (docs/scaling.md, "Replicas"), measured from outside:
 
     hrc bench replicas --database-url postgresql://hrc:hrc@127.0.0.1:55432/hrc_bench
 
-The database's tables are dropped first: give it a database of its own. The pieces
-(``RoundRobin``, ``Replica``) are what tests/cloud/replicas/test_replicas.py runs too.
+The database's tables are dropped first: give it a database of its own. The report carries
+the machine (``common.machine()``, its load before the replicas start; the first line of the
+text). The pieces (``RoundRobin``, ``Replica``) are what tests/cloud/replicas/test_replicas.py
+runs too.
 """
 
 from __future__ import annotations
 
 import asyncio
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -40,6 +41,7 @@ from sqlalchemy import text
 
 from cloud.engine.lease import lock_key
 from cloud.store import Store
+from hrc.benchmarks.common import cloud_env, machine, machine_line, percentile
 
 __all__ = ["Edges", "Replica", "RoundRobin", "main", "owner_pid"]
 
@@ -117,12 +119,13 @@ class Replica:
         cwd: Path,
         extra_env: dict[str, str] | None = None,
     ) -> None:
-        env = {k: v for k, v in os.environ.items() if not k.startswith("HRC_")}
-        env.update(
+        env = cloud_env(
+            cwd,
+            None,  # the caller's tokens file (an admin and an edge token)
             HRC_DATABASE_URL=database_url,
             HRC_CLOUD_TOKENS_FILE=str(tokens),
             HRC_CLOUD_STALE_AFTER=str(stale_after),
-            PYTHONPATH=str(Path(__file__).resolve().parents[1]),
+            PYTHONPATH=str(Path(__file__).resolve().parents[2]),  # the checkout it is in
             **(extra_env or {}),
         )
         self.log = cwd / "hrc-cloud.log"  # its stderr (uvicorn's and the service's log)
@@ -265,15 +268,15 @@ def wait_for(check: Callable[[], object], timeout: float, interval: float = 0.01
     return None
 
 
-def _pcts(values: list[float]) -> dict[str, float | None]:
-    if not values:
+def _summary(seconds: list[float]) -> dict[str, float | None]:
+    """``n`` and, in ms, the p50, p95 (nearest rank, ``common.percentile``) and max."""
+    if not seconds:
         return {"n": 0, "p50_ms": None, "p95_ms": None, "max_ms": None}
-    v = sorted(values)
     return {
-        "n": len(v),
-        "p50_ms": round(1000 * v[len(v) // 2], 2),
-        "p95_ms": round(1000 * v[min(len(v) - 1, int(0.95 * len(v)))], 2),
-        "max_ms": round(1000 * v[-1], 2),
+        "n": len(seconds),
+        "p50_ms": round(1000 * percentile(seconds, 0.50), 2),
+        "p95_ms": round(1000 * percentile(seconds, 0.95), 2),
+        "max_ms": round(1000 * max(seconds), 2),
     }
 
 
@@ -304,7 +307,7 @@ def _cross_latency(owner: Replica, other: Replica, token: str, cell: str, n: int
             to_reply.append(t1 - t0)
             if got.get("seq", 0) >= seq:
                 to_other.append(got["t"] - t0)
-    return {"to_owner_reply": _pcts(to_reply), "to_long_poll_on_other": _pcts(to_other)}
+    return {"to_owner_reply": _summary(to_reply), "to_long_poll_on_other": _summary(to_other)}
 
 
 def _robot(url, token, cell, epoch, t0, deadline, stops: dict, taken: dict) -> None:
@@ -378,7 +381,8 @@ def main(argv: list[str]) -> int:
     store = Store(args.database_url)
     metadata.drop_all(store.engine)
     cells = [f"cell-{i}" for i in range(1, args.cells + 1)]
-    report: dict = {"cells": args.cells, "edges": args.edges, "stale_after": args.stale_after}
+    report: dict = {"machine": machine()}  # its load before the replicas start
+    report.update(cells=args.cells, edges=args.edges, stale_after=args.stale_after)
     with ExitStack() as stack:
         if args.keep:
             tmp = tempfile.mkdtemp(prefix="hrc-bench-replicas-")
@@ -455,6 +459,7 @@ def main(argv: list[str]) -> int:
     if args.json:
         print(json.dumps(report))
     else:
+        print(machine_line(report.pop("machine")))
         for key, value in report.items():
             print(f"{key}: {json.dumps(value)}")
     return 0
