@@ -53,6 +53,7 @@ __all__ = [
     "Intrinsics",
     "Matrix4",
     "PixelsPerDegree",
+    "RobotCalibration",
     "check_rigid_transform",
 ]
 
@@ -203,3 +204,26 @@ class Calibration(_Strict):
 
     def world_from_camera_array(self) -> np.ndarray:
         return np.asarray(self.world_from_camera, dtype=np.float64)
+
+
+class RobotCalibration(_Strict):
+    """Where a robot arm stands in the cell: ``world_from_robot_base`` maps points in the arm's
+    base frame (its first link's frame, the one forward kinematics starts from) to the world
+    frame the cameras' ``world_from_camera`` map to. ``model`` names the arm's kinematics:
+    ``panda`` (built in) or a name the edge resolves to a URDF from its configuration.
+
+    The robot's stopping time and distance are the edge's configuration, not part of this.
+    """
+
+    robot_id: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")
+    model: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")
+    world_from_robot_base: Matrix4
+    calibration_id: str = Field(min_length=1, max_length=128, pattern=r"^[A-Za-z0-9._:-]+$")
+
+    @field_validator("world_from_robot_base")
+    @classmethod
+    def _rigid(cls, value: Matrix4) -> Matrix4:
+        return check_rigid_transform(value, "world_from_robot_base")
+
+    def world_from_robot_base_array(self) -> np.ndarray:
+        return np.asarray(self.world_from_robot_base, dtype=np.float64)

@@ -10,6 +10,9 @@ Encoders and decoders live here once; sources and the edge ingest both use them.
   byte blobs: ``t`` float64 [n], ``tau_j`` ``tau_ext`` ``q`` ``dq`` float32 [n, 7].
 - Calibration (``hrc/{cell}/camera/{camera}/calibration``): ``v`` and ``calibration``, the
   JSON-mode dump of a ``shared.calibration.Calibration`` (validated back into one).
+- Robot calibration (``hrc/{cell}/robot/{robot}/calibration``): ``v``, ``robot_id``,
+  ``model``, ``world_from_robot_base`` (4 rows of 4 floats, rigid), ``calibration_id``
+  (a ``shared.calibration.RobotCalibration``).
 
 Versioning: ``v`` names the exact field set. Unknown fields are refused (a typo is an error,
 not a silent default); any change to the fields is a new ``v``, and a decoder refuses a
@@ -31,7 +34,7 @@ import msgpack
 import numpy as np
 from pydantic import ValidationError
 
-from shared.calibration import Calibration
+from shared.calibration import Calibration, RobotCalibration
 from shared.errors import HrcError
 from shared.skeleton import NUM_JOINTS
 
@@ -55,9 +58,11 @@ __all__ = [
     "decode_calibration",
     "decode_frame",
     "decode_joints",
+    "decode_robot_calibration",
     "encode_calibration",
     "encode_frame",
     "encode_joints",
+    "encode_robot_calibration",
 ]
 
 SCHEMA_VERSION = 1
@@ -397,6 +402,17 @@ def encode_calibration(calibration: Calibration) -> bytes:
     return data
 
 
+def encode_robot_calibration(calibration: RobotCalibration) -> bytes:
+    """The msgpack of a ``shared.calibration.RobotCalibration`` (its fields beside ``v``)."""
+    if not isinstance(calibration, RobotCalibration):
+        raise WireError(
+            f"robot calibration: expected a RobotCalibration, got {type(calibration).__name__}",
+            WireReason.BAD_TYPE,
+        )
+    payload = {"v": SCHEMA_VERSION, **calibration.model_dump(mode="json")}
+    return msgpack.packb(payload, use_bin_type=True)
+
+
 # --- decoding -----------------------------------------------------------------------------
 
 
@@ -559,3 +575,24 @@ def decode_calibration(data: bytes) -> Calibration:
             f"{'.'.join(map(str, e['loc'])) or '(root)'}: {e['msg']}" for e in exc.errors()[:5]
         )
         raise WireError(f"calibration.calibration: {problems}") from None
+
+
+_ROBOT_CALIBRATION_FIELDS = {"robot_id", "model", "world_from_robot_base", "calibration_id"}
+
+
+def decode_robot_calibration(data: bytes) -> RobotCalibration:
+    """Decode and validate a robot calibration payload; ``WireError`` for anything not
+    schema v1 (a matrix that is not rigid is ``invalid``, NaN ``non_finite``)."""
+    obj = _unpack(data, "robot calibration", MAX_CALIBRATION_BYTES)
+    _fields(obj, "robot calibration", {"v", *_ROBOT_CALIBRATION_FIELDS}, set())
+    for name in ("robot_id", "model", "calibration_id"):
+        _typed(obj, name, "robot calibration", str)
+    matrix = _typed(obj, "world_from_robot_base", "robot calibration", list)
+    _finite_array("robot calibration.world_from_robot_base", matrix, (4, 4), _F64)
+    try:
+        return RobotCalibration.model_validate({k: obj[k] for k in _ROBOT_CALIBRATION_FIELDS})
+    except ValidationError as exc:
+        problems = "; ".join(
+            f"{'.'.join(map(str, e['loc'])) or '(root)'}: {e['msg']}" for e in exc.errors()[:5]
+        )
+        raise WireError(f"robot calibration: {problems}") from None

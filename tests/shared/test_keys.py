@@ -15,8 +15,11 @@ from shared.keys import (
     camera_calibration_key,
     camera_frame_key,
     edge_prediction_key,
+    guard_key,
     key,
+    parse_guard_key,
     parse_key,
+    robot_calibration_key,
     robot_joints_key,
     wildcard,
 )
@@ -89,3 +92,47 @@ def test_unknown_stream_is_refused_and_errors_are_hrc_errors() -> None:
 
 def test_parse_accepts_a_zenoh_key_expr_object() -> None:
     assert parse_key(zenoh.KeyExpr("hrc/c/robot/r/joints")) == StreamKey(Stream.JOINTS, "c", "r")
+
+
+def test_robot_calibration_shares_the_calibration_stream_with_cameras() -> None:
+    built = robot_calibration_key("c", "panda_1")
+    assert built == "hrc/c/robot/panda_1/calibration"
+    assert key(Stream.CALIBRATION, "c", "panda_1", kind="robot") == built
+    parsed = parse_key(built)
+    assert parsed == StreamKey(Stream.CALIBRATION, "c", "panda_1", "robot")
+    assert parsed.kind == "robot" and str(parsed) == built
+    # a camera's calibration parses as before: the kind defaults to the camera
+    assert parse_key("hrc/c/camera/k/calibration") == StreamKey(Stream.CALIBRATION, "c", "k")
+    assert parse_key("hrc/c/camera/k/calibration").kind == "camera"
+    assert wildcard(Stream.CALIBRATION) == "hrc/*/camera/*/calibration"
+    assert wildcard(Stream.CALIBRATION, "c", kind="robot") == "hrc/c/robot/*/calibration"
+    robot = zenoh.KeyExpr(built)
+    assert robot.intersects(wildcard(Stream.CALIBRATION, kind="robot"))
+    assert not robot.intersects(wildcard(Stream.CALIBRATION))
+    assert not robot.intersects(wildcard(Stream.JOINTS))
+
+
+@pytest.mark.parametrize("stream", [Stream.FRAME, Stream.JOINTS, Stream.PREDICTION])
+def test_a_kind_that_does_not_publish_a_stream_is_refused(stream: Stream) -> None:
+    other = "edge" if stream is not Stream.PREDICTION else "robot"
+    with pytest.raises(KeyExprError, match="published by"):
+        key(stream, "c", "n", kind=other)
+    with pytest.raises(KeyExprError, match="published by"):
+        wildcard(stream, kind=other)
+    with pytest.raises(KeyExprError, match="published by"):
+        parse_key(f"hrc/c/{other}/n/{stream.value}")
+    with pytest.raises(KeyExprError, match="published by"):
+        parse_key("hrc/c/edge/n/calibration")
+
+
+def test_the_guard_key_is_built_and_parsed() -> None:
+    assert guard_key("cell-1") == "hrc/cell-1/guard"
+    assert parse_guard_key("hrc/cell-1/guard") == "cell-1"
+    assert parse_guard_key(zenoh.KeyExpr("hrc/x.y/guard")) == "x.y"
+    for bad in ("hrc/c/guard/x", "hrc/*/guard", "hrc/c/labels", "other/c/guard", "hrc/guard"):
+        with pytest.raises(KeyExprError):
+            parse_guard_key(bad)
+    with pytest.raises(KeyExprError, match="cell id"):
+        guard_key("a/b")
+    with pytest.raises(KeyExprError):
+        parse_key("hrc/c/guard")

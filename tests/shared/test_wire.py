@@ -18,7 +18,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from shared.calibration import Calibration
+from shared.calibration import Calibration, RobotCalibration
 from shared.errors import HrcError
 from shared.wire import (
     MAX_BODIES,
@@ -34,9 +34,11 @@ from shared.wire import (
     decode_calibration,
     decode_frame,
     decode_joints,
+    decode_robot_calibration,
     encode_calibration,
     encode_frame,
     encode_joints,
+    encode_robot_calibration,
 )
 
 JPEG = b"\xff\xd8\xff\xe0" + bytes(20)
@@ -560,7 +562,7 @@ def test_malformed_calibrations_are_refused(payload, message) -> None:
 @settings(max_examples=300, deadline=None)
 @given(st.binary(max_size=400))
 def test_arbitrary_bytes_raise_only_wire_errors(payload: bytes) -> None:
-    for decode in (decode_frame, decode_joints, decode_calibration):
+    for decode in (decode_frame, decode_joints, decode_calibration, decode_robot_calibration):
         with contextlib.suppress(WireError):
             decode(payload)
 
@@ -602,12 +604,12 @@ def test_public_surface_is_pinned() -> None:
         "MAX_IMAGE_SIDE", "MAX_JOINTS_BYTES", "MAX_JOINT_SAMPLES", "RGB_ENCODINGS", "ROBOT_DOF",
         "SCHEMA_VERSION", "Body", "Frame", "Image", "JointSamples", "WireError", "WireReason",
         "decode_calibration", "decode_frame", "decode_joints", "encode_calibration",
-        "encode_frame", "encode_joints",
+        "encode_frame", "encode_joints", "decode_robot_calibration", "encode_robot_calibration",
     }  # fmt: skip
     assert set(shared.keys.__all__) == {
         "ROOT", "KeyExprError", "Stream", "StreamKey", "camera_calibration_key",
         "camera_frame_key", "edge_prediction_key", "key", "parse_key", "robot_joints_key",
-        "wildcard",
+        "wildcard", "guard_key", "parse_guard_key", "robot_calibration_key",
     }  # fmt: skip
 
 
@@ -621,3 +623,111 @@ def test_the_codec_imports_no_cv2_zenoh_or_edge() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+# --- robot calibration ----------------------------------------------------------------------
+
+_YAW = (
+    (0.0, 1.0, 0.0, 0.0),
+    (-1.0, 0.0, 0.0, 0.0),
+    (0.0, 0.0, 1.0, 0.8),
+    (0.0, 0.0, 0.0, 1.0),
+)
+
+
+def _robot_map(**changes: Any) -> dict[str, Any]:
+    out = {
+        "v": 1,
+        "robot_id": "panda",
+        "model": "panda",
+        "world_from_robot_base": [list(row) for row in _YAW],
+        "calibration_id": "twin-base",
+    }
+    out.update(changes)
+    return out
+
+
+def test_robot_calibration_round_trips_as_a_flat_map() -> None:
+    calibration = RobotCalibration(
+        robot_id="panda", model="panda", world_from_robot_base=_YAW, calibration_id="twin-base"
+    )
+    payload = encode_robot_calibration(calibration)
+    assert msgpack.unpackb(payload) == _robot_map()
+    back = decode_robot_calibration(payload)
+    assert back == calibration
+    np.testing.assert_array_equal(back.world_from_robot_base_array(), np.array(_YAW))
+    assert decode_robot_calibration(_pack(_robot_map(model="ur5e_urdf"))).model == "ur5e_urdf"
+
+
+_SCALED = [[2.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0, 0, 0, 1]]
+_REFLECTED = [[-1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0, 0, 0, 1]]
+_BAD_ROW = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0, 0, 1, 1]]
+_NAN = [[float("nan"), 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0, 0, 0, 1]]
+
+
+@pytest.mark.parametrize(
+    ("payload", "message", "reason"),
+    [
+        pytest.param(_pack(_robot_map(v=2)), "schema version", WireReason.BAD_VERSION, id="v2"),
+        pytest.param(
+            _pack({k: v for k, v in _robot_map().items() if k != "model"}),
+            "missing field",
+            WireReason.MISSING_FIELD,
+            id="no-model",
+        ),
+        pytest.param(
+            _pack(_robot_map(stopping_time=0.3)),
+            "unknown field",
+            WireReason.UNKNOWN_FIELD,
+            id="stopping-data-is-not-wire",
+        ),
+        pytest.param(
+            _pack(_robot_map(world_from_robot_base=_SCALED)),
+            "orthonormal",
+            WireReason.INVALID,
+            id="scaled",
+        ),
+        pytest.param(
+            _pack(_robot_map(world_from_robot_base=_REFLECTED)),
+            "determinant",
+            WireReason.INVALID,
+            id="reflection",
+        ),
+        pytest.param(
+            _pack(_robot_map(world_from_robot_base=_BAD_ROW)),
+            "last row",
+            WireReason.INVALID,
+            id="last-row",
+        ),
+        pytest.param(
+            _pack(_robot_map(world_from_robot_base=_NAN)), "finite", WireReason.NON_FINITE, id="nan"
+        ),
+        pytest.param(
+            _pack(_robot_map(world_from_robot_base=[[1, 0, 0], [0, 1, 0]])),
+            "shape",
+            WireReason.BAD_SHAPE,
+            id="3x2",
+        ),
+        pytest.param(
+            _pack(_robot_map(robot_id="a/b")), "robot_id", WireReason.INVALID, id="bad-id"
+        ),
+        pytest.param(
+            _pack(_robot_map(model=7)), "expected str", WireReason.BAD_TYPE, id="model-type"
+        ),
+        pytest.param(b"\x93\x01", "msgpack", WireReason.TRUNCATED, id="truncated"),
+    ],
+)
+def test_malformed_robot_calibrations_are_refused(payload, message, reason) -> None:
+    with pytest.raises(WireError, match=message) as caught:
+        decode_robot_calibration(payload)
+    assert caught.value.reason is reason
+
+
+def test_a_camera_and_a_robot_calibration_are_not_mistaken_for_each_other() -> None:
+    robot = _pack(_robot_map())
+    with pytest.raises(WireError, match="missing field"):
+        decode_calibration(robot)
+    with pytest.raises(WireError, match="missing field"):
+        decode_robot_calibration(encode_calibration(_pinhole()))
+    with pytest.raises(WireError, match="expected a RobotCalibration"):
+        encode_robot_calibration(_pinhole())
