@@ -198,6 +198,39 @@ class EdgeMetrics:
         self.handoff_depth = Gauge(
             p + "uplink_handoff_depth", "Predictions in the in-memory handoff.", registry=r
         )
+        # --- guard (edge.pipeline.guard) --------------------------------------------------
+        self.guard_published = Counter(
+            p + "guard_published",
+            "Guard messages put on hrc/{cell}/guard, by why (frame, interval).",
+            ["cell", "why"],
+            registry=r,
+        )
+        self.guard_seconds = Histogram(
+            p + "guard_seconds",
+            "Time the guard thread spent on one frame or evaluation, monitor to publish.",
+            buckets=(0.0001, 0.00025, *LATENCY_BUCKETS),
+            registry=r,
+        )
+        self.guard_level = Gauge(
+            p + "guard_level",
+            "The cell's last published guard level: 0 safe, 1 caution, 2 danger.",
+            ["cell"],
+            registry=r,
+        )
+        self.guard_frames_skipped = Counter(
+            p + "guard_frames_skipped",
+            "Frames the guard did not evaluate, by reason (coalesced: a newer frame of the "
+            "camera came first; too_many_cells).",
+            ["reason"],
+            registry=r,
+        )
+        self.guard_errors = Counter(
+            p + "guard_errors",
+            "Guard failures, by reason (monitor, publish, robot_model, robot_id); each monitor "
+            "failure is published as a stop.",
+            ["reason"],
+            registry=r,
+        )
         # --- live view (edge.service.live) ------------------------------------------------
         self.live_requests = Counter(
             p + "live_requests",

@@ -43,6 +43,7 @@ from typing import Any
 from edge.images import image_size
 from edge.metrics import EdgeMetrics
 from edge.pipeline.contact import ContactMonitor
+from edge.pipeline.guard import GuardLoop
 from shared.calibration import Calibration
 from shared.keys import KeyExprError, Stream, parse_key, wildcard
 from shared.wire import (
@@ -53,6 +54,7 @@ from shared.wire import (
     decode_calibration,
     decode_frame,
     decode_joints,
+    decode_robot_calibration,
 )
 
 __all__ = ["CameraHistory", "FrameEntry", "Ingest", "LatestFrame", "TickRequest"]
@@ -143,9 +145,13 @@ class Ingest:
         gap_s: float = 2.0,
         expire_after_s: float = 60.0,
         clock: Callable[[], float] = time.time,
+        guard: GuardLoop | None = None,
     ) -> None:
         self.metrics = metrics
         self.contact = contact
+        #: The guard thread's handoff: every accepted frame, telemetry batch and robot
+        #: calibration is marked there too (non-blocking; ``edge.pipeline.guard``).
+        self.guard = guard
         self.cells = cells
         self.rgb_history = rgb_history
         self.skeleton_history = skeleton_history
@@ -173,6 +179,9 @@ class Ingest:
                 session.declare_subscriber(wildcard(Stream.FRAME, c), self._on_frame_sample),
                 session.declare_subscriber(
                     wildcard(Stream.CALIBRATION, c), self._on_calibration_sample
+                ),
+                session.declare_subscriber(
+                    wildcard(Stream.CALIBRATION, c, kind="robot"), self._on_calibration_sample
                 ),
                 session.declare_subscriber(wildcard(Stream.JOINTS, c), self._on_joints_sample),
             ]
@@ -252,9 +261,11 @@ class Ingest:
                     self.metrics.history_evicted.labels(key.node, "rgb").inc()
                 if len(camera.skeletons) == camera.skeletons.maxlen:
                     self.metrics.history_evicted.labels(key.node, "skeleton").inc()
-                camera.frames.append(
-                    FrameEntry(frame.seq, frame.t, frame.rgb, frame.bodies, frame.calibration_id)
+                entry = FrameEntry(
+                    frame.seq, frame.t, frame.rgb, frame.bodies, frame.calibration_id
                 )
+                camera.frames.append(entry)
+                calibration = _calibration_of(camera, entry) if self.guard is not None else None
                 camera.bytes += size
                 camera.skeletons.append(frame.bodies)
                 camera.since_tick += 1
@@ -273,6 +284,8 @@ class Ingest:
             return
         self.frames_received += 1
         self.metrics.frames_received.labels(key.node).inc()
+        if self.guard is not None:
+            self.guard.on_frame(key.cell, key.node, frame.t, frame.bodies, calibration)
         if due:
             with self._cond:
                 self._due[(key.cell, key.node)] = None
@@ -281,6 +294,9 @@ class Ingest:
     def on_calibration(self, key_expr: str, payload: bytes) -> None:
         try:
             key = parse_key(key_expr)
+            if key.kind == "robot":
+                self.on_robot_calibration(key.cell, key.node, payload)
+                return
             calibration = decode_calibration(payload)
         except (KeyExprError, WireError) as exc:
             self.metrics.frames_dropped.labels(reason="bad_calibration").inc()
@@ -297,6 +313,20 @@ class Ingest:
                 camera.calibrations.popitem(last=False)
         self.metrics.calibrations.labels(key.node).inc()
 
+    def on_robot_calibration(self, cell: str, robot: str, payload: bytes) -> None:
+        """A robot's ``world_from_robot_base``: to the guard (nothing else here uses it)."""
+        try:
+            calibration = decode_robot_calibration(payload)
+            if calibration.robot_id != robot:
+                raise WireError(f"robot_id {calibration.robot_id!r} on robot {robot!r}'s key")
+        except WireError as exc:
+            self.metrics.frames_dropped.labels(reason="bad_robot_calibration").inc()
+            log.warning("robot calibration of %s/%s dropped: %s", cell, robot, exc)
+            return
+        self.metrics.calibrations.labels(robot).inc()
+        if self.guard is not None:
+            self.guard.on_robot_calibration(cell, robot, calibration)
+
     def on_joints(self, key_expr: str, payload: bytes) -> None:
         try:
             key = parse_key(key_expr)
@@ -308,6 +338,8 @@ class Ingest:
             return
         if self.contact is not None:
             self.contact.on_samples(key.cell, key.node, samples)
+        if self.guard is not None:
+            self.guard.on_joints(key.cell, key.node, samples)
 
     def _camera(self, cell: str, camera: str) -> CameraHistory | None:
         key = (cell, camera)
