@@ -147,6 +147,33 @@ class EdgeSettings(BaseSettings):
         default=60.0, gt=0, description="A robot silent this long loses its buffer slot."
     )
 
+    # --- the guard (edge.pipeline.guard, docs/separation.md) -------------------------------
+    guard_valid_for_s: float = Field(
+        default=0.2,
+        gt=0,
+        le=5.0,
+        description="How long a robot may follow one guard message (its valid_for_s): a few "
+        "frames at 30 fps, so a dead edge stops the robot within it.",
+    )
+    guard_interval_s: float = Field(
+        default=0.1,
+        gt=0,
+        le=1.0,
+        description="Longest gap between two guard messages of a cell when no frame comes "
+        "(each then carries the monitor's verdict: no fresh view, stale telemetry).",
+    )
+    robot_calibrations: Annotated[list[str], NoDecode] = Field(
+        default_factory=list,
+        description="Robot calibration files (JSON, or YAML with pyyaml) read at start, as "
+        "CELL=FILE (FILE alone when the edge serves one cell); the wire's "
+        "hrc/{cell}/robot/{robot}/calibration replaces them when it comes.",
+    )
+    robot_models: Annotated[list[str], NoDecode] = Field(
+        default_factory=list,
+        description="Arm models other than the built-in panda, as NAME=URDF: a robot "
+        "calibration naming model NAME uses that URDF's kinematics and collision capsules.",
+    )
+
     decode_reduce: Literal[1, 2, 4, 8] | None = Field(
         default=None,
         description="Decode frames at 1/f size; None: chosen per frame from the model sizes.",
@@ -220,8 +247,9 @@ class EdgeSettings(BaseSettings):
         return {**data, "cloud_token": token}
 
     @field_validator(
-        "zenoh_listen", "zenoh_connect", "cells", "contact_thresholds", "robots", mode="before"
-    )
+        "zenoh_listen", "zenoh_connect", "cells", "contact_thresholds", "robots",
+        "robot_calibrations", "robot_models", mode="before",
+    )  # fmt: skip
     @classmethod
     def _lists(cls, value: Any) -> Any:
         return split_comma_list(value)
@@ -252,6 +280,36 @@ class EdgeSettings(BaseSettings):
                 raise ValueError(f"got robot {name!r}, expected cell/robot ids")
         return value
 
+    @field_validator("robot_models")
+    @classmethod
+    def _robot_models(cls, value: list[str]) -> list[str]:
+        for item in value:
+            name, sep, path = item.partition("=")
+            if not sep or not _ID.match(name) or not path:
+                raise ValueError(f"got robot model {item!r}, expected NAME=URDF")
+        return value
+
+    def robot_calibration_files(self) -> list[tuple[str, Path]]:
+        """``robot_calibrations`` as (cell, file); ``ValueError`` when a file names no cell
+        and the edge does not serve exactly one."""
+        out = []
+        for item in self.robot_calibrations:
+            cell, sep, path = item.partition("=")
+            if not sep:
+                served = [c for c in self.cells if c != "*"]
+                if len(served) != 1:
+                    raise ValueError(
+                        f"robot calibration {item!r}: give CELL=FILE (the edge serves {self.cells})"
+                    )
+                cell, path = served[0], item
+            if not _ID.match(cell):
+                raise ValueError(f"robot calibration {item!r}: bad cell id {cell!r}")
+            out.append((cell, Path(path)))
+        return out
+
+    def robot_model_files(self) -> dict[str, Path]:
+        return {name: Path(path) for name, _, path in (m.partition("=") for m in self.robot_models)}
+
     @field_validator("contact_thresholds")
     @classmethod
     def _thresholds(cls, value: list[float]) -> list[float]:
@@ -279,6 +337,11 @@ class EdgeSettings(BaseSettings):
             raise ValueError("give zenoh_listen or zenoh_connect, not both")
         if self.uplink_backoff_max_s < self.uplink_backoff_base_s:
             raise ValueError("uplink_backoff_max_s is smaller than uplink_backoff_base_s")
+        if self.guard_valid_for_s <= self.guard_interval_s:
+            raise ValueError(
+                f"guard_valid_for_s {self.guard_valid_for_s} must exceed guard_interval_s "
+                f"{self.guard_interval_s} (else a robot stops between two interval messages)"
+            )
         if self.ov_hint != "fp32" and self.backend != "openvino":
             raise ValueError(f"ov_hint {self.ov_hint} is given, but the backend is {self.backend}")
         return self

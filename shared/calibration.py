@@ -31,6 +31,8 @@ determinant +1) with a last row ``0 0 0 1``.
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
@@ -38,6 +40,7 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
+    ValidationError,
     ValidationInfo,
     field_validator,
     model_validator,
@@ -55,6 +58,7 @@ __all__ = [
     "PixelsPerDegree",
     "RobotCalibration",
     "check_rigid_transform",
+    "load_robot_calibration",
 ]
 
 #: Largest tolerated ``max |R^T R - I|`` and ``|det R - 1|``: loose enough for matrices typed
@@ -227,3 +231,33 @@ class RobotCalibration(_Strict):
 
     def world_from_robot_base_array(self) -> np.ndarray:
         return np.asarray(self.world_from_robot_base, dtype=np.float64)
+
+
+def load_robot_calibration(path: str | Path) -> RobotCalibration:
+    """A ``RobotCalibration`` from a JSON file (or YAML, ``.yaml``/``.yml``, with pyyaml
+    installed): an object of its four fields. ``ValueError`` naming the file otherwise."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"robot calibration {path}: cannot read it ({exc})") from None
+    try:
+        if path.suffix.lower() in (".yaml", ".yml"):
+            import yaml  # optional: JSON needs nothing
+
+            data = yaml.safe_load(text)
+        else:
+            data = json.loads(text)
+    except ImportError:
+        raise ValueError(f"robot calibration {path}: YAML needs pyyaml (or give JSON)") from None
+    except ValueError as exc:  # json.JSONDecodeError, yaml.YAMLError is not one: below
+        raise ValueError(f"robot calibration {path}: not JSON ({exc})") from None
+    except Exception as exc:  # yaml.YAMLError
+        raise ValueError(f"robot calibration {path}: not YAML ({exc})") from None
+    try:
+        return RobotCalibration.model_validate(data)
+    except ValidationError as exc:
+        problems = "; ".join(
+            f"{'.'.join(map(str, e['loc'])) or '(root)'}: {e['msg']}" for e in exc.errors()[:5]
+        )
+        raise ValueError(f"robot calibration {path}: {problems}") from None

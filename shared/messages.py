@@ -18,7 +18,8 @@ Fields added this way (issue 8): ``PredictionBatch.sent_at``, ``Prediction.conta
 ``IngestReply.old``, ``Basis.contact_unknown`` and ``Basis.robots``; reasons ``latched`` and
 ``not_owner``; the ``Hrc-Valid-For`` response header (``VALID_FOR_HEADER``). Issue 10:
 ``Prediction.models`` (``ModelRef``), ``Basis.models``, ``Basis.unattributed``,
-``CameraState.model`` and ``RobotState.model``.
+``CameraState.model`` and ``RobotState.model``. Separation monitoring:
+``Prediction.separation`` (``Separation``, ``SeparationPair``).
 """
 
 from __future__ import annotations
@@ -72,6 +73,8 @@ __all__ = [
     "PredictionBatch",
     "RobotState",
     "SafetyEstimate",
+    "Separation",
+    "SeparationPair",
 ]
 
 API_VERSION = "v1"
@@ -153,6 +156,29 @@ class ModelRef(_Strict):
     )
 
 
+_CODE = r"^[a-z0-9_]{1,64}$"
+_PART = r"^[A-Za-z0-9_.:-]{1,64}$"
+
+
+class SeparationPair(_Strict):
+    """The closest human body part and robot link (names as the edge's models have them)."""
+
+    human_part: str = Field(pattern=_PART)
+    robot_link: str = Field(pattern=_PART)
+
+
+class Separation(_Strict):
+    """The edge's separation monitor at the tick (the guard channel's verdict, docs/wire.md):
+    distances in metres, null where unknown (no robot calibration, no fresh skeleton)."""
+
+    level: SafetyLevel
+    speed_scale: float = Field(ge=0.0, le=1.0, allow_inf_nan=False)
+    separation_m: Finite | None = Field(default=None, ge=0.0)
+    protective_m: Finite | None = Field(default=None, ge=0.0)
+    closest: SeparationPair | None = None
+    reason: str = Field(pattern=_CODE)
+
+
 class Prediction(_Strict):
     """One edge prediction: what one camera (and the cell's robot telemetry) showed at one tick."""
 
@@ -182,6 +208,13 @@ class Prediction(_Strict):
         strict=True,
         description="P2 eq. (1) on tau_ext fired (|tau_ext| > epsilon on some joint); null if "
         "no telemetry.",
+    )
+
+    separation: Separation | None = Field(
+        default=None,
+        description="The edge's separation monitor for the cell at this tick (distance "
+        "between the person and the arm, ISO/TS 15066 protective distance); null: an edge "
+        "without it.",
     )
 
     models: list[ModelRef] | None = Field(

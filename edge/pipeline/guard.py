@@ -43,9 +43,10 @@ from typing import Any, Protocol
 from edge.metrics import EdgeMetrics
 from shared.calibration import Calibration, RobotCalibration
 from shared.guard import DEFAULT_VALID_FOR_S, Closest, GuardMessage
+from shared.messages import Separation, SeparationPair
 from shared.wire import Body, JointSamples
 
-__all__ = ["GuardLoop", "Monitor", "to_message"]
+__all__ = ["GuardLoop", "Monitor", "to_message", "to_separation"]
 
 log = logging.getLogger(__name__)
 
@@ -131,6 +132,17 @@ def to_message(result: Any, *, cell: str, edge_id: str, seq: int, sent_at: float
     )  # fmt: skip
 
 
+def to_separation(message: GuardMessage) -> Separation:
+    """The verdict as a prediction's ``separation`` field."""
+    closest = message.closest
+    return Separation(
+        level=message.level, speed_scale=message.speed_scale, separation_m=message.separation_m,
+        protective_m=message.protective_m, reason=message.reason,
+        closest=None if closest is None else SeparationPair(
+            human_part=closest.human_part, robot_link=closest.robot_link),
+    )  # fmt: skip
+
+
 class GuardLoop:
     """The guard's handoff and thread (see the module doc).
 
@@ -170,7 +182,10 @@ class GuardLoop:
         self._frames: OrderedDict[tuple[str, str], _Frame] = OrderedDict()
         self._samples: dict[tuple[str, str], _Sample] = {}
         self._calibrations: dict[tuple[str, str], RobotCalibration] = {}
-        self._monitors: dict[str, Monitor] = {}
+        self._monitors: dict[str, Monitor | None] = {}  # None: its factory failed
+        #: Held around every monitor call: the guard thread and ``evaluate`` (the tick's
+        #: thread) share the monitors; a call is geometry only, so the hold is short.
+        self._monitor_lock = threading.Lock()
         #: cell -> monotonic time of its last published message (cells known to the guard)
         self._last_sent: dict[str, float] = {}
         for cell in cells:
@@ -276,7 +291,10 @@ class GuardLoop:
         for f in frames:
             monitor = self._monitor(f.cell)
             if monitor is None:
-                self.metrics.guard_frames_skipped.labels(reason="too_many_cells").inc()
+                if f.cell not in self._monitors:
+                    self.metrics.guard_frames_skipped.labels(reason="too_many_cells").inc()
+                else:
+                    sent += self._send(f.cell, None, f.t, "frame", time.perf_counter())
                 continue
             started = time.perf_counter()
             t = f.received_mono - max(0.0, f.received_wall - f.t)
@@ -289,8 +307,11 @@ class GuardLoop:
         for cell, last in list(self._last_sent.items()):
             if now - last >= self.interval_s:
                 monitor = self._monitor(cell)
-                if monitor is None:  # more cells than max_cells: never evaluated
-                    del self._last_sent[cell]
+                if monitor is None:
+                    if cell in self._monitors:  # its factory failed: a stop, every interval
+                        sent += self._send(cell, None, None, "interval", time.perf_counter())
+                    else:  # more cells than max_cells: never evaluated
+                        del self._last_sent[cell]
                     continue
                 started = time.perf_counter()
                 result = self._guarded(cell, lambda m=monitor, n=now: m.evaluate(n))
@@ -298,13 +319,31 @@ class GuardLoop:
         return sent
 
     def _monitor(self, cell: str) -> Monitor | None:
+        if cell in self._monitors:
+            return self._monitors[cell]
+        if len(self._monitors) >= self.max_cells:
+            return None
+        try:
+            monitor = self.monitor_for(cell)
+        except Exception:  # a configuration the monitor refuses: that cell's guard says stop
+            self.metrics.guard_errors.labels(reason="monitor").inc()
+            log.exception("no separation monitor for cell %s", cell)
+            monitor = None
+        self._monitors[cell] = monitor
+        self._last_sent.setdefault(cell, float("-inf"))
+        return monitor
+
+    def evaluate(self, cell: str) -> GuardMessage | None:
+        """The cell's verdict now, from any thread (the tick's ``Prediction.separation``);
+        None for a cell the guard has not seen yet."""
         monitor = self._monitors.get(cell)
         if monitor is None:
-            if len(self._monitors) >= self.max_cells:
-                return None
-            monitor = self._monitors[cell] = self.monitor_for(cell)
-            self._last_sent.setdefault(cell, float("-inf"))
-        return monitor
+            return None
+        result = self._guarded(cell, lambda: monitor.evaluate(self.mono()))
+        if result is None:
+            return None
+        return to_message(result, cell=cell, edge_id=self.edge_id, seq=0, sent_at=self.wall(),
+                          valid_for_s=self.valid_for_s)  # fmt: skip
 
     def _set_robot(self, cell: str, robot: str, calibration: RobotCalibration) -> None:
         if calibration.robot_id != robot:
@@ -326,9 +365,11 @@ class GuardLoop:
         self._guarded(cell, lambda: monitor.set_robot(pose))
 
     def _guarded(self, cell: str, call: Callable[[], Any]) -> Any:
-        """``call()``; an exception is counted, logged and answered with None (a stop)."""
+        """``call()`` under the monitors' lock; an exception is counted, logged and answered
+        with None (a stop)."""
         try:
-            return call()
+            with self._monitor_lock:
+                return call()
         except Exception:  # a monitor bug must stop the robot, not the guard thread
             self.metrics.guard_errors.labels(reason="monitor").inc()
             log.exception("separation monitor of %s failed", cell)

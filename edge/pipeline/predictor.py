@@ -64,7 +64,7 @@ from edge.preprocess.projection import operator_position
 from edge.sampler import select_indices
 from shared.calibration import Calibration
 from shared.errors import HrcError
-from shared.messages import ActionEstimate, Prediction, SafetyEstimate
+from shared.messages import ActionEstimate, Prediction, SafetyEstimate, Separation
 from shared.vocab import Action, SafetyState
 from shared.wire import Body, WireError
 
@@ -222,10 +222,14 @@ class Predictor:
         decoded_cache: int | None = None,
         decode_reduce: int | None = None,
         live: LiveCapture | None = None,
+        separation: Callable[[str], Separation | None] | None = None,
     ) -> None:
         self.models = models
         #: The live view's capture; None (the default) records nothing.
         self.live = live
+        #: The cell's separation now (the guard's monitor, ``edge.pipeline.guard``); None: the
+        #: predictions carry none.
+        self.separation = separation
         self.inputs = InputBuilder(
             models.shapes, metrics, decoded_cache=decoded_cache, decode_reduce=decode_reduce
         )
@@ -379,7 +383,17 @@ class Predictor:
             operator_position=position,
             contact_threshold=contact.threshold,
             models=models,
+            separation=self._separation(r.cell),
         )
+
+    def _separation(self, cell: str) -> Separation | None:
+        if self.separation is None:
+            return None
+        try:
+            return self.separation(cell)
+        except Exception:  # the prediction goes out without it; the guard channel has its own
+            log.exception("separation of %s for the prediction failed", cell)
+            return None
 
     # --- pre-processing (InputBuilder) ------------------------------------------------------
     def reduction(self, entry: FrameEntry) -> int:

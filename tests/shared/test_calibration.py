@@ -183,3 +183,35 @@ def test_p2_pixels_per_degree_are_seven_by_seven_and_22_by_20_at_the_image_centr
     ppd = PixelsPerDegree.p2(ImageSize(width=512, height=424), ImageSize(width=1920, height=1080))
     assert (ppd.depth, ppd.color) == ((7, 7), (22, 20))
     assert (ppd.depth_centre, ppd.color_centre) == ((256, 212), (960, 540))
+
+
+def test_a_robot_calibration_file_loads_and_a_bad_one_says_why(tmp_path):
+    from shared.calibration import IDENTITY_4X4, RobotCalibration, load_robot_calibration
+
+    good = {"robot_id": "panda", "model": "panda", "calibration_id": "base-1",
+            "world_from_robot_base": [list(r) for r in IDENTITY_4X4]}  # fmt: skip
+    path = tmp_path / "panda.json"
+    path.write_text(json.dumps(good))
+    assert load_robot_calibration(path) == RobotCalibration.model_validate(good)
+    yaml_path = tmp_path / "panda.yaml"
+    yaml_path.write_text(
+        "robot_id: panda\nmodel: panda\ncalibration_id: base-1\nworld_from_robot_base:\n"
+        + "".join(f"  - {list(r)}\n" for r in IDENTITY_4X4)
+    )
+    assert load_robot_calibration(yaml_path).robot_id == "panda"
+    bad = tmp_path / "bad.json"
+    bad.write_text(
+        json.dumps(
+            {
+                **good,
+                "world_from_robot_base": [[2, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]],
+            }
+        )
+    )
+    with pytest.raises(ValueError, match="bad.json.*orthonormal"):
+        load_robot_calibration(bad)
+    (tmp_path / "junk.json").write_text("{")
+    with pytest.raises(ValueError, match="not JSON"):
+        load_robot_calibration(tmp_path / "junk.json")
+    with pytest.raises(ValueError, match="cannot read"):
+        load_robot_calibration(tmp_path / "missing.json")

@@ -199,3 +199,25 @@ def test_models_is_optional_so_older_edges_and_their_spools_stay_valid():
     assert "models" not in old.model_dump(exclude_unset=True)
     basis = Basis(reason=Reason.STALE)
     assert basis.models == [] and basis.unattributed == []
+
+
+def test_a_prediction_may_carry_the_separation_and_older_ones_stay_valid():
+    from shared.messages import Separation, SeparationPair
+
+    base = dict(id="e1:1:cam0:1", cell_id="c", camera_id="cam0", edge_id="e1",
+                captured_at=datetime.now(UTC))  # fmt: skip
+    assert Prediction(**base).separation is None
+    separation = Separation(level="caution", speed_scale=0.4, separation_m=0.9,
+                            protective_m=0.7, closest=SeparationPair(human_part="head",
+                            robot_link="panda_link5"), reason="separation")  # fmt: skip
+    p = Prediction(**base, separation=separation)
+    assert Prediction.model_validate_json(p.model_dump_json()) == p
+    for bad in (
+        {"level": "safe", "speed_scale": 1.5, "reason": "x"},
+        {"level": "loud", "speed_scale": 1.0, "reason": "x"},
+        {"level": "safe", "speed_scale": 1.0, "reason": "x", "separation_m": -1.0},
+        {"level": "safe", "speed_scale": 1.0, "reason": "x", "extra": 1},
+        {"level": "safe", "speed_scale": 1.0, "reason": "Not a code"},
+    ):
+        with pytest.raises(pydantic.ValidationError):
+            Separation.model_validate(bad)
