@@ -208,7 +208,7 @@ def test_a_robot_calibration_file_loads_and_a_bad_one_says_why(tmp_path):
             }
         )
     )
-    with pytest.raises(ValueError, match="bad.json.*orthonormal"):
+    with pytest.raises(ValueError, match=r"bad\.json.*orthonormal"):
         load_robot_calibration(bad)
     (tmp_path / "junk.json").write_text("{")
     with pytest.raises(ValueError, match="not JSON"):
