@@ -3,9 +3,9 @@
 It yields the recording's wire messages in log order, decoded with ``shared.wire`` (so a
 corrupt message is refused here, not at the edge) with times relative to the recording's
 first message; ``publish`` then shifts them to the replay clock and numbers them from 0 per
-key, as they were recorded. The labels channel is never published. Calibrations are in the
-recording every second already, so the replay re-latches nothing (``calibration_every_s``
-infinite). Needs ``mcap`` (the ``twin`` extra), not mujoco.
+key, as they were recorded. The labels channel is never published. Calibrations (the
+cameras' and the robot's) are in the recording every second already, so the replay
+re-latches nothing (``calibration_every_s`` infinite). Needs ``mcap`` (the ``twin`` extra), not mujoco.
 """
 
 from __future__ import annotations
@@ -19,14 +19,21 @@ import numpy as np
 from edge.sources.errors import SourceError
 from edge.sources.publish import Scheduled
 from shared.keys import Stream, parse_key
-from shared.wire import WireError, decode_calibration, decode_frame, decode_joints
+from shared.wire import (
+    WireError,
+    decode_calibration,
+    decode_frame,
+    decode_joints,
+    decode_robot_calibration,
+)
 
 __all__ = ["RecordingReplay"]
 
 _DECODERS = {
-    Stream.FRAME: decode_frame,
-    Stream.JOINTS: decode_joints,
-    Stream.CALIBRATION: decode_calibration,
+    (Stream.FRAME, "camera"): decode_frame,
+    (Stream.JOINTS, "robot"): decode_joints,
+    (Stream.CALIBRATION, "camera"): decode_calibration,
+    (Stream.CALIBRATION, "robot"): decode_robot_calibration,
 }
 
 
@@ -57,9 +64,10 @@ class RecordingReplay:
         start = self._start
         try:
             for m in self._reader.messages():
-                stream = parse_key(m.key).stream
+                key = parse_key(m.key)
+                stream = key.stream
                 try:
-                    message = _DECODERS[stream](m.data)
+                    message = _DECODERS[(stream, key.kind)](m.data)
                 except WireError as exc:
                     raise SourceError(f"{self.path}: {m.key} at {m.t:.3f} s: {exc}") from exc
                 if stream == Stream.FRAME:

@@ -14,8 +14,8 @@ time a message goes out; each key's times still only go forward: after a stall t
 catches up and its lateness shrinks, and the first message on time is stamped at least one
 sample period after its key's previous one (else the edge drops telemetry as out_of_order).
 
-Calibrations are latched: each is put again every ``calibration_every_s`` of stream time, so
-an edge that subscribes late still gets one.
+Calibrations (cameras' and robots') are latched: each is put again every
+``calibration_every_s`` of stream time, so an edge that subscribes late still gets one.
 
 Congestion: frames use zenoh's ``DROP`` by default (a stale frame is worthless; the subscriber
 sees gaps in ``seq``); telemetry and calibration use ``BLOCK``, telemetry at a higher priority
@@ -35,8 +35,15 @@ import numpy as np
 import zenoh
 
 from edge.sources.errors import SourceError
-from shared.calibration import Calibration
-from shared.wire import Frame, JointSamples, encode_calibration, encode_frame, encode_joints
+from shared.calibration import Calibration, RobotCalibration
+from shared.wire import (
+    Frame,
+    JointSamples,
+    encode_calibration,
+    encode_frame,
+    encode_joints,
+    encode_robot_calibration,
+)
 
 __all__ = ["PublishStats", "Scheduled", "Source", "publish", "wait_for_subscribers"]
 
@@ -49,7 +56,7 @@ class Scheduled:
 
     at: float
     key: str
-    message: Frame | JointSamples | Calibration
+    message: Frame | JointSamples | Calibration | RobotCalibration
 
 
 class Source(Protocol):
@@ -138,11 +145,13 @@ def _behind(message, offset: float, last: float | None) -> float:
     return max(0.0, last + step - (first + offset))
 
 
-def _encode(message: Frame | JointSamples | Calibration) -> bytes:
+def _encode(message: Frame | JointSamples | Calibration | RobotCalibration) -> bytes:
     if isinstance(message, Frame):
         return encode_frame(message)
     if isinstance(message, JointSamples):
         return encode_joints(message)
+    if isinstance(message, RobotCalibration):
+        return encode_robot_calibration(message)
     return encode_calibration(message)
 
 

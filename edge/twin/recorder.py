@@ -5,7 +5,9 @@ wire messages a camera node and a robot node would publish (``shared.wire`` enco
 
 Per camera: its calibration when the recording starts and every second after (as a camera
 node does, so an edge that joins late gets one), and one frame per image. Per robot: one
-batch of ``batch`` telemetry samples (50 ms at 200 Hz by default).
+batch of ``batch`` telemetry samples (50 ms at 200 Hz by default), and its calibration (the
+true ``world_from_robot_base`` of the scene) when the recording starts and every second
+after, as a robot node would publish it.
 """
 
 from __future__ import annotations
@@ -18,9 +20,23 @@ from edge.images import encode_depth, encode_rgb
 from edge.twin.cameras import CameraSpec, depth_mm
 from edge.twin.recording import Label, RecordingWriter
 from edge.twin.world import Sample
-from shared.keys import camera_calibration_key, camera_frame_key, robot_joints_key
+from shared.calibration import RobotCalibration
+from shared.keys import (
+    camera_calibration_key,
+    camera_frame_key,
+    robot_calibration_key,
+    robot_joints_key,
+)
 from shared.vocab import ContactType, SafetyState
-from shared.wire import Body, Frame, JointSamples, encode_calibration, encode_frame, encode_joints
+from shared.wire import (
+    Body,
+    Frame,
+    JointSamples,
+    encode_calibration,
+    encode_frame,
+    encode_joints,
+    encode_robot_calibration,
+)
 
 __all__ = ["Recorder"]
 
@@ -44,7 +60,7 @@ class Recorder:
     def __init__(
         self, writer: RecordingWriter, *, cell: str, robot: str, cameras: list[CameraSpec],
         subject: str, start: float, batch: int = 10, jpeg_quality: int = 90,
-        depth: bool = True,
+        depth: bool = True, robot_calibration: RobotCalibration | None = None,
     ) -> None:  # fmt: skip
         self.writer = writer
         self.subject = subject
@@ -61,6 +77,11 @@ class Recorder:
         self._contact: tuple[ContactType, float | None] = (ContactType.NO_CONTACT, None)
         self._action: tuple[str | None, int | None] = (None, None)
         self._joints_seq = 0
+        self.robot_calibration_key = robot_calibration_key(cell, robot)
+        self._robot_calibration = (
+            None if robot_calibration is None else encode_robot_calibration(robot_calibration)
+        )
+        self._next_robot_calibration = start
         self.frames = 0
         self.batches = 0
 
@@ -80,6 +101,7 @@ class Recorder:
     ) -> None:  # fmt: skip
         """Camera ``index``'s image at capture time ``t``; ``frozen`` repeats its last image
         and bodies (a stuck camera) with a new ``seq`` and ``t``."""
+        self._robot_calibration_due(t)
         cam = self.cameras[index]
         while t >= cam.next_calibration - 1e-9:
             self.writer.write_wire(cam.calibration_key, cam.next_calibration, cam.calibration)
@@ -100,6 +122,15 @@ class Recorder:
         cam.last = message
         cam.seq += 1
         self.frames += 1
+
+    def _robot_calibration_due(self, t: float) -> None:
+        """The robot's calibration once a second, stamped with the message about to be
+        written (``t``): the file stays in log order whichever stream comes first."""
+        if self._robot_calibration is None or t < self._next_robot_calibration - 1e-9:
+            return
+        self.writer.write_wire(self.robot_calibration_key, t, self._robot_calibration)
+        while self._next_robot_calibration <= t + 1e-9:
+            self._next_robot_calibration += CALIBRATION_EVERY_S
 
     def sample(self, sample: Sample, contact: ContactType, onset: float | None) -> None:
         """One telemetry sample with its contact label; a full batch is written."""
@@ -122,6 +153,7 @@ class Recorder:
             dq=np.array([x.dq for x in s]),
         )
         t = float(batch.t[-1])
+        self._robot_calibration_due(t)
         self.writer.write_wire(self.joints_key, t, encode_joints(batch))
         contact, onset = self._contact
         self._label(self.joints_key, self._joints_seq, t, contact=contact, contact_onset=onset)

@@ -33,8 +33,9 @@ from edge.twin.recorder import Recorder
 from edge.twin.recording import RecordingWriter
 from edge.twin.robot_motion import SLOW
 from edge.twin.scenario import BEHAVIOURS, SCENARIOS, Scenario
-from edge.twin.scene import Layout
+from edge.twin.scene import Layout, world_from_robot_base
 from edge.twin.world import PERSON_HZ, TELEMETRY_HZ, World
+from shared.calibration import RobotCalibration
 from shared.skeleton import Joint
 
 __all__ = ["HELD_OUT_SEEDS", "MAX_CAMERAS", "RecordResult", "TwinConfig", "record"]
@@ -141,6 +142,9 @@ def record(config: TwinConfig, out: str | Path, *, argv: list[str] | None = None
         recorder = Recorder(
             writer, cell=config.cell, robot=config.robot, cameras=cameras, subject=subject.id,
             start=config.start, jpeg_quality=config.jpeg_quality, depth=config.depth,
+            robot_calibration=RobotCalibration(
+                robot_id=config.robot, model="panda", world_from_robot_base=world_from_robot_base(),
+                calibration_id="twin-base"),
         )  # fmt: skip
         contacts = _simulate(config, world, scenario, recorder, trackers)
         recorder.flush()

@@ -22,13 +22,21 @@ from edge.twin.cameras import CameraSpec
 from edge.twin.human import HumanModel
 from edge.twin.robot import RobotTruth, robot_mjcf
 
-__all__ = ["REACH", "ROBOT_BASE", "ROBOT_YAW", "Layout", "cell_mjcf"]
+__all__ = ["REACH", "ROBOT_BASE", "ROBOT_YAW", "Layout", "cell_mjcf", "world_from_robot_base"]
 
 ROBOT_BASE = (0.0, 0.0, 0.80)
 #: The base's x axis points to world -y (toward the operator's side).
 ROBOT_YAW = -math.pi / 2
 #: The Panda's reach (m): the envelope is a vertical cylinder of this radius about the base.
 REACH = 0.855
+
+
+def world_from_robot_base() -> tuple[tuple[float, ...], ...]:
+    """The robot base's pose in the world (the frame of ``panda_link0``): a yaw of
+    ``ROBOT_YAW`` about z at ``ROBOT_BASE``, as the scene places it; rows of a 4x4."""
+    c, s = math.cos(ROBOT_YAW), math.sin(ROBOT_YAW)
+    x, y, z = ROBOT_BASE
+    return ((c, -s, 0.0, x), (s, c, 0.0, y), (0.0, 0.0, 1.0, z), (0.0, 0.0, 0.0, 1.0))
 
 
 class Layout:

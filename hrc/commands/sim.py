@@ -5,6 +5,7 @@
     hrc sim synthetic [--cameras N] [--robot R] [--seed S] [--duration S] --cell C --camera K ...
     hrc sim azure [--device I] --cell C --camera K ...
     hrc sim replay FILE.mcap [--realtime | --max-rate] [--loop]   (a twin recording, docs/twin.md)
+    hrc sim robot-calibration FILE --cell C [--robot R] [--every S]  (a robot's base pose)
 
 zenoh options also come from ``HRC_ZENOH_MODE/CONNECT/LISTEN/CONFIG``; a flag wins.
 """
@@ -79,6 +80,38 @@ def register(sub: argparse._SubParsersAction) -> None:
     replay.add_argument("path", metavar="FILE")
     _publishing(replay)
     replay.set_defaults(func=_run, cell=None, camera=None, size=None, calibration=None)
+    robot = kinds.add_parser(
+        "robot-calibration",
+        help="a robot's world_from_robot_base from a JSON/YAML file, every second",
+    )
+    robot.add_argument("path", metavar="FILE")
+    robot.add_argument("--cell", required=True, help="cell id")
+    robot.add_argument("--robot", metavar="R", help="must be the file's robot_id")
+    robot.add_argument("--every", type=float, default=1.0, metavar="S", help="seconds (1)")
+    robot.add_argument("--times", type=int, metavar="N", help="publish N times, then stop")
+    z = robot.add_argument_group("zenoh")
+    z.add_argument("--zenoh-connect", action="append", metavar="EP", help="e.g. tcp/host:7447")
+    z.add_argument("--zenoh-listen", action="append", metavar="EP", help="e.g. tcp/0.0.0.0:7447")
+    z.add_argument("--zenoh-mode", choices=["peer", "client", "router"])
+    z.add_argument("--zenoh-config", metavar="FILE", help="zenoh JSON5 config file")
+    robot.set_defaults(func=_run_robot_calibration)
+
+
+def _run_robot_calibration(args: argparse.Namespace) -> int:
+    from edge.sources.robot_calibration import RobotCalibrationSource
+    from edge.sources.runner import run_source
+    from edge.zenoh_config import zenoh_settings
+
+    settings = zenoh_settings(connect=args.zenoh_connect, listen=args.zenoh_listen,
+                              mode=args.zenoh_mode, config=args.zenoh_config)  # fmt: skip
+    source = RobotCalibrationSource(
+        args.path, cell=args.cell, robot=args.robot, every_s=args.every, times=args.times
+    )
+    print(f"hrc sim robot-calibration: {source.key} every {args.every:g} s", flush=True)
+    # the source schedules every repetition itself: nothing is latched on top
+    stats = run_source(source, settings, calibration_every_s=math.inf)
+    print(f"hrc sim robot-calibration: {stats.calibrations} calibrations put")
+    return 0
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -64,3 +64,43 @@ def test_a_file_that_is_not_a_recording_is_a_source_error(tmp_path):
     bad.write_bytes(b"\x89MCAP0\r\n garbage")
     with pytest.raises(SourceError, match=r"bad\.mcap"):
         RecordingReplay(bad)
+
+
+def test_the_recording_carries_the_robots_true_base_pose_every_second(recording):
+    from edge.twin.scene import ROBOT_BASE, ROBOT_YAW, world_from_robot_base
+    from shared.wire import decode_robot_calibration
+
+    with RecordingReader(recording) as reader:
+        messages = list(reader.messages())
+    robot = [m for m in messages if m.key == "hrc/cell-1/robot/panda/calibration"]
+    # at the start and every second after (a 1 s recording: its last batch at 1.0 s)
+    assert [m.log_time_ns for m in robot] == [0, 1_000_000_000]
+    calibration = decode_robot_calibration(robot[0].data)
+    assert (calibration.robot_id, calibration.model) == ("panda", "panda")
+    m = calibration.world_from_robot_base_array()
+    np.testing.assert_allclose(m, np.array(world_from_robot_base()))
+    np.testing.assert_allclose(m[:3, 3], ROBOT_BASE)
+    # the base's x axis points along the yaw (world -y for the twin's cell)
+    np.testing.assert_allclose(m[:3, 0], [math.cos(ROBOT_YAW), math.sin(ROBOT_YAW), 0], atol=1e-12)
+    # and the replay hands it on decoded, at its place in the log
+    scheduled = [s for s in RecordingReplay(recording).schedule() if s.key == robot[0].key]
+    assert [s.message for s in scheduled] == [calibration, calibration]
+
+
+def test_a_robot_calibration_file_is_a_periodic_source(tmp_path):
+    import json
+
+    from edge.sources.robot_calibration import RobotCalibrationSource
+    from shared.calibration import IDENTITY_4X4
+
+    path = tmp_path / "panda.json"
+    path.write_text(json.dumps({"robot_id": "arm1", "model": "panda", "calibration_id": "b1",
+                                "world_from_robot_base": IDENTITY_4X4}))  # fmt: skip
+    source = RobotCalibrationSource(path, cell="c1", every_s=0.5, times=3)
+    assert source.keys() == ["hrc/c1/robot/arm1/calibration"]
+    assert [s.at for s in source.schedule()] == [0.0, 0.5, 1.0]
+    with pytest.raises(SourceError, match=r"arm1's"):
+        RobotCalibrationSource(path, cell="c1", robot="arm2")
+    (tmp_path / "bad.json").write_text("{}")
+    with pytest.raises(SourceError, match=r"bad\.json"):
+        RobotCalibrationSource(tmp_path / "bad.json", cell="c1")

@@ -43,7 +43,7 @@ class Recorded:
 
     def calibrations(self):
         return {m.key.split("/")[3]: decode_calibration(m.data) for m in self.messages
-                if m.key.endswith("/calibration")}  # fmt: skip
+                if m.key.endswith("/calibration") and m.key.split("/")[2] == "camera"}  # fmt: skip
 
     def telemetry(self) -> dict[str, np.ndarray]:
         batches = self.batches()
