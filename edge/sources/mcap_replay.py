@@ -5,7 +5,8 @@ corrupt message is refused here, not at the edge) with times relative to the rec
 first message; ``publish`` then shifts them to the replay clock and numbers them from 0 per
 key, as they were recorded. The labels channel is never published. Calibrations (the
 cameras' and the robot's) are in the recording every second already, so the replay
-re-latches nothing (``calibration_every_s`` infinite). Needs ``mcap`` (the ``twin`` extra), not mujoco.
+re-latches nothing (``calibration_every_s`` infinite). Needs ``mcap`` (the ``twin``
+extra), not mujoco.
 """
 
 from __future__ import annotations
