@@ -3,12 +3,14 @@
 Threads (all daemon; ``stop()`` ends them in order):
 
     zenoh callbacks  -> Ingest (histories, never block) ---> contact thread (1D-CNN, eq. 1)
+                                                        +--> guard thread (separation per
+                        frame -> hrc/{cell}/guard; edge.pipeline.guard: no model, no network)
     prepare thread   <- Ingest.take_due(): Predictor.prepare (decode, crops, clips)
                         -> handoff queue (bounded: ``pipeline_depth`` batches; full: blocks)
     inference thread <- handoff: Predictor.infer (one call per model) -> zenoh put + Uplink.put
     uplink thread    -> disk spool -> POST /v1/predictions
     health thread    -> /healthz /readyz /metrics (/live with --live: edge.service.live)
-    supervisor       -> watches prepare, inference, contact, uplink and the zenoh session
+    supervisor       -> watches prepare, inference, contact, guard, uplink and the zenoh session
                         (``edge.service.supervisor``): a dead one sets ``failure``, and
                         ``wait()`` returns it so ``hrc edge`` exits non-zero
 
@@ -38,20 +40,25 @@ from typing import Any
 
 from edge.delivery.spool import Spool
 from edge.delivery.uplink import Uplink, UplinkConfig
-from edge.errors import EdgeError
+from edge.errors import ConfigError, EdgeError
 from edge.inference.models import ModelSet
 from edge.metrics import EdgeMetrics
 from edge.pipeline.contact import ContactMonitor
+from edge.pipeline.guard import GuardLoop, to_separation
 from edge.pipeline.ingest import Ingest
 from edge.pipeline.live import LiveCapture
 from edge.pipeline.predictor import Predictor, PreparedBatch
 from edge.sampler import history_needed
+from edge.separation.monitor import RobotPose, SeparationMonitor
+from edge.separation.protective import ProtectiveParams
+from edge.separation.robot import ArmModel
 from edge.service.health import HealthServer
 from edge.service.live import LiveImages, LiveRoutes, LiveState
 from edge.service.supervisor import Supervisor, Watched
 from edge.settings import EdgeSettings
-from shared.keys import edge_prediction_key
-from shared.messages import Prediction
+from shared.calibration import RobotCalibration, load_robot_calibration
+from shared.keys import edge_prediction_key, guard_key
+from shared.messages import Prediction, Separation
 
 __all__ = ["EdgeRuntime"]
 
@@ -106,7 +113,27 @@ class EdgeRuntime:
             resync_step_s=s.telemetry_resync_step_s,
             expire_after_s=s.robot_expire_s,
         )
+        try:
+            self._calibration_files = [
+                (cell, load_robot_calibration(path)) for cell, path in s.robot_calibration_files()
+            ]
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+        self._robot_models = s.robot_model_files()
+        self._arm_models: dict[str, ArmModel] = {}
+        self.guard = GuardLoop(
+            monitor_for=self._monitor_for,
+            pose_for=self._pose_for,
+            publish=self._publish_guard,
+            metrics=self.metrics,
+            edge_id=s.edge_id,
+            cells=s.cells,
+            valid_for_s=s.guard_valid_for_s,
+            interval_s=s.guard_interval_s,
+            max_cameras=s.max_cameras,
+        )
         self.ingest = Ingest(
+            guard=self.guard,
             metrics=self.metrics,
             contact=self.contact,
             cells=s.cells,
@@ -151,6 +178,7 @@ class EdgeRuntime:
             nonce=secrets.token_hex(4),  # ids stay unique across spool wipes and shared ids
             decode_reduce=s.decode_reduce,
             live=self.live,
+            separation=self._separation,
         )
         self.health: HealthServer | None = None
         self.session: Any = None
@@ -170,6 +198,7 @@ class EdgeRuntime:
         for part in (
             *stage_parts,
             Watched("contact", lambda: self.contact.alive, lambda: self.contact.heartbeat),
+            Watched("guard", lambda: self.guard.alive, lambda: self.guard.heartbeat),
             Watched("uplink", lambda: self.uplink.alive, lambda: self.uplink.heartbeat),
             Watched("zenoh", self._session_open),
         ):
@@ -203,6 +232,9 @@ class EdgeRuntime:
             raise
         self.uplink.start()
         self.contact.start()
+        for cell, calibration in self._calibration_files:
+            self.guard.on_robot_calibration(cell, calibration.robot_id, calibration)
+        self.guard.start()
         loops = {"worker": self._work, "prepare": self._prepare_loop, "inference": self._infer_loop}
         for name in self.stages:
             thread = self._threads[name] = threading.Thread(
@@ -263,6 +295,7 @@ class EdgeRuntime:
             if thread is not None:
                 thread.join(timeout)
         self.contact.stop()
+        self.guard.stop()
         self.uplink.stop(timeout)
         if self.session is not None:
             try:
@@ -417,6 +450,50 @@ class EdgeRuntime:
             self.metrics.tick_errors.labels(reason="zenoh_publish").inc()
             log.warning("publishing %s on zenoh failed: %s", prediction.id, exc)
 
+    # --- the guard ----------------------------------------------------------------------------
+    def _monitor_for(self, cell: str) -> SeparationMonitor:
+        return SeparationMonitor(cell, ProtectiveParams())
+
+    def _pose_for(self, calibration: RobotCalibration) -> RobotPose:
+        """The monitor's robot from a calibration: ``panda`` built in, other models from
+        ``robot_models`` (``LookupError`` for a name not configured)."""
+        name = calibration.model
+        model = self._arm_models.get(name)
+        if model is None:
+            if name in self._robot_models:
+                model = ArmModel.from_urdf(self._robot_models[name])
+            elif name == "panda":
+                model = ArmModel.panda()
+            else:
+                raise LookupError(
+                    f"robot model {name!r}: not built in (panda) and not in robot_models "
+                    f"({sorted(self._robot_models)})"
+                )
+            self._arm_models[name] = model
+        return RobotPose(calibration.robot_id, calibration.world_from_robot_base_array(), model)
+
+    def _publish_guard(self, cell: str, payload: bytes) -> None:
+        """``hrc/{cell}/guard``: dropped rather than queued when the link is congested (a
+        late verdict is worth less than the next one), at the highest priority."""
+        import zenoh
+
+        if self.session is None:
+            return
+        publisher = self._publishers.get(guard_key(cell))
+        if publisher is None:
+            publisher = self._publishers[guard_key(cell)] = self.session.declare_publisher(
+                guard_key(cell),
+                encoding=zenoh.Encoding("application/json"),
+                congestion_control=zenoh.CongestionControl.DROP,
+                priority=zenoh.Priority.REAL_TIME,
+                express=True,
+            )
+        publisher.put(payload)
+
+    def _separation(self, cell: str) -> Separation | None:
+        message = self.guard.evaluate(cell)
+        return None if message is None else to_separation(message)
+
     # --- readiness ----------------------------------------------------------------------------
     def readiness(self) -> dict[str, tuple[bool, Any]]:
         depth = self.uplink.pending
@@ -425,7 +502,7 @@ class EdgeRuntime:
             "models": (True, self.models.describe()),
             "zenoh": self._zenoh_readiness(),
             "cameras": self._camera_readiness(),
-            **{name: threads[name] for name in (*self.stages, "contact")},
+            **{name: threads[name] for name in (*self.stages, "contact", "guard")},
             "uplink": (
                 threads["uplink"][0]
                 and depth <= self.settings.ready_max_spool

@@ -244,3 +244,45 @@ def test_readyz_names_a_camera_whose_frames_stopped_and_the_age_is_a_metric(tmp_
         assert cameras["detail"]["frame_age_s"]["cell-1/cam-1"] > 0.5
     finally:
         e.close()
+
+
+def test_the_edge_publishes_the_guard_per_frame_and_a_stop_without_a_robot(edge, cloud):
+    """Frames and telemetry in, guard messages out on hrc/cell-1/guard, no cloud involved:
+    without a robot calibration the guard says stop; with one (given at start or on the wire)
+    the predictions carry the separation too."""
+    from shared.guard import GuardClient
+    from shared.keys import robot_calibration_key
+    from shared.wire import encode_robot_calibration
+    from tests.edge.pipeline.test_guard import robot_cal
+
+    with GuardClient(edge.session, "cell-1") as client:
+        # the edge serves every cell ('*'): it knows cell-1 from its first frame on
+        assert client.current().reason == "no_guard_yet"
+        edge.put(robot_calibration_key("cell-1", "panda"), encode_robot_calibration(robot_cal()))
+        edge.put(camera_calibration_key("cell-1", "cam-1"), encode_calibration(calibration()))
+        before = edge.metric("hrc_edge_guard_published_total", cell="cell-1", why="frame")
+        edge.tick(0)
+        wait_until(
+            lambda: (
+                edge.metric("hrc_edge_guard_published_total", cell="cell-1", why="frame")
+                >= before
+                + 15
+                - edge.metric("hrc_edge_guard_frames_skipped_total", reason="coalesced")
+            ),
+            what="one guard message per frame",
+        )
+        command = client.current()
+        assert command.edge_id == edge.settings.edge_id and not command.local
+        assert command.level in ("safe", "caution", "danger")
+        assert client.rejected == {}
+        # a robot calibration but no telemetry: between frames too, the interval messages
+        # carry the monitor's stop (unknown is not safe)
+        wait_until(lambda: client.current().reason == "telemetry_stale", what="a stop")
+        assert client.current().speed_scale == 0.0 and not client.current().local
+    _, body = edge.get("/readyz")
+    assert json.loads(body)["checks"]["guard"]["ok"] is True
+    # the tick's prediction carries the monitor's verdict at the tick, and the cloud took it
+    wait_until(lambda: cloud.received, what="a prediction")
+    separation = cloud.received[0]["separation"]
+    assert separation["level"] == "danger" and separation["speed_scale"] == 0.0
+    assert separation["reason"] in ("telemetry_stale", "no_fresh_view")

@@ -10,6 +10,7 @@ import pytest
 
 from edge.delivery.uplink import Uplink
 from edge.pipeline.contact import ContactMonitor
+from edge.pipeline.guard import GuardLoop
 from edge.pipeline.ingest import Ingest
 from edge.service.runtime import EdgeRuntime
 from edge.settings import EdgeSettings
@@ -39,6 +40,7 @@ LOOPS = {
     ("inference", 1): (EdgeRuntime, "_next_batch"),
     ("contact", 1): (ContactMonitor, "expire"),
     ("uplink", 1): (Uplink, "_drain_to_spool"),
+    ("guard", 1): (GuardLoop, "step"),
 }
 
 
