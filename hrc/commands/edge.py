@@ -87,6 +87,28 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=int,
         help="prepared ticks that may wait for the models (default 1; 0: one serial worker)",
     )
+    p.add_argument(
+        "--robot-calibration",
+        action="append",
+        dest="robot_calibrations",
+        metavar="[CELL=]FILE",
+        help="a robot's world_from_robot_base (JSON/YAML RobotCalibration), read at start; "
+        "repeat per robot; the wire's robot calibration replaces it when it comes",
+    )
+    p.add_argument(
+        "--robot-model",
+        action="append",
+        dest="robot_models",
+        metavar="NAME=URDF",
+        help="kinematics and collision capsules of arm model NAME (panda is built in)",
+    )
+    p.add_argument(
+        "--guard-valid-for",
+        type=float,
+        dest="guard_valid_for_s",
+        metavar="S",
+        help="how long a robot may follow one guard message (default 0.2 s)",
+    )
     p.add_argument("--log-level", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     p.set_defaults(func=_run)
 
@@ -96,7 +118,7 @@ _FLAGS = (
     "zenoh_listen", "zenoh_connect", "zenoh_config", "zenoh_mode", "spool", "http_host",
     "http_port", "live", "live_allow_remote", "edge_id",
     "cells", "frames", "skeleton_frames", "stride", "ort_threads", "pipeline_depth",
-    "log_level",
+    "robot_calibrations", "robot_models", "guard_valid_for_s", "log_level",
 )  # fmt: skip
 
 

@@ -153,3 +153,18 @@ def processes() -> Iterator[list]:
     yield started
     for thing in reversed(started):
         thing.stop()
+
+
+@pytest.fixture(scope="session")
+def lean_recording(tmp_path_factory) -> Path:
+    """A short twin recording: the operator walks up to the moving arm and leans in
+    (``dangerous_observation``), one small camera, with the robot's calibration."""
+    import edge.twin  # noqa: F401  (headless GL before mujoco)
+    from edge.twin.run import TwinConfig, record
+
+    path = tmp_path_factory.mktemp("lean") / "lean.mcap"
+    config = TwinConfig(seed=11, duration=9.0, cameras=1, scenario="safety", width=96,
+                        height=54, depth=False, cell=CELL,
+                        script=("dangerous_observation",))  # fmt: skip
+    record(config, path)
+    return path
