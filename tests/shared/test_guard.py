@@ -330,3 +330,51 @@ def test_importing_the_guard_pulls_no_numpy_torch_edge_or_zenoh() -> None:
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert done.returncode == 0, done.stdout + done.stderr
+
+
+def _example():
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[2] / "docs" / "examples" / "robot_controller.py"
+    spec = importlib.util.spec_from_file_location("robot_controller_example", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_example_loop_moves_at_the_minimum_of_the_cloud_and_the_guard(capsys) -> None:
+    from datetime import UTC, datetime, timedelta
+    from types import SimpleNamespace
+
+    from shared.messages import Basis, Command, Instruction, Pose2D
+    from shared.vocab import CommandKind, Reason, SafetyLevel
+
+    now = datetime.now(UTC)
+    move = Instruction(
+        cell_id=CELL, seq=3, issued_at=now, valid_until=now + timedelta(seconds=5),
+        safety_level=SafetyLevel.SAFE, plan=None,
+        command=Command(kind=CommandKind.MOVE, target=Pose2D(x=1, y=2), speed_scale=0.8),
+        basis=Basis(reason=Reason.PLAN),
+    )  # fmt: skip
+
+    class Cloud:
+        def instructions(self):
+            yield move
+            time.sleep(10)
+
+        def time_left(self) -> float:
+            return 5.0
+
+    example = _example()
+    robot = example.PretendRobot()
+    clock = Clock()
+    guard = offline(clock)
+    assert robot.step(move, guard.current()) == "stop: no motion (guard no_guard_yet)"
+    guard.receive(payload(speed_scale=0.5))
+    assert robot.step(move, guard.current()) == "move at 50% speed (cloud 80%, guard 50%)"
+    guard.receive(payload(seq=2, level="safe", speed_scale=1.0))
+    assert robot.step(move, guard.current()) == "move at 80% speed (cloud 80%, guard 100%)"
+    args = SimpleNamespace(cell=CELL, rate=200.0, count=40)
+    assert example.guarded_loop(Cloud(), guard, robot, args) == 0
+    out = capsys.readouterr().out
+    assert "-> move at 80% speed" in out or "-> stop" in out
