@@ -108,3 +108,26 @@ def test_an_unreadable_or_empty_token_file_is_refused(tmp_path, content, message
 def test_without_a_token_or_a_token_file_the_edge_refuses_to_start():
     with pytest.raises(ValidationError, match="cloud_token"):
         EdgeSettings(models="m", cloud_url="http://cloud:8080")
+
+
+def test_guard_settings_and_robot_calibration_files(tmp_path):
+    from pathlib import Path
+
+    from pydantic import ValidationError
+
+    from edge.settings import EdgeSettings
+
+    base = {"cloud_url": "http://c", "cloud_token": "t", "models": tmp_path}
+    s = EdgeSettings(**base, cells=["c1"], robot_calibrations=["a.json", "c2=b.yaml"],
+                     robot_models=["ur5e=/opt/ur5e.urdf"])  # fmt: skip
+    assert s.guard_valid_for_s == 0.2 and s.guard_interval_s == 0.1
+    assert [(c, p.name) for c, p in s.robot_calibration_files()] == [
+        ("c1", "a.json"), ("c2", "b.yaml"),
+    ]  # fmt: skip
+    assert s.robot_model_files() == {"ur5e": Path("/opt/ur5e.urdf")}
+    with pytest.raises(ValueError, match="CELL=FILE"):
+        EdgeSettings(**base, robot_calibrations=["a.json"]).robot_calibration_files()
+    with pytest.raises(ValidationError, match="must exceed guard_interval_s"):
+        EdgeSettings(**base, guard_valid_for_s=0.1, guard_interval_s=0.1)
+    with pytest.raises(ValidationError, match="NAME=URDF"):
+        EdgeSettings(**base, robot_models=["no-path"])

@@ -264,3 +264,37 @@ def test_the_ingest_callbacks_feed_the_guard_without_waiting() -> None:
     assert camera_call[1] == "cam-1" and camera_call[4] == 1  # one body
     assert camera_call[5] is not None and camera_call[5].id == "cal-1"
     assert [m.reason for _, m in published.messages] == ["separation"]
+
+
+def test_the_tick_reads_the_monitors_verdict_as_the_predictions_separation() -> None:
+    from edge.pipeline.guard import to_separation
+
+    guard, _, _ = loop(interval_s=10.0)
+    assert guard.evaluate("cell-1") is None  # no monitor yet for that cell
+    guard.step()
+    verdict = guard.evaluate("cell-1")
+    assert (verdict.level, verdict.reason) == ("danger", "no_fresh_view")
+    separation = to_separation(verdict)
+    assert (separation.level.value, separation.speed_scale, separation.closest) == (
+        "danger", 0.0, None,
+    )  # fmt: skip
+    near = Result("caution", 0.5, 0.8, 0.6, Pair("head", "panda_link5"), "separation")
+    message = to_message(near, cell="cell-1", edge_id="e1", seq=1, sent_at=1.0, valid_for_s=0.2)
+    assert to_separation(message).closest.robot_link == "panda_link5"
+
+
+def test_a_cell_whose_monitor_cannot_be_made_is_published_as_a_stop() -> None:
+    published = Published()
+
+    def refuse(cell):
+        raise ValueError("bad cell bounds")
+
+    guard = GuardLoop(monitor_for=refuse, pose_for=lambda c: None, publish=published,
+                      metrics=EdgeMetrics(), edge_id="e1", cells=["cell-1"],
+                      interval_s=10.0)  # fmt: skip
+    guard.step()
+    guard.on_frame("cell-1", "cam0", time.time(), (), None)
+    guard.step()
+    assert [m.reason for _, m in published.messages] == ["guard_error", "guard_error"]
+    assert all(m.speed_scale == 0.0 for _, m in published.messages)
+    assert metric(guard, "hrc_edge_guard_errors_total", reason="monitor") == 1
