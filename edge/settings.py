@@ -147,7 +147,7 @@ class EdgeSettings(BaseSettings):
         default=60.0, gt=0, description="A robot silent this long loses its buffer slot."
     )
 
-    # --- the guard (edge.pipeline.guard, edge/separation/monitor.py) -------------------------------
+    # --- the guard (edge.pipeline.guard, docs/separation.md) --------------------------------
     guard_valid_for_s: float = Field(
         default=0.2,
         gt=0,

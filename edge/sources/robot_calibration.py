@@ -41,7 +41,7 @@ class RobotCalibrationSource:
                 raise SourceError(str(exc)) from None
         if robot is not None and robot != calibration.robot_id:
             raise SourceError(
-                f"--robot {robot!r} but the calibration is robot {calibration.robot_id!r}'s"
+                f"--robot {robot!r}, but the file's robot_id is {calibration.robot_id!r}"
             )
         if not (math.isfinite(every_s) and every_s > 0):
             raise SourceError(f"every: expected seconds > 0, got {every_s}")

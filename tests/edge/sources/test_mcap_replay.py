@@ -99,7 +99,7 @@ def test_a_robot_calibration_file_is_a_periodic_source(tmp_path):
     source = RobotCalibrationSource(path, cell="c1", every_s=0.5, times=3)
     assert source.keys() == ["hrc/c1/robot/arm1/calibration"]
     assert [s.at for s in source.schedule()] == [0.0, 0.5, 1.0]
-    with pytest.raises(SourceError, match=r"arm1's"):
+    with pytest.raises(SourceError, match="robot_id is 'arm1'"):
         RobotCalibrationSource(path, cell="c1", robot="arm2")
     (tmp_path / "bad.json").write_text("{}")
     with pytest.raises(SourceError, match=r"bad\.json"):
