@@ -22,6 +22,7 @@ anthropometric range of that bone.
 
 from __future__ import annotations
 
+import functools
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -160,10 +161,17 @@ class HumanCapsules:
     reach: np.ndarray  # (K,) bool: a reach sphere around a missing limb
 
 
+_BONE_INDEX = np.asarray(BONES, dtype=np.intp)
+
+
+@functools.lru_cache(maxsize=8)
+def _bone_radii(radii: HumanRadii) -> np.ndarray:
+    return np.array([radii.of(part) for part in BONE_PARTS])
+
+
 def bone_lengths(joints: np.ndarray) -> np.ndarray:
     """Length (m) of every bone in ``BONES``: ``(len(BONES),)``."""
-    idx = np.asarray(BONES)
-    return np.linalg.norm(joints[idx[:, 0]] - joints[idx[:, 1]], axis=1)
+    return np.linalg.norm(joints[_BONE_INDEX[:, 0]] - joints[_BONE_INDEX[:, 1]], axis=1)
 
 
 class BoneLengths:
@@ -173,20 +181,22 @@ class BoneLengths:
     def __init__(self, params: HumanParams) -> None:
         self.params = params
         self._history: deque[np.ndarray] = deque(maxlen=params.median_window)
+        self._median: np.ndarray | None = None  # cached until the history changes
         self._rejected = 0
 
     def median(self) -> np.ndarray | None:
         """Median lengths ``(len(BONES),)`` (NaN for bones never measured), or None."""
         if len(self._history) < self.params.median_min:
             return None
-        with np.errstate(all="ignore"):
-            stack = np.stack(self._history)
-            if np.isnan(stack).all(axis=0).any():
-                out = np.full(stack.shape[1], np.nan)
-                ok = ~np.isnan(stack).all(axis=0)
-                out[ok] = np.nanmedian(stack[:, ok], axis=0)
-                return out
-            return np.nanmedian(stack, axis=0)
+        if self._median is None:
+            # np.sort puts NaN last: the median of each column's n valid values is in its
+            # first n rows (np.nanmedian goes through masked arrays: 10x slower here).
+            ordered = np.sort(np.stack(self._history), axis=0)
+            n = (~np.isnan(ordered)).sum(axis=0)
+            low = np.take_along_axis(ordered, np.maximum((n - 1) // 2, 0)[None], axis=0)[0]
+            high = np.take_along_axis(ordered, np.maximum(n // 2, 0)[None], axis=0)[0]
+            self._median = np.where(n > 0, (low + high) / 2, np.nan)
+        return self._median
 
     def check(self, lengths: np.ndarray, measured: np.ndarray) -> Implausible | None:
         """Check ``lengths`` of the bones where ``measured`` (both ends tracked); a plausible
@@ -220,10 +230,12 @@ class BoneLengths:
         if bad is None:
             self._rejected = 0
             self._history.append(np.where(measured, lengths, np.nan))
+            self._median = None
             return None
         self._rejected += 1
         if self._rejected >= p.median_reset_after and median is not None:
             self._history.clear()
+            self._median = None
             self._rejected = 0
         return bad
 
@@ -273,14 +285,14 @@ def body_capsules(
         ends.append((J.HEAD, J.HEAD))
         inferred.append(bool(inferred_joint[J.HEAD]))
         reach.append(False)
-    for k, (i, j) in enumerate(BONES):
-        if located[i] and located[j]:
-            segs.append((joints[i], joints[j]))
-            rads.append(radii.of(BONE_PARTS[k]))
-            parts.append(BONE_PARTS[k])
-            ends.append((i, j))
-            inferred.append(bool(inferred_joint[i] or inferred_joint[j]))
-            reach.append(False)
+    keep = located[_BONE_INDEX[:, 0]] & located[_BONE_INDEX[:, 1]]
+    bones = _BONE_INDEX[keep]
+    segs.extend(joints[bones])
+    rads.extend(_bone_radii(radii)[keep])
+    parts.extend(BONE_PARTS[k] for k in np.flatnonzero(keep))
+    ends.extend(bones)
+    inferred.extend(inferred_joint[bones].any(axis=1))
+    reach.extend([False] * len(bones))
     if not located.all():
         for joint, radius, part in _reach_spheres(located, params, lengths):
             segs.append((joints[joint], joints[joint]))

@@ -20,8 +20,9 @@ The rules (unknown is not safe), first that holds:
    them); people located -> the separation result; nobody -> no opinion. The most severe
    opinion wins (smallest ``speed_scale``, then the smallest distance beyond ``S_p``);
 4. no fresh camera sees anyone, but someone was seen inside the monitored zone (within
-   ``S_p + margin``) within ``presence_s``, or a camera went stale while it saw someone
-   within ``presence_s`` -> danger ``no_fresh_view``;
+   ``S_p + margin``, or anywhere while the robot was unknown, or unplaced by an
+   uncalibrated or failing camera) within ``presence_s``, or a camera went stale while it
+   saw someone within ``presence_s`` -> danger ``no_fresh_view``;
 5. otherwise safe ``nobody_seen``: the cameras are laid out to cover the cell, so a person
    entering it is seen on the next frame, at its edge, before reaching the zone.
 
@@ -42,14 +43,13 @@ import math
 import threading
 from collections import deque
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from edge.separation.distance import capsule_distances
 from edge.separation.human import (
     BONES,
-    DEFAULT_BOUNDS,
     BoneLengths,
     HumanCapsules,
     HumanParams,
@@ -151,7 +151,7 @@ class SeparationMonitor:
         *,
         telemetry_stale_s: float = 0.1,
         view_stale_s: float = 0.2,
-        bounds: tuple[tuple[float, float, float], tuple[float, float, float]] = DEFAULT_BOUNDS,
+        bounds: tuple[tuple[float, float, float], tuple[float, float, float]] | None = None,
         human: HumanParams | None = None,
         presence_s: float = 3.0,
         velocity_window_s: float = 0.25,
@@ -162,8 +162,9 @@ class SeparationMonitor:
         self.view_stale_s = float(view_stale_s)
         self.presence_s = float(presence_s)
         self.velocity_window_s = float(velocity_window_s)
-        base = human or HumanParams()
-        self.human = HumanParams(**{**base.__dict__, "bounds": bounds})
+        # ``bounds`` (the cell's box, world m) wins over ``human.bounds``; default ±10 m.
+        human = human or HumanParams()
+        self.human = human if bounds is None else replace(human, bounds=_bounds(bounds))
         self._lock = threading.RLock()
         self._poses: dict[str, RobotPose] = {}
         self._telemetry: dict[str, tuple[float, np.ndarray, np.ndarray]] = {}
@@ -255,7 +256,9 @@ class SeparationMonitor:
                 track.times.append(captured_at)
                 track.joints.append(np.where(located[:, None], joints, np.nan))
             velocity = _joint_velocities(track, captured_at, self.velocity_window_s)
-            capsules = body_capsules(joints, tracked, self.human, track.lengths.median())
+            # The median sizes only the reach spheres of missing joints.
+            median = None if located.all() else track.lengths.median()
+            capsules = body_capsules(joints, tracked, self.human, median)
             judged.append((capsules, velocity))
         if bad is not None:
             return _View(t, captured_at, "implausible_skeleton", True, [],
@@ -277,12 +280,20 @@ class SeparationMonitor:
                                     captured_at=captured)  # fmt: skip
 
         robots = set(self._poses) | set(self._telemetry)
+        robot_unknown = None
         if not robots or any(r not in self._poses for r in robots):
-            return unknown("no_robot_calibration")
-        for r in robots:
-            sample = self._telemetry.get(r)
-            if sample is None or now - sample[0] > self.telemetry_stale_s:
-                return unknown("telemetry_stale")
+            robot_unknown = "no_robot_calibration"
+        elif any(
+            (sample := self._telemetry.get(r)) is None or now - sample[0] > self.telemetry_stale_s
+            for r in robots
+        ):
+            robot_unknown = "telemetry_stale"
+        if robot_unknown is not None:
+            # Where the robot is unknown, anyone in view may be near it (for rule 4 later).
+            for view in fresh.values():
+                if view.occupied:
+                    self._saw_inside(view.t)
+            return unknown(robot_unknown)
         if not fresh:
             return unknown("no_fresh_view")
         robot = self._robot_geometry()
@@ -388,12 +399,22 @@ class SeparationMonitor:
         return result, float(beyond[i, j])
 
 
+def _bounds(bounds) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    low, high = (tuple(float(v) for v in corner) for corner in bounds)
+    if len(low) != 3 or len(high) != 3 or not all(a < b for a, b in zip(low, high, strict=True)):
+        raise ValueError(f"bounds: expected ((xmin, ymin, zmin), (xmax, ymax, zmax)), got {bounds}")
+    return low, high  # type: ignore[return-value]
+
+
 def _point(p: np.ndarray) -> tuple[float, float, float]:
     return (float(p[0]), float(p[1]), float(p[2]))
 
 
+_BONE_INDEX = np.asarray(BONES, dtype=np.intp)
+
+
 def _both_tracked(tracked: np.ndarray) -> np.ndarray:
-    idx = np.asarray(BONES)
+    idx = _BONE_INDEX
     return (tracked[idx[:, 0]] == _BONES_TRACKED) & (tracked[idx[:, 1]] == _BONES_TRACKED)
 
 

@@ -93,11 +93,14 @@ class ArmModel:
     _origins: np.ndarray = field(init=False, repr=False)
     _axes: np.ndarray = field(init=False, repr=False)
     _actuated: np.ndarray = field(init=False, repr=False)
+    _k: np.ndarray = field(init=False, repr=False)  # each axis's cross-product matrix
+    _k2: np.ndarray = field(init=False, repr=False)
     _cap_a: np.ndarray = field(init=False, repr=False)
     _cap_b: np.ndarray = field(init=False, repr=False)
     _cap_r: np.ndarray = field(init=False, repr=False)
     _cap_link: np.ndarray = field(init=False, repr=False)
     _moves: np.ndarray = field(init=False, repr=False)
+    _moves_f: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if not self.joints:
@@ -115,6 +118,11 @@ class ArmModel:
         set_(self, "_axes", axes / norms[:, None])
         actuated = np.array([j.kind == "revolute" for j in self.joints])
         set_(self, "_actuated", actuated)
+        x, y, z = self._axes[actuated].T
+        zero = np.zeros_like(x)
+        k = np.stack([zero, -z, y, z, zero, -x, -y, x, zero], axis=-1).reshape(-1, 3, 3)
+        set_(self, "_k", k)
+        set_(self, "_k2", k @ k)
         for c in self.capsule_specs:
             if not 0 <= c.link < n_links or not c.radius >= 0:
                 raise ConfigError(f"arm {self.name!r}: bad capsule {c}")
@@ -129,6 +137,7 @@ class ArmModel:
         for j in np.flatnonzero(actuated):
             moves[j + 1 :, q_of_joint[j]] = True
         set_(self, "_moves", moves)
+        set_(self, "_moves_f", moves.astype(np.float64))
 
     # --- description -----------------------------------------------------------------------
 
@@ -166,16 +175,15 @@ class ArmModel:
         ``(..., n_links, 4, 4)`` for a batch ``q (..., dof)``; frame 0 is the identity."""
         q = self._q(q)
         batch = q.shape[:-1]
+        # Each joint's transform in its parent: origin, then the rotation about its axis.
+        local = np.array(np.broadcast_to(self._origins, (*batch, *self._origins.shape)))
+        s, c = np.sin(q)[..., None, None], np.cos(q)[..., None, None]
+        rot = np.eye(3) + s * self._k + (1.0 - c) * self._k2  # Rodrigues, (..., dof, 3, 3)
+        local[..., self._actuated, :3, :3] = local[..., self._actuated, :3, :3] @ rot
         frames = np.empty((*batch, len(self.joints) + 1, 4, 4))
         frames[..., 0, :, :] = np.eye(4)
-        current = np.broadcast_to(np.eye(4), (*batch, 4, 4))
-        k = 0
-        for j, origin in enumerate(self._origins):
-            current = current @ origin
-            if self._actuated[j]:
-                current = current @ _axis_rotation(self._axes[j], q[..., k])
-                k += 1
-            frames[..., j + 1, :, :] = current
+        for j in range(len(self.joints)):
+            frames[..., j + 1, :, :] = frames[..., j, :, :] @ local[..., j, :, :]
         return frames
 
     def tcp(self, q, world_from_base: np.ndarray | None = None) -> np.ndarray:
@@ -211,9 +219,10 @@ class ArmModel:
         """Velocity ``(N, 3)`` (m/s) of ``points (N, 3)`` rigidly attached to ``links (N,)``.
 
         Geometric Jacobian: ``v = sum_k dq_k z_k x (p - o_k)`` over the revolute joints ``k``
-        upstream of the point's link, with ``z_k``, ``o_k`` the joint's axis and origin.
-        Points and velocities are in the world frame through ``world_from_base`` (the base
-        frame when None)."""
+        upstream of the point's link, with ``z_k``, ``o_k`` the joint's axis and origin; summed
+        per link first as the link's twist ``(w, v0)``, so ``v = v0 + w x p``. Points and
+        velocities are in the world frame through ``world_from_base`` (the base frame when
+        None)."""
         q = self._q(q)
         dq = np.asarray(dq, dtype=np.float64).reshape(self.dof)
         if frames is None:
@@ -222,13 +231,13 @@ class ArmModel:
             frames = np.asarray(world_from_base, dtype=np.float64) @ frames
         joint_frames = frames[1:][self._actuated]  # a revolute joint's frame is its child's
         z = np.einsum("kij,kj->ki", joint_frames[:, :3, :3], self._axes[self._actuated])
-        o = joint_frames[:, :3, 3]
+        omega = z * dq[:, None]  # (dof, 3)
+        moves = self._moves_f
+        w = moves @ omega  # (n_links, 3)
+        v0 = -(moves @ _cross(omega, joint_frames[:, :3, 3]))  # the velocity at the origin
         points = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         links = np.asarray(links, dtype=np.intp).reshape(-1)
-        omega = z * dq[:, None]  # (dof, 3)
-        lever = points[:, None, :] - o[None, :, :]  # (N, dof, 3)
-        contrib = np.cross(np.broadcast_to(omega, lever.shape), lever)
-        return np.einsum("nk,nkj->nj", self._moves[links].astype(np.float64), contrib)
+        return v0[links] + _cross(w[links], points)
 
     # --- constructors ------------------------------------------------------------------------
 
@@ -270,15 +279,13 @@ class ArmModel:
         return _parse_urdf(Path(path), tip=tip, tcp=tcp, skip_meshes=skip_meshes)
 
 
-def _axis_rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Rotation ``(..., 4, 4)`` by ``angle (...)`` about the unit ``axis`` (Rodrigues)."""
-    angle = np.asarray(angle, dtype=np.float64)
-    c, s = np.cos(angle)[..., None, None], np.sin(angle)[..., None, None]
-    x, y, z = axis
-    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
-    out = np.zeros((*angle.shape, 4, 4))
-    out[..., :3, :3] = np.eye(3) + s * k + (1.0 - c) * (k @ k)
-    out[..., 3, 3] = 1.0
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of ``(N, 3)`` arrays (np.cross's axis handling costs more than
+    the product at these sizes)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
     return out
 
 
