@@ -286,3 +286,29 @@ def test_the_edge_publishes_the_guard_per_frame_and_a_stop_without_a_robot(edge,
     separation = cloud.received[0]["separation"]
     assert separation["level"] == "danger" and separation["speed_scale"] == 0.0
     assert separation["reason"] in ("telemetry_stale", "no_fresh_view")
+
+
+def test_a_robot_calibration_file_places_the_robot_from_the_start(tmp_path, cloud):
+    from shared.guard import GuardClient
+
+    path = tmp_path / "panda.json"
+    base = [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.8], [0, 0, 0, 1]]
+    path.write_text(json.dumps({"robot_id": "panda", "model": "panda", "calibration_id": "f1",
+                                "world_from_robot_base": base}))  # fmt: skip
+    e = Edge(tmp_path, cloud, cells=["cell-1"], robot_calibrations=[str(path)])
+    try:
+        with GuardClient(e.session, "cell-1") as client:
+            # the configured cell's interval messages: placed, but no telemetry yet
+            wait_until(lambda: client.current().reason == "telemetry_stale", what="the robot")
+    finally:
+        e.close()
+
+
+def test_an_unreadable_robot_calibration_file_refuses_to_start(tmp_path, cloud):
+    (tmp_path / "bad.json").write_text("{")
+    settings = EdgeSettings(models=write_model_dir(tmp_path / "models"), cloud_url=cloud.url,
+                            cloud_token=cloud.token, spool=tmp_path / "spool",
+                            allow_untrained=True, cells=["cell-1"],
+                            robot_calibrations=[str(tmp_path / "bad.json")])  # fmt: skip
+    with pytest.raises(ConfigError, match=r"bad\.json.*not JSON"):
+        EdgeRuntime(settings)
