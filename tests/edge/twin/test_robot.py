@@ -73,3 +73,15 @@ def test_the_controller_saturates_at_the_torque_limits_for_a_far_target():
     controller = ImpedanceController()
     tau, _, _ = controller.torque(HOME, np.zeros(7), HOME + 1.0, np.zeros(7))
     np.testing.assert_allclose(tau, EFFORT)  # K * 1 rad exceeds every joint's limit
+
+
+def test_the_recorded_robot_calibration_is_where_the_simulator_puts_the_base(world):
+    from edge.twin.scene import world_from_robot_base
+
+    mujoco.mj_kinematics(world.model, world.data)
+    body = world.model.body("panda_link0").id
+    truth = np.eye(4)
+    truth[:3, :3] = world.data.xmat[body].reshape(3, 3)
+    truth[:3, 3] = world.data.xpos[body]
+    # the MJCF writes the yaw with 9 digits: equal to a few nanometres and nanoradians
+    np.testing.assert_allclose(np.array(world_from_robot_base()), truth, atol=1e-8)
