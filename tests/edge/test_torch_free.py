@@ -15,7 +15,12 @@ MODULES = [
     "edge.delivery.spool",
     "edge.service.health",
     "hrc.demo",
-    "edge.benchmarks.runtime",
+    "hrc.benchmarks.edge",
+    "hrc.benchmarks.live",
+    "hrc.benchmarks.preprocess",
+    "hrc.benchmarks.twin",
+    "hrc.benchmarks.models",
+    "hrc.benchmarks.profile",
     "hrc.commands.edge",
     "hrc.commands.demo",
 ]

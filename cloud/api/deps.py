@@ -1,0 +1,130 @@
+"""Request dependencies: the app's services, and the one place auth is decided.
+
+401 (with ``WWW-Authenticate: Bearer``) when the token is missing or unknown; 403 when the
+token's role may not call the route, or a robot token names a cell it does not own in the
+path. (An edge token's predictions for other cells or edge ids are refused one by one with
+422 by ``cloud.api.admission``, so that one bad prediction never blocks a batch.)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Coroutine
+from dataclasses import dataclass
+from typing import Annotated, Any
+
+from fastapi import Depends, HTTPException, Path, Request, Response
+from fastapi.routing import APIRoute
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+
+from cloud.api.hub import Hub
+from cloud.auth import Principal, Role, TokenTable
+from cloud.clock import EdgeClocks
+from cloud.engine.loop import Engine
+from cloud.metrics import Metrics
+from cloud.replicas.forward import Forwarder
+from cloud.settings import Settings
+from cloud.store import Store
+
+__all__ = [
+    "AdminDep",
+    "AnyRoleDep",
+    "AuthFirstRoute",
+    "CellId",
+    "CellReaderDep",
+    "EdgeDep",
+    "Services",
+    "ServicesDep",
+]
+
+CellId = Annotated[
+    str, Path(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$", description="Cell id.")
+]
+
+
+@dataclass
+class Services:
+    """What the routes use; built by the lifespan, stored on ``app.state.services``."""
+
+    settings: Settings
+    tokens: TokenTable
+    metrics: Metrics
+    store: Store
+    engine: Engine
+    hub: Hub
+    clocks: EdgeClocks
+    #: replicas (PostgreSQL): sends predictions of other replicas' cells on to them
+    forwarder: Forwarder | None = None
+
+
+async def get_services(request: Request) -> Services:
+    return request.app.state.services
+
+
+ServicesDep = Annotated[Services, Depends(get_services)]
+
+_bearer = HTTPBearer(auto_error=False, description="Authorization: Bearer <token>")
+
+
+def _deny(services: Services, status: int, detail: str) -> HTTPException:
+    services.metrics.rejected.labels(str(status)).inc()
+    headers = {"WWW-Authenticate": "Bearer"} if status == 401 else None
+    return HTTPException(status_code=status, detail=detail, headers=headers)
+
+
+_PRINCIPAL = "hrc.principal"  # request scope key: the principal AuthFirstRoute found
+
+
+def _authorizer(*roles: Role, cell_scoped: bool = False) -> Callable[..., Principal]:
+    allowed = ", ".join(r.value for r in roles)
+
+    async def check(request: Request) -> Principal:
+        services: Services = request.app.state.services
+        credentials = await _bearer(request)
+        if credentials is None:
+            raise _deny(services, 401, "missing bearer token (Authorization: Bearer <token>)")
+        principal = services.tokens.authenticate(credentials.credentials)
+        if principal is None:
+            raise _deny(services, 401, "unknown bearer token")
+        if principal.role not in roles:
+            raise _deny(services, 403, f"role {principal.role} may not do this (needs {allowed})")
+        if cell_scoped:
+            cell_id = request.path_params.get("cell_id", "")
+            if not principal.may_access_cell(cell_id):
+                raise _deny(services, 403, f"token {principal.name} may not access cell {cell_id}")
+        return principal
+
+    async def authorize(
+        request: Request,
+        _credentials: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
+    ) -> Principal:
+        found = request.scope.get(_PRINCIPAL)
+        return found if found is not None else await check(request)
+
+    authorize.check = check  # type: ignore[attr-defined]  (found by AuthFirstRoute)
+    return authorize
+
+
+class AuthFirstRoute(APIRoute):
+    """A route that decides auth before FastAPI reads and parses the body (FastAPI parses the
+    JSON body before it solves any dependency): a caller without a valid token or role costs
+    no parsing and learns nothing about the body. Every router of ``cloud.api`` uses it."""
+
+    def get_route_handler(self) -> Callable[[Request], Coroutine[Any, Any, Response]]:
+        handler = super().get_route_handler()
+        checks = [c for d in self.dependant.dependencies if (c := getattr(d.call, "check", None))]
+        if not checks:
+            return handler
+
+        async def auth_first(request: Request) -> Response:
+            request.scope[_PRINCIPAL] = await checks[0](request)
+            return await handler(request)
+
+        return auth_first
+
+
+AdminDep = Annotated[Principal, Depends(_authorizer(Role.ADMIN))]
+EdgeDep = Annotated[Principal, Depends(_authorizer(Role.ADMIN, Role.EDGE))]
+CellReaderDep = Annotated[Principal, Depends(_authorizer(Role.ADMIN, Role.ROBOT, cell_scoped=True))]
+AnyRoleDep = Annotated[Principal, Depends(_authorizer(*Role))]
+#: Any role, for a cell in the path the token may access (the route decides the role).
+AnyCellRoleDep = Annotated[Principal, Depends(_authorizer(*Role, cell_scoped=True))]
