@@ -219,3 +219,16 @@ def test_the_models_of_a_prediction_are_kept_in_a_column_of_their_own_null_when_
     assert json.loads(column["rule"]) == []
     got = {r.prediction.id: r.prediction for r in store.predictions_of("cell-1", 10)}
     assert got["named"].models == refs and got["old"].models is None
+
+
+def test_a_predictions_separation_is_stored_and_read_back(store):
+    from shared.messages import Separation, SeparationPair
+
+    separation = Separation(level="danger", speed_scale=0.0, separation_m=0.3, protective_m=0.9,
+                            closest=SeparationPair(human_part="head", robot_link="panda_link5"),
+                            reason="separation")  # fmt: skip
+    with store.transaction() as conn:
+        store.insert_predictions(conn, [_row(_p("s", separation=separation)), _row(_p("n"))])
+    got = {r.prediction.id: r.prediction for r in store.predictions_of("cell-1", 10)}
+    assert got["s"].separation == separation
+    assert got["n"].separation is None
