@@ -3,7 +3,10 @@
 The callbacks run on zenoh's threads and never block: they decode the msgpack map
 (``shared.wire``: validation, no image decoding), read the image header's size (a few bytes),
 append to bounded deques and mark the camera due; JPEG decoding, cropping and inference
-happen on the worker thread (``edge.pipeline.predictor``). Anything malformed is counted in
+happen on the worker thread (``edge.pipeline.predictor``). Every accepted frame, telemetry
+batch and robot calibration (``hrc/{cell}/robot/{robot}/calibration``) is also marked for the
+guard thread (``edge.pipeline.guard``: its own bounded, non-blocking handoff). Anything
+malformed is counted in
 ``frames_dropped{reason}`` / ``telemetry_dropped{reason}`` (the reason is the error's own
 code, ``shared.wire.WireReason``) and dropped; good frames keep flowing.
 
