@@ -243,12 +243,14 @@ def test_the_human_speed_is_measured_along_the_closest_pair() -> None:
     assert results[0].v_human is None  # one frame: unknown (S_p takes it as approaching)
     assert results[-1].v_human == pytest.approx(1.0, abs=0.1)
     # Walking away: negative; with the conservative floor S_p still uses 1.6 m/s.
-    away = _ready()
+    always = ProtectiveParams(v_h_floor="always")
+    away = _ready(always)
     last = [_frame(away, k / 30, -2.0 - k / 30) for k in range(10)][-1]
     assert last.v_human == pytest.approx(-1.0, abs=0.1)
-    assert last.protective_m == pytest.approx(protective_distance(ProtectiveParams(), None, 0.0))
-    # With the floor only when approaching, walking away gives v_h = 0.
-    params = ProtectiveParams(v_h_floor="approaching")
+    assert last.protective_m == pytest.approx(protective_distance(always, None, 0.0))
+    # With the floor only when approaching (the default), walking away gives v_h = 0.
+    params = ProtectiveParams()
+    assert params.v_h_floor == "approaching"
     away = _ready(params)
     last = [_frame(away, k / 30, -2.0 - k / 30) for k in range(10)][-1]
     assert last.protective_m == pytest.approx(protective_distance(params, -1.0, 0.0))
@@ -354,3 +356,63 @@ def test_someone_seen_while_the_robot_was_unknown_is_held_as_near() -> None:
     # Telemetry resumes, the person has vanished: they may be anywhere near the robot.
     assert _empty(mon, 0.1).reason == "no_fresh_view"
     assert _empty(mon, 1.1).reason == "nobody_seen"
+
+
+def test_a_gesture_is_not_an_approach_but_its_speed_counts() -> None:
+    """With the floor only when approaching, a hand moving toward the robot while the torso
+    stands still gives its measured speed, not the 1.6 m/s floor."""
+    params = ProtectiveParams(v_h_floor="approaching")
+    mon = _ready(params)
+    cal = calibration()
+    result = None
+    for k in range(8):
+        joints = standing(0.0, -1.9, FACING_ROBOT)
+        hand = [Joint.WRIST_RIGHT, Joint.HAND_RIGHT, Joint.HAND_TIP_RIGHT, Joint.THUMB_RIGHT]
+        joints[hand] += (0.0, 0.6 * k / 30, 0.5)  # raised and pushed toward +y at 0.6 m/s
+        mon.update_robot("panda", k / 30, HOME, ZERO)
+        result = mon.update_camera("cam0", k / 30, 1_000.0 + k / 30, [body(joints, cal)], cal)
+    assert result.closest.human_part == "hand_right"
+    assert 0.4 < result.v_human < 0.8
+    assert result.protective_m == pytest.approx(
+        protective_distance(params, result.v_human, result.v_robot, approach=0.0)
+    )
+    assert result.protective_m < protective_distance(params, 1.6, result.v_robot)
+
+
+def test_every_reason_is_listed_and_each_unknown_is_a_stop() -> None:
+    from edge.separation.monitor import REASONS
+
+    seen = {}
+    mon = SeparationMonitor("cell", ProtectiveParams())
+    seen["no_robot_calibration"] = mon.evaluate(0.0)
+    mon.set_robot(panda_pose())
+    seen["telemetry_stale"] = mon.evaluate(0.0)
+    mon.update_robot("panda", 0.0, HOME, ZERO)
+    seen["no_fresh_view"] = mon.evaluate(0.0)
+    seen["nobody_seen"] = _empty(mon, 0.0)
+    seen["clear"] = _frame(mon, 0.05, -3.5)
+    seen["separation"] = _frame(mon, 0.1, -1.7)
+    b = body(standing(0.0, -1.7, FACING_ROBOT), calibration())
+    mon.update_robot("panda", 0.15, HOME, ZERO)
+    seen["no_camera_calibration"] = mon.update_camera("other", 0.15, 1_000.15, [b], None)
+    broken = standing(0.0, -1.7, FACING_ROBOT)
+    broken[Joint.KNEE_LEFT] += (0.0, 0.0, 0.6)
+    cal = calibration()
+    seen["implausible_skeleton"] = _ready().update_camera(
+        "cam0", 0.0, 1_000.0, [body(broken, cal)], cal
+    )
+    assert set(seen) == set(REASONS)
+    for reason, result in seen.items():
+        assert result.reason == reason
+        if reason not in ("clear", "separation", "nobody_seen"):
+            assert (result.level, result.speed_scale) == (SafetyLevel.DANGER, 0.0)
+
+
+def test_a_robot_pose_must_be_rigid() -> None:
+    from edge.separation import ArmModel, RobotPose
+
+    scaled = np.diag([2.0, 2.0, 2.0, 1.0])
+    with pytest.raises(ValueError, match="world_from_base"):
+        RobotPose("panda", scaled, ArmModel.panda())
+    with pytest.raises(ValueError, match="world_from_base"):
+        RobotPose("panda", np.eye(3), ArmModel.panda())
