@@ -298,3 +298,12 @@ def test_a_cell_whose_monitor_cannot_be_made_is_published_as_a_stop() -> None:
     assert [m.reason for _, m in published.messages] == ["guard_error", "guard_error"]
     assert all(m.speed_scale == 0.0 for _, m in published.messages)
     assert metric(guard, "hrc_edge_guard_errors_total", reason="monitor") == 1
+
+
+def test_every_reason_the_monitor_gives_is_a_guard_reason_as_it_is() -> None:
+    from edge.separation.monitor import REASONS
+
+    for reason in REASONS:
+        m = to_message(Result("danger", 0.0, None, None, None, reason), cell="c", edge_id="e",
+                       seq=1, sent_at=1.0, valid_for_s=0.2)  # fmt: skip
+        assert m.reason == reason
