@@ -77,9 +77,11 @@ class Recorder:
     def frame(
         self, index: int, t: float, rgb: np.ndarray, depth_m: np.ndarray | None,
         body: Body | None, safety: SafetyState | None, *, frozen: bool = False,
+        separation: tuple[float, str, str] | None = None,
     ) -> None:  # fmt: skip
         """Camera ``index``'s image at capture time ``t``; ``frozen`` repeats its last image
-        and bodies (a stuck camera) with a new ``seq`` and ``t``."""
+        and bodies (a stuck camera) with a new ``seq`` and ``t``; ``separation`` the true
+        minimum human-robot distance and its pair (``World.separation``) for the label."""
         cam = self.cameras[index]
         while t >= cam.next_calibration - 1e-9:
             self.writer.write_wire(cam.calibration_key, cam.next_calibration, cam.calibration)
@@ -96,7 +98,10 @@ class Recorder:
                 calibration_id=cam.spec.calibration().id,
             )  # fmt: skip
         self.writer.write_wire(cam.frame_key, t, encode_frame(message))
-        self._label(cam.frame_key, cam.seq, t, safety=safety)
+        distance, closest = (None, None) if separation is None else (separation[0], separation[1:])
+        self._label(
+            cam.frame_key, cam.seq, t, safety=safety, separation_m=distance, closest=closest
+        )
         cam.last = message
         cam.seq += 1
         self.frames += 1

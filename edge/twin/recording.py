@@ -86,8 +86,23 @@ LABELS_SCHEMA: dict[str, Any] = {
         "safety": {"enum": [*[s.value for s in SafetyState], None]},
         "contact": {"enum": [*[c.value for c in ContactType], None]},
         "contact_onset": {"type": ["number", "null"]},
+        "separation_m": {
+            "type": ["number", "null"],
+            "minimum": 0,
+            "description": "a frame's true minimum distance between the person's and the "
+            "robot's bodies (m, 0 when touching); null without a person in the cell",
+        },
+        "closest": {
+            "type": ["array", "null"],
+            "items": {"type": "string"},
+            "minItems": 2,
+            "maxItems": 2,
+            "description": "the pair at that distance: [human body part, robot part]",
+        },
     },
 }
+#: Fields added after the first recordings: optional on reading (absent = not recorded).
+_LATER_FIELDS = ("separation_m", "closest")
 
 
 def labels_topic(cell: str) -> str:
@@ -113,8 +128,11 @@ class Label:
     ``action`` is a ``shared.vocab.Action`` or ``DailyAction`` value, ``action_id`` the same
     for every message of one action instance; ``safety`` the frame camera's safety state;
     ``contact`` the contact type of a batch's last sample and ``contact_onset`` when that
-    contact began (seconds). Any of them is None where it does not apply (a frame has no
-    contact, a batch no safety state, a transition no action).
+    contact began (seconds); ``separation_m`` and ``closest`` a frame's true minimum
+    distance between the person's and the robot's bodies and the pair of parts at it (the
+    separation monitor's ground truth). Any of them is None where it does not apply (a frame
+    has no contact, a batch no safety state, a transition no action, an empty cell no
+    separation).
     """
 
     key: str
@@ -126,6 +144,8 @@ class Label:
     safety: SafetyState | None = None
     contact: ContactType | None = None
     contact_onset: float | None = None
+    separation_m: float | None = None
+    closest: tuple[str, str] | None = None
 
     def to_json(self) -> bytes:
         """The labels message: compact JSON, keys in the schema's order."""
@@ -140,22 +160,48 @@ class Label:
         """Parse and validate one labels message; ``ValueError`` saying what is wrong."""
         obj = json.loads(data)
         names = [f.name for f in fields(cls)]
-        if not isinstance(obj, dict) or set(obj) != set(names):
+        required = set(names) - set(_LATER_FIELDS)
+        if not isinstance(obj, dict) or not required <= set(obj) or not set(obj) <= set(names):
             got = sorted(obj) if isinstance(obj, dict) else type(obj).__name__
             raise ValueError(f"label: expected the fields {names}, got {got}")
+        obj = {name: obj.get(name) for name in names}
         _check(obj, "key", str, optional=False)
         _check(obj, "seq", int, optional=False)
         _check(obj, "t", float, optional=False)
         _check(obj, "subject", str)
         _check(obj, "action_id", int)
         _check(obj, "contact_onset", float)
+        _check(obj, "separation_m", float)
+        closest = obj["closest"]
+        if closest is not None:
+            if not (
+                isinstance(closest, list)
+                and len(closest) == 2
+                and all(isinstance(c, str) for c in closest)
+            ):
+                raise ValueError(
+                    f"label closest: expected [human part, robot part], got {closest!r}"
+                )
+            closest = (closest[0], closest[1])
+        separation = None if obj["separation_m"] is None else float(obj["separation_m"])
+        if separation is not None and not (math.isfinite(separation) and separation >= 0):
+            raise ValueError(f"label separation_m: expected a distance >= 0, got {separation!r}")
         if obj["action"] is not None and obj["action"] not in _ACTIONS:
             raise ValueError(
                 f"label action: expected one of {sorted(_ACTIONS)}, got {obj['action']!r}"
             )
         safety = None if obj["safety"] is None else SafetyState(obj["safety"])
         contact = None if obj["contact"] is None else ContactType(obj["contact"])
-        return cls(**{**obj, "t": float(obj["t"]), "safety": safety, "contact": contact})
+        return cls(
+            **{
+                **obj,
+                "t": float(obj["t"]),
+                "safety": safety,
+                "contact": contact,
+                "separation_m": separation,
+                "closest": closest,
+            }
+        )
 
 
 def _check(obj: dict[str, Any], name: str, kind: type, optional: bool = True) -> None:

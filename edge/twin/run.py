@@ -203,6 +203,7 @@ def _simulate(config, world: World, scenario: Scenario, recorder: Recorder, trac
             )  # fmt: skip
             last_pelvis = pelvis
             geometry = world.geometry()
+            separation = None if hidden else world.separation()
             fault = behaviour.fault
             for i, tracker in enumerate(trackers):
                 faulty = fault is not None and fault[0] in (None, i)
@@ -222,7 +223,16 @@ def _simulate(config, world: World, scenario: Scenario, recorder: Recorder, trac
                     rgb, depth, body = np.zeros_like(rgb), None, None
                 elif kind == CameraFault.SATURATED:
                     rgb, depth, body = np.full_like(rgb, 255), None, None
-                recorder.frame(i, t, rgb, depth, body, state, frozen=kind == CameraFault.FROZEN)
+                recorder.frame(
+                    i,
+                    t,
+                    rgb,
+                    depth,
+                    body,
+                    state,
+                    frozen=kind == CameraFault.FROZEN,
+                    separation=separation,
+                )
             frame_i += 1
         if k == ticks:
             break

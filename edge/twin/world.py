@@ -105,6 +105,16 @@ class World:
         proxy_bodies = {m.body(person.prefix + b).id for b in person.bodies}
         self._person_geoms = {g for g in range(m.ngeom) if m.geom_bodyid[g] in proxy_bodies}
         self._tcp = m.site("panda_tcp").id
+        # The robot's parts for the true separation: each link's shell and the hand's geoms.
+        hand = m.body("panda_hand").id
+        self._robot_parts = [(g, f"link{i}") for g, i in self._link_geom.items()] + [
+            (g, "hand") for g in range(m.ngeom) if m.geom_bodyid[g] == hand
+        ]
+        self._person_parts = sorted(
+            (g, m.body(m.geom_bodyid[g]).name.removeprefix(person.prefix))
+            for g in self._person_geoms
+        )
+        self._fromto = np.zeros(6)
         self.controller = ImpedanceController()
         self.observer = MomentumObserver()
         self.motion = RobotMotion(program)
@@ -233,6 +243,23 @@ class World:
         if total <= 0.0:
             return None, 0.0
         return (5 if forces[5] >= forces[6] else 6), total
+
+    def separation(self, max_m: float = 10.0) -> tuple[float, str, str] | None:
+        """Ground truth: the minimum distance (m, 0 when touching) between any geom of the
+        person and any of the robot's (link shells, hand), with the body part and robot part
+        at it; None when the person is out of the cell or farther than ``max_m``. MuJoCo's
+        own distance (``mj_geomDistance``) on the geoms the physics and the images use."""
+        m, d = self.model, self.data
+        mujoco.mj_kinematics(m, d)
+        best = None
+        for g1, human in self._person_parts:
+            for g2, robot in self._robot_parts:
+                dist = mujoco.mj_geomDistance(m, d, g1, g2, max_m, self._fromto)
+                if dist < max_m and (best is None or dist < best[0]):
+                    best = (float(dist), human, robot)
+        if best is None:
+            return None
+        return max(best[0], 0.0), best[1], best[2]
 
     def external_force(self, link: int, force: np.ndarray, point: np.ndarray) -> None:
         """Apply a known world-frame force at a world point of ``link`` (tests, calibration)."""

@@ -90,3 +90,33 @@ def test_frame_labels_name_the_subject_and_batches_carry_no_safety_state(safety_
             assert lab.safety is None and lab.contact is not None
         else:
             assert lab.contact is None and lab.contact_onset is None
+
+
+def test_the_true_separation_is_recorded_on_every_frame_with_the_person_in_the_cell(
+    safety_recording,
+):
+    # An independent check of MuJoCo's distance: the person's joints lie inside their body,
+    # the chain's axis inside the robot's links, so the true surface distance is at most a
+    # joint's distance to the chain; and a head within 0.5 m of a link (the state's
+    # definition) bounds it from above too.
+    with_distance = 0
+    for label, _frame, world, _speed, q, _dq in _cases(safety_recording):
+        if label.separation_m is None:
+            assert label.closest is None
+            continue
+        with_distance += 1
+        human, robot = label.closest
+        assert human in {"head", "chest", "abdomen", "pelvis"} or "_" in human, human
+        assert robot in {f"link{i}" for i in range(1, 8)} | {"hand"}, robot
+        if world is None or label.safety is SafetyState.FAIL:
+            continue
+        points = chain(q)
+        nearest_joint = min(distance_to_chain(p, points) for p in world)
+        assert label.separation_m <= nearest_joint + 1e-6
+        if label.safety is SafetyState.DANGEROUS_OBSERVATION:
+            assert label.separation_m < 0.5
+        elif label.safety is SafetyState.PASSING:
+            assert label.separation_m > 0.5
+    frames = sum(1 for m in safety_recording.messages if m.key.endswith("/frame"))
+    # the script's "leave" takes the person out of the cell: those frames have no distance
+    assert 0.5 * frames < with_distance < frames

@@ -52,8 +52,17 @@ def test_a_label_keeps_its_types_through_json():
     assert back == label and back.safety is SafetyState.INTERACTION
     assert list(json.loads(label.to_json())) == [
         "key", "seq", "t", "subject", "action", "action_id", "safety", "contact",
-        "contact_onset",
+        "contact_onset", "separation_m", "closest",
     ]  # fmt: skip
+    near = Label(FRAME, 4, 0.2, separation_m=0.31, closest=("head", "link5"))
+    assert Label.from_json(near.to_json()) == near
+
+
+def test_a_label_of_a_recording_made_before_separation_was_recorded_still_reads():
+    obj = json.loads(Label(FRAME, 0, 0.0, safety=SafetyState.PASSING).to_json())
+    del obj["separation_m"], obj["closest"]
+    back = Label.from_json(json.dumps(obj).encode())
+    assert back.safety is SafetyState.PASSING and back.separation_m is None and back.closest is None
 
 
 @pytest.mark.parametrize(
@@ -63,6 +72,8 @@ def test_a_label_keeps_its_types_through_json():
         ({"safety": "asleep"}, "asleep"),
         ({"seq": True}, "label seq"),
         ({"extra": 1}, "expected the fields"),
+        ({"separation_m": -0.1}, "separation_m"),
+        ({"closest": ["head"]}, "closest"),
     ],
 )
 def test_a_malformed_label_is_refused_saying_what_is_wrong(change, message):
