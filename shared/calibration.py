@@ -31,6 +31,8 @@ determinant +1) with a last row ``0 0 0 1``.
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
@@ -38,6 +40,7 @@ from pydantic import (
     BaseModel,
     ConfigDict,
     Field,
+    ValidationError,
     ValidationInfo,
     field_validator,
     model_validator,
@@ -53,7 +56,9 @@ __all__ = [
     "Intrinsics",
     "Matrix4",
     "PixelsPerDegree",
+    "RobotCalibration",
     "check_rigid_transform",
+    "load_robot_calibration",
 ]
 
 #: Largest tolerated ``max |R^T R - I|`` and ``|det R - 1|``: loose enough for matrices typed
@@ -203,3 +208,56 @@ class Calibration(_Strict):
 
     def world_from_camera_array(self) -> np.ndarray:
         return np.asarray(self.world_from_camera, dtype=np.float64)
+
+
+class RobotCalibration(_Strict):
+    """Where a robot arm stands in the cell: ``world_from_robot_base`` maps points in the arm's
+    base frame (its first link's frame, the one forward kinematics starts from) to the world
+    frame the cameras' ``world_from_camera`` map to. ``model`` names the arm's kinematics:
+    ``panda`` (built in) or a name the edge resolves to a URDF from its configuration.
+
+    The robot's stopping time and distance are the edge's configuration, not part of this.
+    """
+
+    robot_id: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")
+    model: str = Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$")
+    world_from_robot_base: Matrix4
+    calibration_id: str = Field(min_length=1, max_length=128, pattern=r"^[A-Za-z0-9._:-]+$")
+
+    @field_validator("world_from_robot_base")
+    @classmethod
+    def _rigid(cls, value: Matrix4) -> Matrix4:
+        return check_rigid_transform(value, "world_from_robot_base")
+
+    def world_from_robot_base_array(self) -> np.ndarray:
+        return np.asarray(self.world_from_robot_base, dtype=np.float64)
+
+
+def load_robot_calibration(path: str | Path) -> RobotCalibration:
+    """A ``RobotCalibration`` from a JSON file (or YAML, ``.yaml``/``.yml``, with pyyaml
+    installed): an object of its four fields. ``ValueError`` naming the file otherwise."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"robot calibration {path}: cannot read it ({exc})") from None
+    try:
+        if path.suffix.lower() in (".yaml", ".yml"):
+            import yaml  # optional: JSON needs nothing
+
+            data = yaml.safe_load(text)
+        else:
+            data = json.loads(text)
+    except ImportError:
+        raise ValueError(f"robot calibration {path}: YAML needs pyyaml (or give JSON)") from None
+    except ValueError as exc:  # json.JSONDecodeError, yaml.YAMLError is not one: below
+        raise ValueError(f"robot calibration {path}: not JSON ({exc})") from None
+    except Exception as exc:  # yaml.YAMLError
+        raise ValueError(f"robot calibration {path}: not YAML ({exc})") from None
+    try:
+        return RobotCalibration.model_validate(data)
+    except ValidationError as exc:
+        problems = "; ".join(
+            f"{'.'.join(map(str, e['loc'])) or '(root)'}: {e['msg']}" for e in exc.errors()[:5]
+        )
+        raise ValueError(f"robot calibration {path}: {problems}") from None
