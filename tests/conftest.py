@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.recordings import make
+
 _EXPORT = """
 import sys
 from pathlib import Path
@@ -47,3 +49,54 @@ class ExportedModels:
 @pytest.fixture(scope="session")
 def exported_models(tmp_path_factory: pytest.TempPathFactory) -> ExportedModels:
     return ExportedModels(tmp_path_factory.mktemp("exported"))
+
+
+# The twin's recordings (tests/recordings.py), made once per session when a test asks.
+
+
+@pytest.fixture(scope="session")
+def mixed_recording(tmp_path_factory):
+    """6 s of the mixed scenario, two cameras at 160x90 with depth."""
+    return make(
+        tmp_path_factory,
+        "mixed",
+        seed=3,
+        duration=6.0,
+        cameras=2,
+        scenario="mixed",
+        width=160,
+        height=90,
+    )
+
+
+@pytest.fixture(scope="session")
+def safety_recording(tmp_path_factory):
+    """P2's safety behaviours in turn, one small camera at 10 fps, no depth."""
+    script = (
+        "dangerous_observation",
+        "observation",
+        "passing",
+        "interaction",
+        "camera_fault",
+        "occlusion",
+        "leave",
+    )
+    return make(
+        tmp_path_factory,
+        "safety",
+        seed=2,
+        duration=44.0,
+        cameras=1,
+        fps=10.0,
+        scenario="safety",
+        width=96,
+        height=54,
+        depth=False,
+        script=script,
+    )
+
+
+@pytest.fixture(scope="session")
+def contact_recording(tmp_path_factory):
+    """Contacts of all four classes (seed 5's first round), telemetry only."""
+    return make(tmp_path_factory, "contact", seed=5, duration=32.0, cameras=0, scenario="contact")

@@ -6,9 +6,11 @@ files (one set, ``files``). Samples come through ``edge.datasets`` (the edge's o
 path, every no-contact window kept), shaped by the directory's manifests, and each model
 runs on the backend the edge uses (``edge.inference.models.OnnxModel``, onnxruntime).
 
-Per model and set: ``classification_report`` (accuracy, macro-F1, per-class precision and
-recall, confusion matrix, n) and a confusion PNG; the safety engineer's numbers, each a rate
-with its Wilson 95 % interval and n (``SAFETY_QUESTIONS``); for the fusion model P1's
+Per set also the separation monitor's section (``edge.evaluation.separation``: no model,
+the simulator's geometry as the truth). Per model and set: ``classification_report``
+(accuracy, macro-F1, per-class precision and recall, confusion matrix, n) and a confusion
+PNG; the safety engineer's numbers, each a rate with its Wilson 95 % interval and n
+(``SAFETY_QUESTIONS``); for the fusion model P1's
 early-prediction curve (accuracy against the share of the action observed at the tick,
 10 % bins); for every ``NAME.int8.onnx`` its top-1 agreement with fp32 and both
 accuracies on the same samples. Torch-free (the stream ablation and the real-data sanity
@@ -33,10 +35,12 @@ from edge.datasets.recording import RecordingError, RecordingReader
 from edge.errors import ConfigError
 from edge.evaluation.metrics import classification_report, rate, wilson
 from edge.evaluation.plots import confusion_png, curve_png
+from edge.evaluation.separation import evaluate_separation
 from edge.inference.manifest import Manifest, load_manifest
 from edge.inference.models import MODEL_NAMES, OnnxModel
 from edge.inference.shapes import ContactShape, FusionShape, ModelShapes, SafetyShape
 from edge.pipeline.contact import normalise_window
+from edge.separation.protective import ProtectiveParams
 
 __all__ = ["SAFETY_QUESTIONS", "EvalSet", "Outputs", "data_sets", "evaluate_directory"]
 
@@ -239,12 +243,15 @@ def evaluate_directory(
     out: Path,
     *,
     hooks: Sequence[Callable[[str, list[Shard], list[str]], dict[str, Any]]] = (),
+    separation: ProtectiveParams | None = None,
 ) -> dict[str, Any]:
     """Every model of ``directory`` on every set of ``data``; figures under ``out``. Returns
     ``{"models": ..., "sets": {set: {model: {...}}}, "summary": {model: {...}}}`` where
     the summary is the first set's (held-out, cross-subject or files). Each of ``hooks``
     gets (model name, that model's shards of a set, its labels) and returns fields added
-    to that model's results (the torch-side ablation)."""
+    to that model's results (the torch-side ablation). ``separation``: the separation
+    monitor's parameters for its section (``edge.evaluation.separation``; default the edge's),
+    in ``result["separation"][set]`` and the summary's ``separation``."""
     directory, out = Path(directory), Path(out)
     models = _load(directory)
     manifests = {n: e["manifest"] for n, e in models.items()}
@@ -252,6 +259,7 @@ def evaluate_directory(
     sets = data_sets([Path(p) for p in data])
     parts = tuple(n for n in MODEL_NAMES if n in models)
     results: dict[str, Any] = {}
+    separations: dict[str, Any] = {}
     outputs: dict[tuple[str, str], Outputs] = {}
     for s in sets:
         try:
@@ -284,6 +292,7 @@ def evaluate_directory(
                 result.update(hook(name, [d[name] for d in shards], labels))
             per_model[name] = result
         results[s.name] = per_model
+        separations[s.name] = evaluate_separation([e.path for e in s.entries], separation)
     if "fusion" in models:
         curve_png(
             {
@@ -317,4 +326,21 @@ def evaluate_directory(
         }
         for n, m in manifests.items()
     }
-    return {"models": described, "sets": results, "summary": summary}
+    summary["separation"] = separation_summary(separations[first]["all"], first)
+    return {
+        "models": described,
+        "sets": results,
+        "separation": separations,
+        "summary": summary,
+    }
+
+
+def separation_summary(report: dict[str, Any], set_name: str) -> dict[str, Any]:
+    """The separation figures ``hrc eval --json`` prints, each with its n."""
+    error = report["distance_error_m"]
+    return {
+        "danger_recall": {k: report["danger_recall"][k] for k in ("rate", "n")},
+        "false_stop_rate": {k: report["false_stop_rate"][k] for k in ("rate", "n")},
+        "distance_error_m": {k: error[k] for k in ("p50", "p95", "n")},
+        "set": set_name,
+    }

@@ -5,7 +5,9 @@
              [--source-model STUDY/source.pt]   # + the real-data top-3 (needs torch)
 
 Writes ``results.json``, ``results.md`` and PNG figures into ``--out``; ``--json`` prints
-``{"fusion": {"accuracy", "macro_f1", "n", ...}, ...}`` for the models present. With the
+``{"fusion": {"accuracy", "macro_f1", "n", ...}, ..., "separation": {"danger_recall",
+"false_stop_rate", "distance_error_m"}}`` for the models present and the separation monitor
+(``--v-h-floor`` picks its reading of the 1.6 m/s floor). With the
 train extra installed and ``MODELS/fusion.pt`` present, the stream ablation is added.
 Library: ``edge.evaluation.run`` (docs/evaluation.md).
 """
@@ -33,6 +35,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=DATA_ROOT,
         help="the shared real recordings (ntu/, kinect/)",
     )
+    p.add_argument(
+        "--v-h-floor",
+        choices=("always", "approaching"),
+        default=None,
+        help="the separation section's reading of ISO/TS 15066's 1.6 m/s floor (default: the "
+        "edge's, docs/separation.md)",
+    )
     p.set_defaults(func=_run)
 
 
@@ -57,6 +66,8 @@ def _command(args: argparse.Namespace) -> str:
         words += ["--source-model", str(args.source_model)]
     if args.real_data != DATA_ROOT:
         words += ["--real-data", str(args.real_data)]
+    if args.v_h_floor is not None:
+        words += ["--v-h-floor", args.v_h_floor]
     if args.json:
         words.append("--json")
     return shlex.join(words)
@@ -70,7 +81,14 @@ def _run(args: argparse.Namespace) -> int:
     command = _command(args)
     fusion = args.models / "fusion.json"
     variant = load_manifest(fusion, verify_sha=False).variant if fusion.is_file() else None
-    result = evaluate_directory(args.models, args.data, args.out, hooks=_torch_hooks(args, variant))
+    from edge.separation.protective import ProtectiveParams
+
+    params = (
+        ProtectiveParams() if args.v_h_floor is None else ProtectiveParams(v_h_floor=args.v_h_floor)
+    )
+    result = evaluate_directory(
+        args.models, args.data, args.out, hooks=_torch_hooks(args, variant), separation=params
+    )
     if args.source_model is not None:
         from edge.train.torch_eval import real_sanity
         from edge.train.transfer import source_variant

@@ -77,7 +77,7 @@ def test_hrc_eval_json_prints_the_summary_and_writes_the_tables(
     )
     assert code == 0
     summary = json.loads(capsys.readouterr().out)
-    assert set(summary) == {"fusion", "safety", "contact"}
+    assert set(summary) == {"fusion", "safety", "contact", "separation"}
     assert {"accuracy", "macro_f1", "n"} <= set(summary["fusion"])
     table = (tmp_path / "results.md").read_text()
     assert table.startswith("Made by: `hrc eval") and "## cross_subject" in table
