@@ -162,6 +162,12 @@ class EdgeSettings(BaseSettings):
         description="Longest gap between two guard messages of a cell when no frame comes "
         "(each then carries the monitor's verdict: no fresh view, stale telemetry).",
     )
+    v_h_floor: Literal["approaching", "always"] = Field(
+        default="approaching",
+        description="The separation monitor's reading of ISO 13855's 1.6 m/s in S_p: while the "
+        "person approaches (default), or in every frame (more conservative: it stops the robot "
+        "for anyone watching within about a metre; docs/separation.md).",
+    )
     robot_calibrations: Annotated[list[str], NoDecode] = Field(
         default_factory=list,
         description="Robot calibration files (JSON, or YAML with pyyaml) read at start, as "

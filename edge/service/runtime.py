@@ -452,7 +452,7 @@ class EdgeRuntime:
 
     # --- the guard ----------------------------------------------------------------------------
     def _monitor_for(self, cell: str) -> SeparationMonitor:
-        return SeparationMonitor(cell, ProtectiveParams())
+        return separation_monitor(cell, self.settings)
 
     def _pose_for(self, calibration: RobotCalibration) -> RobotPose:
         """The monitor's robot from a calibration: ``panda`` built in, other models from
@@ -541,3 +541,8 @@ class EdgeRuntime:
 
 def _cameras(batch: PreparedBatch | None) -> list[str]:
     return [] if batch is None else batch.cameras
+
+
+def separation_monitor(cell: str, settings: EdgeSettings) -> SeparationMonitor:
+    """A cell's separation monitor as the edge's settings configure it."""
+    return SeparationMonitor(cell, ProtectiveParams(v_h_floor=settings.v_h_floor))

@@ -109,6 +109,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="S",
         help="how long a robot may follow one guard message (default 0.2 s)",
     )
+    p.add_argument(
+        "--v-h-floor",
+        choices=["approaching", "always"],
+        dest="v_h_floor",
+        help="where S_p's 1.6 m/s human speed applies: while approaching (default) or always",
+    )
     p.add_argument("--log-level", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
     p.set_defaults(func=_run)
 
@@ -118,7 +124,7 @@ _FLAGS = (
     "zenoh_listen", "zenoh_connect", "zenoh_config", "zenoh_mode", "spool", "http_host",
     "http_port", "live", "live_allow_remote", "edge_id",
     "cells", "frames", "skeleton_frames", "stride", "ort_threads", "pipeline_depth",
-    "robot_calibrations", "robot_models", "guard_valid_for_s", "log_level",
+    "robot_calibrations", "robot_models", "guard_valid_for_s", "v_h_floor", "log_level",
 )  # fmt: skip
 
 

@@ -131,3 +131,17 @@ def test_guard_settings_and_robot_calibration_files(tmp_path):
         EdgeSettings(**base, guard_valid_for_s=0.1, guard_interval_s=0.1)
     with pytest.raises(ValidationError, match="NAME=URDF"):
         EdgeSettings(**base, robot_models=["no-path"])
+    assert s.v_h_floor == "approaching"
+    assert EdgeSettings(**base, v_h_floor="always").v_h_floor == "always"
+    with pytest.raises(ValidationError, match="v_h_floor"):
+        EdgeSettings(**base, v_h_floor="sometimes")
+
+
+def test_the_edge_monitors_with_the_configured_reading_of_the_speed_floor(tmp_path):
+    from edge.service.runtime import separation_monitor
+    from edge.settings import EdgeSettings
+
+    base = {"cloud_url": "http://c", "cloud_token": "t", "models": tmp_path}
+    for floor in ("approaching", "always"):
+        monitor = separation_monitor("c1", EdgeSettings(**base, v_h_floor=floor))
+        assert monitor.cell == "c1" and monitor.params.v_h_floor == floor
