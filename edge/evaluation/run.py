@@ -238,7 +238,7 @@ def _int8(entry: dict[str, Any], name: str, shards, shapes, fp32: Outputs) -> di
 
 
 def evaluate_directory(
-    directory: Path,
+    directory: Path | None,
     data: list[Path],
     out: Path,
     *,
@@ -252,8 +252,10 @@ def evaluate_directory(
     to that model's results (the torch-side ablation). ``separation``: the separation
     monitor's parameters for its section (``edge.evaluation.separation``; default the edge's),
     in ``result["separation"][set]`` and the summary's ``separation``."""
-    directory, out = Path(directory), Path(out)
-    models = _load(directory)
+    directory = None if directory is None else Path(directory)
+    out = Path(out)
+    # no directory: the separation section alone (the monitor needs no model)
+    models = _load(directory) if directory is not None else {}
     manifests = {n: e["manifest"] for n, e in models.items()}
     shapes = _shapes(manifests)
     sets = data_sets([Path(p) for p in data])
@@ -263,7 +265,7 @@ def evaluate_directory(
     outputs: dict[tuple[str, str], Outputs] = {}
     for s in sets:
         try:
-            shards = [ensure(e, shapes, parts) for e in s.entries]
+            shards = [ensure(e, shapes, parts) for e in s.entries] if parts else []
         except RecordingError as exc:
             raise ConfigError(str(exc)) from exc
         per_model: dict[str, Any] = {}

@@ -24,7 +24,9 @@ DATA_ROOT = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("eval", help="evaluate exported models on held-out twin data")
-    p.add_argument("--models", required=True, type=Path, help="model directory")
+    p.add_argument(
+        "--models", type=Path, help="model directory (left out: the separation section alone)"
+    )
     p.add_argument("--data", required=True, type=Path, nargs="+", help="index.json or .mcap files")
     p.add_argument("--out", required=True, type=Path, help="results directory (created)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -47,8 +49,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _torch_hooks(args: argparse.Namespace, variant: str | None):
     """The ablation hook when torch and MODELS/fusion.pt are there (else none)."""
+    if variant is None or args.models is None:
+        return []
     checkpoint = args.models / "fusion.pt"
-    if variant is None or not checkpoint.is_file():
+    if not checkpoint.is_file():
         return []
     try:
         from edge.train.torch_eval import ablation_hook
@@ -60,7 +64,10 @@ def _torch_hooks(args: argparse.Namespace, variant: str | None):
 def _command(args: argparse.Namespace) -> str:
     """The command these results came from, rebuilt from the parsed arguments (so it is right
     when ``hrc.cli.main`` is called with its own argv, not only from the shell)."""
-    words = ["hrc", "eval", "--models", str(args.models), "--data", *map(str, args.data)]
+    words = ["hrc", "eval"]
+    if args.models is not None:
+        words += ["--models", str(args.models)]
+    words += ["--data", *map(str, args.data)]
     words += ["--out", str(args.out)]
     if args.source_model is not None:
         words += ["--source-model", str(args.source_model)]
@@ -79,8 +86,12 @@ def _run(args: argparse.Namespace) -> int:
     from edge.inference.manifest import load_manifest
 
     command = _command(args)
-    fusion = args.models / "fusion.json"
-    variant = load_manifest(fusion, verify_sha=False).variant if fusion.is_file() else None
+    fusion = None if args.models is None else args.models / "fusion.json"
+    variant = (
+        load_manifest(fusion, verify_sha=False).variant
+        if fusion is not None and fusion.is_file()
+        else None
+    )
     from edge.separation.protective import ProtectiveParams
 
     params = (

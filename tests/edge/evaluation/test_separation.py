@@ -58,3 +58,22 @@ def test_a_recording_without_robot_calibration_is_danger_with_no_distance(tmp_pa
     assert report["distance_error_m"] == {"p50": None, "p95": None, "max": None, "n": 0}
     assert set(report["reasons"]) <= {"no_robot_calibration", "telemetry_stale", "no_fresh_view"}
     json.dumps(report, allow_nan=False)  # strict JSON: figures without n are null, not NaN
+
+
+def test_hrc_eval_without_models_is_the_separation_section_alone(
+    safety_recording, tmp_path, capsys
+):
+    from hrc.cli import main
+
+    out = tmp_path / "eval"
+    argv = ["eval", "--data", str(safety_recording.path), "--out", str(out), "--json"]
+    assert main(argv) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert set(summary) == {"separation"}
+    sep = summary["separation"]
+    assert set(sep) == {"danger_recall", "false_stop_rate", "distance_error_m", "set"}
+    assert sep["danger_recall"]["n"] > 0 and sep["distance_error_m"]["n"] > 0
+    assert {"p50", "p95", "n"} == set(sep["distance_error_m"])
+    table = (out / "results.md").read_text()
+    assert "## Separation monitor on files" in table
+    json.loads((out / "results.json").read_text())
