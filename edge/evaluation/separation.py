@@ -24,16 +24,16 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from edge.datasets.recording import RecordingReader, WireMessage
+from edge.datasets.recording import Label, RecordingReader, WireMessage
 from edge.evaluation.metrics import rate
-from edge.separation.monitor import RobotPose, SeparationMonitor
+from edge.separation.monitor import RobotPose, SeparationMonitor, SeparationResult
 from edge.separation.protective import ProtectiveParams
 from edge.separation.robot import ArmModel
 from shared.calibration import Calibration
@@ -108,8 +108,10 @@ def replay_separation(
     params: ProtectiveParams | None = None,
     *,
     robot_models: dict[str, Path] | None = None,
+    on_frame: Callable[[Label, SeparationResult], None] | None = None,
 ) -> SeparationTally:
-    """One recording through the monitor, scored frame by frame (module docstring)."""
+    """One recording through the monitor, scored frame by frame (module docstring);
+    ``on_frame`` also sees each labelled frame with the cell's result after it."""
     params = params or ProtectiveParams()
     models, arms = dict(robot_models or {}), {}
     tally = SeparationTally()
@@ -149,6 +151,8 @@ def replay_separation(
             if result is None:
                 continue  # a telemetry batch's label
             _score(tally, item, result)
+            if on_frame is not None:
+                on_frame(item, result)
     return tally
 
 
