@@ -29,14 +29,15 @@ The rules (unknown is not safe), first that holds:
 The separation result of one camera: every located body's capsules (``human.py``) against
 every robot capsule (``robot.py``) in the world frame; for each pair ``S_p`` (``protective.py``)
 with that pair's speeds and uncertainty; the pair with the least distance beyond its ``S_p``
-decides. ``v_human``: the velocity of the human's closest point (its bone's joint velocities,
-each a least-squares slope over the body's last frames of that camera within
-``velocity_window_s``, on capture times) along the direction to the robot's closest point
-(with ``v_h_floor="approaching"``, whether the person approaches is their torso's speed
-along it);
-``v_robot``: the robot point's velocity (geometric Jacobian at the latest ``q, dq``) along the
-opposite direction. The robot's pose is the latest telemetry's at evaluation, so ticks
-between frames see the arm move.
+decides the speed. The result reports the minimum distance and its pair, and the protective
+distance that gives the same verdict at that distance (docs/separation.md). ``v_human``: the
+velocity of the human's closest point (its bone's joint velocities, each a least-squares
+slope over the body's last frames of that camera within ``velocity_window_s``, on capture
+times) along the direction to the robot's closest point (with ``v_h_floor="approaching"``,
+whether the person approaches is their torso's speed along it); ``v_robot``: the robot
+point's velocity (geometric Jacobian at the latest ``q, dq``) along the opposite direction.
+The robot's pose is the latest telemetry's at evaluation, so ticks between frames see the arm
+move.
 """
 
 from __future__ import annotations
@@ -396,9 +397,14 @@ class SeparationMonitor:
             p, v_h, v_r, np.broadcast_to(z_d, surface.shape), approach=torso_toward
         )
         beyond = surface - s_p
-        i, j = np.unravel_index(int(np.argmin(beyond)), beyond.shape)
-        sep, prot = float(surface[i, j]), float(s_p[i, j])
-        scale = speed_scale(sep, prot, p.margin)
+        # The verdict is the pair with the least distance beyond its own S_p; what is reported
+        # is the minimum distance and its pair (the separation), with the protective distance
+        # that gives the same verdict at that distance: separation minus the least margin.
+        least = float(beyond.min())
+        i, j = np.unravel_index(int(np.argmin(surface)), surface.shape)
+        sep = float(surface[i, j])
+        prot = max(sep - least, 0.0)
+        scale = speed_scale(sep, prot, p.margin) if least > 0.0 else 0.0
         pose = robot[int(owner[j])][0]
         closest = Closest(
             human_part=h_part[i],
@@ -418,7 +424,7 @@ class SeparationMonitor:
             v_robot=float(v_r[i, j]),
             captured_at=view.captured_at,
         )
-        return result, float(beyond[i, j])
+        return result, least
 
 
 def _bounds(bounds) -> tuple[tuple[float, float, float], tuple[float, float, float]]:

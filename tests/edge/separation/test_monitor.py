@@ -416,3 +416,30 @@ def test_a_robot_pose_must_be_rigid() -> None:
         RobotPose("panda", scaled, ArmModel.panda())
     with pytest.raises(ValueError, match="world_from_base"):
         RobotPose("panda", np.eye(3), ArmModel.panda())
+
+
+def test_the_reported_separation_is_the_minimum_distance_whichever_pair_decides() -> None:
+    # Inferred limbs carry a larger Z_d, so a limb a little farther than the torso decides the
+    # speed; the separation reported stays the minimum distance and its pair, and the
+    # protective distance is the one that gives the same verdict at that distance.
+    tracked = np.ones(25, dtype=np.int64)
+    torso = [
+        Joint.SPINE_BASE,
+        Joint.SPINE_MID,
+        Joint.SPINE_SHOULDER,
+        Joint.NECK,
+        Joint.HIP_LEFT,
+        Joint.HIP_RIGHT,
+        Joint.SHOULDER_LEFT,
+        Joint.SHOULDER_RIGHT,
+    ]
+    tracked[torso] = 2
+    exact = _frame(_ready(), 0.0, -1.7)
+    mixed = _frame(_ready(), 0.0, -1.7, tracked=tracked)
+    assert exact.closest.human_part == mixed.closest.human_part == "torso"
+    assert mixed.separation_m == pytest.approx(exact.separation_m)
+    assert 0.0 < mixed.speed_scale < exact.speed_scale < 1.0
+    assert mixed.protective_m > exact.protective_m
+    margin = ProtectiveParams().margin
+    for r in (exact, mixed):
+        assert r.speed_scale == pytest.approx((r.separation_m - r.protective_m) / margin)
