@@ -63,14 +63,15 @@ def markdown(result: dict[str, Any], command: str) -> str:
         lines += ["", f"## Separation monitor on {set_name} (truth: the simulator's geometry)", ""]
         lines += [
             "| recording | danger recall (dangerous_observation) | false stops (passing, "
-            "observation) | distance error p50 / p95 m (n) |",
-            "|---|---|---|---|",
+            "observation) | distance error p50 / p95 m (n) | safe side |",
+            "|---|---|---|---|---|",
         ]
         for name, r in [("all", sep["all"]), *sep["recordings"].items()]:
             e = r["distance_error_m"]
             err = "-" if e["p50"] is None else f"{e['p50']:.3f} / {e['p95']:.3f} ({e['n']})"
             lines.append(
-                f"| {name} | {_rate(r['danger_recall'])} | {_rate(r['false_stop_rate'])} | {err} |"
+                f"| {name} | {_rate(r['danger_recall'])} | {_rate(r['false_stop_rate'])} | {err} "
+                f"| {_pct(e['safe_side'])} |"
             )
     if "sanity" in result:
         lines += ["", "## Real recordings: the source-domain skeleton model's top 3", ""]

@@ -11,7 +11,9 @@ is scored against that frame's label:
 - ``distance_error_m``: ``|separation_m - truth|`` over frames where both exist (the truth is
   ``Label.separation_m``, MuJoCo's distance between the person's and the robot's geoms; the
   monitor's is between its own capsules: their radii and the skeleton's error both count);
-  p50 and p95 by nearest rank, with n;
+  p50 and p95 by nearest rank, with n; and its sign (``signed_p05``, ``signed_p95`` of
+  monitor minus truth, ``safe_side`` the share of frames where the monitor's distance is
+  not larger than the truth);
 - ``danger_recall``: the share of ``dangerous_observation`` frames the monitor calls danger;
 - ``false_stop_rate``: the share of ``passing`` and ``observation`` frames it calls danger
   (speed 0); ``caution_rate`` the share it slows;
@@ -51,7 +53,7 @@ _STOP_STATES = (SafetyState.PASSING, SafetyState.OBSERVATION)
 class SeparationTally:
     """Counts of one recording (or several, ``merge``)."""
 
-    errors: list[float] = field(default_factory=list)
+    errors: list[float] = field(default_factory=list)  # monitor - truth (m)
     danger_frames: int = 0
     danger_hits: int = 0
     calm_frames: int = 0
@@ -76,7 +78,8 @@ class SeparationTally:
                 return {**r, "rate": None, "ci95": [None, None]}
             return r
 
-        errors = np.asarray(self.errors, dtype=np.float64)
+        signed = np.asarray(self.errors, dtype=np.float64)
+        errors = np.abs(signed)
         return {
             "danger_recall": strict(rate(self.danger_hits, self.danger_frames)),
             "false_stop_rate": strict(rate(self.calm_stops, self.calm_frames)),
@@ -85,6 +88,10 @@ class SeparationTally:
                 "p50": percentile(errors, 0.50) if errors.size else None,
                 "p95": percentile(errors, 0.95) if errors.size else None,
                 "max": float(errors.max()) if errors.size else None,
+                # the sign: below 0 the monitor saw the person nearer than they were (safe side)
+                "signed_p05": percentile(signed, 0.05) if errors.size else None,
+                "signed_p95": percentile(signed, 0.95) if errors.size else None,
+                "safe_side": float((signed <= 0).mean()) if errors.size else None,
                 "n": int(errors.size),
             },
             "frames": self.frames,
@@ -161,7 +168,7 @@ def _score(tally: SeparationTally, label, result) -> None:
     tally.reasons[result.reason] += 1
     danger = result.level == SafetyLevel.DANGER
     if label.separation_m is not None and result.separation_m is not None:
-        error = abs(float(result.separation_m) - float(label.separation_m))
+        error = float(result.separation_m) - float(label.separation_m)
         if math.isfinite(error):
             tally.errors.append(error)
     if label.safety is SafetyState.DANGEROUS_OBSERVATION:

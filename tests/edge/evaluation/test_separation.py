@@ -38,6 +38,7 @@ def test_on_exact_skeletons_every_lean_in_is_danger_and_distances_are_close(scor
     assert report["danger_recall"]["rate"] == 1.0
     error = report["distance_error_m"]
     assert error["p50"] <= error["p95"] <= error["max"]
+    assert error["signed_p05"] <= error["signed_p95"] and 0.0 <= error["safe_side"] <= 1.0
     assert error["p50"] < 0.05  # the capsules' radii against the twin's body, exact joints
 
 
@@ -55,7 +56,8 @@ def test_a_recording_without_robot_calibration_is_danger_with_no_distance(tmp_pa
     path = write_synthetic_recording(tmp_path / "s.mcap", seed=90003, duration_s=2.0, cameras=1)
     report = evaluate_separation([path])["all"]
     assert report["frames"] > 0
-    assert report["distance_error_m"] == {"p50": None, "p95": None, "max": None, "n": 0}
+    assert report["distance_error_m"]["n"] == 0
+    assert set(report["distance_error_m"].values()) == {None, 0}
     assert set(report["reasons"]) <= {"no_robot_calibration", "telemetry_stale", "no_fresh_view"}
     json.dumps(report, allow_nan=False)  # strict JSON: figures without n are null, not NaN
 
