@@ -253,7 +253,7 @@ def _install_handlers(app: FastAPI, metrics: Metrics) -> None:
             path = request.url.path
             allowed = sorted(
                 {m for r in app.routes if isinstance(r, APIRoute) and r.path_regex.match(path)
-                 for m in r.methods}
+                 for m in r.methods}  # type: ignore[union-attr]  # an APIRoute's are set
             )  # fmt: skip
             headers = {**(exc.headers or {}), "Allow": ", ".join(allowed)}
             return JSONResponse({"detail": exc.detail}, status_code=405, headers=headers)

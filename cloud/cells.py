@@ -178,7 +178,7 @@ class CellState:
         if p.contact_threshold is not None:
             self.threshold = Observed(p.contact_threshold, at, p.id, None, named)
         if p.operator_position is not None:
-            self.operator = Observed(tuple(p.operator_position), at, p.id, None, named)
+            self.operator = Observed(p.operator_position, at, p.id, None, named)
         return True
 
     @staticmethod

@@ -5,7 +5,7 @@ from __future__ import annotations
 from prometheus_client import CollectorRegistry, Counter, Gauge, Histogram, generate_latest
 
 from cloud.cells import CellConfig
-from shared.messages import Instruction
+from shared.messages import CameraState, Instruction, RobotState
 
 __all__ = ["Metrics"]
 
@@ -141,7 +141,7 @@ class Metrics:
     def observe_sources(self, inst: Instruction, cell: CellConfig) -> None:
         """Set ``source_up`` of the cell's configured cameras and robots from ``inst``."""
         for cam in cell.cameras:
-            state = inst.basis.cameras.get(cam)
+            state: CameraState | RobotState | None = inst.basis.cameras.get(cam)
             self.source_up.labels(inst.cell_id, "camera", cam).set(int(bool(state and state.fresh)))
         for robot in cell.robots:
             state = inst.basis.robots.get(robot)

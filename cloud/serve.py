@@ -14,7 +14,7 @@ import secrets
 import socket
 import sys
 from pathlib import Path
-from typing import TextIO
+from typing import Any, TextIO
 
 import uvicorn
 from pydantic import SecretStr
@@ -63,10 +63,10 @@ def url_of(sock: socket.socket, *, tls: bool = False) -> str:
 
 def server_config(app, settings: Settings) -> uvicorn.Config:
     """uvicorn's config; HTTPS (uvicorn's own TLS) when a certificate and key are set."""
-    tls = {}
+    tls: dict[str, Any] = {}
     if settings.tls_certfile is not None:
         for path in (settings.tls_certfile, settings.tls_keyfile):
-            if not Path(path).is_file():
+            if not Path(path).is_file():  # type: ignore[arg-type]  # Settings: both or neither
                 raise ConfigError(f"TLS file {path}: not found (HRC_CLOUD_TLS_CERTFILE/KEYFILE)")
         tls = {"ssl_certfile": str(settings.tls_certfile), "ssl_keyfile": str(settings.tls_keyfile)}
     return uvicorn.Config(

@@ -321,7 +321,7 @@ class Store:
         ``items`` must not repeat an id (the engine removes in-batch repeats first)."""
         if not items:
             return set()
-        rows = [
+        rows: list[dict[str, Any]] = [
             {
                 "id": s.prediction.id,
                 "cell_id": s.prediction.cell_id,
@@ -501,6 +501,7 @@ def _models_json(p: Prediction) -> str | None:
 def _write_statements(dialect: str):
     """(insert-if-new returning id, upsert of an instruction) for dialects with ON CONFLICT;
     (None, None) for others, which take the portable path."""
+    dialect_insert: Callable[..., Any]  # the sqlite or the postgresql one
     if dialect == "sqlite":
         from sqlalchemy.dialects.sqlite import insert as dialect_insert
     elif dialect == "postgresql":

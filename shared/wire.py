@@ -28,7 +28,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import StrEnum
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
 import msgpack
 import numpy as np
@@ -364,7 +364,7 @@ def encode_frame(frame: Frame) -> bytes:
         out["depth"] = _image_map(frame.depth)
     if frame.calibration_id is not None:
         out["calibration_id"] = frame.calibration_id
-    data = msgpack.packb(out, use_bin_type=True)
+    data: bytes = msgpack.packb(out, use_bin_type=True)
     if len(data) > MAX_FRAME_BYTES:
         raise WireError(
             f"frame: encoded size {len(data)} exceeds {MAX_FRAME_BYTES} bytes",
@@ -383,7 +383,7 @@ def encode_joints(samples: JointSamples) -> bytes:
     }
     for name in _TELEMETRY:
         out[name] = getattr(samples, name).astype(_F32).tobytes()
-    return msgpack.packb(out, use_bin_type=True)
+    return cast(bytes, msgpack.packb(out, use_bin_type=True))
 
 
 def encode_calibration(calibration: Calibration) -> bytes:
@@ -394,7 +394,7 @@ def encode_calibration(calibration: Calibration) -> bytes:
             WireReason.BAD_TYPE,
         )
     payload = {"v": SCHEMA_VERSION, "calibration": calibration.model_dump(mode="json")}
-    data = msgpack.packb(payload, use_bin_type=True)
+    data: bytes = msgpack.packb(payload, use_bin_type=True)
     if len(data) > MAX_CALIBRATION_BYTES:
         raise WireError(
             f"calibration: {len(data)} bytes exceeds {MAX_CALIBRATION_BYTES}", WireReason.TOO_LARGE
@@ -410,7 +410,7 @@ def encode_robot_calibration(calibration: RobotCalibration) -> bytes:
             WireReason.BAD_TYPE,
         )
     payload = {"v": SCHEMA_VERSION, **calibration.model_dump(mode="json")}
-    return msgpack.packb(payload, use_bin_type=True)
+    return cast(bytes, msgpack.packb(payload, use_bin_type=True))
 
 
 # --- decoding -----------------------------------------------------------------------------

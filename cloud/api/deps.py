@@ -8,7 +8,7 @@ path. (An edge token's predictions for other cells or edge ids are refused one b
 
 from __future__ import annotations
 
-from collections.abc import Callable, Coroutine
+from collections.abc import Awaitable, Callable, Coroutine
 from dataclasses import dataclass
 from typing import Annotated, Any
 
@@ -74,7 +74,7 @@ def _deny(services: Services, status: int, detail: str) -> HTTPException:
 _PRINCIPAL = "hrc.principal"  # request scope key: the principal AuthFirstRoute found
 
 
-def _authorizer(*roles: Role, cell_scoped: bool = False) -> Callable[..., Principal]:
+def _authorizer(*roles: Role, cell_scoped: bool = False) -> Callable[..., Awaitable[Principal]]:
     allowed = ", ".join(r.value for r in roles)
 
     async def check(request: Request) -> Principal:
@@ -100,7 +100,7 @@ def _authorizer(*roles: Role, cell_scoped: bool = False) -> Callable[..., Princi
         found = request.scope.get(_PRINCIPAL)
         return found if found is not None else await check(request)
 
-    authorize.check = check  # type: ignore[attr-defined]  (found by AuthFirstRoute)
+    authorize.check = check  # type: ignore[attr-defined]  # AuthFirstRoute calls it first
     return authorize
 
 

@@ -39,7 +39,9 @@ async def readyz(services: ServicesDep) -> Health:
             log.error("readyz: %s", exc)
             problem = "database unavailable"
     if problem is not None:
-        return JSONResponse({"status": "not ready", "detail": problem}, status_code=503)
+        return JSONResponse(  # type: ignore[return-value]  # a 503 bypasses the model
+            {"status": "not ready", "detail": problem}, status_code=503
+        )
     return Health(status="ready")
 
 

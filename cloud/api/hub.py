@@ -141,6 +141,7 @@ class Hub:
         was heard, a ``not_owner`` stop with seq 0)."""
         inst = self._current.get(cell_id)
         if cell_id in self._foreign:
+            inst = self._current[cell_id]  # a foreign cell always has one (_take adds both)
             if inst.valid_until.timestamp() > self._clock():
                 return inst
             return not_owner_instruction(cell_id, self._clock(), self._stale_after)

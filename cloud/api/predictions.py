@@ -63,7 +63,9 @@ async def post_predictions(
                 batch, refused, request.headers["authorization"], local
             )
         except ForwardRefused as no:
-            return Response(no.body, no.status, media_type=no.content_type)
+            return Response(  # type: ignore[return-value]  # the replica's refusal, as is
+                no.body, no.status, media_type=no.content_type
+            )
 
 
 @router.get(

@@ -9,7 +9,7 @@ incidental contact (``cloud.decide.cdm.ALWAYS_DANGER``).
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Literal, Union
+from typing import TYPE_CHECKING, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, create_model
 
@@ -64,21 +64,21 @@ class Health(_Body):
 
 # ---- CDM ------------------------------------------------------------------------------------
 
-CdmRow = create_model(
+CdmRow = create_model(  # type: ignore[call-overload]  # **fields: mypy also tries __base__
     "CdmRow",
     __config__=_STRICT,
     **{s.value: (SafetyLevel, Field(description=f"level when the state is {s.value}"))
        for s in SafetyState},
 )  # fmt: skip
 CdmRow.__doc__ = "One contact type's row: a level for every safety state."
-CdmDangerRow = create_model(
+CdmDangerRow = create_model(  # type: ignore[call-overload]  # **fields: mypy also tries __base__
     "CdmDangerRow",
     __config__=_STRICT,
     **{s.value: (Literal[SafetyLevel.DANGER], Field(description="incidental contact: danger"))
        for s in SafetyState},
 )  # fmt: skip
 CdmDangerRow.__doc__ = "An incidental contact's row: danger under every safety state."
-CdmTable = create_model(
+CdmTable = create_model(  # type: ignore[call-overload]  # **fields: mypy also tries __base__
     "CdmTable",
     __config__=_STRICT,
     **{c.value: (CdmDangerRow if c in ALWAYS_DANGER else CdmRow,
@@ -88,12 +88,12 @@ CdmTable.__doc__ = "The whole CDM table: a row for every contact type."
 
 
 class CdmRulesIn(_Body):
-    rules: CdmTable  # type: ignore[valid-type]
+    rules: CdmTable
 
 
 class CdmRulesOut(_Body):
     version: int
-    rules: CdmTable  # type: ignore[valid-type]
+    rules: CdmTable
 
 
 class EvaluateIn(_Body):
@@ -111,20 +111,24 @@ class EvaluateOut(_Body):
 
 # ---- planner --------------------------------------------------------------------------------
 
-ProductionLabel = Literal[tuple(sorted(a.value for a in PRODUCTION_ACTIONS))]  # type: ignore
-CommunicationLabel = Literal[tuple(sorted(a.value for a in COMMUNICATION_ACTIONS))]  # type: ignore
+if TYPE_CHECKING:  # a Literal built at run time is no type to a checker: labels are strings
+    ProductionLabel = str
+    CommunicationLabel = str
+else:
+    ProductionLabel = Literal[tuple(sorted(a.value for a in PRODUCTION_ACTIONS))]
+    CommunicationLabel = Literal[tuple(sorted(a.value for a in COMMUNICATION_ACTIONS))]
 
 
 class ExampleFeatures(_Body):
-    production_action: ProductionLabel  # type: ignore[valid-type]
-    communication_action: CommunicationLabel  # type: ignore[valid-type]
+    production_action: ProductionLabel
+    communication_action: CommunicationLabel
 
 
 class DecideFeatures(_Body):
     """Either feature may be left out: the tree then takes the node's default."""
 
-    production_action: ProductionLabel | None = None  # type: ignore[valid-type]
-    communication_action: CommunicationLabel | None = None  # type: ignore[valid-type]
+    production_action: ProductionLabel | None = None
+    communication_action: CommunicationLabel | None = None
 
 
 class PlannerExample(_Body):

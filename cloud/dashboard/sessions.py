@@ -89,7 +89,7 @@ class SessionStore:
 
     def end(self, session_id: str | None) -> bool:
         """Sign out: forget the session. True when there was one."""
-        return bool(session_id) and self._sessions.pop(_key(session_id), None) is not None
+        return bool(session_id and self._sessions.pop(_key(session_id), None) is not None)
 
 
 class SignInLimiter:

@@ -24,6 +24,8 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from enum import Enum
+from typing import TypeVar
 
 from shared.vocab import ContactType, SafetyLevel, SafetyState
 
@@ -32,7 +34,13 @@ __all__ = ["ALWAYS_DANGER", "PAPER_RULES", "UNKNOWN_CONTACT_DANGER", "RuleTable"
 _S, _C, _D = SafetyLevel.SAFE, SafetyLevel.CAUTION, SafetyLevel.DANGER
 
 
-def _row(passing, observation, interaction, dangerous, fail) -> dict[SafetyState, SafetyLevel]:
+def _row(
+    passing: SafetyLevel,
+    observation: SafetyLevel,
+    interaction: SafetyLevel,
+    dangerous: SafetyLevel,
+    fail: SafetyLevel,
+) -> dict[SafetyState, SafetyLevel]:
     return {
         SafetyState.PASSING: passing,
         SafetyState.OBSERVATION: observation,
@@ -118,7 +126,9 @@ class RuleTable:
         return known if known.rank >= SafetyLevel.CAUTION.rank else SafetyLevel.CAUTION
 
     @staticmethod
-    def hardened(rules: Mapping[ContactType, Mapping[SafetyState, SafetyLevel]]) -> dict:
+    def hardened(
+        rules: Mapping[ContactType, Mapping[SafetyState, SafetyLevel]],
+    ) -> dict[ContactType, dict[SafetyState, SafetyLevel]]:
         """``rules`` with every cell of ``ALWAYS_DANGER`` set to danger (for tables stored
         before that rule existed)."""
         fixed = {c: dict(row) for c, row in rules.items()}
@@ -133,7 +143,10 @@ class RuleTable:
         }
 
 
-def _label(enum, value, what: str):
+_E = TypeVar("_E", bound=Enum)
+
+
+def _label(enum: type[_E], value: str, what: str) -> _E:
     try:
         return enum(value)
     except ValueError:

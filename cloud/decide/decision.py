@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from datetime import UTC, datetime
+from typing import TYPE_CHECKING, Any
 
 from cloud.cells import CellConfig, CellState, Observed
 from cloud.decide.cdm import RuleTable
@@ -32,6 +33,9 @@ from shared.vocab import (
     SafetyLevel,
     SafetyState,
 )
+
+if TYPE_CHECKING:
+    from typing_extensions import TypeIs
 
 __all__ = [
     "STATE_TIE_ORDER",
@@ -86,7 +90,7 @@ class Derived:
     next_change: float | None
 
 
-def _fresh(obs: Observed | None, now: float, window: float) -> bool:
+def _fresh(obs: Observed[Any] | None, now: float, window: float) -> TypeIs[Observed[Any]]:
     return obs is not None and now < obs.at + window
 
 
@@ -125,7 +129,7 @@ def fuse_cameras(
 
 def _contact(
     state: CellState, ctx: Context, now: float
-) -> tuple[ContactType | None, ContactUnknown | None, Observed | None]:
+) -> tuple[ContactType | None, ContactUnknown | None, Observed[Any] | None]:
     """(contact, why unknown, the observation used). Unknown when telemetry is expected
     (configured robots, or seen once) and the newest result is stale, missing or an
     unknown the edge reported; ``no_contact`` only when no telemetry is expected."""
@@ -142,7 +146,10 @@ def _contact(
 def derive(state: CellState, ctx: Context, now: float) -> Derived:
     """The cell's instruction content at ``now`` and when it must be derived again
     (the earliest future freshness deadline); the steps are listed in docs/cloud.md."""
-    versions = {"rules_version": ctx.rules.version, "tree_version": ctx.planner.version}
+    versions: dict[str, Any] = {
+        "rules_version": ctx.rules.version,
+        "tree_version": ctx.planner.version,
+    }
     window = ctx.stale_after
     robots = {r: RobotState(fresh=False) for r in ctx.cell.robots}
     if state.last_at is None or now >= state.last_at + window:
@@ -150,7 +157,7 @@ def derive(state: CellState, ctx: Context, now: float) -> Derived:
         basis = Basis(reason=Reason.STALE, cameras=cams, robots=robots, **versions)
         return _latched(state, Derived(SafetyLevel.DANGER, None, _STOP, basis, None, None))
 
-    used: list[Observed] = []
+    used: list[Observed[Any]] = []
     deadlines = [state.last_at + window]
 
     contact, unknown, contact_obs = _contact(state, ctx, now)
@@ -221,7 +228,7 @@ def derive(state: CellState, ctx: Context, now: float) -> Derived:
     return _latched(state, derived)
 
 
-def _models(used: list[Observed]) -> list[ModelRef]:
+def _models(used: list[Observed[Any]]) -> list[ModelRef]:
     """The networks behind the values the decision used, each once, in a stable order
     (fusion, safety, contact, then by sha256; the basis is compared to tell a new decision
     from a repeat)."""
@@ -241,7 +248,14 @@ def _latched(state: CellState, derived: Derived) -> Derived:
     )
 
 
-def _command(level, plan, state: CellState, ctx: Context, now: float, used: list[Observed]):
+def _command(
+    level: SafetyLevel,
+    plan: RobotPlan | None,
+    state: CellState,
+    ctx: Context,
+    now: float,
+    used: list[Observed[Any]],
+) -> tuple[Command, Reason]:
     """(command, reason) for the level and plan; appends the operator position it follows
     to ``used`` (the basis' prediction ids)."""
     if level is SafetyLevel.DANGER:

@@ -10,7 +10,7 @@ a decision never waits for a write.
 from __future__ import annotations
 
 import heapq
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 from cloud.cells import CellsConfig, CellState
 from cloud.decide.cdm import RuleTable
@@ -72,7 +72,7 @@ class CellBook:
             return no_data_instruction(cell_id, self._clock(), s)
         return state.instruction
 
-    def take(self, claimed: dict[str, int | None]) -> list[Instruction]:
+    def take(self, claimed: Mapping[str, int | None]) -> list[Instruction]:
         """Cells just claimed (None: owned elsewhere): the first instructions of the owned."""
         now = self._clock()
         for cell, epoch in claimed.items():

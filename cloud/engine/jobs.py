@@ -132,7 +132,7 @@ class Control:
     def commit(self, rules: RuleTable, planner: Planner) -> tuple[RuleTable, Planner]:
         return self._rules or rules, self._planner or planner
 
-    def value(self) -> RuleTable | Planner:
+    def value(self) -> RuleTable | Planner | None:
         return self._rules if self._rules is not None else self._planner
 
 

@@ -245,7 +245,7 @@ class AdvisoryLease(Lease):
                     self._connect()
                 if new:  # one round trip for every cell (the keeper retries them often)
                     keys = [lock_key(c) for c in new]
-                    got = self._conn.execute(
+                    got = self._conn.execute(  # type: ignore[union-attr]  # _connect() set it
                         text("SELECT pg_try_advisory_lock(k) FROM unnest(CAST(:ks AS bigint[]))"
                              " WITH ORDINALITY AS t(k, n) ORDER BY n"), {"ks": keys}
                     ).scalars().all()  # fmt: skip

@@ -19,6 +19,7 @@ import logging
 import ssl
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import cast
 
 import httpx
 from sqlalchemy import delete, insert, select
@@ -110,12 +111,13 @@ class Forwarder:
         for reply in replies:
             if isinstance(reply, BaseException):
                 raise reply
+        ok = cast("list[IngestReply]", replies)  # any exception was raised above
         return IngestReply(
-            accepted=sum(r.accepted for r in replies),
-            duplicates=sum(r.duplicates for r in replies),
-            late=sum(r.late for r in replies),
-            old=sum(r.old for r in replies),
-            instructions=[i for r in replies for i in r.instructions],
+            accepted=sum(r.accepted for r in ok),
+            duplicates=sum(r.duplicates for r in ok),
+            late=sum(r.late for r in ok),
+            old=sum(r.old for r in ok),
+            instructions=[i for r in ok for i in r.instructions],
         )
 
     async def _post(self, url: str, batch: PredictionBatch, authorization: str) -> IngestReply:

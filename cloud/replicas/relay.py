@@ -161,7 +161,8 @@ class Relay:
                 if self._send_problem is None:
                     log.error("relay: cannot notify the other replicas: %s", exc)
                 self._send_problem = "instruction relay: cannot notify the other replicas"
-                conn = _drop(conn)
+                _drop(conn)
+                conn = None
                 self._restore(taken, versions)
                 self._stop.wait(delay)
                 delay = _backoff(delay)
