@@ -356,4 +356,4 @@ class EdgeSettings(BaseSettings):
 @lru_cache(maxsize=1)
 def get_settings() -> EdgeSettings:
     """The process's settings from the environment (cached; tests build their own)."""
-    return EdgeSettings()  # type: ignore[call-arg]  # required fields come from the env
+    return EdgeSettings()  # required fields come from the env

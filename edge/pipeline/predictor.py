@@ -472,7 +472,7 @@ class _DecodedHistory(Sequence[np.ndarray]):
     def __len__(self) -> int:
         return len(self._r.frames)
 
-    def __getitem__(self, index):  # type: ignore[override]  # ints only, as the builders use
+    def __getitem__(self, index):  # ints only, as the builders use
         entry: FrameEntry = self._r.frames[index]
         lru = self._p._decoded.setdefault((self._r.cell, self._r.camera), collections.OrderedDict())
         pixels = entry.cache.get("pixels")

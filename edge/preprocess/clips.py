@@ -130,11 +130,11 @@ def _fill_missing(windows: list[CropWindow | None]) -> list[CropWindow] | None:
     known = [k for k, w in enumerate(windows) if w is not None]
     if not known:
         return None
-    out = []
+    out: list[CropWindow] = []
     for k, w in enumerate(windows):
         if w is None:
             w = windows[min(known, key=lambda j: (abs(j - k), j))]
-        out.append(w)  # type: ignore[arg-type]
+        out.append(w)  # type: ignore[arg-type]  # windows[j] of a known j: never None
     return out
 
 

@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Literal, cast
 
 import cv2
 import numpy as np
@@ -160,8 +160,8 @@ def fit_pinhole(
         cy=float(k[1, 2]),
         distortion=(float(d[0]), float(d[1]), float(d[2]), float(d[3]), float(d[4])),
     )
-    as_tuple = tuple(tuple(float(v) for v in row) for row in transform)
-    return PinholeFit(intrinsics, as_tuple, float(rms), int(p.shape[0]))  # type: ignore[arg-type]
+    as_tuple = cast("Matrix4", tuple(tuple(float(v) for v in row) for row in transform))
+    return PinholeFit(intrinsics, as_tuple, float(rms), int(p.shape[0]))
 
 
 def fit_ppd(
@@ -249,14 +249,14 @@ def fit_ntu(
         color=color.intrinsics,
         depth=depth.intrinsics,
         depth_to_color=color.transform,
-        **common,  # type: ignore[arg-type]
+        **common,
     )
     ppd_cal = Calibration(
         id=calibration_id + "-ppd",
         model="kinect_v2_ppd",
         depth=depth.intrinsics,
         ppd=ppd,
-        **common,  # type: ignore[arg-type]
+        **common,
     )
     joints, d_px, c_px = (_stack(test, a) for a in ("joints", "depth_px", "color_px"))
     nominal = PixelsPerDegree.p2(depth_size, color_size)

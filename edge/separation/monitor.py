@@ -425,7 +425,7 @@ def _bounds(bounds) -> tuple[tuple[float, float, float], tuple[float, float, flo
     low, high = (tuple(float(v) for v in corner) for corner in bounds)
     if len(low) != 3 or len(high) != 3 or not all(a < b for a, b in zip(low, high, strict=True)):
         raise ValueError(f"bounds: expected ((xmin, ymin, zmin), (xmax, ymax, zmax)), got {bounds}")
-    return low, high  # type: ignore[return-value]
+    return low, high
 
 
 def _point(p: np.ndarray) -> tuple[float, float, float]:

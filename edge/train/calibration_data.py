@@ -169,7 +169,7 @@ class _Lazy(Sequence):
     def __len__(self) -> int:
         return self._count
 
-    def __getitem__(self, i):  # type: ignore[override]
+    def __getitem__(self, i):
         if not -self._count <= i < self._count:
             raise IndexError(i)
         return self._get(i % self._count)

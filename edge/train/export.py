@@ -224,10 +224,7 @@ def export_model(
         "name": name,
         "variant": variant,
         "architecture_version": spec.architecture_version,
-        "inputs": [
-            TensorSpec(name=k, shape=["B", *v], dtype=dtypes[k])  # type: ignore[arg-type]
-            for k, v in shapes.items()
-        ],
+        "inputs": [TensorSpec(name=k, shape=["B", *v], dtype=dtypes[k]) for k, v in shapes.items()],
         "outputs": [TensorSpec(name=k, shape=v) for k, v in outputs.items()],
         "labels": spec.entry.labels,
         "preprocessing": spec.preprocessing(),

@@ -18,11 +18,11 @@ _real_time = time.time
 
 class _ShiftedDatetime(_datetime.datetime):
     @classmethod
-    def now(cls, tz=None):  # type: ignore[override]
+    def now(cls, tz=None):
         return cls.fromtimestamp(time.time(), tz)
 
     @classmethod
-    def utcnow(cls):  # type: ignore[override]
+    def utcnow(cls):
         return cls.fromtimestamp(time.time(), _datetime.UTC).replace(tzinfo=None)
 
 
@@ -31,7 +31,7 @@ def main() -> None:
     # Compiled modules imported later see a datetime subclass and warn once; harmless here.
     warnings.filterwarnings("ignore", message="datetime.datetime size changed")
     time.time = lambda: _real_time() + offset
-    _datetime.datetime = _ShiftedDatetime  # type: ignore[misc]
+    _datetime.datetime = _ShiftedDatetime  # type: ignore[misc]  # the fault: a shifted clock for all
     sys.argv = ["hrc", *sys.argv[2:]]
     runpy.run_module("hrc", run_name="__main__", alter_sys=True)
 
