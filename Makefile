@@ -36,14 +36,17 @@ chromium:
 	    { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; } \
 	    >/dev/null 2>&1; } || echo "make: chromium not installed; the browser tests will skip"
 
+# The type checker reads its paths and strictness from pyproject.toml ([tool.mypy]).
 test: $(VENV)/.stamp-test chromium
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy
 	$(VENV)/bin/pytest
 
 lint: $(VENV)/.stamp-test
 	$(VENV)/bin/ruff check .
 	$(VENV)/bin/ruff format --check .
+	$(VENV)/bin/mypy
 
 # Re-resolve the lock against the package indexes pip is configured with (torch must come out
 # as the CPU wheel, 2.13.0+cpu; tests/deploy/test_lock.py checks it).
@@ -53,4 +56,4 @@ lock: $(VENV)/.stamp-test
 	  --output-file $(LOCK) pyproject.toml
 
 clean:
-	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis
+	rm -rf $(VENV) .pytest_cache .ruff_cache .mypy_cache .hypothesis
