@@ -11,12 +11,15 @@ The cells file (``HRC_CLOUD_CELLS_FILE``), JSON::
                  "handover": {"x": 1.5, "y": 0, "theta": 0}, "follow_distance": 1.0},
      "cells": {"cell-1": {"tool_storage": {...}, "handover": {...}, "follow_distance": 0.8,
                           "cameras": ["kinect-a", "kinect-b"], "robots": ["panda"],
-                          "latch_danger": true}}}
+                          "latch_danger": true, "separation": true}}}
 
 ``cameras`` and ``robots`` are the cell's expected sources: a silent one shows in the
 instruction's basis and in ``hrc_cloud_source_up``, and a configured robot makes the cell's
 contact expected from its first prediction (missing telemetry is then unknown contact, not
 ``no_contact``). ``latch_danger`` holds a danger stop until it is acknowledged.
+``separation`` says the cell's edge sends its separation monitor's verdict: it is expected
+from the first prediction (otherwise from the first prediction that carries one), and a
+missing or stale one holds the robot (docs/cloud.md).
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ from typing import Generic, TypeVar
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from cloud.errors import ConfigError
-from shared.messages import Id, Instruction, ModelRef, Pose2D, Prediction
+from shared.messages import Id, Instruction, ModelRef, Pose2D, Prediction, Separation
 from shared.vocab import (
     COMMUNICATION_ACTIONS,
     Action,
@@ -39,7 +42,14 @@ from shared.vocab import (
     SafetyState,
 )
 
-__all__ = ["DEFAULT_CELL", "CellConfig", "CellState", "CellsConfig", "Observed"]
+__all__ = [
+    "DEFAULT_CELL",
+    "CellConfig",
+    "CellState",
+    "CellsConfig",
+    "Observed",
+    "SeparationSeen",
+]
 
 
 class CellConfig(BaseModel):
@@ -60,6 +70,11 @@ class CellConfig(BaseModel):
         default=False,
         description="Hold a danger stop until POST /v1/cells/{cell}/acknowledge (off: the stop "
         "ends when perception says safe again).",
+    )
+    separation: bool = Field(
+        default=False,
+        description="The cell's edge sends separations: expected from the first prediction "
+        "(off: from the first one that carries a separation).",
     )
 
 
@@ -128,6 +143,15 @@ class Observed(Generic[T]):
     attributed: bool = True
 
 
+@dataclass(frozen=True)
+class SeparationSeen:
+    """A prediction's separation (a cell-level verdict of the edge) and where it came from."""
+
+    separation: Separation
+    camera_id: str
+    edge_id: str
+
+
 @dataclass
 class CellState:
     """What the cloud currently knows of one cell."""
@@ -141,6 +165,10 @@ class CellState:
     contact: Observed[ContactType | ContactUnknown] | None = None
     threshold: Observed[bool] | None = None
     operator: Observed[tuple[float, float, float]] | None = None
+    #: per camera, the newest separation its predictions carried
+    separations: dict[str, Observed[SeparationSeen]] = field(default_factory=dict)
+    #: a prediction of this cell carried a separation once (in memory): expected from now on
+    separation_seen: bool = False
     #: newest capture time applied per camera: an older one is late (a retry, a replay)
     last_captured: dict[str, float] = field(default_factory=dict)
     #: robot telemetry was reported once for this cell (persisted): it is expected from now on
@@ -179,6 +207,10 @@ class CellState:
             self.threshold = Observed(p.contact_threshold, at, p.id, None, named)
         if p.operator_position is not None:
             self.operator = Observed(tuple(p.operator_position), at, p.id, None, named)
+        if p.separation is not None:
+            seen = SeparationSeen(p.separation, p.camera_id, p.edge_id)
+            self.separations[p.camera_id] = Observed(seen, at, p.id, None, named)
+            self.separation_seen = True
         return True
 
     @staticmethod

@@ -19,7 +19,9 @@ Fields added this way (issue 8): ``PredictionBatch.sent_at``, ``Prediction.conta
 ``not_owner``; the ``Hrc-Valid-For`` response header (``VALID_FOR_HEADER``). Issue 10:
 ``Prediction.models`` (``ModelRef``), ``Basis.models``, ``Basis.unattributed``,
 ``CameraState.model`` and ``RobotState.model``. Separation monitoring:
-``Prediction.separation`` (``Separation``, ``SeparationPair``).
+``Prediction.separation`` (``Separation``, ``SeparationPair``); ``Basis.decided_by``,
+``Basis.separation`` (``SeparationBasis``), ``Basis.separation_unknown`` and the reason
+``separation_unknown``.
 """
 
 from __future__ import annotations
@@ -45,11 +47,13 @@ from shared.vocab import (
     CommandKind,
     ContactType,
     ContactUnknown,
+    DecidedBy,
     ModelName,
     Reason,
     RobotPlan,
     SafetyLevel,
     SafetyState,
+    SeparationUnknown,
 )
 
 __all__ = [
@@ -74,6 +78,7 @@ __all__ = [
     "RobotState",
     "SafetyEstimate",
     "Separation",
+    "SeparationBasis",
     "SeparationPair",
 ]
 
@@ -177,6 +182,15 @@ class Separation(_Strict):
     protective_m: Finite | None = Field(default=None, ge=0.0)
     closest: SeparationPair | None = None
     reason: str = Field(pattern=_CODE)
+
+
+class SeparationBasis(Separation):
+    """The separation an instruction used (``Basis.separation``): the edge's verdict and
+    which prediction carried it."""
+
+    prediction_id: str
+    camera_id: Id
+    edge_id: Id
 
 
 class Prediction(_Strict):
@@ -363,6 +377,23 @@ class Basis(_Strict):
         default_factory=list,
         description="Of prediction_ids, those that named no models (an edge from before "
         "issue 10): their models are unknown, not absent.",
+    )
+    decided_by: DecidedBy | None = Field(
+        default=None,
+        description="Which verdict set the level and the speed: cdm (the table), separation "
+        "(the edge's separation monitor, or its absence: separation_unknown) or both alike. "
+        "Null: the cell's edge sends no separation, the CDM alone decided.",
+    )
+    separation: SeparationBasis | None = Field(
+        default=None,
+        description="The freshest separation among the cell's fresh predictions, which the "
+        "decision merged with the CDM; null when none is fresh or the edge sends none.",
+    )
+    separation_unknown: SeparationUnknown | None = Field(
+        default=None,
+        description="The cell's edge sends separations (configured, or seen once) but none is "
+        "fresh: missing or stale. The level is then at least caution and the command at most "
+        "hold (reason separation_unknown).",
     )
     rules_version: int | None = None
     tree_version: int | None = None

@@ -19,11 +19,13 @@ __all__ = [
     "ContactType",
     "ContactUnknown",
     "DailyAction",
+    "DecidedBy",
     "ModelName",
     "Reason",
     "RobotPlan",
     "SafetyLevel",
     "SafetyState",
+    "SeparationUnknown",
     "labels_of",
 ]
 
@@ -166,6 +168,24 @@ class Reason(StrEnum):
     NO_DATA = "no_data"  # the cell has never reported: fail-safe stop
     LATCHED = "latched"  # a danger stop held until acknowledged (cells with latched stops)
     NOT_OWNER = "not_owner"  # another engine decides this cell; this process only stops it
+    #: the cell's edge sends separations but none is fresh: hold (Basis.separation_unknown)
+    SEPARATION_UNKNOWN = "separation_unknown"
+
+
+class DecidedBy(StrEnum):
+    """Which verdict set an instruction's level and speed (``Basis.decided_by``): the CDM
+    table, the edge's separation monitor, or both alike (or each one of the two)."""
+
+    CDM = "cdm"
+    SEPARATION = "separation"
+    BOTH = "both"
+
+
+class SeparationUnknown(StrEnum):
+    """Why a cell's separation is unknown although its edge sends separations."""
+
+    MISSING = "missing"  # seen once, but no fresh prediction of the cell carries one
+    STALE = "stale"  # the newest separation is older than stale_after
 
 
 def labels_of(enum: type[StrEnum]) -> list[str]:

@@ -13,6 +13,7 @@ from datetime import UTC, datetime
 from cloud.cells import CellConfig, CellState, Observed
 from cloud.decide.cdm import RuleTable
 from cloud.decide.planner import Planner
+from cloud.decide.separation import freshest, merge, separation_basis, unknown_reason
 from shared.messages import (
     Basis,
     CameraState,
@@ -180,6 +181,21 @@ def derive(state: CellState, ctx: Context, now: float) -> Derived:
     ):
         level, raised = SafetyLevel.CAUTION, True
 
+    # the edge's separation monitor (cloud/decide/separation.py): the more severe level,
+    # the lower speed; expected but not fresh is unknown, and unknown holds
+    separation = freshest(state.separations, now, window)
+    separation_unknown = None
+    if separation is None:
+        expected = ctx.cell.separation or state.separation_seen
+        separation_unknown = unknown_reason(state.separations, expected)
+    else:
+        used.append(separation)
+    verdict = None
+    if separation is not None:
+        verdict = (separation.value.separation.level, separation.value.separation.speed_scale)
+    merged = merge(level, ctx.caution_speed_scale, verdict, separation_unknown is not None)
+    level = merged.level
+
     production = state.production.value if state.production else None
     communication = None
     if _fresh(state.communication, now, ctx.communication_ttl):
@@ -193,9 +209,17 @@ def derive(state: CellState, ctx: Context, now: float) -> Derived:
     if production is not None and communication is not None:
         plan = ctx.planner.plan(production, communication)  # None: an unseen value, hold
 
-    command, reason = _command(level, plan, state, ctx, now, used)
+    command, reason = _command(
+        level, plan, state, ctx, now, used, merged.speed, separation_unknown is not None
+    )
 
-    for obs in (state.contact, state.threshold, state.operator, *state.cameras.values()):
+    for obs in (
+        state.contact,
+        state.threshold,
+        state.operator,
+        *state.cameras.values(),
+        *state.separations.values(),
+    ):
         if _fresh(obs, now, window):
             deadlines.append(obs.at + window)
     basis = Basis(
@@ -212,6 +236,9 @@ def derive(state: CellState, ctx: Context, now: float) -> Derived:
         prediction_ids=sorted({o.prediction_id for o in used}),
         models=_models(used),
         unattributed=sorted({o.prediction_id for o in used if not o.attributed}),
+        decided_by=merged.decided_by,
+        separation=None if separation is None else separation_basis(separation),
+        separation_unknown=separation_unknown,
         **versions,
     )
     future = [d for d in deadlines if d > now]
@@ -241,14 +268,25 @@ def _latched(state: CellState, derived: Derived) -> Derived:
     )
 
 
-def _command(level, plan, state: CellState, ctx: Context, now: float, used: list[Observed]):
-    """(command, reason) for the level and plan; appends the operator position it follows
-    to ``used`` (the basis' prediction ids)."""
+def _command(
+    level,
+    plan,
+    state: CellState,
+    ctx: Context,
+    now: float,
+    used: list[Observed],
+    speed: float,
+    separation_unknown: bool = False,
+):
+    """(command, reason) for the level, plan and speed (the merge's: the CDM level's speed
+    or the separation's, the lower); appends the operator position it follows to ``used``
+    (the basis' prediction ids)."""
     if level is SafetyLevel.DANGER:
         return _STOP, Reason.DANGER
+    if separation_unknown:
+        return _HOLD, Reason.SEPARATION_UNKNOWN
     if plan is None:
         return _HOLD, Reason.NO_PLAN
-    speed = 1.0 if level is SafetyLevel.SAFE else ctx.caution_speed_scale
     moves = {RobotPlan.RP1: ctx.cell.tool_storage, RobotPlan.RP2: ctx.cell.handover}
     if plan in moves:
         return Command(kind=CommandKind.MOVE, target=moves[plan], speed_scale=speed), Reason.PLAN
