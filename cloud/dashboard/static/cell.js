@@ -1,6 +1,7 @@
 // One cell: per camera its state, action and confidences with their age; contact and P2's
 // eq. (1) detector; the instruction timeline of the last minutes with the predictions each
-// rests on; prediction -> instruction latency; the edges that feed the cell.
+// rests on; the edge's separation monitor (the verdict the decision used, and separation_m
+// and protective_m over time); prediction -> instruction latency; the edges that feed the cell.
 "use strict";
 
 (async () => {
@@ -10,6 +11,7 @@
   document.title = `hrc dashboard · ${cell}`;
   const MINUTES = 5;
   document.getElementById("minutes").textContent = String(MINUTES);
+  document.getElementById("separation-minutes").textContent = String(MINUTES);
 
   let summary = null;
   const rows = new Map(); // seq -> {instruction, trigger, latency_ms}
@@ -45,7 +47,7 @@
 
   // ---- sections ------------------------------------------------------------------------
   const KNOWN_PRED = new Set(["id", "cell_id", "camera_id", "edge_id", "captured_at", "action", "safety",
-    "contact", "operator_position", "contact_threshold", "received_at", "applied", "models"]);
+    "contact", "operator_position", "contact_threshold", "received_at", "applied", "models", "separation"]);
 
   function estimate(e) { return e ? `${e.label} ${pct(e.confidence)}` : "-"; }
 
@@ -101,6 +103,53 @@
     for (const [k, v] of items) box.append(el("dt", {}, k), el("dd", { dataset: { key: k } }, v));
   }
 
+  const metres = (v) => (typeof v === "number" ? `${v.toFixed(2)} m` : "unknown");
+
+  function renderSeparation(latest) {
+    const box = document.getElementById("separation");
+    box.replaceChildren();
+    if (!latest) return;
+    const b = latest.instruction.basis;
+    const s = b.separation;
+    const by = { cdm: "the CDM table", separation: "the separation monitor", both: "both alike" };
+    const items = [["decided by", b.decided_by ? by[b.decided_by] || b.decided_by
+      : "the CDM alone (this cell's edge sends no separation)"]];
+    if (b.separation_unknown) {
+      items.push(["separation", `unknown (${b.separation_unknown}): at least caution, hold`]);
+    }
+    if (s) {
+      items.push(["level", s.level], ["speed scale", s.speed_scale.toFixed(2)],
+        ["separation_m", metres(s.separation_m)], ["protective_m", metres(s.protective_m)],
+        ["closest pair", s.closest ? `${s.closest.human_part} ↔ ${s.closest.robot_link}` : "-"],
+        ["reason", s.reason], ["from", `${s.camera_id}@${s.edge_id}`]);
+    }
+    for (const [k, v] of items) box.append(el("dt", {}, k), el("dd", { dataset: { key: k } }, v));
+  }
+
+  // Every prediction of the window with a separation (the cell's recent predictions the page
+  // holds), by receive time (the server's clock, as the rest of the page); an instruction
+  // whose prediction is not loaded gives its basis' copy at its issue time.
+  function separationPoints(list) {
+    const byId = new Map();
+    for (const p of preds.values()) {
+      if (p.separation && p.applied !== false) byId.set(p.id, { t: seconds(p.received_at), s: p.separation });
+    }
+    for (const r of list) {
+      const s = r.instruction.basis.separation;
+      if (s && !byId.has(s.prediction_id)) byId.set(s.prediction_id, { t: seconds(r.instruction.issued_at), s });
+    }
+    const cutoff = HRC.clock.now() - MINUTES * 60;
+    return [...byId.values()].filter((p) => p.t >= cutoff).sort((a, b) => a.t - b.t)
+      .map((p) => ({ t: p.t, separation: p.s.separation_m, protective: p.s.protective_m, level: p.s.level }));
+  }
+
+  function renderSeparationChart(list) {
+    const points = separationPoints(list);
+    const now = HRC.clock.now();
+    const t0 = Math.max(now - MINUTES * 60, (points.length ? points[0].t : now) - 5);
+    HRCChart.separation(document.getElementById("separation-chart"), points, t0, now);
+  }
+
   function renderLatency(list) {
     const receive = [], capture = [];
     let previous = null;
@@ -142,6 +191,7 @@
     if (p.action) parts.push(estimate(p.action));
     if (p.contact) parts.push(estimate(p.contact));
     if (p.contact_threshold !== null && p.contact_threshold !== undefined) parts.push(`eq.(1) ${p.contact_threshold}`);
+    if (p.separation) parts.push(`separation ${p.separation.level} ${metres(p.separation.separation_m)}`);
     if (!p.applied) parts.push("late: not applied");
     return el("span", { class: "pred", title: `${p.id} captured ${p.captured_at}` }, parts.join(" · "));
   }
@@ -227,6 +277,8 @@
     const latest = list[list.length - 1];
     renderCameras(latest);
     renderContact(latest);
+    renderSeparation(latest);
+    renderSeparationChart(list);
     renderLatency(list);
     renderTimeline(list);
     renderEdges();

@@ -187,7 +187,17 @@ const HRC = (() => {
 
   const KNOWN_BASIS = new Set(["reason", "production_action", "communication_action",
     "safety_state", "contact", "contact_threshold", "threshold_raised", "cameras",
-    "prediction_ids", "rules_version", "tree_version", "models"]);
+    "prediction_ids", "rules_version", "tree_version", "models", "decided_by", "separation",
+    "separation_unknown"]);
+
+  // The edge's separation verdict in one line (null: the cell's edge sends none).
+  function separationText(b) {
+    if (b.separation_unknown) return `separation unknown (${b.separation_unknown}) · decided by ${b.decided_by}`;
+    const s = b.separation;
+    if (!s) return null;
+    const m = typeof s.separation_m === "number" ? `${s.separation_m.toFixed(2)} m` : "distance unknown";
+    return `separation ${s.level} ${m} · decided by ${b.decided_by}`;
+  }
 
   // Fields of newer data this page does not know yet (e.g. a latched stop, expected sources,
   // a reason for an unknown contact): shown as they come, so nothing is hidden.
@@ -221,6 +231,7 @@ const HRC = (() => {
     el("div", { class: "line command" }, commandText(s.command)),
     el("div", { class: "line" }, `plan ${s.plan || "none"} · reason ${b.reason || "?"}`),
     el("div", { class: "line age" }, perceived),
+    separationText(b) ? el("div", { class: "line separation" }, separationText(b)) : null,
     cams);
     for (const [k, v] of extras(b, KNOWN_BASIS)) tile.append(el("div", { class: "line extra-field" }, `${k}: ${v}`));
     return tile;

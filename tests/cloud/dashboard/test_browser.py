@@ -289,6 +289,62 @@ def _look_at_cell_3(cloud, new_page):
     return page
 
 
+def _separation(level: str, speed: float, distance: float | None) -> dict:
+    return {
+        "level": level,
+        "speed_scale": speed,
+        "separation_m": distance,
+        "protective_m": None if distance is None else 1.04,
+        "closest": {"human_part": "hand_right", "robot_link": "panda_link6"},
+        "reason": "separation",
+    }
+
+
+def test_the_cell_view_plots_separation_and_protective_distance_and_says_who_decided(
+    cloud, new_page
+):
+    from playwright.sync_api import expect
+
+    distances = iter([2.0, 1.8, 1.6, 1.5, 1.45, 1.4, 1.38, 1.36] * 50)
+
+    def approach() -> list[dict]:
+        d = next(distances)
+        p = prediction("cell-5", "cam-1", safety="passing", action="part_picking")
+        level, speed = ("safe", 1.0) if d >= 1.34 else ("caution", (d - 1.04) / 0.3)
+        p["separation"] = _separation(level, speed, d)
+        return [p]
+
+    page = new_page(ADMIN)
+    with cloud.feeding(approach, every=0.2):
+        page.goto(cloud.url + "/dashboard/cells/cell-5")
+        chart = page.locator("#separation-chart")
+        expect(chart.locator("path.series-separation")).to_have_count(1, timeout=10_000)
+        expect(chart.locator("path.series-protective")).to_have_count(1)
+        expect(chart.locator("circle.dot.level-safe").first).to_be_visible()
+        expect(page.locator('#separation dd[data-key="closest pair"]')).to_have_text(
+            "hand_right ↔ panda_link6"
+        )
+        expect(page.locator('#separation dd[data-key="protective_m"]')).to_have_text("1.04 m")
+
+    # passing predictions whose separation says danger: a stop the separation decided
+    def close() -> list[dict]:
+        p = prediction("cell-5", "cam-1", safety="passing", action="part_picking")
+        p["separation"] = _separation("danger", 0.0, 0.3)
+        return [p]
+
+    with cloud.feeding(close, every=0.2):
+        expect(tile(page, "cell-5")).to_have_attribute("data-state", "danger", timeout=5_000)
+        expect(page.locator('#separation dd[data-key="decided by"]')).to_have_text(
+            "the separation monitor"
+        )
+        expect(page.locator('#separation dd[data-key="separation_m"]')).to_have_text("0.30 m")
+        expect(page.locator("#separation-chart circle.dot.level-danger").first).to_be_visible()
+        expect(tile(page, "cell-5").locator(".separation")).to_have_text(
+            "separation danger 0.30 m · decided by separation"
+        )
+        screenshot(page, "cell-separation")
+
+
 def test_sign_in_sets_an_http_only_strict_cookie_and_sign_out_ends_the_session(cloud, new_page):
     from playwright.sync_api import expect
 
@@ -323,6 +379,10 @@ def test_zz_the_docs_list_every_screenshot_the_run_wrote():
         "predictions each rests on), the edges.",
         "admin": "Admin: the CDM grid after an invalid edit (the API's error, the cell "
         "marked), versions with their diffs, the ID3 tree and its examples, the audit.",
+        "cell-separation": "One cell whose edge sends its separation monitor's verdict: the "
+        "verdict the decision used and who decided (here the separation: a stop while the "
+        "safety network said passing), separation_m (solid, dots in the level's colour) and "
+        "protective_m (dashed) over time.",
         "forbidden": "A robot token opening another cell: 403.",
         "sign-in": "Sign-in with a wrong token.",
     }
