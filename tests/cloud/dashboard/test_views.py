@@ -43,6 +43,30 @@ def test_the_cell_detail_names_the_edges_and_the_predictions_of_the_current_inst
     assert {a["id"], b["id"]} <= set(detail["current"]["predictions"])
 
 
+def test_the_cell_detail_and_timeline_carry_the_separation_the_chart_plots(live):
+    cell = new_cell()
+    edge = edge_client(live)
+    separation = {
+        "level": "caution",
+        "speed_scale": 0.4,
+        "separation_m": 1.16,
+        "protective_m": 1.04,
+        "closest": {"human_part": "head", "robot_link": "panda_link5"},
+        "reason": "separation",
+    }
+    p = prediction(cell, "cam-1", safety="passing") | {"separation": separation}
+    post(edge, p)
+    viewer = browser(live, ADMIN)
+    detail = viewer.get(f"/dashboard/api/cells/{cell}").json()
+    assert detail["current"]["predictions"][p["id"]]["separation"] == separation
+    basis = detail["summary"]["basis"]
+    assert basis["decided_by"] == "separation" and basis["separation"]["separation_m"] == 1.16
+    timeline = viewer.get(f"/dashboard/api/cells/{cell}/timeline").json()
+    (row,) = timeline["rows"]
+    assert row["instruction"]["basis"]["separation"]["prediction_id"] == p["id"]
+    assert timeline["predictions"][p["id"]]["separation"]["protective_m"] == 1.04
+
+
 def test_a_rules_diff_names_each_changed_cell_in_vocabulary_order():
     old = {"no_contact": {"passing": "safe", "fail": "caution"}}
     new = {"no_contact": {"passing": "danger", "fail": "caution"}}
