@@ -197,6 +197,9 @@ class GuardLoop:
         self.heartbeat = self.mono()
         self.published = 0
         self.last: dict[str, GuardMessage] = {}
+        #: cell -> (monotonic time, the monitor's result) of its last published message:
+        #: a reference for viewers (the edge's ``/live``), nothing is copied
+        self.results: dict[str, tuple[float, Any]] = {}
 
     # --- the callbacks' side: a short lock, never a wait ---------------------------------
     def on_frame(
@@ -345,6 +348,29 @@ class GuardLoop:
         return to_message(result, cell=cell, edge_id=self.edge_id, seq=0, sent_at=self.wall(),
                           valid_for_s=self.valid_for_s)  # fmt: skip
 
+    def latest(self, cell: str) -> tuple[float, Any] | None:
+        """(monotonic time, the monitor's ``SeparationResult``) of the cell's last published
+        message, None before the first; for viewers, from any thread."""
+        return self.results.get(cell)
+
+    def latest_cells(self) -> list[str]:
+        """The cells with a result (``dict.copy`` is one step under the GIL: no lock)."""
+        return sorted(self.results.copy())
+
+    def robot_capsules(self, cell: str) -> list:
+        """The cell's robots' capsules in the world frame at their newest telemetry (the
+        monitor's ``robot_capsules``), computed on the caller's thread; [] for a cell
+        without a monitor (or a monitor that cannot say)."""
+        monitor = self._monitors.get(cell)
+        capsules = getattr(monitor, "robot_capsules", None)
+        if capsules is None:
+            return []
+        try:
+            return capsules()
+        except Exception:  # a viewer's question never fails the guard
+            log.exception("robot capsules of %s", cell)
+            return []
+
     def _set_robot(self, cell: str, robot: str, calibration: RobotCalibration) -> None:
         if calibration.robot_id != robot:
             self.metrics.guard_errors.labels(reason="robot_id").inc()
@@ -403,6 +429,8 @@ class GuardLoop:
             log.warning("publishing the guard of %s failed: %s", cell, exc)
             return 0
         self.last[cell] = message
+        if result is not None:
+            self.results[cell] = (self._last_sent[cell], result)
         self.published += 1
         self.metrics.guard_published.labels(cell, why).inc()
         self.metrics.guard_level.labels(cell).set(_SEVERITY[message.level])

@@ -240,6 +240,24 @@ class SeparationMonitor:
         with self._lock:
             return self._evaluate(float(now))
 
+    def robot_capsules(self) -> list[tuple[str, np.ndarray, np.ndarray, tuple[str, ...]]]:
+        """For viewers (the edge's ``/live``): every robot's capsules in the world frame at
+        its newest telemetry ``q``, ``(robot, ends (K, 2, 3), radii (K,), link names (K,))``;
+        robots without a calibration or telemetry are left out. The lock is held only to
+        take the references; the forward kinematics runs on the caller's thread."""
+        with self._lock:
+            robots = [(n, self._poses[n], self._telemetry.get(n)) for n in sorted(self._poses)]
+        out = []
+        for name, pose, sample in robots:
+            if sample is None:
+                continue
+            ends, radii, links = pose.model.capsules(
+                sample[1], world_from_base=pose.world_from_base
+            )
+            names = pose.model.link_names
+            out.append((name, ends, radii, tuple(names[int(k)] for k in links)))
+        return out
+
     # --- one frame ----------------------------------------------------------------------------
 
     def _judge(self, camera, t, captured_at, bodies, calibration) -> _View:

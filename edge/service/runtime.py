@@ -268,6 +268,7 @@ class EdgeRuntime:
             edge_id=s.edge_id,
             seconds=s.live_seconds,
             sample_rate_hz=s.telemetry_rate_hz,
+            guard=self.guard,
         )
         if s.live_allow_remote:
             log.warning("live view: other machines may open /live (live_allow_remote)")

@@ -9,6 +9,11 @@ sensor's clock says; ``stale_s`` is where the page marks a camera or robot stale
 
 ``tau_ext`` is reduced to at most ``points`` buckets per joint, each with its minimum and
 maximum, so a 5 ms spike of a 200 Hz stream stays visible in the chart.
+
+With the guard (``guard``, the edge's ``GuardLoop``): ``guard`` lists each cell's last
+separation verdict (level, speed scale, distances, the closest pair in the world frame), and
+a calibrated camera's ``frame.separation`` the robot's capsules and the closest pair in its
+display pixels (``overlay.camera_overlay``), for the page to draw over the frame.
 """
 
 from __future__ import annotations
@@ -23,6 +28,7 @@ from edge.pipeline.contact import ContactMonitor
 from edge.pipeline.ingest import Ingest, LatestFrame
 from edge.pipeline.live import ContactDecision, LiveCapture, TickView
 from edge.service.live.images import LiveImages, display_geometry, display_skeletons
+from edge.service.live.overlay import camera_overlay, guard_json
 from shared.vocab import Action, ContactType, SafetyState
 
 __all__ = ["LiveState"]
@@ -61,6 +67,7 @@ class LiveState:
         sample_rate_hz: float = 200.0,
         points: int = 250,
         stale_s: float = 2.0,
+        guard: Any | None = None,
     ) -> None:
         self.ingest = ingest
         self.capture = capture
@@ -71,19 +78,23 @@ class LiveState:
         self.samples = max(1, round(seconds * sample_rate_hz))
         self.points = points
         self.stale_s = stale_s
+        #: ``latest(cell)`` and ``robot_capsules(cell)`` (``edge.pipeline.guard.GuardLoop``)
+        self.guard = guard
 
     def state(self) -> dict[str, Any]:
         now = time.monotonic()
         ticks = self.capture.ticks()
         frames = {(x.cell, x.camera): x for x in self.ingest.latest()}
+        keys = sorted(set(frames) | set(ticks))
+        guard = self._guard({cell for cell, _ in keys})
         cameras = []
-        for key in sorted(set(frames) | set(ticks)):
+        for key in keys:
             frame, tick = frames.get(key), ticks.get(key)
             cameras.append(
                 {
                     "cell": key[0],
                     "camera": key[1],
-                    "frame": None if frame is None else self._frame(frame, now),
+                    "frame": None if frame is None else self._frame(frame, now, guard),
                     "tick": None if tick is None else self._tick(tick, now),
                 }
             )
@@ -94,10 +105,32 @@ class LiveState:
             "stale_s": self.stale_s,
             "cameras": cameras,
             "robots": self._robots(now),
+            "guard": [
+                guard_json(cell, at, result, now)
+                for cell, (at, result, _) in sorted(guard.items())
+                if result is not None
+            ],
         }
 
+    # --- the guard --------------------------------------------------------------------------
+    def _guard(self, cells: set[str]) -> dict[str, tuple[float, Any, list]]:
+        """cell -> (when, the guard's last result or None, its robots' capsules)."""
+        if self.guard is None:
+            return {}
+        out = {}
+        for cell in sorted(cells | set(self.guard.latest_cells())):
+            latest = self.guard.latest(cell)
+            capsules = self.guard.robot_capsules(cell)
+            if latest is None and not capsules:
+                continue
+            at, result = latest if latest is not None else (None, None)
+            out[cell] = (at, result, capsules)
+        return out
+
     # --- cameras ----------------------------------------------------------------------------
-    def _frame(self, latest: LatestFrame, now: float) -> dict[str, Any]:
+    def _frame(
+        self, latest: LatestFrame, now: float, guard: dict[str, tuple[float, Any, list]]
+    ) -> dict[str, Any]:
         entry = latest.frame
         self.images.remember(latest)  # the picture this names can be made when asked for
         width, height = entry.rgb.width, entry.rgb.height
@@ -123,7 +156,17 @@ class LiveState:
                 for px, tracked in skeletons
             ],
             "image": _url("frame", latest.cell, latest.camera, entry.seq),
+            # the robot's capsules and the closest pair in display pixels (null: no guard
+            # for the cell, or the camera is not calibrated)
+            "separation": self._overlay(latest, (dw, dh), guard.get(latest.cell)),
         }
+
+    @staticmethod
+    def _overlay(latest: LatestFrame, display: tuple[int, int], guard) -> dict[str, Any] | None:
+        if guard is None or latest.calibration is None:
+            return None
+        _, result, capsules = guard
+        return camera_overlay(latest.calibration, display, capsules, result)
 
     def _tick(self, view: TickView, now: float) -> dict[str, Any]:
         p = view.prediction

@@ -307,3 +307,23 @@ def test_every_reason_the_monitor_gives_is_a_guard_reason_as_it_is() -> None:
         m = to_message(Result("danger", 0.0, None, None, None, reason), cell="c", edge_id="e",
                        seq=1, sent_at=1.0, valid_for_s=0.2)  # fmt: skip
         assert m.reason == reason
+
+
+def test_the_last_result_is_kept_by_reference_for_viewers_and_capsules_asked_of_the_monitor():
+    guard, monitors, _ = loop(interval_s=10.0)
+    assert guard.latest("cell-1") is None and guard.robot_capsules("cell-1") == []
+    guard.on_frame("cell-1", "cam0", time.time(), (), None)
+    assert guard.step() == 1
+    at, result = guard.latest("cell-1")
+    assert result.closest == Pair("head", "panda_link5") and at <= time.monotonic()
+    assert guard.latest_cells() == ["cell-1"]
+    # the fake monitor cannot say (no robot_capsules): nothing, and no error
+    assert guard.robot_capsules("cell-1") == []
+    monitors["cell-1"].robot_capsules = lambda: [("panda", "ends", "radii", ("link",))]
+    assert guard.robot_capsules("cell-1") == [("panda", "ends", "radii", ("link",))]
+
+    def broken():
+        raise RuntimeError("boom")
+
+    monitors["cell-1"].robot_capsules = broken
+    assert guard.robot_capsules("cell-1") == []  # a viewer's question never fails the guard

@@ -416,3 +416,16 @@ def test_a_robot_pose_must_be_rigid() -> None:
         RobotPose("panda", scaled, ArmModel.panda())
     with pytest.raises(ValueError, match="world_from_base"):
         RobotPose("panda", np.eye(3), ArmModel.panda())
+
+
+def test_robot_capsules_for_viewers_are_the_models_at_the_newest_q_in_the_world() -> None:
+    mon = SeparationMonitor("cell-1", ProtectiveParams())
+    assert mon.robot_capsules() == []
+    pose = panda_pose()
+    mon.set_robot(pose)
+    assert mon.robot_capsules() == []  # placed, but no telemetry yet
+    mon.update_robot("panda", 0.0, HOME, ZERO)
+    ((robot, ends, radii, links),) = mon.robot_capsules()
+    want_ends, want_radii, want_links = pose.model.capsules(HOME, pose.world_from_base)
+    assert robot == "panda" and np.allclose(ends, want_ends) and np.allclose(radii, want_radii)
+    assert links == tuple(pose.model.link_names[int(k)] for k in want_links)

@@ -240,3 +240,48 @@ def test_the_cloud_gets_predictions_only_with_the_live_view_on(live, cloud):
     wait_until(lambda: len(cloud.received) == 2, what="two predictions in the cloud")
     assert all(set(p) <= set(Prediction.model_fields) for p in cloud.received)
     assert all(len(json.dumps(p)) < 2000 for p in cloud.received)  # no picture in them
+
+
+def test_the_state_carries_the_robots_capsules_and_the_closest_pair_on_a_calibrated_frame(live):
+    """A cell with a robot calibration, fresh telemetry and a person in front of a calibrated
+    camera: the guard's verdict and, in the camera's display pixels, every capsule of the arm
+    and the closest pair (projected through the camera's calibration)."""
+    from edge.separation import ArmModel
+    from tests.edge.separation.scene import HOME
+    from tests.edge.support.separation_cell import feeding_separation
+
+    with feeding_separation(live) as cal:
+        got = wait_until(
+            lambda: (
+                (s := state(live))["guard"]
+                and s["guard"][0]["closest"] is not None
+                and s["cameras"][0]["frame"]["separation"]["closest"] is not None
+                and s
+            ),
+            what="a verdict with a closest pair",
+        )
+    (verdict,) = got["guard"]
+    assert verdict["cell"] == "cell-1" and verdict["level"] in ("safe", "caution", "danger")
+    assert verdict["reason"] in ("clear", "separation")
+    assert 0.5 < verdict["separation_m"] < 2.0 and verdict["protective_m"] > 0
+    overlay = got["cameras"][0]["frame"]["separation"]
+    assert overlay["level"] == verdict["level"]
+    capsules = overlay["capsules"]
+    assert len(capsules) == len(ArmModel.panda().capsules(HOME)[1])
+    assert {c["robot"] for c in capsules} == {"panda"}
+    assert all(c["a"] and c["b"] and c["radius"] > 0 for c in capsules)  # all in front
+    closest = overlay["closest"]
+    assert closest["robot_link"] == verdict["closest"]["robot_link"]
+    # the projection is the camera's pinhole of R^T (p - t), at the 640 x 360 display size
+    m = cal.world_from_camera_array()
+    for key, point in (("human", "human_point"), ("robot", "robot_point")):
+        p = (np.array(verdict["closest"][point]) - m[:3, 3]) @ m[:3, :3]
+        expected = [500.0 * p[0] / p[2] + 320.0, 500.0 * p[1] / p[2] + 180.0]
+        assert closest[key] == pytest.approx(expected, abs=0.3)
+        assert 0 <= closest[key][0] < 640 and 0 <= closest[key][1] < 360
+
+
+def test_without_a_calibration_or_a_guard_verdict_a_frame_has_no_overlay(live):
+    live.tick(0)
+    (camera,) = state(live)["cameras"]
+    assert camera["frame"]["separation"] is None  # the test frames' camera is uncalibrated

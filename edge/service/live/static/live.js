@@ -1,6 +1,7 @@
 // hrc edge live view: polls /live/api/state about twice a second and shows, per camera, the
 // newest frame with its skeleton, the person crop, Algorithm 1's picks and the labels; per
-// robot tau_ext of the last seconds and the contact decisions. Plain JavaScript of our own,
+// robot tau_ext of the last seconds and the contact decisions; over a calibrated frame the
+// separation monitor: the robot's capsules and the closest pair, in the verdict's colour. Plain JavaScript of our own,
 // no libraries; text is set with textContent, never as HTML. Pictures are fetched only when
 // the state names a new one. A camera or robot that stopped, or a lost edge, is shown stale
 // or unknown, never as current.
@@ -13,6 +14,7 @@
     no_contact: "#90a4ae", intentional_link5: "#1565c0", intentional_link6: "#42a5f5",
     incidental_link5: "#c62828", incidental_link6: "#ef5350",
   };
+  const LEVEL_COLOURS = { safe: "#2e7d32", caution: "#f9a825", danger: "#c62828" };
   const JOINT_COLOURS = ["#1565c0", "#2e7d32", "#ef6c00", "#6a1b9a", "#00838f", "#ad1457", "#4e342e"];
 
   function el(tag, attrs, ...children) {
@@ -85,6 +87,8 @@
     const parts = {
       badge: el("span", { class: "badge" }), meta: el("span", { class: "muted meta" }),
       frame: el("img", { class: "frame", alt: `newest frame of ${c.camera}` }),
+      overlay: svg("svg", { class: "overlay", "aria-label": "robot capsules and the closest pair" }),
+      separation: el("dl", { class: "kv separation" }),
       crop: el("img", { class: "crop", alt: "person crop" }),
       strip: el("img", { class: "strip", alt: "the frames Algorithm 1 picked" }),
       safety: el("img", { class: "safety", alt: "the safety model's clip" }),
@@ -95,9 +99,9 @@
     card.append(
       el("div", { class: "head" }, el("h3", {}, `${c.cell} / ${c.camera}`), parts.badge, parts.meta),
       el("div", { class: "pictures" },
-        el("figure", {}, parts.frame, parts.frameCaption),
+        el("figure", {}, el("div", { class: "framed" }, parts.frame, parts.overlay), parts.frameCaption),
         el("figure", {}, parts.crop, parts.cropCaption)),
-      el("div", { class: "labels" }, parts.action, parts.state, parts.facts),
+      el("div", { class: "labels" }, parts.action, parts.state, parts.facts, parts.separation),
       el("div", { class: "algorithm" }, parts.algorithm, parts.strip, parts.slots,
         el("figure", {}, parts.safety,
           el("figcaption", {}, "safety model input: the newest frames, skeletons drawn, at its size"))),
@@ -124,7 +128,47 @@
     box.replaceChildren(root);
   }
 
-  function updateCamera(card, c, stale_s) {
+  // The robot's capsules (wide translucent strokes, round caps: a capsule's outline) and the
+  // closest pair (a line from the human's point to the robot's), in the verdict's colour.
+  function drawOverlay(root, f) {
+    root.replaceChildren();
+    const o = f && f.separation;
+    if (!o) return;
+    root.setAttribute("viewBox", `0 0 ${f.display[0]} ${f.display[1]}`);
+    const colour = LEVEL_COLOURS[o.level] || "#9e9e9e";
+    for (const c of o.capsules) {
+      if (!c.a || !c.b) continue;
+      root.append(svg("line", { x1: c.a[0], y1: c.a[1], x2: c.b[0], y2: c.b[1], class: "capsule",
+        stroke: colour, "stroke-opacity": 0.35, "stroke-width": Math.max(2, 2 * (c.radius || 1)),
+        "stroke-linecap": "round", "data-link": c.link }));
+      root.append(svg("line", { x1: c.a[0], y1: c.a[1], x2: c.b[0], y2: c.b[1], class: "capsule-axis",
+        stroke: colour, "stroke-width": 1 }));
+    }
+    const p = o.closest;
+    if (p && p.human && p.robot) {
+      root.append(svg("line", { x1: p.human[0], y1: p.human[1], x2: p.robot[0], y2: p.robot[1], class: "closest",
+        stroke: colour, "stroke-width": 3, "stroke-dasharray": "6 3" }));
+      for (const q of [p.human, p.robot]) {
+        root.append(svg("circle", { cx: q[0], cy: q[1], r: 4, fill: colour, stroke: "#fff", "stroke-width": 1.5 }));
+      }
+    }
+  }
+
+  function separationFacts(box, g) {
+    if (!g) { kv(box, [["separation", "no verdict of the guard for this cell"]]); return; }
+    const m = (v) => (typeof v === "number" ? `${v.toFixed(2)} m` : "unknown");
+    kv(box, [
+      ["separation", `${g.level.toUpperCase()} · speed ${g.speed_scale.toFixed(2)} · ${g.reason}`],
+      ["separation_m", m(g.separation_m)],
+      ["protective_m", m(g.protective_m)],
+      ["closest pair", g.closest ? `${g.closest.human_part} ↔ ${g.closest.robot_link}` : "-"],
+      ["guard verdict", ago(g.age_s)],
+    ]);
+    const chip = box.querySelector('dd[data-key="separation"]');
+    chip.className = `level ${g.level}`;
+  }
+
+  function updateCamera(card, c, stale_s, guard) {
     const p = card.parts, f = c.frame, t = c.tick;
     const stale = !f || f.age_s > stale_s;
     card.classList.toggle("stale", stale);
@@ -136,6 +180,8 @@
       p.frameCaption.textContent = `newest frame, ${f.skeletons.length} skeleton(s) drawn by the edge`;
       show(p.frame, f.image, { seq: f.seq, skeletons: f.skeletons });
     }
+    drawOverlay(p.overlay, f);
+    separationFacts(p.separation, guard);
     if (!t) {
       p.algorithm.textContent = "no tick yet";
       probs(p.action, "Action (P1 fusion network)", null);
@@ -255,10 +301,11 @@
   function render(state) {
     document.getElementById("edge").textContent = `edge ${state.edge}`;
     const seen = new Set();
+    const guard = new Map((state.guard || []).map((g) => [g.cell, g]));
     for (const c of state.cameras) {
       const key = `camera|${c.cell}|${c.camera}`;
       seen.add(key);
-      updateCamera(place(document.getElementById("cameras"), key, cameraCard, c), c, state.stale_s);
+      updateCamera(place(document.getElementById("cameras"), key, cameraCard, c), c, state.stale_s, guard.get(c.cell));
     }
     for (const r of state.robots) {
       const key = `robot|${r.cell}|${r.robot}`;
