@@ -177,7 +177,7 @@ class Separation(_Strict):
     distances in metres, null where unknown (no robot calibration, no fresh skeleton)."""
 
     level: SafetyLevel
-    speed_scale: float = Field(ge=0.0, le=1.0, allow_inf_nan=False)
+    speed_scale: Finite = Field(ge=0.0, le=1.0)
     separation_m: Finite | None = Field(default=None, ge=0.0)
     protective_m: Finite | None = Field(default=None, ge=0.0)
     closest: SeparationPair | None = None
