@@ -38,6 +38,7 @@ __all__ = [
     "merge",
     "separation_basis",
     "separation_verdict",
+    "unknown_reason",
 ]
 
 #: The separation's verdict when it is expected but unknown: at least caution, and hold.
