@@ -17,6 +17,8 @@ float32 normalised by the feeder); contact 1.
 
 from __future__ import annotations
 
+from shared.model_specs import MODEL_SPECS
+
 __all__ = [
     "ARCHITECTURE_VERSIONS",
     "CONTACT_FEATURES",
@@ -30,8 +32,11 @@ __all__ = [
     "SAFETY_WIDTH",
 ]
 
-#: Network name -> architecture version (module doc). Bump it with the golden outputs.
-ARCHITECTURE_VERSIONS: dict[str, int] = {"fusion": 2, "safety": 2, "contact": 1}
+#: Network name -> architecture version (module doc), from ``shared.model_specs`` (bump it
+#: there, with the golden outputs).
+ARCHITECTURE_VERSIONS: dict[str, int] = {
+    name.value: spec.architecture_version for name, spec in MODEL_SPECS.items()
+}
 
 #: ImageNet statistics (RGB): the visual streams start from ImageNet-style normalisation.
 IMAGENET_MEAN: tuple[float, float, float] = (0.485, 0.456, 0.406)

@@ -38,6 +38,7 @@ from edge.datasets.index import IndexEntry
 from edge.datasets.recording import RecordingError
 from edge.inference.shapes import ModelShapes
 from edge.model_contract import CONTACT_FEATURES
+from shared.model_specs import MODEL_NAMES
 from shared.skeleton import NUM_JOINTS
 
 __all__ = ["CACHE_VERSION", "PARTS", "Shard", "ensure", "ensure_all", "part_key"]
@@ -46,7 +47,7 @@ log = logging.getLogger(__name__)
 
 #: Bump when what a cached sample holds changes without a change of the parameters below.
 CACHE_VERSION = 1
-PARTS = ("fusion", "safety", "contact")
+PARTS = MODEL_NAMES
 
 
 def _shape_params(shapes: ModelShapes, part: str, stride: int | None, negative_every: int):

@@ -35,22 +35,14 @@ from edge.evaluation.metrics import classification_report, rate, wilson
 from edge.evaluation.plots import confusion_png, curve_png
 from edge.inference.manifest import Manifest, load_manifest
 from edge.inference.models import MODEL_NAMES, OnnxModel
-from edge.inference.shapes import ContactShape, FusionShape, ModelShapes, SafetyShape
+from edge.inference.shapes import DEFAULT_SHAPES, ModelShapes
 from edge.pipeline.contact import normalise_window
+from shared.model_specs import model_spec
 
 __all__ = ["SAFETY_QUESTIONS", "EvalSet", "Outputs", "data_sets", "evaluate_directory"]
 
 log = logging.getLogger(__name__)
 
-_FIELD = {"fusion": "action", "safety": "safety", "contact": "contact"}
-_INPUTS = {"fusion": ("rgb", "skeleton"), "safety": ("frames",), "contact": ("rows",)}
-_BATCH = {"fusion": 16, "safety": 16, "contact": 256}
-#: Shapes for the models a directory lacks (only their parts are skipped).
-_DEFAULT = {
-    "fusion": FusionShape(8, 50, 2, 112, 56),
-    "safety": SafetyShape(3, 180, 320),
-    "contact": ContactShape(200, np.zeros(28, np.float32), np.ones(28, np.float32)),
-}
 #: The safety engineer's questions: (name, model, true classes, predicted classes that
 #: count as the event). "Read as safe": a prediction the CDM (DESIGN.md section 8) turns into
 #: ``safe`` with no contact (states) or with a safe state (contact) while the truth is danger.
@@ -151,9 +143,8 @@ def _load(directory: Path) -> dict[str, dict[str, Any]]:
 
 
 def _shapes(manifests: dict[str, Manifest]) -> ModelShapes:
-    of = {"fusion": FusionShape.of, "safety": SafetyShape.of, "contact": ContactShape.of}
-    parts = {n: of[n](manifests[n]) if n in manifests else _DEFAULT[n] for n in MODEL_NAMES}
-    return ModelShapes(**parts)
+    # The models a directory lacks take the default shapes (only their parts are skipped).
+    return ModelShapes.of(manifests, DEFAULT_SHAPES)
 
 
 @dataclass(frozen=True)
@@ -166,17 +157,20 @@ class Outputs:
 
 
 def _run(model: OnnxModel, name: str, shards: list[Shard], shapes: ModelShapes) -> Outputs:
+    spec = model_spec(name)
     lookup = {label: i for i, label in enumerate(model.labels)}
     rows = [
-        (s, r, lookup[m[_FIELD[name]]])
+        (s, r, lookup[m[spec.field]])
         for s, shard in enumerate(shards)
         for r, m in enumerate(shard.meta)
-        if m.get(_FIELD[name]) in lookup
+        if m.get(spec.field) in lookup
     ]
+    # The dataset cache keeps the contact model's raw rows; the window is normalised here.
+    keys = ("rows",) if name == "contact" else spec.inputs
     probs = []
-    for start in range(0, len(rows), _BATCH[name]):
-        chunk = rows[start : start + _BATCH[name]]
-        arrays = {k: np.stack([shards[s].arrays[k][r] for s, r, _ in chunk]) for k in _INPUTS[name]}
+    for start in range(0, len(rows), spec.eval_batch):
+        chunk = rows[start : start + spec.eval_batch]
+        arrays = {k: np.stack([shards[s].arrays[k][r] for s, r, _ in chunk]) for k in keys}
         if name == "contact":
             c = shapes.contact
             probs.append(model.run(window=normalise_window(arrays.pop("rows"), c.mean, c.std)))

@@ -37,12 +37,11 @@ from edge.inference.backends import open_session
 from edge.inference.manifest import Manifest, load_manifest
 from edge.inference.shapes import ModelShapes, check_overrides, expected_specs
 from shared.messages import SHA256_PREFIX, ModelRef
+from shared.model_specs import MODEL_NAMES
 
 __all__ = ["MODEL_NAMES", "ModelSet", "OnnxModel", "model_ref"]
 
 log = logging.getLogger(__name__)
-
-MODEL_NAMES = ("fusion", "safety", "contact")
 
 
 def model_ref(manifest: Manifest) -> ModelRef:

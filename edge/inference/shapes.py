@@ -24,16 +24,24 @@ import numpy as np
 
 from edge.errors import ConfigError, ManifestError
 from edge.inference.manifest import Manifest
-from edge.model_contract import ARCHITECTURE_VERSIONS, CONTACT_FEATURES, CROP_ALPHA
+from edge.model_contract import (
+    CONTACT_FEATURES,
+    CROP_ALPHA,
+    SAFETY_FRAMES,
+    SAFETY_HEIGHT,
+    SAFETY_WIDTH,
+)
+from shared.model_specs import MODEL_SPECS
 from shared.skeleton import NUM_JOINTS
-from shared.vocab import Action, ContactType, SafetyState, labels_of
+from shared.vocab import ModelName
 
 __all__ = [
+    "DEFAULT_SHAPES",
     "OVERRIDES",
     "ContactShape",
+    "FeedSpec",
     "FusionShape",
     "ModelShapes",
-    "ModelSpec",
     "SafetyShape",
     "check_overrides",
     "expected_specs",
@@ -135,12 +143,36 @@ class ModelShapes:
     contact: ContactShape
 
     @classmethod
-    def of(cls, manifests: Mapping[str, Manifest]) -> ModelShapes:
+    def of(
+        cls, manifests: Mapping[str, Manifest], defaults: ModelShapes | None = None
+    ) -> ModelShapes:
+        """The shapes the manifests state; a model without a manifest takes its part of
+        ``defaults`` (``KeyError`` without them)."""
+
+        def part(name: str, shape: Any) -> Any:
+            if name in manifests or defaults is None:
+                return shape.of(manifests[name])
+            return getattr(defaults, name)
+
         return cls(
-            fusion=FusionShape.of(manifests["fusion"]),
-            safety=SafetyShape.of(manifests["safety"]),
-            contact=ContactShape.of(manifests["contact"]),
+            fusion=part("fusion", FusionShape),
+            safety=part("safety", SafetyShape),
+            contact=part("contact", ContactShape),
         )
+
+
+#: The shapes of the shipped variants (fusion ``edge``: N=8, N_s=50, M=2, 112x56 crops; P2's
+#: safety input; W=200, unit normaliser): ``hrc eval`` shapes the parts of a directory's
+#: missing models with them (only those parts, which it then skips).
+DEFAULT_SHAPES = ModelShapes(
+    fusion=FusionShape(8, 50, 2, 112, 56),
+    safety=SafetyShape(SAFETY_FRAMES, SAFETY_HEIGHT, SAFETY_WIDTH),
+    contact=ContactShape(
+        200,
+        np.zeros(len(CONTACT_FEATURES), np.float32),
+        np.ones(len(CONTACT_FEATURES), np.float32),
+    ),
+)
 
 
 #: Setting -> (model, its manifest's preprocessing key, the ``ModelShapes`` attribute path).
@@ -178,7 +210,7 @@ def check_overrides(shapes: ModelShapes, overrides: Mapping[str, int | None]) ->
 
 
 @dataclass(frozen=True)
-class ModelSpec:
+class FeedSpec:
     """What the edge feeds one model: the arguments of ``Manifest.check_matches``."""
 
     name: str
@@ -188,22 +220,42 @@ class ModelSpec:
     architecture_version: int
     preprocessing: dict[str, Any] = field(default_factory=dict)
 
+    @classmethod
+    def of(
+        cls,
+        name: ModelName,
+        inputs: dict[str, list[int]],
+        dtypes: dict[str, str],
+        preprocessing: dict[str, Any],
+    ) -> FeedSpec:
+        """The feed of ``name`` with its labels and architecture version from
+        ``shared.model_specs``."""
+        spec = MODEL_SPECS[name]
+        if list(inputs) != list(spec.inputs):
+            raise AssertionError(f"{name}: feeds {list(inputs)}, the spec says {spec.inputs}")
+        return cls(
+            name=name.value,
+            labels=spec.labels,
+            inputs=inputs,
+            dtypes=dtypes,
+            architecture_version=spec.architecture_version,
+            preprocessing=preprocessing,
+        )
 
-def expected_specs(shapes: ModelShapes, *, sample_rate_hz: float) -> dict[str, ModelSpec]:
+
+def expected_specs(shapes: ModelShapes, *, sample_rate_hz: float) -> dict[str, FeedSpec]:
     """What this edge feeds each model of a directory with these shapes: images uint8 with
     the normalisation in the graph, skeleton and contact window float32 (their
     normalisation is the edge's: NTU skeleton normalisation, the manifest's mean/std)."""
     f, s, c = shapes.fusion, shapes.safety, shapes.contact
-    return {
-        "fusion": ModelSpec(
-            name="fusion",
-            labels=labels_of(Action),
+    feeds = (
+        FeedSpec.of(
+            ModelName.FUSION,
             inputs={
                 "rgb": [3, f.frames, f.height, f.width],
                 "skeleton": [3, f.skeleton_frames, NUM_JOINTS, f.persons],
             },
             dtypes={"rgb": "uint8", "skeleton": "float32"},
-            architecture_version=ARCHITECTURE_VERSIONS["fusion"],
             preprocessing={
                 "channel_order": "rgb",
                 "rgb_normalisation": "in_graph",
@@ -211,12 +263,10 @@ def expected_specs(shapes: ModelShapes, *, sample_rate_hz: float) -> dict[str, M
                 "skeleton_normalisation": "ntu_spine_mid_first_frame",
             },
         ),
-        "safety": ModelSpec(
-            name="safety",
-            labels=labels_of(SafetyState),
+        FeedSpec.of(
+            ModelName.SAFETY,
             inputs={"frames": [3, s.frames, s.height, s.width]},
             dtypes={"frames": "uint8"},
-            architecture_version=ARCHITECTURE_VERSIONS["safety"],
             preprocessing={
                 "layout": "NCTHW",
                 "channel_order": "rgb",
@@ -224,12 +274,10 @@ def expected_specs(shapes: ModelShapes, *, sample_rate_hz: float) -> dict[str, M
                 "normalisation": "in_graph",
             },
         ),
-        "contact": ModelSpec(
-            name="contact",
-            labels=labels_of(ContactType),
+        FeedSpec.of(
+            ModelName.CONTACT,
             inputs={"window": [c.window, len(CONTACT_FEATURES)]},
             dtypes={"window": "float32"},
-            architecture_version=ARCHITECTURE_VERSIONS["contact"],
             preprocessing={
                 "layout": "NWF",
                 "features": list(CONTACT_FEATURES),
@@ -237,4 +285,5 @@ def expected_specs(shapes: ModelShapes, *, sample_rate_hz: float) -> dict[str, M
                 "sample_rate_hz": sample_rate_hz,
             },
         ),
-    }
+    )
+    return {feed.name: feed for feed in feeds}

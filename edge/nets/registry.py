@@ -16,7 +16,8 @@ from types import ModuleType
 from typing import Any
 
 from edge.errors import ConfigError
-from shared.vocab import Action, ContactType, SafetyState, labels_of
+from shared.model_specs import MODEL_SPECS
+from shared.vocab import labels_of
 
 __all__ = ["MODELS", "ModelEntry", "NetSpec", "get", "net_spec"]
 
@@ -41,10 +42,10 @@ class ModelEntry:
             ) from exc
 
 
+#: One entry per ``shared.model_specs`` row: the network lives in ``edge.nets.<name>``.
 MODELS: dict[str, ModelEntry] = {
-    "fusion": ModelEntry("fusion", "edge.nets.fusion", Action),
-    "safety": ModelEntry("safety", "edge.nets.safety", SafetyState),
-    "contact": ModelEntry("contact", "edge.nets.contact", ContactType),
+    name.value: ModelEntry(name.value, f"edge.nets.{name.value}", spec.vocabulary)
+    for name, spec in MODEL_SPECS.items()
 }
 
 

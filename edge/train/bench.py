@@ -19,9 +19,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from shared.model_specs import MODEL_SPECS
+
 __all__ = ["GOALS", "ensure_exports", "main", "run_bench"]
 
-DEFAULT_BATCH = {"fusion": 1, "safety": 1, "contact": 64}
+DEFAULT_BATCH = {name.value: spec.bench_batch for name, spec in MODEL_SPECS.items()}
 
 #: (model, variant, description, target, what): evaluated on the runs of this bench.
 GOALS = (

@@ -30,6 +30,7 @@ from edge.model_contract import CONTACT_FEATURES
 from edge.nets.registry import NetSpec, net_spec
 from edge.pipeline.contact import normalise_window
 from edge.train.calibration_data import spec_manifest
+from shared.model_specs import MODEL_NAMES, MODEL_SPECS, model_spec
 
 __all__ = [
     "LABEL_FIELD",
@@ -39,26 +40,26 @@ __all__ = [
     "model_shapes",
 ]
 
-#: Which label of a sample's metadata each model learns.
-LABEL_FIELD = {"fusion": "action", "safety": "safety", "contact": "contact"}
-_PART = {"fusion": "fusion", "safety": "safety", "contact": "contact"}
+#: Which label of a sample's metadata each model learns (``shared.model_specs``).
+LABEL_FIELD = {name.value: spec.field for name, spec in MODEL_SPECS.items()}
 
 
 def model_shapes(specs: dict[str, NetSpec]) -> ModelShapes:
     """The model-shaped parameters a model directory of these specs would state (the
     manifests' preprocessing, before export). A model not given takes the variant of the
     same name as the given ones (the set a directory ships: all ``edge``, or all ``tiny``),
-    else ``edge``: the fusion model's N is the edge's tick stride, so it shapes every
-    camera sample."""
-    variant = next(iter(specs.values())).variant if specs else "edge"
+    else its default variant (``shared.model_specs``): the fusion model's N is the edge's
+    tick stride, so it shapes every camera sample."""
+    variant = next(iter(specs.values())).variant if specs else None
     manifests: dict[str, Manifest] = {}
-    for name in ("fusion", "safety", "contact"):
+    for name in MODEL_NAMES:
         spec = specs.get(name)
         if spec is None:
+            default = model_spec(name).default_variant
             try:
-                spec = net_spec(name, variant)
+                spec = net_spec(name, variant or default)
             except ConfigError:
-                spec = net_spec(name, "edge")
+                spec = net_spec(name, default)
         manifests[name] = spec_manifest(spec)
     return ModelShapes.of(manifests)
 

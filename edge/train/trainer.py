@@ -51,17 +51,20 @@ from edge.train import distributed
 from edge.train.data import Augment, SampleSet, contact_statistics, model_shapes
 from edge.train.loop import LogitsView, evaluate, pick_precision, train_one_epoch
 from edge.train.progress import Progress
-from shared.vocab import Action, ContactType, DailyAction, SafetyState, labels_of
+from shared.model_specs import MODEL_SPECS, model_spec
+from shared.vocab import DailyAction, labels_of
 
 __all__ = ["Prepared", "TrainConfig", "TrainResult", "prepare", "train"]
 
 log = logging.getLogger(__name__)
 
+#: Training batch per model (``hrc train --batch`` overrides it): a training hyper-parameter,
+#: so it stays with training rather than in ``shared.model_specs``.
 _BATCH = {"fusion": 8, "safety": 8, "contact": 64}
+#: Label sets a run may learn: each model's own (``shared.model_specs``) and the twin's daily
+#: actions (the transfer's source domain).
 VOCABULARIES = {
-    "fusion": labels_of(Action),
-    "safety": labels_of(SafetyState),
-    "contact": labels_of(ContactType),
+    **{name.value: spec.labels for name, spec in MODEL_SPECS.items()},
     "daily": labels_of(DailyAction),
 }
 
@@ -378,8 +381,8 @@ def calibration_npz(samples: SampleSet, path: Path, n: int = 48) -> Path:
     them (its last quarter is held out for the agreement report)."""
     picks = np.unique(np.linspace(0, len(samples) - 1, min(n, len(samples))).astype(int))
     inputs = [samples.inputs(int(i)) for i in picks]
-    names = {"fusion": ("rgb", "skeleton"), "safety": ("frames",), "contact": ("window",)}
-    arrays = {k: np.stack([x[j] for x in inputs]) for j, k in enumerate(names[samples.model])}
+    names = model_spec(samples.model).inputs
+    arrays = {k: np.stack([x[j] for x in inputs]) for j, k in enumerate(names)}
     with path.open("wb") as fh:
         np.savez(fh, **arrays)
     return path

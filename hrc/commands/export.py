@@ -13,13 +13,17 @@ import json
 import sys
 from pathlib import Path
 
+from shared.model_specs import MODEL_NAMES, model_spec
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "export", help="export a network to ONNX with its manifest (and int8 QDQ with --int8)"
     )
-    p.add_argument("--model", required=True, choices=["fusion", "safety", "contact"])
-    p.add_argument("--variant", default="full", help="config variant (default: full)")
+    p.add_argument("--model", required=True, choices=list(MODEL_NAMES))
+    p.add_argument(
+        "--variant", help="config variant (default: the model's, shared.model_specs: edge)"
+    )
     p.add_argument("--out", required=True, type=Path, help="model directory (created)")
     p.add_argument("--int8", action="store_true", help="also write NAME.int8.onnx/.json")
     p.add_argument(
@@ -66,7 +70,7 @@ def _run(args: argparse.Namespace) -> int:
         options["int8_min_conv_channels"] = args.int8_min_conv_channels
     result = export_model(
         args.model,
-        args.variant,
+        args.variant or model_spec(args.model).default_variant,
         args.out,
         int8=args.int8,
         calibration=args.calibration,

@@ -13,10 +13,12 @@ import shlex
 import sys
 from pathlib import Path
 
+from shared.model_specs import MODEL_NAMES
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train a network on a twin dataset, then export it")
-    p.add_argument("--model", required=True, choices=["fusion", "safety", "contact"])
+    p.add_argument("--model", required=True, choices=list(MODEL_NAMES))
     p.add_argument("--variant", default="edge", help="config variant (default: edge)")
     p.add_argument("--data", required=True, type=Path, help="the dataset's index.json (or dir)")
     p.add_argument("--out", required=True, type=Path, help="output directory (created)")
