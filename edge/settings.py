@@ -38,7 +38,15 @@ class EdgeSettings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="HRC_", extra="ignore", frozen=True)
 
     # --- models and cloud -------------------------------------------------------------------
-    models: Path = Field(description="Model directory: fusion/safety/contact .onnx + .json.")
+    models: Path = Field(
+        description="Model repository: NAME/VARIANT/model.onnx + model.json and "
+        "repository.json naming each model's default variant (docs/models.md)."
+    )
+    variants: Annotated[list[str], NoDecode] = Field(
+        default_factory=list,
+        description="NAME=VARIANT items: load these variants instead of the repository's "
+        "defaults (HRC_VARIANTS=safety=edge,contact=tiny).",
+    )
     allow_untrained: bool = Field(
         default=False,
         description="Run models whose manifests say training: null (random weights: their "
@@ -163,7 +171,7 @@ class EdgeSettings(BaseSettings):
 
     # --- inference --------------------------------------------------------------------------
     precision: Literal["fp32", "int8"] = Field(
-        default="fp32", description="Which exported files to load: NAME.json or NAME.int8.json."
+        default="fp32", description="Which exported files to load: model.json or model.int8.json."
     )
     backend: Literal["onnxruntime", "openvino"] = Field(
         default="onnxruntime",
@@ -220,7 +228,13 @@ class EdgeSettings(BaseSettings):
         return {**data, "cloud_token": token}
 
     @field_validator(
-        "zenoh_listen", "zenoh_connect", "cells", "contact_thresholds", "robots", mode="before"
+        "zenoh_listen",
+        "zenoh_connect",
+        "cells",
+        "contact_thresholds",
+        "robots",
+        "variants",
+        mode="before",
     )
     @classmethod
     def _lists(cls, value: Any) -> Any:

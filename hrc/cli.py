@@ -16,7 +16,7 @@ from shared.errors import HrcError
 
 COMMANDS = (
     "demo", "cloud", "edge", "sim", "twin", "export", "train", "study", "eval", "bench",
-    "calibrate", "tokens", "faults",
+    "calibrate", "tokens", "faults", "models",
 )  # fmt: skip
 
 

@@ -40,16 +40,17 @@ from pathlib import Path
 from typing import TextIO
 
 from edge.errors import ConfigError, EdgeError
-from edge.inference.manifest import load_manifest
 from edge.inference.models import ModelSet
+from edge.inference.repository import REPOSITORY_FILE, Repository, flat_files
 from edge.processes import Child
 from edge.sources.recordings import NTU_SKELETON, recordings_dir
 from hrc.demo_twin import CONTACT_WINDOW_S, Agreement, ReplayClock, Truth, ensure_recording
 from shared.messages import Instruction
+from shared.model_specs import MODEL_NAMES
 
 __all__ = ["DemoOptions", "choose_models", "format_instruction", "run_demo"]
 
-MODELS = ("fusion", "safety", "contact")
+MODELS = MODEL_NAMES
 #: The trained defaults committed with the repository (next to README.md).
 REPO_MODELS = Path(__file__).resolve().parents[1] / "models"
 CELL = "cell-1"
@@ -134,18 +135,19 @@ def choose_models(options: DemoOptions, out: TextIO) -> Path:
 def ensure_models(options: DemoOptions, out: TextIO) -> Path:
     """The demo's model directory; exported with ``hrc export`` when missing or unreadable."""
     directory = options.var / "models"
-    missing = options.rebuild_models or any(
-        not (directory / f"{name}.json").is_file() for name in MODELS
-    )
+    missing = options.rebuild_models or not (directory / REPOSITORY_FILE).is_file()
     if not missing:
         try:
+            repository = Repository.open(directory)
             for name in MODELS:
-                load_manifest(directory / f"{name}.json")
+                repository.manifest(name)
         except EdgeError as exc:
             print(f"hrc demo: the models in {directory} are unusable ({exc}); rebuilding", file=out)
             missing = True
     if not missing:
         return directory
+    for old in flat_files(directory):  # an earlier demo's flat layout: rebuilt below
+        (directory / old).unlink()
     variants = {"fusion": options.variant, "safety": options.variant}
     variants["contact"] = options.contact_variant
     print(
@@ -177,8 +179,9 @@ def model_summary(directory: Path) -> tuple[dict[str, str], list[str]]:
     """(variant per model, untrained model names). The edge reads every model-shaped
     parameter (frames, sizes, window) from the manifests itself."""
     described, untrained = {}, []
+    repository = Repository.open(directory)
     for name in MODELS:
-        manifest = load_manifest(directory / f"{name}.json")
+        manifest = repository.manifest(name)
         described[name] = f"{manifest.variant}"
         if not manifest.trained:
             untrained.append(name)

@@ -1,4 +1,7 @@
-"""``hrc eval``: the exported models of a directory on held-out twin data, as the edge runs them.
+"""``hrc eval``: the exported models of a repository on held-out twin data, as the edge runs them.
+
+The models are the default variants of the repository's ``repository.json``
+(``edge.inference.repository``), or those ``variants`` names.
 
 Data: a dataset index (its ``test`` split read twice, cross-subject and cross-view, each
 reported apart; an index made with ``--held-out`` is read once as ``held_out``) or MCAP
@@ -10,7 +13,7 @@ Per model and set: ``classification_report`` (accuracy, macro-F1, per-class prec
 recall, confusion matrix, n) and a confusion PNG; the safety engineer's numbers, each a rate
 with its Wilson 95 % interval and n (``SAFETY_QUESTIONS``); for the fusion model P1's
 early-prediction curve (accuracy against the share of the action observed at the tick,
-10 % bins); for every ``NAME.int8.onnx`` its top-1 agreement with fp32 and both
+10 % bins); for every ``model.int8.onnx`` its top-1 agreement with fp32 and both
 accuracies on the same samples. Torch-free (the stream ablation and the real-data sanity
 check need the torch checkpoints: ``edge.train.torch_eval``).
 """
@@ -33,8 +36,9 @@ from edge.datasets.recording import RecordingError, RecordingReader
 from edge.errors import ConfigError
 from edge.evaluation.metrics import classification_report, rate, wilson
 from edge.evaluation.plots import confusion_png, curve_png
-from edge.inference.manifest import Manifest, load_manifest
+from edge.inference.manifest import Manifest
 from edge.inference.models import MODEL_NAMES, OnnxModel
+from edge.inference.repository import Repository
 from edge.inference.shapes import DEFAULT_SHAPES, ModelShapes
 from edge.pipeline.contact import normalise_window
 from shared.model_specs import model_spec
@@ -121,24 +125,29 @@ def data_sets(data: list[Path]) -> list[EvalSet]:
     return [EvalSet("files", [_file_entry(p) for p in data])]
 
 
-def _load(directory: Path) -> dict[str, dict[str, Any]]:
+def _load(directory: Path, variants: dict[str, str] | None = None) -> dict[str, dict[str, Any]]:
+    """The default variant (or the one ``variants`` names) of each model the repository has."""
+    repository = Repository.open(directory)
+    chosen = variants or {}
     found: dict[str, dict[str, Any]] = {}
     for name in MODEL_NAMES:
-        path = directory / f"{name}.json"
-        if not path.is_file():
+        if not repository.has(name, variant=chosen.get(name)):
             continue
-        manifest = load_manifest(path)
+        manifest = repository.manifest(name, variant=chosen.get(name))
+        folder = repository.manifest_path(name, variant=chosen.get(name)).parent
         entry: dict[str, Any] = {
             "manifest": manifest,
-            "fp32": OnnxModel(manifest, directory / manifest.onnx_file, threads=2),
+            "fp32": OnnxModel(manifest, folder / manifest.onnx_file, threads=2),
         }
-        int8 = directory / f"{name}.int8.json"
-        if int8.is_file():
-            m8 = load_manifest(int8)
-            entry["int8"] = OnnxModel(m8, directory / m8.onnx_file, threads=2)
+        if repository.has(name, "int8", chosen.get(name)):
+            m8 = repository.manifest(name, "int8", chosen.get(name))
+            entry["int8"] = OnnxModel(m8, folder / m8.onnx_file, threads=2)
         found[name] = entry
     if not found:
-        raise ConfigError(f"{directory}: no fusion.json, safety.json or contact.json (hrc export)")
+        raise ConfigError(
+            f"{directory}: no fusion, safety or contact model with a default variant in "
+            "repository.json (hrc export)"
+        )
     return found
 
 
@@ -233,14 +242,16 @@ def evaluate_directory(
     out: Path,
     *,
     hooks: Sequence[Callable[[str, list[Shard], list[str]], dict[str, Any]]] = (),
+    variants: dict[str, str] | None = None,
 ) -> dict[str, Any]:
     """Every model of ``directory`` on every set of ``data``; figures under ``out``. Returns
     ``{"models": ..., "sets": {set: {model: {...}}}, "summary": {model: {...}}}`` where
     the summary is the first set's (held-out, cross-subject or files). Each of ``hooks``
     gets (model name, that model's shards of a set, its labels) and returns fields added
-    to that model's results (the torch-side ablation)."""
+    to that model's results (the torch-side ablation). ``variants`` picks other variants
+    than the repository's defaults."""
     directory, out = Path(directory), Path(out)
-    models = _load(directory)
+    models = _load(directory, variants)
     manifests = {n: e["manifest"] for n, e in models.items()}
     shapes = _shapes(manifests)
     sets = data_sets([Path(p) for p in data])

@@ -1,10 +1,13 @@
 """The edge's three models behind one of two inference backends, checked against what the edge
 feeds.
 
-A model directory holds ``fusion.onnx``/``fusion.json``, ``safety.onnx``/``safety.json`` and
-``contact.onnx``/``contact.json`` (written by ``hrc export``; ``edge.inference.manifest``). Loading:
+A model repository (``edge.inference.repository``) holds ``<name>/<variant>/model.onnx`` and
+its manifest ``model.json`` (written by ``hrc export``; ``edge.inference.manifest``) for
+fusion, safety and contact, and ``repository.json`` naming the variant of each that loads by
+default (``variants`` picks others). Loading:
 
-1. each manifest is read and its ONNX file's sha256 verified;
+1. each manifest is read, its ONNX file's sha256 verified and its name and variant checked
+   against its folder;
 2. the model-shaped parameters (N, N_s, M, crop size, safety frames, W) are taken from the
    manifests (``edge.inference.shapes.ModelShapes``); settings that name one must agree
    (``ConfigError`` otherwise);
@@ -26,6 +29,7 @@ them).
 from __future__ import annotations
 
 import logging
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -34,7 +38,8 @@ from pydantic import ValidationError
 
 from edge.errors import ConfigError, ManifestError, ModelError
 from edge.inference.backends import open_session
-from edge.inference.manifest import Manifest, load_manifest
+from edge.inference.manifest import Manifest
+from edge.inference.repository import Repository, parse_variants
 from edge.inference.shapes import ModelShapes, check_overrides, expected_specs
 from shared.messages import SHA256_PREFIX, ModelRef
 from shared.model_specs import MODEL_NAMES
@@ -170,6 +175,7 @@ class ModelSet:
         cls,
         directory: Path,
         *,
+        variants: Mapping[str, str] | list[str] | None = None,
         frames: int | None = None,
         skeleton_frames: int | None = None,
         max_bodies: int | None = None,
@@ -182,32 +188,27 @@ class ModelSet:
         ov_hint: str = "fp32",
         require_trained: bool = False,
     ) -> ModelSet:
-        """Load and check all three models on ``backend`` (``onnxruntime`` or ``openvino``
-        with precision hint ``ov_hint``). The model-shaped parameters come from the
-        manifests; ``frames``, ``skeleton_frames``, ``max_bodies`` and ``contact_window``
-        are optional overrides that must agree (``ConfigError`` in one line otherwise).
-        ``ManifestError``/``ConfigError``/``ModelError`` say which file is wrong and how.
-        The manifests are checked before any backend is touched, so both backends refuse
-        the same directories with the same errors. ``require_trained`` (the edge process,
-        unless ``--allow-untrained``) refuses manifests with ``training: null``: random
-        weights would put confident-looking labels on the wire."""
+        """Load and check all three models of the repository ``directory`` (the default
+        variants of its ``repository.json``, or those ``variants`` names) on ``backend``
+        (``onnxruntime`` or ``openvino`` with precision hint ``ov_hint``). The model-shaped
+        parameters come from the manifests; ``frames``, ``skeleton_frames``, ``max_bodies``
+        and ``contact_window`` are optional overrides that must agree (``ConfigError`` in
+        one line otherwise). ``ManifestError``/``ConfigError``/``ModelError`` say which file
+        is wrong and how. The manifests are checked before any backend is touched, so both
+        backends refuse the same directories with the same errors. ``require_trained`` (the
+        edge process, unless ``--allow-untrained``) refuses manifests with ``training:
+        null``: random weights would put confident-looking labels on the wire."""
         directory = Path(directory)
-        if not directory.is_dir():
-            raise ConfigError(f"model directory {directory} does not exist")
+        repository = Repository.open(directory)
+        chosen = parse_variants(variants)
         manifests: dict[str, Manifest] = {}
-        suffix = ".json" if precision == "fp32" else f".{precision}.json"
+        paths: dict[str, Path] = {}
         for name in MODEL_NAMES:
-            path = directory / f"{name}{suffix}"
-            if not path.is_file():
-                raise ConfigError(
-                    f"model directory {directory} has no {path.name}; expected "
-                    f"{', '.join(n + suffix for n in MODEL_NAMES)} with their ONNX files "
-                    "(run hrc export)"
-                )
-            manifests[name] = load_manifest(path)
+            paths[name] = repository.manifest_path(name, precision, chosen.get(name))
+            manifests[name] = repository.manifest(name, precision, chosen.get(name))
             if manifests[name].precision != precision:
                 raise ManifestError(
-                    f"{path}: precision is {manifests[name].precision}, expected {precision}"
+                    f"{paths[name]}: precision is {manifests[name].precision}, expected {precision}"
                 )
         untrained = [n for n, m in manifests.items() if not m.trained]
         if require_trained and untrained:
@@ -238,7 +239,7 @@ class ModelSet:
         models = {
             name: OnnxModel(
                 manifests[name],
-                directory / manifests[name].onnx_file,
+                paths[name].parent / manifests[name].onnx_file,
                 threads=contact_threads if name == "contact" else threads,
                 backend=backend,
                 ov_hint=ov_hint,

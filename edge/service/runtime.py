@@ -70,6 +70,7 @@ class EdgeRuntime:
         # Model-shaped settings are optional overrides that must agree with the manifests.
         self.models = ModelSet.load(
             s.models,
+            variants=s.variants,
             frames=s.frames,
             skeleton_frames=s.skeleton_frames,
             max_bodies=s.max_bodies,

@@ -116,12 +116,14 @@ def ensure_exports(
     int8 QDQ file with ``int8``: an intact earlier export of the same architecture is reused,
     else both are exported (8 calibration and 8 held-out cell samples; ``export_options`` go
     to ``export_model``). Speed does not depend on the weights."""
+    from edge.inference.repository import manifest_file, onnx_file, variant_dir
     from edge.nets.registry import net_spec
-    from edge.train.export import export_model, manifest_file, onnx_file
+    from edge.train.export import export_model
 
     spec = net_spec(name, variant)
     precisions = ["fp32", "int8"] if int8 else ["fp32"]
-    if not all(_reusable(out_dir / manifest_file(name, p), spec) for p in precisions):
+    folder = variant_dir(out_dir, name, variant)
+    if not all(_reusable(folder / manifest_file(p), spec) for p in precisions):
         export_model(
             name,
             variant,
@@ -131,7 +133,7 @@ def ensure_exports(
             held_out_samples=8,
             **export_options,
         )
-    return out_dir / onnx_file(name), (out_dir / onnx_file(name, "int8") if int8 else None)
+    return folder / onnx_file(), (folder / onnx_file("int8") if int8 else None)
 
 
 def _reusable(path: Path, spec: Any) -> bool:

@@ -14,6 +14,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from edge.inference.repository import METRICS, variant_dir
 from edge.train.trainer import TrainConfig, train
 from shared.vocab import ContactType
 
@@ -65,7 +66,8 @@ def study(base: TrainConfig, out: Path, windows: tuple[int, ...] = (100, 200, 30
             update={"model": "contact", "variant": WINDOWS[w], "out": out / f"w{w}"}
         )
         train(run)
-        reports[w] = json.loads((run.out / "contact.metrics.json").read_text())["test"]
+        metrics = variant_dir(run.out, "contact", WINDOWS[w]) / METRICS
+        reports[w] = json.loads(metrics.read_text())["test"]
     result = {"windows": list(windows), "reports": {str(w): r for w, r in reports.items()}}
     (out / "contact_window.json").write_text(json.dumps(result, indent=1) + "\n")
     (out / "contact_window.md").write_text(

@@ -1,10 +1,14 @@
 """Export a network of ``edge.nets`` to ONNX with its manifest (DESIGN.md section 7).
 
-A model directory holds, per model NAME (fusion, safety, contact):
+A model repository (``edge.inference.repository``) holds, per model NAME (fusion, safety,
+contact) and VARIANT:
 
-    NAME.onnx   NAME.json         fp32, always written; what the edge loads by default
-    NAME.int8.onnx NAME.int8.json int8 QDQ, written with ``int8=True`` (its manifest's
-                                  ``quantization`` holds the agreement report)
+    NAME/VARIANT/model.onnx       model.json        fp32, always written
+    NAME/VARIANT/model.int8.onnx  model.int8.json   int8 QDQ, written with ``int8=True`` (its
+                                                    manifest's ``quantization`` holds the
+                                                    agreement report)
+    repository.json               the variant of each model the edge loads by default: an
+                                  export becomes it when the model has none (or ``default``)
 
 Every ONNX file has a dynamic batch axis "B" on all inputs and outputs, opset ``OPSET``, and
 is checked against torch with onnxruntime before its manifest is written.
@@ -29,6 +33,13 @@ from pydantic import ValidationError
 
 from edge.errors import ConfigError, ModelError
 from edge.inference.manifest import Manifest, TensorSpec, TrainingInfo, sha256_file
+from edge.inference.repository import (
+    flat_files,
+    manifest_file,
+    onnx_file,
+    set_default,
+    variant_dir,
+)
 from edge.nets import NetError
 from edge.nets.checkpoint import checkpoint_spec, load_checkpoint
 from edge.nets.registry import NetSpec, net_spec
@@ -39,8 +50,6 @@ __all__ = [
     "ExportResult",
     "export_all",
     "export_model",
-    "manifest_file",
-    "onnx_file",
     "op_counts",
 ]
 
@@ -53,14 +62,6 @@ _EXPORT_RTOL = 1e-3
 _SLOW_OPS = frozenset({"Einsum"})
 #: Where int8 calibration inputs come from without a dataset file.
 _GENERATORS = ("cell", "random")
-
-
-def onnx_file(name: str, precision: str = "fp32") -> str:
-    return f"{name}.onnx" if precision == "fp32" else f"{name}.{precision}.onnx"
-
-
-def manifest_file(name: str, precision: str = "fp32") -> str:
-    return f"{name}.json" if precision == "fp32" else f"{name}.{precision}.json"
 
 
 @dataclass(frozen=True)
@@ -188,8 +189,11 @@ def export_model(
     generator: str = "cell",
     opset: int = OPSET,
     int8_min_conv_channels: int = quantize.MIN_INT8_CONV_CHANNELS,
+    default: bool = False,
 ) -> ExportResult:
-    """Export ``name``/``variant`` into ``out_dir`` (created); see the module doc for files.
+    """Export ``name``/``variant`` into the repository ``out_dir`` (created) as
+    ``out_dir/name/variant/``; see the module doc for files. It becomes the model's default
+    variant in ``repository.json`` when the model has none there yet, or with ``default``.
 
     ``weights``: a checkpoint of this network, variant and architecture version
     (``edge.nets.checkpoint``; random initialisation of seed 0 without it, and the manifest's
@@ -207,12 +211,18 @@ def export_model(
             spec = checkpoint_spec(Path(weights), spec)
         except NetError as exc:
             raise ConfigError(str(exc)) from exc
-    out_dir = Path(out_dir)
+    repository = Path(out_dir)
+    if flat_files(repository):
+        raise ConfigError(
+            f"{repository} has the old flat model layout; convert it first: hrc models convert "
+            f"{repository}"
+        )
+    out_dir = variant_dir(repository, name, variant)
     out_dir.mkdir(parents=True, exist_ok=True)
     model = spec.build_seeded(0)  # untrained exports are reproducible
     training = _load_weights(spec, model, Path(weights)) if weights is not None else None
 
-    onnx_path = out_dir / onnx_file(name)
+    onnx_path = out_dir / onnx_file()
     _to_onnx(spec, model, onnx_path, opset)
     slow = _SLOW_OPS & set(op_counts(onnx_path))
     if slow:
@@ -240,11 +250,12 @@ def export_model(
         onnx_sha256=sha256_file(onnx_path),
         created_at=datetime.now(UTC),
     )
-    fp32_path = out_dir / manifest_file(name)
+    fp32_path = out_dir / manifest_file()
     _write_manifest(fp32_path, fp32)
     # An older int8 pair was quantised from another fp32 file: never leave it beside this one.
-    for stale in (out_dir / manifest_file(name, "int8"), out_dir / onnx_file(name, "int8")):
+    for stale in (out_dir / manifest_file("int8"), out_dir / onnx_file("int8")):
         stale.unlink(missing_ok=True)
+    set_default(repository, name, variant, replace=default)
     if not int8:
         return ExportResult(fp32=fp32, fp32_path=fp32_path)
 
@@ -263,7 +274,7 @@ def export_model(
         held_set = calibration_data.cell_set(name, fp32, held_out_samples, seed=1)
         calib, held = calib_set.inputs, held_set.inputs
         calib_source, held_source = calib_set.source, held_set.source
-    int8_onnx = out_dir / onnx_file(name, "int8")
+    int8_onnx = out_dir / onnx_file("int8")
     report = quantize.quantize_int8(
         onnx_path,
         int8_onnx,
@@ -282,7 +293,7 @@ def export_model(
         quantization=report,
         created_at=datetime.now(UTC),
     )
-    int8_path = out_dir / manifest_file(name, "int8")
+    int8_path = out_dir / manifest_file("int8")
     _write_manifest(int8_path, quantized)
     return ExportResult(fp32=fp32, fp32_path=fp32_path, int8=quantized, int8_path=int8_path)
 
@@ -290,9 +301,9 @@ def export_model(
 def export_all(
     out_dir: Path, variant_per_model: Mapping[str, str], int8: bool = False
 ) -> dict[str, ExportResult]:
-    """Export each ``model -> variant`` into one model directory (e.g. for the demo:
-    ``export_all(dir, {"fusion": "tiny", "safety": "tiny", "contact": "full"})``)."""
+    """Export each ``model -> variant`` into one repository, each the model's default (e.g.
+    for the demo: ``export_all(dir, {"fusion": "tiny", "safety": "tiny", "contact": "full"})``)."""
     return {
-        name: export_model(name, variant, Path(out_dir), int8=int8)
+        name: export_model(name, variant, Path(out_dir), int8=int8, default=True)
         for name, variant in variant_per_model.items()
     }

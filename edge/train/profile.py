@@ -682,7 +682,7 @@ def run_profile(args: argparse.Namespace) -> dict[str, Any]:
         report["macs_uncounted_ops"] = macs["uncounted"]
         path = (int8_all if args.int8_all else int8) if args.precision == "int8" else fp32
         assert path is not None
-        report["onnx"] = f"{path.parent.name}/{path.name}"
+        report["onnx"] = path.relative_to(root).as_posix()
         inputs = _inputs(args.model, args.variant, args.batch)
         prof = _profile(args.backend, path, inputs, args, PartMap(fp32))
         for part in prof["parts"]:

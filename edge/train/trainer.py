@@ -1,19 +1,22 @@
 """``hrc train``: one network trained on a twin dataset, then exported with its training record.
 
 The torchvision reference's shape: a plain loop of ``train_one_epoch`` / ``evaluate``
-(``edge.train.loop``), a checkpoint every epoch (``NAME.last.pt``: model, optimizer,
+(``edge.train.loop``), a checkpoint every epoch (``model.last.pt``: model, optimizer,
 scheduler, epoch, early-stopping state, history; ``--resume`` continues from it), early
 stopping on validation accuracy (``patience`` epochs without a better one), deterministic by
 ``seed`` (torch, numpy, samplers and augmentation are seeded; DataLoader workers draw from
-per-sample generators). Files in ``out`` (several models may share one directory)::
+per-sample generators). ``out`` is a model repository (``edge.inference.repository``; several
+models and variants may share one); the run's files are in ``out/NAME/VARIANT/``::
 
-    NAME.pt            the best epoch's weights (edge.nets.checkpoint: architecture header,
+    model.pt           the best epoch's weights (edge.nets.checkpoint: architecture header,
                        config with the trained feeder statistics, training record)
-    NAME.last.pt       the resumable state of the last epoch (not shipped)
-    NAME.log.jsonl     one JSON line per epoch: losses, accuracies, lr, samples/s
-    NAME.metrics.json  the test split's metrics (and its full report), read once at the end
-    NAME.onnx/.json    the export (edge.train.export) with ``training`` filled in, and
-    NAME.int8.*        the int8 copy, calibrated on validation samples
+    model.last.pt      the resumable state of the last epoch (not shipped)
+    log.jsonl          one JSON line per epoch: losses, accuracies, lr, samples/s
+    metrics.json       the test split's metrics (and its full report), read once at the end
+    model.onnx/.json   the export (edge.train.export) with ``training`` filled in, and
+    model.int8.*       the int8 copy, calibrated on validation samples
+
+and ``out/repository.json`` names the variant the default of NAME when it has none yet.
 
 Validation picks the epoch; the test split is read once, after training, and only its
 numbers go into the manifest. Seeds >= 90000 are refused in every split
@@ -45,6 +48,14 @@ from edge.datasets.index import DatasetIndex, IndexEntry
 from edge.errors import ConfigError
 from edge.evaluation.metrics import classification_report
 from edge.inference.manifest import TrainingInfo
+from edge.inference.repository import (
+    CHECKPOINT,
+    LAST_CHECKPOINT,
+    LOG,
+    METRICS,
+    flat_files,
+    variant_dir,
+)
 from edge.nets.checkpoint import save_checkpoint
 from edge.nets.registry import NetSpec, net_spec
 from edge.train import distributed
@@ -274,10 +285,13 @@ def fit(
     params: list[nn.Parameter] | None = None,
     extra_loss: Callable[[], torch.Tensor] | None = None,
     progress: Progress | None = None,
+    folder: Path | None = None,
 ) -> tuple[nn.Module, list[dict[str, Any]], int]:
     """Train ``net`` on ``data`` for ``cfg.epochs`` with early stopping; the run's state is
-    ``out/{name}.last.pt`` (resumed with ``cfg.resume``). Returns the net holding the best
-    epoch's weights, the per-epoch history and the best epoch (1-based)."""
+    ``out/{name}.last.pt`` and its log ``out/{name}.log.jsonl``, or ``model.last.pt`` and
+    ``log.jsonl`` in ``folder`` (a repository's variant folder), resumed with ``cfg.resume``.
+    Returns the net holding the best epoch's weights, the per-epoch history and the best
+    epoch (1-based)."""
     out = Path(cfg.out)
     model = cfg.model
     precision = pick_precision(cfg.precision, model)
@@ -292,7 +306,7 @@ def fit(
     loss_fn = nn.CrossEntropyLoss(
         weight=None if cfg.balance else class_weights(data.train.targets(), len(data.train.labels))
     )
-    state_path = out / f"{name}.last.pt"
+    state_path = folder / LAST_CHECKPOINT if folder else out / f"{name}.last.pt"
     history: list[dict[str, Any]] = []
     best = {"epoch": 0, "accuracy": -1.0, "loss": float("inf"), "state": None, "stale": 0}
     first = 1
@@ -303,7 +317,7 @@ def fit(
         scheduler.load_state_dict(blob["scheduler"])
         best, history, first = blob["best"], blob["history"], blob["epoch"] + 1
         log.info("resumed %s at epoch %d", state_path, first)
-    log_path = out / f"{name}.log.jsonl"
+    log_path = folder / LOG if folder else out / f"{name}.log.jsonl"
     for epoch in range(first, cfg.epochs + 1):
         if best["stale"] >= cfg.patience:
             break
@@ -414,7 +428,12 @@ def _train(cfg: TrainConfig, world, progress: Progress | None) -> TrainResult:
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
     out = Path(cfg.out)
-    out.mkdir(parents=True, exist_ok=True)
+    folder = variant_dir(out, cfg.model, cfg.variant)
+    if flat_files(out):
+        raise ConfigError(
+            f"{out} has the old flat model layout; convert it first: hrc models convert {out}"
+        )
+    folder.mkdir(parents=True, exist_ok=True)
     seed_everything(cfg.seed)
     if world.distributed and not world.main:
         world.barrier()  # rank 0 extracts the recordings once; the others read its cache
@@ -424,7 +443,9 @@ def _train(cfg: TrainConfig, world, progress: Progress | None) -> TrainResult:
     spec, name = data.spec, cfg.model
     net = spec.build().train()
     started = time.perf_counter()
-    net, history, best_epoch = fit(cfg, data, net, name=name, world=world, progress=progress)
+    net, history, best_epoch = fit(
+        cfg, data, net, name=name, world=world, progress=progress, folder=folder
+    )
     seconds = time.perf_counter() - started
     precision = pick_precision(cfg.precision, cfg.model)
     view = LogitsView(net, cfg.model)
@@ -452,17 +473,17 @@ def _train(cfg: TrainConfig, world, progress: Progress | None) -> TrainResult:
         command=_command(cfg),
         seed=cfg.seed,
     )
-    checkpoint = out / f"{name}.pt"
+    checkpoint = folder / CHECKPOINT
     exported = None
     if world.main:
         save_checkpoint(checkpoint, net, spec, info.model_dump(mode="json"))
-        (out / f"{name}.metrics.json").write_text(
+        (folder / METRICS).write_text(
             json.dumps({"metrics": metrics, "test": report}, indent=1) + "\n"
         )
         if cfg.export:
             from edge.train.export import export_model
 
-            calibration = calibration_npz(data.validation, out / f".{name}.validation-samples.npz")
+            calibration = calibration_npz(data.validation, folder / ".validation-samples.npz")
             try:
                 result = export_model(
                     name,

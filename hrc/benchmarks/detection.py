@@ -107,19 +107,19 @@ def _summary(values: list[float]) -> dict:
 
 
 def main(argv: list[str]) -> int:
-    from edge.inference.manifest import load_manifest
     from edge.inference.models import OnnxModel
+    from edge.inference.repository import Repository
     from edge.inference.shapes import ContactShape
     from edge.settings import DEFAULT_CONTACT_THRESHOLDS
 
     p = argparse.ArgumentParser(prog="hrc bench detection", description=__doc__.split("\n\n")[0])
-    p.add_argument("--models", type=Path, required=True, help="a directory with contact.json")
+    p.add_argument("--models", type=Path, required=True, help="a model repository")
     p.add_argument("--index", type=Path, default=Path("/work/data/small-heldout/index.json"))
     p.add_argument("--stride", type=int, default=10, help="samples between contact runs")
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
-    manifest = load_manifest(args.models / "contact.json")
-    model = OnnxModel(manifest, args.models / manifest.onnx_file, threads=1)
+    manifest, onnx_path = Repository.open(args.models).model("contact")
+    model = OnnxModel(manifest, onnx_path, threads=1)
     shape = ContactShape.of(manifest)
     index = json.loads(args.index.read_text())
     files = [args.index.parent / r["file"] for r in index["recordings"]

@@ -21,7 +21,16 @@ def register(sub: argparse._SubParsersAction) -> None:
         "(e.g. HRC_CLOUD_URL, HRC_ZENOH_CONNECT=tcp/a:7447,tcp/b:7447).",
     )
     p.add_argument(
-        "--models", type=Path, help="model directory (fusion/safety/contact .onnx+.json)"
+        "--models",
+        type=Path,
+        help="model repository (NAME/VARIANT/model.onnx + repository.json; docs/models.md)",
+    )
+    p.add_argument(
+        "--variant",
+        action="append",
+        dest="variants",
+        metavar="NAME=VARIANT",
+        help="load this variant of NAME instead of the repository's default (repeatable)",
     )
     p.add_argument("--precision", choices=["fp32", "int8"], help="which exported files to load")
     p.add_argument(
@@ -92,9 +101,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 _FLAGS = (
-    "models", "precision", "allow_untrained", "backend", "ov_hint", "cloud_url", "cloud_token",
-    "zenoh_listen", "zenoh_connect", "zenoh_config", "zenoh_mode", "spool", "http_host",
-    "http_port", "live", "live_allow_remote", "edge_id",
+    "models", "variants", "precision", "allow_untrained", "backend", "ov_hint", "cloud_url",
+    "cloud_token", "zenoh_listen", "zenoh_connect", "zenoh_config", "zenoh_mode", "spool",
+    "http_host", "http_port", "live", "live_allow_remote", "edge_id",
     "cells", "frames", "skeleton_frames", "stride", "ort_threads", "pipeline_depth",
     "log_level",
 )  # fmt: skip
@@ -114,7 +123,7 @@ def _run(args: argparse.Namespace) -> int:
     from edge.settings import EdgeSettings
 
     given = {k: getattr(args, k) for k in _FLAGS if getattr(args, k) is not None}
-    for key in ("zenoh_listen", "zenoh_connect", "cells"):
+    for key in ("zenoh_listen", "zenoh_connect", "cells", "variants"):
         if key in given:  # "--zenoh-connect a,b" as well as repeated flags
             given[key] = [part for value in given[key] for part in value.split(",") if part]
     try:

@@ -5,8 +5,10 @@
              [--source-model STUDY/source.pt]   # + the real-data top-3 (needs torch)
 
 Writes ``results.json``, ``results.md`` and PNG figures into ``--out``; ``--json`` prints
-``{"fusion": {"accuracy", "macro_f1", "n", ...}, ...}`` for the models present. With the
-train extra installed and ``MODELS/fusion.pt`` present, the stream ablation is added.
+``{"fusion": {"accuracy", "macro_f1", "n", ...}, ...}`` for the models present. ``--models``
+is a model repository: the default variants of its ``repository.json`` unless ``--variant
+NAME=VARIANT`` picks others. With the train extra installed and the fusion variant's
+``model.pt`` present, the stream ablation is added.
 Library: ``edge.evaluation.run`` (docs/evaluation.md).
 """
 
@@ -22,7 +24,15 @@ DATA_ROOT = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("eval", help="evaluate exported models on held-out twin data")
-    p.add_argument("--models", required=True, type=Path, help="model directory")
+    p.add_argument("--models", required=True, type=Path, help="model repository (docs/models.md)")
+    p.add_argument(
+        "--variant",
+        action="append",
+        default=[],
+        dest="variants",
+        metavar="NAME=VARIANT",
+        help="evaluate this variant of NAME instead of the repository's default (repeatable)",
+    )
     p.add_argument("--data", required=True, type=Path, nargs="+", help="index.json or .mcap files")
     p.add_argument("--out", required=True, type=Path, help="results directory (created)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
@@ -37,9 +47,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _torch_hooks(args: argparse.Namespace, variant: str | None):
-    """The ablation hook when torch and MODELS/fusion.pt are there (else none)."""
-    checkpoint = args.models / "fusion.pt"
-    if variant is None or not checkpoint.is_file():
+    """The ablation hook when torch and the fusion variant's model.pt are there (else none)."""
+    from edge.inference.repository import CHECKPOINT, variant_dir
+
+    if variant is None:
+        return []
+    checkpoint = variant_dir(args.models, "fusion", variant) / CHECKPOINT
+    if not checkpoint.is_file():
         return []
     try:
         from edge.train.torch_eval import ablation_hook
@@ -51,7 +65,10 @@ def _torch_hooks(args: argparse.Namespace, variant: str | None):
 def _command(args: argparse.Namespace) -> str:
     """The command these results came from, rebuilt from the parsed arguments (so it is right
     when ``hrc.cli.main`` is called with its own argv, not only from the shell)."""
-    words = ["hrc", "eval", "--models", str(args.models), "--data", *map(str, args.data)]
+    words = ["hrc", "eval", "--models", str(args.models)]
+    for item in args.variants:
+        words += ["--variant", item]
+    words += ["--data", *map(str, args.data)]
     words += ["--out", str(args.out)]
     if args.source_model is not None:
         words += ["--source-model", str(args.source_model)]
@@ -65,12 +82,14 @@ def _command(args: argparse.Namespace) -> str:
 def _run(args: argparse.Namespace) -> int:
     from edge.evaluation.report import write
     from edge.evaluation.run import evaluate_directory
-    from edge.inference.manifest import load_manifest
+    from edge.inference.repository import Repository, parse_variants
 
     command = _command(args)
-    fusion = args.models / "fusion.json"
-    variant = load_manifest(fusion, verify_sha=False).variant if fusion.is_file() else None
-    result = evaluate_directory(args.models, args.data, args.out, hooks=_torch_hooks(args, variant))
+    variants = parse_variants(args.variants)
+    repository = Repository.open(args.models)
+    fusion = variants.get("fusion") or repository.defaults.get("fusion")
+    hooks = _torch_hooks(args, fusion if repository.has("fusion", variant=fusion) else None)
+    result = evaluate_directory(args.models, args.data, args.out, hooks=hooks, variants=variants)
     if args.source_model is not None:
         from edge.train.torch_eval import real_sanity
         from edge.train.transfer import source_variant

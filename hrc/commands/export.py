@@ -1,7 +1,11 @@
 """``hrc export``: write a network as ONNX plus its manifest into a model directory.
 
-    hrc export --model contact --variant full --out models/            # contact.onnx/.json
-    hrc export --model safety --variant edge --out models/ --int8      # + safety.int8.*
+    hrc export --model contact --variant full --out models/   # models/contact/full/model.onnx
+    hrc export --model safety --variant edge --out models/ --int8 --default  # + model.int8.*
+
+``--out`` is a model repository (``edge.inference.repository``): the export goes into
+``NAME/VARIANT/`` and becomes the model's default variant in ``repository.json`` when it has
+none yet, or with ``--default``.
 
 Library: ``edge.train.export`` (layout and manifest contents: docs/models.md).
 """
@@ -24,8 +28,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--variant", help="config variant (default: the model's, shared.model_specs: edge)"
     )
-    p.add_argument("--out", required=True, type=Path, help="model directory (created)")
-    p.add_argument("--int8", action="store_true", help="also write NAME.int8.onnx/.json")
+    p.add_argument("--out", required=True, type=Path, help="model repository (created)")
+    p.add_argument("--int8", action="store_true", help="also write model.int8.onnx/.json")
+    p.add_argument(
+        "--default",
+        action="store_true",
+        help="make this variant the model's default in repository.json (without it: only "
+        "when the model has no default yet)",
+    )
     p.add_argument(
         "--calibration",
         type=Path,
@@ -77,6 +87,7 @@ def _run(args: argparse.Namespace) -> int:
         weights=args.weights,
         calibration_samples=args.calibration_samples,
         held_out_samples=args.calibration_samples,
+        default=args.default,
         **options,
     )
     for manifest, path in ((result.fp32, result.fp32_path), (result.int8, result.int8_path)):
@@ -94,5 +105,9 @@ def _run(args: argparse.Namespace) -> int:
                 f"max |prob diff| {q['max_prob_abs_diff']:.4f}"
             )
             print("  " + json.dumps(q))
+    from edge.inference.repository import REPOSITORY_FILE, Repository
+
+    chosen = Repository.open(args.out).defaults[args.model]
+    print(f"{args.out / REPOSITORY_FILE}: the edge loads {args.model}/{chosen} by default")
     sys.stdout.flush()
     return 0

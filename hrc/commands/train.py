@@ -24,7 +24,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, type=Path, help="output directory (created)")
     p.add_argument("--epochs", type=int, default=30, help="at most this many (default 30)")
     p.add_argument("--seed", type=int, default=0, help="torch/numpy/sampler seed (default 0)")
-    p.add_argument("--resume", action="store_true", help="continue from OUT/MODEL.last.pt")
+    p.add_argument(
+        "--resume", action="store_true", help="continue from OUT/MODEL/VARIANT/model.last.pt"
+    )
     p.add_argument("--batch", type=int, help="batch size (default fusion 8, safety 8, contact 64)")
     p.add_argument("--lr", type=float, default=1e-3, help="AdamW learning rate (default 1e-3)")
     p.add_argument("--patience", type=int, default=5, help="early stopping (default 5 epochs)")

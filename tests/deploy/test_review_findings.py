@@ -192,9 +192,10 @@ def test_the_build_context_leaves_out_environments_secrets_and_state():
             for source in line.split()[:-1]:
                 source = source.replace("model[s]", "models")
                 assert not _ignored(source, patterns), f"{name} copies {source}, ignored"
-    assert not _ignored("models/fusion.onnx", patterns)
-    assert not _ignored("models/fusion.json", patterns)
-    assert _ignored("models/fusion.pt", patterns)  # torch checkpoints stay out of the image
+    for kept in ("repository.json", "fusion/edge/model.onnx", "fusion/edge/model.int8.json"):
+        assert not _ignored(f"models/{kept}", patterns), kept
+    for left in ("model.pt", "model.last.pt", "log.jsonl", "metrics.json"):
+        assert _ignored(f"models/fusion/edge/{left}", patterns), left  # training stays out
 
 
 # --- slim images -----------------------------------------------------------------------------

@@ -75,9 +75,9 @@ def test_an_untrained_or_broken_repository_set_falls_back_to_var_models_saying_w
     assert f"not using {tmp_path / 'repo'}: " in said
     assert "fusion, safety untrained" in said
     mark_trained(tmp_path / "repo")
-    (tmp_path / "repo" / "safety.onnx").unlink()  # incomplete
+    (tmp_path / "repo/safety/test/model.onnx").unlink()  # incomplete
     assert choose_models(_options(tmp_path), out=None) == built
-    assert "safety.onnx" in capsys.readouterr().out
+    assert "safety/test/model.onnx" in capsys.readouterr().out
 
 
 def test_without_a_repository_set_the_untrained_models_are_built_quietly(tmp_path, capsys):

@@ -20,6 +20,7 @@ from shared.robot_client import RobotClient
 from shared.wire import encode_frame
 from tests.edge.support.frames import frame
 from tests.edge.support.helpers import wait_until
+from tests.edge.support.onnx_models import model_path
 from tests.integration.conftest import CELL, HRC, NTU_SKELETON, Cloud, Edge, clean_env, free_port
 
 KEY = camera_frame_key(CELL, "cam-1")
@@ -77,7 +78,7 @@ def test_the_ntu_clip_comes_back_from_the_cloud_as_an_instruction(tiny_models, t
     assert all(p.startswith("it-edge:") for p in found[0].basis.prediction_ids)
     # Provenance (issue 10): the basis names the files the edge loaded, by their manifests.
     shas = {
-        name: json.loads((tiny_models / f"{name}.json").read_text())["onnx_sha256"][:12]
+        name: json.loads(model_path(tiny_models, name).read_text())["onnx_sha256"][:12]
         for name in ("fusion", "safety", "contact")
     }
 

@@ -39,7 +39,7 @@ from shared.wire import JointSamples, encode_frame, encode_joints
 from tests.edge.support.cloud_stub import CloudStub
 from tests.edge.support.frames import frame
 from tests.edge.support.helpers import wait_until
-from tests.edge.support.onnx_models import write_model, write_model_dir
+from tests.edge.support.onnx_models import model_path, write_model, write_model_dir
 from tests.edge.support.runtime import Edge, frames_key
 
 FP32_ATOL = 1e-5
@@ -186,22 +186,22 @@ def test_a_mismatching_manifest_is_refused_on_both_backends(tmp_path, backend):
 def test_a_graph_whose_input_names_differ_from_its_manifest_is_refused(tmp_path, backend):
     write_model_dir(tmp_path)
     write_model(tmp_path, "contact", {"x": [200, 28]}, ["a", "b", "c", "d", "e"], {})
-    manifest = json.loads((tmp_path / "contact.json").read_text())
+    manifest = json.loads(model_path(tmp_path, "contact").read_text())
     good = json.loads(
-        load_manifest(write_model_dir(tmp_path / "good") / "contact.json").model_dump_json()
+        load_manifest(model_path(write_model_dir(tmp_path / "good"), "contact")).model_dump_json()
     )
     good["onnx_sha256"] = manifest["onnx_sha256"]  # the manifest is right, the graph is not
-    (tmp_path / "contact.json").write_text(json.dumps(good))
+    model_path(tmp_path, "contact").write_text(json.dumps(good))
     with pytest.raises(ManifestError, match=r"the ONNX graph has inputs \['x'\]"):
         ModelSet.load(tmp_path, **SETTINGS, backend=backend)
 
 
 def test_a_corrupt_onnx_file_is_a_model_error_with_the_cause_kept(tmp_path, backend):
     write_model_dir(tmp_path)
-    (tmp_path / "contact.onnx").write_bytes(b"not an onnx file")
-    manifest = json.loads((tmp_path / "contact.json").read_text())
-    manifest["onnx_sha256"] = sha256_file(tmp_path / "contact.onnx")
-    (tmp_path / "contact.json").write_text(json.dumps(manifest))
+    model_path(tmp_path, "contact", "model.onnx").write_bytes(b"not an onnx file")
+    manifest = json.loads(model_path(tmp_path, "contact").read_text())
+    manifest["onnx_sha256"] = sha256_file(model_path(tmp_path, "contact", "model.onnx"))
+    model_path(tmp_path, "contact").write_text(json.dumps(manifest))
     with pytest.raises(ModelError, match=f"contact: {backend} cannot load") as info:
         ModelSet.load(tmp_path, **SETTINGS, backend=backend)
     assert info.value.__cause__ is not None
@@ -230,10 +230,10 @@ def _batch_of_two_only(directory: Path) -> Path:
     )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
     model.ir_version = 8
-    onnx.save(model, directory / "contact.onnx")
-    manifest = json.loads((directory / "contact.json").read_text())
-    manifest["onnx_sha256"] = sha256_file(directory / "contact.onnx")
-    (directory / "contact.json").write_text(json.dumps(manifest))
+    onnx.save(model, model_path(directory, "contact", "model.onnx"))
+    manifest = json.loads(model_path(directory, "contact").read_text())
+    manifest["onnx_sha256"] = sha256_file(model_path(directory, "contact", "model.onnx"))
+    model_path(directory, "contact").write_text(json.dumps(manifest))
     return directory
 
 

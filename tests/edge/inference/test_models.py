@@ -9,7 +9,7 @@ import pytest
 
 from edge.errors import ConfigError, ManifestError
 from edge.inference.models import ModelSet
-from tests.edge.support.onnx_models import write_model_dir
+from tests.edge.support.onnx_models import model_path, write_model_dir
 
 SETTINGS = {"frames": 15, "skeleton_frames": 50, "max_bodies": 2, "contact_window": 200}
 
@@ -62,21 +62,24 @@ def test_overrides_that_disagree_are_refused_in_one_line_naming_both(tmp_path):
 
 def test_a_manifest_whose_input_shape_contradicts_its_preprocessing_is_refused(tmp_path):
     write_model_dir(tmp_path, frames=16)
-    _edit(tmp_path / "fusion.json", lambda m: m["preprocessing"].update(rgb_frames=15))
+    _edit(model_path(tmp_path, "fusion"), lambda m: m["preprocessing"].update(rgb_frames=15))
     with pytest.raises(ManifestError, match=r"input 'rgb' has shape .*expected \['B', \*\[3, 15"):
         ModelSet.load(tmp_path)
 
 
 def test_float_image_inputs_are_refused_the_edge_feeds_uint8(tmp_path):
     write_model_dir(tmp_path)
-    _edit(tmp_path / "safety.json", lambda m: m["inputs"][0].update(dtype="float32"))
+    _edit(model_path(tmp_path, "safety"), lambda m: m["inputs"][0].update(dtype="float32"))
     with pytest.raises(ManifestError, match="input 'frames' is float32, expected uint8"):
         ModelSet.load(tmp_path)
 
 
 def test_normalisation_outside_the_graph_is_refused(tmp_path):
     write_model_dir(tmp_path)
-    _edit(tmp_path / "fusion.json", lambda m: m["preprocessing"].update(rgb_normalisation="feeder"))
+    _edit(
+        model_path(tmp_path, "fusion"),
+        lambda m: m["preprocessing"].update(rgb_normalisation="feeder"),
+    )
     with pytest.raises(ManifestError, match="rgb_normalisation"):
         ModelSet.load(tmp_path)
 
@@ -90,7 +93,7 @@ def test_a_model_of_another_architecture_version_is_refused(tmp_path):
 
 def test_a_manifest_of_another_manifest_version_is_refused_before_its_fields(tmp_path):
     write_model_dir(tmp_path)
-    _edit(tmp_path / "contact.json", lambda m: m.update(manifest_version=1, version="1"))
+    _edit(model_path(tmp_path, "contact"), lambda m: m.update(manifest_version=1, version="1"))
     with pytest.raises(ManifestError, match="manifest version 1, this edge reads version 2"):
         ModelSet.load(tmp_path)
 
@@ -112,7 +115,7 @@ def test_labels_in_another_order_are_refused(tmp_path):
 
 def test_a_changed_onnx_file_is_refused_by_its_checksum(tmp_path):
     write_model_dir(tmp_path)
-    with (tmp_path / "safety.onnx").open("ab") as fh:
+    with model_path(tmp_path, "safety", "model.onnx").open("ab") as fh:
         fh.write(b"\0")
     with pytest.raises(ManifestError, match="sha256"):
         ModelSet.load(tmp_path, **SETTINGS)
@@ -120,7 +123,7 @@ def test_a_changed_onnx_file_is_refused_by_its_checksum(tmp_path):
 
 def test_a_preprocessing_value_the_edge_relies_on_is_checked(tmp_path):
     write_model_dir(tmp_path)
-    _edit(tmp_path / "safety.json", lambda m: m["preprocessing"].update(channel_order="bgr"))
+    _edit(model_path(tmp_path, "safety"), lambda m: m["preprocessing"].update(channel_order="bgr"))
     with pytest.raises(ManifestError, match="channel_order"):
         ModelSet.load(tmp_path, **SETTINGS)
 
@@ -129,8 +132,8 @@ def test_a_missing_model_or_directory_is_a_config_error(tmp_path):
     with pytest.raises(ConfigError, match="does not exist"):
         ModelSet.load(tmp_path / "nope", **SETTINGS)
     write_model_dir(tmp_path)
-    (tmp_path / "contact.json").unlink()
-    with pytest.raises(ConfigError, match=r"no contact\.json"):
+    model_path(tmp_path, "contact").unlink()
+    with pytest.raises(ConfigError, match=r"has no contact/test/model\.json"):
         ModelSet.load(tmp_path, **SETTINGS)
 
 
@@ -140,7 +143,7 @@ def test_a_directory_with_untrained_models_is_refused_when_trained_ones_are_requ
         ModelSet.load(directory, require_trained=True, **SETTINGS)
     for name in ("fusion", "safety"):
         _edit(
-            directory / f"{name}.json",
+            model_path(directory, name),
             lambda m: m.update(training={"data": "a test's record", "epochs": 1}),
         )
     assert ModelSet.load(directory, require_trained=True, **SETTINGS).untrained == []

@@ -17,25 +17,25 @@ from shared.messages import ModelRef
 from shared.vocab import ModelName
 from tests.edge.pipeline.test_contact import samples
 from tests.edge.pipeline.test_predictor import request
-from tests.edge.support.onnx_models import write_model_dir
+from tests.edge.support.onnx_models import model_path, write_model_dir
 
 
 def _int8_copies(directory):
-    """``NAME.int8.json`` beside each fp32 manifest, naming its own ONNX file (the same
+    """``model.int8.json`` beside each fp32 manifest, naming its own ONNX file (the same
     graph with another doc string, so other bytes and another sha256, as a quantised file)."""
     for name in MODEL_NAMES:
-        fp32 = load_manifest(directory / f"{name}.json")
-        graph = onnx.load(directory / fp32.onnx_file)
+        fp32 = load_manifest(model_path(directory, name))
+        graph = onnx.load(model_path(directory, name, fp32.onnx_file))
         graph.doc_string = "int8 stand-in"
-        onnx.save(graph, directory / f"{name}.int8.onnx")
+        onnx.save(graph, model_path(directory, name, "model.int8.onnx"))
         int8 = fp32.model_copy(
             update={
-                "onnx_file": f"{name}.int8.onnx",
-                "onnx_sha256": sha256_file(directory / f"{name}.int8.onnx"),
+                "onnx_file": "model.int8.onnx",
+                "onnx_sha256": sha256_file(model_path(directory, name, "model.int8.onnx")),
                 "precision": "int8",
             }
         )
-        (directory / f"{name}.int8.json").write_text(int8.model_dump_json())
+        model_path(directory, name, "model.int8.json").write_text(int8.model_dump_json())
 
 
 @pytest.fixture(scope="module")
@@ -48,8 +48,9 @@ def model_dir(tmp_path_factory):
 def _expected(directory, suffix=".json") -> dict[ModelName, ModelRef]:
     out = {}
     for name in MODEL_NAMES:
-        manifest = Manifest.model_validate_json((directory / f"{name}{suffix}").read_text())
-        actual = sha256_file(directory / manifest.onnx_file)  # the file itself, not only its claim
+        path = model_path(directory, name, f"model{suffix}")
+        manifest = Manifest.model_validate_json(path.read_text())
+        actual = sha256_file(path.parent / manifest.onnx_file)  # the file, not only its claim
         assert actual == manifest.onnx_sha256
         out[ModelName(name)] = ModelRef(
             name=name,
@@ -122,6 +123,6 @@ def test_the_refs_are_fixed_at_load_not_read_again_per_tick(model_dir):
 
 
 def test_a_manifest_whose_sha256_cannot_be_named_is_refused(model_dir):
-    manifest = load_manifest(model_dir / "fusion.json")
+    manifest = load_manifest(model_path(model_dir, "fusion"))
     with pytest.raises(ManifestError, match="cannot name this model"):
         model_ref(manifest.model_copy(update={"onnx_sha256": "NOT-HEX" * 8}))

@@ -12,7 +12,7 @@ import sys
 import pytest
 
 from edge.processes import Child
-from tests.edge.support.onnx_models import write_model_dir
+from tests.edge.support.onnx_models import model_path, write_model_dir
 
 
 def run_edge(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
@@ -70,9 +70,9 @@ def test_a_mismatching_frame_flag_is_refused_in_one_line(tmp_path):
 
 def test_a_model_that_contradicts_its_own_manifest_exits_1_naming_the_mismatch(tmp_path):
     models = write_model_dir(tmp_path / "models", window=100)
-    manifest = json.loads((models / "contact.json").read_text())
+    manifest = json.loads(model_path(models, "contact").read_text())
     manifest["preprocessing"]["window"] = 200  # the input shape still says 100
-    (models / "contact.json").write_text(json.dumps(manifest))
+    model_path(models, "contact").write_text(json.dumps(manifest))
     result = run_edge(
         "--models", str(models), "--cloud-url", "http://127.0.0.1:9", "--spool",
         str(tmp_path / "spool"), "--http-port", "0", "--allow-untrained",

@@ -24,6 +24,7 @@ from edge.inference.shapes import FusionShape
 from edge.processes import Child
 from tests.browser import browsers, require_playwright, screenshot, write_screenshots
 from tests.edge.support.cloud_stub import CloudStub
+from tests.edge.support.onnx_models import model_path
 from tests.integration.conftest import HRC, clean_env, free_port
 
 REPO = Path(__file__).resolve().parents[3]
@@ -60,7 +61,7 @@ class LiveCell:
     def __init__(self, directory: Path, models: Path) -> None:
         self.cloud = CloudStub()
         #: N and N_s of the networks: what Algorithm 1 picks at each tick
-        self.fusion = FusionShape.of(load_manifest(models / "fusion.json"))
+        self.fusion = FusionShape.of(load_manifest(model_path(models, "fusion")))
         endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.edge = Child(
             "edge",

@@ -18,7 +18,7 @@ from shared.wire import JointSamples, encode_calibration, encode_frame, encode_j
 from tests.edge.support.cloud_stub import CloudStub
 from tests.edge.support.frames import calibration, frame
 from tests.edge.support.helpers import fill_spool_disk, free_spool_disk, wait_until
-from tests.edge.support.onnx_models import write_model_dir
+from tests.edge.support.onnx_models import model_path, write_model_dir
 from tests.edge.support.runtime import Edge, frames_key
 
 
@@ -156,8 +156,8 @@ def test_a_model_directory_that_does_not_match_refuses_to_start(tmp_path, cloud)
     )
     with pytest.raises(ConfigError, match=r"contact_window 200 .* manifest says window 100"):
         EdgeRuntime(settings)
-    (models / "contact.json").write_text(
-        (models / "contact.json")
+    model_path(models, "contact").write_text(
+        model_path(models, "contact")
         .read_text()
         .replace(
             """

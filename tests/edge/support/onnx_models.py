@@ -19,8 +19,18 @@ import onnx
 from onnx import TensorProto, helper, numpy_helper
 
 from edge.inference.manifest import Manifest, TensorSpec, TrainingInfo, sha256_file
+from edge.inference.repository import (
+    Repository,
+    manifest_file,
+    onnx_file,
+    set_default,
+    variant_dir,
+)
 from edge.model_contract import ARCHITECTURE_VERSIONS, CONTACT_FEATURES
 from shared.vocab import Action, ContactType, SafetyState, labels_of
+
+#: The variant every model written here has (its folder: ``DIR/NAME/test/``).
+VARIANT = "test"
 
 
 def write_model(
@@ -82,11 +92,13 @@ def write_model(
     )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
     model.ir_version = 8
-    onnx_path = directory / f"{name}.onnx"
+    folder = variant_dir(directory, name, VARIANT)
+    folder.mkdir(parents=True, exist_ok=True)
+    onnx_path = folder / onnx_file()
     onnx.save(model, onnx_path)
     manifest = Manifest(
         name=name,
-        variant="test",
+        variant=VARIANT,
         architecture_version=architecture_version or ARCHITECTURE_VERSIONS.get(name, 1),
         inputs=[
             TensorSpec(name=n, shape=["B", *s], dtype=dtypes.get(n, "float32"))  # type: ignore[arg-type]
@@ -101,8 +113,15 @@ def write_model(
         training=TrainingInfo(data="test") if trained else None,
         created_at=datetime.now(UTC),
     )
-    (directory / f"{name}.json").write_text(manifest.model_dump_json(indent=2))
+    (folder / manifest_file()).write_text(manifest.model_dump_json(indent=2))
+    set_default(directory, name, VARIANT)
     return manifest
+
+
+def model_path(directory: Path, name: str, file: str = "model.json") -> Path:
+    """``file`` of the default variant of ``name`` in a repository (written here or by
+    ``hrc export``): ``DIR/NAME/VARIANT/model.json`` and its neighbours."""
+    return Repository.open(directory).manifest_path(name).parent / file
 
 
 def write_model_dir(
@@ -119,8 +138,9 @@ def write_model_dir(
     architecture_versions: dict[str, int] | None = None,
     nan_models: tuple[str, ...] = (),
 ) -> Path:
-    """A model directory as ``hrc export`` writes one (manifest keys, dtypes, versions) with
-    the tiny graphs of ``write_model``."""
+    """A model repository as ``hrc export`` writes one (manifest keys, dtypes, versions;
+    ``NAME/test/model.onnx`` + ``model.json``, ``repository.json``) with the tiny graphs of
+    ``write_model``."""
     versions = architecture_versions or {}
     directory.mkdir(parents=True, exist_ok=True)
     write_model(
@@ -187,7 +207,7 @@ def mark_trained(directory: Path, names: tuple[str, ...] = ("fusion", "safety", 
     so that the edge (which refuses ``training: null`` unless ``--allow-untrained``) takes it
     as a trained set. The weights stay what they were: only for tests of that refusal."""
     for name in names:
-        path = directory / f"{name}.json"
+        path = model_path(directory, name)
         manifest = Manifest.model_validate_json(path.read_text())
         if manifest.training is None:
             manifest = manifest.model_copy(update={"training": TrainingInfo(data="a test's")})

@@ -30,6 +30,7 @@ from edge.train.calibration_data import (
 from edge.train.export import export_model
 from edge.train.quantize import load_dataset
 from shared.vocab import Action, ContactType
+from tests.edge.support.onnx_models import model_path
 
 VARIANTS = [
     (name, variant)
@@ -103,14 +104,12 @@ def _with_statistics(directory: Path, out: Path) -> Path:
     """The tiny fp32 models with a non-trivial contact mean/std in its manifest (the ONNX
     files and their sha256 are unchanged), so both paths must read the same keys. (The
     images' mean/std are in the graphs, which both paths share.)"""
-    out.mkdir()
-    for name in ("fusion", "safety", "contact"):
-        shutil.copy(directory / f"{name}.onnx", out / f"{name}.onnx")
-        manifest = json.loads((directory / f"{name}.json").read_text())
-        if name == "contact":
-            manifest["preprocessing"]["mean"] = [0.1 * (i % 5) for i in range(28)]
-            manifest["preprocessing"]["std"] = [0.5 + 0.1 * (i % 3) for i in range(28)]
-        (out / f"{name}.json").write_text(json.dumps(manifest))
+    shutil.copytree(directory, out)
+    path = model_path(out, "contact")
+    manifest = json.loads(path.read_text())
+    manifest["preprocessing"]["mean"] = [0.1 * (i % 5) for i in range(28)]
+    manifest["preprocessing"]["std"] = [0.5 + 0.1 * (i % 3) for i in range(28)]
+    path.write_text(json.dumps(manifest))
     return out
 
 
@@ -143,8 +142,8 @@ def test_fusion_and_safety_samples_equal_what_the_predictor_feeds_for_the_same_f
     runtime_models,
 ):
     directory, models = runtime_models
-    fusion = cell_set("fusion", load_manifest(directory / "fusion.json"), 6, seed=0)
-    safety = cell_set("safety", load_manifest(directory / "safety.json"), 6, seed=0)
+    fusion = cell_set("fusion", load_manifest(model_path(directory, "fusion")), 6, seed=0)
+    safety = cell_set("safety", load_manifest(model_path(directory, "safety")), 6, seed=0)
     assert fusion.ticks == safety.ticks
     predictor = Predictor(models, contact=None, metrics=EdgeMetrics(), edge_id="e", boot=1)
     cell = synthetic_cell(0)
@@ -161,7 +160,7 @@ def test_contact_windows_give_what_the_contact_monitor_computes_on_the_same_tele
     runtime_models,
 ):
     directory, models = runtime_models
-    data = cell_set("contact", load_manifest(directory / "contact.json"), 5, seed=0)
+    data = cell_set("contact", load_manifest(model_path(directory, "contact")), 5, seed=0)
     cell = synthetic_cell(0)
     for i, tick in enumerate(data.ticks):
         monitor = ContactMonitor(

@@ -44,7 +44,7 @@ def test_two_gloo_processes_train_one_model_on_their_shares_of_the_samples(datas
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     done = subprocess.run(command, capture_output=True, text=True, timeout=600, env=env)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
-    rows = [json.loads(line) for line in (out / "contact.log.jsonl").open()]
+    rows = [json.loads(line) for line in (out / "contact/tiny/log.jsonl").open()]
     assert [r["epoch"] for r in rows] == [1, 2]  # one writer: rank 0
     assert all(r["world_size"] == 2 for r in rows)
     index = DatasetIndex.load(dataset)
@@ -55,4 +55,4 @@ def test_two_gloo_processes_train_one_model_on_their_shares_of_the_samples(datas
     )
     # DistributedSampler pads the split to a multiple of the world size.
     assert rows[0]["train_samples"] == 2 * math.ceil(train / 2)
-    assert load_manifest(out / "contact.json").training.metrics["test_n"] > 0
+    assert load_manifest(out / "contact/tiny/model.json").training.metrics["test_n"] > 0

@@ -17,12 +17,14 @@ import torch
 from edge.errors import ConfigError, ManifestError
 from edge.inference.manifest import load_manifest
 from edge.inference.models import ModelSet
+from edge.inference.repository import Repository, manifest_file
 from edge.model_contract import ARCHITECTURE_VERSIONS
 from edge.nets.checkpoint import save_checkpoint
 from edge.nets.registry import MODELS as MODEL_ENTRIES
 from edge.nets.registry import net_spec
 from edge.train.export import export_model, op_counts
 from shared.vocab import Action, ContactType, SafetyState
+from tests.edge.support.onnx_models import model_path
 
 REPO = Path(__file__).resolve().parents[3]
 VOCAB = {"fusion": Action, "safety": SafetyState, "contact": ContactType}
@@ -50,23 +52,27 @@ def _random_inputs(name: str, variant: str, batch: int, seed: int) -> dict[str, 
     return out
 
 
-def test_model_directory_holds_name_onnx_and_json_plus_the_int8_pair(tiny_exports):
+def test_the_repository_holds_each_variant_in_its_folder_and_names_the_defaults(tiny_exports):
     out, _ = tiny_exports
-    want = {f"{n}{suffix}" for n in MODELS for suffix in (".onnx", ".json")}
-    want |= {f"{n}.int8{suffix}" for n in MODELS for suffix in (".onnx", ".json")}
-    assert {p.name for p in out.iterdir()} == want
+    files = {"model.onnx", "model.json", "model.int8.onnx", "model.int8.json"}
+    want = {f"{n}/tiny/{f}" for n in MODELS for f in files} | {"repository.json"}
+    assert {p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file()} == want
+    assert json.loads((out / "repository.json").read_text()) == {
+        "format": 1,
+        "default": dict.fromkeys(("fusion", "safety", "contact"), "tiny"),
+    }
 
 
 @pytest.mark.parametrize("name", MODELS)
 def test_manifest_loads_with_its_sha256_and_states_the_export(tiny_exports, name):
     out, _ = tiny_exports
-    manifest = load_manifest(out / f"{name}.json")
+    manifest = load_manifest(model_path(out, name))
     assert (manifest.name, manifest.variant, manifest.precision) == (name, "tiny", "fp32")
-    assert manifest.onnx_file == f"{name}.onnx"
+    assert manifest.onnx_file == "model.onnx"
     assert manifest.opset >= 17
     assert manifest.training is None and not manifest.trained
     assert manifest.labels == [m.value for m in VOCAB[name]]
-    graph = onnx.load(str(out / manifest.onnx_file)).graph
+    graph = onnx.load(str(model_path(out, name, manifest.onnx_file))).graph
     assert [i.name for i in graph.input] == [s.name for s in manifest.inputs]
     assert [o.name for o in graph.output] == [s.name for s in manifest.outputs]
     for value, spec in zip(graph.input, manifest.inputs, strict=True):
@@ -79,16 +85,16 @@ def test_manifest_loads_with_its_sha256_and_states_the_export(tiny_exports, name
 
 def test_a_changed_onnx_file_is_refused_by_its_manifest(tiny_exports, tmp_path):
     out, _ = tiny_exports
-    shutil.copy(out / "contact.json", tmp_path / "contact.json")
-    data = (out / "contact.onnx").read_bytes()
-    (tmp_path / "contact.onnx").write_bytes(data[:-1] + bytes([data[-1] ^ 1]))
+    shutil.copy(model_path(out, "contact"), tmp_path / "model.json")
+    data = model_path(out, "contact", "model.onnx").read_bytes()
+    (tmp_path / "model.onnx").write_bytes(data[:-1] + bytes([data[-1] ^ 1]))
     with pytest.raises(ManifestError, match="sha256"):
-        load_manifest(tmp_path / "contact.json")
+        load_manifest(tmp_path / "model.json")
 
 
 def test_manifests_match_what_the_edge_feeds_safety_and_contact(tiny_exports):
     out, _ = tiny_exports
-    load_manifest(out / "safety.json").check_matches(
+    load_manifest(model_path(out, "safety")).check_matches(
         name="safety",
         labels=[s.value for s in SafetyState],
         inputs={"frames": [3, 3, 180, 320]},
@@ -96,7 +102,7 @@ def test_manifests_match_what_the_edge_feeds_safety_and_contact(tiny_exports):
         architecture_version=2,
         preprocessing={"layout": "NCTHW", "frames": 3, "height": 180, "width": 320},
     )
-    load_manifest(out / "contact.json").check_matches(
+    load_manifest(model_path(out, "contact")).check_matches(
         name="contact",
         labels=[c.value for c in ContactType],
         inputs={"window": [200, 28]},
@@ -119,8 +125,8 @@ def test_onnx_runs_at_batch_1_and_3_and_each_row_depends_only_on_its_sample(
     tiny_exports, name, precision
 ):
     out, _ = tiny_exports
-    manifest = load_manifest(out / (f"{name}.json" if precision == "fp32" else f"{name}.int8.json"))
-    session = _session(out / manifest.onnx_file)
+    manifest = load_manifest(model_path(out, name, manifest_file(precision)))
+    session = _session(model_path(out, name, manifest.onnx_file))
     batch = _random_inputs(name, "tiny", 3, seed=5)
     together = session.run(None, batch)
     for i in range(3):
@@ -133,21 +139,21 @@ def test_onnx_runs_at_batch_1_and_3_and_each_row_depends_only_on_its_sample(
 @pytest.mark.parametrize("name", MODELS)
 def test_exported_graphs_use_no_einsum(tiny_exports, name):
     out, _ = tiny_exports
-    for file in (f"{name}.onnx", f"{name}.int8.onnx"):
-        assert "Einsum" not in op_counts(out / file)
+    for file in ("model.onnx", "model.int8.onnx"):
+        assert "Einsum" not in op_counts(model_path(out, name, file))
 
 
 @pytest.mark.parametrize("name", MODELS)
 def test_int8_export_is_qdq_and_reports_its_agreement_with_fp32(tiny_exports, name):
     out, results = tiny_exports
-    manifest = load_manifest(out / f"{name}.int8.json")
+    manifest = load_manifest(model_path(out, name, "model.int8.json"))
     assert manifest == results[name].int8
-    assert manifest.precision == "int8" and manifest.onnx_file == f"{name}.int8.onnx"
-    ops = op_counts(out / manifest.onnx_file)
+    assert manifest.precision == "int8" and manifest.onnx_file == "model.int8.onnx"
+    ops = op_counts(model_path(out, name, manifest.onnx_file))
     assert ops["QuantizeLinear"] > 0 and ops["DequantizeLinear"] > 0
     report = manifest.quantization
     assert report["format"] == "QDQ" and report["per_channel"] is True
-    assert report["fp32_onnx_sha256"] == load_manifest(out / f"{name}.json").onnx_sha256
+    assert report["fp32_onnx_sha256"] == load_manifest(model_path(out, name)).onnx_sha256
     assert report["held_out"]["samples"] == 32
     assert 0.0 <= report["top1_agreement"] <= 1.0
     assert 0.0 <= report["max_prob_abs_diff"] <= 1.0
@@ -184,7 +190,7 @@ def test_onnxruntime_matches_torch_within_1e4_relative_error(tmp_path, name, var
     model, _ = _randomised_state(name, variant, seed=11)
     weights = save_checkpoint(tmp_path / "weights.pt", model, net_spec(name, variant))
     result = export_model(name, variant, tmp_path, weights=weights)
-    session = _session(tmp_path / result.fp32.onnx_file)
+    session = _session(result.fp32_path.parent / result.fp32.onnx_file)
     spec = net_spec(name, variant)
     # The full fusion net takes seconds per clip in torch: one batch size is enough there.
     for batch in (1,) if (name, variant) == SLOW else (1, 3):
@@ -226,7 +232,7 @@ def test_a_bare_state_dict_is_refused_its_architecture_is_unknown(tmp_path):
 def test_the_manifest_records_the_architecture_version_and_input_dtypes(tiny_exports):
     out, _ = tiny_exports
     for name in MODELS:
-        manifest = load_manifest(out / f"{name}.json")
+        manifest = load_manifest(model_path(out, name))
         assert manifest.architecture_version == ARCHITECTURE_VERSIONS[name]
         want = {"rgb": "uint8", "skeleton": "float32", "frames": "uint8", "window": "float32"}
         assert {s.name: s.dtype for s in manifest.inputs} == {
@@ -263,9 +269,12 @@ def test_hrc_export_cli_writes_a_model_directory_and_prints_the_agreement(tmp_pa
     )
     assert proc.returncode == 0, proc.stderr
     assert "top-1 agreement" in proc.stdout
-    manifest = load_manifest(tmp_path / "m" / "contact.int8.json")
+    manifest = load_manifest(tmp_path / "m/contact/tiny/model.int8.json")
     assert manifest.quantization["calibration"]["samples"] == 8
-    assert json.loads((tmp_path / "m" / "contact.json").read_text())["variant"] == "tiny"
+    assert json.loads((tmp_path / "m/contact/tiny/model.json").read_text())["variant"] == "tiny"
+    assert json.loads((tmp_path / "m/repository.json").read_text())["default"] == {
+        "contact": "tiny"
+    }
 
 
 def test_hrc_export_cli_reports_an_unknown_variant_in_one_line_and_fails(tmp_path):
@@ -284,6 +293,23 @@ def test_hrc_export_cli_reports_an_unknown_variant_in_one_line_and_fails(tmp_pat
 
 def test_fp32_export_removes_an_older_int8_pair_quantised_from_another_file(tmp_path):
     export_model("contact", "tiny", tmp_path, int8=True, calibration_samples=4, held_out_samples=4)
-    assert (tmp_path / "contact.int8.json").is_file()
+    assert model_path(tmp_path, "contact", "model.int8.json").is_file()
     export_model("contact", "tiny", tmp_path)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["contact.json", "contact.onnx"]
+    assert sorted(p.name for p in (tmp_path / "contact/tiny").iterdir()) == [
+        "model.json",
+        "model.onnx",
+    ]
+
+
+def test_an_export_becomes_the_default_only_when_the_model_has_none_or_when_asked(tmp_path):
+    export_model("contact", "tiny", tmp_path)
+    export_model("contact", "full", tmp_path)
+    assert Repository.open(tmp_path).defaults == {"contact": "tiny"}
+    export_model("contact", "full", tmp_path, default=True)
+    assert Repository.open(tmp_path).defaults == {"contact": "full"}
+
+
+def test_an_export_into_the_old_flat_layout_is_refused_with_the_conversion(tmp_path):
+    (tmp_path / "contact.json").write_text("{}")
+    with pytest.raises(ConfigError, match=f"hrc models convert {tmp_path}"):
+        export_model("contact", "tiny", tmp_path)

@@ -212,8 +212,8 @@ def test_levers_are_paired_with_the_reference_round_by_round():
 
 def test_int8_all_profiles_the_model_with_every_conv_int8_stem_included(model_dir, capsys):
     report = _report(model_dir, capsys, "--int8-all")
-    assert report["onnx"] == "tiny-int8-all/fusion.int8.onnx"
-    manifest = json.loads((model_dir / "tiny-int8-all" / "fusion.int8.json").read_text())
+    assert report["onnx"] == "tiny-int8-all/fusion/tiny/model.int8.onnx"
+    manifest = json.loads((model_dir / "tiny-int8-all/fusion/tiny/model.int8.json").read_text())
     assert manifest["quantization"]["min_conv_channels"] == 0
     float_nodes = manifest["quantization"]["float_nodes"]
     assert not any("Conv" in n for n in float_nodes) and any("softmax" in n for n in float_nodes)

@@ -62,6 +62,6 @@ def test_the_window_study_trains_each_w_and_writes_table_3(dataset, tmp_path):  
     for w in (100, 200, 300):
         report = result["reports"][str(w)]
         assert report["n"] > 0 and np.isfinite(report["accuracy"])
-        assert (tmp_path / f"w{w}" / "contact.pt").is_file()
+        assert (tmp_path / f"w{w}/contact/{contact_study.WINDOWS[w]}/model.pt").is_file()
     table = (tmp_path / "contact_window.md").read_text()
     assert "precision W=100" in table and "recall W=300" in table and "incidental_link6" in table

@@ -42,7 +42,7 @@ def test_a_tiny_contact_model_learns_and_exports_its_training_record(dataset, tm
     result = train(_config(dataset, tmp_path, epochs=6, lr=3e-3))
     losses = [h["train_loss"] for h in result.history]
     assert losses[-1] < losses[0]
-    assert [json.loads(line)["epoch"] for line in (tmp_path / "contact.log.jsonl").open()] == [
+    assert [json.loads(line)["epoch"] for line in (tmp_path / "contact/tiny/log.jsonl").open()] == [
         1,
         2,
         3,
@@ -50,7 +50,7 @@ def test_a_tiny_contact_model_learns_and_exports_its_training_record(dataset, tm
         5,
         6,
     ]
-    manifest = load_manifest(tmp_path / "contact.json")
+    manifest = load_manifest(tmp_path / "contact/tiny/model.json")
     training = manifest.training
     assert training is not None and training.epochs == 6
     assert (
@@ -64,11 +64,11 @@ def test_a_tiny_contact_model_learns_and_exports_its_training_record(dataset, tm
     mean = np.asarray(manifest.preprocessing["mean"])
     assert mean.shape == (28,) and np.abs(mean).max() > 0.1
     spec = net_spec("contact", "tiny")
-    checkpoint = load_checkpoint(tmp_path / "contact.pt", spec.build(), spec)
+    checkpoint = load_checkpoint((tmp_path / "contact/tiny/model.pt"), spec.build(), spec)
     assert checkpoint.training["metrics"] == training.metrics
-    model = OnnxModel(manifest, tmp_path / "contact.onnx", threads=1)
+    model = OnnxModel(manifest, (tmp_path / "contact/tiny/model.onnx"), threads=1)
     assert model.run(window=np.zeros((2, 200, 28), np.float32)).shape == (2, 5)
-    int8 = load_manifest(tmp_path / "contact.int8.json")
+    int8 = load_manifest(tmp_path / "contact/tiny/model.int8.json")
     assert int8.training == training and "validation" in int8.quantization["held_out"]["source"]
 
 
@@ -86,7 +86,7 @@ def test_resume_continues_from_the_last_epoch(dataset, tmp_path):
     resumed = train(_config(dataset, tmp_path, epochs=3, export=False, resume=True))
     assert resumed.history[:2] == first.history
     assert [h["epoch"] for h in resumed.history] == [1, 2, 3]
-    lines = (tmp_path / "contact.log.jsonl").read_text().splitlines()
+    lines = (tmp_path / "contact/tiny/log.jsonl").read_text().splitlines()
     assert [json.loads(line)["epoch"] for line in lines] == [1, 2, 3]
 
 
