@@ -27,8 +27,10 @@ def test_every_setting_comes_from_the_hrc_environment(monkeypatch):
     monkeypatch.setenv("HRC_CELLS", "cell-1,cell-2")
     monkeypatch.setenv("HRC_CONTACT_THRESHOLDS", "1,2,3,4,5,6,7")
     monkeypatch.setenv("HRC_HTTP_PORT", "9200")
+    monkeypatch.setenv("HRC_VARIANTS", "safety=edge,contact=tiny")
     s = EdgeSettings()
     assert str(s.models) == "/models"
+    assert s.variants == ["safety=edge", "contact=tiny"]
     assert s.cloud_url == "http://cloud:8080"
     assert s.cloud_token.get_secret_value() == "secret"
     assert s.zenoh_connect == ["tcp/10.0.0.5:7447", "tcp/10.0.0.6:7447"]

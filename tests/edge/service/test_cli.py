@@ -100,7 +100,7 @@ def test_settings_come_from_the_environment_too(tmp_path):
         }
     )
     assert result.returncode == 1
-    assert "model directory" in result.stderr and "does not exist" in result.stderr
+    assert "model repository" in result.stderr and "does not exist" in result.stderr
 
 
 def test_untrained_models_are_refused_in_one_line_without_allow_untrained(tmp_path):
