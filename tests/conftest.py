@@ -12,8 +12,9 @@ _EXPORT = """
 import sys
 from pathlib import Path
 from edge.train.export import export_all
+from shared.model_specs import MODEL_NAMES
 variant, int8 = sys.argv[2], sys.argv[3] == "int8"
-export_all(Path(sys.argv[1]), dict.fromkeys(("fusion", "safety", "contact"), variant), int8=int8)
+export_all(Path(sys.argv[1]), dict.fromkeys(MODEL_NAMES, variant), int8=int8)
 """
 
 
@@ -21,7 +22,8 @@ _PRECISIONS = {"tiny": "int8", "edge": "fp32"}
 
 
 class ExportedModels:
-    """Model directories by variant (``models["tiny"]``), each written by ``export_all``
+    """Model repositories by variant (``models["tiny"]``: ``NAME/tiny/model.onnx`` ... and
+    ``repository.json`` naming ``tiny`` the default of each), each written by ``export_all``
     (random weights; int8 beside fp32 only for ``tiny``, where it is cheap) the first time a
     test asks for it. The export runs in a child process so the runtime's tests keep torch
     out of the test process."""

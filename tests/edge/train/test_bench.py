@@ -54,7 +54,7 @@ def test_json_report_has_counted_params_and_flops_and_timed_runs(tmp_path, capsy
         assert run["gflops_per_s"] == pytest.approx(run["clips_per_s"] * CONTACT_TINY_FLOPS / 1e9)
     assert runs["torch-fp32"]["speedup_vs_torch_fp32"] == pytest.approx(1.0)
     assert report["goals"] == []  # no goal concerns contact/tiny
-    assert (tmp_path / "tiny" / "contact.int8.json").is_file()  # exports kept for reuse
+    assert (tmp_path / "tiny/contact/tiny/model.int8.json").is_file()  # exports kept for reuse
 
 
 def test_table_prints_the_ceiling_and_one_row_per_runtime_and_the_goal(tmp_path, capsys):
