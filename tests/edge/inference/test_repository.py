@@ -116,3 +116,14 @@ def test_hrc_models_list_shows_each_variant_and_marks_the_default(tmp_path, caps
     out = capsys.readouterr().out
     assert "* fusion/test: fp32, arch v2, trained" in out
     assert "* contact/test: fp32, arch v1, trained" in out
+
+
+def test_the_shipped_models_are_a_repository_of_trained_defaults():
+    root = Path(__file__).resolve().parents[3] / "models"
+    repository = Repository.open(root)
+    assert repository.defaults == {"fusion": "edge", "safety": "tiny", "contact": "edge"}
+    for name, variant in repository.defaults.items():
+        for precision in ("fp32", "int8"):
+            manifest = repository.manifest(name, precision)  # sha256 and folder checked
+            assert (manifest.name, manifest.variant, manifest.trained) == (name, variant, True)
+    assert not list(root.glob("*.onnx")) and not list(root.glob("*.pt"))

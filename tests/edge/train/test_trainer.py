@@ -99,7 +99,7 @@ def test_fusion_and_safety_tiny_take_training_steps_on_images(dataset, tmp_path)
     for model in ("fusion", "safety"):
         result = train(_config(dataset, tmp_path, model=model, epochs=1, max_steps=3, export=False))
         assert result.history[0]["train_samples"] == 3 * 8
-        assert (tmp_path / f"{model}.pt").is_file()
+        assert (tmp_path / model / "tiny/model.pt").is_file()
 
 
 def test_hrc_train_reports_a_missing_dataset_in_one_line(tmp_path, capsys):
@@ -143,3 +143,11 @@ def test_balanced_batches_draw_every_class_about_equally_and_macro_f1_picks_the_
     assert all(0.0 <= r["val_macro_f1"] <= 1.0 for r in rows)
     best = max(range(len(rows)), key=lambda i: (rows[i]["val_macro_f1"], -rows[i]["val_loss"]))
     assert result.best_epoch == best + 1
+
+
+def test_a_run_into_the_old_flat_layout_is_refused_with_the_conversion(tmp_path):
+    from edge.errors import ConfigError
+
+    (tmp_path / "contact.pt").write_bytes(b"an old run")
+    with pytest.raises(ConfigError, match=f"hrc models convert {tmp_path}"):
+        train(_config(tmp_path / "no-data", tmp_path))
