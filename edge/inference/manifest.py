@@ -1,6 +1,7 @@
 """Model manifests: what an exported ONNX file expects and produces (DESIGN.md section 7).
 
-Written by ``hrc export`` beside ``NAME.onnx`` as ``NAME.json``; read by the edge runtime,
+Written by ``hrc export`` beside ``model.onnx`` as ``model.json`` (in a model repository's
+``NAME/VARIANT/``, ``edge.inference.repository``); read by the edge runtime,
 which refuses a model whose manifest does not match what it feeds (``check_matches``).
 Torch-free: both the exporter and the runtime import it.
 """
@@ -154,7 +155,7 @@ def sha256_file(path: Path) -> str:
 
 
 def load_manifest(path: Path, *, verify_sha: bool = True) -> Manifest:
-    """Read ``NAME.json``; with ``verify_sha`` also check the ONNX file beside it. A manifest
+    """Read ``model.json``; with ``verify_sha`` also check the ONNX file beside it. A manifest
     of another ``manifest_version`` is refused before its fields are read."""
     try:
         raw = path.read_bytes()

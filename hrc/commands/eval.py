@@ -5,8 +5,10 @@
              [--source-model STUDY/source.pt]   # + the real-data top-3 (needs torch)
 
 Writes ``results.json``, ``results.md`` and PNG figures into ``--out``; ``--json`` prints
-``{"fusion": {"accuracy", "macro_f1", "n", ...}, ...}`` for the models present. ``--models``
-is a model repository: the default variants of its ``repository.json`` unless ``--variant
+``{"fusion": {"accuracy", "macro_f1", "n", ...}, ..., "separation": {"danger_recall",
+"false_stop_rate", "distance_error_m"}}`` for the models present and the separation monitor
+(``--v-h-floor`` picks its reading of the 1.6 m/s floor). ``--models`` is a model
+repository: the default variants of its ``repository.json`` unless ``--variant
 NAME=VARIANT`` picks others. With the train extra installed and the fusion variant's
 ``model.pt`` present, the stream ablation is added.
 Library: ``edge.evaluation.run`` (docs/evaluation.md).
@@ -43,6 +45,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=DATA_ROOT,
         help="the shared real recordings (ntu/, kinect/)",
     )
+    p.add_argument(
+        "--v-h-floor",
+        choices=("always", "approaching"),
+        default=None,
+        help="the separation section's reading of ISO/TS 15066's 1.6 m/s floor (default: the "
+        "edge's, docs/separation.md)",
+    )
     p.set_defaults(func=_run)
 
 
@@ -74,6 +83,8 @@ def _command(args: argparse.Namespace) -> str:
         words += ["--source-model", str(args.source_model)]
     if args.real_data != DATA_ROOT:
         words += ["--real-data", str(args.real_data)]
+    if args.v_h_floor is not None:
+        words += ["--v-h-floor", args.v_h_floor]
     if args.json:
         words.append("--json")
     return shlex.join(words)
@@ -89,7 +100,14 @@ def _run(args: argparse.Namespace) -> int:
     repository = Repository.open(args.models)
     fusion = variants.get("fusion") or repository.defaults.get("fusion")
     hooks = _torch_hooks(args, fusion if repository.has("fusion", variant=fusion) else None)
-    result = evaluate_directory(args.models, args.data, args.out, hooks=hooks, variants=variants)
+    from edge.separation.protective import ProtectiveParams
+
+    params = (
+        ProtectiveParams() if args.v_h_floor is None else ProtectiveParams(v_h_floor=args.v_h_floor)
+    )
+    result = evaluate_directory(
+        args.models, args.data, args.out, hooks=hooks, variants=variants, separation=params
+    )
     if args.source_model is not None:
         from edge.train.torch_eval import real_sanity
         from edge.train.transfer import source_variant

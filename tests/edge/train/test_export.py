@@ -313,3 +313,18 @@ def test_an_export_into_the_old_flat_layout_is_refused_with_the_conversion(tmp_p
     (tmp_path / "contact.json").write_text("{}")
     with pytest.raises(ConfigError, match=f"hrc models convert {tmp_path}"):
         export_model("contact", "tiny", tmp_path)
+
+
+def test_export_refuses_min_conv_channels_without_int8(tmp_path):
+    import argparse
+
+    from edge.errors import ConfigError
+    from hrc.commands import export
+
+    parser = argparse.ArgumentParser()
+    export.register(parser.add_subparsers())
+    args = parser.parse_args(
+        ["export", "--model", "fusion", "--out", str(tmp_path), "--int8-min-conv-channels", "0"]
+    )
+    with pytest.raises(ConfigError, match="only used with --int8"):
+        args.func(args)
