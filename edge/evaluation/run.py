@@ -135,8 +135,8 @@ def _load(directory: Path, variants: dict[str, str] | None = None) -> dict[str, 
     chosen = variants or {}
     found: dict[str, dict[str, Any]] = {}
     for name in MODEL_NAMES:
-        if not repository.has(name, variant=chosen.get(name)):
-            continue
+        if name not in repository.defaults and name not in chosen:
+            continue  # a repository of some models: only theirs are evaluated
         manifest = repository.manifest(name, variant=chosen.get(name))
         folder = repository.manifest_path(name, variant=chosen.get(name)).parent
         entry: dict[str, Any] = {

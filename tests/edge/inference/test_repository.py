@@ -127,3 +127,16 @@ def test_the_shipped_models_are_a_repository_of_trained_defaults():
             manifest = repository.manifest(name, precision)  # sha256 and folder checked
             assert (manifest.name, manifest.variant, manifest.trained) == (name, variant, True)
     assert not list(root.glob("*.onnx")) and not list(root.glob("*.pt"))
+
+
+def test_hrc_eval_loads_the_models_the_repository_names_or_variants_pick(tmp_path):
+    from edge.evaluation.run import _load
+
+    directory = write_model_dir(tmp_path / "m")
+    only_contact = {"format": 1, "default": {"contact": "test"}}
+    (directory / "repository.json").write_text(json.dumps(only_contact))
+    assert set(_load(directory)) == {"contact"}
+    assert set(_load(directory, {"fusion": "test"})) == {"fusion", "contact"}
+    shutil.rmtree(directory / "contact")
+    with pytest.raises(ConfigError, match="has no contact/test/model"):
+        _load(directory)  # named in repository.json but missing: said, not skipped
