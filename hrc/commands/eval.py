@@ -26,7 +26,11 @@ DATA_ROOT = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("eval", help="evaluate exported models on held-out twin data")
-    p.add_argument("--models", required=True, type=Path, help="model repository (docs/models.md)")
+    p.add_argument(
+        "--models",
+        type=Path,
+        help="model repository (docs/models.md; left out: the separation section alone)",
+    )
     p.add_argument(
         "--variant",
         action="append",
@@ -59,7 +63,7 @@ def _torch_hooks(args: argparse.Namespace, variant: str | None):
     """The ablation hook when torch and the fusion variant's model.pt are there (else none)."""
     from edge.inference.repository import CHECKPOINT, variant_dir
 
-    if variant is None:
+    if variant is None or args.models is None:
         return []
     checkpoint = variant_dir(args.models, "fusion", variant) / CHECKPOINT
     if not checkpoint.is_file():
@@ -74,7 +78,9 @@ def _torch_hooks(args: argparse.Namespace, variant: str | None):
 def _command(args: argparse.Namespace) -> str:
     """The command these results came from, rebuilt from the parsed arguments (so it is right
     when ``hrc.cli.main`` is called with its own argv, not only from the shell)."""
-    words = ["hrc", "eval", "--models", str(args.models)]
+    words = ["hrc", "eval"]
+    if args.models is not None:
+        words += ["--models", str(args.models)]
     for item in args.variants:
         words += ["--variant", item]
     words += ["--data", *map(str, args.data)]
@@ -97,9 +103,12 @@ def _run(args: argparse.Namespace) -> int:
 
     command = _command(args)
     variants = parse_variants(args.variants)
-    repository = Repository.open(args.models)
-    fusion = variants.get("fusion") or repository.defaults.get("fusion")
-    hooks = _torch_hooks(args, fusion if repository.has("fusion", variant=fusion) else None)
+    fusion = None
+    if args.models is not None:
+        repository = Repository.open(args.models)
+        fusion = variants.get("fusion") or repository.defaults.get("fusion")
+        fusion = fusion if repository.has("fusion", variant=fusion) else None
+    hooks = _torch_hooks(args, fusion)
     from edge.separation.protective import ProtectiveParams
 
     params = (
