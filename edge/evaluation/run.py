@@ -1,4 +1,7 @@
-"""``hrc eval``: the exported models of a directory on held-out twin data, as the edge runs them.
+"""``hrc eval``: the exported models of a repository on held-out twin data, as the edge runs them.
+
+The models are the default variants of the repository's ``repository.json``
+(``edge.inference.repository``), or those ``variants`` names.
 
 Data: a dataset index (its ``test`` split read twice, cross-subject and cross-view, each
 reported apart; an index made with ``--held-out`` is read once as ``held_out``) or MCAP
@@ -12,7 +15,7 @@ the simulator's geometry as the truth). Per model and set: ``classification_repo
 PNG; the safety engineer's numbers, each a rate with its Wilson 95 % interval and n
 (``SAFETY_QUESTIONS``); for the fusion model P1's
 early-prediction curve (accuracy against the share of the action observed at the tick,
-10 % bins); for every ``NAME.int8.onnx`` its top-1 agreement with fp32 and both
+10 % bins); for every ``model.int8.onnx`` its top-1 agreement with fp32 and both
 accuracies on the same samples. Torch-free (the stream ablation and the real-data sanity
 check need the torch checkpoints: ``edge.train.torch_eval``).
 """
@@ -36,25 +39,18 @@ from edge.errors import ConfigError
 from edge.evaluation.metrics import classification_report, rate, wilson
 from edge.evaluation.plots import confusion_png, curve_png
 from edge.evaluation.separation import evaluate_separation
-from edge.inference.manifest import Manifest, load_manifest
+from edge.inference.manifest import Manifest
 from edge.inference.models import MODEL_NAMES, OnnxModel
-from edge.inference.shapes import ContactShape, FusionShape, ModelShapes, SafetyShape
+from edge.inference.repository import Repository
+from edge.inference.shapes import DEFAULT_SHAPES, ModelShapes
 from edge.pipeline.contact import normalise_window
 from edge.separation.protective import ProtectiveParams
+from shared.model_specs import model_spec
 
 __all__ = ["SAFETY_QUESTIONS", "EvalSet", "Outputs", "data_sets", "evaluate_directory"]
 
 log = logging.getLogger(__name__)
 
-_FIELD = {"fusion": "action", "safety": "safety", "contact": "contact"}
-_INPUTS = {"fusion": ("rgb", "skeleton"), "safety": ("frames",), "contact": ("rows",)}
-_BATCH = {"fusion": 16, "safety": 16, "contact": 256}
-#: Shapes for the models a directory lacks (only their parts are skipped).
-_DEFAULT = {
-    "fusion": FusionShape(8, 50, 2, 112, 56),
-    "safety": SafetyShape(3, 180, 320),
-    "contact": ContactShape(200, np.zeros(28, np.float32), np.ones(28, np.float32)),
-}
 #: The safety engineer's questions: (name, model, true classes, predicted classes that
 #: count as the event). "Read as safe": a prediction the CDM (DESIGN.md section 8) turns into
 #: ``safe`` with no contact (states) or with a safe state (contact) while the truth is danger.
@@ -133,31 +129,35 @@ def data_sets(data: list[Path]) -> list[EvalSet]:
     return [EvalSet("files", [_file_entry(p) for p in data])]
 
 
-def _load(directory: Path) -> dict[str, dict[str, Any]]:
+def _load(directory: Path, variants: dict[str, str] | None = None) -> dict[str, dict[str, Any]]:
+    """The default variant (or the one ``variants`` names) of each model the repository has."""
+    repository = Repository.open(directory)
+    chosen = variants or {}
     found: dict[str, dict[str, Any]] = {}
     for name in MODEL_NAMES:
-        path = directory / f"{name}.json"
-        if not path.is_file():
-            continue
-        manifest = load_manifest(path)
+        if name not in repository.defaults and name not in chosen:
+            continue  # a repository of some models: only theirs are evaluated
+        manifest = repository.manifest(name, variant=chosen.get(name))
+        folder = repository.manifest_path(name, variant=chosen.get(name)).parent
         entry: dict[str, Any] = {
             "manifest": manifest,
-            "fp32": OnnxModel(manifest, directory / manifest.onnx_file, threads=2),
+            "fp32": OnnxModel(manifest, folder / manifest.onnx_file, threads=2),
         }
-        int8 = directory / f"{name}.int8.json"
-        if int8.is_file():
-            m8 = load_manifest(int8)
-            entry["int8"] = OnnxModel(m8, directory / m8.onnx_file, threads=2)
+        if repository.has(name, "int8", chosen.get(name)):
+            m8 = repository.manifest(name, "int8", chosen.get(name))
+            entry["int8"] = OnnxModel(m8, folder / m8.onnx_file, threads=2)
         found[name] = entry
     if not found:
-        raise ConfigError(f"{directory}: no fusion.json, safety.json or contact.json (hrc export)")
+        raise ConfigError(
+            f"{directory}: no fusion, safety or contact model with a default variant in "
+            "repository.json (hrc export)"
+        )
     return found
 
 
 def _shapes(manifests: dict[str, Manifest]) -> ModelShapes:
-    of = {"fusion": FusionShape.of, "safety": SafetyShape.of, "contact": ContactShape.of}
-    parts = {n: of[n](manifests[n]) if n in manifests else _DEFAULT[n] for n in MODEL_NAMES}
-    return ModelShapes(**parts)
+    # The models a directory lacks take the default shapes (only their parts are skipped).
+    return ModelShapes.of(manifests, DEFAULT_SHAPES)
 
 
 @dataclass(frozen=True)
@@ -170,17 +170,20 @@ class Outputs:
 
 
 def _run(model: OnnxModel, name: str, shards: list[Shard], shapes: ModelShapes) -> Outputs:
+    spec = model_spec(name)
     lookup = {label: i for i, label in enumerate(model.labels)}
     rows = [
-        (s, r, lookup[m[_FIELD[name]]])
+        (s, r, lookup[m[spec.field]])
         for s, shard in enumerate(shards)
         for r, m in enumerate(shard.meta)
-        if m.get(_FIELD[name]) in lookup
+        if m.get(spec.field) in lookup
     ]
+    # The dataset cache keeps the contact model's raw rows; the window is normalised here.
+    keys = ("rows",) if name == "contact" else spec.inputs
     probs = []
-    for start in range(0, len(rows), _BATCH[name]):
-        chunk = rows[start : start + _BATCH[name]]
-        arrays = {k: np.stack([shards[s].arrays[k][r] for s, r, _ in chunk]) for k in _INPUTS[name]}
+    for start in range(0, len(rows), spec.eval_batch):
+        chunk = rows[start : start + spec.eval_batch]
+        arrays = {k: np.stack([shards[s].arrays[k][r] for s, r, _ in chunk]) for k in keys}
         if name == "contact":
             c = shapes.contact
             probs.append(model.run(window=normalise_window(arrays.pop("rows"), c.mean, c.std)))
@@ -243,19 +246,21 @@ def evaluate_directory(
     out: Path,
     *,
     hooks: Sequence[Callable[[str, list[Shard], list[str]], dict[str, Any]]] = (),
+    variants: dict[str, str] | None = None,
     separation: ProtectiveParams | None = None,
 ) -> dict[str, Any]:
     """Every model of ``directory`` on every set of ``data``; figures under ``out``. Returns
     ``{"models": ..., "sets": {set: {model: {...}}}, "summary": {model: {...}}}`` where
     the summary is the first set's (held-out, cross-subject or files). Each of ``hooks``
     gets (model name, that model's shards of a set, its labels) and returns fields added
-    to that model's results (the torch-side ablation). ``separation``: the separation
-    monitor's parameters for its section (``edge.evaluation.separation``; default the edge's),
-    in ``result["separation"][set]`` and the summary's ``separation``."""
+    to that model's results (the torch-side ablation). ``variants`` picks other variants
+    than the repository's defaults. ``separation``: the separation monitor's parameters for
+    its section (``edge.evaluation.separation``; default the edge's), in
+    ``result["separation"][set]`` and the summary's ``separation``."""
     directory = None if directory is None else Path(directory)
     out = Path(out)
     # no directory: the separation section alone (the monitor needs no model)
-    models = _load(directory) if directory is not None else {}
+    models = _load(directory, variants) if directory is not None else {}
     manifests = {n: e["manifest"] for n, e in models.items()}
     shapes = _shapes(manifests)
     sets = data_sets([Path(p) for p in data])

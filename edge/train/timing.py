@@ -15,8 +15,9 @@ import torch
 
 from edge.errors import ManifestError
 from edge.inference.manifest import load_manifest
+from edge.inference.repository import manifest_file, onnx_file, variant_dir
 from edge.nets.registry import get, net_spec
-from edge.train.export import export_model, manifest_file, onnx_file
+from edge.train.export import export_model
 from edge.train.quantize import synthetic_inputs
 from edge.train.runners import RUNTIMES, count_flops, time_calls
 
@@ -92,7 +93,8 @@ def ensure_exports(
     to ``export_model``). Speed does not depend on the weights."""
     spec = net_spec(name, variant)
     precisions = ["fp32", "int8"] if int8 else ["fp32"]
-    if not all(_reusable(out_dir / manifest_file(name, p), spec) for p in precisions):
+    folder = variant_dir(out_dir, name, variant)
+    if not all(_reusable(folder / manifest_file(p), spec) for p in precisions):
         export_model(
             name,
             variant,
@@ -102,7 +104,7 @@ def ensure_exports(
             held_out_samples=8,
             **export_options,
         )
-    return out_dir / onnx_file(name), (out_dir / onnx_file(name, "int8") if int8 else None)
+    return folder / onnx_file(), (folder / onnx_file("int8") if int8 else None)
 
 
 def _reusable(path: Path, spec: Any) -> bool:

@@ -226,7 +226,7 @@ def _parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     p.add_argument(
         "--precision", action="append", choices=["fp32", "int8"],
-        help="which exported files (NAME.json, NAME.int8.json); repeat to compare (default fp32)",
+        help="which exported files (model.json, model.int8.json); repeat to compare (default fp32)",
     )  # fmt: skip
     p.add_argument("--uplink", type=int, default=2000, help="predictions through the uplink")
     p.add_argument("--replay", type=int, default=5000, help="predictions in the spool")

@@ -7,8 +7,10 @@
 Writes ``results.json``, ``results.md`` and PNG figures into ``--out``; ``--json`` prints
 ``{"fusion": {"accuracy", "macro_f1", "n", ...}, ..., "separation": {"danger_recall",
 "false_stop_rate", "distance_error_m"}}`` for the models present and the separation monitor
-(``--v-h-floor`` picks its reading of the 1.6 m/s floor). With the
-train extra installed and ``MODELS/fusion.pt`` present, the stream ablation is added.
+(``--v-h-floor`` picks its reading of the 1.6 m/s floor). ``--models`` is a model
+repository: the default variants of its ``repository.json`` unless ``--variant
+NAME=VARIANT`` picks others. With the train extra installed and the fusion variant's
+``model.pt`` present, the stream ablation is added.
 Library: ``edge.evaluation.run`` (docs/evaluation.md).
 """
 
@@ -25,7 +27,17 @@ DATA_ROOT = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("eval", help="evaluate exported models on held-out twin data")
     p.add_argument(
-        "--models", type=Path, help="model directory (left out: the separation section alone)"
+        "--models",
+        type=Path,
+        help="model repository (docs/models.md; left out: the separation section alone)",
+    )
+    p.add_argument(
+        "--variant",
+        action="append",
+        default=[],
+        dest="variants",
+        metavar="NAME=VARIANT",
+        help="evaluate this variant of NAME instead of the repository's default (repeatable)",
     )
     p.add_argument("--data", required=True, type=Path, nargs="+", help="index.json or .mcap files")
     p.add_argument("--out", required=True, type=Path, help="results directory (created)")
@@ -48,10 +60,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _torch_hooks(args: argparse.Namespace, variant: str | None):
-    """The ablation hook when torch and MODELS/fusion.pt are there (else none)."""
+    """The ablation hook when torch and the fusion variant's model.pt are there (else none)."""
+    from edge.inference.repository import CHECKPOINT, variant_dir
+
     if variant is None or args.models is None:
         return []
-    checkpoint = args.models / "fusion.pt"
+    checkpoint = variant_dir(args.models, "fusion", variant) / CHECKPOINT
     if not checkpoint.is_file():
         return []
     try:
@@ -67,6 +81,8 @@ def _command(args: argparse.Namespace) -> str:
     words = ["hrc", "eval"]
     if args.models is not None:
         words += ["--models", str(args.models)]
+    for item in args.variants:
+        words += ["--variant", item]
     words += ["--data", *map(str, args.data)]
     words += ["--out", str(args.out)]
     if args.source_model is not None:
@@ -83,22 +99,23 @@ def _command(args: argparse.Namespace) -> str:
 def _run(args: argparse.Namespace) -> int:
     from edge.evaluation.report import write
     from edge.evaluation.run import evaluate_directory
-    from edge.inference.manifest import load_manifest
+    from edge.inference.repository import Repository, parse_variants
 
     command = _command(args)
-    fusion = None if args.models is None else args.models / "fusion.json"
-    variant = (
-        load_manifest(fusion, verify_sha=False).variant
-        if fusion is not None and fusion.is_file()
-        else None
-    )
+    variants = parse_variants(args.variants)
+    fusion = None
+    if args.models is not None:
+        repository = Repository.open(args.models)
+        fusion = variants.get("fusion") or repository.defaults.get("fusion")
+        fusion = fusion if repository.has("fusion", variant=fusion) else None
+    hooks = _torch_hooks(args, fusion)
     from edge.separation.protective import ProtectiveParams
 
     params = (
         ProtectiveParams() if args.v_h_floor is None else ProtectiveParams(v_h_floor=args.v_h_floor)
     )
     result = evaluate_directory(
-        args.models, args.data, args.out, hooks=_torch_hooks(args, variant), separation=params
+        args.models, args.data, args.out, hooks=hooks, variants=variants, separation=params
     )
     if args.source_model is not None:
         from edge.train.torch_eval import real_sanity

@@ -1,7 +1,11 @@
 """``hrc export``: write a network as ONNX plus its manifest into a model directory.
 
-    hrc export --model contact --variant full --out models/            # contact.onnx/.json
-    hrc export --model safety --variant edge --out models/ --int8      # + safety.int8.*
+    hrc export --model contact --variant full --out models/   # models/contact/full/model.onnx
+    hrc export --model safety --variant edge --out models/ --int8 --default  # + model.int8.*
+
+``--out`` is a model repository (``edge.inference.repository``): the export goes into
+``NAME/VARIANT/`` and becomes the model's default variant in ``repository.json`` when it has
+none yet, or with ``--default``.
 
 Library: ``edge.train.export`` (layout and manifest contents: docs/models.md).
 """
@@ -13,15 +17,25 @@ import json
 import sys
 from pathlib import Path
 
+from shared.model_specs import MODEL_NAMES, model_spec
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "export", help="export a network to ONNX with its manifest (and int8 QDQ with --int8)"
     )
-    p.add_argument("--model", required=True, choices=["fusion", "safety", "contact"])
-    p.add_argument("--variant", default="full", help="config variant (default: full)")
-    p.add_argument("--out", required=True, type=Path, help="model directory (created)")
-    p.add_argument("--int8", action="store_true", help="also write NAME.int8.onnx/.json")
+    p.add_argument("--model", required=True, choices=list(MODEL_NAMES))
+    p.add_argument(
+        "--variant", help="config variant (default: the model's, shared.model_specs: edge)"
+    )
+    p.add_argument("--out", required=True, type=Path, help="model repository (created)")
+    p.add_argument("--int8", action="store_true", help="also write model.int8.onnx/.json")
+    p.add_argument(
+        "--default",
+        action="store_true",
+        help="make this variant the model's default in repository.json (without it: only "
+        "when the model has no default yet)",
+    )
     p.add_argument(
         "--calibration",
         type=Path,
@@ -66,13 +80,14 @@ def _run(args: argparse.Namespace) -> int:
         options["int8_min_conv_channels"] = args.int8_min_conv_channels
     result = export_model(
         args.model,
-        args.variant,
+        args.variant or model_spec(args.model).default_variant,
         args.out,
         int8=args.int8,
         calibration=args.calibration,
         weights=args.weights,
         calibration_samples=args.calibration_samples,
         held_out_samples=args.calibration_samples,
+        default=args.default,
         **options,
     )
     for manifest, path in ((result.fp32, result.fp32_path), (result.int8, result.int8_path)):
@@ -90,5 +105,9 @@ def _run(args: argparse.Namespace) -> int:
                 f"max |prob diff| {q['max_prob_abs_diff']:.4f}"
             )
             print("  " + json.dumps(q))
+    from edge.inference.repository import REPOSITORY_FILE, Repository
+
+    chosen = Repository.open(args.out).defaults[args.model]
+    print(f"{args.out / REPOSITORY_FILE}: the edge loads {args.model}/{chosen} by default")
     sys.stdout.flush()
     return 0

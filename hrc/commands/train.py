@@ -13,16 +13,20 @@ import shlex
 import sys
 from pathlib import Path
 
+from shared.model_specs import MODEL_NAMES
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train a network on a twin dataset, then export it")
-    p.add_argument("--model", required=True, choices=["fusion", "safety", "contact"])
+    p.add_argument("--model", required=True, choices=list(MODEL_NAMES))
     p.add_argument("--variant", default="edge", help="config variant (default: edge)")
     p.add_argument("--data", required=True, type=Path, help="the dataset's index.json (or dir)")
     p.add_argument("--out", required=True, type=Path, help="output directory (created)")
     p.add_argument("--epochs", type=int, default=30, help="at most this many (default 30)")
     p.add_argument("--seed", type=int, default=0, help="torch/numpy/sampler seed (default 0)")
-    p.add_argument("--resume", action="store_true", help="continue from OUT/MODEL.last.pt")
+    p.add_argument(
+        "--resume", action="store_true", help="continue from OUT/MODEL/VARIANT/model.last.pt"
+    )
     p.add_argument("--batch", type=int, help="batch size (default fusion 8, safety 8, contact 64)")
     p.add_argument("--lr", type=float, default=1e-3, help="AdamW learning rate (default 1e-3)")
     p.add_argument("--patience", type=int, default=5, help="early stopping (default 5 epochs)")
