@@ -30,7 +30,14 @@ from cloud.clock import EdgeClocks
 from cloud.dashboard import Dashboard, include_dashboard
 from cloud.engine.lease import FileLock, open_lease
 from cloud.engine.loop import Engine
-from cloud.errors import ConfigError, ConflictError, NotOwnerError, OverloadedError, StoreError
+from cloud.errors import (
+    ClientStalledError,
+    ConfigError,
+    ConflictError,
+    NotOwnerError,
+    OverloadedError,
+    StoreError,
+)
 from cloud.metrics import Metrics
 from cloud.replicas.forward import Forwarder, register_replica
 from cloud.replicas.relay import Relay
@@ -173,10 +180,6 @@ def _replicas(store, settings, metrics, owner, engine, hub) -> tuple[Relay, Forw
     return relay, forwarder
 
 
-class _ClientStalled(Exception):
-    """A response write did not finish within the write deadline."""
-
-
 class WriteDeadline:
     """Every write of a response must finish within ``timeout`` seconds, else the response
     is dropped (counted in ``hrc_cloud_write_timeouts_total``): a long-poll or SSE client
@@ -196,7 +199,7 @@ class WriteDeadline:
             try:
                 await asyncio.wait_for(send(message), self.timeout)
             except TimeoutError:
-                raise _ClientStalled() from None
+                raise ClientStalledError() from None
 
         try:
             await self.app(scope, receive, send_within)
@@ -209,7 +212,7 @@ class WriteDeadline:
 
 
 def _stalled(exc: BaseException) -> bool:
-    if isinstance(exc, _ClientStalled):
+    if isinstance(exc, ClientStalledError):
         return True
     if isinstance(exc, BaseExceptionGroup):
         return any(_stalled(e) for e in exc.exceptions)

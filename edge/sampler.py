@@ -22,10 +22,9 @@ import math
 from dataclasses import dataclass
 from fractions import Fraction
 
-from edge.errors import EdgeError
+from edge.errors import SamplingError
 
 __all__ = [
-    "SamplingError",
     "Segment",
     "default_segments",
     "history_needed",
@@ -34,10 +33,6 @@ __all__ = [
     "segment_shares",
     "select_indices",
 ]
-
-
-class SamplingError(EdgeError, ValueError):
-    """The sampler was asked for something impossible (no frames, ``n < 1``, ...)."""
 
 
 @dataclass(frozen=True)

@@ -29,12 +29,11 @@ import zenoh
 from pydantic import Field, ValidationError, field_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
-from edge.errors import ConfigError, EdgeError
+from edge.errors import ConfigError, ZenohError
 from edge.settings import split_comma_list
 
 __all__ = [
     "Mode",
-    "ZenohError",
     "ZenohSettings",
     "build_zenoh_config",
     "open_session",
@@ -44,10 +43,6 @@ __all__ = [
 Mode = Literal["peer", "client", "router"]
 # <protocol>/<address>[?<metadata>][#<config>], zenoh's endpoint form.
 _ENDPOINT = re.compile(r"^[a-z][a-z0-9+-]*/[^\s/].*$")
-
-
-class ZenohError(EdgeError):
-    """A zenoh session could not be opened or used (zenoh's ``ZError`` is the cause)."""
 
 
 def _check_endpoints(what: str, endpoints: Sequence[str]) -> list[str]:

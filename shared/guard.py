@@ -40,7 +40,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
-from shared.errors import HrcError
+from shared.errors import GuardError, KeyExprError
 
 __all__ = [
     "DEFAULT_VALID_FOR_S",
@@ -51,7 +51,6 @@ __all__ = [
     "Closest",
     "GuardClient",
     "GuardCommand",
-    "GuardError",
     "GuardMessage",
     "min_speed",
 ]
@@ -83,14 +82,6 @@ _ID = re.compile(r"^[A-Za-z0-9_.-]{1,64}$")
 _REASON = re.compile(r"^[a-z0-9_]{1,64}$")
 _NAME = re.compile(r"^[A-Za-z0-9_.:-]{1,64}$")
 _SEVERITY = {level: i for i, level in enumerate(LEVELS)}
-
-
-class GuardError(HrcError):
-    """A payload is not a valid guard message; ``reason`` is ``undecodable`` or ``invalid``."""
-
-    def __init__(self, message: str, reason: str = "invalid") -> None:
-        super().__init__(message)
-        self.reason = reason
 
 
 def _number(name: str, value: Any, low: float, high: float, *, null: bool = False) -> Any:
@@ -335,7 +326,7 @@ class GuardClient:
         was accepted."""
         now = self.clock()
         if key_expr is not None:
-            from shared.keys import KeyExprError, parse_guard_key
+            from shared.keys import parse_guard_key
 
             try:
                 if parse_guard_key(key_expr) != self.cell:

@@ -24,12 +24,11 @@ from enum import StrEnum
 
 from pydantic import TypeAdapter, ValidationError
 
-from shared.errors import HrcError
+from shared.errors import KeyExprError
 from shared.messages import Id
 
 __all__ = [
     "ROOT",
-    "KeyExprError",
     "Stream",
     "StreamKey",
     "camera_calibration_key",
@@ -47,10 +46,6 @@ __all__ = [
 ROOT = "hrc"
 
 _ID = TypeAdapter(Id)
-
-
-class KeyExprError(HrcError):
-    """An id cannot be put in a key, or a key is not one of this contract's."""
 
 
 class Stream(StrEnum):

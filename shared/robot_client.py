@@ -36,15 +36,11 @@ from datetime import UTC, datetime
 import httpx
 from pydantic import ValidationError
 
-from shared.errors import HrcError
+from shared.errors import RobotClientError
 from shared.messages import API_PREFIX, VALID_FOR_HEADER, Basis, Command, Instruction
 from shared.vocab import CommandKind, Reason, SafetyLevel
 
-__all__ = ["RobotClient", "RobotClientError", "local_stop"]
-
-
-class RobotClientError(HrcError):
-    """The cloud refused the client's token or request: a configuration problem."""
+__all__ = ["RobotClient", "local_stop"]
 
 
 def local_stop(cell_id: str, seq: int, now: datetime) -> Instruction:

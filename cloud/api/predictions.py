@@ -12,8 +12,8 @@ from cloud.api.admission import admit
 from cloud.api.common import engine_answer, errors
 from cloud.api.deps import AdminDep, AuthFirstRoute, CellId, EdgeDep, ServicesDep
 from cloud.api.schemas import AuditEntry, AuditPage
-from cloud.errors import NotOwnerError
-from cloud.replicas.forward import FORWARDED_BY, ForwardRefused
+from cloud.errors import ForwardRefused, NotOwnerError
+from cloud.replicas.forward import FORWARDED_BY
 from shared.messages import SHA256_PREFIX, IngestReply, PredictionBatch
 
 router = APIRouter(tags=["predictions"], route_class=AuthFirstRoute)

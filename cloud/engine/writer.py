@@ -24,17 +24,13 @@ from sqlalchemy import Connection
 
 from cloud.engine import records
 from cloud.engine.lease import Lease
-from cloud.errors import NotOwnerError, StoreError
+from cloud.errors import FencedError, NotOwnerError, StoreError
 from cloud.store import Store
 from shared.messages import Instruction
 
 __all__ = ["Batch", "Outcome", "Owed", "Work", "Writer"]
 
 log = logging.getLogger(__name__)
-
-
-class _Fenced(NotOwnerError):
-    """A write found that another engine has taken its cells since we claimed them."""
 
 
 @dataclass
@@ -140,7 +136,7 @@ class Writer:
             for i, value in done:
                 results[i] = value
         except Exception as exc:
-            if not isinstance(exc, _Fenced):
+            if not isinstance(exc, FencedError):
                 self._log(exc, "a batch")
             if batch.owed:
                 owed_error = self._alone(lambda conn: batch.owed.write(self._store, conn))
@@ -149,7 +145,7 @@ class Writer:
             for i in runnable:
                 results[i] = self._alone(writes[i]) if alone else exc
         for r in results:
-            if isinstance(r, _Fenced):
+            if isinstance(r, FencedError):
                 self._lease.forget(r.cells)
                 claimed.update(dict.fromkeys(r.cells))
         return Outcome(claimed, owed_error, results)
@@ -163,7 +159,7 @@ class Writer:
         def write(conn: Connection) -> Any:
             lost = records.fenced(conn, {c: self._lease.epoch(c) for c in work.cells})
             if lost:
-                raise _Fenced(sorted(lost))
+                raise FencedError(sorted(lost))
             return work.write(conn)
 
         return write
@@ -172,7 +168,7 @@ class Writer:
         try:
             with self._store.transaction() as conn:
                 return write(conn)
-        except _Fenced as exc:
+        except FencedError as exc:
             return exc
         except Exception as exc:
             self._log(exc, "a write")

@@ -23,12 +23,12 @@ from pathlib import Path
 import httpx
 from sqlalchemy import delete, insert, select
 
-from cloud.errors import NotOwnerError, StoreError
+from cloud.errors import ForwardRefused, NotOwnerError, StoreError
 from cloud.metrics import Metrics
 from cloud.store import Store, cell_leases, cloud_replicas
 from shared.messages import IngestReply, PredictionBatch
 
-__all__ = ["FORWARDED_BY", "ForwardRefused", "Forwarder", "register_replica"]
+__all__ = ["FORWARDED_BY", "Forwarder", "register_replica"]
 
 log = logging.getLogger(__name__)
 
@@ -142,11 +142,3 @@ class Forwarder:
             raise ForwardRefused(resp.status_code, resp.content, resp.headers.get("content-type"))
         self._metrics.forwarded.labels("failed").inc()
         raise NotOwnerError(sorted({p.cell_id for p in batch.predictions}))
-
-
-class ForwardRefused(Exception):
-    """The owner refused its part (4xx): the caller gets that answer as it is."""
-
-    def __init__(self, status: int, body: bytes, content_type: str | None) -> None:
-        super().__init__(f"owner answered {status}")
-        self.status, self.body, self.content_type = status, body, content_type

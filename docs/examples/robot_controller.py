@@ -23,9 +23,10 @@ import sys
 import threading
 import time
 
+from shared.errors import RobotClientError
 from shared.guard import GuardClient, GuardCommand, min_speed
 from shared.messages import Instruction
-from shared.robot_client import RobotClient, RobotClientError, local_stop
+from shared.robot_client import RobotClient, local_stop
 from shared.vocab import CommandKind
 
 

@@ -37,7 +37,8 @@ from edge.pipeline.contact import RobotBuffer
 from edge.pipeline.ingest import Ingest, TickRequest
 from edge.pipeline.predictor import InputBuilder
 from edge.sampler import history_needed
-from shared.keys import KeyExprError, Stream, camera_frame_key, parse_key
+from shared.errors import KeyExprError
+from shared.keys import Stream, camera_frame_key, parse_key
 from shared.wire import WireError, decode_joints
 
 __all__ = ["CONTACT_STRIDE", "Extracted", "extract"]

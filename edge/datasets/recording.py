@@ -13,7 +13,7 @@ each frame and telemetry batch; a metadata record ``hrc.twin`` (str -> str, with
 
 from __future__ import annotations
 
-from edge.twin.errors import RecordingError
+from edge.errors import RecordingError
 from edge.twin.recording import (
     METADATA_NAME,
     PROFILE,

@@ -22,7 +22,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from edge.nets import NetError
+from edge.errors import NetError
 
 __all__ = ["IntermediateAttention"]
 

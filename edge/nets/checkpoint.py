@@ -28,7 +28,7 @@ from typing import Any
 
 import torch
 
-from edge.nets import NetError
+from edge.errors import NetError
 from edge.nets.registry import NetSpec
 
 __all__ = ["Checkpoint", "checkpoint_spec", "load_checkpoint", "save_checkpoint"]

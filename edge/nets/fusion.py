@@ -18,6 +18,7 @@ import torch
 from pydantic import BaseModel, ConfigDict, Field, PositiveInt, model_validator
 from torch import nn
 
+from edge.errors import NetError
 from edge.model_contract import (
     ARCHITECTURE_VERSIONS,
     CROP_ALPHA,
@@ -25,7 +26,6 @@ from edge.model_contract import (
     IMAGENET_STD,
     PIXEL_SCALE,
 )
-from edge.nets import NetError
 from edge.nets.attention import IntermediateAttention
 from edge.nets.pixels import PixelNormalise
 from edge.nets.resnet3d import ResNet

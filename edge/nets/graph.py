@@ -23,7 +23,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from edge.nets import NetError
+from edge.errors import NetError
 from shared.skeleton import CENTRE_JOINT, NTU_EDGES, NUM_JOINTS
 
 __all__ = [

@@ -16,7 +16,7 @@ from collections.abc import Iterable, Mapping
 import torch
 from torch import nn
 
-from edge.nets import NetError
+from edge.errors import NetError
 
 __all__ = ["inflate_state_dict", "inflate_weight", "load_inflated"]
 

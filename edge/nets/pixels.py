@@ -14,8 +14,8 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 
+from edge.errors import NetError
 from edge.model_contract import PIXEL_SCALE
-from edge.nets import NetError
 
 __all__ = ["PixelNormalise"]
 

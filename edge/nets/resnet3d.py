@@ -16,7 +16,7 @@ from typing import Literal
 import torch
 from torch import nn
 
-from edge.nets import NetError
+from edge.errors import NetError
 
 __all__ = ["STAGE_NAMES", "Bottleneck", "ResNet"]
 

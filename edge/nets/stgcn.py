@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from edge.nets import NetError
+from edge.errors import NetError
 from edge.nets.graph import ntu_partitioned_adjacency
 from shared.skeleton import NUM_JOINTS
 

@@ -48,7 +48,8 @@ from edge.metrics import EdgeMetrics
 from edge.pipeline.contact import ContactMonitor
 from edge.pipeline.guard import GuardLoop
 from shared.calibration import Calibration
-from shared.keys import KeyExprError, Stream, parse_key, wildcard
+from shared.errors import KeyExprError
+from shared.keys import Stream, parse_key, wildcard
 from shared.wire import (
     Body,
     Image,

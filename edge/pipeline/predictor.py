@@ -49,7 +49,7 @@ from datetime import UTC, datetime
 
 import numpy as np
 
-from edge.errors import EdgeError
+from edge.errors import EdgeError, PreprocessError
 from edge.images import decode_rgb
 from edge.inference.models import ModelSet
 from edge.inference.shapes import ModelShapes
@@ -59,7 +59,6 @@ from edge.pipeline.contact import ContactMonitor, ContactReading
 from edge.pipeline.ingest import FrameEntry, TickRequest
 from edge.pipeline.live import LiveCapture, TickView
 from edge.preprocess.clips import FusionInput, fusion_input, safety_clip
-from edge.preprocess.errors import PreprocessError
 from edge.preprocess.projection import operator_position
 from edge.sampler import select_indices
 from shared.calibration import Calibration

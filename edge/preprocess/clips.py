@@ -26,10 +26,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from edge.errors import PreprocessError
 from edge.model_contract import CROP_ALPHA, SAFETY_HEIGHT, SAFETY_WIDTH
 from edge.preprocess.crop import CropWindow, crop_person, crop_window, fallback_window
 from edge.preprocess.draw import Skeleton2D, safety_input
-from edge.preprocess.errors import PreprocessError
 from edge.preprocess.frames import stack_frames
 from edge.preprocess.projection import project_to_color
 from edge.preprocess.skeleton import MAX_BODIES, choose_bodies, skeleton_tensor

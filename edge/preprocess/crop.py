@@ -24,8 +24,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from edge.errors import PreprocessError
 from edge.model_contract import CROP_ALPHA
-from edge.preprocess.errors import PreprocessError
 from shared.skeleton import NUM_JOINTS, Joint
 
 __all__ = [

@@ -16,8 +16,8 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 
+from edge.errors import PreprocessError
 from edge.model_contract import SAFETY_HEIGHT, SAFETY_WIDTH
-from edge.preprocess.errors import PreprocessError
 from edge.preprocess.frames import stack_frames
 from shared.skeleton import NTU_EDGES, NUM_JOINTS
 

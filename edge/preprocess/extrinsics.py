@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from edge.preprocess.errors import PreprocessError
+from edge.errors import PreprocessError
 from edge.preprocess.projection import axes_matrix
 from shared.calibration import Calibration
 

@@ -25,7 +25,7 @@ from typing import Literal
 import cv2
 import numpy as np
 
-from edge.preprocess.errors import PreprocessError
+from edge.errors import PreprocessError
 from edge.preprocess.projection import (
     axes_matrix,
     ppd_affine,

@@ -11,7 +11,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from edge.preprocess.errors import PreprocessError
+from edge.errors import PreprocessError
 
 __all__ = ["stack_frames"]
 

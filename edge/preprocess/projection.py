@@ -27,7 +27,7 @@ from typing import Literal
 import cv2
 import numpy as np
 
-from edge.preprocess.errors import PreprocessError
+from edge.errors import PreprocessError
 from shared.calibration import Calibration, Intrinsics, PixelsPerDegree
 from shared.skeleton import Joint
 

@@ -28,7 +28,7 @@ from typing import Literal, Protocol
 
 import numpy as np
 
-from edge.preprocess.errors import PreprocessError
+from edge.errors import PreprocessError
 from shared.skeleton import NUM_JOINTS, Joint
 
 __all__ = [

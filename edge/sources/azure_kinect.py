@@ -21,8 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from edge.errors import SourceError
 from edge.images import encode_rgb
-from edge.sources.errors import SourceError
 from edge.sources.publish import Scheduled
 from shared.calibration import Calibration
 from shared.keys import camera_calibration_key, camera_frame_key

@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
+from edge.errors import SourceError
 from edge.images import encode_rgb
-from edge.sources.errors import SourceError
 from edge.sources.publish import Scheduled
 from shared.calibration import P2_COLOR_PPD, P2_DEPTH_PPD, Calibration
 from shared.keys import camera_calibration_key, camera_frame_key

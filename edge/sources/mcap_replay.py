@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from edge.sources.errors import SourceError
+from edge.errors import RecordingError, SourceError
 from edge.sources.publish import Scheduled
 from shared.keys import Stream, parse_key
 from shared.wire import (
@@ -43,7 +43,6 @@ class RecordingReplay:
 
     def __init__(self, path: str | Path) -> None:
         try:
-            from edge.twin.errors import RecordingError
             from edge.twin.recording import RecordingReader
         except ImportError as exc:
             raise SourceError(f"replay needs mcap: pip install 'hrc[twin]' ({exc})") from exc

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from edge.sources.errors import SourceError
+from edge.errors import SourceError
 from shared.skeleton import NUM_JOINTS
 
 __all__ = ["NtuBody", "read_ntu_skeleton"]

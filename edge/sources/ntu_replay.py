@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from edge.errors import SourceError
 from edge.images import encode_rgb, read_video_rgb
-from edge.sources.errors import SourceError
 from edge.sources.ntu import NtuBody, read_ntu_skeleton
 from edge.sources.publish import Scheduled
 from shared.calibration import Calibration

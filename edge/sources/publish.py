@@ -34,7 +34,7 @@ from typing import Protocol
 import numpy as np
 import zenoh
 
-from edge.sources.errors import SourceError
+from edge.errors import SourceError
 from shared.calibration import Calibration, RobotCalibration
 from shared.wire import (
     Frame,

@@ -12,7 +12,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from edge.sources.errors import SourceError
+from edge.errors import SourceError
 
 __all__ = ["KINECT_CSV", "NTU_SKELETON", "NTU_VIDEO", "recording", "recordings_dir"]
 

@@ -11,10 +11,11 @@ import math
 from collections.abc import Iterator
 from pathlib import Path
 
-from edge.sources.errors import SourceError
+from edge.errors import SourceError
 from edge.sources.publish import Scheduled
 from shared.calibration import RobotCalibration, load_robot_calibration
-from shared.keys import KeyExprError, robot_calibration_key
+from shared.errors import KeyExprError
+from shared.keys import robot_calibration_key
 
 __all__ = ["RobotCalibrationSource"]
 

@@ -13,7 +13,7 @@ from typing import Literal
 
 from pydantic import ValidationError
 
-from edge.sources.errors import SourceError
+from edge.errors import SourceError
 from edge.sources.publish import PublishStats, Source, publish
 from edge.zenoh_config import ZenohSettings, open_session
 from shared.calibration import Calibration

@@ -27,9 +27,8 @@ import numpy as np
 import torch
 from pydantic import ValidationError
 
-from edge.errors import ConfigError, ModelError
+from edge.errors import ConfigError, ModelError, NetError
 from edge.inference.manifest import Manifest, TensorSpec, TrainingInfo, sha256_file
-from edge.nets import NetError
 from edge.nets.checkpoint import checkpoint_spec, load_checkpoint
 from edge.nets.registry import NetSpec, net_spec
 from edge.train import calibration_data, quantize

@@ -1,8 +1,8 @@
 """The digital-twin cell (DESIGN.md section 11): a MuJoCo operator, Panda and cameras that
 record labelled wire messages as MCAP (``docs/twin.md``).
 
-Only the simulation modules import mujoco (the ``twin`` extra); ``edge.twin.recording`` and
-``edge.twin.errors`` need only ``mcap`` and ``shared``, so training, evaluation and
+Only the simulation modules import mujoco (the ``twin`` extra); ``edge.twin.recording`` needs
+only ``mcap``, ``shared`` and ``edge.errors``, so training, evaluation and
 ``hrc sim replay`` read recordings without a simulator installed.
 
 MuJoCo picks its OpenGL backend when it is first imported, so the headless default is set

@@ -33,7 +33,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from edge.twin.errors import TwinError
+from edge.errors import TwinError
 from edge.twin.run import HELD_OUT_SEEDS, TwinConfig
 
 __all__ = ["PLAN", "DatasetEntry", "parse_range", "parse_shard", "plan", "write_dataset"]

@@ -36,8 +36,9 @@ from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 from pydantic import TypeAdapter, ValidationError
 
-from edge.twin.errors import RecordingError
-from shared.keys import KeyExprError, parse_key
+from edge.errors import RecordingError
+from shared.errors import KeyExprError
+from shared.keys import parse_key
 from shared.messages import Id
 from shared.vocab import Action, ContactType, DailyAction, SafetyState
 

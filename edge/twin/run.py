@@ -24,9 +24,9 @@ from pathlib import Path
 
 import numpy as np
 
+from edge.errors import TwinError
 from edge.twin.behaviours.base import Behaviour, Ctx
 from edge.twin.cameras import CameraFault, KinectTracker, draw_rig
-from edge.twin.errors import TwinError
 from edge.twin.human import HumanModel, draw_subject
 from edge.twin.labels import ContactTracker, SafetyInputs, safety_state
 from edge.twin.recorder import Recorder

@@ -17,12 +17,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from edge.errors import TwinError
 from edge.twin.behaviours.assembly import ASSEMBLY
 from edge.twin.behaviours.base import Behaviour, Ctx
 from edge.twin.behaviours.contact import Hit, Push
 from edge.twin.behaviours.daily import DAILY, SitDown, StandUp
 from edge.twin.behaviours.safety import SAFETY, CameraFaultBehaviour, Occlusion
-from edge.twin.errors import TwinError
 
 __all__ = ["BEHAVIOURS", "SCENARIOS", "Scenario"]
 

@@ -84,7 +84,7 @@ def read_pose(path: Path):
     """A 4x4 pose from a JSON file (rows, or ``{"matrix": rows}``)."""
     import numpy as np
 
-    from edge.preprocess.errors import PreprocessError
+    from edge.errors import PreprocessError
 
     try:
         value = json.loads(path.read_text())
@@ -105,7 +105,7 @@ def _extrinsics(args: argparse.Namespace) -> int:
     import cv2
     from pydantic import ValidationError
 
-    from edge.preprocess.errors import PreprocessError
+    from edge.errors import PreprocessError
     from edge.preprocess.extrinsics import (
         BoardView,
         CharucoBoard,

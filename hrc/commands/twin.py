@@ -125,10 +125,10 @@ def _board(args: argparse.Namespace) -> int:
     import cv2
     import numpy as np
 
+    from edge.errors import TwinError
     from edge.preprocess.extrinsics import CharucoBoard
     from edge.twin.board import board_views, render_board, world_from_robot_base
     from edge.twin.cameras import draw_rig
-    from edge.twin.errors import TwinError
     from edge.twin.scene import Layout
 
     if not 1 <= args.views <= 32:

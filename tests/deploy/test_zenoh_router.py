@@ -16,7 +16,8 @@ import pytest
 import trustme
 import zenoh
 
-from edge.zenoh_config import ZenohError, build_zenoh_config, open_session
+from edge.errors import ZenohError
+from edge.zenoh_config import build_zenoh_config, open_session
 from shared.keys import camera_frame_key
 from tests.polling import wait_until
 

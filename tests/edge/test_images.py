@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from edge.errors import SourceError
 from edge.images import decode_depth, decode_rgb, encode_depth, encode_rgb, image_size
-from edge.sources.errors import SourceError
 from shared.wire import Image, WireError, WireReason
 
 

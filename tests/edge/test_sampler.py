@@ -9,9 +9,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from edge.errors import EdgeError
+from edge.errors import EdgeError, SamplingError
 from edge.sampler import (
-    SamplingError,
     default_segments,
     history_needed,
     plan_segments,

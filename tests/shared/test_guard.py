@@ -17,11 +17,11 @@ import zenoh
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from shared.errors import GuardError
 from shared.guard import (
     MAX_GUARD_BYTES,
     Closest,
     GuardClient,
-    GuardError,
     GuardMessage,
     min_speed,
 )

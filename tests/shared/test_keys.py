@@ -7,9 +7,8 @@ import zenoh
 from hypothesis import given
 from hypothesis import strategies as st
 
-from shared.errors import HrcError
+from shared.errors import HrcError, KeyExprError
 from shared.keys import (
-    KeyExprError,
     Stream,
     StreamKey,
     camera_calibration_key,

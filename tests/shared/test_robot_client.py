@@ -14,8 +14,9 @@ import httpx
 import pytest
 
 from cloud.serve import bind
+from shared.errors import RobotClientError
 from shared.messages import Command, Pose2D
-from shared.robot_client import RobotClient, RobotClientError, local_stop
+from shared.robot_client import RobotClient, local_stop
 from shared.vocab import CommandKind, Reason
 from tests.cloud.api.test_instructions import _waiters
 from tests.cloud.conftest import EDGE, ROBOT_1, post, prediction

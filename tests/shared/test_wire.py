@@ -596,6 +596,7 @@ def test_wire_error_is_an_hrc_error() -> None:
 
 
 def test_public_surface_is_pinned() -> None:
+    import shared.errors
     import shared.keys
     import shared.wire
 
@@ -607,10 +608,17 @@ def test_public_surface_is_pinned() -> None:
         "encode_frame", "encode_joints", "decode_robot_calibration", "encode_robot_calibration",
     }  # fmt: skip
     assert set(shared.keys.__all__) == {
-        "ROOT", "KeyExprError", "Stream", "StreamKey", "camera_calibration_key",
+        "ROOT", "Stream", "StreamKey", "camera_calibration_key",
         "camera_frame_key", "edge_prediction_key", "key", "parse_key", "robot_joints_key",
         "wildcard", "guard_key", "parse_guard_key", "robot_calibration_key",
     }  # fmt: skip
+    # Every error of shared/ but the wire's (kept with its WireReason) is in shared.errors.
+    assert set(shared.errors.__all__) == {
+        "GuardError",
+        "HrcError",
+        "KeyExprError",
+        "RobotClientError",
+    }
 
 
 def test_the_codec_imports_no_cv2_zenoh_or_edge() -> None:

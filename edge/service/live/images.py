@@ -30,7 +30,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from edge.errors import EdgeError
+from edge.errors import LiveBusy
 from edge.images import decode_rgb, encode_rgb, reduced_size
 from edge.metrics import EdgeMetrics
 from edge.pipeline.ingest import Ingest, LatestFrame
@@ -41,7 +41,6 @@ from edge.preprocess.draw import Skeleton2D, draw_skeletons
 __all__ = [
     "DISPLAY_WIDTH",
     "KINDS",
-    "LiveBusy",
     "LiveImages",
     "display_geometry",
     "display_skeletons",
@@ -54,10 +53,6 @@ KINDS = ("frame", "crop", "strip", "safety")
 REMEMBERED = 4
 _QUALITY = 85
 _GAP = 2  # pixels between the pictures of a strip
-
-
-class LiveBusy(EdgeError):
-    """Too many pictures are being made; the viewer asks again at its next refresh."""
 
 
 def display_geometry(width: int, height: int) -> tuple[int, int, int]:

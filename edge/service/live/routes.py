@@ -27,9 +27,10 @@ import ipaddress
 import logging
 from importlib import resources
 
+from edge.errors import LiveBusy
 from edge.metrics import EdgeMetrics
 from edge.service.health import Reply, Request, json_reply
-from edge.service.live.images import KINDS, LiveBusy, LiveImages
+from edge.service.live.images import KINDS, LiveImages
 from edge.service.live.state import LiveState
 from shared.wire import WireError
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from edge.nets import NetError
+from edge.errors import NetError
 from edge.nets.attention import IntermediateAttention
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from edge.nets import NetError
+from edge.errors import NetError
 from edge.nets.checkpoint import load_checkpoint, save_checkpoint
 from edge.nets.registry import net_spec
 

@@ -6,7 +6,7 @@ import pydantic
 import pytest
 import torch
 
-from edge.nets import NetError
+from edge.errors import NetError
 from edge.nets.fusion import (
     INPUT_NAMES,
     OUTPUT_NAMES,

@@ -12,7 +12,7 @@ import sys
 import numpy as np
 import pytest
 
-from edge.nets import NetError
+from edge.errors import NetError
 from edge.nets.graph import (
     CLOSER,
     FARTHER,

@@ -6,7 +6,7 @@ import pytest
 import torch
 from torch import nn
 
-from edge.nets import NetError
+from edge.errors import NetError
 from edge.nets.fusion import VARIANTS, build
 from edge.nets.inflate import inflate_state_dict, inflate_weight, load_inflated
 from edge.nets.resnet3d import ResNet

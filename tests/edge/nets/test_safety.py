@@ -7,7 +7,8 @@ import torch
 from pydantic import ValidationError
 from torch import nn
 
-from edge.nets import NetError, safety
+from edge.errors import NetError
+from edge.nets import safety
 from shared.vocab import SafetyState
 
 

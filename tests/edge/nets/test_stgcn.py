@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from edge.nets import NetError
+from edge.errors import NetError
 from edge.nets.graph import CLOSER, FARTHER, ROOT, ntu_partitioned_adjacency
 from edge.nets.stgcn import GraphConv, SkeletonStream
 from shared.skeleton import CENTRE_JOINT, Joint

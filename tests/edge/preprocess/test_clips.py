@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from edge.errors import PreprocessError
 from edge.preprocess.clips import body_pixels, fusion_input, safety_clip
 from edge.preprocess.crop import CropWindow, crop_window, fallback_window
-from edge.preprocess.errors import PreprocessError
 from edge.sampler import history_needed, select_indices
 from edge.sources.ntu import NtuBody
 from shared.calibration import Calibration

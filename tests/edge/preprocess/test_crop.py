@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from edge.errors import PreprocessError
 from edge.preprocess.crop import CropWindow, crop_person, crop_window, fallback_window
-from edge.preprocess.errors import PreprocessError
 from edge.sources.ntu import NtuBody
 from shared.skeleton import Joint
 

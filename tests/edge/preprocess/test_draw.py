@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from edge.errors import PreprocessError
 from edge.preprocess.draw import BONE_RGB, JOINT_RGB, draw_skeletons, safety_input
-from edge.preprocess.errors import PreprocessError
 from edge.sources.ntu import NtuBody
 from shared.skeleton import NTU_EDGES, Joint
 

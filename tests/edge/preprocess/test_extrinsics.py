@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from edge.preprocess.errors import PreprocessError
+from edge.errors import PreprocessError
 from edge.preprocess.extrinsics import (
     BoardView,
     CharucoBoard,

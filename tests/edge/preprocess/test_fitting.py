@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from edge.preprocess.errors import PreprocessError
+from edge.errors import PreprocessError
 from edge.preprocess.fitting import fit_ntu, fit_pinhole, fit_ppd, ntu_projection_report
 from edge.preprocess.projection import ppd_depth_to_color, project_to_color
 from edge.sources.ntu import NtuBody

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from edge.preprocess.errors import PreprocessError
+from edge.errors import PreprocessError
 from edge.preprocess.frames import stack_frames
 
 

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from edge.preprocess.errors import PreprocessError
+from edge.errors import PreprocessError
 from edge.preprocess.projection import (
     camera_to_world,
     depth_pixels_to_points,

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from edge.preprocess.errors import PreprocessError
+from edge.errors import PreprocessError
 from edge.preprocess.skeleton import choose_bodies, skeleton_tensor, to_kinect_axes
 from edge.sources.ntu import NtuBody
 from shared.skeleton import Joint

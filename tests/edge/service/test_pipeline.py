@@ -10,8 +10,8 @@ import time
 
 import pytest
 
+from edge.errors import PreprocessError
 from edge.pipeline.predictor import InputBuilder, Predictor
-from edge.preprocess.errors import PreprocessError
 from edge.service.runtime import EdgeRuntime
 from shared.messages import Prediction
 from shared.wire import encode_frame

@@ -8,9 +8,9 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+from edge.errors import SourceError
 from edge.images import decode_rgb
 from edge.sources.azure_kinect import AzureBody, AzureKinectSource, azure_to_wire, open_pyk4a
-from edge.sources.errors import SourceError
 from shared.skeleton import Joint
 
 # Azure Kinect Body Tracking joint indices (k4abt_joint_id_t), written out from the SDK docs.

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import edge.twin  # noqa: F401  (headless GL before mujoco)
-from edge.sources.errors import SourceError
+from edge.errors import SourceError
 from edge.sources.mcap_replay import RecordingReplay
 from edge.sources.publish import publish
 from edge.twin.recording import RecordingReader

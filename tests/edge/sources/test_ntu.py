@@ -7,8 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from edge.errors import EdgeError
-from edge.sources.errors import SourceError
+from edge.errors import EdgeError, SourceError
 from edge.sources.ntu import read_ntu_skeleton
 from edge.sources.recordings import recordings_dir
 

@@ -8,9 +8,9 @@ import cv2
 import numpy as np
 import pytest
 
+from edge.errors import SourceError
 from edge.images import decode_rgb
 from edge.preprocess.projection import project_to_color
-from edge.sources.errors import SourceError
 from edge.sources.kinect_csv import KinectCsvReplay, nominal_kinect_v2_calibration, read_kinect_csv
 from edge.sources.ntu import read_ntu_skeleton
 from edge.sources.ntu_replay import NtuReplay, video_for

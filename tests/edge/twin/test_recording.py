@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from edge.twin.errors import RecordingError
+from edge.errors import RecordingError
 from edge.twin.recording import Label, RecordingReader, RecordingWriter, WireMessage
 from shared.vocab import ContactType, DailyAction, SafetyState
 from shared.wire import JointSamples, decode_joints, encode_joints

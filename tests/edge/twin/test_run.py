@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from edge.errors import TwinError
 from edge.images import decode_rgb
-from edge.twin.errors import TwinError
 from edge.twin.recording import RecordingReader
 from edge.twin.run import TwinConfig, record
 from shared.keys import Stream, parse_key
