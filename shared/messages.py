@@ -298,6 +298,12 @@ class Command(_Strict):
         description="For kind follow: the distance (metres) to keep to the operator at target.",
     )
 
+    @classmethod
+    def stop(cls) -> Command:
+        """The stop command: no target, speed 0 (every stop of the cloud and of the robot
+        client is this one)."""
+        return cls(kind=CommandKind.STOP, target=None, speed_scale=0.0)
+
 
 class CameraState(_Strict):
     """What one camera of the cell contributed to the fused safety state."""
@@ -380,6 +386,24 @@ class Instruction(_Strict):
     plan: RobotPlan | None
     command: Command
     basis: Basis
+
+    @classmethod
+    def stop(
+        cls, cell_id: str, *, seq: int, issued_at: datetime, valid_until: datetime, reason: Reason
+    ) -> Instruction:
+        """A stop that rests on no perception: level danger, no plan, ``Command.stop()``, a
+        basis of ``reason`` only. The cloud answers it for a cell without data or without an
+        owner; the robot client makes it itself when it has no valid instruction."""
+        return cls(
+            cell_id=cell_id,
+            seq=seq,
+            issued_at=issued_at,
+            valid_until=valid_until,
+            safety_level=SafetyLevel.DANGER,
+            plan=None,
+            command=Command.stop(),
+            basis=Basis(reason=reason),
+        )
 
 
 class IngestReply(_Strict):

@@ -37,24 +37,15 @@ import httpx
 from pydantic import ValidationError
 
 from shared.errors import RobotClientError
-from shared.messages import API_PREFIX, VALID_FOR_HEADER, Basis, Command, Instruction
-from shared.vocab import CommandKind, Reason, SafetyLevel
+from shared.messages import API_PREFIX, VALID_FOR_HEADER, Instruction
+from shared.vocab import Reason
 
 __all__ = ["RobotClient", "local_stop"]
 
 
 def local_stop(cell_id: str, seq: int, now: datetime) -> Instruction:
     """The stop a client makes itself when it has no valid instruction."""
-    return Instruction(
-        cell_id=cell_id,
-        seq=seq,
-        issued_at=now,
-        valid_until=now,
-        safety_level=SafetyLevel.DANGER,
-        plan=None,
-        command=Command(kind=CommandKind.STOP, target=None, speed_scale=0.0),
-        basis=Basis(reason=Reason.STALE),
-    )
+    return Instruction.stop(cell_id, seq=seq, issued_at=now, valid_until=now, reason=Reason.STALE)
 
 
 class RobotClient:

@@ -56,7 +56,7 @@ STATE_TIE_ORDER: tuple[SafetyState, ...] = (
 )
 _TIE_RANK = {s: i for i, s in enumerate(STATE_TIE_ORDER)}
 _MODEL_ORDER = {name: i for i, name in enumerate(ModelName)}
-_STOP = Command(kind=CommandKind.STOP, target=None, speed_scale=0.0)
+_STOP = Command.stop()
 _HOLD = Command(kind=CommandKind.HOLD, target=None, speed_scale=0.0)
 
 
@@ -305,8 +305,9 @@ def same_decision(current: Instruction | None, derived: Derived) -> bool:
 
 
 def _stop(cell_id: str, reason: Reason, now: float, stale_after: float) -> Instruction:
-    derived = Derived(SafetyLevel.DANGER, None, _STOP, Basis(reason=reason), None, None)
-    return issue(cell_id, 0, derived, now, stale_after)
+    return Instruction.stop(
+        cell_id, seq=0, issued_at=_utc(now), valid_until=_utc(now + stale_after), reason=reason
+    )
 
 
 def no_data_instruction(cell_id: str, now: float, stale_after: float) -> Instruction:
