@@ -6,6 +6,8 @@
     ├── GuardError                 a payload is not a valid guard message (``shared.guard``)
     ├── KeyExprError               an id cannot be put in a key, or a key is not ours
     ├── RobotClientError           the cloud refused the robot client's token or request
+    ├── MissingExtraError          an optional extra (train, twin, openvino, ...) is not
+    │                              installed (``shared.extras.require_extra``)
     └── shared.wire.WireError      a frame, joints or calibration payload fails to decode
                                    (defined with its ``WireReason`` vocabulary in
                                    ``shared.wire``: this module stays standard-library
@@ -17,7 +19,7 @@ The CLI turns an ``HrcError`` into one line and a non-zero exit; anything else i
 
 from __future__ import annotations
 
-__all__ = ["GuardError", "HrcError", "KeyExprError", "RobotClientError"]
+__all__ = ["GuardError", "HrcError", "KeyExprError", "MissingExtraError", "RobotClientError"]
 
 
 class HrcError(Exception):
@@ -38,3 +40,12 @@ class KeyExprError(HrcError):
 
 class RobotClientError(HrcError):
     """The cloud refused the client's token or request: a configuration problem."""
+
+
+class MissingExtraError(HrcError):
+    """What was asked needs an optional extra that is not installed; the message names the
+    extra and its install command (the ``ImportError`` is the ``__cause__``)."""
+
+    def __init__(self, message: str, extra: str) -> None:
+        super().__init__(message)
+        self.extra = extra

@@ -2,7 +2,7 @@
 
 Chosen with ``hrc edge --backend openvino`` (``HRC_BACKEND=openvino``) and imported only then,
 so the base install (onnxruntime only) never needs it; without the package the choice is a
-``ConfigError`` naming the extra. Per model one compiled model on the CPU device and one
+``MissingExtraError`` naming the extra. Per model one compiled model on the CPU device and one
 infer request, configured explicitly:
 
 - ``INFERENCE_NUM_THREADS`` from the settings, ``NUM_STREAMS`` 1, ``PERFORMANCE_HINT``
@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from edge.errors import ConfigError, ModelError
+from shared.extras import require_extra
 
 __all__ = ["OpenVinoSession", "cpu_capabilities", "import_openvino", "openvino_core"]
 
@@ -46,17 +47,14 @@ _HINTS = {"fp32": "f32", "bf16": "bf16"}
 
 
 def import_openvino() -> ModuleType:
-    """The ``openvino`` module, or ``ConfigError`` saying which extra installs it."""
-    try:
-        import openvino
-    except ImportError as exc:
-        raise ConfigError(
-            f"the openvino backend needs the 'openvino' package, which cannot be imported "
-            f"here ({exc}); install the extra: pip install -e '.[openvino]' (the PyPI "
-            "package 'openvino', never 'onnxruntime-openvino' beside onnxruntime), or use "
-            "the onnxruntime backend"
-        ) from exc
-    return openvino
+    """The ``openvino`` module, or ``MissingExtraError`` saying which extra installs it."""
+    return require_extra(
+        "openvino",
+        "openvino",
+        "the openvino backend",
+        hint="the PyPI package 'openvino', never 'onnxruntime-openvino' beside onnxruntime; "
+        "or use the onnxruntime backend",
+    )
 
 
 def _errors(ov: ModuleType) -> tuple[type[BaseException], ...]:

@@ -6,7 +6,7 @@ camera frame, OpenCV axes) become the wire's 25 NTU joints (metres) through
 HIGH 3) becomes the Kinect v2 tracking state (0 not tracked, 1 inferred, 2 tracked).
 
 The device part needs hardware and is not exercised here. ``pyk4a`` is imported when a
-device is opened, with a clear error if it is missing (``pip install 'hrc[kinect]'``).
+device is opened, with a clear error if it is missing (``pip install -e '.[kinect]'``).
 Released pyk4a has no body tracking; its body-tracking build exposes
 ``Capture.body_skeleton``, read here as ``(bodies, 32, >= 8)`` rows of position (mm, 3),
 orientation (4), confidence level. Any other tracker can be passed as ``tracker``.
@@ -14,7 +14,6 @@ orientation (4), confidence level. Any other tracker can be passed as ``tracker`
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
@@ -25,6 +24,7 @@ from edge.errors import SourceError
 from edge.images import encode_rgb
 from edge.sources.publish import Scheduled
 from shared.calibration import Calibration
+from shared.extras import require_extra
 from shared.keys import camera_calibration_key, camera_frame_key
 from shared.skeleton import AZURE_KINECT_JOINTS, AZURE_TO_NTU, NUM_JOINTS, Joint
 from shared.wire import Body, Frame
@@ -95,13 +95,9 @@ def _pyk4a_bodies(capture: Any) -> list[AzureBody]:
 
 def open_pyk4a(device_id: int = 0) -> Any:
     """Start an Azure Kinect with pyk4a (1080p colour, NFOV depth, 30 fps)."""
-    try:
-        pyk4a = importlib.import_module("pyk4a")
-    except ImportError as exc:
-        raise SourceError(
-            "the Azure Kinect source needs pyk4a and the Azure Kinect SDK: "
-            "pip install 'hrc[kinect]'"
-        ) from exc
+    pyk4a = require_extra(
+        "pyk4a", "kinect", "the Azure Kinect source", hint="pyk4a needs the Azure Kinect SDK too"
+    )
     config = pyk4a.Config(
         color_resolution=pyk4a.ColorResolution.RES_1080P,
         depth_mode=pyk4a.DepthMode.NFOV_UNBINNED,

@@ -19,6 +19,7 @@ import numpy as np
 
 from edge.errors import RecordingError, SourceError
 from edge.sources.publish import Scheduled
+from shared.extras import needs_extra
 from shared.keys import Stream, parse_key
 from shared.wire import (
     WireError,
@@ -42,10 +43,8 @@ class RecordingReplay:
     """A ``Source`` over one MCAP recording; ``SourceError`` if it cannot be read."""
 
     def __init__(self, path: str | Path) -> None:
-        try:
+        with needs_extra("twin", "replaying a recording (mcap)"):
             from edge.twin.recording import RecordingReader
-        except ImportError as exc:
-            raise SourceError(f"replay needs mcap: pip install 'hrc[twin]' ({exc})") from exc
         self._error = RecordingError
         self.path = Path(path)
         try:

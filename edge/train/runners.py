@@ -17,8 +17,8 @@ import numpy as np
 import torch
 from torch.utils.flop_counter import FlopCounterMode
 
-from edge.errors import ConfigError
 from edge.train.quantize import ort_session
+from shared.extras import require_extra
 
 __all__ = [
     "RUNTIMES",
@@ -78,9 +78,7 @@ def openvino_available() -> bool:
 
 def _openvino(hint: str | None, use_int8: bool) -> Callable[..., Runner]:
     def make(model: torch.nn.Module, fp32: Path, int8: Path | None, inputs: Inputs, threads: int):
-        if not openvino_available():
-            raise ConfigError("openvino is not installed (pip install -e '.[openvino]')")
-        import openvino as ov
+        ov = require_extra("openvino", "openvino", "the OpenVINO runner")
 
         core = ov.Core()
         network = core.read_model(str(int8 if use_int8 and int8 else fp32))

@@ -24,6 +24,8 @@ from pathlib import Path
 from typing import Any
 
 from hrc.benchmarks import common
+from shared.errors import MissingExtraError
+from shared.extras import require_extra
 
 __all__ = ["GOALS", "main", "run_bench"]
 
@@ -214,9 +216,9 @@ def _print_progress(item: dict[str, Any]) -> None:
 
 def main(argv: list[str]) -> int:
     try:
-        import torch  # noqa: F401
-    except ImportError:
-        print("hrc bench models needs the train extra: pip install -e '.[train]'", file=sys.stderr)
+        require_extra("torch", "train", "hrc bench models")
+    except MissingExtraError as exc:
+        print(exc, file=sys.stderr)
         return 2
     args = _parser().parse_args(argv)
     args.batch = _parse_batch(args.batch)

@@ -47,6 +47,8 @@ from hrc.benchmarks.profile_layers import (
     profile_openvino,
 )
 from hrc.benchmarks.profile_levers import run_levers
+from shared.errors import MissingExtraError
+from shared.extras import require_extra
 
 __all__ = ["main", "run_profile"]
 
@@ -242,9 +244,9 @@ def main(argv: list[str]) -> int:
         print("onnxruntime's CPU provider has no bf16 path: use fp32 or int8", file=sys.stderr)
         return 2
     try:
-        import torch  # noqa: F401
-    except ImportError:
-        print("hrc bench profile needs the train extra: pip install -e '.[train]'", file=sys.stderr)
+        require_extra("torch", "train", "hrc bench profile")
+    except MissingExtraError as exc:
+        print(exc, file=sys.stderr)
         return 2
     report = run_profile(args)
     if args.json:

@@ -30,6 +30,8 @@ from pathlib import Path
 import numpy as np
 
 from hrc.benchmarks import common
+from shared.errors import MissingExtraError
+from shared.extras import require_extra
 
 
 def _rate(fn, repeat: int) -> float:
@@ -124,10 +126,9 @@ def main(argv: list[str] | None = None) -> int:
     import edge.twin  # noqa: F401  (sets the headless GL default before mujoco loads)
 
     try:
-        import mujoco  # noqa: F401
-    except ImportError as exc:
-        print(f"hrc bench twin needs the twin extra: pip install -e '.[twin]' ({exc})",
-              file=sys.stderr)  # fmt: skip
+        require_extra("mujoco", "twin", "hrc bench twin")
+    except MissingExtraError as exc:
+        print(exc, file=sys.stderr)
         return 2
     machine = common.machine()
     rows = run(args.repeat, args.ticks)

@@ -13,6 +13,8 @@ import json
 import sys
 from pathlib import Path
 
+from shared.extras import require_extra
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -51,12 +53,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _run(args: argparse.Namespace) -> int:
     from edge.errors import ConfigError  # here, so `hrc` runs where edge/ is not installed
 
-    try:
-        from edge.train.export import export_model
-    except ImportError as exc:
-        raise ConfigError(
-            f"hrc export needs the train extra (pip install -e '.[train]'): {exc}"
-        ) from exc
+    export_model = require_extra("edge.train.export", "train", "hrc export").export_model
     if args.calibration is not None and not args.int8:
         raise ConfigError("--calibration is only used with --int8")
     if args.int8_min_conv_channels is not None and not args.int8:

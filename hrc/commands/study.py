@@ -13,6 +13,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from shared.extras import require_extra
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("study", help="P1's transfer study or P2's contact window study")
@@ -45,15 +47,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _imports():
-    from edge.errors import ConfigError
-
-    try:
-        from edge.train import contact_study, trainer, transfer
-    except ImportError as exc:
-        raise ConfigError(
-            f"hrc study needs the train extra (pip install -e '.[train]'): {exc}"
-        ) from exc
-    return contact_study, transfer, trainer
+    return tuple(
+        require_extra(f"edge.train.{name}", "train", "hrc study")
+        for name in ("contact_study", "transfer", "trainer")
+    )
 
 
 def _transfer(args: argparse.Namespace) -> int:

@@ -13,6 +13,8 @@ import shlex
 import sys
 from pathlib import Path
 
+from shared.extras import require_extra
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train a network on a twin dataset, then export it")
@@ -65,15 +67,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    Progress = require_extra("edge.train.progress", "train", "hrc train").Progress
+    trainer = require_extra("edge.train.trainer", "train", "hrc train")
+    TrainConfig, train = trainer.TrainConfig, trainer.train
     from edge.errors import ConfigError
 
-    try:
-        from edge.train.progress import Progress
-        from edge.train.trainer import TrainConfig, train
-    except ImportError as exc:
-        raise ConfigError(
-            f"hrc train needs the train extra (pip install -e '.[train]'): {exc}"
-        ) from exc
     try:
         cfg = TrainConfig(
             model=args.model,

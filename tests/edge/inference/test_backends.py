@@ -35,6 +35,7 @@ from edge.inference.manifest import load_manifest, sha256_file
 from edge.inference.models import MODEL_NAMES, ModelSet, OnnxModel
 from edge.model_contract import ARCHITECTURE_VERSIONS
 from edge.settings import EdgeSettings
+from shared.errors import MissingExtraError
 from shared.wire import JointSamples, encode_frame, encode_joints
 from tests.edge.support.cloud_stub import CloudStub
 from tests.edge.support.frames import frame
@@ -260,12 +261,12 @@ def test_an_output_without_one_row_per_sample_is_a_model_error(tmp_path, backend
         models.contact.run(window=np.ones((3, 200, 28), np.float32))
 
 
-def test_without_openvino_the_openvino_backend_is_a_config_error_naming_the_extra(
+def test_without_openvino_the_openvino_backend_is_a_missing_extra_error_naming_the_extra(
     tmp_path, monkeypatch
 ):
     models = write_model_dir(tmp_path)
     monkeypatch.setitem(sys.modules, "openvino", None)  # `import openvino` now fails
-    with pytest.raises(ConfigError, match=r"pip install -e '\.\[openvino\]'") as info:
+    with pytest.raises(MissingExtraError, match=r"pip install -e '\.\[openvino\]'") as info:
         ModelSet.load(models, **SETTINGS, backend="openvino")
     assert isinstance(info.value.__cause__, ImportError)
     assert ModelSet.load(models, **SETTINGS).contact.backend == "onnxruntime"  # the fallback
@@ -285,7 +286,7 @@ def test_hrc_edge_backend_flags_reach_the_models_and_refuse_in_one_line(tmp_path
     env = {"HRC_CLOUD_TOKEN": "t", "PYTHONPATH": str(tmp_path / "shadow")}
     result = run_edge(*args, "--backend", "openvino", "--ov-hint", "bf16", env=env)
     assert result.returncode == 1
-    assert "hrc edge: ConfigError: the openvino backend needs the 'openvino' package" in (
+    assert "hrc edge: MissingExtraError: the openvino backend needs the openvino extra" in (
         result.stderr
     )
     assert "simulated: no openvino here" in result.stderr

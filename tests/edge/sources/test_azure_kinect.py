@@ -11,6 +11,7 @@ import pytest
 from edge.errors import SourceError
 from edge.images import decode_rgb
 from edge.sources.azure_kinect import AzureBody, AzureKinectSource, azure_to_wire, open_pyk4a
+from shared.errors import MissingExtraError
 from shared.skeleton import Joint
 
 # Azure Kinect Body Tracking joint indices (k4abt_joint_id_t), written out from the SDK docs.
@@ -127,5 +128,5 @@ def test_source_turns_device_captures_into_frames():
 def test_missing_pyk4a_is_a_clear_error(monkeypatch):
     # None in sys.modules makes any import of pyk4a fail, installed or not.
     monkeypatch.setitem(sys.modules, "pyk4a", None)
-    with pytest.raises(SourceError, match=r"pip install 'hrc\[kinect\]'"):
+    with pytest.raises(MissingExtraError, match=r"kinect extra: pip install -e '\.\[kinect\]'"):
         open_pyk4a()
