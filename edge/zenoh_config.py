@@ -1,4 +1,5 @@
-"""The one place that turns endpoints and options into a ``zenoh.Config`` and opens a session.
+"""The zenoh adapter: the one place that turns endpoints and options into a ``zenoh.Config``,
+opens a session, declares publishers and subscribers and puts on them.
 
 Used by every process that talks zenoh (``hrc edge``, ``hrc sim``, tests). Inputs, in the order
 they are applied (later wins):
@@ -13,15 +14,20 @@ they are applied (later wins):
 ``ZenohSettings`` reads the same options from ``HRC_ZENOH_MODE``, ``HRC_ZENOH_CONNECT``,
 ``HRC_ZENOH_LISTEN`` (comma-separated), ``HRC_ZENOH_CONFIG`` and
 ``HRC_ZENOH_MULTICAST_SCOUTING`` for processes without settings of their own (``hrc sim``).
-zenoh's own ``ZError`` never escapes: bad options are ``ConfigError``, a session that cannot
-be opened is ``ZenohError`` (the cause kept).
+zenoh's own ``ZError`` never escapes: bad options (and a config file zenoh cannot parse) are
+``ConfigError``; a session that cannot be opened, a declaration, a put, an undeclaration or a
+close that fails is ``ZenohError`` (the cause kept). Callers (the runtime, the ingest, the
+sources) call zenoh through ``open_session``, ``declare_publisher``, ``declare_subscriber``,
+``put``, ``undeclare``, ``close_session`` and ``connected``, and catch ``ZenohError``, never a
+bare ``Exception``.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -36,7 +42,14 @@ __all__ = [
     "Mode",
     "ZenohSettings",
     "build_zenoh_config",
+    "close_session",
+    "connected",
+    "declare_publisher",
+    "declare_subscriber",
     "open_session",
+    "put",
+    "translated",
+    "undeclare",
     "zenoh_settings",
 ]
 
@@ -103,12 +116,72 @@ def build_zenoh_config(
     return config
 
 
-def open_session(config: zenoh.Config) -> zenoh.Session:
-    """``zenoh.open(config)``, with zenoh's error translated to ``ZenohError``."""
+@contextlib.contextmanager
+def translated(what: str) -> Iterator[None]:
+    """Around zenoh calls: zenoh's ``ZError`` comes out as ``ZenohError("{what}: ...")``."""
     try:
-        return zenoh.open(config)
+        yield
     except zenoh.ZError as exc:
-        raise ZenohError(f"cannot open a zenoh session: {exc}") from exc
+        raise ZenohError(f"{what}: {exc}") from exc
+
+
+def _describe(config: zenoh.Config) -> str:
+    """``mode client, connect tcp/...``: what a session was asked to do, for its errors."""
+    parts = []
+    for key, name in (
+        ("mode", "mode"),
+        ("connect/endpoints", "connect"),
+        ("listen/endpoints", "listen"),
+    ):
+        with contextlib.suppress(zenoh.ZError, ValueError):
+            value = json.loads(config.get_json(key))
+            if isinstance(value, list) and value:  # zenoh's defaults are per-mode dicts
+                parts.append(f"{name} {', '.join(map(str, value))}")
+            elif isinstance(value, str):
+                parts.append(f"{name} {value}")
+    return ", ".join(parts)
+
+
+def open_session(config: zenoh.Config) -> zenoh.Session:
+    """``zenoh.open(config)``; ``ZenohError`` naming the mode and endpoints if it fails."""
+    with translated(f"cannot open a zenoh session ({_describe(config)})"):
+        return zenoh.open(config)
+
+
+def declare_publisher(session: Any, key: str, **options: Any) -> Any:
+    """``session.declare_publisher(key, **options)``; ``ZenohError`` naming ``key``."""
+    with translated(f"cannot declare a zenoh publisher on {key!r}"):
+        return session.declare_publisher(key, **options)
+
+
+def declare_subscriber(session: Any, key: str, handler: Callable[[Any], None]) -> Any:
+    """``session.declare_subscriber(key, handler)``; ``ZenohError`` naming ``key``."""
+    with translated(f"cannot declare a zenoh subscriber on {key!r}"):
+        return session.declare_subscriber(key, handler)
+
+
+def put(publisher: Any, payload: bytes, key: str) -> None:
+    """``publisher.put(payload)``; ``ZenohError`` naming ``key``."""
+    with translated(f"zenoh put on {key!r} failed"):
+        publisher.put(payload)
+
+
+def undeclare(entity: Any) -> None:
+    """Undeclare a publisher or subscriber; ``ZenohError`` (e.g. its session is closed)."""
+    with translated("zenoh undeclare failed"):
+        entity.undeclare()
+
+
+def close_session(session: Any) -> None:
+    """``session.close()``; ``ZenohError`` on a session that is already broken."""
+    with translated("closing the zenoh session failed"):
+        session.close()
+
+
+def connected(session: Any) -> tuple[int, int]:
+    """(routers, peers) the session is connected to; ``ZenohError`` on a session going down."""
+    with translated("zenoh session info failed"):
+        return len(list(session.info.routers_zid())), len(list(session.info.peers_zid()))
 
 
 class ZenohSettings(BaseSettings):

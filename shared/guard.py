@@ -410,7 +410,9 @@ class GuardClient:
     def close(self) -> None:
         subscriber, self._subscriber = self._subscriber, None
         if subscriber is not None:
-            with contextlib.suppress(Exception):  # zenoh.ZError: the session may be closed
+            import zenoh  # imported already: the subscriber is zenoh's
+
+            with contextlib.suppress(zenoh.ZError):  # the session may be closed
                 subscriber.undeclare()
         if self._own_session and self._session is not None:
             self._session.close()

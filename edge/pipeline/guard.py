@@ -40,6 +40,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
+from edge.errors import ZenohError
 from edge.metrics import EdgeMetrics
 from shared.calibration import Calibration, RobotCalibration
 from shared.guard import DEFAULT_VALID_FOR_S, Closest, GuardMessage
@@ -398,7 +399,7 @@ class GuardLoop:
         self._last_sent[cell] = self.mono()  # also on failure: retried next interval, no spin
         try:
             self.publish(cell, message.encode())
-        except Exception as exc:  # zenoh.ZError: the next frame tries again
+        except ZenohError as exc:  # the next frame tries again
             self.metrics.guard_errors.labels(reason="publish").inc()
             log.warning("publishing the guard of %s failed: %s", cell, exc)
             return 0

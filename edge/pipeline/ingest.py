@@ -43,10 +43,12 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+from edge.errors import ZenohError
 from edge.images import image_size
 from edge.metrics import EdgeMetrics
 from edge.pipeline.contact import ContactMonitor
 from edge.pipeline.guard import GuardLoop
+from edge.zenoh_config import declare_subscriber, undeclare
 from shared.calibration import Calibration
 from shared.errors import KeyExprError
 from shared.keys import Stream, parse_key, wildcard
@@ -180,21 +182,23 @@ class Ingest:
         for cell in self.cells:
             c = None if cell == "*" else cell
             self._subscribers += [
-                session.declare_subscriber(wildcard(Stream.FRAME, c), self._on_frame_sample),
-                session.declare_subscriber(
-                    wildcard(Stream.CALIBRATION, c), self._on_calibration_sample
+                declare_subscriber(session, wildcard(Stream.FRAME, c), self._on_frame_sample),
+                declare_subscriber(
+                    session, wildcard(Stream.CALIBRATION, c), self._on_calibration_sample
                 ),
-                session.declare_subscriber(
-                    wildcard(Stream.CALIBRATION, c, kind="robot"), self._on_calibration_sample
+                declare_subscriber(
+                    session,
+                    wildcard(Stream.CALIBRATION, c, kind="robot"),
+                    self._on_calibration_sample,
                 ),
-                session.declare_subscriber(wildcard(Stream.JOINTS, c), self._on_joints_sample),
+                declare_subscriber(session, wildcard(Stream.JOINTS, c), self._on_joints_sample),
             ]
 
     def close(self) -> None:
         for sub in self._subscribers:
             try:
-                sub.undeclare()
-            except Exception as exc:  # zenoh.ZError; the session may already be closed
+                undeclare(sub)
+            except ZenohError as exc:  # the session may already be closed
                 log.debug("undeclare failed: %s", exc)
         self._subscribers.clear()
         with self._cond:

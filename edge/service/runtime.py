@@ -40,7 +40,7 @@ from typing import Any
 
 from edge.delivery.spool import Spool
 from edge.delivery.uplink import Uplink, UplinkConfig
-from edge.errors import ConfigError, EdgeError
+from edge.errors import ConfigError, EdgeError, ZenohError
 from edge.inference.models import ModelSet
 from edge.metrics import EdgeMetrics
 from edge.pipeline.contact import ContactMonitor
@@ -56,6 +56,14 @@ from edge.service.health import HealthServer
 from edge.service.live import LiveImages, LiveRoutes, LiveState
 from edge.service.supervisor import Supervisor, Watched
 from edge.settings import EdgeSettings
+from edge.zenoh_config import (
+    build_zenoh_config,
+    close_session,
+    connected,
+    declare_publisher,
+    open_session,
+    put,
+)
 from shared.calibration import RobotCalibration, load_robot_calibration
 from shared.keys import edge_prediction_key, guard_key
 from shared.messages import Prediction, Separation
@@ -207,8 +215,6 @@ class EdgeRuntime:
     # --- lifecycle ----------------------------------------------------------------------------
     def start(self) -> None:
         """Open the zenoh session, subscribe, start every thread."""
-        from edge.zenoh_config import build_zenoh_config, open_session
-
         s = self.settings
         try:
             self.health = HealthServer(
@@ -299,8 +305,8 @@ class EdgeRuntime:
         self.uplink.stop(timeout)
         if self.session is not None:
             try:
-                self.session.close()
-            except Exception as exc:  # zenoh.ZError on an already broken session
+                close_session(self.session)
+            except ZenohError as exc:  # an already broken session
                 log.warning("closing the zenoh session: %s", exc)
             self.session = None
         if self.health is not None:
@@ -444,9 +450,9 @@ class EdgeRuntime:
         try:
             publisher = self._publishers.get(key)
             if publisher is None:
-                publisher = self._publishers[key] = self.session.declare_publisher(key)
-            publisher.put(prediction.model_dump_json().encode())
-        except Exception as exc:  # zenoh.ZError: the cloud copy still goes out
+                publisher = self._publishers[key] = declare_publisher(self.session, key)
+            put(publisher, prediction.model_dump_json().encode(), key)
+        except ZenohError as exc:  # the cloud copy still goes out
             self.metrics.tick_errors.labels(reason="zenoh_publish").inc()
             log.warning("publishing %s on zenoh failed: %s", prediction.id, exc)
 
@@ -474,21 +480,24 @@ class EdgeRuntime:
 
     def _publish_guard(self, cell: str, payload: bytes) -> None:
         """``hrc/{cell}/guard``: dropped rather than queued when the link is congested (a
-        late verdict is worth less than the next one), at the highest priority."""
+        late verdict is worth less than the next one), at the highest priority. ``ZenohError``
+        when zenoh refuses (the guard loop counts it and tries again)."""
         import zenoh
 
         if self.session is None:
             return
-        publisher = self._publishers.get(guard_key(cell))
+        key = guard_key(cell)
+        publisher = self._publishers.get(key)
         if publisher is None:
-            publisher = self._publishers[guard_key(cell)] = self.session.declare_publisher(
-                guard_key(cell),
+            publisher = self._publishers[key] = declare_publisher(
+                self.session,
+                key,
                 encoding=zenoh.Encoding("application/json"),
                 congestion_control=zenoh.CongestionControl.DROP,
                 priority=zenoh.Priority.REAL_TIME,
                 express=True,
             )
-        publisher.put(payload)
+        put(publisher, payload, key)
 
     def _separation(self, cell: str) -> Separation | None:
         message = self.guard.evaluate(cell)
@@ -531,12 +540,11 @@ class EdgeRuntime:
         if not self.settings.zenoh_connect:
             return True, "open"
         try:
-            routers = [str(z) for z in self.session.info.routers_zid()]
-            peers = [str(z) for z in self.session.info.peers_zid()]
-        except Exception as exc:  # zenoh.ZError on a session going down
+            routers, peers = connected(self.session)
+        except ZenohError as exc:  # a session going down
             return False, f"info failed: {exc}"
-        connected = bool(routers or peers)
-        return connected, {"routers": len(routers), "peers": len(peers), "connected": connected}
+        up = bool(routers or peers)
+        return up, {"routers": routers, "peers": peers, "connected": up}
 
 
 def _cameras(batch: PreparedBatch | None) -> list[str]:

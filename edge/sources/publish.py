@@ -35,6 +35,8 @@ import numpy as np
 import zenoh
 
 from edge.errors import SourceError
+from edge.zenoh_config import declare_publisher
+from edge.zenoh_config import put as zenoh_put
 from shared.calibration import Calibration, RobotCalibration
 from shared.wire import (
     Frame,
@@ -102,10 +104,7 @@ def _declare(session: zenoh.Session, key: str, block_frames: bool) -> zenoh.Publ
         }
     else:
         options = {"congestion_control": zenoh.CongestionControl.BLOCK}
-    try:
-        return session.declare_publisher(key, encoding=_MSGPACK, **options)
-    except zenoh.ZError as exc:
-        raise SourceError(f"cannot declare a zenoh publisher on {key!r}: {exc}") from exc
+    return declare_publisher(session, key, encoding=_MSGPACK, **options)
 
 
 def wait_for_subscribers(
@@ -183,7 +182,8 @@ def publish(
     from ``t0 + k * period``, so a watcher can tell where in the source the clock is.
     ``on_put(key, message)`` is called after each put with the message as stamped (a
     benchmark records capture times).
-    Returns what was published. Raises ``SourceError`` if the source or zenoh fails.
+    Returns what was published. Raises ``SourceError`` if the source fails, ``ZenohError`` if
+    zenoh does.
     """
     stop = stop or threading.Event()
     keys = source.keys()
@@ -201,12 +201,10 @@ def publish(
     next_latch = calibration_every_s
 
     def put(key: str, payload: bytes) -> None:
-        try:
-            publishers[key].put(payload)
-        except KeyError:
-            raise SourceError(f"source scheduled key {key!r} it did not declare") from None
-        except zenoh.ZError as exc:
-            raise SourceError(f"zenoh put on {key!r} failed: {exc}") from exc
+        publisher = publishers.get(key)
+        if publisher is None:
+            raise SourceError(f"source scheduled key {key!r} it did not declare")
+        zenoh_put(publisher, payload, key)
         stats.bytes += len(payload)
         stats.per_key[key] += 1
 

@@ -15,7 +15,7 @@ from pydantic import ValidationError
 
 from edge.errors import SourceError
 from edge.sources.publish import PublishStats, Source, publish
-from edge.zenoh_config import ZenohSettings, open_session
+from edge.zenoh_config import ZenohSettings, close_session, open_session
 from shared.calibration import Calibration
 
 __all__ = ["SourceKind", "build_source", "load_calibration", "run_source"]
@@ -138,4 +138,4 @@ def run_source(
             on_put=on_put,
         )
     finally:
-        session.close()
+        close_session(session)

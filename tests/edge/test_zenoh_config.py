@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import json
 import socket
 import threading
@@ -9,9 +10,22 @@ import time
 from pathlib import Path
 
 import pytest
+import zenoh
 
-from edge.errors import ConfigError
-from edge.zenoh_config import ZenohSettings, build_zenoh_config, open_session, zenoh_settings
+from edge.errors import ConfigError, ZenohError
+from edge.zenoh_config import (
+    ZenohSettings,
+    build_zenoh_config,
+    close_session,
+    declare_publisher,
+    declare_subscriber,
+    open_session,
+    put,
+    undeclare,
+    zenoh_settings,
+)
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _free_endpoint() -> str:
@@ -112,3 +126,73 @@ def test_flags_override_the_environment_and_bad_values_are_config_errors(monkeyp
     assert settings.connect == ["tcp/10.9.9.9:7447"]
     with pytest.raises(ConfigError, match="mode"):
         zenoh_settings(mode="broker")
+
+
+def test_a_client_that_cannot_reach_its_router_is_a_zenoh_error_naming_it() -> None:
+    closed = _free_endpoint()  # nothing listens there
+    with pytest.raises(ZenohError, match="cannot open a zenoh session") as info:
+        open_session(build_zenoh_config(connect=[closed], mode="client"))
+    assert f"mode client, connect {closed}" in str(info.value)
+    assert isinstance(info.value.__cause__, zenoh.ZError)
+
+
+def test_a_config_file_whose_client_cannot_connect_is_a_zenoh_error(tmp_path: Path) -> None:
+    path = tmp_path / "client.json5"
+    closed = _free_endpoint()
+    path.write_text(f'{{ mode: "client", connect: {{ endpoints: ["{closed}"] }} }}')
+    with pytest.raises(ZenohError, match=f"mode client, connect {closed}"):
+        open_session(build_zenoh_config(config_file=path, mode="client"))
+
+
+def test_calls_on_a_closed_session_are_zenoh_errors_naming_the_key() -> None:
+    session = open_session(build_zenoh_config(listen=[_free_endpoint()]))
+    publisher = declare_publisher(session, "hrc/test/closed")
+    subscriber = declare_subscriber(session, "hrc/test/**", lambda sample: None)
+    close_session(session)
+    with pytest.raises(ZenohError, match="zenoh put on 'hrc/test/closed' failed"):
+        put(publisher, b"x", "hrc/test/closed")
+    with pytest.raises(ZenohError, match="cannot declare a zenoh publisher on 'hrc/test/y'"):
+        declare_publisher(session, "hrc/test/y")
+    undeclare(subscriber)  # zenoh allows it after the close: nothing to report
+
+
+class _Refusing:
+    """A zenoh entity whose every call raises zenoh's own error."""
+
+    def __getattr__(self, name: str):
+        def refuse(*args, **kwargs):
+            raise zenoh.ZError(f"{name} refused")
+
+        return refuse
+
+
+def test_every_adapter_call_translates_zenohs_error() -> None:
+    calls = {
+        "declare_publisher": lambda: declare_publisher(_Refusing(), "k"),
+        "declare_subscriber": lambda: declare_subscriber(_Refusing(), "k", print),
+        "put": lambda: put(_Refusing(), b"", "k"),
+        "undeclare": lambda: undeclare(_Refusing()),
+        "close": lambda: close_session(_Refusing()),
+    }
+    for name, call in calls.items():
+        with pytest.raises(ZenohError, match="refused") as info:
+            call()
+        assert isinstance(info.value.__cause__, zenoh.ZError), name
+
+
+def test_no_module_but_the_adapter_catches_zenohs_error_or_a_bare_exception_for_it() -> None:
+    """The runtime, the ingest and the sources catch ``ZenohError``; only
+    ``edge/zenoh_config.py`` names ``zenoh.ZError``."""
+    found = []
+    for package in ("edge", "hrc"):
+        for path in sorted((ROOT / package).rglob("*.py")):
+            if path == ROOT / "edge" / "zenoh_config.py":
+                continue
+            text = path.read_text()
+            for node in ast.walk(ast.parse(text)):
+                if isinstance(node, ast.Attribute) and node.attr == "ZError":
+                    found.append(f"{path.relative_to(ROOT)}:{node.lineno} names zenoh.ZError")
+            for n, line in enumerate(text.splitlines(), 1):
+                if "except Exception" in line and "zenoh" in line:
+                    found.append(f"{path.relative_to(ROOT)}:{n} catches Exception for zenoh")
+    assert found == []

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
+from edge.errors import ZenohError
 from edge.metrics import EdgeMetrics
 from edge.pipeline.guard import GuardLoop, to_message
 from edge.pipeline.ingest import Ingest
@@ -223,7 +224,7 @@ def test_a_publish_failure_is_counted_and_does_not_spin() -> None:
     guard, _, _ = loop(interval_s=10.0)
 
     def broken(cell, payload):
-        raise OSError("zenoh down")
+        raise ZenohError("zenoh put on 'hrc/cell-1/guard' failed: session closed")
 
     guard.publish = broken
     assert guard.step() == 0
