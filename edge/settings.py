@@ -339,8 +339,10 @@ class EdgeSettings(BaseSettings):
 
     @model_validator(mode="after")
     def _checks(self) -> EdgeSettings:
-        if self.zenoh_listen and self.zenoh_connect:
-            raise ValueError("give zenoh_listen or zenoh_connect, not both")
+        from edge.zenoh_config import listen_or_connect  # it imports this module
+
+        if problem := listen_or_connect(self.zenoh_listen, self.zenoh_connect):
+            raise ValueError(problem)
         if self.uplink_backoff_max_s < self.uplink_backoff_base_s:
             raise ValueError("uplink_backoff_max_s is smaller than uplink_backoff_base_s")
         if self.guard_valid_for_s <= self.guard_interval_s:

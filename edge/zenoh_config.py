@@ -7,6 +7,9 @@ they are applied (later wins):
 1. a JSON5 config file (``config_file``), or zenoh's defaults;
 2. ``mode`` (``peer``, ``client`` or ``router``);
 3. explicit ``listen`` / ``connect`` endpoints (``tcp/10.0.0.5:7447``, ``udp/...``, ...);
+   the processes' flags and settings (``hrc edge``, ``hrc sim``: ``ZenohSettings`` and
+   ``EdgeSettings``) take one or the other, never both (``listen_or_connect``: a process
+   either waits for its peers or names the one it joins);
 4. multicast scouting: off whenever endpoints are given (a deployment names its peers;
    tests on a shared machine must never find each other's sessions), on otherwise, unless
    ``multicast_scouting`` says otherwise.
@@ -32,7 +35,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import zenoh
-from pydantic import Field, ValidationError, field_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
 from edge.errors import ConfigError, ZenohError
@@ -46,6 +49,7 @@ __all__ = [
     "connected",
     "declare_publisher",
     "declare_subscriber",
+    "listen_or_connect",
     "open_session",
     "put",
     "translated",
@@ -72,6 +76,15 @@ def _check_endpoints(what: str, endpoints: Sequence[str]) -> list[str]:
             )
         out.append(endpoint)
     return out
+
+
+def listen_or_connect(listen: Sequence[str], connect: Sequence[str]) -> str | None:
+    """The listen-or-connect rule of every zenoh process (``hrc edge``, ``hrc sim``): why
+    ``listen`` and ``connect`` cannot go together, or None when they can (one of them given,
+    or neither: multicast scouting then finds the peers)."""
+    if listen and connect:
+        return "give zenoh listen or connect endpoints, not both"
+    return None
 
 
 def _insert(config: zenoh.Config, key: str, value: Any) -> None:
@@ -199,6 +212,12 @@ class ZenohSettings(BaseSettings):
     @classmethod
     def _comma_separated(cls, value: Any) -> Any:
         return split_comma_list(value)
+
+    @model_validator(mode="after")
+    def _one_direction(self) -> ZenohSettings:
+        if problem := listen_or_connect(self.listen, self.connect):
+            raise ValueError(problem)
+        return self
 
     def build(self) -> zenoh.Config:
         return build_zenoh_config(

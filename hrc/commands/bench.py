@@ -32,7 +32,7 @@ Main = Callable[[list[str]], int]
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("bench", help="run a benchmark and print its numbers")
-    p.add_argument("target", choices=TARGETS)
+    p.add_argument("target", choices=TARGETS, help="what to measure (docs/performance.md)")
     p.add_argument("args", nargs=argparse.REMAINDER, help="the target's own arguments")
     p.set_defaults(func=_run)
 

@@ -67,7 +67,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="POSE.json",
         help="the robot base in the world frame (default: the world is the robot base)",
     )
-    ext.add_argument("--out", type=Path, required=True, metavar="CAL.json")
+    ext.add_argument(
+        "--out", type=Path, required=True, metavar="CAL.json", help="the calibration written"
+    )
     ext.set_defaults(func=_extrinsics)
 
 

@@ -29,7 +29,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--variant", help="untrained fusion and safety variant (default tiny)")
     p.add_argument("--contact-variant", help="untrained contact variant (default tiny)")
-    p.add_argument("--rebuild-models", action="store_true", default=None)
+    p.add_argument(
+        "--rebuild-models",
+        action="store_true",
+        default=None,
+        help="build the untrained models in VAR/models again, even when they are there",
+    )
     p.add_argument("--cloud-port", type=int, help="default 8080")
     p.add_argument("--zenoh-port", type=int, help="default 7447")
     p.add_argument("--edge-http-port", type=int, help="default 9107")

@@ -12,6 +12,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from hrc.commands.zenoh_options import add_zenoh_options, zenoh_options
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
@@ -43,13 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--cloud-url", help="decision service base URL, e.g. http://127.0.0.1:8000")
     p.add_argument("--cloud-token", help="bearer token (role edge); prefer HRC_CLOUD_TOKEN")
-    zenoh = p.add_mutually_exclusive_group()
-    zenoh.add_argument(
-        "--zenoh-listen", action="append", metavar="EP", help="e.g. tcp/0.0.0.0:7447"
-    )
-    zenoh.add_argument("--zenoh-connect", action="append", metavar="EP", help="e.g. tcp/host:7447")
-    p.add_argument("--zenoh-config", type=Path, help="zenoh JSON5 config file")
-    p.add_argument("--zenoh-mode", choices=["peer", "client", "router"])
+    add_zenoh_options(p)
     p.add_argument("--spool", type=Path, help="disk spool directory (one per edge)")
     p.add_argument("--http-host", help="health/metrics bind address (default 127.0.0.1)")
     p.add_argument("--http-port", type=int, help="health/metrics port; 0 picks a free one")
@@ -115,7 +111,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         dest="v_h_floor",
         help="where S_p's 1.6 m/s human speed applies: while approaching (default) or always",
     )
-    p.add_argument("--log-level", choices=["DEBUG", "INFO", "WARNING", "ERROR"])
+    p.add_argument(
+        "--log-level",
+        choices=["DEBUG", "INFO", "WARNING", "ERROR"],
+        help="log threshold (default INFO)",
+    )
     p.set_defaults(func=_run)
 
 
@@ -142,9 +142,9 @@ def _run(args: argparse.Namespace) -> int:
     from edge.settings import EdgeSettings
 
     given = {k: getattr(args, k) for k in _FLAGS if getattr(args, k) is not None}
-    for key in ("zenoh_listen", "zenoh_connect", "cells"):
-        if key in given:  # "--zenoh-connect a,b" as well as repeated flags
-            given[key] = [part for value in given[key] for part in value.split(",") if part]
+    given.update({k: v for k, v in zenoh_options(args).items() if v is not None})
+    if "cells" in given:  # "--cell a,b" as well as repeated flags
+        given["cells"] = [part for value in given["cells"] for part in value.split(",") if part]
     try:
         settings = EdgeSettings(**given)
     except ValidationError as exc:

@@ -13,14 +13,16 @@ import json
 import sys
 from pathlib import Path
 
-from shared.extras import require_extra
+from shared.extras import needs_extra
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "export", help="export a network to ONNX with its manifest (and int8 QDQ with --int8)"
     )
-    p.add_argument("--model", required=True, choices=["fusion", "safety", "contact"])
+    p.add_argument(
+        "--model", required=True, choices=["fusion", "safety", "contact"], help="the network"
+    )
     p.add_argument("--variant", default="full", help="config variant (default: full)")
     p.add_argument("--out", required=True, type=Path, help="model directory (created)")
     p.add_argument("--int8", action="store_true", help="also write NAME.int8.onnx/.json")
@@ -53,7 +55,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _run(args: argparse.Namespace) -> int:
     from edge.errors import ConfigError  # here, so `hrc` runs where edge/ is not installed
 
-    export_model = require_extra("edge.train.export", "train", "hrc export").export_model
+    with needs_extra("train", "hrc export"):
+        from edge.train.export import export_model
     if args.calibration is not None and not args.int8:
         raise ConfigError("--calibration is only used with --int8")
     if args.int8_min_conv_channels is not None and not args.int8:

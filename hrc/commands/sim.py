@@ -7,7 +7,8 @@
     hrc sim replay FILE.mcap [--realtime | --max-rate] [--loop]   (a twin recording, docs/twin.md)
     hrc sim robot-calibration FILE --cell C [--robot R] [--every S]  (a robot's base pose)
 
-zenoh options also come from ``HRC_ZENOH_MODE/CONNECT/LISTEN/CONFIG``; a flag wins.
+zenoh options (``hrc.commands.zenoh_options``, the same as ``hrc edge``'s) also come from
+``HRC_ZENOH_MODE/CONNECT/LISTEN/CONFIG``; a flag wins.
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ import argparse
 import math
 import re
 import threading
+
+from hrc.commands.zenoh_options import add_zenoh_options, zenoh_options
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -34,11 +37,7 @@ def _common(p: argparse.ArgumentParser) -> None:
 
 
 def _publishing(p: argparse.ArgumentParser) -> None:
-    z = p.add_argument_group("zenoh")
-    z.add_argument("--zenoh-connect", action="append", metavar="EP", help="e.g. tcp/host:7447")
-    z.add_argument("--zenoh-listen", action="append", metavar="EP", help="e.g. tcp/0.0.0.0:7447")
-    z.add_argument("--zenoh-mode", choices=["peer", "client", "router"])
-    z.add_argument("--zenoh-config", metavar="FILE", help="zenoh JSON5 config file")
+    add_zenoh_options(p)
     pace = p.add_mutually_exclusive_group()
     pace.add_argument(
         "--realtime",
@@ -61,49 +60,54 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("sim", help="publish camera/robot streams (replay, device, synthetic)")
     kinds = p.add_subparsers(dest="source", required=True, metavar="SOURCE")
     ntu = kinds.add_parser("ntu", help="NTU RGB+D .skeleton (+ _rgb.avi) replay")
-    ntu.add_argument("path", metavar="SKELETON")
+    ntu.add_argument("path", metavar="SKELETON", help="an NTU RGB+D .skeleton file")
     ntu.add_argument("--video", metavar="AVI", help="default: <name>_rgb.avi beside SKELETON")
     kinect = kinds.add_parser("kinect", help="Kinect v2 CSV replay (skeleton only)")
-    kinect.add_argument("path", metavar="CSV")
+    kinect.add_argument("path", metavar="CSV", help="a Kinect v2 skeleton CSV")
     synthetic = kinds.add_parser("synthetic", help="seeded synthetic cell (cameras + robot)")
-    synthetic.add_argument("--cameras", type=int, default=1, metavar="N")
+    synthetic.add_argument(
+        "--cameras", type=int, default=1, metavar="N", help="cameras of the cell (default 1)"
+    )
     synthetic.add_argument("--robot", metavar="R", help="robot id; telemetry only when given")
-    synthetic.add_argument("--seed", type=int, default=0)
+    synthetic.add_argument(
+        "--seed", type=int, default=0, help="the cell's motion and noise (default 0)"
+    )
     synthetic.add_argument("--duration", type=float, metavar="S", help="default: endless")
     synthetic.add_argument("--depth", action="store_true", help="also publish depth images")
     azure = kinds.add_parser("azure", help="live Azure Kinect (needs hrc[kinect])")
-    azure.add_argument("--device", type=int, default=0)
+    azure.add_argument("--device", type=int, default=0, help="device index (default 0)")
     for q in (ntu, kinect, synthetic, azure):
         _common(q)
         q.set_defaults(func=_run)
     replay = kinds.add_parser("replay", help="a twin recording (MCAP; needs hrc[twin])")
-    replay.add_argument("path", metavar="FILE")
+    replay.add_argument("path", metavar="FILE", help="an MCAP recording of hrc twin record")
     _publishing(replay)
     replay.set_defaults(func=_run, cell=None, camera=None, size=None, calibration=None)
     robot = kinds.add_parser(
         "robot-calibration",
         help="a robot's world_from_robot_base from a JSON/YAML file, every second",
     )
-    robot.add_argument("path", metavar="FILE")
+    robot.add_argument("path", metavar="FILE", help="a RobotCalibration (JSON or YAML)")
     robot.add_argument("--cell", required=True, help="cell id")
     robot.add_argument("--robot", metavar="R", help="must be the file's robot_id")
     robot.add_argument("--every", type=float, default=1.0, metavar="S", help="seconds (1)")
     robot.add_argument("--times", type=int, metavar="N", help="publish N times, then stop")
-    z = robot.add_argument_group("zenoh")
-    z.add_argument("--zenoh-connect", action="append", metavar="EP", help="e.g. tcp/host:7447")
-    z.add_argument("--zenoh-listen", action="append", metavar="EP", help="e.g. tcp/0.0.0.0:7447")
-    z.add_argument("--zenoh-mode", choices=["peer", "client", "router"])
-    z.add_argument("--zenoh-config", metavar="FILE", help="zenoh JSON5 config file")
+    add_zenoh_options(robot)
     robot.set_defaults(func=_run_robot_calibration)
+
+
+def _zenoh_settings(args: argparse.Namespace):
+    """The zenoh flags over ``HRC_ZENOH_*`` (``edge.zenoh_config.ZenohSettings``)."""
+    from edge.zenoh_config import zenoh_settings
+
+    return zenoh_settings(**{k.removeprefix("zenoh_"): v for k, v in zenoh_options(args).items()})
 
 
 def _run_robot_calibration(args: argparse.Namespace) -> int:
     from edge.sources.robot_calibration import RobotCalibrationSource
     from edge.sources.runner import run_source
-    from edge.zenoh_config import zenoh_settings
 
-    settings = zenoh_settings(connect=args.zenoh_connect, listen=args.zenoh_listen,
-                              mode=args.zenoh_mode, config=args.zenoh_config)  # fmt: skip
+    settings = _zenoh_settings(args)
     source = RobotCalibrationSource(
         args.path, cell=args.cell, robot=args.robot, every_s=args.every, times=args.times
     )
@@ -116,14 +120,8 @@ def _run_robot_calibration(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from edge.sources.runner import build_source, load_calibration, run_source
-    from edge.zenoh_config import zenoh_settings
 
-    settings = zenoh_settings(
-        connect=args.zenoh_connect,
-        listen=args.zenoh_listen,
-        mode=args.zenoh_mode,
-        config=args.zenoh_config,
-    )
+    settings = _zenoh_settings(args)
     source = build_source(
         args.source,
         cell=args.cell,

@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from shared.extras import require_extra
+from shared.extras import needs_extra
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -22,35 +22,64 @@ def register(sub: argparse._SubParsersAction) -> None:
     t = studies.add_parser("transfer", help="P1 III.B.1: pre-train, three stages with MMD")
     t.add_argument("--source", required=True, type=Path, help="daily-action dataset index")
     t.add_argument("--target", required=True, type=Path, help="assembly-action dataset index")
-    t.add_argument("--out", required=True, type=Path)
-    t.add_argument("--variant", default="edge")
-    t.add_argument("--mu", type=float, nargs="+", default=[0.05, 0.10, 0.20])
-    t.add_argument("--pretrain-epochs", type=int, default=20)
-    t.add_argument("--stage-epochs", type=int, nargs=3, default=[10, 10, 5], metavar="E")
-    t.add_argument("--mmd-weight", type=float, default=1.0)
-    t.add_argument("--seed", type=int, default=0)
-    t.add_argument("--threads", type=int)
-    t.add_argument("--precision", default="auto", choices=["auto", "fp32", "bf16"])
+    t.add_argument("--out", required=True, type=Path, help="output directory (created)")
+    t.add_argument("--variant", default="edge", help="fusion config variant (default edge)")
+    t.add_argument(
+        "--mu",
+        type=float,
+        nargs="+",
+        default=[0.05, 0.10, 0.20],
+        help="fractions of the target data to train on (default 0.05 0.10 0.20)",
+    )
+    t.add_argument(
+        "--pretrain-epochs", type=int, default=20, help="epochs on the source (default 20)"
+    )
+    t.add_argument(
+        "--stage-epochs",
+        type=int,
+        nargs=3,
+        default=[10, 10, 5],
+        metavar="E",
+        help="epochs of the three transfer stages (default 10 10 5)",
+    )
+    t.add_argument(
+        "--mmd-weight", type=float, default=1.0, help="weight of the MMD loss (default 1)"
+    )
+    t.add_argument("--seed", type=int, default=0, help="torch/numpy/sampler seed (default 0)")
+    t.add_argument("--threads", type=int, help="torch intra-op threads")
+    t.add_argument(
+        "--precision",
+        default="auto",
+        choices=["auto", "fp32", "bf16"],
+        help="training precision (default auto: fp32; bf16 only when asked for)",
+    )
     t.add_argument("--max-steps", type=int, help="cap on steps per epoch (smoke runs)")
-    t.add_argument("--cache-workers", type=int, default=1)
-    t.add_argument("--resume", action="store_true")
+    t.add_argument(
+        "--cache-workers", type=int, default=1, help="processes extracting recordings (default 1)"
+    )
+    t.add_argument(
+        "--resume", action="store_true", help="continue from the last checkpoints in OUT"
+    )
     t.set_defaults(func=_transfer)
     c = studies.add_parser("contact-window", help="P2 3.2.2: W = 100, 200, 300")
     c.add_argument("--data", required=True, type=Path, help="dataset index")
-    c.add_argument("--out", required=True, type=Path)
-    c.add_argument("--epochs", type=int, default=60)
-    c.add_argument("--seed", type=int, default=0)
-    c.add_argument("--threads", type=int)
-    c.add_argument("--max-steps", type=int)
-    c.add_argument("--resume", action="store_true")
+    c.add_argument("--out", required=True, type=Path, help="output directory (created)")
+    c.add_argument(
+        "--epochs", type=int, default=60, help="at most this many per window (default 60)"
+    )
+    c.add_argument("--seed", type=int, default=0, help="torch/numpy/sampler seed (default 0)")
+    c.add_argument("--threads", type=int, help="torch intra-op threads")
+    c.add_argument("--max-steps", type=int, help="cap on steps per epoch (smoke runs)")
+    c.add_argument(
+        "--resume", action="store_true", help="continue from the last checkpoints in OUT"
+    )
     c.set_defaults(func=_contact_window)
 
 
 def _imports():
-    return tuple(
-        require_extra(f"edge.train.{name}", "train", "hrc study")
-        for name in ("contact_study", "transfer", "trainer")
-    )
+    with needs_extra("train", "hrc study"):
+        from edge.train import contact_study, trainer, transfer
+    return contact_study, transfer, trainer
 
 
 def _transfer(args: argparse.Namespace) -> int:

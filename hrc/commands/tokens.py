@@ -24,7 +24,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "missing; only the token's sha256 digest is written) and print the token once.",
     )
     new.add_argument("--file", required=True, type=Path, help="tokens file (JSON)")
-    new.add_argument("--role", required=True, choices=["admin", "edge", "robot"])
+    new.add_argument(
+        "--role", required=True, choices=["admin", "edge", "robot"], help="what the token may do"
+    )
     new.add_argument("--cell", action="append", dest="cells", metavar="CELL",
                      help="a cell the token may use (repeat; robot tokens need one)")  # fmt: skip
     new.add_argument("--name", help="a name for logs and audit (unique in the file)")

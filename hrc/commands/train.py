@@ -13,12 +13,14 @@ import shlex
 import sys
 from pathlib import Path
 
-from shared.extras import require_extra
+from shared.extras import needs_extra
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train a network on a twin dataset, then export it")
-    p.add_argument("--model", required=True, choices=["fusion", "safety", "contact"])
+    p.add_argument(
+        "--model", required=True, choices=["fusion", "safety", "contact"], help="the network"
+    )
     p.add_argument("--variant", default="edge", help="config variant (default: edge)")
     p.add_argument("--data", required=True, type=Path, help="the dataset's index.json (or dir)")
     p.add_argument("--out", required=True, type=Path, help="output directory (created)")
@@ -52,7 +54,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         dest="scenarios",
         help="only recordings of this scenario (repeatable; default all)",
     )
-    p.add_argument("--precision", default="auto", choices=["auto", "fp32", "bf16"])
+    p.add_argument(
+        "--precision",
+        default="auto",
+        choices=["auto", "fp32", "bf16"],
+        help="training precision (default auto: fp32; bf16 only when asked for)",
+    )
     p.add_argument("--workers", type=int, default=0, help="DataLoader workers (default 0)")
     p.add_argument(
         "--cache-workers", type=int, default=1, help="processes extracting recordings (default 1)"
@@ -67,10 +74,11 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    Progress = require_extra("edge.train.progress", "train", "hrc train").Progress
-    trainer = require_extra("edge.train.trainer", "train", "hrc train")
-    TrainConfig, train = trainer.TrainConfig, trainer.train
     from edge.errors import ConfigError
+
+    with needs_extra("train", "hrc train"):
+        from edge.train.progress import Progress
+        from edge.train.trainer import TrainConfig, train
 
     try:
         cfg = TrainConfig(

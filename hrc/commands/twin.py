@@ -24,17 +24,26 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("twin", help="the digital-twin cell: record, inspect, build datasets")
     verbs = p.add_subparsers(dest="verb", required=True, metavar="VERB")
     rec = verbs.add_parser("record", help="simulate one seed and write an MCAP recording")
-    rec.add_argument("--seed", type=int, required=True)
-    rec.add_argument("--duration", type=float, default=20.0, metavar="SECONDS")
+    rec.add_argument(
+        "--seed",
+        type=int,
+        required=True,
+        help="the subject, scene and behaviours (and the camera rig unless --view)",
+    )
+    rec.add_argument(
+        "--duration", type=float, default=20.0, metavar="SECONDS", help="simulated (default 20)"
+    )
     rec.add_argument("--cameras", type=int, default=2, metavar="K", help="0..4")
     rec.add_argument("--scenario", default="mixed",
                      help="production, safety, contact, daily or mixed")  # fmt: skip
-    rec.add_argument("--out", required=True, metavar="FILE.mcap")
-    rec.add_argument("--width", type=int, default=640)
-    rec.add_argument("--height", type=int, default=360)
+    rec.add_argument("--out", required=True, metavar="FILE.mcap", help="the recording written")
+    rec.add_argument("--width", type=int, default=640, help="image width (default 640)")
+    rec.add_argument("--height", type=int, default=360, help="image height (default 360)")
     rec.add_argument("--view", type=int, help="camera rig id (default: the seed)")
     rec.add_argument("--start", type=float, default=0.0, help="epoch of the first message")
-    rec.add_argument("--fps", type=float, default=30.0)
+    rec.add_argument(
+        "--fps", type=float, default=30.0, help="camera frames per second (default 30)"
+    )
     rec.add_argument("--no-depth", dest="depth", action="store_false", help="RGB only")
     rec.add_argument("--joint-noise", type=float, default=0.0, metavar="M",
                      help="Kinect-like joint noise, metres (std)")  # fmt: skip
@@ -44,17 +53,19 @@ def register(sub: argparse._SubParsersAction) -> None:
                      help="behaviours to play first (docs/twin.md lists them)")  # fmt: skip
     rec.set_defaults(func=_record)
     info = verbs.add_parser("info", help="channels, label counts, subjects, cameras")
-    info.add_argument("path", metavar="FILE")
-    info.add_argument("--json", action="store_true")
+    info.add_argument("path", metavar="FILE", help="an MCAP recording")
+    info.add_argument("--json", action="store_true", help="print JSON")
     info.set_defaults(func=_info)
     ds = verbs.add_parser("dataset", help="write (a shard of) a training dataset")
-    ds.add_argument("--out", required=True, metavar="DIR")
+    ds.add_argument("--out", required=True, metavar="DIR", help="dataset directory (index, shards)")
     ds.add_argument("--subjects", required=True, help="subject seeds, e.g. 0-39")
     ds.add_argument("--views", required=True, help="camera rig ids, e.g. 0-7")
-    ds.add_argument("--shard", default="0/1", metavar="i/n")
+    ds.add_argument(
+        "--shard", default="0/1", metavar="i/n", help="write the i-th of n parts (default 0/1: all)"
+    )
     ds.add_argument("--held-out", action="store_true", help="an evaluation set (seeds >= 90000)")
-    ds.add_argument("--width", type=int, default=640)
-    ds.add_argument("--height", type=int, default=360)
+    ds.add_argument("--width", type=int, default=640, help="image width (default 640)")
+    ds.add_argument("--height", type=int, default=360, help="image height (default 360)")
     ds.add_argument("--scale", type=float, default=1.0, help="scale every duration (timing runs)")
     ds.add_argument(
         "--scenarios", default=None, metavar="S,S",
@@ -64,12 +75,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     board = verbs.add_parser(
         "board", help="renders of a ChArUco board at known poses (for hrc calibrate extrinsics)"
     )
-    board.add_argument("--out", required=True, type=Path, metavar="DIR")
+    board.add_argument(
+        "--out", required=True, type=Path, metavar="DIR", help="images and their true poses"
+    )
     board.add_argument("--seed", type=int, default=0, help="the camera rig and board poses")
     board.add_argument("--views", type=int, default=4, help="board poses (images), 1..32")
     board.add_argument("--board", default="7x5:0.06:0.045", help="SXxSY:SQUARE_M:MARKER_M[:DICT]")
-    board.add_argument("--width", type=int, default=640)
-    board.add_argument("--height", type=int, default=360)
+    board.add_argument("--width", type=int, default=640, help="image width (default 640)")
+    board.add_argument("--height", type=int, default=360, help="image height (default 360)")
     board.set_defaults(func=_board)
 
 

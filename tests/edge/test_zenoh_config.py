@@ -128,6 +128,17 @@ def test_flags_override_the_environment_and_bad_values_are_config_errors(monkeyp
         zenoh_settings(mode="broker")
 
 
+def test_listen_and_connect_together_are_refused_by_the_settings(monkeypatch) -> None:
+    monkeypatch.setenv("HRC_ZENOH_CONNECT", "tcp/127.0.0.1:1")
+    monkeypatch.setenv("HRC_ZENOH_LISTEN", "tcp/127.0.0.1:2")
+    with pytest.raises(ConfigError, match="listen or connect endpoints, not both"):
+        zenoh_settings()
+    monkeypatch.delenv("HRC_ZENOH_LISTEN")
+    assert zenoh_settings().connect == ["tcp/127.0.0.1:1"]
+    with pytest.raises(ConfigError, match="not both"):
+        zenoh_settings(listen=["tcp/127.0.0.1:2"])  # a flag on top of the environment
+
+
 def test_a_client_that_cannot_reach_its_router_is_a_zenoh_error_naming_it() -> None:
     closed = _free_endpoint()  # nothing listens there
     with pytest.raises(ZenohError, match="cannot open a zenoh session") as info:
