@@ -617,6 +617,7 @@ def test_public_surface_is_pinned() -> None:
         "GuardError",
         "HrcError",
         "KeyExprError",
+        "MissingExtraError",
         "RobotClientError",
     }
 
