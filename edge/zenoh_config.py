@@ -1,4 +1,5 @@
-"""The one place that turns endpoints and options into a ``zenoh.Config`` and opens a session.
+"""The zenoh adapter: the one place that turns endpoints and options into a ``zenoh.Config``,
+opens a session, declares publishers and subscribers and puts on them.
 
 Used by every process that talks zenoh (``hrc edge``, ``hrc sim``, tests). Inputs, in the order
 they are applied (later wins):
@@ -6,6 +7,9 @@ they are applied (later wins):
 1. a JSON5 config file (``config_file``), or zenoh's defaults;
 2. ``mode`` (``peer``, ``client`` or ``router``);
 3. explicit ``listen`` / ``connect`` endpoints (``tcp/10.0.0.5:7447``, ``udp/...``, ...);
+   the processes' flags and settings (``hrc edge``, ``hrc sim``: ``ZenohSettings`` and
+   ``EdgeSettings``) take one or the other, never both (``listen_or_connect``: a process
+   either waits for its peers or names the one it joins);
 4. multicast scouting: off whenever endpoints are given (a deployment names its peers;
    tests on a shared machine must never find each other's sessions), on otherwise, unless
    ``multicast_scouting`` says otherwise.
@@ -13,41 +17,49 @@ they are applied (later wins):
 ``ZenohSettings`` reads the same options from ``HRC_ZENOH_MODE``, ``HRC_ZENOH_CONNECT``,
 ``HRC_ZENOH_LISTEN`` (comma-separated), ``HRC_ZENOH_CONFIG`` and
 ``HRC_ZENOH_MULTICAST_SCOUTING`` for processes without settings of their own (``hrc sim``).
-zenoh's own ``ZError`` never escapes: bad options are ``ConfigError``, a session that cannot
-be opened is ``ZenohError`` (the cause kept).
+zenoh's own ``ZError`` never escapes: bad options (and a config file zenoh cannot parse) are
+``ConfigError``; a session that cannot be opened, a declaration, a put, an undeclaration or a
+close that fails is ``ZenohError`` (the cause kept). Callers (the runtime, the ingest, the
+sources) call zenoh through ``open_session``, ``declare_publisher``, ``declare_subscriber``,
+``put``, ``undeclare``, ``close_session`` and ``connected``, and catch ``ZenohError``, never a
+bare ``Exception``.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import zenoh
-from pydantic import Field, ValidationError, field_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 from pydantic_settings import BaseSettings, NoDecode, SettingsConfigDict
 
-from edge.errors import ConfigError, EdgeError
+from edge.errors import ConfigError, ZenohError
 from edge.settings import split_comma_list
 
 __all__ = [
     "Mode",
-    "ZenohError",
     "ZenohSettings",
     "build_zenoh_config",
+    "close_session",
+    "connected",
+    "declare_publisher",
+    "declare_subscriber",
+    "listen_or_connect",
     "open_session",
+    "put",
+    "translated",
+    "undeclare",
     "zenoh_settings",
 ]
 
 Mode = Literal["peer", "client", "router"]
 # <protocol>/<address>[?<metadata>][#<config>], zenoh's endpoint form.
 _ENDPOINT = re.compile(r"^[a-z][a-z0-9+-]*/[^\s/].*$")
-
-
-class ZenohError(EdgeError):
-    """A zenoh session could not be opened or used (zenoh's ``ZError`` is the cause)."""
 
 
 def _check_endpoints(what: str, endpoints: Sequence[str]) -> list[str]:
@@ -64,6 +76,15 @@ def _check_endpoints(what: str, endpoints: Sequence[str]) -> list[str]:
             )
         out.append(endpoint)
     return out
+
+
+def listen_or_connect(listen: Sequence[str], connect: Sequence[str]) -> str | None:
+    """The listen-or-connect rule of every zenoh process (``hrc edge``, ``hrc sim``): why
+    ``listen`` and ``connect`` cannot go together, or None when they can (one of them given,
+    or neither: multicast scouting then finds the peers)."""
+    if listen and connect:
+        return "give zenoh listen or connect endpoints, not both"
+    return None
 
 
 def _insert(config: zenoh.Config, key: str, value: Any) -> None:
@@ -108,12 +129,72 @@ def build_zenoh_config(
     return config
 
 
-def open_session(config: zenoh.Config) -> zenoh.Session:
-    """``zenoh.open(config)``, with zenoh's error translated to ``ZenohError``."""
+@contextlib.contextmanager
+def translated(what: str) -> Iterator[None]:
+    """Around zenoh calls: zenoh's ``ZError`` comes out as ``ZenohError("{what}: ...")``."""
     try:
-        return zenoh.open(config)
+        yield
     except zenoh.ZError as exc:
-        raise ZenohError(f"cannot open a zenoh session: {exc}") from exc
+        raise ZenohError(f"{what}: {exc}") from exc
+
+
+def _describe(config: zenoh.Config) -> str:
+    """``mode client, connect tcp/...``: what a session was asked to do, for its errors."""
+    parts = []
+    for key, name in (
+        ("mode", "mode"),
+        ("connect/endpoints", "connect"),
+        ("listen/endpoints", "listen"),
+    ):
+        with contextlib.suppress(zenoh.ZError, ValueError):
+            value = json.loads(config.get_json(key))
+            if isinstance(value, list) and value:  # zenoh's defaults are per-mode dicts
+                parts.append(f"{name} {', '.join(map(str, value))}")
+            elif isinstance(value, str):
+                parts.append(f"{name} {value}")
+    return ", ".join(parts)
+
+
+def open_session(config: zenoh.Config) -> zenoh.Session:
+    """``zenoh.open(config)``; ``ZenohError`` naming the mode and endpoints if it fails."""
+    with translated(f"cannot open a zenoh session ({_describe(config)})"):
+        return zenoh.open(config)
+
+
+def declare_publisher(session: Any, key: str, **options: Any) -> Any:
+    """``session.declare_publisher(key, **options)``; ``ZenohError`` naming ``key``."""
+    with translated(f"cannot declare a zenoh publisher on {key!r}"):
+        return session.declare_publisher(key, **options)
+
+
+def declare_subscriber(session: Any, key: str, handler: Callable[[Any], None]) -> Any:
+    """``session.declare_subscriber(key, handler)``; ``ZenohError`` naming ``key``."""
+    with translated(f"cannot declare a zenoh subscriber on {key!r}"):
+        return session.declare_subscriber(key, handler)
+
+
+def put(publisher: Any, payload: bytes, key: str) -> None:
+    """``publisher.put(payload)``; ``ZenohError`` naming ``key``."""
+    with translated(f"zenoh put on {key!r} failed"):
+        publisher.put(payload)
+
+
+def undeclare(entity: Any) -> None:
+    """Undeclare a publisher or subscriber; ``ZenohError`` (e.g. its session is closed)."""
+    with translated("zenoh undeclare failed"):
+        entity.undeclare()
+
+
+def close_session(session: Any) -> None:
+    """``session.close()``; ``ZenohError`` on a session that is already broken."""
+    with translated("closing the zenoh session failed"):
+        session.close()
+
+
+def connected(session: Any) -> tuple[int, int]:
+    """(routers, peers) the session is connected to; ``ZenohError`` on a session going down."""
+    with translated("zenoh session info failed"):
+        return len(list(session.info.routers_zid())), len(list(session.info.peers_zid()))
 
 
 class ZenohSettings(BaseSettings):
@@ -131,6 +212,12 @@ class ZenohSettings(BaseSettings):
     @classmethod
     def _comma_separated(cls, value: Any) -> Any:
         return split_comma_list(value)
+
+    @model_validator(mode="after")
+    def _one_direction(self) -> ZenohSettings:
+        if problem := listen_or_connect(self.listen, self.connect):
+            raise ValueError(problem)
+        return self
 
     def build(self) -> zenoh.Config:
         return build_zenoh_config(

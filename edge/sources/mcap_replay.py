@@ -17,8 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from edge.sources.errors import SourceError
+from edge.errors import RecordingError, SourceError
 from edge.sources.publish import Scheduled
+from shared.extras import needs_extra
 from shared.keys import Stream, parse_key
 from shared.wire import (
     WireError,
@@ -42,11 +43,8 @@ class RecordingReplay:
     """A ``Source`` over one MCAP recording; ``SourceError`` if it cannot be read."""
 
     def __init__(self, path: str | Path) -> None:
-        try:
-            from edge.twin.errors import RecordingError
+        with needs_extra("twin", "replaying a recording (mcap)"):
             from edge.twin.recording import RecordingReader
-        except ImportError as exc:
-            raise SourceError(f"replay needs mcap: pip install 'hrc[twin]' ({exc})") from exc
         self._error = RecordingError
         self.path = Path(path)
         try:

@@ -67,7 +67,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="POSE.json",
         help="the robot base in the world frame (default: the world is the robot base)",
     )
-    ext.add_argument("--out", type=Path, required=True, metavar="CAL.json")
+    ext.add_argument(
+        "--out", type=Path, required=True, metavar="CAL.json", help="the calibration written"
+    )
     ext.set_defaults(func=_extrinsics)
 
 
@@ -84,7 +86,7 @@ def read_pose(path: Path):
     """A 4x4 pose from a JSON file (rows, or ``{"matrix": rows}``)."""
     import numpy as np
 
-    from edge.preprocess.errors import PreprocessError
+    from edge.errors import PreprocessError
 
     try:
         value = json.loads(path.read_text())
@@ -105,7 +107,7 @@ def _extrinsics(args: argparse.Namespace) -> int:
     import cv2
     from pydantic import ValidationError
 
-    from edge.preprocess.errors import PreprocessError
+    from edge.errors import PreprocessError
     from edge.preprocess.extrinsics import (
         BoardView,
         CharucoBoard,

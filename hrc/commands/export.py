@@ -17,6 +17,7 @@ import json
 import sys
 from pathlib import Path
 
+from shared.extras import needs_extra
 from shared.model_specs import MODEL_NAMES, model_spec
 
 
@@ -24,7 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "export", help="export a network to ONNX with its manifest (and int8 QDQ with --int8)"
     )
-    p.add_argument("--model", required=True, choices=list(MODEL_NAMES))
+    p.add_argument("--model", required=True, choices=list(MODEL_NAMES), help="the network")
     p.add_argument(
         "--variant", help="config variant (default: the model's, shared.model_specs: edge)"
     )
@@ -65,12 +66,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _run(args: argparse.Namespace) -> int:
     from edge.errors import ConfigError  # here, so `hrc` runs where edge/ is not installed
 
-    try:
+    with needs_extra("train", "hrc export"):
         from edge.train.export import export_model
-    except ImportError as exc:
-        raise ConfigError(
-            f"hrc export needs the train extra (pip install -e '.[train]'): {exc}"
-        ) from exc
     if args.calibration is not None and not args.int8:
         raise ConfigError("--calibration is only used with --int8")
     if args.int8_min_conv_channels is not None and not args.int8:

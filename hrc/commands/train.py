@@ -13,12 +13,13 @@ import shlex
 import sys
 from pathlib import Path
 
+from shared.extras import needs_extra
 from shared.model_specs import MODEL_NAMES
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("train", help="train a network on a twin dataset, then export it")
-    p.add_argument("--model", required=True, choices=list(MODEL_NAMES))
+    p.add_argument("--model", required=True, choices=list(MODEL_NAMES), help="the network")
     p.add_argument("--variant", default="edge", help="config variant (default: edge)")
     p.add_argument("--data", required=True, type=Path, help="the dataset's index.json (or dir)")
     p.add_argument("--out", required=True, type=Path, help="output directory (created)")
@@ -54,7 +55,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         dest="scenarios",
         help="only recordings of this scenario (repeatable; default all)",
     )
-    p.add_argument("--precision", default="auto", choices=["auto", "fp32", "bf16"])
+    p.add_argument(
+        "--precision",
+        default="auto",
+        choices=["auto", "fp32", "bf16"],
+        help="training precision (default auto: fp32; bf16 only when asked for)",
+    )
     p.add_argument("--workers", type=int, default=0, help="DataLoader workers (default 0)")
     p.add_argument(
         "--cache-workers", type=int, default=1, help="processes extracting recordings (default 1)"
@@ -71,13 +77,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _run(args: argparse.Namespace) -> int:
     from edge.errors import ConfigError
 
-    try:
+    with needs_extra("train", "hrc train"):
         from edge.train.progress import Progress
         from edge.train.trainer import TrainConfig, train
-    except ImportError as exc:
-        raise ConfigError(
-            f"hrc train needs the train extra (pip install -e '.[train]'): {exc}"
-        ) from exc
+
     try:
         cfg = TrainConfig(
             model=args.model,
