@@ -13,7 +13,10 @@ floor, benches, shelf, robot and the operator drawn on it (cv2), optionally a re
 with camera-frame joints and the pixels they project to (the same pinhole model, so
 ``pixels`` and the calibration agree exactly). Joints outside the image are "inferred" (1);
 a frame whose pelvis is out of view has no body. The robot publishes 200 Hz telemetry in
-batches of ``joints_batch`` samples (``edge.sources.synthetic_robot``).
+batches of ``joints_batch`` samples (``edge.sources.synthetic_robot``) and its calibration
+(``robot_calibration``: a Panda on its 0.45 m box beside the first station, facing it; the
+publishing loop re-sends it every second like the cameras'), so the edge's separation
+monitor can place the arm.
 """
 
 from __future__ import annotations
@@ -30,8 +33,13 @@ from edge.images import encode_depth, encode_rgb
 from edge.sources.publish import Scheduled
 from edge.sources.synthetic_motion import ROBOT_OFFSET, SHELF_OFFSET, STATIONS, Timeline
 from edge.sources.synthetic_robot import RATE_HZ, RobotTelemetry
-from shared.calibration import Calibration
-from shared.keys import camera_calibration_key, camera_frame_key, robot_joints_key
+from shared.calibration import Calibration, RobotCalibration
+from shared.keys import (
+    camera_calibration_key,
+    camera_frame_key,
+    robot_calibration_key,
+    robot_joints_key,
+)
 from shared.skeleton import NTU_EDGES, Joint
 from shared.wire import Body, Frame
 
@@ -193,11 +201,17 @@ class SyntheticCell:
         self.frame_keys = [camera_frame_key(cell, cam.id) for cam in self.cameras]
         self.calibration_keys = [camera_calibration_key(cell, cam.id) for cam in self.cameras]
         self.joints_key = robot_joints_key(cell, robot) if robot is not None else None
+        self.robot_calibration = (
+            None if robot is None else synthetic_robot_calibration(robot, self.timeline)
+        )
+        self.robot_calibration_key = None if robot is None else robot_calibration_key(cell, robot)
         self.period = float("inf") if duration_s is None else float(duration_s)
 
     def keys(self) -> list[str]:
         keys = [*self.calibration_keys, *self.frame_keys]
-        return keys + ([self.joints_key] if self.joints_key else [])
+        if self.joints_key and self.robot_calibration_key:
+            keys += [self.joints_key, self.robot_calibration_key]
+        return keys
 
     def body(self, index: int, t: float) -> Body | None:
         """The body camera ``index`` sees at time ``t`` (None when the pelvis is out of view)."""
@@ -270,7 +284,30 @@ class SyntheticCell:
         """Calibrations at 0, then frames and telemetry batches merged in time order."""
         for cam, key in zip(self.cameras, self.calibration_keys, strict=True):
             yield Scheduled(0.0, key, cam.calibration)
+        if self.robot_calibration is not None and self.robot_calibration_key is not None:
+            yield Scheduled(0.0, self.robot_calibration_key, self.robot_calibration)
         streams = [self._camera_stream(i) for i in range(len(self.cameras))]
         if self.telemetry is not None and self.joints_key is not None:
             streams.append(self._robot_stream(self.telemetry, self.joints_key))
         yield from heapq.merge(*streams, key=lambda item: item.at)
+
+
+def synthetic_robot_calibration(robot: str, timeline: Timeline) -> RobotCalibration:
+    """The synthetic cell's arm: a Panda base on top of its 0.45 m box, its x axis toward the
+    first station (where the operator works)."""
+    x, y = timeline.robot_position()
+    sx, sy = STATIONS[0][:2]
+    yaw = math.atan2(sy - y, sx - x)
+    c, s = math.cos(yaw), math.sin(yaw)
+    pose = (
+        (c, -s, 0.0, float(x)),
+        (s, c, 0.0, float(y)),
+        (0.0, 0.0, 1.0, 0.45),
+        (0.0, 0.0, 0.0, 1.0),
+    )
+    return RobotCalibration(
+        robot_id=robot,
+        model="panda",
+        world_from_robot_base=pose,
+        calibration_id=f"{robot}-synthetic",
+    )

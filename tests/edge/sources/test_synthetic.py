@@ -13,7 +13,12 @@ from edge.sources.synthetic import SyntheticCell
 from edge.sources.synthetic_motion import Timeline
 from shared.skeleton import Joint
 from shared.vocab import Action, ContactType
-from shared.wire import decode_calibration, decode_frame, decode_joints
+from shared.wire import (
+    decode_calibration,
+    decode_frame,
+    decode_joints,
+    decode_robot_calibration,
+)
 
 T0 = 1_700_000_000.0
 
@@ -63,6 +68,10 @@ def test_synthetic_cell_publishes_cameras_calibrations_and_telemetry(source_sess
     dq = np.concatenate([b.dq for b in batches])
     # dq is the derivative of q (central differences at 200 Hz).
     np.testing.assert_allclose((q[2:] - q[:-2]) / 0.01, dq[1:-1], atol=2e-3)
+    # The arm's calibration, latched like the cameras': a Panda facing the first station.
+    robots = [decode_robot_calibration(p) for _, p in everything.samples("/panda/calibration")]
+    assert len(robots) >= 3 and robots[0] == cell.robot_calibration
+    assert robots[0].robot_id == "panda" and robots[0].model == "panda"
 
 
 def test_same_seed_same_cell_other_seed_other_cell():
@@ -205,3 +214,29 @@ def test_a_live_source_that_falls_behind_stamps_when_it_publishes_not_its_schedu
     # On schedule they would be 10 ms apart; each went out at least 0.3 s after the last.
     assert all(b - a >= 0.25 for a, b in itertools.pairwise(times))
     assert times[-1] >= started + 0.85
+
+
+def test_the_synthetic_cells_operator_is_placed_against_its_arm_by_the_monitor():
+    # The separation monitor gets a distance from the synthetic cell alone: its cameras, its
+    # operator and its robot's telemetry and calibration.
+    from edge.separation import ArmModel, ProtectiveParams, RobotPose, SeparationMonitor
+
+    cell = SyntheticCell(cell="cell-s", cameras=["a"], robot="panda", seed=3, duration_s=2.0)
+    calibration = cell.robot_calibration
+    monitor = SeparationMonitor("cell-s", ProtectiveParams())
+    pose = RobotPose("panda", calibration.world_from_robot_base_array(), ArmModel.panda())
+    monitor.set_robot(pose)
+    results = []
+    for item in cell.schedule():
+        message = item.message
+        if hasattr(message, "q"):
+            for k in range(len(message.t)):
+                monitor.update_robot("panda", float(message.t[k]), message.q[k], message.dq[k])
+        elif hasattr(message, "bodies"):
+            cam = cell.cameras[0]
+            results.append(
+                monitor.update_camera("a", message.t, message.t, message.bodies, cam.calibration)
+            )
+    located = [r for r in results if r.separation_m is not None]
+    assert len(located) > 0.8 * len(results)
+    assert all(0.0 < r.separation_m < 5.0 for r in located)
