@@ -346,7 +346,9 @@ class SeparationMonitor:
                 self._saw_inside(view.t)
             opinions.append(((result.speed_scale, beyond), result))
         if opinions:
-            return min(opinions, key=lambda o: o[0])[1]
+            # The most restrictive camera decides; the verdict rests on every fresh view, so
+            # it carries the newest fresh capture (docs/wire.md, the guard's captured_at).
+            return replace(min(opinions, key=lambda o: o[0])[1], captured_at=captured)
         recent_inside = self._last_inside is not None and now - self._last_inside <= self.presence_s
         lost = any(
             v.occupied and now - v.t <= self.presence_s

@@ -456,3 +456,15 @@ def test_robot_capsules_for_viewers_are_the_models_at_the_newest_q_in_the_world(
     want_ends, want_radii, want_links = pose.model.capsules(HOME, pose.world_from_base)
     assert robot == "panda" and np.allclose(ends, want_ends) and np.allclose(radii, want_radii)
     assert links == tuple(pose.model.link_names[int(k)] for k in want_links)
+
+
+def test_the_verdict_carries_the_newest_fresh_capture() -> None:
+    # cam0 saw someone near (it decides), cam1's newer frame is clear: the verdict rests on
+    # both views, so its captured_at is cam1's (the guard's captured_at, docs/wire.md).
+    mon = _ready()
+    cal = calibration()
+    near = body(standing(0.0, -1.0, FACING_ROBOT), cal)
+    far = body(standing(0.0, -3.5, FACING_ROBOT), cal)
+    assert mon.update_camera("cam0", 0.0, 1_000.0, [near], cal).level == SafetyLevel.DANGER
+    both = mon.update_camera("cam1", 0.01, 1_000.01, [far], cal)
+    assert both.level == SafetyLevel.DANGER and both.captured_at == 1_000.01
