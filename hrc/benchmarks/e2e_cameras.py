@@ -15,6 +15,11 @@ batch, ...]}}``; ``--dark-after S --darks N --dark-every P --dark-for D`` make t
 (every camera and the robot) go silent for D seconds, N times, every P seconds from S
 seconds after the start: a perception loss.
 
+For ``hrc bench reaction --guard``: ``--robot-calibration`` also publishes the robot's
+calibration (``hrc/{cell}/robot/{robot}/calibration``, a Panda standing where the images draw
+the robot, ``ROBOT_BASE``), at the start and every second like the cameras', so the edge's
+separation monitor measures distances instead of saying ``no_robot_calibration``.
+
     python -m hrc.benchmarks.e2e_cameras --cell C --cameras K --zenoh-connect EP --duration S
 """
 
@@ -29,7 +34,11 @@ from pathlib import Path
 
 from edge.sources.publish import Scheduled, Source
 
-__all__ = ["Dark", "Prerendered", "main"]
+__all__ = ["ROBOT_BASE", "Dark", "Prerendered", "WithRobotCalibration", "main", "robot_calibration"]
+
+#: Where the synthetic cell's robot stands (world metres): its drawn base box, 0.45 m high, at
+#: ``STATIONS[0] + ROBOT_OFFSET`` (``edge.sources.synthetic``); the arm's base on top of it.
+ROBOT_BASE = (1.2, 0.8, 0.45)
 
 
 class Prerendered:
@@ -75,11 +84,41 @@ class Dark:
                 yield item
 
 
+class WithRobotCalibration:
+    """``source`` and, at its start, the robot calibration ``calibration`` on ``key`` (the
+    publisher re-sends it every ``calibration_every_s`` like the cameras')."""
+
+    def __init__(self, source: Source, key: str, calibration) -> None:
+        self.period = source.period
+        self._source, self._key, self._calibration = source, key, calibration
+
+    def keys(self) -> list[str]:
+        return [self._key, *self._source.keys()]
+
+    def schedule(self) -> Iterator[Scheduled]:
+        yield Scheduled(0.0, self._key, self._calibration)
+        yield from self._source.schedule()
+
+
+def robot_calibration(robot: str):
+    """The synthetic cell's Panda at ``ROBOT_BASE``, axes as the world's."""
+    from shared.calibration import RobotCalibration
+
+    x, y, z = ROBOT_BASE
+    pose = [[1.0, 0.0, 0.0, x], [0.0, 1.0, 0.0, y], [0.0, 0.0, 1.0, z], [0.0, 0.0, 0.0, 1.0]]
+    return RobotCalibration(
+        robot_id=robot,
+        model="panda",
+        world_from_robot_base=pose,
+        calibration_id="bench-synthetic-panda",
+    )
+
+
 def main(argv: list[str]) -> int:
     from edge.sources.runner import run_source
     from edge.sources.synthetic import SyntheticCell, camera_ids
     from edge.zenoh_config import zenoh_settings
-    from shared.keys import camera_frame_key
+    from shared.keys import camera_frame_key, robot_calibration_key
 
     p = argparse.ArgumentParser(prog="python -m hrc.benchmarks.e2e_cameras")
     p.add_argument("--cell", required=True)
@@ -94,13 +133,22 @@ def main(argv: list[str]) -> int:
     p.add_argument("--darks", type=int, default=0, help="how many silences")
     p.add_argument("--dark-every", type=float, default=5.0, help="seconds between silences")
     p.add_argument("--dark-for", type=float, default=3.0, help="seconds each silence lasts")
+    p.add_argument(
+        "--robot-calibration",
+        action="store_true",
+        help="also publish the robot's calibration (ROBOT_BASE)",
+    )
     args = p.parse_args(argv)
     width, height = (int(v) for v in args.size.lower().split("x"))
     ids = camera_ids("cam", args.cameras) if args.cameras else []
     cell = SyntheticCell(
         cell=args.cell, cameras=ids, robot=args.robot, duration_s=None, size=(width, height)
     )
-    source = Prerendered(cell, args.loop_s)
+    source = cell
+    if args.robot_calibration:
+        key = robot_calibration_key(args.cell, args.robot)
+        source = WithRobotCalibration(cell, key, robot_calibration(args.robot))
+    source = Prerendered(source, args.loop_s)
     if args.darks:
         source = Dark(source, args.dark_after, args.dark_every, args.dark_for, args.darks)
     names = {camera_frame_key(args.cell, c): ("frames", c) for c in ids}

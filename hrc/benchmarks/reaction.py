@@ -23,7 +23,13 @@ every ``stride`` frames, the edge, the real cloud, a robot client long-polling),
 The machine (``hrc.benchmarks.common.machine()``) and the load average before and after are
 printed: the numbers depend on the box's load.
 
+``--guard``: the guard channel's reaction instead (``hrc.benchmarks.reaction_guard``): every
+frame's capture -> the edge's separation verdict at a ``shared.guard.GuardClient`` in a robot
+process, with the cloud running, with it killed, and the stop after the edge is killed.
+
     hrc bench reaction --models DIR [--cameras 1,2,4] [--duration 20] [--darks 8] [--json]
+    hrc bench reaction --guard --models DIR [--cameras 4] [--size 640x360] [--duration 25]
+                       [--kills 3] [--json]
 """
 
 from __future__ import annotations
@@ -51,6 +57,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--dark-every", type=float, default=6.5, help="seconds between losses")
     p.add_argument("--threads", type=int, default=2, help="the edge's intra-op threads")
     p.add_argument("--model-repeat", type=int, default=10, help="model-only calls timed")
+    p.add_argument(
+        "--guard",
+        action="store_true",
+        help="the guard channel's reaction (capture -> GuardClient), not the cloud's",
+    )
+    p.add_argument("--size", default="640x360", help="--guard: the cameras' JPEG size")
+    p.add_argument("--kills", type=int, default=3, help="--guard: edge kills (and restarts)")
     p.add_argument("--json", action="store_true")
     return p
 
@@ -60,6 +73,8 @@ def main(argv: list[str]) -> int:
     from edge.inference.models import ModelSet
 
     args = _parser().parse_args(argv)
+    if args.guard:
+        return _guard(args)
     cameras = [int(c) for c in args.cameras.split(",") if c.strip()]
     if not cameras or min(cameras) < 1 or args.darks < 0:
         print("hrc bench reaction: --cameras must be >= 1, --darks >= 0", file=sys.stderr)
@@ -95,6 +110,57 @@ def main(argv: list[str]) -> int:
               f"{args.duration:.0f} s per run")  # fmt: skip
         print(common.machine_line(machine))
         print(table(runs))
+    return 0
+
+
+def _guard(args: argparse.Namespace) -> int:
+    from edge.errors import EdgeError
+    from edge.inference.models import ModelSet
+    from hrc.benchmarks import reaction_guard as guard
+
+    cameras = [int(c) for c in args.cameras.split(",") if c.strip()]
+    if args.cameras == _parser().get_default("cameras"):
+        cameras = [4]
+    if len(cameras) != 1 or cameras[0] < 1 or args.kills < 1:
+        print("hrc bench reaction --guard: one --cameras count >= 1, --kills >= 1", file=sys.stderr)
+        return 2
+    opts = guard.GuardOptions(
+        models=args.models,
+        cameras=cameras[0],
+        size=args.size,
+        duration=args.duration,
+        warmup=args.warmup,
+        kills=args.kills,
+        threads=args.threads,
+    )
+    machine = common.machine()
+    try:
+        models = ModelSet.load(args.models, threads=args.threads, require_trained=False)
+        described = describe_models(models)
+        del models  # the edge loads its own; this process only names them
+        result = guard.run(opts)
+    except (EdgeError, RuntimeError) as exc:
+        print(f"hrc bench reaction --guard: {exc}", file=sys.stderr)
+        return 1
+    report = {
+        "target": "reaction --guard",
+        "models": described,
+        "machine": machine,
+        "loadavg_before": machine["load"],
+        "loadavg_after": common.loadavg(),
+        "clock": "one machine: capture (cameras) and arrival (robot) on the same wall clock",
+        **result,
+    }
+    if args.json:
+        print(json.dumps(report, indent=2, allow_nan=False))
+    else:
+        print(
+            f"hrc bench reaction --guard: load average {machine['load']} before, "
+            f"{report['loadavg_after']} after; {described}; {opts.cameras} cameras "
+            f"{opts.size} at 30 fps, {args.duration:.0f} s per row, {args.kills} kills"
+        )
+        print(common.machine_line(machine))
+        print(guard.table(result["rows"]))
     return 0
 
 
