@@ -50,7 +50,7 @@ from pathlib import Path
 
 from hrc.benchmarks import common
 
-__all__ = ["GuardOptions", "frame_latencies", "kill_stops", "run", "table"]
+__all__ = ["GuardOptions", "frame_latencies", "kill_stops", "moving", "run", "table"]
 
 #: The goal: capture -> robot client p99 (ms), and the stop after an edge dies beyond valid_for_s.
 GOAL_P99_MS = 100.0
@@ -101,23 +101,36 @@ def frame_latencies(
 
 def kill_stops(kills: list[float], events: list[dict], within: float = 5.0) -> list[dict]:
     """Per kill (wall time): the robot's first own stop after it (``kind: stop``) and the last
-    message it had received before it; ``stop_s`` None when no stop came ``within`` s."""
-    stops = sorted(e["t"] for e in events if e["kind"] == "stop")
+    message it had received before it; ``stop_s`` None when no stop came ``within`` s, and
+    ``already_stopped`` when the client held its own stop at the kill (no fresh message
+    then: the kill changed nothing the robot could see; not a reaction)."""
+    changes = sorted((e["t"], e["kind"]) for e in events if e["kind"] in ("stop", "go"))
+    times = [t for t, _ in changes]
     got = sorted(e["t"] for e in events if e["kind"] == "guard")
     out = []
     for k in kills:
-        i = bisect.bisect_right(stops, k)
-        stop = stops[i] if i < len(stops) and stops[i] - k <= within else None
+        i = bisect.bisect_right(times, k)
+        already = i > 0 and changes[i - 1][1] == "stop"
+        stop = next((t for t, kind in changes[i:] if kind == "stop"), None)
+        if already or stop is None or stop - k > within:
+            stop = None
         j = bisect.bisect_right(got, k)
         last = got[j - 1] if j else None
         out.append(
             {
                 "killed_at": k,
+                "already_stopped": already,
                 "stop_s": None if stop is None else stop - k,
                 "from_last_message_s": None if stop is None or last is None else stop - last,
             }
         )
     return out
+
+
+def moving(events: list[dict]) -> bool:
+    """Whether the client's last state change was out of its own stop (``go``)."""
+    changes = [e for e in events if e["kind"] in ("stop", "go")]
+    return bool(changes) and max(changes, key=lambda e: e["t"])["kind"] == "go"
 
 
 def _read(path: Path) -> list[dict]:
@@ -155,7 +168,8 @@ def _kill_row(kills: list[dict], valid_for_s: float | None) -> dict:
         "row": "edge_killed",
         "n": summary.pop("n"),
         **{f"{k}_ms": v for k, v in summary.items()},
-        "drops": len(kills) - len(held),  # kills after which no stop came
+        "drops": sum(not k["already_stopped"] and k["stop_s"] is None for k in kills),
+        "already_stopped": sum(k["already_stopped"] for k in kills),
         "valid_for_s": valid_for_s,
         "goal_ms": goal,
         "within_goal": bool(held) and goal is not None and max(held) * 1000 <= goal,
@@ -171,6 +185,49 @@ def _kill(child) -> float:
         os.killpg(child.proc.pid, signal.SIGKILL)
     child.proc.wait(10)
     return t
+
+
+def _guard_metrics(url: str) -> dict[str, float]:
+    """The edge's guard counters: ``published:frame``, ``skipped:coalesced``, ``seconds_sum``,
+    ``seconds_count`` (its Prometheus text)."""
+    import urllib.request
+
+    from prometheus_client.parser import text_string_to_metric_families
+
+    text = urllib.request.urlopen(url + "/metrics", timeout=10).read().decode()
+    out: dict[str, float] = {}
+    for family in text_string_to_metric_families(text):
+        for sample in family.samples:
+            name = sample.name.removeprefix("hrc_edge_guard_")
+            if name == sample.name:
+                continue
+            if name in ("published_total", "frames_skipped_total"):
+                label = sample.labels.get("why") or sample.labels.get("reason", "")
+                key = f"{'published' if name.startswith('published') else 'skipped'}:{label}"
+            elif name in ("seconds_sum", "seconds_count"):
+                key = name
+            else:
+                continue
+            out[key] = out.get(key, 0.0) + sample.value
+    return out
+
+
+def _edge_side(before: dict, after: dict, clock) -> dict:
+    """What the edge's guard did in a window: messages by why, frames it did not evaluate by
+    reason, its mean time per message (monitor to publish), and CPU (% of one core) of the
+    edge and of the benchmark's processes."""
+    delta = {k: after.get(k, 0.0) - before.get(k, 0.0) for k in after}
+    count = delta.pop("seconds_count", 0.0)
+    total = delta.pop("seconds_sum", 0.0)
+    return {
+        "guard": {k: int(v) for k, v in sorted(delta.items()) if v},
+        "guard_ms_mean": round(1000 * total / count, 2) if count else None,
+        "cpu": clock.percent(),
+    }
+
+
+def _pids(children: dict, edge) -> list[int]:
+    return [c.proc.pid for c in children.values()] + [edge.proc.pid, os.getpid()]
 
 
 def _free_port() -> int:
@@ -231,7 +288,7 @@ def run(opts: GuardOptions) -> dict:
                 env,
             )
             edges.append(child)
-            child.wait_for("HRC_EDGE_HTTP", 120)
+            child.http = child.wait_for("HRC_EDGE_HTTP", 120)
             return child
 
         def heard_since(t: float) -> bool:
@@ -285,17 +342,26 @@ def run(opts: GuardOptions) -> dict:
             )
             cameras.wait_for("HRC_CAMERAS_READY", 180)
             time.sleep(opts.warmup)
-            windows = {}
-            t0 = time.time()
-            time.sleep(opts.duration)
-            windows["cloud_running"] = (t0, time.time())
-            _kill(cloud)
-            time.sleep(2.0)  # the edge's uplink finds the cloud gone
-            t0 = time.time()
-            time.sleep(opts.duration)
-            windows["cloud_killed"] = (t0, time.time())
+            windows, inside = {}, {}
+            for name in ("cloud_running", "cloud_killed"):
+                if name == "cloud_killed":
+                    _kill(cloud)
+                    time.sleep(2.0)  # the edge's uplink finds the cloud gone
+                before, clock = (
+                    _guard_metrics(current.http),
+                    common.CpuClock({"edge": [current.proc.pid], "all": _pids(children, current)}),
+                )
+                t0 = time.time()
+                time.sleep(opts.duration)
+                windows[name] = (t0, time.time())
+                inside[name] = _edge_side(before, _guard_metrics(current.http), clock)
             time.sleep(1.0)  # the window's last frames reach the robot before the first kill
             for i in range(opts.kills):
+                # kill while the robot follows the edge (not in its own stop after a gap)
+                deadline = time.monotonic() + 10.0
+                while not moving(_read(robot_out)) and time.monotonic() < deadline:
+                    time.sleep(0.02)
+                time.sleep(0.15)  # the client's state as written (flushed every 0.1 s)
                 kills.append(_kill(current))
                 time.sleep(1.0)  # the stop comes within valid_for_s
                 current = edge(i + 1, url)
@@ -313,7 +379,10 @@ def run(opts: GuardOptions) -> dict:
                     child.stop()
         times = json.loads((tmp / "times.json").read_text())
         events = _read(robot_out)
-    rows = [_frame_row(name, times["frames"], events, *w) for name, w in windows.items()]
+    rows = [
+        {**_frame_row(name, times["frames"], events, *w), "edge": inside[name]}
+        for name, w in windows.items()
+    ]
     valid = next((e["valid_for_s"] for e in events if e["kind"] == "guard"), None)
     rows.append(_kill_row(kill_stops(kills, events), valid))
     return _strict({"rows": rows, "cameras": opts.cameras, "size": opts.size, "fps": 30})

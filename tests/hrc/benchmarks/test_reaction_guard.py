@@ -7,7 +7,7 @@ import json
 import pytest
 
 from hrc.benchmarks.reaction import main
-from hrc.benchmarks.reaction_guard import frame_latencies, kill_stops
+from hrc.benchmarks.reaction_guard import frame_latencies, kill_stops, moving
 
 
 def test_a_frame_is_covered_by_the_first_message_resting_on_it_or_a_later_capture() -> None:
@@ -23,16 +23,21 @@ def test_a_frame_is_covered_by_the_first_message_resting_on_it_or_a_later_captur
 
 def test_each_kill_gets_the_clients_first_stop_after_it() -> None:
     events = [
+        {"kind": "go", "t": 0.9},
         {"kind": "guard", "t": 1.0},
         {"kind": "guard", "t": 1.95},
         {"kind": "stop", "t": 2.2},
         {"kind": "go", "t": 5.0},
         {"kind": "guard", "t": 5.0},
+        {"kind": "stop", "t": 7.0},
     ]
-    first, never = kill_stops([2.0, 6.0], events)
-    assert first["stop_s"] == pytest.approx(0.2)
+    assert moving(events[:6]) and not moving(events)
+    first, never, already = kill_stops([2.0, 6.0, 8.0], events, within=0.5)
+    assert first["stop_s"] == pytest.approx(0.2) and not first["already_stopped"]
     assert first["from_last_message_s"] == pytest.approx(0.25)
     assert never["stop_s"] is None and never["from_last_message_s"] is None
+    assert not never["already_stopped"]
+    assert already["already_stopped"] and already["stop_s"] is None
 
 
 @pytest.mark.timeout(300)
@@ -68,7 +73,8 @@ def test_the_three_rows_from_real_processes(exported_models, capsys) -> None:
         # the monitor measured: a robot calibration and telemetry reached it
         assert "no_robot_calibration" not in r["reasons"], r["reasons"]
     killed = rows["edge_killed"]
-    assert killed["n"] == 1 and killed["drops"] == 0  # the kill ended in the client's stop
+    # the kill ended in the client's stop (not one it already held)
+    assert killed["n"] == 1 and killed["drops"] == 0 and killed["already_stopped"] == 0
     assert killed["max_ms"] > 0 and killed["valid_for_s"] > 0
     assert killed["goal_ms"] == pytest.approx(1000 * killed["valid_for_s"] + 50)
     assert isinstance(killed["within_goal"], bool)
