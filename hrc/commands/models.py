@@ -19,12 +19,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("models", help="list a model repository, or convert the old flat layout")
     actions = p.add_subparsers(dest="action", required=True, metavar="ACTION")
     listing = actions.add_parser("list", help="each model's variants, the default marked")
-    listing.add_argument("repository", type=Path)
+    listing.add_argument("repository", type=Path, help="a model repository (models/)")
     listing.set_defaults(func=_list)
     convert = actions.add_parser(
         "convert", help="move a flat directory (fusion.onnx, ...) into NAME/VARIANT/"
     )
-    convert.add_argument("directory", type=Path)
+    convert.add_argument(
+        "directory", type=Path, help="a flat model directory (NAME.onnx, NAME.json, ...)"
+    )
     convert.set_defaults(func=_convert)
 
 
