@@ -175,8 +175,14 @@ def _replicas(store, settings, metrics, owner, engine, hub) -> tuple[Relay, Forw
     engine.problems.append(lambda: relay.problem)
     if settings.advertise_url is not None:
         register_replica(store, owner, settings.advertise_url)
-    forwarder = Forwarder(store, owner, metrics, settings.ingest_timeout,
-                          settings.replica_ca_file, settings.replica_tls_name)  # fmt: skip
+    forwarder = Forwarder(
+        store,
+        owner,
+        metrics,
+        settings.ingest_timeout,
+        settings.replica_ca_file,
+        settings.replica_tls_name,
+    )
     return relay, forwarder
 
 
@@ -207,8 +213,9 @@ class WriteDeadline:
             if not _stalled(exc):
                 raise
             self.metrics.write_timeouts.inc()
-            log.warning("dropped a response to %s: not read within %s s", scope.get("path"),
-                        self.timeout)  # fmt: skip
+            log.warning(
+                "dropped a response to %s: not read within %s s", scope.get("path"), self.timeout
+            )
 
 
 def _stalled(exc: BaseException) -> bool:
@@ -255,9 +262,13 @@ def _install_handlers(app: FastAPI, metrics: Metrics) -> None:
             # routes (GET and PUT /v1/cdm/rules): name them all.
             path = request.url.path
             allowed = sorted(
-                {m for r in app.routes if isinstance(r, APIRoute) and r.path_regex.match(path)
-                 for m in r.methods}  # type: ignore[union-attr]  # an APIRoute's are set
-            )  # fmt: skip
+                {
+                    m
+                    for r in app.routes
+                    if isinstance(r, APIRoute) and r.path_regex.match(path)
+                    for m in r.methods
+                }  # type: ignore[union-attr]  # an APIRoute's are set
+            )
             headers = {**(exc.headers or {}), "Allow": ", ".join(allowed)}
             return JSONResponse({"detail": exc.detail}, status_code=405, headers=headers)
         return await http_exception_handler(request, exc)

@@ -129,9 +129,11 @@ class Settings(BaseSettings):
 
     # ---- the dashboard (/dashboard, docs/dashboard.md) --------------------------------------
     history_seconds: float = Field(
-        default=600.0, ge=0, le=86400,
+        default=600.0,
+        ge=0,
+        le=86400,
         description="Instructions kept for the dashboard's timeline (0: none are kept).",
-    )  # fmt: skip
+    )
     history_max_rows: int = Field(
         default=100_000, ge=1, description="Upper bound of the instruction history, all cells."
     )

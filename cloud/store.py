@@ -376,11 +376,14 @@ class Store:
             rows = conn.execute(q).all()
         return [
             PredictionRecord(
-                Prediction.model_validate_json(b), aware(r), bool(a), st,
+                Prediction.model_validate_json(b),
+                aware(r),
+                bool(a),
+                st,
                 aware(at) if at is not None else None,
             )
             for b, r, a, st, at in rows
-        ]  # fmt: skip
+        ]
 
     def count_predictions(self) -> int:
         with self.translate_errors("counting predictions"), self.engine.connect() as conn:
@@ -423,9 +426,11 @@ class Store:
             return
         conn.execute(
             insert(instruction_history),
-            [{k: r[k] for k in ("cell_id", "seq", "body")} | {"issued_at": r["updated_at"]}
-             for r in rows],
-        )  # fmt: skip
+            [
+                {k: r[k] for k in ("cell_id", "seq", "body")} | {"issued_at": r["updated_at"]}
+                for r in rows
+            ],
+        )
         now = self._clock()
         if now - self._pruned < _PRUNE_EVERY:
             return
@@ -464,9 +469,15 @@ class Store:
     ) -> None:
         conn.execute(
             insert(planner_versions),
-            [{"version": version, "examples": json.dumps(examples), "tree": json.dumps(tree),
-              "created_at": _now()}],
-        )  # fmt: skip
+            [
+                {
+                    "version": version,
+                    "examples": json.dumps(examples),
+                    "tree": json.dumps(tree),
+                    "created_at": _now(),
+                }
+            ],
+        )
 
     def latest_planner(self) -> StoredPlanner | None:
         q = select(planner_versions.c.version, planner_versions.c.examples, planner_versions.c.tree)

@@ -261,9 +261,16 @@ class EdgeSettings(BaseSettings):
         return {**data, "cloud_token": token}
 
     @field_validator(
-        "zenoh_listen", "zenoh_connect", "cells", "contact_thresholds", "robots",
-        "robot_calibrations", "robot_models", "variants", mode="before",
-    )  # fmt: skip
+        "zenoh_listen",
+        "zenoh_connect",
+        "cells",
+        "contact_thresholds",
+        "robots",
+        "robot_calibrations",
+        "robot_models",
+        "variants",
+        mode="before",
+    )
     @classmethod
     def _lists(cls, value: Any) -> Any:
         return split_comma_list(value)

@@ -15,9 +15,21 @@ from collections.abc import Sequence
 from shared.errors import HrcError
 
 COMMANDS = (
-    "demo", "cloud", "edge", "sim", "twin", "export", "train", "study", "eval", "bench",
-    "calibrate", "tokens", "faults", "models",
-)  # fmt: skip
+    "demo",
+    "cloud",
+    "edge",
+    "sim",
+    "twin",
+    "export",
+    "train",
+    "study",
+    "eval",
+    "bench",
+    "calibrate",
+    "tokens",
+    "faults",
+    "models",
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

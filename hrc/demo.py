@@ -294,28 +294,51 @@ def run_demo(options: DemoOptions, out: TextIO | None = None) -> int:
 
     ok = False
     try:
-        cloud = start("cloud", [*hrc, "cloud", "--dev", "--host", "127.0.0.1", "--port",
-                                str(cloud_port)])  # fmt: skip
+        cloud = start(
+            "cloud", [*hrc, "cloud", "--dev", "--host", "127.0.0.1", "--port", str(cloud_port)]
+        )
         cloud_url = cloud.wait_for("HRC_CLOUD_URL", options.start_timeout)
         edge = start(
             "edge",
             [
-                *hrc, "edge", "--models", str(models), "--cloud-url", cloud_url,
-                "--zenoh-listen", endpoint, "--spool", str(var / "spool"),
-                "--http-port", str(http_port), "--edge-id", "demo-edge", "--cell", CELL,
-                "--stride", str(options.stride),
+                *hrc,
+                "edge",
+                "--models",
+                str(models),
+                "--cloud-url",
+                cloud_url,
+                "--zenoh-listen",
+                endpoint,
+                "--spool",
+                str(var / "spool"),
+                "--http-port",
+                str(http_port),
+                "--edge-id",
+                "demo-edge",
+                "--cell",
+                CELL,
+                "--stride",
+                str(options.stride),
                 *(["--allow-untrained"] if untrained else []),
             ],
-        )  # fmt: skip
+        )
         edge_http = edge.wait_for("HRC_EDGE_HTTP", options.start_timeout)
         live = edge.wait_for("HRC_EDGE_LIVE", options.start_timeout) if options.live else None
         clock = None
         if recording is not None and truth is not None:
             replay = start(
                 "twin",
-                [*hrc, "sim", "replay", str(recording), "--zenoh-connect", endpoint,
-                 "--realtime", "--loop"],  # the replay stamps its own clock's times
-            )  # fmt: skip
+                [
+                    *hrc,
+                    "sim",
+                    "replay",
+                    str(recording),
+                    "--zenoh-connect",
+                    endpoint,
+                    "--realtime",
+                    "--loop",
+                ],  # the replay stamps its own clock's times
+            )
             clock = ReplayClock(
                 float(replay.wait_for("HRC_SIM_T0", options.start_timeout)),
                 float(replay.wait_for("HRC_SIM_PERIOD", options.start_timeout)),
@@ -328,9 +351,23 @@ def run_demo(options: DemoOptions, out: TextIO | None = None) -> int:
         else:
             start(
                 "synthetic",
-                [*hrc, "sim", "synthetic", "--cell", CELL, "--camera", "cam", "--cameras", "2",
-                 "--robot", ROBOT, "--zenoh-connect", endpoint, "--realtime"],  # endless
-            )  # fmt: skip
+                [
+                    *hrc,
+                    "sim",
+                    "synthetic",
+                    "--cell",
+                    CELL,
+                    "--camera",
+                    "cam",
+                    "--cameras",
+                    "2",
+                    "--robot",
+                    ROBOT,
+                    "--zenoh-connect",
+                    endpoint,
+                    "--realtime",
+                ],  # endless
+            )
             fallback = options.source == "twin"  # the twin could not render
             cameras = f"cam-0, cam-1 (synthetic{': THE TWIN COULD NOT RENDER' if fallback else ''})"
             robot = "synthetic 200 Hz telemetry"
@@ -338,9 +375,21 @@ def run_demo(options: DemoOptions, out: TextIO | None = None) -> int:
         if ntu is not None and ntu.is_file():
             start(
                 "ntu",
-                [*hrc, "sim", "ntu", str(ntu), "--cell", CELL, "--camera", "ntu",
-                 "--zenoh-connect", endpoint, "--realtime", "--loop"],
-            )  # fmt: skip
+                [
+                    *hrc,
+                    "sim",
+                    "ntu",
+                    str(ntu),
+                    "--cell",
+                    CELL,
+                    "--camera",
+                    "ntu",
+                    "--zenoh-connect",
+                    endpoint,
+                    "--realtime",
+                    "--loop",
+                ],
+            )
             cameras += f", ntu (real NTU RGB+D clip {ntu.stem})"
         elif ntu is not None:
             _say(out, f"hrc demo: NTU clip not found at {ntu}; running without it")

@@ -73,11 +73,28 @@ class DemoTwin:
 
     def argv(self, out: Path) -> list[str]:
         return [
-            "twin", "record", "--seed", str(self.seed), "--view", str(self.view),
-            "--duration", str(self.duration), "--cameras", str(self.cameras),
-            "--width", str(self.width), "--height", str(self.height), "--no-depth",
-            "--scenario", self.scenario, "--script", ",".join(self.script), "--out", str(out),
-        ]  # fmt: skip
+            "twin",
+            "record",
+            "--seed",
+            str(self.seed),
+            "--view",
+            str(self.view),
+            "--duration",
+            str(self.duration),
+            "--cameras",
+            str(self.cameras),
+            "--width",
+            str(self.width),
+            "--height",
+            str(self.height),
+            "--no-depth",
+            "--scenario",
+            self.scenario,
+            "--script",
+            ",".join(self.script),
+            "--out",
+            str(out),
+        ]
 
 
 DEMO_TWIN = DemoTwin()

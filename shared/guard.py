@@ -376,9 +376,19 @@ class GuardClient:
                 commands.append(_stop("guard_stale", edge, age))
                 continue
             commands.append(
-                GuardCommand(m.level, m.speed_scale, m.reason, m.edge_id, m.seq, m.separation_m,
-                             m.protective_m, m.closest, m.captured_at, age)
-            )  # fmt: skip
+                GuardCommand(
+                    m.level,
+                    m.speed_scale,
+                    m.reason,
+                    m.edge_id,
+                    m.seq,
+                    m.separation_m,
+                    m.protective_m,
+                    m.closest,
+                    m.captured_at,
+                    age,
+                )
+            )
         decided = min(commands, key=lambda c: (c.speed_scale, -_SEVERITY[c.level]))
         worst = max(commands, key=lambda c: _SEVERITY[c.level]).level
         if worst != decided.level:
@@ -426,5 +436,14 @@ class GuardClient:
 
 
 def _rest(c: GuardCommand) -> tuple[Any, ...]:
-    return (c.speed_scale, c.reason, c.edge_id, c.seq, c.separation_m, c.protective_m,
-            c.closest, c.captured_at, c.age_s)  # fmt: skip
+    return (
+        c.speed_scale,
+        c.reason,
+        c.edge_id,
+        c.seq,
+        c.separation_m,
+        c.protective_m,
+        c.closest,
+        c.captured_at,
+        c.age_s,
+    )

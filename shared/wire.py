@@ -425,9 +425,15 @@ def _unpack(data: Any, what: str, max_bytes: int) -> dict[str, Any]:
         )
     try:
         obj = msgpack.unpackb(
-            data, raw=False, strict_map_key=True, max_str_len=4096, max_array_len=1024,
-            max_map_len=256, max_ext_len=0, max_bin_len=max_bytes,
-        )  # fmt: skip
+            data,
+            raw=False,
+            strict_map_key=True,
+            max_str_len=4096,
+            max_array_len=1024,
+            max_map_len=256,
+            max_ext_len=0,
+            max_bin_len=max_bytes,
+        )
     except (
         ValueError,
         TypeError,

@@ -67,9 +67,11 @@ def admit(
             msg = "captured_at has no UTC equivalent in years 1..9999"
             bad.append(("time", _refusal(i, "captured_at", msg, "datetime_range")))
         if at > received + future_tolerance:
-            msg = (f"captured_at is {at - received:.3f} s in the future on the server's clock "
-                   f"(edge clock offset {offsets[p.edge_id]:+.3f} s; tolerance "
-                   f"{future_tolerance} s)")  # fmt: skip
+            msg = (
+                f"captured_at is {at - received:.3f} s in the future on the server's clock "
+                f"(edge clock offset {offsets[p.edge_id]:+.3f} s; tolerance "
+                f"{future_tolerance} s)"
+            )
             bad.append(("future", _refusal(i, "captured_at", msg, "captured_in_future")))
         if not principal.may_access_cell(p.cell_id):
             msg = f"token {principal.name} may not post for cell {p.cell_id}"

@@ -35,9 +35,9 @@ async def acknowledge(
     if principal.role not in allowed:
         services.metrics.rejected.labels("403").inc()
         raise HTTPException(
-            403, f"role {principal.role} may not acknowledge (allowed: "
-            f"{', '.join(sorted(allowed))})"
-        )  # fmt: skip
+            403,
+            f"role {principal.role} may not acknowledge (allowed: {', '.join(sorted(allowed))})",
+        )
     return await engine_answer(services, services.engine.acknowledge(cell_id, principal.name))
 
 

@@ -37,13 +37,15 @@ async def post_predictions(
     and its reply merged in (``cloud.replicas.forward``)."""
     received = time.time()
     s = services.settings
-    captured = admit(batch, principal, services.clocks, received, s.future_tolerance,
-                     services.metrics)  # fmt: skip
+    captured = admit(
+        batch, principal, services.clocks, received, s.future_tolerance, services.metrics
+    )
     at = {p.id: c for p, c in zip(batch.predictions, captured, strict=True)}
 
     async def local(part: PredictionBatch) -> IngestReply:
-        future = services.engine.ingest(part.predictions, [at[p.id] for p in part.predictions],
-                                        received)  # fmt: skip
+        future = services.engine.ingest(
+            part.predictions, [at[p.id] for p in part.predictions], received
+        )
         result = await engine_answer(services, future)
         return IngestReply(
             accepted=result.accepted,

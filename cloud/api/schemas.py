@@ -67,23 +67,32 @@ class Health(_Body):
 CdmRow = create_model(  # type: ignore[call-overload]  # **fields: mypy also tries __base__
     "CdmRow",
     __config__=_STRICT,
-    **{s.value: (SafetyLevel, Field(description=f"level when the state is {s.value}"))
-       for s in SafetyState},
-)  # fmt: skip
+    **{
+        s.value: (SafetyLevel, Field(description=f"level when the state is {s.value}"))
+        for s in SafetyState
+    },
+)
 CdmRow.__doc__ = "One contact type's row: a level for every safety state."
 CdmDangerRow = create_model(  # type: ignore[call-overload]  # **fields: mypy also tries __base__
     "CdmDangerRow",
     __config__=_STRICT,
-    **{s.value: (Literal[SafetyLevel.DANGER], Field(description="incidental contact: danger"))
-       for s in SafetyState},
-)  # fmt: skip
+    **{
+        s.value: (Literal[SafetyLevel.DANGER], Field(description="incidental contact: danger"))
+        for s in SafetyState
+    },
+)
 CdmDangerRow.__doc__ = "An incidental contact's row: danger under every safety state."
 CdmTable = create_model(  # type: ignore[call-overload]  # **fields: mypy also tries __base__
     "CdmTable",
     __config__=_STRICT,
-    **{c.value: (CdmDangerRow if c in ALWAYS_DANGER else CdmRow,
-                 Field(description=f"row for contact {c.value}")) for c in ContactType},
-)  # fmt: skip
+    **{
+        c.value: (
+            CdmDangerRow if c in ALWAYS_DANGER else CdmRow,
+            Field(description=f"row for contact {c.value}"),
+        )
+        for c in ContactType
+    },
+)
 CdmTable.__doc__ = "The whole CDM table: a row for every contact type."
 
 

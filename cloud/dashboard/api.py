@@ -246,9 +246,12 @@ async def admin_planner(request: Request, session: AdminReadDep) -> Response:
     """The tree, its examples, and the versions with the examples each added and removed."""
     tree = await planner_api.get_tree(session.principal, services_of(request))
     return await _admin_page(
-        request, tree.model_dump(mode="json"), queries.planner_history, "planner_examples",
+        request,
+        tree.model_dump(mode="json"),
+        queries.planner_history,
+        "planner_examples",
         examples_diff,
-    )  # fmt: skip
+    )
 
 
 @router.put("/admin/planner/examples")

@@ -165,9 +165,12 @@ def derive(state: CellState, ctx: Context, now: float) -> Derived:
     if contact_obs is not None:
         used.append(contact_obs)
         if contact is not None:
-            robots = {r: RobotState(fresh=True, prediction_id=contact_obs.prediction_id,
-                                    model=contact_obs.model)
-                      for r in robots}  # fmt: skip
+            robots = {
+                r: RobotState(
+                    fresh=True, prediction_id=contact_obs.prediction_id, model=contact_obs.model
+                )
+                for r in robots
+            }
     threshold = None
     if _fresh(state.threshold, now, window):
         threshold = state.threshold.value
@@ -259,8 +262,11 @@ def _models(used: list[Observed[Any]]) -> list[ModelRef]:
     """The networks behind the values the decision used, each once, in a stable order
     (fusion, safety, contact, then by sha256; the basis is compared to tell a new decision
     from a repeat)."""
-    refs = {(_MODEL_ORDER[o.model.name], o.model.sha256, o.model.version): o.model
-            for o in used if o.model is not None}  # fmt: skip
+    refs = {
+        (_MODEL_ORDER[o.model.name], o.model.sha256, o.model.version): o.model
+        for o in used
+        if o.model is not None
+    }
     return [refs[k] for k in sorted(refs)]
 
 

@@ -107,8 +107,10 @@ def train(examples: Sequence[Example], attributes: Sequence[str] | None = None) 
     for i, e in enumerate(examples):
         missing = [a for a in attributes if a not in e.features]
         if missing:
-            raise TrainingError(f"example {i} lacks feature(s) {missing}; every example needs "
-                                f"all of {list(attributes)}")  # fmt: skip
+            raise TrainingError(
+                f"example {i} lacks feature(s) {missing}; every example needs "
+                f"all of {list(attributes)}"
+            )
     return _grow(list(examples), list(attributes))
 
 

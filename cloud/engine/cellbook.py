@@ -80,8 +80,11 @@ class CellBook:
                 self.contested.add(cell)
             else:
                 self.states[cell] = self._new_state(cell)
-        return [i for c, e in claimed.items() if e is not None
-                and (i := self.rederive(self.states[c], now))]  # fmt: skip
+        return [
+            i
+            for c, e in claimed.items()
+            if e is not None and (i := self.rederive(self.states[c], now))
+        ]
 
     def state(self, cell: str) -> CellState | None:
         """The cell's state; a new one for a cell owned since (None: not owned)."""
@@ -158,9 +161,14 @@ class CellBook:
         s = self._settings
         rules, planner = self._versions()
         return Context(
-            rules, planner, self._cells.for_cell(cell_id), s.stale_after,
-            s.communication_ttl, s.caution_speed_scale, s.contact_threshold_caution,
-        )  # fmt: skip
+            rules,
+            planner,
+            self._cells.for_cell(cell_id),
+            s.stale_after,
+            s.communication_ttl,
+            s.caution_speed_scale,
+            s.contact_threshold_caution,
+        )
 
     def rederive(self, state: CellState, now: float) -> Instruction | None:
         """Derive the cell now; its new instruction, or None when nothing changed."""

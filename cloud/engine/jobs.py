@@ -122,9 +122,11 @@ class Control:
                 store.add_change(conn, actor, "cdm_rules", new_rules.version)
             if new_planner is not None:
                 store.add_planner(
-                    conn, new_planner.version, new_planner.examples_wire(),
+                    conn,
+                    new_planner.version,
+                    new_planner.examples_wire(),
                     id3.to_wire(new_planner.tree),
-                )  # fmt: skip
+                )
                 store.add_change(conn, actor, "planner_examples", new_planner.version)
 
         return Work(write)

@@ -214,8 +214,10 @@ class AdvisoryLease(Lease):
     def _connect(self) -> None:
         try:
             conn = self.store.engine.connect().execution_options(isolation_level="AUTOCOMMIT")
-            conn.execute(text("SELECT set_config('application_name', :n, false)"),
-                         {"n": f"hrc-lease {self.owner}"[:63]})  # fmt: skip
+            conn.execute(
+                text("SELECT set_config('application_name', :n, false)"),
+                {"n": f"hrc-lease {self.owner}"[:63]},
+            )
         except SQLAlchemyError as exc:
             self.problem = "cannot reach the database for cell leases"
             raise StoreError(f"database: lease connection failed: {exc}") from exc
@@ -245,10 +247,17 @@ class AdvisoryLease(Lease):
                     self._connect()
                 if new:  # one round trip for every cell (the keeper retries them often)
                     keys = [lock_key(c) for c in new]
-                    got = self._conn.execute(  # type: ignore[union-attr]  # _connect() set it
-                        text("SELECT pg_try_advisory_lock(k) FROM unnest(CAST(:ks AS bigint[]))"
-                             " WITH ORDINALITY AS t(k, n) ORDER BY n"), {"ks": keys}
-                    ).scalars().all()  # fmt: skip
+                    got = (
+                        self._conn.execute(  # type: ignore[union-attr]  # _connect() set it
+                            text(
+                                "SELECT pg_try_advisory_lock(k) FROM unnest(CAST(:ks AS bigint[]))"
+                                " WITH ORDINALITY AS t(k, n) ORDER BY n"
+                            ),
+                            {"ks": keys},
+                        )
+                        .scalars()
+                        .all()
+                    )
                     granted = [c for c, ok in zip(new, got, strict=True) if ok]
                 if granted:
                     self._claims.update(records.bump_epochs(self.store, granted, self.owner))

@@ -133,9 +133,15 @@ class Engine:
         if self.lease is None:
             self.lease = open_lease(self._store, self._settings.stale_after)
         self.book = CellBook(
-            self._settings, self._cells, self.lease, self._metrics, self._owed, self._publish,
-            lambda: (self.rules, self.planner), self._clock,
-        )  # fmt: skip
+            self._settings,
+            self._cells,
+            self.lease,
+            self._metrics,
+            self._owed,
+            self._publish,
+            lambda: (self.rules, self.planner),
+            self._clock,
+        )
         known = {i.cell_id for i in self._store.load_instructions()}
         known |= records.claimed_cells(self._store)
         known |= set(self._cells.named) | set(records.load_latches(self._store))

@@ -166,8 +166,9 @@ def set_latches(conn: Connection, latched: dict[str, int]) -> None:
     have = set(
         conn.scalars(select(cell_latches.c.cell_id).where(cell_latches.c.cell_id.in_(latched)))
     )
-    rows = [{"cell_id": c, "seq": s, "latched_at": _now()} for c, s in latched.items()
-            if c not in have]  # fmt: skip
+    rows = [
+        {"cell_id": c, "seq": s, "latched_at": _now()} for c, s in latched.items() if c not in have
+    ]
     if rows:
         conn.execute(insert(cell_latches), rows)
 

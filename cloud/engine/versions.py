@@ -31,9 +31,11 @@ def load_versions(store: Store) -> tuple[RuleTable, Planner]:
             rules = RuleTable(stored_rules.version + 1, RuleTable.hardened(parsed))
             log.error(
                 "CDM rules version %d had incidental contact below danger at %s; stored the "
-                "corrected table as version %d", stored_rules.version,
-                [f"{c.value}/{s.value}" for c, s in bad], rules.version,
-            )  # fmt: skip
+                "corrected table as version %d",
+                stored_rules.version,
+                [f"{c.value}/{s.value}" for c, s in bad],
+                rules.version,
+            )
         else:
             rules, store_rules = RuleTable(stored_rules.version, parsed), False
     if stored_planner is not None:

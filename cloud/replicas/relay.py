@@ -92,8 +92,10 @@ class Relay:
         return self._send_problem or self._listen_problem
 
     def start(self) -> None:
-        for target, name in ((self._send_loop, "hrc-relay-send"),
-                             (self._listen_loop, "hrc-relay-listen")):  # fmt: skip
+        for target, name in (
+            (self._send_loop, "hrc-relay-send"),
+            (self._listen_loop, "hrc-relay-listen"),
+        ):
             thread = threading.Thread(target=target, name=name, daemon=True)
             thread.start()
             self._threads.append(thread)

@@ -110,8 +110,16 @@ def _finite_or_none(value: Any) -> float | None:
     return value if value == value and abs(value) != float("inf") and value >= 0 else None
 
 
-def to_message(result: Any, *, cell: str, edge_id: str, seq: int, sent_at: float,
-               valid_for_s: float, captured_at: float | None = None) -> GuardMessage:  # fmt: skip
+def to_message(
+    result: Any,
+    *,
+    cell: str,
+    edge_id: str,
+    seq: int,
+    sent_at: float,
+    valid_for_s: float,
+    captured_at: float | None = None,
+) -> GuardMessage:
     """A monitor's ``SeparationResult`` as the guard message (level and speed checked: a
     result that is not a clean verdict becomes a stop)."""
     level = _text(result.level)
@@ -126,22 +134,34 @@ def to_message(result: Any, *, cell: str, edge_id: str, seq: int, sent_at: float
     at = getattr(result, "captured_at", None)
     at = _finite_or_none(at if at is not None else captured_at)
     return GuardMessage(
-        cell_id=cell, edge_id=edge_id, seq=seq, captured_at=at, sent_at=sent_at, level=level,
-        speed_scale=speed, separation_m=_finite_or_none(result.separation_m),
-        protective_m=_finite_or_none(result.protective_m), closest=closest,
-        reason=_code(result.reason), valid_for_s=valid_for_s,
-    )  # fmt: skip
+        cell_id=cell,
+        edge_id=edge_id,
+        seq=seq,
+        captured_at=at,
+        sent_at=sent_at,
+        level=level,
+        speed_scale=speed,
+        separation_m=_finite_or_none(result.separation_m),
+        protective_m=_finite_or_none(result.protective_m),
+        closest=closest,
+        reason=_code(result.reason),
+        valid_for_s=valid_for_s,
+    )
 
 
 def to_separation(message: GuardMessage) -> Separation:
     """The verdict as a prediction's ``separation`` field."""
     closest = message.closest
     return Separation(
-        level=message.level, speed_scale=message.speed_scale, separation_m=message.separation_m,
-        protective_m=message.protective_m, reason=message.reason,
-        closest=None if closest is None else SeparationPair(
-            human_part=closest.human_part, robot_link=closest.robot_link),
-    )  # fmt: skip
+        level=message.level,
+        speed_scale=message.speed_scale,
+        separation_m=message.separation_m,
+        protective_m=message.protective_m,
+        reason=message.reason,
+        closest=None
+        if closest is None
+        else SeparationPair(human_part=closest.human_part, robot_link=closest.robot_link),
+    )
 
 
 class GuardLoop:
@@ -225,8 +245,9 @@ class GuardLoop:
 
     def on_joints(self, cell: str, robot: str, samples: JointSamples) -> None:
         key = (cell, robot)
-        sample = _Sample(float(samples.t[-1]), samples.q[-1], samples.dq[-1], self.wall(),
-                         self.mono())  # fmt: skip
+        sample = _Sample(
+            float(samples.t[-1]), samples.q[-1], samples.dq[-1], self.wall(), self.mono()
+        )
         with self._cond:
             pending = self._samples.get(key)
             if pending is None and len(self._samples) >= self.max_robots:
@@ -303,9 +324,11 @@ class GuardLoop:
             started = time.perf_counter()
             t = f.received_mono - max(0.0, f.received_wall - f.t)
             result = self._guarded(
-                f.cell, lambda m=monitor, f=f, t=t: m.update_camera(
-                    f.camera, t, f.t, f.bodies, f.calibration)
-            )  # fmt: skip
+                f.cell,
+                lambda m=monitor, f=f, t=t: m.update_camera(
+                    f.camera, t, f.t, f.bodies, f.calibration
+                ),
+            )
             sent += self._send(f.cell, result, f.t, "frame", started)
         now = self.mono()
         for cell, last in list(self._last_sent.items()):
@@ -346,8 +369,14 @@ class GuardLoop:
         result = self._guarded(cell, lambda: monitor.evaluate(self.mono()))
         if result is None:
             return None
-        return to_message(result, cell=cell, edge_id=self.edge_id, seq=0, sent_at=self.wall(),
-                          valid_for_s=self.valid_for_s)  # fmt: skip
+        return to_message(
+            result,
+            cell=cell,
+            edge_id=self.edge_id,
+            seq=0,
+            sent_at=self.wall(),
+            valid_for_s=self.valid_for_s,
+        )
 
     def latest(self, cell: str) -> tuple[float, Any] | None:
         """(monotonic time, the monitor's ``SeparationResult``) of the cell's last published
@@ -377,8 +406,10 @@ class GuardLoop:
             self.metrics.guard_errors.labels(reason="robot_id").inc()
             log.warning(
                 "robot calibration on %s/%s names robot %r: ignored",
-                cell, robot, calibration.robot_id,
-            )  # fmt: skip
+                cell,
+                robot,
+                calibration.robot_id,
+            )
             return
         monitor = self._monitor(cell)
         if monitor is None:
@@ -409,19 +440,33 @@ class GuardLoop:
         try:
             if result is None:
                 raise ValueError("no result")
-            message = to_message(result, cell=cell, edge_id=self.edge_id, seq=self._seq,
-                                 sent_at=self.wall(), valid_for_s=self.valid_for_s,
-                                 captured_at=captured_at)  # fmt: skip
+            message = to_message(
+                result,
+                cell=cell,
+                edge_id=self.edge_id,
+                seq=self._seq,
+                sent_at=self.wall(),
+                valid_for_s=self.valid_for_s,
+                captured_at=captured_at,
+            )
         except Exception as exc:  # a result that is not a verdict: publish a stop instead
             if result is not None:
                 self.metrics.guard_errors.labels(reason="monitor").inc()
                 log.warning("guard result of %s unusable: %s", cell, exc)
             message = GuardMessage(
-                cell_id=cell, edge_id=self.edge_id, seq=self._seq, captured_at=None,
-                sent_at=self.wall(), level="danger", speed_scale=0.0, separation_m=None,
-                protective_m=None, closest=None, reason="guard_error",
+                cell_id=cell,
+                edge_id=self.edge_id,
+                seq=self._seq,
+                captured_at=None,
+                sent_at=self.wall(),
+                level="danger",
+                speed_scale=0.0,
+                separation_m=None,
+                protective_m=None,
+                closest=None,
+                reason="guard_error",
                 valid_for_s=self.valid_for_s,
-            )  # fmt: skip
+            )
         self._last_sent[cell] = self.mono()  # also on failure: retried next interval, no spin
         try:
             self.publish(cell, message.encode())

@@ -65,19 +65,21 @@ _PART_OF_JOINTS = {
 }
 for _side in ("LEFT", "RIGHT"):
     _s = _side.lower()
-    _PART_OF_JOINTS.update({
-        frozenset({J[f"SHOULDER_{_side}"], J.SPINE_SHOULDER}): f"shoulder_{_s}",
-        frozenset({J[f"SHOULDER_{_side}"], J[f"ELBOW_{_side}"]}): f"upper_arm_{_s}",
-        frozenset({J[f"ELBOW_{_side}"], J[f"WRIST_{_side}"]}): f"forearm_{_s}",
-        frozenset({J[f"WRIST_{_side}"], J[f"HAND_{_side}"]}): f"hand_{_s}",
-        frozenset({J[f"HAND_TIP_{_side}"], J[f"THUMB_{_side}"]}): f"hand_{_s}",
-        frozenset({J[f"THUMB_{_side}"], J[f"HAND_{_side}"]}): f"hand_{_s}",
-        frozenset({J[f"HAND_{_side}"], J[f"HAND_TIP_{_side}"]}): f"hand_{_s}",
-        frozenset({J[f"HIP_{_side}"], J.SPINE_BASE}): f"pelvis_{_s}",
-        frozenset({J[f"HIP_{_side}"], J[f"KNEE_{_side}"]}): f"thigh_{_s}",
-        frozenset({J[f"KNEE_{_side}"], J[f"ANKLE_{_side}"]}): f"shin_{_s}",
-        frozenset({J[f"ANKLE_{_side}"], J[f"FOOT_{_side}"]}): f"foot_{_s}",
-    })  # fmt: skip
+    _PART_OF_JOINTS.update(
+        {
+            frozenset({J[f"SHOULDER_{_side}"], J.SPINE_SHOULDER}): f"shoulder_{_s}",
+            frozenset({J[f"SHOULDER_{_side}"], J[f"ELBOW_{_side}"]}): f"upper_arm_{_s}",
+            frozenset({J[f"ELBOW_{_side}"], J[f"WRIST_{_side}"]}): f"forearm_{_s}",
+            frozenset({J[f"WRIST_{_side}"], J[f"HAND_{_side}"]}): f"hand_{_s}",
+            frozenset({J[f"HAND_TIP_{_side}"], J[f"THUMB_{_side}"]}): f"hand_{_s}",
+            frozenset({J[f"THUMB_{_side}"], J[f"HAND_{_side}"]}): f"hand_{_s}",
+            frozenset({J[f"HAND_{_side}"], J[f"HAND_TIP_{_side}"]}): f"hand_{_s}",
+            frozenset({J[f"HIP_{_side}"], J.SPINE_BASE}): f"pelvis_{_s}",
+            frozenset({J[f"HIP_{_side}"], J[f"KNEE_{_side}"]}): f"thigh_{_s}",
+            frozenset({J[f"KNEE_{_side}"], J[f"ANKLE_{_side}"]}): f"shin_{_s}",
+            frozenset({J[f"ANKLE_{_side}"], J[f"FOOT_{_side}"]}): f"foot_{_s}",
+        }
+    )
 #: The body part of each bone in ``BONES`` (``upper_arm_left``, ``torso``, ...).
 BONE_PARTS: tuple[str, ...] = tuple(_PART_OF_JOINTS[frozenset(b)] for b in BONES)
 

@@ -231,8 +231,9 @@ class SeparationMonitor:
         with self._lock:
             last = self._views.get(camera)
             if last is None or captured_at >= last.captured_at:
-                self._views[camera] = self._judge(camera, float(t), float(captured_at), bodies,
-                                                  calibration)  # fmt: skip
+                self._views[camera] = self._judge(
+                    camera, float(t), float(captured_at), bodies, calibration
+                )
                 self._forget_tracks(t)
             return self._evaluate(float(t))
 
@@ -295,8 +296,9 @@ class SeparationMonitor:
             capsules = body_capsules(joints, tracked, self.human, median)
             judged.append((capsules, velocity))
         if bad is not None:
-            return _View(t, captured_at, "implausible_skeleton", True, [],
-                         f"{bad.reason}: {bad.detail}")  # fmt: skip
+            return _View(
+                t, captured_at, "implausible_skeleton", True, [], f"{bad.reason}: {bad.detail}"
+            )
         return _View(t, captured_at, "ok", occupied, judged)
 
     def _forget_tracks(self, now: float) -> None:
@@ -310,8 +312,9 @@ class SeparationMonitor:
         captured = max((v.captured_at for v in fresh.values()), default=None)
 
         def unknown(reason: str) -> SeparationResult:
-            return SeparationResult(SafetyLevel.DANGER, 0.0, None, None, None, reason,
-                                    captured_at=captured)  # fmt: skip
+            return SeparationResult(
+                SafetyLevel.DANGER, 0.0, None, None, None, reason, captured_at=captured
+            )
 
         robots = set(self._poses) | set(self._telemetry)
         robot_unknown = None
@@ -334,9 +337,20 @@ class SeparationMonitor:
         opinions: list[tuple[tuple[float, float], SeparationResult]] = []
         for view in fresh.values():
             if view.status != "ok":
-                opinions.append(((0.0, -math.inf), SeparationResult(
-                    SafetyLevel.DANGER, 0.0, None, None, None, view.status,
-                    captured_at=view.captured_at)))  # fmt: skip
+                opinions.append(
+                    (
+                        (0.0, -math.inf),
+                        SeparationResult(
+                            SafetyLevel.DANGER,
+                            0.0,
+                            None,
+                            None,
+                            None,
+                            view.status,
+                            captured_at=view.captured_at,
+                        ),
+                    )
+                )
                 self._saw_inside(view.t)
                 continue
             if not view.bodies:
@@ -357,8 +371,9 @@ class SeparationMonitor:
         )
         if recent_inside or lost:
             return unknown("no_fresh_view")
-        return SeparationResult(SafetyLevel.SAFE, 1.0, None, None, None, "nobody_seen",
-                                captured_at=captured)  # fmt: skip
+        return SeparationResult(
+            SafetyLevel.SAFE, 1.0, None, None, None, "nobody_seen", captured_at=captured
+        )
 
     def _saw_inside(self, t: float) -> None:
         if self._last_inside is None or t > self._last_inside:

@@ -67,8 +67,18 @@ class ProtectiveParams:
     margin: float = 0.3
 
     def __post_init__(self) -> None:
-        names = ("v_h_min", "approach_deadband", "t_r", "t_s", "s_s", "c", "z_d",
-                 "z_d_inferred", "z_r", "margin")  # fmt: skip
+        names = (
+            "v_h_min",
+            "approach_deadband",
+            "t_r",
+            "t_s",
+            "s_s",
+            "c",
+            "z_d",
+            "z_d_inferred",
+            "z_r",
+            "margin",
+        )
         for name in names:
             value = getattr(self, name)
             if not (isinstance(value, int | float) and math.isfinite(value) and value >= 0):

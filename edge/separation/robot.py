@@ -246,12 +246,18 @@ class ArmModel:
         """Franka's Panda (module docstring): link capsules as the twin's, plus the hand; the
         fixed base (link 0) has none, as it does not move."""
         joints = [
-            JointSpec(f"panda_joint{i + 1}", f"panda_link{i + 1}", xyz, (roll, 0.0, 0.0),
-                      lower=lo, upper=hi)
+            JointSpec(
+                f"panda_joint{i + 1}",
+                f"panda_link{i + 1}",
+                xyz,
+                (roll, 0.0, 0.0),
+                lower=lo,
+                upper=hi,
+            )
             for i, (xyz, roll, lo, hi) in enumerate(
                 zip(_PANDA_XYZ, _PANDA_ROLL, _PANDA_LOWER, _PANDA_UPPER, strict=True)
             )
-        ]  # fmt: skip
+        ]
         joints.append(JointSpec("panda_joint8", "panda_link8", (0.0, 0.0, 0.107), kind="fixed"))
         joints.append(
             JointSpec("panda_hand_joint", "panda_hand", rpy=(0.0, 0.0, -math.pi / 4), kind="fixed")
@@ -259,12 +265,24 @@ class ArmModel:
         links = [CapsuleSpec(i + 1, a, b, r) for i, (a, b, r) in enumerate(_PANDA_CAPSULES)]
         hand = [CapsuleSpec(9, a, b, r) for a, b, r in _PANDA_HAND_CAPSULES]
         capsules = links + hand
-        return cls("panda", "panda_link0", tuple(joints), tuple(capsules), tcp_link=9,
-                   tcp_xyz=(0.0, 0.0, 0.1034))  # fmt: skip
+        return cls(
+            "panda",
+            "panda_link0",
+            tuple(joints),
+            tuple(capsules),
+            tcp_link=9,
+            tcp_xyz=(0.0, 0.0, 0.1034),
+        )
 
     @classmethod
-    def from_urdf(cls, path: str | Path, *, tip: str | None = None, tcp: str | None = None,
-                  skip_meshes: bool = False) -> ArmModel:  # fmt: skip
+    def from_urdf(
+        cls,
+        path: str | Path,
+        *,
+        tip: str | None = None,
+        tcp: str | None = None,
+        skip_meshes: bool = False,
+    ) -> ArmModel:
         """A serial arm from a URDF file (module docstring).
 
         The chain runs from the root link to ``tip`` (default: the end of the longest chain);
@@ -291,10 +309,16 @@ def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 # Franka's description: joint origins (xyz, roll) and limits (rad); the twin's edge.twin.robot.
-_PANDA_XYZ = ((0, 0, 0.333), (0, 0, 0), (0, -0.316, 0), (0.0825, 0, 0), (-0.0825, 0.384, 0),
-              (0, 0, 0), (0.088, 0, 0))  # fmt: skip
-_PANDA_ROLL = (0.0, -math.pi / 2, math.pi / 2, math.pi / 2, -math.pi / 2, math.pi / 2,
-               math.pi / 2)  # fmt: skip
+_PANDA_XYZ = (
+    (0, 0, 0.333),
+    (0, 0, 0),
+    (0, -0.316, 0),
+    (0.0825, 0, 0),
+    (-0.0825, 0.384, 0),
+    (0, 0, 0),
+    (0.088, 0, 0),
+)
+_PANDA_ROLL = (0.0, -math.pi / 2, math.pi / 2, math.pi / 2, -math.pi / 2, math.pi / 2, math.pi / 2)
 _PANDA_LOWER = (-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973)
 _PANDA_UPPER = (2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973)
 # The twin's collision capsules of links 1..7 (its collision model is the reference).

@@ -129,11 +129,13 @@ def draw_rig(
         spread = (i - (count - 1) / 2) * (1.9 / max(count, 1))
         azimuth = -math.pi / 2 + base + spread + rng.normal(0.0, 0.12)
         distance = rng.uniform(2.8, 4.2)
-        position = np.array([
-            centre[0] + distance * math.cos(azimuth),
-            centre[1] + distance * math.sin(azimuth),
-            rng.uniform(1.5, 2.6),
-        ])  # fmt: skip
+        position = np.array(
+            [
+                centre[0] + distance * math.cos(azimuth),
+                centre[1] + distance * math.sin(azimuth),
+                rng.uniform(1.5, 2.6),
+            ]
+        )
         target = np.array([centre[0], centre[1], 0.9]) + rng.normal(0.0, [0.3, 0.3, 0.15])
         hfov = math.radians(rng.uniform(60.0, 85.0))
         fovy = math.degrees(2 * math.atan(math.tan(hfov / 2) * height / width))
@@ -147,9 +149,14 @@ class KinectTracker:
     """Turns the ground-truth joints into the body a Kinect-like tracker would report."""
 
     def __init__(
-        self, camera: CameraSpec, rng: np.random.Generator, *, noise_m: float = 0.0,
-        dropout: float = 0.0, body_id: str = "1",
-    ) -> None:  # fmt: skip
+        self,
+        camera: CameraSpec,
+        rng: np.random.Generator,
+        *,
+        noise_m: float = 0.0,
+        dropout: float = 0.0,
+        body_id: str = "1",
+    ) -> None:
         self.camera = camera
         self.rng = rng
         self.noise_m = noise_m

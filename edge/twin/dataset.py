@@ -96,10 +96,14 @@ class DatasetEntry:
 
 
 def plan(
-    subjects: list[int], views: list[int], *, held_out: bool = False,
-    size: tuple[int, int] = (640, 360), scale: float = 1.0,
+    subjects: list[int],
+    views: list[int],
+    *,
+    held_out: bool = False,
+    size: tuple[int, int] = (640, 360),
+    scale: float = 1.0,
     scenarios: tuple[str, ...] | None = None,
-) -> list[DatasetEntry]:  # fmt: skip
+) -> list[DatasetEntry]:
     """Every recording of the dataset, in a fixed order (``scale`` shortens durations,
     for tests and timing runs; ``scenarios`` keeps only those rows of ``PLAN``, each on the
     view it has in the whole plan, so a partial set names the same recordings)."""
@@ -127,9 +131,15 @@ def plan(
             # subject x rows + row: with 4 rows and 8 views that gave each scenario 2 views).
             view = views[(s_index + p_index) % len(views)]
             config = TwinConfig(
-                seed=seed, view=view, scenario=scenario, duration=seconds * scale,
-                cameras=cameras, width=size[0], height=size[1], **RECORDING,
-            )  # fmt: skip
+                seed=seed,
+                view=view,
+                scenario=scenario,
+                duration=seconds * scale,
+                cameras=cameras,
+                width=size[0],
+                height=size[1],
+                **RECORDING,
+            )
             split = (
                 {"cross_subject": "held_out", "cross_view": "held_out"}
                 if held_out
@@ -158,9 +168,13 @@ def _done(out: Path, entry: DatasetEntry) -> bool:
 
 
 def write_dataset(
-    out: str | Path, entries: list[DatasetEntry], *, shard: tuple[int, int] = (0, 1),
-    progress: Callable[[str], None] = lambda line: None, record_fn=None,
-) -> dict:  # fmt: skip
+    out: str | Path,
+    entries: list[DatasetEntry],
+    *,
+    shard: tuple[int, int] = (0, 1),
+    progress: Callable[[str], None] = lambda line: None,
+    record_fn=None,
+) -> dict:
     """Write this shard's recordings of ``entries`` into ``out`` (skipping complete ones) and
     rewrite ``out/index.json``; returns the index."""
     from edge.twin.run import record
@@ -186,14 +200,21 @@ def write_dataset(
         partial.replace(final)
         c = entry.config
         sidecar = {
-            "file": final.name, "sha256": _sha256(final), "bytes": final.stat().st_size,
-            "seed": c.seed, "subject": result.subject, "view": c.view_id,
+            "file": final.name,
+            "sha256": _sha256(final),
+            "bytes": final.stat().st_size,
+            "seed": c.seed,
+            "subject": result.subject,
+            "view": c.view_id,
             "cameras": [f"{c.camera_prefix}{j}" for j in range(c.cameras)],
-            "scenario": c.scenario, "duration": c.duration, "split": entry.split,
-            "frames": result.frames, "batches": result.batches,
+            "scenario": c.scenario,
+            "duration": c.duration,
+            "split": entry.split,
+            "frames": result.frames,
+            "batches": result.batches,
             "contacts": len(result.contacts),
             "seconds_to_make": round(time.perf_counter() - began, 1),
-        }  # fmt: skip
+        }
         (out / f"{entry.name}.json").write_text(json.dumps(sidecar, indent=1) + "\n")
         progress(f"[{k + 1}/{len(mine)}] {entry.name}: {sidecar['seconds_to_make']} s")
     return write_index(out, entries)

@@ -67,8 +67,13 @@ def subject_id(seed: int) -> str:
     return f"S{seed:05d}"
 
 
-_SKINS = ((0.96, 0.80, 0.69), (0.87, 0.67, 0.52), (0.71, 0.51, 0.36), (0.49, 0.33, 0.22),
-          (0.36, 0.24, 0.16))  # fmt: skip
+_SKINS = (
+    (0.96, 0.80, 0.69),
+    (0.87, 0.67, 0.52),
+    (0.71, 0.51, 0.36),
+    (0.49, 0.33, 0.22),
+    (0.36, 0.24, 0.16),
+)
 
 
 def draw_subject(rng: np.random.Generator, seed: int) -> Subject:
@@ -148,25 +153,46 @@ class _Builder:
         out.append(slide.format(n="root_z", a="0 0 1"))
         out.append(hinges("root", [("yaw", "0 0 1"), ("pitch", "0 1 0"), ("roll", "1 0 0")]))
         out.append(site(Joint.SPINE_BASE, (0, 0, 0)))
-        self.geom("pelvis", "capsule", s.trousers, fromto=f"0 {-hip_w} -0.02 0 {hip_w} -0.02",
-                  size=f"{0.075 * g:.4g}")  # fmt: skip
+        self.geom(
+            "pelvis",
+            "capsule",
+            s.trousers,
+            fromto=f"0 {-hip_w} -0.02 0 {hip_w} -0.02",
+            size=f"{0.075 * g:.4g}",
+        )
         out.append(body("abdomen", (0, 0, 0.0)))
         out.append(hinges("lumbar", [("flex", "0 1 0"), ("bend", "1 0 0"), ("twist", "0 0 1")]))
-        self.geom("abdomen", "capsule", s.shirt, fromto=f"0 0 0.04 0 0 {0.12 * H:.4g}",
-                  size=f"{0.085 * g:.4g}")  # fmt: skip
+        self.geom(
+            "abdomen",
+            "capsule",
+            s.shirt,
+            fromto=f"0 0 0.04 0 0 {0.12 * H:.4g}",
+            size=f"{0.085 * g:.4g}",
+        )
         out.append(site(Joint.SPINE_MID, (0, 0, 0.13 * H)))
         out.append(body("chest", (0, 0, 0.13 * H)))
         out.append(hinges("thorax", [("flex", "0 1 0"), ("bend", "1 0 0"), ("twist", "0 0 1")]))
         top = 0.17 * H
-        self.geom("chest", "capsule", s.shirt, fromto=f"0 {-0.6 * sw:.4g} {0.12 * H:.4g} "
-                  f"0 {0.6 * sw:.4g} {0.12 * H:.4g}", size=f"{0.075 * g:.4g}")  # fmt: skip
-        self.geom("chest", "capsule", s.shirt, fromto=f"0 0 0.02 0 0 {0.11 * H:.4g}",
-                  size=f"{0.095 * g:.4g}")  # fmt: skip
+        self.geom(
+            "chest",
+            "capsule",
+            s.shirt,
+            fromto=f"0 {-0.6 * sw:.4g} {0.12 * H:.4g} 0 {0.6 * sw:.4g} {0.12 * H:.4g}",
+            size=f"{0.075 * g:.4g}",
+        )
+        self.geom(
+            "chest",
+            "capsule",
+            s.shirt,
+            fromto=f"0 0 0.02 0 0 {0.11 * H:.4g}",
+            size=f"{0.095 * g:.4g}",
+        )
         out.append(site(Joint.SPINE_SHOULDER, (0, 0, top)))
         out.append(body("head", (0, 0, top)))
         out.append(hinges("neck", [("flex", "0 1 0"), ("bend", "1 0 0"), ("twist", "0 0 1")]))
-        self.geom("head", "capsule", s.skin, fromto=f"0 0 0 0 0 {0.05 * H:.4g}",
-                  size=f"{0.03 * g:.4g}")  # fmt: skip
+        self.geom(
+            "head", "capsule", s.skin, fromto=f"0 0 0 0 0 {0.05 * H:.4g}", size=f"{0.03 * g:.4g}"
+        )
         self.geom("head", "sphere", s.skin, pos=f"0.01 0 {0.10 * H:.4g}", size=f"{0.058 * H:.4g}")
         out.append(site(Joint.NECK, (0, 0, 0.04 * H)))
         out.append(site(Joint.HEAD, (0.01, 0, 0.10 * H)))
@@ -175,21 +201,39 @@ class _Builder:
             sign = 1.0 if side == "left" else -1.0
             j = _side_joints(side)
             out.append(body(f"upper_arm_{side}", (0, sign * sw, top - 0.015 * H)))
-            out.append(hinges(f"shoulder_{side}", [("flex", "0 -1 0"),
-                                                   ("abduct", f"{sign:g} 0 0"),
-                                                   ("rotate", f"0 0 {sign:g}")]))  # fmt: skip
-            self.geom(f"upper_arm_{side}", "capsule", s.shirt, fromto=f"0 0 0 0 0 {-ua:.4g}",
-                      size=f"{0.045 * g:.4g}")  # fmt: skip
+            out.append(
+                hinges(
+                    f"shoulder_{side}",
+                    [("flex", "0 -1 0"), ("abduct", f"{sign:g} 0 0"), ("rotate", f"0 0 {sign:g}")],
+                )
+            )
+            self.geom(
+                f"upper_arm_{side}",
+                "capsule",
+                s.shirt,
+                fromto=f"0 0 0 0 0 {-ua:.4g}",
+                size=f"{0.045 * g:.4g}",
+            )
             out.append(site(j["shoulder"], (0, 0, 0)))
             out.append(body(f"forearm_{side}", (0, 0, -ua)))
             out.append(hinge.format(n=f"elbow_{side}", a="0 -1 0"))
-            self.geom(f"forearm_{side}", "capsule", s.skin, fromto=f"0 0 0 0 0 {-fa:.4g}",
-                      size=f"{0.035 * g:.4g}")  # fmt: skip
+            self.geom(
+                f"forearm_{side}",
+                "capsule",
+                s.skin,
+                fromto=f"0 0 0 0 0 {-fa:.4g}",
+                size=f"{0.035 * g:.4g}",
+            )
             out.append(site(j["elbow"], (0, 0, 0)))
             out.append(body(f"hand_{side}", (0, 0, -fa)))
             out.append(hinges(f"wrist_{side}", [("flex", "0 -1 0"), ("bend", f"{sign:g} 0 0")]))
-            self.geom(f"hand_{side}", "box", s.skin, pos=f"0 0 {-0.045 * H:.4g}",
-                      size=f"0.012 0.04 {0.045 * H:.4g}")  # fmt: skip
+            self.geom(
+                f"hand_{side}",
+                "box",
+                s.skin,
+                pos=f"0 0 {-0.045 * H:.4g}",
+                size=f"0.012 0.04 {0.045 * H:.4g}",
+            )
             out.append(site(j["wrist"], (0, 0, 0)))
             out.append(site(j["hand"], (0, 0, -0.045 * H)))
             out.append(site(j["tip"], (0, 0, -0.085 * H)))  # the fingertips, at the box end
@@ -200,21 +244,39 @@ class _Builder:
             sign = 1.0 if side == "left" else -1.0
             j = _side_joints(side)
             out.append(body(f"thigh_{side}", (0, sign * hip_w, -0.02 * H)))
-            out.append(hinges(f"hip_{side}", [("flex", "0 -1 0"), ("abduct", f"{sign:g} 0 0"),
-                                              ("rotate", f"0 0 {sign:g}")]))  # fmt: skip
-            self.geom(f"thigh_{side}", "capsule", s.trousers, fromto=f"0 0 0 0 0 {-th:.4g}",
-                      size=f"{0.06 * g:.4g}")  # fmt: skip
+            out.append(
+                hinges(
+                    f"hip_{side}",
+                    [("flex", "0 -1 0"), ("abduct", f"{sign:g} 0 0"), ("rotate", f"0 0 {sign:g}")],
+                )
+            )
+            self.geom(
+                f"thigh_{side}",
+                "capsule",
+                s.trousers,
+                fromto=f"0 0 0 0 0 {-th:.4g}",
+                size=f"{0.06 * g:.4g}",
+            )
             out.append(site(j["hip"], (0, 0, 0)))
             out.append(body(f"shank_{side}", (0, 0, -th)))
             out.append(hinge.format(n=f"knee_{side}", a="0 1 0"))
-            self.geom(f"shank_{side}", "capsule", s.trousers, fromto=f"0 0 0 0 0 {-sh:.4g}",
-                      size=f"{0.045 * g:.4g}")  # fmt: skip
+            self.geom(
+                f"shank_{side}",
+                "capsule",
+                s.trousers,
+                fromto=f"0 0 0 0 0 {-sh:.4g}",
+                size=f"{0.045 * g:.4g}",
+            )
             out.append(site(j["knee"], (0, 0, 0)))
             out.append(body(f"foot_{side}", (0, 0, -sh)))
             out.append(hinge.format(n=f"ankle_{side}", a="0 -1 0"))
-            self.geom(f"foot_{side}", "box", (0.15, 0.15, 0.15),
-                      pos=f"{0.35 * foot:.4g} 0 {-0.5 * ankle_h:.4g}",
-                      size=f"{0.6 * foot:.4g} 0.045 {0.5 * ankle_h:.4g}")  # fmt: skip
+            self.geom(
+                f"foot_{side}",
+                "box",
+                (0.15, 0.15, 0.15),
+                pos=f"{0.35 * foot:.4g} 0 {-0.5 * ankle_h:.4g}",
+                size=f"{0.6 * foot:.4g} 0.045 {0.5 * ankle_h:.4g}",
+            )
             out.append(site(j["ankle"], (0, 0, 0)))
             out.append(site(j["foot"], (0.7 * foot, 0, -0.8 * ankle_h)))
             out.append("</body></body></body>")
@@ -233,12 +295,17 @@ class _Builder:
 def _side_joints(side: str) -> dict[str, Joint]:
     s = side.upper()
     return {
-        "shoulder": Joint[f"SHOULDER_{s}"], "elbow": Joint[f"ELBOW_{s}"],
-        "wrist": Joint[f"WRIST_{s}"], "hand": Joint[f"HAND_{s}"],
-        "tip": Joint[f"HAND_TIP_{s}"], "thumb": Joint[f"THUMB_{s}"],
-        "hip": Joint[f"HIP_{s}"], "knee": Joint[f"KNEE_{s}"],
-        "ankle": Joint[f"ANKLE_{s}"], "foot": Joint[f"FOOT_{s}"],
-    }  # fmt: skip
+        "shoulder": Joint[f"SHOULDER_{s}"],
+        "elbow": Joint[f"ELBOW_{s}"],
+        "wrist": Joint[f"WRIST_{s}"],
+        "hand": Joint[f"HAND_{s}"],
+        "tip": Joint[f"HAND_TIP_{s}"],
+        "thumb": Joint[f"THUMB_{s}"],
+        "hip": Joint[f"HIP_{s}"],
+        "knee": Joint[f"KNEE_{s}"],
+        "ankle": Joint[f"ANKLE_{s}"],
+        "foot": Joint[f"FOOT_{s}"],
+    }
 
 
 class HumanModel:
@@ -264,11 +331,12 @@ class HumanModel:
         self.bodies = list(builder.order)
         self.body_ids = np.array([m.body(b).id for b in self.bodies])
         self._arm_dofs = {
-            side: np.array([m.joint(f"shoulder_{side}_{n}").dofadr[0]
-                            for n in ("flex", "abduct", "rotate")]
-                           + [m.joint(f"elbow_{side}").dofadr[0]])
+            side: np.array(
+                [m.joint(f"shoulder_{side}_{n}").dofadr[0] for n in ("flex", "abduct", "rotate")]
+                + [m.joint(f"elbow_{side}").dofadr[0]]
+            )
             for side in _SIDES
-        }  # fmt: skip
+        }
         self._sites = {
             (side, kind): m.site(Joint[f"{prefix}{side.upper()}"].name).id
             for side in _SIDES

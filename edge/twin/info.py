@@ -38,8 +38,10 @@ def summarise(path: str | Path) -> dict:
 
 def describe(summary: dict) -> str:
     """The summary as text lines for a terminal."""
-    lines = [f"{summary['file']}: {summary['seconds']} s, scenario {summary['scenario']}, "
-             f"seed {summary['seed']}, view {summary['view']}"]  # fmt: skip
+    lines = [
+        f"{summary['file']}: {summary['seconds']} s, scenario {summary['scenario']}, "
+        f"seed {summary['seed']}, view {summary['view']}"
+    ]
     lines.append(f"subjects: {', '.join(summary['subjects']) or '-'}")
     lines.append(f"cameras: {', '.join(summary['cameras']) or '- (telemetry only)'}")
     lines.append("channels:")
@@ -49,6 +51,7 @@ def describe(summary: dict) -> str:
         lines.append(f"{name}: " + (", ".join(f"{k}={v}" for k, v in counts) or "-"))
     lines.append(f"action instances: {summary['action_instances']}")
     kinds = Counter(e["contact"] for e in summary["contact_events"])
-    lines.append("contact events: " + (", ".join(f"{k}={v}" for k, v in sorted(kinds.items()))
-                                       or "none"))  # fmt: skip
+    lines.append(
+        "contact events: " + (", ".join(f"{k}={v}" for k, v in sorted(kinds.items())) or "none")
+    )
     return "\n".join(lines)

@@ -80,8 +80,10 @@ class RobotGeometry:
 
     def link_distance(self, points: np.ndarray, links=range(1, 8)) -> np.ndarray:
         """Each point's distance to the nearest surface among ``links`` (1-based)."""
-        d = [segment_distance(points, *self.capsules[i - 1][:2]) - self.capsules[i - 1][2]
-             for i in links]  # fmt: skip
+        d = [
+            segment_distance(points, *self.capsules[i - 1][:2]) - self.capsules[i - 1][2]
+            for i in links
+        ]
         return np.maximum(np.min(d, axis=0), 0.0)
 
 
@@ -156,9 +158,12 @@ class ContactEvent:
 
     def as_json(self) -> dict[str, object]:
         return {
-            "onset": self.onset, "end": self.end, "link": self.link,
-            "contact": self.contact_type.value, "peak_force_n": round(self.peak_force, 3),
-        }  # fmt: skip
+            "onset": self.onset,
+            "end": self.end,
+            "link": self.link,
+            "contact": self.contact_type.value,
+            "peak_force_n": round(self.peak_force, 3),
+        }
 
 
 @dataclass

@@ -58,10 +58,19 @@ class Recorder:
     """Writes one recording's messages and labels (see the module docstring)."""
 
     def __init__(
-        self, writer: RecordingWriter, *, cell: str, robot: str, cameras: list[CameraSpec],
-        subject: str, start: float, batch: int = 10, jpeg_quality: int = 90,
-        depth: bool = True, robot_calibration: RobotCalibration | None = None,
-    ) -> None:  # fmt: skip
+        self,
+        writer: RecordingWriter,
+        *,
+        cell: str,
+        robot: str,
+        cameras: list[CameraSpec],
+        subject: str,
+        start: float,
+        batch: int = 10,
+        jpeg_quality: int = 90,
+        depth: bool = True,
+        robot_calibration: RobotCalibration | None = None,
+    ) -> None:
         self.writer = writer
         self.subject = subject
         self.batch = batch
@@ -69,10 +78,15 @@ class Recorder:
         self.depth = depth
         self.joints_key = robot_joints_key(cell, robot)
         self.cameras = [
-            _Camera(c, camera_frame_key(cell, c.id), camera_calibration_key(cell, c.id),
-                    encode_calibration(c.calibration()), next_calibration=start)
+            _Camera(
+                c,
+                camera_frame_key(cell, c.id),
+                camera_calibration_key(cell, c.id),
+                encode_calibration(c.calibration()),
+                next_calibration=start,
+            )
             for c in cameras
-        ]  # fmt: skip
+        ]
         self._samples: list[Sample] = []
         self._contact: tuple[ContactType, float | None] = (ContactType.NO_CONTACT, None)
         self._action: tuple[str | None, int | None] = (None, None)
@@ -88,18 +102,34 @@ class Recorder:
     def _label(self, key: str, seq: int, t: float, **fields) -> None:
         """The labels message of the message just written (subject and action filled in)."""
         action, action_id = self._action
-        self.writer.write_label(Label(key=key, seq=seq, t=t, subject=self.subject,
-                                      action=action, action_id=action_id, **fields))  # fmt: skip
+        self.writer.write_label(
+            Label(
+                key=key,
+                seq=seq,
+                t=t,
+                subject=self.subject,
+                action=action,
+                action_id=action_id,
+                **fields,
+            )
+        )
 
     def action(self, label: str | None, action_id: int | None) -> None:
         """The operator's current action (labels of everything that follows)."""
         self._action = (label, action_id)
 
     def frame(
-        self, index: int, t: float, rgb: np.ndarray, depth_m: np.ndarray | None,
-        body: Body | None, safety: SafetyState | None, *, frozen: bool = False,
+        self,
+        index: int,
+        t: float,
+        rgb: np.ndarray,
+        depth_m: np.ndarray | None,
+        body: Body | None,
+        safety: SafetyState | None,
+        *,
+        frozen: bool = False,
         separation: tuple[float, str, str] | None = None,
-    ) -> None:  # fmt: skip
+    ) -> None:
         """Camera ``index``'s image at capture time ``t``; ``frozen`` repeats its last image
         and bodies (a stuck camera) with a new ``seq`` and ``t``; ``separation`` the true
         minimum human-robot distance and its pair (``World.separation``) for the label."""
@@ -115,10 +145,13 @@ class Recorder:
             if self.depth and depth_m is not None:
                 depth = encode_depth(depth_mm(depth_m), "png")
             message = Frame(
-                seq=cam.seq, t=t, rgb=encode_rgb(rgb, "jpeg", quality=self.jpeg_quality),
-                bodies=(body,) if body is not None else (), depth=depth,
+                seq=cam.seq,
+                t=t,
+                rgb=encode_rgb(rgb, "jpeg", quality=self.jpeg_quality),
+                bodies=(body,) if body is not None else (),
+                depth=depth,
                 calibration_id=cam.spec.calibration().id,
-            )  # fmt: skip
+            )
         self.writer.write_wire(cam.frame_key, t, encode_frame(message))
         distance, closest = (None, None) if separation is None else (separation[0], separation[1:])
         self._label(

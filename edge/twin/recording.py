@@ -252,15 +252,17 @@ class RecordingWriter:
             self._stream: BinaryIO = self.path.open("wb")
         except OSError as exc:
             raise RecordingError(f"{self.path}: cannot write the recording: {exc}") from exc
-        self._writer = Writer(self._stream, chunk_size=4 * 1024 * 1024,
-                              compression=CompressionType.ZSTD)  # fmt: skip
+        self._writer = Writer(
+            self._stream, chunk_size=4 * 1024 * 1024, compression=CompressionType.ZSTD
+        )
         self._writer.start(profile=PROFILE, library="hrc-twin")
         self._channels: dict[str, int] = {}
         self._labels_topic = labels_topic(cell)
         schema = self._writer.register_schema(
-            name="hrc.twin.Label", encoding="jsonschema",
+            name="hrc.twin.Label",
+            encoding="jsonschema",
             data=json.dumps(LABELS_SCHEMA, sort_keys=True).encode(),
-        )  # fmt: skip
+        )
         self._labels_channel = self._writer.register_channel(
             topic=self._labels_topic, message_encoding="json", schema_id=schema
         )
@@ -283,9 +285,12 @@ class RecordingWriter:
             )
         self._last_ns = log_time_ns
         self._writer.add_message(
-            channel_id=channel, log_time=log_time_ns, publish_time=log_time_ns, data=data,
+            channel_id=channel,
+            log_time=log_time_ns,
+            publish_time=log_time_ns,
+            data=data,
             sequence=self.counts[topic],
-        )  # fmt: skip
+        )
         self.counts[topic] += 1
         self.bytes += len(data)
 

@@ -47,11 +47,17 @@ class CameraRenderer:
         ``camera`` for the state in ``data`` (its kinematics must be current)."""
         self._gl.make_current()
         self._camera.fixedcamid = camera
-        mujoco.mjv_updateScene(self.model, data, self._option, None, self._camera,
-                               mujoco.mjtCatBit.mjCAT_ALL, self._scene)  # fmt: skip
+        mujoco.mjv_updateScene(
+            self.model,
+            data,
+            self._option,
+            None,
+            self._camera,
+            mujoco.mjtCatBit.mjCAT_ALL,
+            self._scene,
+        )
         mujoco.mjr_render(self._rect, self._scene, self._context)
-        mujoco.mjr_readPixels(self._rgb, self._depth if depth else None, self._rect,
-                              self._context)  # fmt: skip
+        mujoco.mjr_readPixels(self._rgb, self._depth if depth else None, self._rect, self._context)
         rgb = np.flipud(self._rgb).copy()
         if not depth:
             return rgb, None

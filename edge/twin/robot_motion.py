@@ -32,7 +32,11 @@ WAYPOINTS: dict[str, np.ndarray] = {
 PROGRAMS: dict[str, tuple[tuple[str, float], ...]] = {
     # pick-and-place between the two sides of the robot's bench
     "pick_and_place": (
-        ("pick", 1.6), ("pick", 0.4), ("home", 1.2), ("place", 1.6), ("place", 0.4),
+        ("pick", 1.6),
+        ("pick", 0.4),
+        ("home", 1.2),
+        ("place", 1.6),
+        ("place", 0.4),
         ("home", 1.2),
     ),
     # RP1: move away to the tool storage, pick a toolbox, come back
@@ -41,7 +45,7 @@ PROGRAMS: dict[str, tuple[tuple[str, float], ...]] = {
     "handover": (("handover", 2.0), ("handover", 6.0)),
     # hold where it is
     "hold": (("home", 1.0),),
-}  # fmt: skip
+}
 
 SLOW = 0.25
 SCALE_TAU_S = 0.25

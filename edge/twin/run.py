@@ -122,8 +122,13 @@ def record(config: TwinConfig, out: str | Path, *, argv: list[str] | None = None
     out = Path(out)
     subject_rng, world_rng, scenario_rng, tracker_rng, view_rng = _generators(config)
     subject = draw_subject(subject_rng, config.seed)
-    cameras = draw_rig(view_rng, config.cameras, centre=Layout.CENTRE,
-                       size=(config.width, config.height), prefix=config.camera_prefix)  # fmt: skip
+    cameras = draw_rig(
+        view_rng,
+        config.cameras,
+        centre=Layout.CENTRE,
+        size=(config.width, config.height),
+        prefix=config.camera_prefix,
+    )
     # Open the file first: an unwritable path fails before any simulation.
     meta = _metadata(config, subject, cameras, argv)
     writer = RecordingWriter(out, cell=config.cell, metadata=meta)
@@ -140,12 +145,21 @@ def record(config: TwinConfig, out: str | Path, *, argv: list[str] | None = None
             config.scenario, ctx, scenario_rng, config.cameras, script=tuple(config.script)
         )
         recorder = Recorder(
-            writer, cell=config.cell, robot=config.robot, cameras=cameras, subject=subject.id,
-            start=config.start, jpeg_quality=config.jpeg_quality, depth=config.depth,
+            writer,
+            cell=config.cell,
+            robot=config.robot,
+            cameras=cameras,
+            subject=subject.id,
+            start=config.start,
+            jpeg_quality=config.jpeg_quality,
+            depth=config.depth,
             robot_calibration=RobotCalibration(
-                robot_id=config.robot, model="panda", world_from_robot_base=world_from_robot_base(),
-                calibration_id="twin-base"),
-        )  # fmt: skip
+                robot_id=config.robot,
+                model="panda",
+                world_from_robot_base=world_from_robot_base(),
+                calibration_id="twin-base",
+            ),
+        )
         contacts = _simulate(config, world, scenario, recorder, trackers)
         recorder.flush()
         events = [e.as_json() for e in contacts.events]
@@ -202,9 +216,11 @@ def _simulate(config, world: World, scenario: Scenario, recorder: Recorder, trac
             t = config.start + frame_i / config.fps
             joints = person.joints()
             pelvis = joints[Joint.SPINE_BASE, :2]
-            speed = 0.0 if last_pelvis is None else float(
-                np.linalg.norm(pelvis - last_pelvis) * config.fps
-            )  # fmt: skip
+            speed = (
+                0.0
+                if last_pelvis is None
+                else float(np.linalg.norm(pelvis - last_pelvis) * config.fps)
+            )
             last_pelvis = pelvis
             geometry = world.geometry()
             separation = None if hidden else world.separation()

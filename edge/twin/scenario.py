@@ -36,17 +36,22 @@ def _menu() -> dict[str, tuple[type[Behaviour], dict]]:
         Leave,
         Observation,
         Passing,
-    )  # fmt: skip
+    )
 
     menu: dict[str, tuple[type[Behaviour], dict]] = {}
     menu.update({a.value: (cls, {}) for a, cls in ASSEMBLY.items()})
     menu.update({a.value: (cls, {}) for a, cls in DAILY.items()})
-    menu.update({
-        "passing": (Passing, {}), "observation": (Observation, {}),
-        "dangerous_observation": (DangerousObservation, {}), "interaction": (Interaction, {}),
-        "leave": (Leave, {}), "camera_fault": (CameraFaultBehaviour, {}),
-        "occlusion": (Occlusion, {}),
-    })  # fmt: skip
+    menu.update(
+        {
+            "passing": (Passing, {}),
+            "observation": (Observation, {}),
+            "dangerous_observation": (DangerousObservation, {}),
+            "interaction": (Interaction, {}),
+            "leave": (Leave, {}),
+            "camera_fault": (CameraFaultBehaviour, {}),
+            "occlusion": (Occlusion, {}),
+        }
+    )
     for link in (5, 6):
         menu[f"push{link}"] = (Push, {"link": link})
         menu[f"hit{link}"] = (Hit, {"link": link})
@@ -63,9 +68,13 @@ class Scenario:
     """Draws the behaviours of one recording, one at a time (``next``)."""
 
     def __init__(
-        self, kind: str, ctx: Ctx, rng: np.random.Generator, cameras: int,
+        self,
+        kind: str,
+        ctx: Ctx,
+        rng: np.random.Generator,
+        cameras: int,
         script: tuple[str, ...] = (),
-    ) -> None:  # fmt: skip
+    ) -> None:
         if kind not in SCENARIOS:
             raise TwinError(f"scenario: expected one of {list(SCENARIOS)}, got {kind!r}")
         unknown = [name for name in script if name not in BEHAVIOURS]
@@ -123,8 +132,12 @@ class Scenario:
     def _contact(self):
         menu: list[tuple[type[Behaviour], dict]] = []
         for link in (5, 6):
-            menu += [(Push, {"link": link}), (Push, {"link": link}),
-                     (Hit, {"link": link}), (Hit, {"link": link})]  # fmt: skip
+            menu += [
+                (Push, {"link": link}),
+                (Push, {"link": link}),
+                (Hit, {"link": link}),
+                (Hit, {"link": link}),
+            ]
             menu += [(Push, {"link": link, "miss": True}), (Hit, {"link": link, "miss": True})]
         if self.kind == "mixed":
             return menu[int(self.rng.integers(len(menu)))]

@@ -88,12 +88,21 @@ def _props(rng: np.random.Generator) -> list[str]:
         _box("shelf_back", (Layout.SHELF[0] - 0.2, Layout.SHELF[1], 0.9), (0.02, 0.5, 0.9), metal),
     ]
     for k, z in enumerate((0.5, 0.95, 1.4)):
-        out.append(_box(f"shelf_{k}", (Layout.SHELF[0], Layout.SHELF[1], z), (0.2, 0.5, 0.015),
-                        metal * 1.2))  # fmt: skip
+        out.append(
+            _box(
+                f"shelf_{k}", (Layout.SHELF[0], Layout.SHELF[1], z), (0.2, 0.5, 0.015), metal * 1.2
+            )
+        )
         for b in range(3):
             colour = rng.uniform(0.1, 0.9, 3)
-            out.append(_box(f"bin_{k}_{b}", (Layout.SHELF[0], Layout.SHELF[1] - 0.33 + 0.33 * b,
-                                              z + 0.07), (0.15, 0.13, 0.06), colour))  # fmt: skip
+            out.append(
+                _box(
+                    f"bin_{k}_{b}",
+                    (Layout.SHELF[0], Layout.SHELF[1] - 0.33 + 0.33 * b, z + 0.07),
+                    (0.15, 0.13, 0.06),
+                    colour,
+                )
+            )
     out += [
         # tool storage on the robot's bench (RP1 goes there), and parts to pick and place
         _box("tool_storage", (0.55, 0.42, 0.9), (0.12, 0.18, 0.1), (0.8, 0.2, 0.15)),
@@ -150,27 +159,30 @@ def cell_mjcf(
     floor = rng.uniform(0.35, 0.65) * rng.uniform(0.9, 1.1, 3)
     width = max(max_size[0], *(c.width for c in cameras)) if cameras else max_size[0]
     height = max(max_size[1], *(c.height for c in cameras)) if cameras else max_size[1]
-    return "\n".join([
-        '<mujoco model="hrc_twin_cell">',
-        '<compiler angle="radian"/>',
-        '<option timestep="0.001" integrator="implicitfast" gravity="0 0 -9.81"/>',
-        f'<visual><global offwidth="{width}" offheight="{height}"/>'
-        '<quality shadowsize="0" offsamples="0"/>'
-        f'<headlight ambient="{_v([ambient] * 3)}" diffuse="{_v([head] * 3)}" specular="0 0 0"/>'
-        '<map znear="0.02" zfar="50"/></visual>',
-        "<worldbody>",
-        f'<geom name="floor" type="plane" size="6 6 0.1" rgba="{_v(np.clip(floor, 0, 1))} 1" '
-        'contype="0" conaffinity="0"/>',
-        *_lights(rng),
-        *_props(rng),
-        robot_body,
-        *(p.proxy_mjcf()[0] for p in people),
-        # a panel the safety scenario stands in front of a camera (heavy occlusion)
-        '<body name="occluder" mocap="true" pos="0 0 -20"><geom type="box" size="0.6 0.02 0.7" '
-        'rgba="0.3 0.32 0.35 1" contype="0" conaffinity="0"/></body>',
-        *(c.mjcf() for c in cameras),
-        "</worldbody>",
-        f"<actuator>{robot_actuators}</actuator>",
-        f"<equality>{''.join(p.proxy_mjcf()[1] for p in people)}</equality>",
-        "</mujoco>",
-    ])  # fmt: skip
+    return "\n".join(
+        [
+            '<mujoco model="hrc_twin_cell">',
+            '<compiler angle="radian"/>',
+            '<option timestep="0.001" integrator="implicitfast" gravity="0 0 -9.81"/>',
+            f'<visual><global offwidth="{width}" offheight="{height}"/>'
+            '<quality shadowsize="0" offsamples="0"/>'
+            f'<headlight ambient="{_v([ambient] * 3)}" diffuse="{_v([head] * 3)}" '
+            'specular="0 0 0"/>'
+            '<map znear="0.02" zfar="50"/></visual>',
+            "<worldbody>",
+            f'<geom name="floor" type="plane" size="6 6 0.1" rgba="{_v(np.clip(floor, 0, 1))} 1" '
+            'contype="0" conaffinity="0"/>',
+            *_lights(rng),
+            *_props(rng),
+            robot_body,
+            *(p.proxy_mjcf()[0] for p in people),
+            # a panel the safety scenario stands in front of a camera (heavy occlusion)
+            '<body name="occluder" mocap="true" pos="0 0 -20"><geom type="box" size="0.6 0.02 0.7" '
+            'rgba="0.3 0.32 0.35 1" contype="0" conaffinity="0"/></body>',
+            *(c.mjcf() for c in cameras),
+            "</worldbody>",
+            f"<actuator>{robot_actuators}</actuator>",
+            f"<equality>{''.join(p.proxy_mjcf()[1] for p in people)}</equality>",
+            "</mujoco>",
+        ]
+    )

@@ -91,14 +91,19 @@ class World:
         )
         # Each free hand: its qpos (position, quaternion) and dof addresses.
         self._hands = [
-            (person.bodies.index(h), m.joint(m.body(person.prefix + h).jntadr[0]).qposadr[0],
-             m.joint(m.body(person.prefix + h).jntadr[0]).dofadr[0])
+            (
+                person.bodies.index(h),
+                m.joint(m.body(person.prefix + h).jntadr[0]).qposadr[0],
+                m.joint(m.body(person.prefix + h).jntadr[0]).dofadr[0],
+            )
             for h in HANDS
-        ]  # fmt: skip
+        ]
         self._hand_geoms = {
-            g: k for k, h in enumerate(HANDS) for g in range(m.ngeom)
+            g: k
+            for k, h in enumerate(HANDS)
+            for g in range(m.ngeom)
             if m.geom_bodyid[g] == m.body(person.prefix + h).id
-        }  # fmt: skip
+        }
         self._person_dt = 1.0 / person_hz
         self._link_body = [m.body(n).id for n in LINK_NAMES]
         self._link_geom = {m.geom(f"{n}_shell").id: i + 1 for i, n in enumerate(LINK_NAMES)}
@@ -223,8 +228,9 @@ class World:
 
     def sample(self) -> Sample:
         """The telemetry sample of the last tick (what the robot reports)."""
-        return Sample(self.t, self.tau_j.copy(), self.tau_ext.copy(), self.q_meas.copy(),
-                      self.dq_meas.copy())  # fmt: skip
+        return Sample(
+            self.t, self.tau_j.copy(), self.tau_ext.copy(), self.q_meas.copy(), self.dq_meas.copy()
+        )
 
     def contact(self) -> tuple[int | None, float]:
         """Ground truth: the link (5 or 6) the person presses hardest, and the total normal
@@ -265,9 +271,15 @@ class World:
         """Apply a known world-frame force at a world point of ``link`` (tests, calibration)."""
         body = self._link_body[link - 1]
         self.data.qfrc_applied[:] = 0.0
-        mujoco.mj_applyFT(self.model, self.data, np.asarray(force, dtype=np.float64),
-                          np.zeros(3), np.asarray(point, dtype=np.float64), body,
-                          self.data.qfrc_applied)  # fmt: skip
+        mujoco.mj_applyFT(
+            self.model,
+            self.data,
+            np.asarray(force, dtype=np.float64),
+            np.zeros(3),
+            np.asarray(point, dtype=np.float64),
+            body,
+            self.data.qfrc_applied,
+        )
 
     def geometry(self) -> RobotGeometry:
         """The robot's link capsules (world), TCP and whether it is slowed or moving."""

@@ -141,8 +141,9 @@ class Connection:
                 length = int(value)
         return status, await self._reader.readexactly(length)
 
-    async def request_or_none(self, method: bytes, target: bytes,
-                              body: bytes = b"") -> tuple[int, bytes] | None:  # fmt: skip
+    async def request_or_none(
+        self, method: bytes, target: bytes, body: bytes = b""
+    ) -> tuple[int, bytes] | None:
         """``request``, or None when the connection broke (the next request opens a new one:
         a load generator counts the error and goes on)."""
         try:
@@ -162,8 +163,9 @@ class Connection:
         self._reader = self._writer = None
 
 
-async def _load(url: str, token: str, clients: int, per_post: int, duration: float,
-                warmup: float, cells: int) -> tuple[list[float], int, int, float]:  # fmt: skip
+async def _load(
+    url: str, token: str, clients: int, per_post: int, duration: float, warmup: float, cells: int
+) -> tuple[list[float], int, int, float]:
     from urllib.parse import urlsplit
 
     where = urlsplit(url)
@@ -227,14 +229,19 @@ def _staleness(url: str, token: str, trials: int) -> list[float]:
     with httpx.Client(base_url=url, headers={"Authorization": f"Bearer {token}"}, timeout=30) as c:
         for k in range(trials):
             cell = f"stale-{uuid.uuid4().hex[:8]}-{k}"
-            body = TEMPLATE.format(id=uuid.uuid4().hex, cell=0, camera=0,
-                                    at=datetime.now(UTC).isoformat())  # fmt: skip
+            body = TEMPLATE.format(
+                id=uuid.uuid4().hex, cell=0, camera=0, at=datetime.now(UTC).isoformat()
+            )
             body = body.replace('"bench-0"', f'"{cell}"')
-            r = c.post("/v1/predictions", content='{"predictions":[' + body + "]}",
-                       headers={"Content-Type": "application/json"})  # fmt: skip
+            r = c.post(
+                "/v1/predictions",
+                content='{"predictions":[' + body + "]}",
+                headers={"Content-Type": "application/json"},
+            )
             first = r.json()["instructions"][0]
-            nxt = c.get(f"/v1/cells/{cell}/instruction",
-                        params={"after": first["seq"], "wait": 30}).json()  # fmt: skip
+            nxt = c.get(
+                f"/v1/cells/{cell}/instruction", params={"after": first["seq"], "wait": 30}
+            ).json()
             got = datetime.now(UTC)
             if nxt["basis"]["reason"] == "stale":
                 until = datetime.fromisoformat(first["valid_until"])
@@ -243,8 +250,10 @@ def _staleness(url: str, token: str, trials: int) -> list[float]:
 
 
 def _table(results: list[Result]) -> str:
-    head = f"{'target':<8} {'mode':<7} {'clients':>7} {'requests':>9} {'pred/s':>9} " \
-           f"{'p50 ms':>8} {'p99 ms':>8} {'errors':>6}"  # fmt: skip
+    head = (
+        f"{'target':<8} {'mode':<7} {'clients':>7} {'requests':>9} {'pred/s':>9} "
+        f"{'p50 ms':>8} {'p99 ms':>8} {'errors':>6}"
+    )
     rows = [head, "-" * len(head)]
     for r in results:
         rows.append(
@@ -264,8 +273,9 @@ def _goals(results: list[Result]) -> list[str]:
     single8 = [r for r in results if r.target == "cloud" and r.mode == "single" and r.clients == 8]
     for r in single8:
         ok = "met" if r.p99_ms < GOAL_SINGLE_P99_MS else "MISSED"
-        lines.append(f"goal p99 < {GOAL_SINGLE_P99_MS:.0f} ms single at 8 clients: "
-                     f"{r.p99_ms:.1f} ms ({ok})")  # fmt: skip
+        lines.append(
+            f"goal p99 < {GOAL_SINGLE_P99_MS:.0f} ms single at 8 clients: {r.p99_ms:.1f} ms ({ok})"
+        )
     return lines
 
 
@@ -289,10 +299,18 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--modes", default="single,batch")
     parser.add_argument("--targets", default="ceiling,cloud")
     parser.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    parser.add_argument("--stale-after", type=float, default=1.0,
-                        help="the cloud's stale_after in this run (seconds)")  # fmt: skip
-    parser.add_argument("--stale-trials", type=int, default=5,
-                        help="times to measure the stale stop's push delay (0: skip)")  # fmt: skip
+    parser.add_argument(
+        "--stale-after",
+        type=float,
+        default=1.0,
+        help="the cloud's stale_after in this run (seconds)",
+    )
+    parser.add_argument(
+        "--stale-trials",
+        type=int,
+        default=5,
+        help="times to measure the stale stop's push delay (0: skip)",
+    )
     parser.add_argument("--serve-ceiling", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.serve_ceiling:
@@ -330,16 +348,32 @@ def main(argv: list[str]) -> int:
     results.sort(key=lambda r: targets.index(r.target))
     stale = None
     if lags:
-        stale = {"trials": len(lags), "p50_ms": percentile(lags, 0.5), "max_ms": lags[-1],
-                 "stale_after_s": args.stale_after}  # fmt: skip
+        stale = {
+            "trials": len(lags),
+            "p50_ms": percentile(lags, 0.5),
+            "max_ms": lags[-1],
+            "stale_after_s": args.stale_after,
+        }
     if args.json:
-        print(json.dumps({"machine": measured_on, "duration_s": args.duration, "batch": args.batch,
-                          "results": [asdict(r) for r in results], "staleness": stale,
-                          "goals": _goals(results)}, indent=2))  # fmt: skip
+        print(
+            json.dumps(
+                {
+                    "machine": measured_on,
+                    "duration_s": args.duration,
+                    "batch": args.batch,
+                    "results": [asdict(r) for r in results],
+                    "staleness": stale,
+                    "goals": _goals(results),
+                },
+                indent=2,
+            )
+        )
     else:
         print(machine_line(measured_on))
-        print(f"hrc bench cloud: {args.duration:.1f} s per row, batch {args.batch}, "
-              "server and load generator on this machine")  # fmt: skip
+        print(
+            f"hrc bench cloud: {args.duration:.1f} s per row, batch {args.batch}, "
+            "server and load generator on this machine"
+        )
         print(_table(results))
         if stale:
             print(

@@ -143,8 +143,9 @@ async def _run(
             while due < end:
                 await asyncio.sleep(max(0.0, due - time.perf_counter()))
                 counter += 1
-                body = TEMPLATE.format(id=f"{run_id}-{k}-{counter}", cell=k, camera=0,
-                                        at=datetime.now(UTC).isoformat())  # fmt: skip
+                body = TEMPLATE.format(
+                    id=f"{run_id}-{k}-{counter}", cell=k, camera=0, at=datetime.now(UTC).isoformat()
+                )
                 body = ('{"predictions":[' + body + "]}").encode()
                 t0 = time.perf_counter()
                 ok = await conn.post_ok(body)
@@ -299,23 +300,31 @@ def _pct(x: float | None) -> str:
 def _print(report: dict, args) -> None:
     load = report["load"]
     print(machine_line(report["machine"]))
-    print(f"hrc bench dashboard: {load['cells']} cells x "
-          f"{load['rate_per_cell']:g} predictions/s, {load['dashboards']} dashboards "
-          f"({load['focus']} cell views), {load['duration_s']:g} s phases, ABBA x "
-          f"{load['pairs']}; server, load and SSE clients on this machine")  # fmt: skip
-    head = f"{'phase':>5} {'dashboards':>10} {'requests':>9} {'errors':>6} {'p50 ms':>8} " \
-           f"{'p99 ms':>8} {'events':>7} {'cloud cpu':>9}"  # fmt: skip
+    print(
+        f"hrc bench dashboard: {load['cells']} cells x "
+        f"{load['rate_per_cell']:g} predictions/s, {load['dashboards']} dashboards "
+        f"({load['focus']} cell views), {load['duration_s']:g} s phases, ABBA x "
+        f"{load['pairs']}; server, load and SSE clients on this machine"
+    )
+    head = (
+        f"{'phase':>5} {'dashboards':>10} {'requests':>9} {'errors':>6} {'p50 ms':>8} "
+        f"{'p99 ms':>8} {'events':>7} {'cloud cpu':>9}"
+    )
     print(head)
     print("-" * len(head))
     for p in report["phases"]:
-        print(f"{p['index']:>5} {p['dashboards']:>10} {p['requests']:>9} {p['errors']:>6} "
-              f"{p['p50_ms']:>8.2f} {p['p99_ms']:>8.2f} {p['events']:>7} "
-              f"{_pct(p['server_cpu']):>9}")  # fmt: skip
+        print(
+            f"{p['index']:>5} {p['dashboards']:>10} {p['requests']:>9} {p['errors']:>6} "
+            f"{p['p50_ms']:>8.2f} {p['p99_ms']:>8.2f} {p['events']:>7} "
+            f"{_pct(p['server_cpu']):>9}"
+        )
     for name in ("without", "with"):
         s = report[name]
-        print(f"{name:>8} dashboards: p50 {s['p50_ms']:.2f} ms, p99 {s['p99_ms']:.2f} ms "
-              f"({s['phases']} phases pooled, {s['requests']} requests, "
-              f"{s['errors']} errors), cloud CPU {_pct(s['server_cpu'])} of a core")  # fmt: skip
+        print(
+            f"{name:>8} dashboards: p50 {s['p50_ms']:.2f} ms, p99 {s['p99_ms']:.2f} ms "
+            f"({s['phases']} phases pooled, {s['requests']} requests, "
+            f"{s['errors']} errors), cloud CPU {_pct(s['server_cpu'])} of a core"
+        )
     groups = ", ".join(f"{r:.3f}" for r in report["p99_ratio_per_group"])
     print(f"p99 ratio with/without: {report['p99_ratio']:.3f} pooled; per ABBA group {groups}")
     print(

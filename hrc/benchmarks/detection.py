@@ -57,9 +57,17 @@ def delays(path: Path, model, shape, thresholds: list[float], stride: int) -> di
     from shared.wire import decode_joints
 
     metrics = EdgeMetrics()
-    monitor = ContactMonitor(model, mean=shape.mean, std=shape.std, thresholds=thresholds,
-                             window=shape.window, stride=stride, capacity=2 * shape.window,
-                             max_age_s=1e9, metrics=metrics)  # fmt: skip
+    monitor = ContactMonitor(
+        model,
+        mean=shape.mean,
+        std=shape.std,
+        thresholds=thresholds,
+        window=shape.window,
+        stride=stride,
+        capacity=2 * shape.window,
+        max_age_s=1e9,
+        metrics=metrics,
+    )
     reader = RecordingReader(path)
     contacts: dict[float, Contact] = {}
     current: Contact | None = None
@@ -86,8 +94,9 @@ def delays(path: Path, model, shape, thresholds: list[float], stride: int) -> di
         windows += 1
         said = result.estimate is not None and result.estimate.label.value in _INCIDENTAL
         t = float(np.asarray(batch.t)[-1])
-        open_ = [c for c in contacts.values() if c.onset <= t and (c.end is None
-                 or t <= c.end + slide)]  # fmt: skip
+        open_ = [
+            c for c in contacts.values() if c.onset <= t and (c.end is None or t <= c.end + slide)
+        ]
         if said and not open_:
             false_windows += 1
         for c in open_:
@@ -98,8 +107,12 @@ def delays(path: Path, model, shape, thresholds: list[float], stride: int) -> di
     run_s = metrics.registry.get_sample_value(
         "hrc_edge_inference_seconds_sum", {"model": "contact"}
     )
-    return {"contacts": list(contacts.values()), "windows": windows,
-            "false_windows": false_windows, "run_s": run_s or 0.0}  # fmt: skip
+    return {
+        "contacts": list(contacts.values()),
+        "windows": windows,
+        "false_windows": false_windows,
+        "run_s": run_s or 0.0,
+    }
 
 
 def main(argv: list[str]) -> int:
@@ -118,8 +131,9 @@ def main(argv: list[str]) -> int:
     model = OnnxModel(manifest, onnx_path, threads=1)
     shape = ContactShape.of(manifest)
     index = json.loads(args.index.read_text())
-    files = [args.index.parent / r["file"] for r in index["recordings"]
-             if r.get("scenario") == "contact"]  # fmt: skip
+    files = [
+        args.index.parent / r["file"] for r in index["recordings"] if r.get("scenario") == "contact"
+    ]
     contacts: list[Contact] = []
     windows = false_windows = 0
     run_s = 0.0
@@ -151,11 +165,13 @@ def main(argv: list[str]) -> int:
         print(json.dumps(report, indent=2))
     else:
         m = report["model_delay_ms"]
-        print(f"hrc bench detection: {report['model']}, {len(files)} recordings, stride "
-              f"{args.stride}, W {shape.window}: {len(model_d)}/{len(contacts)} incidental "
-              f"contacts detected, delay p50 {m['p50']} ms, p99 {m['p99']} ms, max "
-              f"{m['max']} ms; {false_windows}/{windows} windows said incidental outside "
-              "a contact")  # fmt: skip
+        print(
+            f"hrc bench detection: {report['model']}, {len(files)} recordings, stride "
+            f"{args.stride}, W {shape.window}: {len(model_d)}/{len(contacts)} incidental "
+            f"contacts detected, delay p50 {m['p50']} ms, p99 {m['p99']} ms, max "
+            f"{m['max']} ms; {false_windows}/{windows} windows said incidental outside "
+            "a contact"
+        )
         print(common.machine_line(report["machine"]))
     return 0
 

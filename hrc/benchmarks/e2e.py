@@ -112,26 +112,65 @@ def _sources(
         from edge.sources.recordings import NTU_SKELETON, recordings_dir
 
         ntu = recordings_dir() / NTU_SKELETON
-        argv.append([*hrc, "ntu", str(ntu), "--cell", opts.cell, "--camera", "ntu", "--loop",
-                     "--count", str(int(seconds * FPS)), *common])  # fmt: skip
+        argv.append(
+            [
+                *hrc,
+                "ntu",
+                str(ntu),
+                "--cell",
+                opts.cell,
+                "--camera",
+                "ntu",
+                "--loop",
+                "--count",
+                str(int(seconds * FPS)),
+                *common,
+            ]
+        )
         synthetic -= 1
-    argv.append([sys.executable, "-m", "hrc.benchmarks.e2e_cameras", "--cell", opts.cell,
-                 "--cameras", str(synthetic), "--size", opts.size, "--duration", f"{seconds:.1f}",
-                 "--zenoh-connect", endpoint])  # fmt: skip
+    argv.append(
+        [
+            sys.executable,
+            "-m",
+            "hrc.benchmarks.e2e_cameras",
+            "--cell",
+            opts.cell,
+            "--cameras",
+            str(synthetic),
+            "--size",
+            opts.size,
+            "--duration",
+            f"{seconds:.1f}",
+            "--zenoh-connect",
+            endpoint,
+        ]
+    )
     if opts.times:
         argv[-1] += ["--times-out", str(tmp / "times.json")]
     if opts.darks:
         after = opts.warmup + opts.duration + _DARK_MARGIN
-        argv[-1] += ["--darks", str(opts.darks), "--dark-after", f"{after:.2f}",
-                     "--dark-every", str(opts.dark_every),
-                     "--dark-for", str(opts.dark_for)]  # fmt: skip
+        argv[-1] += [
+            "--darks",
+            str(opts.darks),
+            "--dark-after",
+            f"{after:.2f}",
+            "--dark-every",
+            str(opts.dark_every),
+            "--dark-for",
+            str(opts.dark_for),
+        ]
     return argv
 
 
 #: Counters that are drops (or coalesced work) by reason; and the edge's own timers.
 _DROPS = ("ticks_skipped_total", "tick_errors_total", "frames_received_total")
-_TIMERS = ("preprocess_seconds_sum", "inference_seconds_sum", "tick_seconds_sum",
-           "uplink_post_seconds_sum", "pipeline_blocked_seconds_total")  # fmt: skip
+_TIMERS = (
+    "preprocess_seconds_sum",
+    "inference_seconds_sum",
+    "tick_seconds_sum",
+    "uplink_post_seconds_sum",
+    "pipeline_blocked_seconds_total",
+)
 
 
 def _scrape(url: str) -> dict[str, float]:
@@ -171,8 +210,9 @@ def _stored(db: Path) -> tuple[list[latency.Seen], int]:
         rows = conn.execute(select(c.id, c.camera_id, c.captured_at, c.received_at, c.body))
         seen, fails = [], 0
         for pid, camera, captured, received, body in rows:
-            seen.append(latency.Seen(pid, camera, aware(captured).timestamp(),
-                                     aware(received).timestamp()))  # fmt: skip
+            seen.append(
+                latency.Seen(pid, camera, aware(captured).timestamp(), aware(received).timestamp())
+            )
             fails += (json.loads(body).get("safety") or {}).get("label") == "fail"
     engine.dispose()
     return seen, fails
@@ -213,20 +253,59 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
                 "cloud", [sys.executable, "-m", "hrc", "cloud", "--port", "0"], tmp, env
             )
             url = cloud.wait_for("HRC_CLOUD_URL", 60)
-            edge = children["edge"] = Child("edge", [
-                sys.executable, "-m", "hrc", "edge", "--models", str(opts.models),
-                "--cloud-url", url, "--zenoh-listen", endpoint, "--spool", str(tmp / "spool"),
-                "--http-port", "0", "--edge-id", "bench-edge", "--stride", str(stride),
-                "--backend", opts.backend, "--precision", opts.precision,
-                "--ov-hint", opts.ov_hint, "--ort-threads", str(opts.threads),
-                "--pipeline-depth", str(opts.pipeline_depth),
-                "--allow-untrained",  # latency does not depend on the weights' values
-            ], tmp, env)  # fmt: skip
+            edge = children["edge"] = Child(
+                "edge",
+                [
+                    sys.executable,
+                    "-m",
+                    "hrc",
+                    "edge",
+                    "--models",
+                    str(opts.models),
+                    "--cloud-url",
+                    url,
+                    "--zenoh-listen",
+                    endpoint,
+                    "--spool",
+                    str(tmp / "spool"),
+                    "--http-port",
+                    "0",
+                    "--edge-id",
+                    "bench-edge",
+                    "--stride",
+                    str(stride),
+                    "--backend",
+                    opts.backend,
+                    "--precision",
+                    opts.precision,
+                    "--ov-hint",
+                    opts.ov_hint,
+                    "--ort-threads",
+                    str(opts.threads),
+                    "--pipeline-depth",
+                    str(opts.pipeline_depth),
+                    "--allow-untrained",  # latency does not depend on the weights' values
+                ],
+                tmp,
+                env,
+            )
             edge_http = edge.wait_for("HRC_EDGE_HTTP", 120)
-            robot = children["robot"] = Child("robot", [
-                sys.executable, "-m", "hrc.benchmarks.e2e_robot", "--cloud-url", url,
-                "--cell", opts.cell, "--out", str(tmp / "robot.jsonl"),
-            ], tmp, env)  # fmt: skip
+            robot = children["robot"] = Child(
+                "robot",
+                [
+                    sys.executable,
+                    "-m",
+                    "hrc.benchmarks.e2e_robot",
+                    "--cloud-url",
+                    url,
+                    "--cell",
+                    opts.cell,
+                    "--out",
+                    str(tmp / "robot.jsonl"),
+                ],
+                tmp,
+                env,
+            )
             robot.wait_for("HRC_ROBOT_READY", 60)
             seconds = opts.warmup + opts.duration + 2.0
             if opts.darks:
@@ -332,8 +411,9 @@ def _reaction(times, seen, robot_at, stops, t0: float, t1: float, opts: Options)
         "frame_reaction_ms": common.summary_ms(every),
     }
     if opts.darks:
-        published = [t for ts in (*times["frames"].values(), *times["telemetry"].values())
-                     for t in ts]  # fmt: skip
+        published = [
+            t for ts in (*times["frames"].values(), *times["telemetry"].values()) for t in ts
+        ]
         gaps = [g for g in latency.silences(published, opts.dark_for / 2) if g[0] > t1]
         stale = [s for s in stops if s.reason == "stale"]
         got = latency.stop_reactions(gaps, stale)
@@ -390,8 +470,9 @@ def _keep(tmp: Path, dest: Path) -> None:
 def describe_models(models) -> str:
     """E.g. ``fusion tiny, safety tiny, contact tiny (int8)``, or ``(fp32, untrained:
     fusion, safety)`` for random weights (the run is then a latency figure only)."""
-    parts = [f"{m.name} {m.manifest.variant}" for m in (models.fusion, models.safety,
-                                                         models.contact)]  # fmt: skip
+    parts = [
+        f"{m.name} {m.manifest.variant}" for m in (models.fusion, models.safety, models.contact)
+    ]
     untrained = f", untrained: {', '.join(models.untrained)}" if models.untrained else ""
     return ", ".join(parts) + f" ({models.fusion.manifest.precision}{untrained})"
 
@@ -407,15 +488,21 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--precision", choices=["fp32", "int8"], default="fp32")
     p.add_argument("--ov-hint", choices=["fp32", "bf16"], default="fp32")
     p.add_argument("--threads", type=int, default=2, help="the edge's intra-op threads")
-    p.add_argument("--pipeline-depth", default="1",
-                   help="comma list of pipeline depths (0: serial), e.g. 0,1")  # fmt: skip
-    p.add_argument("--source", choices=["synthetic", "ntu"], default="synthetic",
-                   help="ntu: the NTU clip is one of the cameras")  # fmt: skip
+    p.add_argument(
+        "--pipeline-depth", default="1", help="comma list of pipeline depths (0: serial), e.g. 0,1"
+    )
+    p.add_argument(
+        "--source",
+        choices=["synthetic", "ntu"],
+        default="synthetic",
+        help="ntu: the NTU clip is one of the cameras",
+    )
     p.add_argument("--recording", type=Path, help="a twin recording (MCAP) instead")
     p.add_argument(
-        "--cell", default=None,
+        "--cell",
+        default=None,
         help="the cell the robot polls (default: the recording's, else bench-cell)",
-    )  # fmt: skip
+    )
     p.add_argument("--size", default="640x360", help="synthetic cameras' JPEG size")
     p.add_argument("--model-repeat", type=int, default=10, help="model-only calls timed")
     p.add_argument("--keep-logs", type=Path, help="copy each run's process logs here")
@@ -454,16 +541,31 @@ def main(argv: list[str]) -> int:
             print(f"hrc bench e2e: {args.recording}: not a twin recording: {exc}", file=sys.stderr)
             return 2
         cameras = cameras[:1]
-    opts = Options(models=args.models, backend=args.backend, precision=args.precision,
-                   ov_hint=args.ov_hint, threads=args.threads, duration=args.duration,
-                   warmup=args.warmup, source=args.source, recording=args.recording,
-                   size=args.size, model_repeat=args.model_repeat, keep=args.keep_logs,
-                   cell=cell)  # fmt: skip
+    opts = Options(
+        models=args.models,
+        backend=args.backend,
+        precision=args.precision,
+        ov_hint=args.ov_hint,
+        threads=args.threads,
+        duration=args.duration,
+        warmup=args.warmup,
+        source=args.source,
+        recording=args.recording,
+        size=args.size,
+        model_repeat=args.model_repeat,
+        keep=args.keep_logs,
+        cell=cell,
+    )
     machine = common.machine()  # the load before the runs; "load_after" the load after them
     try:
-        models = ModelSet.load(args.models, threads=args.threads, precision=args.precision,
-                               backend=args.backend, ov_hint=args.ov_hint,
-                               require_trained=False)  # fmt: skip
+        models = ModelSet.load(
+            args.models,
+            threads=args.threads,
+            precision=args.precision,
+            backend=args.backend,
+            ov_hint=args.ov_hint,
+            require_trained=False,
+        )
         runs, details = [], []
         for k in cameras:
             for rate in rates:
@@ -480,8 +582,12 @@ def main(argv: list[str]) -> int:
     if args.plot is not None:
         plot(runs, args.plot)
     if args.json:
-        report = {"machine": machine, "load_after": common.loadavg(), "runs": runs,
-                  "detail": details}  # fmt: skip
+        report = {
+            "machine": machine,
+            "load_after": common.loadavg(),
+            "runs": runs,
+            "detail": details,
+        }
         print(json.dumps(report, indent=2))
     else:
         print(

@@ -167,16 +167,27 @@ def main(argv: list[str]) -> int:
     timer = threading.Timer(args.duration, stop.set)
     timer.start()
     try:
-        stats = run_source(source, zenoh_settings(connect=args.zenoh_connect), realtime=True,
-                           loop=True, count=None, wait_subscribers_s=10.0, block_frames=False,
-                           stop=stop, calibration_every_s=1.0,
-                           on_put=record if args.times_out else None)  # fmt: skip
+        stats = run_source(
+            source,
+            zenoh_settings(connect=args.zenoh_connect),
+            realtime=True,
+            loop=True,
+            count=None,
+            wait_subscribers_s=10.0,
+            block_frames=False,
+            stop=stop,
+            calibration_every_s=1.0,
+            on_put=record if args.times_out else None,
+        )
     finally:
         timer.cancel()
         if args.times_out:
             args.times_out.write_text(json.dumps(times))
-    print(f"hrc bench cameras: {stats.frames} frames, {stats.joint_samples} telemetry samples, "
-          f"{stats.passes} pass(es)", flush=True)  # fmt: skip
+    print(
+        f"hrc bench cameras: {stats.frames} frames, {stats.joint_samples} telemetry samples, "
+        f"{stats.passes} pass(es)",
+        flush=True,
+    )
     return 0
 
 

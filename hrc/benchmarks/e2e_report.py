@@ -7,8 +7,9 @@ from pathlib import Path
 __all__ = ["budget", "plot", "table"]
 
 
-def budget(cpu: dict[str, float], timers: dict[str, float], videos: int,
-           seconds: float) -> dict[str, float | None]:  # fmt: skip
+def budget(
+    cpu: dict[str, float], timers: dict[str, float], videos: int, seconds: float
+) -> dict[str, float | None]:
     """Per video: each process's CPU ms (``cpu_*``) and the edge's own timers, wall ms in
     its worker and uplink (``edge_*``; ``edge_tick_other``: the tick's time outside
     preprocessing and the two models, building predictions and handing them on)."""
@@ -30,9 +31,11 @@ def budget(cpu: dict[str, float], timers: dict[str, float], videos: int,
 
 
 def table(runs: list[dict], details: list[dict]) -> str:
-    head = (f"{'cams':>4} {'rate':>4} {'pipe':>4} {'vps':>7} {'model':>7} {'ratio':>6} "
-            f"{'p50 ms':>7} {'p99 ms':>7} {'react99':>7} {'reactmx':>7} {'edge%':>6} {'cloud%':>6} "
-            f"{'src%':>5} {'rss MB':>7}  drops")  # fmt: skip
+    head = (
+        f"{'cams':>4} {'rate':>4} {'pipe':>4} {'vps':>7} {'model':>7} {'ratio':>6} "
+        f"{'p50 ms':>7} {'p99 ms':>7} {'react99':>7} {'reactmx':>7} {'edge%':>6} {'cloud%':>6} "
+        f"{'src%':>5} {'rss MB':>7}  drops"
+    )
     lines = [head, "-" * len(head)]
     for r, d in zip(runs, details, strict=True):
         drops = " ".join(f"{k}={v}" for k, v in r["drops"].items()) or "none"
@@ -61,8 +64,13 @@ def plot(runs: list[dict], path: Path) -> None:
         label = "30 fps per camera" if rate == "30" else "as fast as the edge takes"
         ax.plot(cams, [r["vps"] for r in rows], marker="o", label=f"vps at the cloud, {label}")
         if rate == "max":
-            ax.plot(cams, [r["model_only_vps"] for r in rows], ls="--", marker="x",
-                    label="model-only vps (same models, batch = cameras)")  # fmt: skip
+            ax.plot(
+                cams,
+                [r["model_only_vps"] for r in rows],
+                ls="--",
+                marker="x",
+                label="model-only vps (same models, batch = cameras)",
+            )
     ax.set_xlabel("cameras")
     ax.set_ylabel("videos per second")
     ax.set_xticks(sorted({r["cameras"] for r in runs}))

@@ -41,9 +41,14 @@ def main(argv: list[str]) -> int:
                 ins = client.next()
                 got = time.time()
                 cams = {c: s.prediction_id for c, s in ins.basis.cameras.items() if s.prediction_id}
-                line = {"t": got, "seq": ins.seq, "command": ins.command.kind.value,
-                        "reason": ins.basis.reason.value, "local": client.last_was_local,
-                        "cameras": cams}  # fmt: skip
+                line = {
+                    "t": got,
+                    "seq": ins.seq,
+                    "command": ins.command.kind.value,
+                    "reason": ins.basis.reason.value,
+                    "local": client.last_was_local,
+                    "cameras": cams,
+                }
                 out.write(json.dumps(line) + "\n")
                 out.flush()
         except KeyboardInterrupt:

@@ -139,9 +139,13 @@ def scene_frames(width: int, height: int, count: int = 4) -> list[np.ndarray]:
 
 def _prediction(i: int) -> Prediction:
     return Prediction(
-        id=f"bench:{i}", cell_id="bench-cell", camera_id="cam", edge_id="bench",
-        captured_at=datetime.now(UTC), models=[],
-    )  # fmt: skip
+        id=f"bench:{i}",
+        cell_id="bench-cell",
+        camera_id="cam",
+        edge_id="bench",
+        captured_at=datetime.now(UTC),
+        models=[],
+    )
 
 
 def bench_uplink(count: int, replay: int) -> dict:
@@ -217,17 +221,23 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--repeat", type=int, default=20)
     p.add_argument("--threads", type=int, default=2, help="intra-op threads of the backend")
     p.add_argument(
-        "--backend", action="append", choices=["onnxruntime", "openvino"],
+        "--backend",
+        action="append",
+        choices=["onnxruntime", "openvino"],
         help="inference backend; repeat to compare (default onnxruntime)",
-    )  # fmt: skip
+    )
     p.add_argument(
-        "--ov-hint", action="append", choices=["fp32", "bf16"],
+        "--ov-hint",
+        action="append",
+        choices=["fp32", "bf16"],
         help="openvino precision hint; repeat to compare (default fp32)",
-    )  # fmt: skip
+    )
     p.add_argument(
-        "--precision", action="append", choices=["fp32", "int8"],
+        "--precision",
+        action="append",
+        choices=["fp32", "int8"],
         help="which exported files (model.json, model.int8.json); repeat to compare (default fp32)",
-    )  # fmt: skip
+    )
     p.add_argument("--uplink", type=int, default=2000, help="predictions through the uplink")
     p.add_argument("--replay", type=int, default=5000, help="predictions in the spool")
     p.add_argument("--skip", action="append", default=[], choices=["models", "tick", "uplink"])
@@ -250,8 +260,13 @@ def main(argv: list[str]) -> int:
 
     args = _parser().parse_args(argv)
     width, height = (int(v) for v in args.size.lower().split("x"))
-    result: dict = {"machine": common.machine(), "models_dir": str(args.models), "describe": {},
-                    "models": {}, "tick": {}}  # fmt: skip
+    result: dict = {
+        "machine": common.machine(),
+        "models_dir": str(args.models),
+        "describe": {},
+        "models": {},
+        "tick": {},
+    }
     for precision, backend, hint in _configs(args):
         models = ModelSet.load(
             args.models,

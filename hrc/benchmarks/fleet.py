@@ -81,8 +81,16 @@ class _Load:
         return self.measure_from <= t <= self.end
 
 
-async def _edge(load: _Load, host: str, port: int, token: str, cell: str, cameras: int,
-                period: float | None, offset: float) -> None:  # fmt: skip
+async def _edge(
+    load: _Load,
+    host: str,
+    port: int,
+    token: str,
+    cell: str,
+    cameras: int,
+    period: float | None,
+    offset: float,
+) -> None:
     conn = Connection(host, port, token)
     tick = 0
     next_at = time.monotonic() + offset
@@ -131,8 +139,10 @@ async def _robot(load: _Load, host: str, port: int, token: str, cell: str) -> No
             if ins["seq"] == seq:
                 continue  # the wait ran out with nothing newer
             seq = ins["seq"]
-            captured = [load.captured.get(c.get("prediction_id") or "")
-                        for c in ins["basis"]["cameras"].values()]  # fmt: skip
+            captured = [
+                load.captured.get(c.get("prediction_id") or "")
+                for c in ins["basis"]["cameras"].values()
+            ]
             captured = [t for t in captured if t is not None]
             if captured and load.measuring(got):
                 load.instructions += 1
@@ -179,9 +189,11 @@ def _fmt(value: float | None, spec: str) -> str:
 
 
 def _table(results: list[FleetResult]) -> str:
-    head = (f"{'target':<8} {'rate':>4} {'edges':>5} {'robots':>6} {'offered':>8} "
-            f"{'ingest/s':>9} {'post p50':>8} {'post p99':>8} {'rob p50':>8} {'rob p99':>8} "
-            f"{'instr/s':>8} {'errors':>6}")  # fmt: skip
+    head = (
+        f"{'target':<8} {'rate':>4} {'edges':>5} {'robots':>6} {'offered':>8} "
+        f"{'ingest/s':>9} {'post p50':>8} {'post p99':>8} {'rob p50':>8} {'rob p99':>8} "
+        f"{'instr/s':>8} {'errors':>6}"
+    )
     rows = [head, "-" * len(head)]
     for r in results:
         errors = r.post_errors + (r.robot_errors or 0)
@@ -234,8 +246,9 @@ def main(argv: list[str]) -> int:
             for s in servers.values():
                 s.stop()
     if args.json:
-        print(json.dumps({"machine": measured_on, "results": [asdict(r) for r in results]},
-                         indent=2))  # fmt: skip
+        print(
+            json.dumps({"machine": measured_on, "results": [asdict(r) for r in results]}, indent=2)
+        )
     else:
         print(machine_line(measured_on))
         print(

@@ -97,9 +97,14 @@ def run_live_bench(
     metrics = EdgeMetrics()
     capture = LiveCapture()
     ingest = Ingest(
-        metrics=metrics, contact=None, cells=["*"], rgb_history=history_needed(n),
-        skeleton_history=history_needed(ns), stride=n, max_cameras=cameras,
-    )  # fmt: skip
+        metrics=metrics,
+        contact=None,
+        cells=["*"],
+        rgb_history=history_needed(n),
+        skeleton_history=history_needed(ns),
+        stride=n,
+        max_cameras=cameras,
+    )
     images = LiveImages(ingest, capture, metrics)
     state = LiveState(ingest, capture, None, images, edge_id="bench")
     predictor = Predictor(models, contact=None, metrics=metrics, edge_id="bench", boot=1)
@@ -113,8 +118,12 @@ def run_live_bench(
         # clock (the ingest drops frames far from it).
         for _ in range(n):
             for key in keys:
-                frame = Frame(seq, time.time(), pictures[seq % len(pictures)],
-                              (bench_body(seq, width, height),))  # fmt: skip
+                frame = Frame(
+                    seq,
+                    time.time(),
+                    pictures[seq % len(pictures)],
+                    (bench_body(seq, width, height),),
+                )
                 ingest.on_frame(key, encode_frame(frame))
             seq += 1
         requests = ingest.take_due()
@@ -227,9 +236,13 @@ def main(argv: list[str]) -> int:
         args.models, threads=args.threads, contact_threads=1, require_trained=False
     )
     result = run_live_bench(
-        models, cameras=args.cameras, size=(width, height), ticks=args.ticks,
-        rounds=args.rounds, refresh_s=args.refresh,
-    )  # fmt: skip
+        models,
+        cameras=args.cameras,
+        size=(width, height),
+        ticks=args.ticks,
+        rounds=args.rounds,
+        refresh_s=args.refresh,
+    )
     result["models"] = models.describe()
     result["machine"] = common.machine()
     if args.json:
@@ -247,15 +260,22 @@ def main(argv: list[str]) -> int:
     )
     print(common.machine_line(result["machine"]))
     print(f"the viewer had these pictures made (decode, draw, encode): {made}")
-    print("phase medians (ms): " + "  ".join(
-        f"{p['condition']} {p['median_ms']:.1f}" for p in result["phases"]))  # fmt: skip
-    header = (f"{'condition':9} {'median ms':>10} {'p90 ms':>8} {'mean ms':>8} {'x off':>6} "
-              f"{'cpu ms/tick':>12} {'x off':>6} {'viewer refresh ms':>18}")  # fmt: skip
+    print(
+        "phase medians (ms): "
+        + "  ".join(f"{p['condition']} {p['median_ms']:.1f}" for p in result["phases"])
+    )
+    header = (
+        f"{'condition':9} {'median ms':>10} {'p90 ms':>8} {'mean ms':>8} {'x off':>6} "
+        f"{'cpu ms/tick':>12} {'x off':>6} {'viewer refresh ms':>18}"
+    )
     print(header)
     print("-" * len(header))
     for condition, c in result["conditions"].items():
-        refresh = "-" if c["refresh_median_ms"] is None else (
-            f"{c['refresh_median_ms']:.1f} ({c['refreshes']})")  # fmt: skip
+        refresh = (
+            "-"
+            if c["refresh_median_ms"] is None
+            else (f"{c['refresh_median_ms']:.1f} ({c['refreshes']})")
+        )
         print(
             f"{condition:9} {c['median_ms']:10.2f} {c['p90_ms']:8.2f} {c['mean_ms']:8.2f} "
             f"{c['median_ratio']:6.3f} {c['cpu_ms_per_tick']:12.2f} {c['cpu_ratio']:6.3f} "

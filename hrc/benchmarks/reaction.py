@@ -52,8 +52,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=20.0, help="seconds measured per run")
     p.add_argument("--warmup", type=float, default=8.0, help="seconds before measuring")
     p.add_argument("--darks", type=int, default=8, help="perception losses per run (0: none)")
-    p.add_argument("--dark-for", type=float, default=3.5,
-                   help="seconds each loss lasts (> the cloud's stale_after, 2 s)")  # fmt: skip
+    p.add_argument(
+        "--dark-for",
+        type=float,
+        default=3.5,
+        help="seconds each loss lasts (> the cloud's stale_after, 2 s)",
+    )
     p.add_argument("--dark-every", type=float, default=6.5, help="seconds between losses")
     p.add_argument("--threads", type=int, default=2, help="the edge's intra-op threads")
     p.add_argument("--model-repeat", type=int, default=10, help="model-only calls timed")
@@ -82,10 +86,17 @@ def main(argv: list[str]) -> int:
     if args.darks and args.dark_every <= args.dark_for:
         print("hrc bench reaction: --dark-every must exceed --dark-for", file=sys.stderr)
         return 2
-    opts = Options(models=args.models, threads=args.threads, duration=args.duration,
-                   warmup=args.warmup, model_repeat=args.model_repeat, times=True,
-                   darks=args.darks, dark_every=args.dark_every,
-                   dark_for=args.dark_for)  # fmt: skip
+    opts = Options(
+        models=args.models,
+        threads=args.threads,
+        duration=args.duration,
+        warmup=args.warmup,
+        model_repeat=args.model_repeat,
+        times=True,
+        darks=args.darks,
+        dark_every=args.dark_every,
+        dark_for=args.dark_for,
+    )
     machine = common.machine()
     load_before = machine["load"]
     try:
@@ -99,15 +110,22 @@ def main(argv: list[str]) -> int:
     except EdgeError as exc:
         print(f"hrc bench reaction: {exc}", file=sys.stderr)
         return 1
-    report = {"models": describe_models(models), "machine": machine,
-              "loadavg_before": load_before, "loadavg_after": common.loadavg(), "fps": 30,
-              "runs": runs}  # fmt: skip
+    report = {
+        "models": describe_models(models),
+        "machine": machine,
+        "loadavg_before": load_before,
+        "loadavg_after": common.loadavg(),
+        "fps": 30,
+        "runs": runs,
+    }
     if args.json:
         print(json.dumps(report, indent=2))
     else:
-        print(f"hrc bench reaction: load average {load_before} before, "
-              f"{report['loadavg_after']} after; {report['models']}; 30 fps, "
-              f"{args.duration:.0f} s per run")  # fmt: skip
+        print(
+            f"hrc bench reaction: load average {load_before} before, "
+            f"{report['loadavg_after']} after; {report['models']}; 30 fps, "
+            f"{args.duration:.0f} s per run"
+        )
         print(common.machine_line(machine))
         print(table(runs))
     return 0
@@ -180,9 +198,11 @@ def _run(row: dict, detail: dict) -> dict:
 
 
 def table(runs: list[dict]) -> str:
-    head = (f"{'cams':>4} {'stride':>6} {'frames':>6} {'f p50':>6} {'f p99':>6} "
-            f"{'f max':>6} {'losses':>6} {'stops':>5} {'s p50':>6} {'s p99':>6} "
-            f"{'s max':>6} {'t max':>6}  drops")  # fmt: skip
+    head = (
+        f"{'cams':>4} {'stride':>6} {'frames':>6} {'f p50':>6} {'f p99':>6} "
+        f"{'f max':>6} {'losses':>6} {'stops':>5} {'s p50':>6} {'s p99':>6} "
+        f"{'s max':>6} {'t max':>6}  drops"
+    )
     lines = [head, "-" * len(head)]
     for r in runs:
         f = r["frame_reaction_ms"]

@@ -132,8 +132,12 @@ class Replica:
         with self.log.open("w") as err:
             self.p = subprocess.Popen(
                 [sys.executable, "-m", "hrc", "cloud", "--port", "0"],
-                env=env, cwd=cwd, stdout=subprocess.PIPE, stderr=err, text=True,
-            )  # fmt: skip
+                env=env,
+                cwd=cwd,
+                stdout=subprocess.PIPE,
+                stderr=err,
+                text=True,
+            )
         self.url = ""
         for line in self.p.stdout:
             if line.startswith("HRC_CLOUD_URL="):
@@ -227,8 +231,9 @@ class Edges:
         while not self._stop.is_set():
             preds = [prediction(c) for c in cells]
             try:
-                r = httpx.post(f"{url}/v1/predictions", json=batch(*preds), headers=headers,
-                               timeout=10)  # fmt: skip
+                r = httpx.post(
+                    f"{url}/v1/predictions", json=batch(*preds), headers=headers, timeout=10
+                )
                 ok = r.status_code == 200
             except httpx.HTTPError:
                 ok = False
@@ -252,8 +257,11 @@ def stored_ids(url: str, admin: str, cells: list[str]) -> set[str]:
     """Every prediction id the audit trail holds for ``cells`` (newest 1000 per cell)."""
     out: set[str] = set()
     for cell in cells:
-        r = httpx.get(f"{url}/v1/cells/{cell}/predictions?limit=1000",
-                      headers={"Authorization": f"Bearer {admin}"}, timeout=10)  # fmt: skip
+        r = httpx.get(
+            f"{url}/v1/cells/{cell}/predictions?limit=1000",
+            headers={"Authorization": f"Bearer {admin}"},
+            timeout=10,
+        )
         r.raise_for_status()
         out |= {e["prediction"]["id"] for e in r.json()["predictions"]}
     return out
@@ -291,8 +299,9 @@ def _cross_latency(owner: Replica, other: Replica, token: str, cell: str, n: int
             got: dict = {}
 
             def wait(after: int = seq, got: dict = got) -> None:
-                r = poll.get(f"{other.url}/v1/cells/{cell}/instruction",
-                             params={"after": after, "wait": 10})  # fmt: skip
+                r = poll.get(
+                    f"{other.url}/v1/cells/{cell}/instruction", params={"after": after, "wait": 10}
+                )
                 got["t"], got["seq"] = time.monotonic(), r.json()["seq"]
 
             t = threading.Thread(target=wait)
@@ -317,8 +326,9 @@ def _robot(url, token, cell, epoch, t0, deadline, stops: dict, taken: dict) -> N
     with httpx.Client(headers=headers, timeout=30) as c:
         last = 0
         while time.monotonic() < deadline:
-            inst = c.get(f"{url}/v1/cells/{cell}/instruction",
-                         params={"after": last, "wait": 1}).json()  # fmt: skip
+            inst = c.get(
+                f"{url}/v1/cells/{cell}/instruction", params={"after": last, "wait": 1}
+            ).json()
             now = time.monotonic() - t0
             if inst["command"]["kind"] == "stop":
                 stops.setdefault(cell, now)
@@ -354,8 +364,11 @@ def _epoch(store: Store, cell: str) -> int:
 
 
 def _seq(url: str, token: str, cell: str) -> int:
-    r = httpx.get(f"{url}/v1/cells/{cell}/instruction",
-                  headers={"Authorization": f"Bearer {token}"}, timeout=10)  # fmt: skip
+    r = httpx.get(
+        f"{url}/v1/cells/{cell}/instruction",
+        headers={"Authorization": f"Bearer {token}"},
+        timeout=10,
+    )
     return r.json()["seq"]
 
 
@@ -400,8 +413,12 @@ def main(argv: list[str]) -> int:
                 reps.append(Replica(args.database_url, tokens, args.stale_after, Path(tmp) / name))
             a, b = reps
             for i, cell in enumerate(cells):  # half the cells each
-                httpx.post(f"{reps[i % 2].url}/v1/predictions", json=batch(prediction(cell)),
-                           headers={"Authorization": f"Bearer {edge}"}, timeout=10)  # fmt: skip
+                httpx.post(
+                    f"{reps[i % 2].url}/v1/predictions",
+                    json=batch(prediction(cell)),
+                    headers={"Authorization": f"Bearer {edge}"},
+                    timeout=10,
+                )
             report["latency"] = _cross_latency(a, b, admin, cells[0], args.latency_samples)
             lb = RoundRobin([a.address, b.address])
             edges = Edges(lb.url, edge, cells, args.edges)
@@ -414,10 +431,14 @@ def main(argv: list[str]) -> int:
             a.kill()
             stops, taken, freed = {}, {}, {}
             deadline = t_kill + 10 * args.stale_after
-            robots = [threading.Thread(target=_robot, daemon=True,
-                                       args=(b.url, admin, c, epochs[c], t_kill, deadline,
-                                             stops, taken))
-                      for c in mine]  # fmt: skip
+            robots = [
+                threading.Thread(
+                    target=_robot,
+                    daemon=True,
+                    args=(b.url, admin, c, epochs[c], t_kill, deadline, stops, taken),
+                )
+                for c in mine
+            ]
             for t in robots:
                 t.start()
             claimed: dict[str, float] = {}  # the new owner's epoch stored

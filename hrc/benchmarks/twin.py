@@ -77,12 +77,27 @@ def run(repeat: int = 20, ticks: int = 2000) -> list[dict]:
         encode = _rate(
             lambda c=rgb, d=depth: (encode_rgb(c, "jpeg"), encode_depth(depth_mm(d))), repeat
         )
-        rows.append({"what": f"render {size[0]}x{size[1]} RGB+depth", "per_s": round(both, 1),
-                     "ms": round(1e3 / both, 1)})  # fmt: skip
-        rows.append({"what": f"render {size[0]}x{size[1]} RGB only", "per_s": round(rgb_only, 1),
-                     "ms": round(1e3 / rgb_only, 1)})  # fmt: skip
-        rows.append({"what": f"encode {size[0]}x{size[1]} JPEG + depth PNG",
-                     "per_s": round(encode, 1), "ms": round(1e3 / encode, 1)})  # fmt: skip
+        rows.append(
+            {
+                "what": f"render {size[0]}x{size[1]} RGB+depth",
+                "per_s": round(both, 1),
+                "ms": round(1e3 / both, 1),
+            }
+        )
+        rows.append(
+            {
+                "what": f"render {size[0]}x{size[1]} RGB only",
+                "per_s": round(rgb_only, 1),
+                "ms": round(1e3 / rgb_only, 1),
+            }
+        )
+        rows.append(
+            {
+                "what": f"encode {size[0]}x{size[1]} JPEG + depth PNG",
+                "per_s": round(encode, 1),
+                "ms": round(1e3 / encode, 1),
+            }
+        )
         world.close()
     world = _world((320, 240))
     start = time.perf_counter()
@@ -112,8 +127,13 @@ def run(repeat: int = 20, ticks: int = 2000) -> list[dict]:
                 writer.write_label(Label(**{**label.__dict__, "seq": i, "t": i / 30}))
         seconds = time.perf_counter() - start
         megabytes = 300 * (len(frame) + 6000) / 1e6
-    rows.append({"what": "mcap write (frames + labels)", "per_s": round(megabytes / seconds, 1),
-                 "unit": "MB/s"})  # fmt: skip
+    rows.append(
+        {
+            "what": "mcap write (frames + labels)",
+            "per_s": round(megabytes / seconds, 1),
+            "unit": "MB/s",
+        }
+    )
     return rows
 
 

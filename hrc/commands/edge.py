@@ -129,12 +129,36 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 _FLAGS = (
-    "models", "variants", "precision", "allow_untrained", "backend", "ov_hint", "cloud_url",
-    "cloud_token", "zenoh_listen", "zenoh_connect", "zenoh_config", "zenoh_mode", "spool",
-    "http_host", "http_port", "live", "live_allow_remote", "edge_id",
-    "cells", "frames", "skeleton_frames", "stride", "ort_threads", "pipeline_depth",
-    "robot_calibrations", "robot_models", "guard_valid_for_s", "v_h_floor", "log_level",
-)  # fmt: skip
+    "models",
+    "variants",
+    "precision",
+    "allow_untrained",
+    "backend",
+    "ov_hint",
+    "cloud_url",
+    "cloud_token",
+    "zenoh_listen",
+    "zenoh_connect",
+    "zenoh_config",
+    "zenoh_mode",
+    "spool",
+    "http_host",
+    "http_port",
+    "live",
+    "live_allow_remote",
+    "edge_id",
+    "cells",
+    "frames",
+    "skeleton_frames",
+    "stride",
+    "ort_threads",
+    "pipeline_depth",
+    "robot_calibrations",
+    "robot_models",
+    "guard_valid_for_s",
+    "v_h_floor",
+    "log_level",
+)
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -46,14 +46,23 @@ def _publishing(p: argparse.ArgumentParser) -> None:
         default=True,
         help="publish at the recording's own rate (default)",
     )
-    pace.add_argument("--max-rate", dest="realtime", action="store_false",
-                      help="publish as fast as possible")  # fmt: skip
+    pace.add_argument(
+        "--max-rate", dest="realtime", action="store_false", help="publish as fast as possible"
+    )
     p.add_argument("--loop", action="store_true", help="start again at the end")
     p.add_argument("--count", type=int, metavar="N", help="stop after N frames")
-    p.add_argument("--wait-subscribers", type=float, default=0.0, metavar="S",
-                   help="wait up to S seconds for subscribers before the first frame")  # fmt: skip
-    p.add_argument("--block-frames", action="store_true",
-                   help="never drop frames on a congested link (zenoh BLOCK)")  # fmt: skip
+    p.add_argument(
+        "--wait-subscribers",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="wait up to S seconds for subscribers before the first frame",
+    )
+    p.add_argument(
+        "--block-frames",
+        action="store_true",
+        help="never drop frames on a congested link (zenoh BLOCK)",
+    )
 
 
 def register(sub: argparse._SubParsersAction) -> None:

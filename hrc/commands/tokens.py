@@ -27,12 +27,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     new.add_argument(
         "--role", required=True, choices=["admin", "edge", "robot"], help="what the token may do"
     )
-    new.add_argument("--cell", action="append", dest="cells", metavar="CELL",
-                     help="a cell the token may use (repeat; robot tokens need one)")  # fmt: skip
+    new.add_argument(
+        "--cell",
+        action="append",
+        dest="cells",
+        metavar="CELL",
+        help="a cell the token may use (repeat; robot tokens need one)",
+    )
     new.add_argument("--name", help="a name for logs and audit (unique in the file)")
-    new.add_argument("--edge-id", dest="edge_id", metavar="EDGE_ID",
-                     help="edge tokens: the only edge_id its predictions may carry (a token "
-                     "bound to its sender)")  # fmt: skip
+    new.add_argument(
+        "--edge-id",
+        dest="edge_id",
+        metavar="EDGE_ID",
+        help="edge tokens: the only edge_id its predictions may carry (a token "
+        "bound to its sender)",
+    )
     # Each further TokenEntry field is one more option here, named like the field.
     new.set_defaults(func=_new)
 

@@ -34,8 +34,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--duration", type=float, default=20.0, metavar="SECONDS", help="simulated (default 20)"
     )
     rec.add_argument("--cameras", type=int, default=2, metavar="K", help="0..4")
-    rec.add_argument("--scenario", default="mixed",
-                     help="production, safety, contact, daily or mixed")  # fmt: skip
+    rec.add_argument(
+        "--scenario", default="mixed", help="production, safety, contact, daily or mixed"
+    )
     rec.add_argument("--out", required=True, metavar="FILE.mcap", help="the recording written")
     rec.add_argument("--width", type=int, default=640, help="image width (default 640)")
     rec.add_argument("--height", type=int, default=360, help="image height (default 360)")
@@ -45,12 +46,26 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--fps", type=float, default=30.0, help="camera frames per second (default 30)"
     )
     rec.add_argument("--no-depth", dest="depth", action="store_false", help="RGB only")
-    rec.add_argument("--joint-noise", type=float, default=0.0, metavar="M",
-                     help="Kinect-like joint noise, metres (std)")  # fmt: skip
-    rec.add_argument("--dropout", type=float, default=0.0, metavar="P",
-                     help="per-frame chance the tracker loses the body a while")  # fmt: skip
-    rec.add_argument("--script", default="", metavar="B1,B2,...",
-                     help="behaviours to play first (docs/twin.md lists them)")  # fmt: skip
+    rec.add_argument(
+        "--joint-noise",
+        type=float,
+        default=0.0,
+        metavar="M",
+        help="Kinect-like joint noise, metres (std)",
+    )
+    rec.add_argument(
+        "--dropout",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="per-frame chance the tracker loses the body a while",
+    )
+    rec.add_argument(
+        "--script",
+        default="",
+        metavar="B1,B2,...",
+        help="behaviours to play first (docs/twin.md lists them)",
+    )
     rec.set_defaults(func=_record)
     info = verbs.add_parser("info", help="channels, label counts, subjects, cameras")
     info.add_argument("path", metavar="FILE", help="an MCAP recording")
@@ -68,9 +83,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     ds.add_argument("--height", type=int, default=360, help="image height (default 360)")
     ds.add_argument("--scale", type=float, default=1.0, help="scale every duration (timing runs)")
     ds.add_argument(
-        "--scenarios", default=None, metavar="S,S",
+        "--scenarios",
+        default=None,
+        metavar="S,S",
         help="only these scenarios of the plan (e.g. safety), each on its usual view",
-    )  # fmt: skip
+    )
     ds.set_defaults(func=_dataset)
     board = verbs.add_parser(
         "board", help="renders of a ChArUco board at known poses (for hrc calibrate extrinsics)"
@@ -90,11 +107,20 @@ def _record(args: argparse.Namespace) -> int:
     from edge.twin.run import TwinConfig, record
 
     config = TwinConfig(
-        seed=args.seed, duration=args.duration, cameras=args.cameras, scenario=args.scenario,
-        width=args.width, height=args.height, view=args.view, start=args.start, fps=args.fps,
-        depth=args.depth, joint_noise=args.joint_noise, dropout=args.dropout,
+        seed=args.seed,
+        duration=args.duration,
+        cameras=args.cameras,
+        scenario=args.scenario,
+        width=args.width,
+        height=args.height,
+        view=args.view,
+        start=args.start,
+        fps=args.fps,
+        depth=args.depth,
+        joint_noise=args.joint_noise,
+        dropout=args.dropout,
         script=tuple(name for name in args.script.split(",") if name),
-    )  # fmt: skip
+    )
     result = record(config, args.out, argv=sys.argv[1:])
     print(
         f"hrc twin record: {result.path}: subject {result.subject}, {result.frames} frames, "
@@ -118,10 +144,13 @@ def _dataset(args: argparse.Namespace) -> int:
     from edge.twin.dataset import parse_range, parse_shard, plan, write_dataset
 
     entries = plan(
-        parse_range(args.subjects, "subjects"), parse_range(args.views, "views"),
-        held_out=args.held_out, size=(args.width, args.height), scale=args.scale,
+        parse_range(args.subjects, "subjects"),
+        parse_range(args.views, "views"),
+        held_out=args.held_out,
+        size=(args.width, args.height),
+        scale=args.scale,
         scenarios=tuple(s for s in args.scenarios.split(",") if s) if args.scenarios else None,
-    )  # fmt: skip
+    )
     index = write_dataset(
         args.out, entries, shard=parse_shard(args.shard), progress=lambda line: print(line)
     )

@@ -51,11 +51,25 @@ def edge_argv(
     suite measures fail-safe behaviour, not labels, and runs on the exported untrained
     models (``hrc faults`` builds them); trained ones run the same."""
     return [
-        *hrc(skew_s), "edge", "--models", str(models), "--cloud-url", cloud_url,
-        "--spool", str(spool), "--allow-untrained",
-        "--http-port", "0", "--edge-id", "faults-edge", "--cell", CELL, "--stride", "15",
+        *hrc(skew_s),
+        "edge",
+        "--models",
+        str(models),
+        "--cloud-url",
+        cloud_url,
+        "--spool",
+        str(spool),
+        "--allow-untrained",
+        "--http-port",
+        "0",
+        "--edge-id",
+        "faults-edge",
+        "--cell",
+        CELL,
+        "--stride",
+        "15",
         *zenoh,
-    ]  # fmt: skip
+    ]
 
 
 def metrics_of(url: str) -> dict[tuple[str, tuple[tuple[str, str], ...]], float]:
@@ -203,13 +217,31 @@ class World:
         return child
 
     def synthetic(
-        self, endpoint: str, *, cameras: int, robot: str | None = None, camera: str = "cam",
-        name: str = "synthetic", skew_s: float = 0.0,
-    ) -> Child:  # fmt: skip
+        self,
+        endpoint: str,
+        *,
+        cameras: int,
+        robot: str | None = None,
+        camera: str = "cam",
+        name: str = "synthetic",
+        skew_s: float = 0.0,
+    ) -> Child:
         argv = [
-            *hrc(skew_s), "sim", "synthetic", "--cell", CELL, "--camera", camera, "--cameras",
-            str(cameras), "--zenoh-connect", endpoint, "--realtime", "--size", "320x180",
-        ]  # fmt: skip
+            *hrc(skew_s),
+            "sim",
+            "synthetic",
+            "--cell",
+            CELL,
+            "--camera",
+            camera,
+            "--cameras",
+            str(cameras),
+            "--zenoh-connect",
+            endpoint,
+            "--realtime",
+            "--size",
+            "320x180",
+        ]
         if robot:
             argv += ["--robot", robot]
         return self.start(name, argv, self.env())

@@ -179,11 +179,24 @@ def router_restart(world: World, quick: bool) -> Record:
     _, http = world.edge(url, zenoh=client)
     world.start(
         "synthetic",
-        [*HRC, "sim", "synthetic", "--cell", CELL, "--camera", "cam",
-         "--zenoh-connect", endpoint, "--zenoh-mode", "client", "--realtime",
-         "--size", "320x180"],
+        [
+            *HRC,
+            "sim",
+            "synthetic",
+            "--cell",
+            CELL,
+            "--camera",
+            "cam",
+            "--zenoh-connect",
+            endpoint,
+            "--zenoh-mode",
+            "client",
+            "--realtime",
+            "--size",
+            "320x180",
+        ],
         world.env(),
-    )  # fmt: skip
+    )
 
     def frames() -> float:
         return _total(http, "hrc_edge_frames_received_total")

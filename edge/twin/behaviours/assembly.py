@@ -50,10 +50,15 @@ class PartPicking(Behaviour):
             bend = min(tau / reach_s, 1.0)
             back = max(0.0, (tau - reach_s - take_s) / 0.4)
             w = bend * (1 - min(back, 1.0))
-            q = self.stand(spot, lumbar_flex=(0.6 if low else 0.15) * w,
-                           knee_left=0.5 * w * low, knee_right=0.5 * w * low,
-                           hip_left_flex=0.5 * w * low, hip_right_flex=0.5 * w * low,
-                           neck_flex=0.3 * w)  # fmt: skip
+            q = self.stand(
+                spot,
+                lumbar_flex=(0.6 if low else 0.15) * w,
+                knee_left=0.5 * w * low,
+                knee_right=0.5 * w * low,
+                hip_left_flex=0.5 * w * low,
+                hip_right_flex=0.5 * w * low,
+                neck_flex=0.3 * w,
+            )
             q[self.index["root_z"]] = -0.12 * w * low
             rest = self.at(spot, 0.25, -0.2 if side == "right" else 0.2, 0.95)
             return self.reach(q, side, rest + (target - rest) * w)
@@ -118,8 +123,12 @@ class RobotGuiding(_Gesture):
     rates = (0.9, 1.6)
 
     def arm(self, w: float) -> dict[str, float]:
-        return {"shoulder_{}_flex": 1.25, "shoulder_{}_abduct": 0.15,
-                "elbow_{}": 0.35 + 1.1 * w, "wrist_{}_flex": 0.3 * w}  # fmt: skip
+        return {
+            "shoulder_{}_flex": 1.25,
+            "shoulder_{}_abduct": 0.15,
+            "elbow_{}": 0.35 + 1.1 * w,
+            "wrist_{}_flex": 0.3 * w,
+        }
 
 
 class RobotLeaving(_Gesture):
@@ -130,8 +139,12 @@ class RobotLeaving(_Gesture):
     rates = (1.0, 1.8)
 
     def arm(self, w: float) -> dict[str, float]:
-        return {"shoulder_{}_flex": 0.9 + 0.35 * w, "shoulder_{}_abduct": 0.25 * w,
-                "elbow_{}": 1.2 - 0.9 * w, "wrist_{}_flex": -0.9}  # fmt: skip
+        return {
+            "shoulder_{}_flex": 0.9 + 0.35 * w,
+            "shoulder_{}_abduct": 0.25 * w,
+            "elbow_{}": 1.2 - 0.9 * w,
+            "wrist_{}_flex": -0.9,
+        }
 
 
 class StationChanging(Behaviour):

@@ -177,8 +177,12 @@ class Behaviour:
         )
 
     def stand(self, root: Root, **angles: float) -> np.ndarray:
-        base = {"shoulder_left_abduct": 0.08, "shoulder_right_abduct": 0.08,
-                "elbow_left": 0.15, "elbow_right": 0.15}  # fmt: skip
+        base = {
+            "shoulder_left_abduct": 0.08,
+            "shoulder_right_abduct": 0.08,
+            "elbow_left": 0.15,
+            "elbow_right": 0.15,
+        }
         base.update(angles)
         return self.posture(root, **base)
 

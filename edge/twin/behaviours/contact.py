@@ -64,9 +64,14 @@ class Push(Behaviour):
     robot_slow = True
 
     def __init__(
-        self, ctx: Ctx, start: np.ndarray, rng: np.random.Generator, *, link: int = 5,
+        self,
+        ctx: Ctx,
+        start: np.ndarray,
+        rng: np.random.Generator,
+        *,
+        link: int = 5,
         miss: bool = False,
-    ) -> None:  # fmt: skip
+    ) -> None:
         super().__init__(ctx, start, rng)
         self.robot_program = "hold" if rng.random() < 0.6 else "handover"
         self.link, self.miss = link, miss
@@ -132,9 +137,14 @@ class Hit(Behaviour):
     robot_program = "pick_and_place"
 
     def __init__(
-        self, ctx: Ctx, start: np.ndarray, rng: np.random.Generator, *, link: int = 5,
+        self,
+        ctx: Ctx,
+        start: np.ndarray,
+        rng: np.random.Generator,
+        *,
+        link: int = 5,
         miss: bool = False,
-    ) -> None:  # fmt: skip
+    ) -> None:
         super().__init__(ctx, start, rng)
         self.link, self.miss = link, miss
         root = _stand_near(rng, link, radius=(0.8, 0.95))  # clear of the path, arm's reach
@@ -158,8 +168,11 @@ class Hit(Behaviour):
             u = _unit(np.cross(velocity, axes[k]))
             if u @ (shoulder - points[k]) < 0:
                 u = -u
-            plan.update(at=tau + float(times[k]),
-                        hand=points[k] + u * (_RADIUS[link] + _HAND - overlap), away=u)  # fmt: skip
+            plan.update(
+                at=tau + float(times[k]),
+                hand=points[k] + u * (_RADIUS[link] + _HAND - overlap),
+                away=u,
+            )
 
         def pose(tau: float) -> np.ndarray:
             if not plan:
@@ -179,5 +192,8 @@ class Hit(Behaviour):
 
 #: Contact behaviours by (kind, link), the scenarios' menu.
 CONTACT: dict[tuple[str, int], type[Behaviour]] = {
-    ("push", 5): Push, ("push", 6): Push, ("hit", 5): Hit, ("hit", 6): Hit,
-}  # fmt: skip
+    ("push", 5): Push,
+    ("push", 6): Push,
+    ("hit", 5): Hit,
+    ("hit", 6): Hit,
+}

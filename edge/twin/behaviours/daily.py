@@ -19,8 +19,13 @@ from shared.vocab import DailyAction
 __all__ = ["DAILY", "SEATED"]
 
 #: Joint angles of sitting on the stool (hips and knees at right angles, pelvis lowered).
-SEATED = {"hip_left_flex": 1.45, "hip_right_flex": 1.45, "knee_left": 1.45, "knee_right": 1.45,
-          "lumbar_flex": 0.1}  # fmt: skip
+SEATED = {
+    "hip_left_flex": 1.45,
+    "hip_right_flex": 1.45,
+    "knee_left": 1.45,
+    "knee_right": 1.45,
+    "lumbar_flex": 0.1,
+}
 
 
 class _Daily(Behaviour):

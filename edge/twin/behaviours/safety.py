@@ -78,8 +78,13 @@ class DangerousObservation(Behaviour):
 
         def pose(tau: float) -> np.ndarray:
             w = smooth(tau / down)
-            return self.stand(root, lumbar_flex=lean * w, thorax_flex=0.15 * w,
-                              neck_flex=-0.3 * w, **self.sway(tau))  # fmt: skip
+            return self.stand(
+                root,
+                lumbar_flex=lean * w,
+                thorax_flex=0.15 * w,
+                neck_flex=-0.3 * w,
+                **self.sway(tau),
+            )
 
         self.add(rng.uniform(2.5, 4.5), pose)
 
@@ -169,6 +174,11 @@ class Occlusion(_AtTheBench):
 
 #: The safety behaviours the scenarios draw from (the fail causes last).
 SAFETY: tuple[type[Behaviour], ...] = (
-    Passing, Observation, DangerousObservation, Interaction, Leave, CameraFaultBehaviour,
+    Passing,
+    Observation,
+    DangerousObservation,
+    Interaction,
+    Leave,
+    CameraFaultBehaviour,
     Occlusion,
-)  # fmt: skip
+)
