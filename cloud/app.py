@@ -266,8 +266,8 @@ def _install_handlers(app: FastAPI, metrics: Metrics) -> None:
                     m
                     for r in app.routes
                     if isinstance(r, APIRoute) and r.path_regex.match(path)
-                    for m in r.methods
-                }  # type: ignore[union-attr]  # an APIRoute's are set
+                    for m in r.methods or ()  # an APIRoute's methods are always a set
+                }
             )
             headers = {**(exc.headers or {}), "Allow": ", ".join(allowed)}
             return JSONResponse({"detail": exc.detail}, status_code=405, headers=headers)

@@ -32,6 +32,7 @@ def _refusal(i: int, field: str, msg: str, kind: str) -> dict[str, Any]:
 
 def admit(
     batch: PredictionBatch,
+    *,
     principal: Principal,
     clocks: EdgeClocks,
     received: float,

@@ -38,7 +38,12 @@ async def post_predictions(
     received = time.time()
     s = services.settings
     captured = admit(
-        batch, principal, services.clocks, received, s.future_tolerance, services.metrics
+        batch,
+        principal=principal,
+        clocks=services.clocks,
+        received=received,
+        future_tolerance=s.future_tolerance,
+        metrics=services.metrics,
     )
     at = {p.id: c for p, c in zip(batch.predictions, captured, strict=True)}
 

@@ -65,9 +65,10 @@ _STOP = Command.stop()
 _HOLD = Command(kind=CommandKind.HOLD, target=None, speed_scale=0.0)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Context:
-    """Everything besides the state that a decision depends on."""
+    """Everything besides the state that a decision depends on (built by keyword: seven
+    fields of which four are floats or bools, easy to swap by position)."""
 
     rules: RuleTable
     planner: Planner

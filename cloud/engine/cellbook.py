@@ -161,13 +161,13 @@ class CellBook:
         s = self._settings
         rules, planner = self._versions()
         return Context(
-            rules,
-            planner,
-            self._cells.for_cell(cell_id),
-            s.stale_after,
-            s.communication_ttl,
-            s.caution_speed_scale,
-            s.contact_threshold_caution,
+            rules=rules,
+            planner=planner,
+            cell=self._cells.for_cell(cell_id),
+            stale_after=s.stale_after,
+            communication_ttl=s.communication_ttl,
+            caution_speed_scale=s.caution_speed_scale,
+            contact_threshold_caution=s.contact_threshold_caution,
         )
 
     def rederive(self, state: CellState, now: float) -> Instruction | None:
