@@ -1,4 +1,4 @@
-"""Bearer tokens: who may call what (issue 2, "Auth").
+"""Bearer tokens: who may call what (docs/cloud.md, "Auth").
 
 The tokens file (``HRC_CLOUD_TOKENS_FILE``) is JSON::
 

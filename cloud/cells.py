@@ -134,7 +134,7 @@ class Observed(Generic[T]):
     """A value some prediction reported, when it was captured (server clock), and which one;
     ``model``: the network that gave the value (None: a rule, or no network for this kind of
     value); ``attributed``: the prediction named its models (False: an edge from before
-    issue 10, its models unknown)."""
+    an older edge, its models unknown)."""
 
     value: T
     at: float

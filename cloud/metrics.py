@@ -44,7 +44,7 @@ class Metrics:
         self.unattributed = Counter(
             "hrc_cloud_predictions_unattributed",
             "Predictions received that name no models (no models field: an edge from "
-            "before issue 10), by edge. Accepted and stored with models NULL; an "
+            "an older edge), by edge. Accepted and stored with models NULL; an "
             "instruction resting on one lists it in basis.unattributed.",
             ["edge"],
             registry=r,

@@ -72,11 +72,11 @@ predictions = Table(
     Column("received_at", DateTime(timezone=True), nullable=False),
     Column("applied", Boolean, nullable=False),
     Column("body", Text, nullable=False),
-    # why it was (not) applied: applied | late | old (NULL in rows from before issue 8)
+    # why it was (not) applied: applied | late | old (NULL in rows older than the column)
     Column("status", String(16), nullable=True),
     # captured_at on the server's clock (the edge's clock offset applied)
     Column("captured_server_at", DateTime(timezone=True), nullable=True),
-    # the models that made it, JSON [{name, version, sha256}] (issue 10): NULL when the edge
+    # the models that made it, JSON [{name, version, sha256}] (provenance): NULL when the edge
     # named none (older edges, rows from before); a column of its own so that an incident's
     # model can be looked up without parsing every body
     Column("models", Text, nullable=True),

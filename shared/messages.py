@@ -1,6 +1,6 @@
 """Messages that cross the edge/cloud/robot boundary, REST API version ``v1``.
 
-These pydantic models are the contract of ``/v1`` (issue 2, DESIGN.md section 8). Changing a
+These pydantic models are the contract of ``/v1`` (DESIGN.md section 8). Changing a
 field here changes the wire.
 
 Compatibility rule. Every model refuses unknown fields (``extra="forbid"``: a typo is an
@@ -14,9 +14,9 @@ refused. Hence:
   cloud). A new enum value is the same kind of change;
 - removing, renaming or retyping a field, or changing what absence means, needs ``/v2``.
 
-Fields added this way (issue 8): ``PredictionBatch.sent_at``, ``Prediction.contact_unknown``,
+Fields added this way: ``PredictionBatch.sent_at``, ``Prediction.contact_unknown``,
 ``IngestReply.old``, ``Basis.contact_unknown`` and ``Basis.robots``; reasons ``latched`` and
-``not_owner``; the ``Hrc-Valid-For`` response header (``VALID_FOR_HEADER``). Issue 10:
+``not_owner``; the ``Hrc-Valid-For`` response header (``VALID_FOR_HEADER``); for provenance:
 ``Prediction.models`` (``ModelRef``), ``Basis.models``, ``Basis.unattributed``,
 ``CameraState.model`` and ``RobotState.model``. Separation monitoring:
 ``Prediction.separation`` (``Separation``, ``SeparationPair``); ``Basis.decided_by``,
@@ -234,10 +234,10 @@ class Prediction(_Strict):
     models: list[ModelRef] | None = Field(
         default=None,
         max_length=len(ModelName),
-        description="The models whose outputs this prediction carries (issue 10): fusion "
+        description="The models whose outputs this prediction carries (provenance): fusion "
         "with an action, contact with a contact, safety with a safety state the network "
         "gave; [] when only rules spoke (nobody in view: safety fail). null: the edge named "
-        "none (an edge from before issue 10); the cloud stores and counts such a prediction "
+        "none (an older edge that names no models); the cloud stores and counts such a prediction "
         "as unattributed.",
     )
 
@@ -382,7 +382,7 @@ class Basis(_Strict):
     unattributed: list[str] = Field(
         default_factory=list,
         description="Of prediction_ids, those that named no models (an edge from before "
-        "issue 10): their models are unknown, not absent.",
+        "an older edge): their models are unknown, not absent.",
     )
     decided_by: DecidedBy | None = Field(
         default=None,

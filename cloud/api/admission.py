@@ -8,7 +8,7 @@ which an edge would retry forever. Refused: a cell the token may not post for, a
 ``edge_id`` than the token's, a time without UTC form, and a capture time (mapped with the
 edge's clock offset, ``cloud.clock``) later than the batch's arrival by more than
 ``future_tolerance``. Accepted but counted (``hrc_cloud_predictions_unattributed``): a
-prediction without ``models`` (an edge from before issue 10; docs/wire.md).
+prediction without ``models`` (an older edge; docs/wire.md).
 """
 
 from __future__ import annotations

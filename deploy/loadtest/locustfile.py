@@ -60,7 +60,7 @@ def _prediction(pid: str, cell: str, camera: int, at: str) -> dict:
         "contact": {"label": "no_contact", "confidence": 0.95},
         "operator_position": [1.0, 2.0, 0.9],
         "contact_threshold": False,
-        # the provenance a current edge sends with these three outputs (issue 10)
+        # the provenance a current edge sends with these three outputs
         "models": [
             {"name": "fusion", "version": "edge-v1-int8", "sha256": "f0123456789a"},
             {"name": "safety", "version": "edge-v1-int8", "sha256": "50123456789a"},

@@ -4,7 +4,7 @@ small dataset of them with an ``index.json`` like ``hrc twin dataset`` writes.
 For tests and smoke runs of the training code where no twin recordings exist; never the
 data the shipped models learn from. The wire messages are exactly what the cell publishes
 (``shared.wire`` payloads, seqs numbered per key from 0, times from 0); the labels follow
-issue 9's schema: a frame carries the timeline's action (``action_id`` = its segment) and a
+the twin's labels schema: a frame carries the timeline's action (``action_id`` = its segment) and a
 **stand-in** safety state (the synthetic cell has no geometry for P2's states: ``fail``
 without a body, else by action: guiding -> ``interaction``, leaving -> ``observation``,
 station changing -> ``passing``, otherwise none); a telemetry batch carries the contact of

@@ -26,7 +26,7 @@ can hold: its predictions are posted straight from memory and leave it only on t
 ``predictions_parked{status}`` with ``uplink_errors{kind="unparked"}`` and logged). When the
 handoff is full its oldest prediction is dropped, counted (``uplink_handoff_dropped``).
 
-Responses (the cloud's contract, issue 2):
+Responses (the cloud's contract, docs/cloud.md):
 - 2xx: delivered; the reply's ``duplicates`` are retries the cloud already had.
 - network errors, timeouts, 5xx, 408, 429: retry the same batch after a backoff, exponential
   with full jitter (``uniform(0, min(max, base * 2**failures))``; 429/503 ``Retry-After`` is a

@@ -50,7 +50,7 @@ log = logging.getLogger(__name__)
 
 
 def model_ref(manifest: Manifest) -> ModelRef:
-    """What a prediction names this model by (issue 10): its name, the build its manifest
+    """What a prediction names this model by (provenance): its name, the build its manifest
     states (variant-v{architecture version}-precision) and the first hex digits of the sha256
     the manifest records for its ONNX file, which ``load_manifest`` checked against the file
     (an int8 manifest names its own file, so int8 and fp32 differ)."""

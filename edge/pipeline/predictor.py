@@ -21,7 +21,7 @@ For each due camera (``edge.pipeline.ingest.TickRequest``):
    contact result of the cell's robot(s) with P2 eq. (1) beside it, the operator's SpineBase
    in world coordinates through the camera's calibration (null without calibration), and
    ``models``: the ``ModelRef`` (name, manifest build, sha256 prefix of the loaded file) of
-   each network whose output it carries, fixed when the models were loaded (issue 10).
+   each network whose output it carries, fixed when the models were loaded.
 
 No body in the newest frame: the camera cannot see the operator, which is P2's ``fail``
 state (blind spot or occlusion). The prediction says safety ``fail`` (confidence 1, a rule,

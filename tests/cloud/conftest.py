@@ -149,7 +149,7 @@ def prediction(
     models: list[dict[str, str]] | None = None,
 ) -> dict[str, Any]:
     """A wire prediction (dict), unique id, captured now unless given; without ``models``
-    it names none, as an edge from before issue 10 (``model_refs`` makes a matching list)."""
+    it names none, as an older edge does (``model_refs`` makes a matching list)."""
     p: dict[str, Any] = {
         "id": id or uuid.uuid4().hex,
         "cell_id": cell_id,

@@ -1,7 +1,7 @@
 """Static checks of the Dockerfiles and the compose files (no container engine needed; CI's
 .ci/stack runs them for real): the compose files are valid for docker-compose, every ``hrc``
 command line they run parses with the real CLI, every ``HRC_*`` variable they set is a field
-of the process's settings, every path they copy exists, and the review findings of issue 12
+of the process's settings, every path they copy exists, and what a review of the images found must
 stay fixed (volume ownership, placeholder digests, .dockerignore, the slim cloud image,
 pinned bases, file secrets)."""
 

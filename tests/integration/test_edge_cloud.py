@@ -76,7 +76,7 @@ def test_the_ntu_clip_comes_back_from_the_cloud_as_an_instruction(tiny_models, t
     ids = set(cloud.audit_ids())
     assert set(found[0].basis.prediction_ids) <= ids
     assert all(p.startswith("it-edge:") for p in found[0].basis.prediction_ids)
-    # Provenance (issue 10): the basis names the files the edge loaded, by their manifests.
+    # Provenance: the basis names the files the edge loaded, by their manifests.
     shas = {
         name: json.loads(model_path(tiny_models, name).read_text())["onnx_sha256"][:12]
         for name in ("fusion", "safety", "contact")

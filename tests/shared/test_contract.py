@@ -129,7 +129,7 @@ def test_the_fields_added_in_issue_8_are_optional_so_older_writers_stay_valid():
     assert basis.contact_unknown is None and basis.robots == {}
 
 
-# ---- provenance (issue 10) -------------------------------------------------------------------
+# ---- provenance -----------------------------------------------------------------------------
 _FUSION = {"name": "fusion", "version": "edge-v1-int8", "sha256": "0123456789ab"}
 _SAFETY = {"name": "safety", "version": "edge-v1-int8", "sha256": "abcdef012345"}
 _CONTACT = {"name": "contact", "version": "edge-v1-fp32", "sha256": "fedcba987654"}
@@ -194,7 +194,7 @@ def test_provenance_must_match_the_outputs(fields, match):
 
 
 def test_models_is_optional_so_older_edges_and_their_spools_stay_valid():
-    old = _prediction(action=_ACTION, safety=_STATE)  # an edge from before issue 10
+    old = _prediction(action=_ACTION, safety=_STATE)  # an older edge that names no models
     assert old.models is None and old.model(ModelName.FUSION) is None
     assert "models" not in old.model_dump(exclude_unset=True)
     basis = Basis(reason=Reason.STALE)

@@ -1,4 +1,4 @@
-"""Provenance (issue 10) through the real service and database: an instruction's basis names
+"""Provenance through the real service and database: an instruction's basis names
 the models of the predictions it rests on, the audit trail shows them, and a prediction that
 names none (an older edge) is accepted but shows as unattributed and is counted."""
 

@@ -1,4 +1,4 @@
-"""Provenance (issue 10): the predictor names the models whose outputs a prediction carries,
+"""Provenance: the predictor names the models whose outputs a prediction carries,
 as the loaded manifests record them, on real ONNX sessions."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Live pacing after a stall: each key's times only go forward (issue 11 B).
+"""Live pacing after a stall: each key's times only go forward.
 
 ``hrc bench e2e`` rows dropped 5-16 telemetry batches as ``out_of_order``. Cause: a realtime
 source stamps each message with the time it goes out (schedule + lateness); after a stall
