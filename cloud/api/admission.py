@@ -8,7 +8,7 @@ which an edge would retry forever. Refused: a cell the token may not post for, a
 ``edge_id`` than the token's, a time without UTC form, and a capture time (mapped with the
 edge's clock offset, ``cloud.clock``) later than the batch's arrival by more than
 ``future_tolerance``. Accepted but counted (``hrc_cloud_predictions_unattributed``): a
-prediction without ``models`` (an edge from before issue 10; docs/wire.md).
+prediction without ``models`` (an older edge; docs/wire.md).
 """
 
 from __future__ import annotations
@@ -32,6 +32,7 @@ def _refusal(i: int, field: str, msg: str, kind: str) -> dict[str, Any]:
 
 def admit(
     batch: PredictionBatch,
+    *,
     principal: Principal,
     clocks: EdgeClocks,
     received: float,
@@ -67,9 +68,11 @@ def admit(
             msg = "captured_at has no UTC equivalent in years 1..9999"
             bad.append(("time", _refusal(i, "captured_at", msg, "datetime_range")))
         if at > received + future_tolerance:
-            msg = (f"captured_at is {at - received:.3f} s in the future on the server's clock "
-                   f"(edge clock offset {offsets[p.edge_id]:+.3f} s; tolerance "
-                   f"{future_tolerance} s)")  # fmt: skip
+            msg = (
+                f"captured_at is {at - received:.3f} s in the future on the server's clock "
+                f"(edge clock offset {offsets[p.edge_id]:+.3f} s; tolerance "
+                f"{future_tolerance} s)"
+            )
             bad.append(("future", _refusal(i, "captured_at", msg, "captured_in_future")))
         if not principal.may_access_cell(p.cell_id):
             msg = f"token {principal.name} may not post for cell {p.cell_id}"
