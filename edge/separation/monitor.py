@@ -38,6 +38,18 @@ whether the person approaches is their torso's speed along it); ``v_robot``: the
 point's velocity (geometric Jacobian at the latest ``q, dq``) along the opposite direction.
 The robot's pose is the latest telemetry's at evaluation, so ticks between frames see the arm
 move.
+
+Each fresh camera's separation opinion (its result and least distance beyond ``S_p``) is kept
+with what it was computed from: that camera's view (the judged frame itself) and, for every
+robot, its pose object and the bits of the telemetry ``q`` and ``dq`` it used, with the
+protective parameters. An evaluation reuses it only when all of these are the same: the
+opinion is a function of exactly these inputs (never of ``now`` or a sample's time), so the
+reuse gives the very result a recomputation would, bit for bit; a new frame, ``set_robot`` or a
+sample that moved the arm recomputes it. The rules before it (robot unknown, stale
+telemetry, no fresh view), the judging of each frame (implausible, no calibration) and the
+presence memory of rule 4 are evaluated every time, cached opinion or not; the robots' capsules
+(forward kinematics) are kept under the same robot key and computed only when an opinion is.
+``cache=False`` recomputes every time (the tests compare the two).
 """
 
 from __future__ import annotations
@@ -155,6 +167,8 @@ class _View:
     occupied: bool  # anyone in the frame
     bodies: list[tuple[HumanCapsules, np.ndarray]]  # capsules, joint velocities (25, 3)
     detail: str = ""
+    #: (robot key, result, distance beyond S_p) of the last separation of this view
+    opinion: tuple | None = None
 
 
 class SeparationMonitor:
@@ -171,6 +185,7 @@ class SeparationMonitor:
         human: HumanParams | None = None,
         presence_s: float = 3.0,
         velocity_window_s: float = 0.25,
+        cache: bool = True,
     ) -> None:
         self.cell = cell
         self.params = params
@@ -178,6 +193,7 @@ class SeparationMonitor:
         self.view_stale_s = float(view_stale_s)
         self.presence_s = float(presence_s)
         self.velocity_window_s = float(velocity_window_s)
+        self.cache = bool(cache)
         # ``bounds`` (the cell's box, world m) wins over ``human.bounds``; default ±10 m.
         human = human or HumanParams()
         self.human = human if bounds is None else replace(human, bounds=_bounds(bounds))
@@ -187,6 +203,8 @@ class SeparationMonitor:
         self._views: dict[str, _View] = {}
         self._tracks: dict[tuple[str, str], _Track] = {}
         self._last_inside: float | None = None
+        #: (robot key, _robot_geometry()) of the last robot state an opinion was computed at
+        self._geometry: tuple | None = None
 
     # --- inputs ------------------------------------------------------------------------------
 
@@ -197,6 +215,7 @@ class SeparationMonitor:
             if old is not None and old.model.dof != pose.model.dof:
                 self._telemetry.pop(pose.robot, None)
             self._poses[pose.robot] = pose
+            self._geometry = None  # the new pose object fails every cached key too
 
     def update_robot(self, robot: str, t: float, q, dq) -> None:
         """One telemetry sample at monotonic ``t``. Non-finite values are dropped (the last
@@ -330,7 +349,9 @@ class SeparationMonitor:
             return unknown(robot_unknown)
         if not fresh:
             return unknown("no_fresh_view")
-        robot = self._robot_geometry()
+        key = self._robot_key()
+        if not self.cache:
+            self._geometry = None  # once per evaluation, as every opinion is
         opinions: list[tuple[tuple[float, float], SeparationResult]] = []
         for view in fresh.values():
             if view.status != "ok":
@@ -341,7 +362,7 @@ class SeparationMonitor:
                 continue
             if not view.bodies:
                 continue
-            result, beyond = self._separation(view, robot)
+            result, beyond = self._opinion(view, key)
             if result.speed_scale < 1.0:
                 self._saw_inside(view.t)
             opinions.append(((result.speed_scale, beyond), result))
@@ -363,6 +384,27 @@ class SeparationMonitor:
     def _saw_inside(self, t: float) -> None:
         if self._last_inside is None or t > self._last_inside:
             self._last_inside = t
+
+    def _robot_key(self) -> tuple:
+        """What a separation opinion depends on besides the view: each robot's pose object
+        (compared by identity), its telemetry ``q`` and ``dq`` bit for bit, the parameters."""
+        robots = []
+        for name in sorted(self._poses):
+            _, q, dq = self._telemetry[name]
+            robots.append((name, self._poses[name], q.tobytes(), dq.tobytes()))
+        return (self.params, tuple(robots))
+
+    def _opinion(self, view: _View, key: tuple) -> tuple[SeparationResult, float]:
+        """The view's separation result and distance beyond ``S_p``: the cached one when it
+        was computed from this view at this robot key (module docstring), else computed."""
+        if self.cache and view.opinion is not None and view.opinion[0] == key:
+            return view.opinion[1], view.opinion[2]
+        if self._geometry is None or self._geometry[0] != key:
+            self._geometry = (key, self._robot_geometry())
+        result, beyond = self._separation(view, self._geometry[1])
+        if self.cache:
+            view.opinion = (key, result, beyond)
+        return result, beyond
 
     def _robot_geometry(self):
         """Every robot's capsules in the world frame, with what their velocities need."""
