@@ -162,3 +162,42 @@ def test_same_telemetry_values_reuse_and_any_change_recomputes() -> None:
     assert calls["n"] == 5
     # Stale telemetry is judged every time, whatever is cached.
     assert mon.evaluate(0.2).reason == "telemetry_stale"
+
+
+_PAIRED = Counter()
+
+
+class _Paired:
+    """A cached and an uncached monitor fed the same calls; each result must be the same."""
+
+    def __init__(self, cell, params, **kwargs) -> None:
+        self.cached = SeparationMonitor(cell, params, **kwargs)
+        self.fresh = SeparationMonitor(cell, params, cache=False, **kwargs)
+
+    def set_robot(self, pose) -> None:
+        self.cached.set_robot(pose)
+        self.fresh.set_robot(pose)
+
+    def update_robot(self, robot, t, q, dq) -> None:
+        self.cached.update_robot(robot, t, q, dq)
+        self.fresh.update_robot(robot, t, q, dq)
+        if robot in self.cached._poses:  # a tick after every sample: the view is unchanged
+            self._same(self.cached.evaluate(t), self.fresh.evaluate(t))
+
+    def update_camera(self, *args):
+        return self._same(self.cached.update_camera(*args), self.fresh.update_camera(*args))
+
+    def _same(self, a, b):
+        assert _fields(a) == _fields(b)
+        assert self.cached._last_inside == self.fresh._last_inside
+        _PAIRED["calls"] += 1
+        return a
+
+
+def test_cached_opinions_equal_recomputed_on_a_twin_recording(safety_recording, monkeypatch):
+    import edge.evaluation.separation as evaluation
+
+    monkeypatch.setattr(evaluation, "SeparationMonitor", _Paired)
+    tally = evaluation.replay_separation(safety_recording.path)
+    assert tally.frames > 0 and _PAIRED["calls"] > tally.frames
+    assert tally.reasons["separation"] + tally.reasons["clear"] > 0
