@@ -104,6 +104,7 @@ class Edge:
         name: str = "edge",
         zenoh_port: int | None = None,
         spool: Path | None = None,
+        env: dict[str, str] | None = None,
     ) -> None:
         self.zenoh_port = zenoh_port or free_port()
         self.endpoint = f"tcp/127.0.0.1:{self.zenoh_port}"
@@ -113,10 +114,13 @@ class Edge:
             "--http-port", "0", "--edge-id", "it-edge", "--cell", CELL, "--stride", "15",
             "--allow-untrained",  # the tests' models are exported untrained
         ]  # fmt: skip
-        env = clean_env(
-            HRC_CLOUD_TOKEN=cloud.token, HRC_UPLINK_BACKOFF_MAX_S="0.5", HRC_ORT_THREADS="1"
+        child_env = clean_env(
+            HRC_CLOUD_TOKEN=cloud.token,
+            HRC_UPLINK_BACKOFF_MAX_S="0.5",
+            HRC_ORT_THREADS="1",
+            **(env or {}),
         )
-        self.child = Child(name, argv, directory, env)
+        self.child = Child(name, argv, directory, child_env)
         self.http = self.child.wait_for("HRC_EDGE_HTTP", 90)
         self.session = open_session(build_zenoh_config(connect=[self.endpoint]))
         self.produced: list[Prediction] = []

@@ -138,7 +138,11 @@ def test_while_the_cloud_is_down_nothing_is_lost_and_the_order_is_kept(
 ):
     cloud = Cloud(tmp_path).start()
     processes.append(cloud)
-    edge = Edge(tmp_path, tiny_models, cloud)
+    # The uplink posts predictions younger than uplink_live_s before the backlog (by design:
+    # the cell's state is current at once after an outage); with a tiny live window every
+    # spooled prediction is backlog, whose order this test checks (with the default 2 s,
+    # predictions 3 and 4 were still live when a loaded box restarted the cloud in time).
+    edge = Edge(tmp_path, tiny_models, cloud, env={"HRC_UPLINK_LIVE_S": "0.001"})
     processes.append(edge)
     tick(edge, 0)
     wait_until(lambda: len(cloud.audit_ids()) == 1, what="the first prediction in the cloud")
@@ -146,9 +150,7 @@ def test_while_the_cloud_is_down_nothing_is_lost_and_the_order_is_kept(
     for k in range(1, 5):
         tick(edge, 15 * k)
     wait_until(lambda: edge.metric("hrc_edge_uplink_errors_total", kind="network") >= 1)
-    # All four in the spool before the cloud returns: the uplink sends live predictions before
-    # the backlog (edge/delivery/uplink.py), so one still in memory at recovery would rightly
-    # arrive first (CI once saw prediction 3 before 1); the backlog itself keeps its order.
+    # All four in the spool before the cloud returns (one still in memory would be sent first).
     wait_until(lambda: edge.metric("hrc_edge_spool_depth") == 4, what="four spooled predictions")
     cloud.start()  # same port, same database
     wait_until(lambda: len(cloud.audit_ids()) == 5, timeout=30, what="all five after recovery")
