@@ -28,7 +28,15 @@ import numpy as np
 
 from edge.errors import ConfigError
 
-__all__ = ["ArmModel", "CapsuleSpec", "JointSpec", "rpy_matrix"]
+__all__ = [
+    "PANDA_CAPSULES",
+    "PANDA_LOWER",
+    "PANDA_UPPER",
+    "ArmModel",
+    "CapsuleSpec",
+    "JointSpec",
+    "rpy_matrix",
+]
 
 
 def rpy_matrix(rpy: Sequence[float]) -> np.ndarray:
@@ -255,14 +263,14 @@ class ArmModel:
                 upper=hi,
             )
             for i, (xyz, roll, lo, hi) in enumerate(
-                zip(_PANDA_XYZ, _PANDA_ROLL, _PANDA_LOWER, _PANDA_UPPER, strict=True)
+                zip(_PANDA_XYZ, _PANDA_ROLL, PANDA_LOWER, PANDA_UPPER, strict=True)
             )
         ]
         joints.append(JointSpec("panda_joint8", "panda_link8", (0.0, 0.0, 0.107), kind="fixed"))
         joints.append(
             JointSpec("panda_hand_joint", "panda_hand", rpy=(0.0, 0.0, -math.pi / 4), kind="fixed")
         )
-        links = [CapsuleSpec(i + 1, a, b, r) for i, (a, b, r) in enumerate(_PANDA_CAPSULES)]
+        links = [CapsuleSpec(i + 1, a, b, r) for i, (a, b, r) in enumerate(PANDA_CAPSULES)]
         hand = [CapsuleSpec(9, a, b, r) for a, b, r in _PANDA_HAND_CAPSULES]
         capsules = links + hand
         return cls(
@@ -319,10 +327,11 @@ _PANDA_XYZ = (
     (0.088, 0, 0),
 )
 _PANDA_ROLL = (0.0, -math.pi / 2, math.pi / 2, math.pi / 2, -math.pi / 2, math.pi / 2, math.pi / 2)
-_PANDA_LOWER = (-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973)
-_PANDA_UPPER = (2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973)
-# The twin's collision capsules of links 1..7 (its collision model is the reference).
-_PANDA_CAPSULES = (
+PANDA_LOWER = (-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973)
+PANDA_UPPER = (2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973)
+#: Collision capsules of links 1..7 in each link's frame (from, to, radius): the twin's robot
+#: (edge.twin.robot) is built from these, so its collision model and ours are one.
+PANDA_CAPSULES = (
     ((0, 0, -0.19), (0, 0, -0.03), 0.065),
     ((0, 0, 0), (0, -0.22, 0), 0.065),
     ((0, 0, -0.06), (0.0825, 0, 0), 0.06),

@@ -4,8 +4,10 @@ controller and a generalised-momentum observer of the external torques.
 Kinematics (joint frames, axes, limits) and inertials (mass, centre of mass, inertia about it,
 in each link's frame) are the franka_ros description's (its identified parameters, as PyPI's
 ``example-robot-data`` ships them; DESIGN.md section 11), written here as numbers; collision
-shapes are our own capsules around each link (the meshes are not needed). Joint armature 0.1
-and MuJoCo's ``implicitfast`` integrator keep the 1 kHz PD + gravity-compensation loop stable.
+shapes are our own capsules around each link (the meshes are not needed), shared with the
+edge's Panda model (``edge.separation.robot``: joint limits and capsules are defined there).
+Joint armature 0.1 and MuJoCo's ``implicitfast`` integrator keep the 1 kHz PD +
+gravity-compensation loop stable.
 
 Two models are built from one description:
 
@@ -27,6 +29,8 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+
+from edge.separation.robot import PANDA_CAPSULES, PANDA_LOWER, PANDA_UPPER
 
 __all__ = [
     "CONTROL_HZ",
@@ -56,8 +60,9 @@ STIFFNESS = np.array([600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0])
 DAMPING = np.array([50.0, 50.0, 50.0, 50.0, 30.0, 25.0, 15.0])
 ARMATURE = 0.1
 
-_LOWER = (-2.8973, -1.7628, -2.8973, -3.0718, -2.8973, -0.0175, -2.8973)
-_UPPER = (2.8973, 1.7628, 2.8973, -0.0698, 2.8973, 3.7525, 2.8973)
+# Joint limits and collision capsules are the edge's Panda model's (one description: the
+# separation monitor measures against the same shapes the twin's physics and images use).
+_LOWER, _UPPER, _CAPSULES = PANDA_LOWER, PANDA_UPPER, PANDA_CAPSULES
 # Per link: joint origin in the parent (xyz, roll about x), mass, centre of mass,
 # inertia about it (ixx iyy izz ixy ixz iyz).
 _LINKS = (
@@ -110,17 +115,6 @@ _LINKS = (
         (0.010517, -0.004252, 0.061597),
         (0.012516, 0.010027, 0.004815, -0.000428, -0.001196, -0.000741),
     ),
-)
-# Our collision capsules, in each link's frame (from, to, radius); link 5 is the forearm,
-# link 6 the wrist (P2's contact links).
-_CAPSULES = (
-    ((0, 0, -0.19), (0, 0, -0.03), 0.065),
-    ((0, 0, 0), (0, -0.22, 0), 0.065),
-    ((0, 0, -0.06), (0.0825, 0, 0), 0.06),
-    ((0, 0, 0), (-0.0825, 0.10, 0), 0.06),
-    ((0, 0.02, -0.27), (0, 0.0, -0.03), 0.06),
-    ((0, 0, -0.02), (0.088, 0, 0), 0.055),
-    ((0, 0, -0.03), (0, 0, 0.10), 0.045),
 )
 #: The hand (0.73 kg, plus the fingers) on the flange, 0.107 m along link 7's z.
 _HAND_MASS = 0.76

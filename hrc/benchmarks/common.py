@@ -18,6 +18,7 @@ import os
 import platform
 import queue
 import subprocess
+import sys
 import threading
 import time
 from collections.abc import Sequence
@@ -32,6 +33,7 @@ __all__ = [
     "Process",
     "cloud_env",
     "cpu_seconds",
+    "edge_command",
     "loadavg",
     "machine",
     "machine_line",
@@ -41,6 +43,33 @@ __all__ = [
 ]
 
 _TICK = os.sysconf("SC_CLK_TCK")
+
+
+def edge_command(
+    models: Path, cloud_url: str, endpoint: str, spool: Path, *extra: str
+) -> list[str]:
+    """The ``hrc edge`` command line of a benchmark's edge (a child of this interpreter): the
+    given models and cloud, listening on ``endpoint``, any free HTTP port, edge id
+    ``bench-edge``; ``extra`` flags after."""
+    return [
+        sys.executable,
+        "-m",
+        "hrc",
+        "edge",
+        "--models",
+        str(models),
+        "--cloud-url",
+        cloud_url,
+        "--zenoh-listen",
+        endpoint,
+        "--spool",
+        str(spool),
+        "--http-port",
+        "0",
+        "--edge-id",
+        "bench-edge",
+        *extra,
+    ]
 
 
 def summary_ms(seconds: Sequence[float]) -> dict[str, float]:

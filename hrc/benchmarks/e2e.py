@@ -255,23 +255,11 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
             url = cloud.wait_for("HRC_CLOUD_URL", 60)
             edge = children["edge"] = Child(
                 "edge",
-                [
-                    sys.executable,
-                    "-m",
-                    "hrc",
-                    "edge",
-                    "--models",
-                    str(opts.models),
-                    "--cloud-url",
+                common.edge_command(
+                    opts.models,
                     url,
-                    "--zenoh-listen",
                     endpoint,
-                    "--spool",
-                    str(tmp / "spool"),
-                    "--http-port",
-                    "0",
-                    "--edge-id",
-                    "bench-edge",
+                    tmp / "spool",
                     "--stride",
                     str(stride),
                     "--backend",
@@ -285,7 +273,7 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
                     "--pipeline-depth",
                     str(opts.pipeline_depth),
                     "--allow-untrained",  # latency does not depend on the weights' values
-                ],
+                ),
                 tmp,
                 env,
             )

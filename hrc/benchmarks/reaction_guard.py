@@ -261,29 +261,17 @@ def run(opts: GuardOptions) -> dict:
         def edge(i: int, url: str):
             child = Child(
                 f"edge-{i}",
-                [
-                    sys.executable,
-                    "-m",
-                    "hrc",
-                    "edge",
-                    "--models",
-                    str(opts.models),
-                    "--cloud-url",
+                common.edge_command(
+                    opts.models,
                     url,
-                    "--zenoh-listen",
                     endpoint,
-                    "--spool",
-                    str(tmp / f"spool-{i}"),
-                    "--http-port",
-                    "0",
-                    "--edge-id",
-                    "bench-edge",
+                    tmp / f"spool-{i}",
                     "--cell",
                     opts.cell,
                     "--ort-threads",
                     str(opts.threads),
                     "--allow-untrained",
-                ],
+                ),
                 tmp,
                 env,
             )
