@@ -37,7 +37,7 @@ from edge.datasets.recording import Label, RecordingReader, WireMessage
 from edge.evaluation.metrics import rate
 from edge.separation.monitor import RobotPose, SeparationMonitor, SeparationResult
 from edge.separation.protective import ProtectiveParams
-from edge.separation.robot import ArmModel
+from edge.separation.robot import ArmModels
 from shared.calibration import Calibration
 from shared.keys import Stream, parse_key
 from shared.stats import percentile
@@ -99,17 +99,6 @@ class SeparationTally:
         }
 
 
-def _arm(name: str, models: dict[str, Path], cache: dict[str, ArmModel]) -> ArmModel:
-    if name not in cache:
-        if name in models:
-            cache[name] = ArmModel.from_urdf(models[name])
-        elif name == "panda":
-            cache[name] = ArmModel.panda()
-        else:
-            raise LookupError(f"robot model {name!r}: not built in (panda) and not configured")
-    return cache[name]
-
-
 def replay_separation(
     path: Path,
     params: ProtectiveParams | None = None,
@@ -120,7 +109,7 @@ def replay_separation(
     """One recording through the monitor, scored frame by frame (module docstring);
     ``on_frame`` also sees each labelled frame with the cell's result after it."""
     params = params or ProtectiveParams()
-    models, arms = dict(robot_models or {}), {}
+    arms = ArmModels(robot_models)
     tally = SeparationTally()
     monitors: dict[str, SeparationMonitor] = {}
     calibrations: dict[tuple[str, str, str], Calibration] = {}
@@ -143,7 +132,7 @@ def replay_separation(
                         m.update_robot(key.node, t, batch.q[k], batch.dq[k])
                 elif key.stream is Stream.CALIBRATION and "/robot/" in item.key:
                     robot = decode_robot_calibration(item.data)
-                    arm = _arm(robot.model, models, arms)
+                    arm = arms.get(robot.model)
                     m.set_robot(RobotPose(robot.robot_id, robot.world_from_robot_base_array(), arm))
                 elif key.stream is Stream.CALIBRATION:
                     calibration = decode_calibration(item.data)

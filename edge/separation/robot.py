@@ -33,6 +33,7 @@ __all__ = [
     "PANDA_LOWER",
     "PANDA_UPPER",
     "ArmModel",
+    "ArmModels",
     "CapsuleSpec",
     "JointSpec",
     "rpy_matrix",
@@ -516,3 +517,28 @@ def _matrix_rpy(r: np.ndarray) -> tuple[float, float, float]:
     else:  # gimbal lock: put it all in yaw
         roll, yaw = 0.0, math.atan2(float(-r[0, 1]), float(r[1, 1]))
     return (roll, pitch, yaw)
+
+
+class ArmModels:
+    """Arm models by the name a robot calibration gives: ``panda`` built in, others from
+    their URDF (``hrc edge --robot-model NAME=URDF``); each built once."""
+
+    def __init__(self, urdfs: dict[str, Path] | None = None) -> None:
+        self.urdfs = dict(urdfs or {})
+        self._built: dict[str, ArmModel] = {}
+
+    def get(self, name: str) -> ArmModel:
+        """The model named ``name``; ``LookupError`` for one neither built in nor configured."""
+        model = self._built.get(name)
+        if model is None:
+            if name in self.urdfs:
+                model = ArmModel.from_urdf(self.urdfs[name])
+            elif name == "panda":
+                model = ArmModel.panda()
+            else:
+                raise LookupError(
+                    f"robot model {name!r}: not built in (panda) and not in robot_models "
+                    f"({sorted(self.urdfs)})"
+                )
+            self._built[name] = model
+        return model

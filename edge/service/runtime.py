@@ -51,7 +51,7 @@ from edge.pipeline.predictor import Predictor, PreparedBatch
 from edge.sampler import history_needed
 from edge.separation.monitor import RobotPose, SeparationMonitor
 from edge.separation.protective import ProtectiveParams
-from edge.separation.robot import ArmModel
+from edge.separation.robot import ArmModels
 from edge.service.health import HealthServer
 from edge.service.live import LiveImages, LiveRoutes, LiveState
 from edge.service.supervisor import Supervisor, Watched
@@ -128,8 +128,7 @@ class EdgeRuntime:
             ]
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
-        self._robot_models = s.robot_model_files()
-        self._arm_models: dict[str, ArmModel] = {}
+        self._arms = ArmModels(s.robot_model_files())
         self.guard = GuardLoop(
             monitor_for=self._monitor_for,
             pose_for=self._pose_for,
@@ -465,19 +464,7 @@ class EdgeRuntime:
     def _pose_for(self, calibration: RobotCalibration) -> RobotPose:
         """The monitor's robot from a calibration: ``panda`` built in, other models from
         ``robot_models`` (``LookupError`` for a name not configured)."""
-        name = calibration.model
-        model = self._arm_models.get(name)
-        if model is None:
-            if name in self._robot_models:
-                model = ArmModel.from_urdf(self._robot_models[name])
-            elif name == "panda":
-                model = ArmModel.panda()
-            else:
-                raise LookupError(
-                    f"robot model {name!r}: not built in (panda) and not in robot_models "
-                    f"({sorted(self._robot_models)})"
-                )
-            self._arm_models[name] = model
+        model = self._arms.get(calibration.model)
         return RobotPose(calibration.robot_id, calibration.world_from_robot_base_array(), model)
 
     def _publish_guard(self, cell: str, payload: bytes) -> None:
