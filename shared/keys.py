@@ -20,12 +20,12 @@ holds zenoh's special characters (``* $ ? # /``). Builders and parsers raise ``K
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import StrEnum
 
 from pydantic import TypeAdapter, ValidationError
 
 from shared.errors import KeyExprError
 from shared.messages import Id
+from shared.vocab import StrEnum
 
 __all__ = [
     "ROOT",

@@ -7,7 +7,20 @@ manifest ``labels`` lists; do not reorder.
 
 from __future__ import annotations
 
-from enum import StrEnum
+import sys
+from enum import Enum
+
+if sys.version_info >= (3, 11):  # noqa: UP036 (robot controllers may run 3.10)
+    from enum import StrEnum
+else:
+
+    class StrEnum(str, Enum):  # noqa: UP042 (the stand-in for Python 3.10)
+        """Python 3.11's ``enum.StrEnum`` as far as these enums use it: members are strings
+        and print as their value."""
+
+        def __str__(self) -> str:
+            return str(self.value)
+
 
 __all__ = [
     "COMMUNICATION_ACTIONS",
@@ -26,6 +39,7 @@ __all__ = [
     "SafetyLevel",
     "SafetyState",
     "SeparationUnknown",
+    "StrEnum",
     "labels_of",
 ]
 
