@@ -182,6 +182,7 @@ class PredictionRecord:
     applied: bool
     status: str | None = None
     captured_server_at: datetime | None = None
+    num: int | None = None  # the row's insertion number: the audit trail's paging cursor
 
 
 @dataclass(frozen=True)
@@ -356,17 +357,26 @@ class Store:
             )
 
     def predictions_of(
-        self, cell_id: str, limit: int, *, model_sha256: str | None = None
+        self,
+        cell_id: str,
+        limit: int,
+        *,
+        model_sha256: str | None = None,
+        before: int | None = None,
     ) -> list[PredictionRecord]:
         """The newest ``limit`` stored predictions of a cell, newest first; with
-        ``model_sha256`` (a ``ModelRef.sha256``) only those a model of that file made."""
+        ``model_sha256`` (a ``ModelRef.sha256``) only those a model of that file made; with
+        ``before`` only rows inserted before that ``num`` (the next page: keyset paging, so
+        rows arriving meanwhile neither repeat nor hide older ones)."""
         c = predictions.c
         q = (
-            select(c.body, c.received_at, c.applied, c.status, c.captured_server_at)
+            select(c.body, c.received_at, c.applied, c.status, c.captured_server_at, c.num)
             .where(c.cell_id == cell_id)
             .order_by(c.num.desc())
             .limit(limit)
         )
+        if before is not None:
+            q = q.where(c.num < before)
         if model_sha256 is not None:
             if not re.fullmatch(f"[0-9a-f]{{{SHA256_PREFIX}}}", model_sha256):
                 raise ValueError(f"model_sha256 must be {SHA256_PREFIX} lowercase hex digits")
@@ -381,8 +391,9 @@ class Store:
                 bool(a),
                 st,
                 aware(at) if at is not None else None,
+                num,
             )
-            for b, r, a, st, at in rows
+            for b, r, a, st, at, num in rows
         ]
 
     def count_predictions(self) -> int:

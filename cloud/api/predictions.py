@@ -93,12 +93,18 @@ async def get_predictions(
             "(ModelRef.sha256): the reverse trace of an incident.",
         ),
     ] = None,
+    before: Annotated[
+        int | None,
+        Query(ge=1, description="A page's ``next_before``: the rows stored before it."),
+    ] = None,
 ) -> AuditPage:
     records = await run_in_threadpool(
-        lambda: services.store.predictions_of(cell_id, limit, model_sha256=model)
+        lambda: services.store.predictions_of(cell_id, limit, model_sha256=model, before=before)
     )
+    full = len(records) == limit
     return AuditPage(
         cell_id=cell_id,
+        next_before=records[-1].num if full and records else None,
         predictions=[
             AuditEntry(
                 prediction=r.prediction,

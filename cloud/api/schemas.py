@@ -205,6 +205,10 @@ class AuditEntry(_Body):
 class AuditPage(_Body):
     cell_id: str
     predictions: list[AuditEntry]
+    next_before: int | None = Field(
+        default=None,
+        description="Pass as ``before`` for the next (older) page; null on the last page.",
+    )
 
 
 class AcknowledgementOut(_Body):

@@ -72,11 +72,17 @@ def edge_argv(
     ]
 
 
-def metrics_of(url: str) -> dict[tuple[str, tuple[tuple[str, str], ...]], float]:
-    """A Prometheus endpoint's samples by (name, sorted labels)."""
+def metrics_of(
+    url: str, token: str | None = None
+) -> dict[tuple[str, tuple[tuple[str, str], ...]], float]:
+    """A Prometheus endpoint's samples by (name, sorted labels); ``token`` for the cloud's
+    (it shows edge ids and clock offsets only to a token)."""
     from prometheus_client.parser import text_string_to_metric_families
 
-    with urllib.request.urlopen(url + "/metrics", timeout=10) as resp:
+    request = urllib.request.Request(url + "/metrics")
+    if token:
+        request.add_header("Authorization", f"Bearer {token}")
+    with urllib.request.urlopen(request, timeout=10) as resp:
         text = resp.read().decode()
     out = {}
     for family in text_string_to_metric_families(text):

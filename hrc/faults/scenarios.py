@@ -36,12 +36,12 @@ class Record:
         return asdict(self)
 
 
-def _metric(url: str, name: str, **labels: str) -> float:
-    return metrics_of(url).get((name, tuple(sorted(labels.items()))), 0.0)
+def _metric(url: str, name: str, token: str | None = None, **labels: str) -> float:
+    return metrics_of(url, token).get((name, tuple(sorted(labels.items()))), 0.0)
 
 
-def _total(url: str, name: str) -> float:
-    return sum(v for (n, _), v in metrics_of(url).items() if n == name)
+def _total(url: str, name: str, token: str | None = None) -> float:
+    return sum(v for (n, _), v in metrics_of(url, token).items() if n == name)
 
 
 def _s(value: float | None) -> float | None:
@@ -63,10 +63,58 @@ def _flowing(world: World, cameras: int = 1, **edge_env: str):
 
 
 def _audit_ids(url: str, token: str) -> list[str]:
-    status, page = get_json(f"{url}/v1/cells/{CELL}/predictions?limit=1000", token)
-    if status != 200:
-        raise RuntimeError(f"audit trail: HTTP {status}")
-    return [entry["prediction"]["id"] for entry in page["predictions"]]
+    """Every stored prediction id of the cell, newest first, paging through the whole audit
+    trail (a run can store more than one page)."""
+    ids: list[str] = []
+    before: int | None = None
+    while True:
+        query = f"limit=1000&before={before}" if before else "limit=1000"
+        status, page = get_json(f"{url}/v1/cells/{CELL}/predictions?{query}", token)
+        if status != 200:
+            raise RuntimeError(f"audit trail: HTTP {status}")
+        ids += [entry["prediction"]["id"] for entry in page["predictions"]]
+        before = page.get("next_before")
+        if before is None:
+            return ids
+
+
+def _served_stop(s) -> bool:
+    """A stop the cloud served because perception went stale: not the robot client's own
+    local stop (a frozen cloud would produce that one too)."""
+    return s.kind == "stop" and not s.local and s.reason == "stale"
+
+
+def _delivery(edge_http: str, ids: list[str]) -> dict[str, Any]:
+    """What the edge delivered against what the cloud stored: each id acknowledged as new
+    once (``accepted_twice`` counts acknowledgements beyond the distinct ids stored, a
+    duplicate the cloud took as new); redeliveries the cloud recognised are
+    ``redelivered``, at-least-once's expected cost."""
+    acked = _total(edge_http, "hrc_edge_uplink_sent_total")
+    return {
+        "stored_distinct": len(set(ids)),
+        "stored_rows_repeated": len(ids) - len(set(ids)),
+        "acknowledged_new": acked,
+        "accepted_twice": max(0, int(acked) - len(set(ids))),
+        "redelivered": _total(edge_http, "hrc_edge_uplink_duplicates_total"),
+    }
+
+
+def _stored(cloud_url: str, token: str, ids: list[str]) -> dict[str, Any]:
+    """``_delivery`` from the cloud's side, for a run whose edge restarted: predictions the
+    cloud stored as new (accepted, late or old) against the distinct ids it holds."""
+    found = metrics_of(cloud_url, token)
+
+    def result(name: str) -> float:
+        return found.get(("hrc_cloud_predictions_total", (("result", name),)), 0.0)
+
+    new = sum(result(r) for r in ("accepted", "late", "old"))
+    return {
+        "stored_distinct": len(set(ids)),
+        "stored_rows_repeated": len(ids) - len(set(ids)),
+        "stored_new": new,
+        "accepted_twice": max(0, int(new) - len(set(ids))),
+        "redelivered": result("duplicate"),
+    }
 
 
 # --- scenarios --------------------------------------------------------------------------------
@@ -86,11 +134,13 @@ def second_engine(world: World, quick: bool) -> Record:
         status = None
     second.stop()
     line = second.tail().splitlines()[-1] if second.tail() else ""
+    clear = "another engine" in line and "cloud.db" in line
     return Record(
         "second engine refused",
-        "a second hrc cloud on the same database exits non-zero with one clear line",
-        {"exit_status": status, "line": line[-200:]},
-        status not in (None, 0),
+        "a second hrc cloud on the same database exits non-zero with one line naming the "
+        "database and that another engine holds it",
+        {"exit_status": status, "line": line[-200:], "names_the_cause": clear},
+        status not in (None, 0) and clear,
     )
 
 
@@ -117,8 +167,8 @@ def edge_sigkill(world: World, quick: bool) -> Record:
     time.sleep(3.0)  # some predictions on the record before the fault
     killed = time.monotonic()
     kill(edge)
-    wait_for(lambda: follower.first_after(killed, lambda s: s.kind == "stop"), 30)
-    stop_s = follower.first_after(killed, lambda s: s.kind == "stop")
+    wait_for(lambda: follower.first_after(killed, _served_stop), 30)
+    stop_s = follower.first_after(killed, _served_stop)
     world.edge(url, zenoh=["--zenoh-listen", endpoint], name="edge-2")
     restarted = time.monotonic()
     # The synthetic source reconnects to the new edge on the same endpoint by itself.
@@ -127,18 +177,22 @@ def edge_sigkill(world: World, quick: bool) -> Record:
     ids = _audit_ids(url, world.token)
     runs = sorted({i.split(":")[1] for i in ids})
     bound = STALE_AFTER_S + SLACK_S
+    stored = _stored(url, world.token, ids)
     return Record(
         "edge SIGKILL and restart",
-        f"stop within stale_after + slack ({bound} s); after restart, predictions again and "
-        "no duplicate ids in the audit trail",
+        f"the cloud serves a stale stop within stale_after + slack ({bound} s); after the "
+        "restart, predictions again; no prediction stored as new twice",
         {
             "stop_after_kill_s": _s(stop_s),
             "perceived_again_after_restart_s": _s(back_s),
-            "stored": len(ids),
-            "duplicates": len(ids) - len(set(ids)),
+            **stored,
             "runs": runs,
         },
-        stop_s is not None and stop_s <= bound and back_s is not None and len(ids) == len(set(ids)),
+        stop_s is not None
+        and stop_s <= bound
+        and back_s is not None
+        and stored["accepted_twice"] == 0
+        and stored["stored_rows_repeated"] == 0,
     )
 
 
@@ -246,7 +300,7 @@ def cloud_killed(world: World, quick: bool) -> Record:
         kill(cloud)
         killed = time.monotonic()
         time.sleep(outage)
-        stop_s = follower.first_after(killed, lambda s: s.kind == "stop")
+        stop_s = follower.first_after(killed, lambda s: s.kind == "stop" and s.local)
         world.cloud(name="cloud-2", port=port)
         up = time.monotonic()
         wait_for(lambda: follower.first_after(up, lambda s: s.perceived), 60)
@@ -259,22 +313,25 @@ def cloud_killed(world: World, quick: bool) -> Record:
     ids = _audit_ids(url, world.token)
     lost = len(made - set(ids))
     bound = STALE_AFTER_S + SLACK_S
+    delivery = _delivery(http, ids)
     return Record(
         f"cloud killed {outage:.0f} s under {cameras} cameras",
-        f"robot sees a stop within {bound} s; 0 predictions lost, 0 duplicates; perception "
-        "applied again soon after the restart; the spool drains",
+        f"the robot client stops on its own within {bound} s; 0 predictions lost, none "
+        "stored as new twice; perception applied again soon after the restart; the spool "
+        "drains",
         {
             "stop_after_kill_s": _s(stop_s),
             "recovery_after_restart_s": _s(recovery),
             "produced": len(made),
             "lost": lost,
-            "duplicates": len(ids) - len(set(ids)),
+            **delivery,
             "spool_drained_s": _s(drained),
         },
         stop_s is not None
         and stop_s <= bound
         and lost == 0
-        and len(ids) == len(set(ids))
+        and delivery["accepted_twice"] == 0
+        and delivery["stored_rows_repeated"] == 0
         and recovery is not None
         and drained is not None,
     )
@@ -342,8 +399,8 @@ def edge_clock_skew(world: World, quick: bool) -> Record:
         time.sleep(2.0)
         killed = time.monotonic()
         kill(edge)
-        wait_for(lambda t=killed: follower.first_after(t, lambda s: s.kind == "stop"), 30)
-        stop_s = follower.first_after(killed, lambda s: s.kind == "stop")
+        wait_for(lambda t=killed: follower.first_after(t, _served_stop), 30)
+        stop_s = follower.first_after(killed, _served_stop)
         source.stop()
         measured[f"applied_after_start_{tag}"] = _s(applied)
         measured[f"stop_after_kill_{tag}"] = _s(stop_s)
@@ -352,7 +409,8 @@ def edge_clock_skew(world: World, quick: bool) -> Record:
     return Record(
         "edge clock +-10 s",
         "predictions from an edge (and its cameras) 10 s ahead or behind the cloud are "
-        f"applied as fresh, and its loss still stops the robot within {STALE_AFTER_S + SLACK_S} s",
+        "applied as fresh, and on its loss the cloud serves a stale stop within "
+        f"{STALE_AFTER_S + SLACK_S} s",
         measured,
         ok,
     )
@@ -368,8 +426,8 @@ def database_locked(world: World, quick: bool) -> Record:
         db.execute("BEGIN EXCLUSIVE")  # no other connection writes (or, outside WAL, reads)
         locked = time.monotonic()
         kill(edge)  # and perception stops: the cloud must stop the robot from memory
-        wait_for(lambda: follower.first_after(locked, lambda s: s.kind == "stop"), hold)
-        stop_s = follower.first_after(locked, lambda s: s.kind == "stop")
+        wait_for(lambda: follower.first_after(locked, _served_stop), hold)
+        stop_s = follower.first_after(locked, _served_stop)
         left = hold - 0.5 - (time.monotonic() - locked)
         if left > 0:
             time.sleep(left)
@@ -380,8 +438,8 @@ def database_locked(world: World, quick: bool) -> Record:
     bound = STALE_AFTER_S + SLACK_S
     return Record(
         f"database locked {hold:.0f} s",
-        f"stale stops still served (robot sees a stop within {bound} s of perception "
-        "stopping, while the database is locked)",
+        f"stale stops still served from memory (the robot gets the cloud's stale stop "
+        f"within {bound} s of perception stopping, while the database is locked)",
         {"stop_after_s": _s(stop_s), "cloud_readyz_while_locked": status},
         stop_s is not None and stop_s <= bound,
     )

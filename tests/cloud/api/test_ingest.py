@@ -56,6 +56,29 @@ def test_audit_trail_is_newest_first_with_server_receive_times_and_limit(server)
     assert abs(received[0] - datetime.now(UTC)) < timedelta(minutes=1)
 
 
+def test_the_audit_trail_pages_back_to_the_first_prediction_without_repeats(server):
+    cell = new_cell()
+    with server.client(EDGE) as c:
+        ids = []
+        for _ in range(5):
+            p = prediction(cell, safety="passing")
+            ids.append(p["id"])
+            post(c, p)
+    seen, before, pages = [], None, 0
+    with server.client() as c:
+        while True:
+            params = {"limit": 2} | ({"before": before} if before else {})
+            page = c.get(f"/v1/cells/{cell}/predictions", params=params).json()
+            seen += [a["prediction"]["id"] for a in page["predictions"]]
+            pages += 1
+            before = page["next_before"]
+            if before is None:
+                break
+            with server.client(EDGE) as e:  # a newer one arriving meanwhile shifts nothing
+                post(e, prediction(cell, safety="passing"))
+    assert seen == ids[::-1] and pages == 3
+
+
 def test_a_late_prediction_is_stored_but_not_applied(server):
     cell = new_cell()
     now = datetime.now(UTC)
