@@ -122,6 +122,7 @@ class Seen:
     prediction_ids: list[str]
     contact: str | None
     contact_unknown: str | None
+    local_reason: str | None = None  # why the client stopped on its own (unreachable, ...)
 
     @property
     def perceived(self) -> bool:
@@ -157,6 +158,7 @@ class Follower:
                         list(ins.basis.prediction_ids),
                         ins.basis.contact.value if ins.basis.contact else None,
                         ins.basis.contact_unknown.value if ins.basis.contact_unknown else None,
+                        c.local_reason,
                     )
                 )
 
