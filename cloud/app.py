@@ -30,6 +30,7 @@ from cloud.clock import EdgeClocks
 from cloud.dashboard import Dashboard, include_dashboard
 from cloud.engine.lease import FileLock, open_lease
 from cloud.engine.loop import Engine
+from cloud.engine.retention import Pruner
 from cloud.errors import (
     ClientStalledError,
     ConfigError,
@@ -113,6 +114,7 @@ def create_app(
                 relay.send(instructions)
 
         engine, lease, forwarder = None, None, None
+        pruner = Pruner.from_settings(store, metrics, settings)
         try:
             lease = open_lease(store, settings.stale_after, lock=file_lock)
             store.create_schema()
@@ -122,6 +124,7 @@ def create_app(
             hub.publish(engine.start())
             if relay is not None:
                 relay.start()
+            pruner.start()  # after the engine's first writes; its own connections
             clocks = EdgeClocks()
             app.state.services = Services(
                 settings, tokens, metrics, store, engine, hub, clocks, forwarder
@@ -132,6 +135,7 @@ def create_app(
             yield
         finally:
             hub.close()
+            pruner.close()
             if relay is not None:
                 relay.close()
             if forwarder is not None:

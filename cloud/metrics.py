@@ -91,6 +91,18 @@ class Metrics:
             ["reason"],
             registry=r,
         )
+        self.pruned = Counter(
+            "hrc_cloud_pruned_rows",
+            "Rows deleted by retention (older than retention_days), by table: predictions, "
+            "instruction_history.",
+            ["table"],
+            registry=r,
+        )
+        self.prune_failures = Counter(
+            "hrc_cloud_prune_failures",
+            "Pruning passes that stopped on a database error (the next pass goes on).",
+            registry=r,
+        )
         self.engine_errors = Counter(
             "hrc_cloud_engine_errors", "Unexpected errors in the engine thread.", registry=r
         )

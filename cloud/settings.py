@@ -127,6 +127,27 @@ class Settings(BaseSettings):
         "tokens only for their own cells).",
     )
 
+    # ---- retention (docs/cloud.md, "Retention") ----------------------------------------------
+    retention_days: float = Field(
+        default=30.0,
+        ge=0,
+        le=36500,
+        description="Predictions and instruction history older than this are pruned by a "
+        "background job (0: keep everything). Days, the one setting not in seconds.",
+    )
+    retention_batch: int = Field(
+        default=1000, ge=1, le=100_000, description="Most rows deleted in one transaction."
+    )
+    retention_pause: float = Field(
+        default=0.05,
+        ge=0,
+        le=10,
+        description="Seconds between two pruning transactions (the engine's writes go between).",
+    )
+    retention_every: float = Field(
+        default=3600.0, gt=0, le=86400, description="Seconds between two pruning passes."
+    )
+
     # ---- the dashboard (/dashboard, docs/dashboard.md) --------------------------------------
     history_seconds: float = Field(
         default=600.0,

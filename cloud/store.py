@@ -2,8 +2,10 @@
 instruction, every version of the CDM rules and of the planner (examples + tree), who made
 each version (``config_changes``), a bounded history of instructions for the dashboard's
 timeline (``instruction_history``: the last ``history_seconds``, at most ``history_max_rows``
-rows; pruned by the writer as it appends), and the tables of ``cloud.engine.records`` (owner
-epochs, telemetry seen, latches, acknowledgements).
+rows; pruned by the writer as it appends, an unacknowledged latch's stop kept), and the
+tables of ``cloud.engine.records`` (owner epochs, telemetry seen, latches, acknowledgements).
+Predictions and history older than ``retention_days`` are deleted by
+``cloud.engine.retention``; the per-cell tables are never pruned.
 
 SQLite (WAL, ``synchronous=FULL``: a batch is acknowledged only after its commit reached the
 disk) by default, PostgreSQL at scale (both tested). One engine per process, created by
@@ -41,6 +43,7 @@ from sqlalchemy import (
     create_engine,
     delete,
     event,
+    exists,
     func,
     insert,
     inspect,
@@ -81,6 +84,8 @@ predictions = Table(
     # model can be looked up without parsing every body
     Column("models", Text, nullable=True),
     Index("ix_predictions_cell_num", "cell_id", "num"),
+    # retention walks the rows by age (cloud.engine.retention)
+    Index("ix_predictions_received", "received_at", "num"),
 )
 cell_instructions = Table(
     "cell_instructions",
@@ -173,6 +178,8 @@ _ADDED_COLUMNS = (
     ("predictions", "captured_server_at", "TIMESTAMP WITH TIME ZONE"),
     ("predictions", "models", "TEXT"),
 )
+#: Indexes added to existing tables after their first release (created on start if missing).
+_ADDED_INDEXES = ("ix_predictions_received",)
 
 
 @dataclass(frozen=True)
@@ -283,6 +290,11 @@ class Store:
                 for table, column, kind in _ADDED_COLUMNS:
                     if column not in have[table]:
                         conn.exec_driver_sql(f"ALTER TABLE {table} ADD COLUMN {column} {kind}")
+                columns = {c["name"] for c in inspect(conn).get_columns("predictions")}
+                for index in predictions.indexes:
+                    # (where the table has its columns)
+                    if index.name in _ADDED_INDEXES and {c.name for c in index.columns} <= columns:
+                        index.create(conn, checkfirst=True)
 
     def ping(self) -> None:
         with self.translate_errors("ping"), self.engine.connect() as conn:
@@ -436,12 +448,16 @@ class Store:
             return
         self._pruned = now
         cutoff = datetime.fromtimestamp(now - self._history_seconds, UTC)
-        conn.execute(delete(instruction_history).where(instruction_history.c.issued_at < cutoff))
-        newest = conn.execute(select(func.max(instruction_history.c.num))).scalar()
+        h = instruction_history.c
+        # an unacknowledged latch's stop stays: the record of why the cell is stopped
+        latch = cell_latches.c
+        unlatched = ~exists().where(latch.cell_id == h.cell_id, latch.seq == h.seq)
+        conn.execute(delete(instruction_history).where(h.issued_at < cutoff, unlatched))
+        newest = conn.execute(select(func.max(h.num))).scalar()
         if newest is not None and newest > self._history_max_rows:
             conn.execute(
                 delete(instruction_history).where(
-                    instruction_history.c.num <= newest - self._history_max_rows
+                    h.num <= newest - self._history_max_rows, unlatched
                 )
             )
 
@@ -539,6 +555,10 @@ def _sqlite_pragmas(dbapi_conn, _record) -> None:
         # WAL lets API readers run beside the engine's writes. FULL syncs every commit: the
         # edge deletes what we acknowledged, so an acknowledged batch must survive a power
         # cut (group commit keeps the cost to one fsync per group).
+        # Incremental: pages freed by retention's deletes can be given back to the file
+        # system in small steps (cloud.engine.retention). Takes effect only in a new file
+        # (before its first table); an older file reuses its free pages instead.
+        cur.execute("PRAGMA auto_vacuum=INCREMENTAL")
         cur.execute("PRAGMA journal_mode=WAL")
         cur.execute("PRAGMA synchronous=FULL")
         cur.execute("PRAGMA busy_timeout=5000")
