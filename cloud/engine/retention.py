@@ -213,17 +213,19 @@ class Pruner:
     def _give_pages_back(self) -> None:
         """Truncate the SQLite file by its free pages, a few at a time, where the file was
         made with incremental auto_vacuum (an older file keeps them for its next rows)."""
+        steps: int | None = None  # bounded by the free pages at the start
         with self._store.translate_errors("giving pages back"):
-            while not self._stop.is_set():
+            while not self._stop.is_set() and (steps is None or steps > 0):
                 with self._store.engine.connect() as conn:
                     if conn.exec_driver_sql("PRAGMA auto_vacuum").scalar() != 2:
                         return
-                    if not conn.exec_driver_sql("PRAGMA freelist_count").scalar():
+                    free = int(conn.exec_driver_sql("PRAGMA freelist_count").scalar() or 0)
+                    if not free:
                         return
-                    # the driver's own cursor: the pragma runs one step per row fetched
-                    cur = conn.connection.dbapi_connection.cursor()  # type: ignore[union-attr]
-                    try:
-                        cur.execute(f"PRAGMA incremental_vacuum({_VACUUM_PAGES})").fetchall()
-                    finally:
-                        cur.close()
+                    if steps is None:
+                        steps = -(-free // _VACUUM_PAGES)
+                    steps -= 1
+                    # as a script: a plain execute() steps the pragma once, one page
+                    raw: Any = conn.connection.dbapi_connection  # sqlite3's own connection
+                    raw.executescript(f"PRAGMA incremental_vacuum({_VACUUM_PAGES});")
                 self._stop.wait(self.pause)

@@ -11,16 +11,16 @@ import time
 from datetime import UTC, datetime, timedelta
 
 import pytest
-from sqlalchemy import event, insert, select
+from sqlalchemy import event, insert, select, text
 
 from cloud.engine import records
-from cloud.engine.retention import Pruner
+from cloud.engine.retention import _LOCK_KEY, Pruner
 from cloud.metrics import Metrics
 from cloud.settings import Settings
 from cloud.store import Store, Stored, cell_latches, instruction_history, predictions
 from shared.messages import Basis, Command, Instruction, Prediction
 from shared.vocab import CommandKind, Reason, SafetyLevel
-from tests.cloud.conftest import ADMIN, EDGE, post, prediction
+from tests.cloud.conftest import EDGE, empty_postgres, post, prediction
 
 DAY = 86400.0
 NOW = time.time()
@@ -184,6 +184,25 @@ def test_the_history_prune_while_saving_instructions_keeps_an_unacknowledged_lat
         store.close()
 
 
+@pytest.mark.postgres
+def test_replicas_on_one_postgresql_database_prune_one_at_a_time():
+    store = Store(empty_postgres(), clock=lambda: NOW)
+    store.create_schema()
+    try:
+        with store.transaction() as conn:
+            store.insert_predictions(conn, [_stored("old", "cell-a", 40)])
+        metrics = Metrics()
+        with store.engine.begin() as other:  # another replica, part way through a batch
+            other.execute(text("SELECT pg_advisory_xact_lock(:k)"), {"k": _LOCK_KEY})
+            _pruner(store, metrics, batch=10).prune()
+            assert _ids(store) == {"old"}
+        _pruner(store, metrics, batch=10).prune()
+        assert _ids(store) == set()
+        assert _pruned(metrics, "predictions") == 1
+    finally:
+        store.close()
+
+
 def test_without_retention_nothing_is_pruned(store):
     with store.transaction() as conn:
         store.insert_predictions(conn, [_stored("ancient", "cell-a", 3650)])
@@ -222,10 +241,8 @@ def test_the_retention_settings_are_read_from_the_environment(monkeypatch):
     assert Settings.model_fields["retention_days"].default == 30.0
 
 
-def _metric(client, table: str) -> float:
-    text = client.get("/metrics").text
-    m = re.search(rf'^hrc_cloud_pruned_rows_total{{table="{table}"}} (\S+)$', text, re.M)
-    return float(m.group(1)) if m else 0.0
+def _metric(live, table: str) -> float:
+    return _pruned(live.server.config.app.state.services.metrics, table)
 
 
 def test_the_engine_keeps_answering_while_old_rows_are_pruned(make_server, tmp_path):
@@ -241,13 +258,13 @@ def test_the_engine_keeps_answering_while_old_rows_are_pruned(make_server, tmp_p
         database_url=url, retention_days=30, retention_batch=100, retention_pause=0.02
     )
     answered, during = [], 0
-    with live.client(EDGE) as edge, live.client(ADMIN) as admin:
+    with live.client(EDGE) as edge:
         deadline = time.monotonic() + 120
-        pruned = _metric(admin, "predictions")
+        pruned = _metric(live, "predictions")
         while pruned < old and time.monotonic() < deadline:
             r = post(edge, prediction("cell-1", action="part_picking", safety="passing"))
             answered.append((r.status_code, r.json().get("accepted")))
-            after = _metric(admin, "predictions")
+            after = _metric(live, "predictions")
             if pruned > 0 and after < old:
                 during += 1  # answered while the pruner was part way through
             pruned = after
