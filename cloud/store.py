@@ -448,9 +448,8 @@ class Store:
             return
         self._pruned = now
         cutoff = datetime.fromtimestamp(now - self._history_seconds, UTC)
-        h = instruction_history.c
+        h, latch = instruction_history.c, cell_latches.c
         # an unacknowledged latch's stop stays: the record of why the cell is stopped
-        latch = cell_latches.c
         unlatched = ~exists().where(latch.cell_id == h.cell_id, latch.seq == h.seq)
         conn.execute(delete(instruction_history).where(h.issued_at < cutoff, unlatched))
         newest = conn.execute(select(func.max(h.num))).scalar()
@@ -552,13 +551,13 @@ def _write_statements(dialect: str):
 def _sqlite_pragmas(dbapi_conn, _record) -> None:
     cur = dbapi_conn.cursor()
     try:
-        # WAL lets API readers run beside the engine's writes. FULL syncs every commit: the
-        # edge deletes what we acknowledged, so an acknowledged batch must survive a power
-        # cut (group commit keeps the cost to one fsync per group).
         # Incremental: pages freed by retention's deletes can be given back to the file
         # system in small steps (cloud.engine.retention). Takes effect only in a new file
         # (before its first table); an older file reuses its free pages instead.
         cur.execute("PRAGMA auto_vacuum=INCREMENTAL")
+        # WAL lets API readers run beside the engine's writes. FULL syncs every commit: the
+        # edge deletes what we acknowledged, so an acknowledged batch must survive a power
+        # cut (group commit keeps the cost to one fsync per group).
         cur.execute("PRAGMA journal_mode=WAL")
         cur.execute("PRAGMA synchronous=FULL")
         cur.execute("PRAGMA busy_timeout=5000")
