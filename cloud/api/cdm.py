@@ -28,8 +28,9 @@ async def get_rules(_: AnyRoleDep, services: ServicesDep) -> CdmRulesOut:
 )
 async def put_rules(body: CdmRulesIn, principal: AdminDep, services: ServicesDep) -> CdmRulesOut:
     """Stored as a new version (recorded as the caller's); every cell's instruction is
-    re-derived with it. A table in which incidental contact is not danger under every state is
-    refused (422). The dashboard's editor calls this same function."""
+    re-derived with it. A table with a cell below its floor (incidental contact not danger,
+    the dangerous_observation or fail column below the paper's) is refused (422 naming the
+    row and column). The dashboard's editor calls this same function."""
     table = RuleTable.from_wire(0, body.rules.model_dump(mode="json"))
     stored = await engine_answer(
         services, services.engine.replace_rules(table.rules, actor=principal.name)

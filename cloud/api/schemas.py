@@ -2,18 +2,18 @@
 
 Bodies that edges and robots exchange with the cloud live in ``shared.messages``. The CDM
 table models are generated from the vocabularies, so the schema itself requires every
-(contact, safety state) cell, allows only known labels, and only ``danger`` in the rows of
-incidental contact (``cloud.decide.cdm.ALWAYS_DANGER``).
+(contact, safety state) cell, allows only known labels, and no level below a cell's floor
+(``cloud.decide.cdm.FLOORS``: incidental contact, the dangerous_observation and fail columns).
 """
 
 from __future__ import annotations
 
 from datetime import datetime
-from typing import TYPE_CHECKING, Literal, Union
+from typing import TYPE_CHECKING, Annotated, Any, Literal, Union
 
-from pydantic import BaseModel, ConfigDict, Field, create_model
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, create_model
 
-from cloud.decide.cdm import ALWAYS_DANGER
+from cloud.decide.cdm import FLOORS, floor_reason
 from shared.messages import Prediction
 from shared.vocab import (
     COMMUNICATION_ACTIONS,
@@ -64,30 +64,40 @@ class Health(_Body):
 
 # ---- CDM ------------------------------------------------------------------------------------
 
-CdmRow = create_model(  # type: ignore[call-overload]  # **fields: mypy also tries __base__
-    "CdmRow",
-    __config__=_STRICT,
-    **{
-        s.value: (SafetyLevel, Field(description=f"level when the state is {s.value}"))
-        for s in SafetyState
-    },
-)
-CdmRow.__doc__ = "One contact type's row: a level for every safety state."
-CdmDangerRow = create_model(  # type: ignore[call-overload]  # **fields: mypy also tries __base__
-    "CdmDangerRow",
-    __config__=_STRICT,
-    **{
-        s.value: (Literal[SafetyLevel.DANGER], Field(description="incidental contact: danger"))
-        for s in SafetyState
-    },
-)
-CdmDangerRow.__doc__ = "An incidental contact's row: danger under every safety state."
+
+def _level_field(contact: ContactType, safety: SafetyState) -> tuple[Any, Any]:
+    """A cell's level; below its floor is a validation error naming why (422 at this cell)."""
+    floor = FLOORS.get((contact, safety))
+    if floor is None:
+        return SafetyLevel, Field(description=f"level when the state is {safety.value}")
+
+    def at_floor(level: SafetyLevel) -> SafetyLevel:
+        if level.rank < floor.rank:
+            raise ValueError(f"{level.value} is below the floor: {floor_reason(contact, safety)}")
+        return level
+
+    allowed: list[Any] = [lvl.value for lvl in SafetyLevel if lvl.rank >= floor.rank]
+    return Annotated[SafetyLevel, AfterValidator(at_floor)], Field(
+        description=f"level when the state is {safety.value}: at least {floor.value}",
+        json_schema_extra={"enum": allowed},
+    )
+
+
+def _row_model(contact: ContactType) -> type[BaseModel]:
+    name = "Cdm" + "".join(part.title() for part in contact.value.split("_")) + "Row"
+    row: type[BaseModel] = create_model(  # type: ignore[call-overload]  # see CdmTable
+        name, __config__=_STRICT, **{s.value: _level_field(contact, s) for s in SafetyState}
+    )
+    row.__doc__ = f"Contact {contact.value}'s row: a level for every safety state."
+    return row
+
+
 CdmTable = create_model(  # type: ignore[call-overload]  # **fields: mypy also tries __base__
     "CdmTable",
     __config__=_STRICT,
     **{
         c.value: (
-            CdmDangerRow if c in ALWAYS_DANGER else CdmRow,
+            _row_model(c),
             Field(description=f"row for contact {c.value}"),
         )
         for c in ContactType

@@ -11,13 +11,17 @@ The paper's table, as DESIGN.md section 8 reads it (its second row "Intentional 
 
 (P2's column "Danger Situation" is our ``dangerous_observation``.) A ``RuleTable`` is that
 table or a replacement an admin PUT, with a version; every (contact, state) cell must be
-filled with a known level, so a lookup can never miss, and incidental contact (a collision)
-is ``danger`` under every state (DESIGN.md section 8): no table may soften that.
+filled with a known level, so a lookup can never miss, and no cell may be below its floor
+(``FLOORS``, DESIGN.md section 8): incidental contact (a collision) is ``danger`` under every
+state, the ``dangerous_observation`` column is ``danger`` and the ``fail`` column is the
+paper's (``caution``, or ``danger`` where the paper says so). An admin may raise a floor,
+never lower it.
 
 Unknown contact (``contact=None``: the cell's telemetry is expected but missing, stale or
-reported unknown) is not a row of the table: it is at least ``caution`` (the no_contact row
-or worse), and ``danger`` under ``interaction`` and ``dangerous_observation``, where the
-operator is at the robot and an unseen contact could be a collision.
+reported unknown) is not a row of the table, so no table can lower it: it is at least
+``caution`` (the no_contact row or worse), and ``danger`` under ``interaction`` and
+``dangerous_observation``, where the operator is at the robot and an unseen contact could be
+a collision.
 """
 
 from __future__ import annotations
@@ -29,7 +33,15 @@ from typing import TypeVar
 
 from shared.vocab import ContactType, SafetyLevel, SafetyState
 
-__all__ = ["ALWAYS_DANGER", "PAPER_RULES", "UNKNOWN_CONTACT_DANGER", "RuleTable", "softened"]
+__all__ = [
+    "ALWAYS_DANGER",
+    "FLOORS",
+    "PAPER_RULES",
+    "UNKNOWN_CONTACT_DANGER",
+    "RuleTable",
+    "floor_reason",
+    "softened",
+]
 
 _S, _C, _D = SafetyLevel.SAFE, SafetyLevel.CAUTION, SafetyLevel.DANGER
 
@@ -73,15 +85,28 @@ UNKNOWN_CONTACT_DANGER: frozenset[SafetyState] = frozenset(
 )
 
 
+def _floors() -> dict[tuple[ContactType, SafetyState], SafetyLevel]:
+    floors = {(c, s): SafetyLevel.DANGER for c in ALWAYS_DANGER for s in SafetyState}
+    for c in ContactType:
+        for s in (SafetyState.DANGEROUS_OBSERVATION, SafetyState.FAIL):
+            floors.setdefault((c, s), PAPER_RULES[c][s])
+    return floors
+
+
+#: The lowest level a table may give a (contact, state) cell; cells not here may be any level.
+FLOORS: dict[tuple[ContactType, SafetyState], SafetyLevel] = _floors()
+
+
 def softened(
     rules: Mapping[ContactType, Mapping[SafetyState, SafetyLevel]],
 ) -> list[tuple[ContactType, SafetyState]]:
-    """The cells of ``ALWAYS_DANGER`` rows that are not danger (empty: the table is safe)."""
+    """The cells below their floor (``FLOORS``; empty: the table is safe)."""
     return [
         (c, s)
-        for c in ALWAYS_DANGER
-        for s in SafetyState
-        if c in rules and rules[c].get(s, SafetyLevel.DANGER) is not SafetyLevel.DANGER
+        for (c, s), floor in FLOORS.items()
+        if c in rules
+        and isinstance(level := rules[c].get(s), SafetyLevel)
+        and level.rank < floor.rank
     ]
 
 
@@ -129,11 +154,11 @@ class RuleTable:
     def hardened(
         rules: Mapping[ContactType, Mapping[SafetyState, SafetyLevel]],
     ) -> dict[ContactType, dict[SafetyState, SafetyLevel]]:
-        """``rules`` with every cell of ``ALWAYS_DANGER`` set to danger (for tables stored
-        before that rule existed)."""
+        """``rules`` with every cell below its floor raised to it (for tables stored before
+        the floors existed)."""
         fixed = {c: dict(row) for c, row in rules.items()}
         for c, s in softened(rules):
-            fixed[c][s] = SafetyLevel.DANGER
+            fixed[c][s] = FLOORS[(c, s)]
         return fixed
 
     def to_wire(self) -> dict[str, dict[str, str]]:
@@ -141,6 +166,14 @@ class RuleTable:
         return {
             c.value: {s.value: self.rules[c][s].value for s in SafetyState} for c in ContactType
         }
+
+
+def floor_reason(contact: ContactType, safety: SafetyState) -> str:
+    """Why the cell may not be lower than its floor (for error messages)."""
+    floor = FLOORS[(contact, safety)].value
+    if contact in ALWAYS_DANGER:
+        return f"incidental contact must be {floor}"
+    return f"the {safety.value} column must be at least {floor} (its floor)"
 
 
 _E = TypeVar("_E", bound=Enum)
@@ -165,9 +198,8 @@ def _problems(rules: Mapping[ContactType, Mapping[SafetyState, SafetyLevel]]) ->
             if not isinstance(row.get(s), SafetyLevel):
                 problems.append(f"cell ({c.value}, {s.value}) missing or not a level")
     problems.extend(
-        f"cell ({c.value}, {s.value}) is {rules[c][s].value}: incidental contact must be danger"
+        f"cell ({c.value}, {s.value}) is {rules[c][s].value}: {floor_reason(c, s)}"
         for c, s in softened(rules)
-        if isinstance(rules[c].get(s), SafetyLevel)
     )
     extra = [k for k in rules if not isinstance(k, ContactType)]
     if extra:

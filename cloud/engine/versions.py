@@ -1,8 +1,8 @@
 """The CDM rules and planner versions an engine starts with (stored ones, else the paper's),
 stored first when missing.
 
-A stored table in which incidental contact is not danger (stored before that rule existed)
-is never decided with: a corrected copy (those cells set to danger) is stored as the next
+A stored table with a cell below its floor (stored before the floors existed) is never
+decided with: a corrected copy (those cells raised to their floor) is stored as the next
 version and used, and the correction is logged.
 """
 
@@ -30,7 +30,7 @@ def load_versions(store: Store) -> tuple[RuleTable, Planner]:
         if bad:
             rules = RuleTable(stored_rules.version + 1, RuleTable.hardened(parsed))
             log.error(
-                "CDM rules version %d had incidental contact below danger at %s; stored the "
+                "CDM rules version %d had cells below their floor at %s; stored the "
                 "corrected table as version %d",
                 stored_rules.version,
                 [f"{c.value}/{s.value}" for c, s in bad],

@@ -143,3 +143,102 @@ def test_a_stored_table_with_incidental_contact_not_danger_is_corrected_on_start
     assert body["version"] == 3
     assert body["rules"]["incidental_link6"]["observation"] == "danger"
     assert level == {"level": "danger", "rules_version": 3}
+
+
+# The floors: the paper's dangerous_observation column (danger for every contact) and fail
+# column (caution, or danger where the paper says danger); an admin may raise them only.
+FLOORED = [
+    (c, s)
+    for c in PAPER
+    for s in ("dangerous_observation", "fail")
+    if c not in ("incidental_link5", "incidental_link6")
+]
+
+
+def _below(level: str) -> str:
+    return {"danger": "caution", "caution": "safe"}[level]
+
+
+@pytest.mark.parametrize("contact,safety", FLOORED)
+def test_a_table_below_a_floor_is_refused(contact, safety):
+    floor = PAPER[contact][STATES.index(safety)]
+    wire = RuleTable(1, PAPER_RULES).to_wire()
+    wire[contact][safety] = _below(floor)
+    with pytest.raises(ValueError, match=rf"{contact}, {safety}.*at least {floor}"):
+        RuleTable.from_wire(2, wire)
+
+
+BELOW = [
+    (c, s, level)
+    for c, s in FLOORED
+    for level in ("safe", "caution")
+    if SafetyLevel(level).rank < SafetyLevel(PAPER[c][STATES.index(s)]).rank
+]
+
+
+@pytest.mark.parametrize("contact,safety,level", BELOW)
+def test_put_rules_refuses_a_table_below_a_floor_with_422_naming_row_and_column(
+    make_server, contact, safety, level
+):
+    floor = PAPER[contact][STATES.index(safety)]
+    live = make_server()
+    with live.client() as c:
+        rules = c.get("/v1/cdm/rules").json()["rules"]
+        rules[contact][safety] = level
+        r = c.put("/v1/cdm/rules", json={"rules": rules})
+        assert r.status_code == 422, r.text
+        detail = r.json()["detail"]
+        assert [e["loc"] for e in detail] == [["body", "rules", contact, safety]], detail
+        assert floor in detail[0]["msg"]
+        assert c.get("/v1/cdm/rules").json()["version"] == 1  # nothing changed
+        check = c.post("/v1/cdm/evaluate", json={"safety": safety, "contact": contact})
+        assert check.json()["level"] == floor
+
+
+def test_put_rules_accepts_a_floor_raised(make_server):
+    live = make_server()
+    with live.client() as c:
+        rules = c.get("/v1/cdm/rules").json()["rules"]
+        rules["no_contact"]["fail"] = "danger"
+        rules["intentional_link5"]["passing"] = "danger"
+        r = c.put("/v1/cdm/rules", json={"rules": rules})
+        assert r.status_code == 200, r.text
+        level = c.post("/v1/cdm/evaluate", json={"safety": "fail", "contact": "no_contact"})
+        assert level.json() == {"level": "danger", "rules_version": 2}
+
+
+@pytest.mark.parametrize("safety", STATES)
+def test_unknown_contact_stays_at_its_floor_under_the_softest_table_allowed(make_server, safety):
+    # Every cell an admin may lower set to safe: unknown contact is still at least caution,
+    # and danger with the operator at the robot.
+    live = make_server()
+    floor = "danger" if safety in ("interaction", "dangerous_observation") else "caution"
+    with live.client() as c:
+        rules = c.get("/v1/cdm/rules").json()["rules"]
+        for contact in ("no_contact", "intentional_link5", "intentional_link6"):
+            for s in ("passing", "observation", "interaction"):
+                rules[contact][s] = "safe"
+        assert c.put("/v1/cdm/rules", json={"rules": rules}).status_code == 200
+        r = c.post("/v1/cdm/evaluate", json={"safety": safety, "contact": None})
+    assert r.json() == {"level": floor, "rules_version": 2}
+
+
+def test_a_stored_table_below_a_floor_is_raised_to_it_on_start(make_server):
+    live = make_server()
+    url = live.settings.database_url
+    live.stop()
+    from cloud.store import Store
+
+    bad = RuleTable(1, PAPER_RULES).to_wire()
+    bad["no_contact"]["dangerous_observation"] = "safe"
+    bad["intentional_link6"]["fail"] = "safe"
+    store = Store(url)
+    with store.transaction() as conn:
+        store.add_rules(conn, 2, bad)
+    store.close()
+    again = make_server(database_url=url)
+    with again.client() as c:
+        body = c.get("/v1/cdm/rules").json()
+    assert body["version"] == 3
+    assert body["rules"]["no_contact"]["dangerous_observation"] == "danger"
+    assert body["rules"]["intentional_link6"]["fail"] == "caution"
