@@ -5,6 +5,11 @@ acknowledgements are audited."""
 from __future__ import annotations
 
 import json
+import sqlite3
+import threading
+import time
+
+import pytest
 
 from cloud.engine.records import acknowledgements_of
 from cloud.store import Store
@@ -105,3 +110,113 @@ def test_only_admin_or_an_allowed_role_may_acknowledge_and_only_its_own_cells(
     with allowed.client(ROBOT_1) as robot, allowed.client(ROBOT_2) as other:
         assert other.post("/v1/cells/cell-1/acknowledge").status_code == 403  # not its cell
         assert robot.post("/v1/cells/cell-1/acknowledge").status_code == 200
+
+
+# ---- durability: the latch is stored before its danger stop reaches a robot ----------------
+
+
+def _latching_engine(tmp_path, published):
+    from cloud.cells import DEFAULT_CELL, CellsConfig
+    from cloud.engine.loop import Engine
+    from cloud.metrics import Metrics
+    from cloud.settings import Settings
+
+    store = Store(f"sqlite:///{tmp_path / 'latch.db'}")
+    store.create_schema()
+    cells = CellsConfig({"cell-1": DEFAULT_CELL.model_copy(update={"latch_danger": True})})
+    engine = Engine(store, Settings(stale_after=5.0), cells, Metrics(), published)
+    engine.start()
+    return engine, store
+
+
+def _p(safety: str, action: str | None = None):
+    from shared.messages import Prediction
+
+    return Prediction.model_validate(prediction("cell-1", action=action, safety=safety))
+
+
+def _latches_on_disk(path) -> dict[str, int]:
+    """The latch table as another process would read it (its own connection)."""
+    db = sqlite3.connect(path, timeout=10)
+    try:
+        return dict(db.execute("SELECT cell_id, seq FROM cell_latches").fetchall())
+    finally:
+        db.close()
+
+
+def test_a_danger_stop_reaches_robots_only_after_its_latch_is_stored(tmp_path):
+    seen_on_disk: list[tuple[str, int, dict[str, int]]] = []
+
+    def publish(instructions) -> None:
+        for inst in instructions:
+            if inst.cell_id == "cell-1" and inst.command.kind == "stop" and inst.seq:
+                reason = inst.basis.reason.value
+                seen_on_disk.append((reason, inst.seq, _latches_on_disk(tmp_path / "latch.db")))
+
+    engine, store = _latching_engine(tmp_path, publish)
+    try:
+        engine.ingest([_p("passing", "part_picking"), _p("passing", "robot_leaving")]).result(10)
+        engine.ingest([_p("dangerous_observation")]).result(10)
+        engine.ingest([_p("passing")]).result(10)
+    finally:
+        engine.stop()
+        store.close()
+    dangers = [(seq, disk) for reason, seq, disk in seen_on_disk if reason in ("danger", "latched")]
+    assert dangers, seen_on_disk
+    first_seq = dangers[0][0]
+    assert all(disk == {"cell-1": first_seq} for _, disk in dangers), seen_on_disk
+
+
+def test_a_latch_that_cannot_be_stored_still_stops_the_cell_and_holds_it(tmp_path, monkeypatch):
+    from cloud.engine import records
+    from cloud.errors import ConflictError, StoreError
+
+    failing = threading.Event()
+    failing.set()
+    real = records.set_latches
+
+    def set_latches(conn, latched):
+        if latched and failing.is_set():
+            raise StoreError("database: injected failure (latch)")
+        return real(conn, latched)
+
+    monkeypatch.setattr(records, "set_latches", set_latches)
+    published = []
+    engine, store = _latching_engine(tmp_path, published.extend)
+    try:
+        engine.ingest([_p("passing", "part_picking"), _p("passing", "robot_leaving")]).result(10)
+        assert engine.current("cell-1").command.kind == "move"
+        danger = engine.ingest([_p("dangerous_observation")]).result(10)
+        assert danger.instructions[0].command.kind == "stop"  # stopped, though not stored
+        assert published[-1].command.kind == "stop"
+        engine.ingest([_p("passing")]).result(10)
+        assert engine.current("cell-1").command.kind == "stop"  # not left while owed
+        with pytest.raises(ConflictError, match="not stored"):
+            engine.acknowledge("cell-1", "admin#0").result(10)
+        assert engine.current("cell-1").command.kind == "stop"
+        failing.clear()  # the database recovers: the owed latch is written
+        deadline = time.monotonic() + 20
+        while "cell-1" not in _latches_on_disk(tmp_path / "latch.db"):
+            assert time.monotonic() < deadline, "the owed latch was never stored"
+            time.sleep(0.05)
+        engine.ingest([_p("passing")]).result(10)
+        assert engine.current("cell-1").command.kind == "stop"  # latched, and stored now
+        after = engine.acknowledge("cell-1", "admin#0").result(10)
+        assert after.command.kind == "move"
+    finally:
+        engine.stop()
+        store.close()
+
+
+def test_an_acknowledgement_while_perception_is_stale_is_refused(make_server, tmp_path):
+    live = make_server(cells_file=_cells_file(tmp_path, latch=True), stale_after=1.0)
+    with live.client(EDGE) as edge, live.client(ADMIN) as admin:
+        _danger_then_safe(edge)
+        time.sleep(1.5)  # no perception since: the cell is stale
+        r = admin.post("/v1/cells/cell-1/acknowledge")
+        assert r.status_code == 409, r.text
+        assert "stale" in r.json()["detail"]
+        inst = admin.get("/v1/cells/cell-1/instruction").json()
+        assert inst["command"]["kind"] == "stop" and inst["basis"]["reason"] == "latched"
+        post(edge, prediction("cell-1", safety="passing"))  # fresh and not danger: released
+        assert admin.post("/v1/cells/cell-1/acknowledge").status_code == 200
