@@ -4,12 +4,17 @@ instructions are numbered, and the cells another engine owns. Engine thread only
 Numbering: seq = epoch * 2**32 + n (``cloud.engine.records``): the first instruction after the cell
 was taken (a start, a takeover) is ``epoch * 2**32 + 1`` whatever was issued before, then +1
 on every change. Every change is published at once and owed to the database (``Owed``), so
-a decision never waits for a write.
+a decision never waits for a write, with one exception: a latch. A cell's danger stop that
+latches is held back (``held``) until its latch is stored, so that no restart or takeover
+forgets a latch a robot was told about; if the latch cannot be stored soon, the stop is
+published anyway (a stop is never withheld for long) and the cell stays stopped, its latch
+still owed (``unstored``), until it is stored and acknowledged.
 """
 
 from __future__ import annotations
 
 import heapq
+import time
 from collections.abc import Callable, Mapping
 
 from cloud.cells import CellsConfig, CellState
@@ -58,19 +63,57 @@ class CellBook:
         self.states: dict[str, CellState] = {}
         self.contested: set[str] = set()  # cells we want but another engine owns
         self._heap: list[tuple[float, str]] = []
+        #: cells latched in memory whose latch the database does not have yet
+        self.unstored: set[str] = set()
+        #: cells whose instructions wait for their latch to be stored: what robots were
+        #: shown before (None: nothing), when the hold began (monotonic), the newest held
+        self._shown: dict[str, Instruction | None] = {}
+        self._held_since: dict[str, float] = {}
+        self._held: dict[str, Instruction] = {}
 
     @property
     def next_deadline(self) -> float | None:
         return self._heap[0][0] if self._heap else None
+
+    @property
+    def held(self) -> set[str]:
+        """Cells whose instructions wait for their latch to be stored."""
+        return set(self._held_since)
+
+    @property
+    def hold_began(self) -> float | None:
+        """When the oldest hold began (monotonic; None: no hold)."""
+        return min(self._held_since.values(), default=None)
 
     def current(self, cell_id: str) -> Instruction:
         s = self._settings.stale_after
         if cell_id in self.contested:
             return not_owner_instruction(cell_id, self._clock(), s)
         state = self.states.get(cell_id)
+        if cell_id in self._held_since:  # what robots were shown: never ahead of them
+            shown = self._shown.get(cell_id)
+            return shown if shown is not None else no_data_instruction(cell_id, self._clock(), s)
         if state is None or state.instruction is None:
             return no_data_instruction(cell_id, self._clock(), s)
         return state.instruction
+
+    def overdue(self, began_before: float) -> set[str]:
+        """Cells held since before ``began_before`` (monotonic)."""
+        return {c for c, t in self._held_since.items() if t <= began_before}
+
+    def latches_stored(self, cells: set[str]) -> None:
+        """These cells' latches are in the database now: publish what waited for them."""
+        self.unstored -= cells
+        self.release(cells)
+
+    def release(self, cells: set[str]) -> None:
+        """Publish the instructions held for these cells (their latches stored, or not
+        storable soon: a stop is not withheld longer)."""
+        held = [self._held.pop(c) for c in sorted(cells) if c in self._held]
+        for cell in cells:
+            self._held_since.pop(cell, None)
+            self._shown.pop(cell, None)
+        self.emit(held)
 
     def take(self, claimed: Mapping[str, int | None]) -> list[Instruction]:
         """Cells just claimed (None: owned elsewhere): the first instructions of the owned."""
@@ -154,6 +197,10 @@ class CellBook:
             self.states.pop(cell, None)
             self._owed.instructions.pop(cell, None)
             self.contested.add(cell)
+            self._held.pop(cell, None)
+            self._held_since.pop(cell, None)
+            self._shown.pop(cell, None)
+            self.unstored.discard(cell)
         stops = [not_owner_instruction(c, now, self._settings.stale_after) for c in sorted(cells)]
         self._publish(stops)
 
@@ -192,11 +239,19 @@ class CellBook:
         ):
             state.latched_seq = seq
             self._owed.latches[state.cell_id] = seq
+            self.unstored.add(state.cell_id)
+            self._shown[state.cell_id] = state.instruction
+            self._held_since[state.cell_id] = time.monotonic()
         state.instruction = issue(state.cell_id, seq, derived, now, self._settings.stale_after)
         return state.instruction
 
     def emit(self, changed: list[Instruction]) -> None:
-        """Publish now; persist best-effort with the next batch."""
+        """Publish now; persist best-effort with the next batch. A cell's instructions
+        while its latch is being stored wait (the newest is published on ``release``)."""
+        waiting = [i for i in changed if i.cell_id in self._held_since]
+        for inst in waiting:
+            self._held[inst.cell_id] = inst
+        changed = [i for i in changed if i.cell_id not in self._held_since]
         if not changed:
             return
         for inst in changed:

@@ -155,15 +155,32 @@ class Ack:
 
 
 def ack_refusal(
-    job: Ack, states: Mapping[str, CellState], context: Callable[[str], Context], now: float
+    job: Ack,
+    states: Mapping[str, CellState],
+    context: Callable[[str], Context],
+    now: float,
+    unstored: set[str] | None = None,
 ) -> ConflictError | None:
     """Why ``job`` cannot release its cell's latch now (None: it can; ``job.latched_seq``
-    is set). Perception that still says danger keeps the latch."""
+    is set). A latch the database does not have yet stays (releasing it would race the
+    owed write); so does one whose cell's perception is stale (nobody can see that it is
+    safe now) or still says danger."""
     state = states.get(job.cell_id)
     if state is None or state.latched_seq is None:
         return ConflictError(f"cell {job.cell_id} is not latched: nothing to acknowledge")
+    if unstored and job.cell_id in unstored:
+        return ConflictError(
+            f"cell {job.cell_id}: its latch is not stored yet (the database is failing); "
+            "the stop stays until it is, then acknowledge again"
+        )
     unlatched = replace(state, latched_seq=None)
-    if derive(unlatched, context(job.cell_id), now).basis.reason is Reason.DANGER:
+    reason = derive(unlatched, context(job.cell_id), now).basis.reason
+    if reason is Reason.STALE:
+        return ConflictError(
+            f"cell {job.cell_id}: perception is stale (no fresh prediction within "
+            "stale_after); the latch stays until fresh perception shows the cell"
+        )
+    if reason is Reason.DANGER:
         return ConflictError(
             f"cell {job.cell_id}: perception still says danger; the latch stays until it does not"
         )

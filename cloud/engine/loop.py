@@ -8,7 +8,11 @@ its new predictions into the cells' states, derive, publish, and resolve the job
 (a POST is acknowledged after a durable commit, and its reply is never ahead of a read).
 The engine also wakes at the earliest freshness deadline of any cell and derives from
 memory: a cell whose perception goes stale gets its stop within milliseconds, published at
-once, persisted best-effort (``Owed``), whether or not the database answers.
+once, persisted best-effort (``Owed``), whether or not the database answers. A latch is the
+exception: it is written at once (no linger), and the stop that latched is published when
+it is stored, or after ``_LATCH_WAIT`` if the database does not answer (the cell then stays
+stopped until its latch is stored; ``cloud.engine.cellbook``). A POST whose predictions
+latched is answered when that stop is published.
 
 Ownership (``cloud.engine.lease``): the engine decides only cells it owns; seq is
 ``epoch * 2**32 + n`` (``cloud.engine.records``), so it is strictly increasing per cell across
@@ -50,6 +54,9 @@ _STOP_WITHIN = 4.0  # seconds a stop waits for the last writes
 # Owed writes alone wait this long for a batch of requests to ride along with (one commit,
 # one fsync, instead of one more per request); never longer.
 _OWED_LINGER = 0.05
+# How long a latching stop waits for its latch to be stored before it is published anyway
+# (a slow or locked database must not delay a stop for long).
+_LATCH_WAIT = 0.5
 
 
 @dataclass
@@ -102,6 +109,7 @@ class Engine:
         self._thread: threading.Thread | None = None
         self._writer: Writer | None = None
         self._backlog: list = []
+        self._deferred: list = []  # (job, result): answered once their cells' holds end
         self._inflight: _Done | None = None
         self._inflight_since = 0.0  # monotonic
         self._owed = Owed()
@@ -273,6 +281,7 @@ class Engine:
                 else:
                     self._receive(msg)
             try:
+                self._release_overdue()
                 self.book.expire(self._clock())
                 if self._contested_view != self.book.contested:
                     self._contested_view = frozenset(self.book.contested)
@@ -287,10 +296,12 @@ class Engine:
                     if self._owed:
                         n = len(self._owed.instructions)
                         log.error("engine: stopping, %d instructions not stored", n)
+                    self._end_holds()
                     self._fail_backlog()
                     return
                 if late:
                     log.error("engine: stopping with a database write still in flight")
+                    self._end_holds()
                     self._fail_backlog()
                     return
 
@@ -302,6 +313,9 @@ class Engine:
             timeout = t if timeout is None else min(timeout, t)
         if self._owed and self._inflight is None:
             t = max(0.0, self._owed_due_at() - time.monotonic())
+            timeout = t if timeout is None else min(timeout, t)
+        if (began := self.book.hold_began) is not None:
+            t = max(0.0, began + _LATCH_WAIT - time.monotonic())
             timeout = t if timeout is None else min(timeout, t)
         try:
             first = self._queue.get(timeout=timeout)
@@ -321,7 +335,9 @@ class Engine:
         if refused:
             self._resolve(job, exc=NotOwnerError(refused))
         elif isinstance(job, Ack) and (
-            why := ack_refusal(job, self.book.states, self.book.context, self._clock())
+            why := ack_refusal(
+                job, self.book.states, self.book.context, self._clock(), self.book.unstored
+            )
         ):
             self._resolve(job, exc=why)
         else:
@@ -346,8 +362,13 @@ class Engine:
             works.append(work)
             weight += job.weight
         now = time.monotonic()
+        # a latch goes at once: its stop waits for it
         owed_due = bool(self._owed) and (
-            force or (now >= self._retry_at and (bool(works) or now >= self._owed_due_at()))
+            force
+            or (
+                now >= self._retry_at
+                and (bool(works) or bool(self._owed.latches) or now >= self._owed_due_at())
+            )
         )
         if not works and not owed_due:
             return
@@ -377,6 +398,10 @@ class Engine:
         self.book.contest({c for c, epoch in outcome.claimed.items() if epoch is None})
         if outcome.owed_error is not None:
             self._owed.restore(done.owed)
+            # not storable now: the stops that waited are published, the cells stay stopped
+            self.book.release(set(done.owed.latches))
+        else:
+            self.book.latches_stored(set(done.owed.latches))
         if outcome.failed:
             self._metrics.write_failures.inc()
             self.write_error = "database writes are failing"
@@ -405,9 +430,12 @@ class Engine:
         states = self.book.states
         cells = set(states) if rederive_all else touched & set(states)
         self.book.emit([i for c in sorted(cells) if (i := self.book.rederive(states[c], now))])
+        held = self.book.held
         for job, result in zip(done.jobs, outcome.results, strict=True):
             if isinstance(result, Exception):
                 self._resolve(job, exc=result)
+            elif isinstance(job, Ingest) and job.cells() & held:
+                self._deferred.append((job, result))  # its answer shows the stop it caused
             elif isinstance(job, Ingest):
                 self._resolve(job, job.result(result, self.current))
             elif isinstance(job, Control):
@@ -416,6 +444,27 @@ class Engine:
                 self._resolve(job, self.current(job.cell_id))
 
     # ---- helpers (engine thread only) -----------------------------------------------------
+
+    def _release_overdue(self) -> None:
+        """Publish the stops that waited ``_LATCH_WAIT`` for their latches to be stored (the
+        latches stay owed); answer the requests that waited for them."""
+        now = time.monotonic()
+        began = self.book.hold_began
+        if began is not None and now >= began + _LATCH_WAIT:
+            self.book.release(self.book.overdue(now - _LATCH_WAIT))
+        if self._deferred:
+            held = self.book.held
+            waiting = []
+            for job, result in self._deferred:
+                if job.cells() & held:
+                    waiting.append((job, result))
+                else:
+                    self._resolve(job, job.result(result, self.current))
+            self._deferred = waiting
+
+    def _end_holds(self) -> None:
+        self.book.release(self.book.held)
+        self._release_overdue()
 
     def _reload(self, msg: _Reload) -> None:
         newer = False

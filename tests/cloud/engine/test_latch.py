@@ -108,6 +108,8 @@ def test_only_admin_or_an_allowed_role_may_acknowledge_and_only_its_own_cells(
     live.stop()
     allowed = make_server(cells_file=cells, acknowledge_roles=["robot"])
     with allowed.client(ROBOT_1) as robot, allowed.client(ROBOT_2) as other:
+        with allowed.client(EDGE) as edge:  # fresh perception after the restart
+            post(edge, prediction("cell-1", safety="passing"))
         assert other.post("/v1/cells/cell-1/acknowledge").status_code == 403  # not its cell
         assert robot.post("/v1/cells/cell-1/acknowledge").status_code == 200
 
@@ -220,3 +222,38 @@ def test_an_acknowledgement_while_perception_is_stale_is_refused(make_server, tm
         assert inst["command"]["kind"] == "stop" and inst["basis"]["reason"] == "latched"
         post(edge, prediction("cell-1", safety="passing"))  # fresh and not danger: released
         assert admin.post("/v1/cells/cell-1/acknowledge").status_code == 200
+
+
+def test_a_latching_stop_is_published_though_the_database_does_not_answer(tmp_path, monkeypatch):
+    from cloud.engine import records
+    from cloud.errors import ConflictError
+
+    stuck, entered = threading.Event(), threading.Event()
+    real = records.set_latches
+
+    def set_latches(conn, latched):
+        if latched:
+            entered.set()
+            stuck.wait(30)  # a locked database: the latch write does not return
+        return real(conn, latched)
+
+    monkeypatch.setattr(records, "set_latches", set_latches)
+    published = []
+    engine, store = _latching_engine(tmp_path, published.extend)
+    try:
+        engine.ingest([_p("passing", "part_picking"), _p("passing", "robot_leaving")]).result(10)
+        danger = engine.ingest([_p("dangerous_observation")]).result(10)
+        assert entered.is_set()  # answered while the latch write hangs
+        assert danger.instructions[0].command.kind == "stop"
+        assert [i.command.kind for i in published if i.cell_id == "cell-1"][-1] == "stop"
+        with pytest.raises(ConflictError, match="not stored"):
+            engine.acknowledge("cell-1", "admin#0").result(10)
+        stuck.set()
+        deadline = time.monotonic() + 20
+        while "cell-1" not in _latches_on_disk(tmp_path / "latch.db"):
+            assert time.monotonic() < deadline, "the latch was never stored"
+            time.sleep(0.05)
+    finally:
+        stuck.set()
+        engine.stop()
+        store.close()
