@@ -387,6 +387,106 @@ def database_locked(world: World, quick: bool) -> Record:
     )
 
 
+def _post_json(url: str, token: str, body: Any = None) -> tuple[int, Any]:
+    import json
+    import urllib.error
+    import urllib.request
+
+    data = json.dumps(body if body is not None else {}).encode()
+    request = urllib.request.Request(url, data=data, method="POST")
+    request.add_header("Authorization", f"Bearer {token}")
+    request.add_header("Content-Type", "application/json")
+    try:
+        with urllib.request.urlopen(request, timeout=10) as resp:
+            return resp.status, json.loads(resp.read() or b"null")
+    except urllib.error.HTTPError as exc:
+        return exc.code, json.loads(exc.read() or b"null")
+
+
+def _perceive(url: str, token: str, safety: str, *, plan: bool = False) -> int:
+    """POST one fresh prediction of ``safety`` (with ``plan``: the actions that plan a move)."""
+    import uuid
+    from datetime import UTC, datetime
+
+    actions = ["part_picking", "robot_leaving"] if plan else [None]
+    predictions = []
+    for action in actions:
+        p: dict[str, Any] = {
+            "id": f"latch:{uuid.uuid4().hex}",
+            "cell_id": CELL,
+            "camera_id": "cam",
+            "edge_id": "faults-edge",
+            "captured_at": datetime.now(UTC).isoformat(),
+            "safety": {"label": safety, "confidence": 0.9},
+        }
+        if action:
+            p["action"] = {"label": action, "confidence": 0.9}
+        predictions.append(p)
+    status, _ = _post_json(f"{url}/v1/predictions", token, {"predictions": predictions})
+    return status
+
+
+def latch_crash(world: World, quick: bool) -> Record:
+    import json
+    import sqlite3
+
+    cells = world.root / "cells.json"
+    pose = {"x": 1.0, "y": 0.0}
+    config = {"tool_storage": pose, "handover": pose, "follow_distance": 1, "latch_danger": True}
+    cells.write_text(json.dumps({"cells": {CELL: config}}))
+    cloud, url = world.cloud(HRC_CLOUD_CELLS_FILE=str(cells))
+    port = int(url.rsplit(":", 1)[1])
+    follower = world.follower(url)
+    if _perceive(url, world.token, "passing", plan=True) != 200:
+        raise RuntimeError("the cloud refused the first predictions")
+    if wait_for(lambda: any(s.kind == "move" for s in follower.seen), 30) is None:
+        raise RuntimeError("the robot never got a move")
+    db = sqlite3.connect(world.root / "cloud.db", timeout=30, isolation_level=None)
+    try:
+        danger_at = time.monotonic()
+        status = _perceive(url, world.token, "dangerous_observation")
+        # The POST is answered: from here no write reaches the database, then the cloud dies.
+        db.execute("BEGIN EXCLUSIVE")
+        if status != 200:
+            raise RuntimeError(f"the danger prediction was refused: HTTP {status}")
+        wait_for(lambda: follower.first_after(danger_at, lambda s: s.reason == "danger"), 5)
+        told = follower.first_after(danger_at, lambda s: s.reason == "danger") is not None
+        kill(cloud)
+    finally:
+        db.execute("ROLLBACK")
+        db.close()
+    world.cloud(name="cloud-2", port=port, HRC_CLOUD_CELLS_FILE=str(cells))
+    restarted = time.monotonic()
+    for _ in range(6 if quick else 20):  # fresh passing perception: safe to move, if unlatched
+        _perceive(url, world.token, "passing", plan=True)
+        time.sleep(0.5)
+    after = [s for s in follower.seen if s.at >= restarted and not s.local]
+    moves_before_ack = sum(1 for s in after if s.kind == "move")
+    _perceive(url, world.token, "passing", plan=True)
+    acked_at = time.monotonic()
+    ack, _ = _post_json(f"{url}/v1/cells/{CELL}/acknowledge", world.token)
+    wait_for(lambda: follower.first_after(acked_at, lambda s: s.kind == "move"), 10)
+    moved = follower.first_after(acked_at, lambda s: s.kind == "move")
+    return Record(
+        "latched danger stop, database locked, cloud SIGKILLed",
+        "a danger stop the robot was told about survives a SIGKILL with the database locked: "
+        "after the restart, passing perception still gets a latched stop until an "
+        "acknowledgement, then a move",
+        {
+            "robot_told_danger": told,
+            "moves_after_restart_before_ack": moves_before_ack,
+            "reasons_after_restart": sorted({s.reason for s in after}),
+            "ack_status": ack,
+            "move_after_ack_s": _s(moved),
+        },
+        told
+        and moves_before_ack == 0
+        and any(s.reason == "latched" for s in after)
+        and ack == 200
+        and moved is not None,
+    )
+
+
 def spool_limit(world: World, quick: bool) -> Record:
     port = free_port()
     url = f"http://127.0.0.1:{port}"  # the cloud is not there yet
@@ -500,6 +600,7 @@ SCENARIOS: dict[str, Callable[[World, bool], Record]] = {
     "cloud-killed": cloud_killed,
     "spool-limit": spool_limit,
     "database-locked": database_locked,
+    "latch-crash": latch_crash,
     "slow-cloud": slow_cloud,
     "edge-clock": edge_clock_skew,
     "mutated-input": mutated_input,
