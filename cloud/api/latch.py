@@ -28,8 +28,8 @@ async def acknowledge(
     cell_id: CellId, principal: AnyCellRoleDep, services: ServicesDep
 ) -> Instruction:
     """Allowed for admin and the roles in ``HRC_CLOUD_ACKNOWLEDGE_ROLES`` (for their own
-    cells). 409 when the cell is not latched, or perception still says danger (the latch
-    stays). Stored (who, when, the seq that latched) before the latch is released; the answer
+    cells). 409 when the cell is not latched, its perception is stale or still says danger,
+    or its latch is not stored yet (the latch stays). Stored (who, when, the seq that latched) before the latch is released; the answer
     is the cell's new instruction."""
     allowed = {Role.ADMIN, *(Role(r) for r in services.settings.acknowledge_roles)}
     if principal.role not in allowed:
