@@ -29,8 +29,8 @@ async def acknowledge(
 ) -> Instruction:
     """Allowed for admin and the roles in ``HRC_CLOUD_ACKNOWLEDGE_ROLES`` (for their own
     cells). 409 when the cell is not latched, its perception is stale or still says danger,
-    or its latch is not stored yet (the latch stays). Stored (who, when, the seq that latched) before the latch is released; the answer
-    is the cell's new instruction."""
+    or its latch is not stored yet (the latch stays). Stored (who, when, the seq that
+    latched) before the latch is released; the answer is the cell's new instruction."""
     allowed = {Role.ADMIN, *(Role(r) for r in services.settings.acknowledge_roles)}
     if principal.role not in allowed:
         services.metrics.rejected.labels("403").inc()
