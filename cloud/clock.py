@@ -55,36 +55,48 @@ class EdgeClocks:
     def __len__(self) -> int:
         return len(self._edges)
 
-    def offset(self, edge_id: str, sent_at: float | None, received: float) -> float:
+    def offset(
+        self, edge_id: str, sent_at: float | None, received: float, *, record: bool = True
+    ) -> float:
         """Record this batch's sample (when ``sent_at`` is given) and return the seconds to
-        add to the edge's times to put them on the server's clock (0 without ``sent_at``)."""
+        add to the edge's times to put them on the server's clock (0 without ``sent_at``).
+        ``record=False``: the offset this sample would give, the estimate left as it is (a
+        batch not admitted yet must not move the clock of the edge it names)."""
         if sent_at is None:
             return 0.0
         sample = received - sent_at
         with self._lock:
             edge = self._edges.get(edge_id)
+            if not record:
+                copy = _Edge(deque(edge.samples), edge.above) if edge is not None else _Edge()
+                return self._add(copy, received, sample)[0]
             if edge is None:
                 edge = self._edges[edge_id] = _Edge()
                 while len(self._edges) > self.max_edges:
                     self._edges.popitem(last=False)
             else:
                 self._edges.move_to_end(edge_id)
-            samples = edge.samples
-            while samples and (
-                len(samples) >= self.window_samples
-                or samples[0][0] < received - self.window_seconds
-            ):
+            offset, stepped = self._add(edge, received, sample)
+            self.steps += stepped
+            return offset
+
+    def _add(self, edge: _Edge, received: float, sample: float) -> tuple[float, bool]:
+        """Add a sample to ``edge``'s window: (the new offset, whether a step was adopted)."""
+        samples = edge.samples
+        while samples and (
+            len(samples) >= self.window_samples or samples[0][0] < received - self.window_seconds
+        ):
+            samples.popleft()
+        low = min((o for _, o in samples), default=sample)
+        edge.above = edge.above + 1 if sample > low + self.step else 0
+        samples.append((received, sample))
+        stepped = edge.above >= self.step_samples
+        if stepped:
+            # The edge's clock stepped back: keep only the samples since the step.
+            for _ in range(len(samples) - edge.above):
                 samples.popleft()
-            low = min((o for _, o in samples), default=sample)
-            edge.above = edge.above + 1 if sample > low + self.step else 0
-            samples.append((received, sample))
-            if edge.above >= self.step_samples:
-                # The edge's clock stepped back: keep only the samples since the step.
-                for _ in range(len(samples) - edge.above):
-                    samples.popleft()
-                edge.above = 0
-                self.steps += 1
-            return min(o for _, o in samples)
+            edge.above = 0
+        return min(o for _, o in samples), stepped
 
     def snapshot(self) -> dict[str, float]:
         """The current offset of every tracked edge (for metrics)."""

@@ -7,8 +7,10 @@ the bad predictions are alone, parks those and delivers the rest. Never a 403 fo
 which an edge would retry forever. Refused: a cell the token may not post for, another
 ``edge_id`` than the token's, a time without UTC form, and a capture time (mapped with the
 edge's clock offset, ``cloud.clock``) later than the batch's arrival by more than
-``future_tolerance``. Accepted but counted (``hrc_cloud_predictions_unattributed``): a
-prediction without ``models`` (an older edge; docs/wire.md).
+``future_tolerance``. A batch's ``sent_at`` sample enters its edges' clock offsets only once
+the whole batch is admitted: a refused one moves no edge's clock. Accepted but counted
+(``hrc_cloud_predictions_unattributed``): a prediction without ``models`` (an older edge;
+docs/wire.md).
 """
 
 from __future__ import annotations
@@ -52,11 +54,10 @@ def admit(
             ) from None
     else:
         metrics.without_sent_at.inc()
-    offsets: dict[str, float] = {}
-    for edge in dict.fromkeys(p.edge_id for p in batch.predictions):
-        offsets[edge] = clocks.offset(edge, sent_at, received)
-        if sent_at is not None:
-            metrics.edge_offset.labels(edge).set(offsets[edge])
+    edges = list(dict.fromkeys(p.edge_id for p in batch.predictions))
+    # Previewed only: a refused batch (another edge's token, a cell not allowed) must not
+    # move the clock of the edge it names; the samples are kept once the batch is admitted.
+    offsets = {e: clocks.offset(e, sent_at, received, record=False) for e in edges}
     bad: list[tuple[str, dict[str, Any]]] = []
     captured = []
     for i, p in enumerate(batch.predictions):
@@ -86,6 +87,10 @@ def admit(
         for reason, _ in bad:
             metrics.refused.labels(reason).inc()
         raise RequestValidationError([r for _, r in bad])
+    for edge in edges:
+        recorded = clocks.offset(edge, sent_at, received)
+        if sent_at is not None:
+            metrics.edge_offset.labels(edge).set(recorded)
     for p in batch.predictions:
         if p.models is None:
             # accepted (a spooled prediction of an older edge must not be lost) but counted:

@@ -10,7 +10,7 @@ from datetime import UTC, datetime, timedelta
 import pytest
 
 from cloud.clock import EdgeClocks
-from tests.cloud.conftest import ADMIN, EDGE, new_cell, prediction
+from tests.cloud.conftest import ADMIN, EDGE, EDGE_7, EDGE_CELL_1, new_cell, prediction
 
 
 def _post(client, *predictions, sent_at: datetime | None = None):
@@ -107,6 +107,49 @@ def test_a_batch_without_sent_at_is_taken_at_offset_0_and_counted(server):
             cell, safety="passing", captured_at=datetime.now(UTC) + timedelta(minutes=10)
         )
         assert _post(c, ahead).status_code == 422
+
+
+def _offset_of(client, edge: str) -> float | None:
+    line = f'hrc_cloud_edge_clock_offset_seconds{{edge="{edge}"}}'
+    for row in client.get("/metrics").text.splitlines():
+        if row.startswith(line + " "):
+            return float(row.split()[-1])
+    return None
+
+
+@pytest.mark.parametrize(
+    ("token", "cell"),
+    [(EDGE_7, None), (EDGE_CELL_1, "cell-not-allowed")],
+    ids=["another-edge-id", "a-cell-not-allowed"],
+)
+def test_a_refused_batch_leaves_the_named_edges_clock_alone(server, token, cell):
+    # A token posting as another edge (or for a cell it may not post for) with sent_at 30 s
+    # ahead: were its sample kept, that edge's offset would drop by 30 s and every one of its
+    # predictions would look 30 s old (a stop) until the window forgot the sample.
+    cell = cell or new_cell()
+    victim = f"edge-victim-{new_cell()}"
+    own = new_cell()
+    with server.client(EDGE) as c, server.client(token) as forger, server.client() as admin:
+        now = datetime.now(UTC)
+        assert _post(c, *_plan(own, now, edge_id=victim), sent_at=now).json()["old"] == 0
+        before = _offset_of(admin, victim)
+        assert before is not None and abs(before) < 5.0
+        forged = prediction(cell, safety="passing", edge_id=victim)
+        r = _post(forger, forged, sent_at=datetime.now(UTC) + timedelta(seconds=30))
+        assert r.status_code == 422, r.text
+        assert _offset_of(admin, victim) == before
+        now = datetime.now(UTC)
+        body = _post(c, *_plan(own, now, edge_id=victim), sent_at=now).json()
+        assert (body["accepted"], body["old"]) == (2, 0)
+        assert body["instructions"][0]["command"]["kind"] == "move"
+
+
+def test_a_previewed_offset_is_not_recorded():
+    clocks = EdgeClocks()
+    assert clocks.offset("e", 100.0, 100.5) == pytest.approx(0.5)
+    assert clocks.offset("e", 130.0, 100.6, record=False) == pytest.approx(-29.4)
+    assert clocks.snapshot() == {"e": pytest.approx(0.5)}
+    assert clocks.offset("e", 101.0, 101.6) == pytest.approx(0.5)
 
 
 # ---- the offset estimate ---------------------------------------------------------------------
