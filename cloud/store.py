@@ -136,6 +136,14 @@ cell_leases = Table(  # the owner epoch of every cell: the high bits of its seq
     Column("owner", String(128), nullable=False),
     Column("acquired_at", DateTime(timezone=True), nullable=False),
 )
+database_owner = Table(  # SQLite: the one engine that may write the file, by epoch
+    "database_owner",
+    metadata,
+    Column("scope", String(16), primary_key=True),
+    Column("epoch", BigInteger, nullable=False),
+    Column("owner", String(128), nullable=False),
+    Column("acquired_at", DateTime(timezone=True), nullable=False),
+)
 cloud_replicas = Table(  # where each replica (lease owner) takes forwarded requests
     "cloud_replicas",
     metadata,
@@ -256,6 +264,9 @@ class Store:
         if self.dialect == "sqlite":
             event.listen(self.engine, "connect", _sqlite_pragmas)
         self._writer: Connection | None = None
+        #: run first in every write transaction (``transaction``, the owner epochs): raises
+        #: when this process may no longer write (``cloud.engine.lease.FileLease``)
+        self.fence: Callable[[Connection], None] | None = None
         # Statements built once: constructing an upsert costs more than running it.
         self._insert_new, self._upsert_instruction = _write_statements(self.dialect)
 
@@ -307,6 +318,8 @@ class Store:
             conn = self._writer
             try:
                 with conn.begin():
+                    if self.fence is not None:
+                        self.fence(conn)
                     yield conn
             except Exception:
                 self._writer = None

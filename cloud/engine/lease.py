@@ -1,9 +1,14 @@
 """One decision engine per cell (DESIGN.md section 8): who may derive a cell's instructions.
 
-- **SQLite** (``FileLease``): one engine per database file. An exclusive ``flock`` on
-  ``<database>.lock`` is held for the process's life; a second process (a second
-  ``hrc cloud``, or ``uvicorn --workers 2``) fails to start with one line naming the file
-  and the pid holding it. Every cell belongs to the holder.
+- **SQLite** (``FileLease``): one engine per database file. An exclusive ``flock`` on the
+  database file itself (so on every name of it: a symlink, a hard link) is held for the
+  process's life; a second process (a second ``hrc cloud``, or ``uvicorn --workers 2``)
+  fails to start with one line naming the file and the engine holding it (its
+  ``database_owner`` row). Every cell belongs to the holder. The holder also takes an owner
+  epoch for the file at start, and every write transaction checks it first
+  (``records.holds_database``): should the lock ever fail to exclude, the engine the file
+  was taken from writes nothing more, loses every cell (``not_owner`` stops) and is not
+  ready; a keeper thread notices it within ``check_interval`` without a write, too.
 - **PostgreSQL** (``AdvisoryLease``): a lease per cell, a session-level advisory lock
   (``pg_try_advisory_lock(lock_key(cell))``) held on one dedicated connection. PostgreSQL
   releases a session's locks when the session ends, so a killed process's cells are free as
@@ -28,16 +33,17 @@ import os
 import socket
 import threading
 import time
+import urllib.parse
 import uuid
 from collections.abc import Callable, Iterable
 from pathlib import Path
 
-from sqlalchemy import Connection, text
+from sqlalchemy import Connection, create_engine, text
 from sqlalchemy.engine import make_url
 from sqlalchemy.exc import SQLAlchemyError
 
 from cloud.engine import records
-from cloud.errors import ConfigError, StoreError
+from cloud.errors import ConfigError, FencedError, StoreError
 from cloud.store import Store
 
 __all__ = [
@@ -120,11 +126,17 @@ class Lease:
 
 
 class FileLock:
-    """An exclusive ``flock`` on ``<database>.lock``, holding the owner's pid."""
+    """An exclusive ``flock`` on the SQLite database file itself.
+
+    The file, not a lock file named after it: every name of the database (a symlink, a hard
+    link, another relative path) is the same inode and so the same lock. The file is created
+    (empty: a valid, empty SQLite database) when missing. The holder is named from the
+    database's ``database_owner`` row. (Closing this descriptor drops the process's POSIX
+    locks on the file, SQLite's among them: release it after the database is closed.)"""
 
     def __init__(self, database: str) -> None:
         self.database = database
-        self.path = Path(database + ".lock")
+        self.path = Path(os.path.realpath(database))
         self._fd: int | None = None
 
     @classmethod
@@ -140,21 +152,41 @@ class FileLock:
         if self._fd is not None:
             return self
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:
+            raise ConfigError(f"database file {self.database}: {exc.strerror}") from exc
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
-            holder = os.pread(fd, 64, 0).decode(errors="replace").strip() or "?"
             os.close(fd)
+            name = self.database
+            if str(self.path) != os.path.abspath(name):
+                name = f"{name} (that is {self.path})"
             raise ConfigError(
-                f"database file {self.database} is in use by another engine (pid {holder}, "
-                f"lock {self.path}): one engine per database file; stop that one, or share "
-                "a PostgreSQL database (a lease per cell) instead"
+                f"database file {name} is in use by another engine ({self.holder()}): one "
+                "engine per database file; stop that one, or share a PostgreSQL database (a "
+                "lease per cell) instead"
             ) from None
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, str(os.getpid()).encode(), 0)
         self._fd = fd
         return self
+
+    def holder(self) -> str:
+        """Who owns the file, as its ``database_owner`` row says (read-only)."""
+        url = f"sqlite:///file:{urllib.parse.quote(str(self.path))}?mode=ro&uri=true"
+        engine = create_engine(url)
+        try:
+            with engine.connect() as conn:
+                found = records.database_holder(conn)
+        except SQLAlchemyError:
+            found = None  # (no table yet: the holder is only starting)
+        finally:
+            engine.dispose()
+        return found.describe() if found is not None else "holder not recorded yet"
+
+    @property
+    def held(self) -> bool:
+        return self._fd is not None
 
     def release(self) -> None:
         if self._fd is not None:
@@ -164,28 +196,116 @@ class FileLock:
 
 
 class FileLease(Lease):
-    """SQLite: the whole database file, by ``FileLock`` (none for an in-memory database)."""
+    """SQLite: the whole database file, by ``FileLock`` (none for an in-memory database) and
+    by an owner epoch (``records.take_database``) that fences every write transaction: an
+    engine the file was taken from (its lock failed to exclude the other) writes nothing
+    more, gives up its cells and reports the problem."""
 
-    def __init__(self, store: Store, lock: FileLock | None, owner: str | None = None) -> None:
+    def __init__(
+        self,
+        store: Store,
+        lock: FileLock | None,
+        owner: str | None = None,
+        *,
+        check_interval: float = 0.5,
+    ) -> None:
         super().__init__(store, owner)
         self.lock = lock
+        self.check_interval = check_interval
+        self._lock = threading.RLock()  # (the fence runs inside claim's own transaction)
+        self.database_epoch: int | None = None
+        self._taken = False
+        self._releases = False
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
 
     def open(self) -> None:
+        # A lock the caller holds already is the caller's to release (after the database is
+        # closed: ``hrc cloud``); one taken here goes with the lease.
+        self._releases = self.lock is not None and not self.lock.held
         if self.lock is not None:
             self.lock.acquire()
+        try:
+            self.database_epoch = records.take_database(self.store, self.owner)
+            # Into the main file, out of the write-ahead log: a second engine reads who holds
+            # the file through any name of it (a hard link has a log of its own name).
+            with self.store.translate_errors("checkpoint"), self.store.engine.connect() as conn:
+                conn.exec_driver_sql("PRAGMA wal_checkpoint(TRUNCATE)")
+        except BaseException:
+            if self.lock is not None and self._releases:
+                self.lock.release()
+            raise
+        self.store.fence = self._fence
 
     def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(5)
         super().close()
-        if self.lock is not None:
+        if self.lock is not None and self._releases:
             self.lock.release()
+
+    def _fence(self, conn: Connection) -> None:
+        """Raise ``FencedError`` (naming the cells lost now) unless the file is still ours."""
+        if not self._taken and records.holds_database(
+            conn,
+            self.database_epoch,  # type: ignore[arg-type]  # open() set it before the fence
+            self.owner,
+        ):
+            return
+        raise FencedError(sorted(self._lose(records.database_holder(conn))))
+
+    def _lose(self, holder: records.Holder | None) -> set[str]:
+        """The file was taken: every cell is lost (returned once); nothing more is claimed."""
+        with self._lock:
+            if not self._taken:
+                self._taken = True
+                who = holder.describe() if holder is not None else "its owner row is gone"
+                # (/readyz shows the problem without a token: the holder goes to the log)
+                self.problem = "another engine took the database file"
+                log.error("lease: %s (%s): this engine writes nothing more", self.problem, who)
+            lost = set(self._claims)
+            self._claims.clear()
+            return lost
 
     def claim(self, cells: Iterable[str]) -> dict[str, int | None]:
         cells = list(cells)
         with self._lock:
+            if self._taken:
+                return dict.fromkeys(cells)
             new = sorted({c for c in cells if c not in self._claims})
             if new:
-                self._claims.update(records.bump_epochs(self.store, new, self.owner))
+                try:
+                    self._claims.update(records.bump_epochs(self.store, new, self.owner))
+                except FencedError as exc:  # the cells it lost are not ours either
+                    return dict.fromkeys([*exc.cells, *cells])
             return {c: self._claims[c].epoch for c in cells}
+
+    def check(self) -> set[str]:
+        """The cells lost when another engine has taken the file since (else none)."""
+        try:
+            with self.store.reading("checking the database's owner") as conn:
+                holder = records.database_holder(conn)
+        except StoreError:
+            return set()  # unreadable: the next write finds out (and fails, fenced or not)
+        ours = holder is not None and (holder.epoch, holder.owner) == (
+            self.database_epoch,
+            self.owner[:128],
+        )
+        return set() if ours and not self._taken else self._lose(holder)
+
+    def start_keeper(self, wanted, on_lost, on_gained) -> None:
+        # Writes are fenced; this notices a taken file while no write happens, too.
+        interval = self.check_interval
+
+        def keep() -> None:
+            while not self._stop.wait(interval):
+                lost = self.check()
+                if lost:
+                    on_lost(lost)
+
+        self._thread = threading.Thread(target=keep, name="hrc-file-lease", daemon=True)
+        self._thread.start()
 
 
 class AdvisoryLease(Lease):
@@ -323,7 +443,8 @@ def open_lease(
     the SQLite file; other databases than SQLite and PostgreSQL cannot keep one engine per
     cell and are refused). ``lock``: a ``FileLock`` the caller already holds."""
     if store.dialect == "sqlite":
-        lease: Lease = FileLease(store, lock or FileLock.for_url(str(store.engine.url)), owner)
+        lock = lock or FileLock.for_url(str(store.engine.url))
+        lease: Lease = FileLease(store, lock, owner, check_interval=stale_after / 4)
     elif store.dialect == "postgresql":
         lease = AdvisoryLease(
             store, owner, check_interval=stale_after / 4, retry_interval=stale_after / 8

@@ -11,6 +11,10 @@ their acknowledgements (tables in ``cloud.store``).
 - **Telemetry seen** (``cell_telemetry``): a cell whose robot telemetry was reported once
   expects it from then on, across restarts (missing telemetry is unknown contact).
 - **Latches** (``cell_latches``) and **acknowledgements** (audit) of latched danger stops.
+- **Database owner** (``database_owner``, SQLite): the engine that owns the whole file and
+  its epoch, taken at start (one more than the last one's); every write transaction first
+  checks that the row is still its own (``holds_database``), so an engine another one took
+  the file from can never write again.
 """
 
 from __future__ import annotations
@@ -29,21 +33,26 @@ from cloud.store import (
     cell_latches,
     cell_leases,
     cell_telemetry,
+    database_owner,
 )
 
 __all__ = [
     "EPOCH_SHIFT",
     "Acknowledgement",
     "Claim",
+    "Holder",
     "acknowledge",
     "acknowledgements_of",
     "add_telemetry_seen",
     "bump_epochs",
     "claimed_cells",
+    "database_holder",
     "fenced",
+    "holds_database",
     "load_latches",
     "load_telemetry_seen",
     "set_latches",
+    "take_database",
 ]
 
 #: seq = epoch << EPOCH_SHIFT | n: 2**32 instructions per ownership of a cell.
@@ -68,8 +77,62 @@ class Acknowledgement:
     latched_seq: int
 
 
+@dataclass(frozen=True)
+class Holder:
+    """Who owns a SQLite database file (``database_owner``)."""
+
+    epoch: int
+    owner: str  # host:pid:random (``cloud.engine.lease.new_owner_id``)
+    acquired_at: datetime
+
+    def describe(self) -> str:
+        since = aware(self.acquired_at).isoformat(timespec="seconds")
+        parts = self.owner.split(":")
+        who = f"pid {parts[1]} on {parts[0]}, " if len(parts) == 3 and parts[1].isdigit() else ""
+        return f"{who}owner {self.owner}, epoch {self.epoch} since {since}"
+
+
+#: The ``database_owner`` row of a SQLite file's engine.
+_FILE_SCOPE = "sqlite-file"
+
+
 def _now() -> datetime:
     return datetime.now(UTC)
+
+
+def take_database(store: Store, owner: str) -> int:
+    """Make ``owner`` the database's owner with a new epoch (one more than the last; 0 for
+    the first) and return it; the caller must hold the database's file lock."""
+    c = database_owner.c
+    with store.translate_errors("taking the database's owner epoch"):
+        database_owner.create(store.engine, checkfirst=True)
+        with store.engine.begin() as conn:
+            row = {"owner": owner[:128], "acquired_at": _now()}
+            # the UPDATE first: it takes the write lock, so the epoch read back is ours
+            q = update(database_owner).where(c.scope == _FILE_SCOPE)
+            if conn.execute(q.values(epoch=c.epoch + 1, **row)).rowcount == 0:
+                conn.execute(insert(database_owner), [{"scope": _FILE_SCOPE, "epoch": 0, **row}])
+            return int(conn.execute(select(c.epoch).where(c.scope == _FILE_SCOPE)).scalar_one())
+
+
+def holds_database(conn: Connection, epoch: int, owner: str) -> bool:
+    """Whether ``owner`` with ``epoch`` still owns the database: the fencing check, run first
+    in every write transaction. A write (of nothing) rather than a read, so the check and
+    the transaction's writes hold one write lock: no other engine can take the file between
+    them."""
+    c = database_owner.c
+    q = update(database_owner).where(
+        c.scope == _FILE_SCOPE, c.epoch == epoch, c.owner == owner[:128]
+    )
+    return conn.execute(q.values(epoch=c.epoch)).rowcount == 1
+
+
+def database_holder(conn: Connection) -> Holder | None:
+    """The database's owner (None before any engine took it)."""
+    c = database_owner.c
+    q = select(c.epoch, c.owner, c.acquired_at).where(c.scope == _FILE_SCOPE)
+    row = conn.execute(q).first()
+    return Holder(int(row[0]), row[1], aware(row[2])) if row is not None else None
 
 
 def bump_epochs(store: Store, cells: Iterable[str], owner: str) -> dict[str, Claim]:
@@ -80,6 +143,8 @@ def bump_epochs(store: Store, cells: Iterable[str], owner: str) -> dict[str, Cla
         return {}
     out: dict[str, Claim] = {}
     with store.translate_errors("taking owner epochs"), store.engine.begin() as conn:
+        if store.fence is not None:
+            store.fence(conn)
         seen = set(
             conn.scalars(
                 select(cell_telemetry.c.cell_id).where(cell_telemetry.c.cell_id.in_(cells))

@@ -127,7 +127,7 @@ class Writer:
             else:
                 runnable.append(i)
         writes = {i: self._fenced(batch.works[i]) for i in runnable}
-        owed_error = None
+        owed_error = batch_error = None
         try:
             with self._store.transaction() as conn:
                 if batch.owed:
@@ -136,6 +136,7 @@ class Writer:
             for i, value in done:
                 results[i] = value
         except Exception as exc:
+            batch_error = exc
             if not isinstance(exc, FencedError):
                 self._log(exc, "a batch")
             if batch.owed:
@@ -144,7 +145,7 @@ class Writer:
             alone = len(runnable) > 1 or bool(batch.owed)  # else ``exc`` was that one's error
             for i in runnable:
                 results[i] = self._alone(writes[i]) if alone else exc
-        for r in results:
+        for r in [*results, owed_error, claim_error, batch_error]:  # (a fence stops any)
             if isinstance(r, FencedError):
                 self._lease.forget(r.cells)
                 claimed.update(dict.fromkeys(r.cells))

@@ -5,6 +5,7 @@ across restarts and owner changes (an owner epoch in the seq)."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -12,7 +13,7 @@ import httpx
 import pytest
 from sqlalchemy import text
 
-from cloud.engine.lease import AdvisoryLease, lock_key
+from cloud.engine.lease import AdvisoryLease, lock_key, open_lease
 from cloud.engine.writer import Batch, Owed, Work, Writer
 from cloud.errors import NotOwnerError
 from cloud.store import Store
@@ -50,6 +51,100 @@ def test_a_second_hrc_cloud_on_the_same_sqlite_file_exits_non_zero_with_one_line
         first.stop()
         if second is not None and second.p.poll() is None:  # (it started: a failure)
             second.stop()
+
+
+@pytest.mark.parametrize("link", ["symlink", "hardlink"])
+def test_a_second_hrc_cloud_on_another_name_of_the_same_file_is_refused_naming_the_holder(
+    tmp_path, link
+):
+    # The probe: a second engine through a symlink started (the lock was named after the path
+    # as given), and the two answered safe move and danger stop for one cell.
+    tokens = str(write_tokens(tmp_path / "tokens.json"))
+    first = Proc(["cloud", "--port", "0"], _env(tmp_path, HRC_CLOUD_TOKENS_FILE=tokens), tmp_path)
+    second = None
+    try:
+        url = first.value("HRC_CLOUD_URL")
+        other = tmp_path / "other" / "alias.db"
+        other.parent.mkdir()
+        if link == "symlink":
+            other.symlink_to(tmp_path / "cli.db")
+        else:
+            os.link(tmp_path / "cli.db", other)
+        env = _env(tmp_path, HRC_CLOUD_TOKENS_FILE=tokens, HRC_DATABASE_URL=f"sqlite:///{other}")
+        second = Proc(["cloud", "--port", "0"], env, tmp_path)
+        assert second.p.wait(30) == 1
+        err = second.p.stderr.read().strip().splitlines()
+        assert len(err) == 1, err
+        assert "alias.db" in err[0] and "another engine" in err[0], err[0]
+        assert f"pid {first.p.pid}" in err[0], err[0]  # the holder
+        with httpx.Client(base_url=url, headers=auth(EDGE), timeout=10) as c:
+            assert post(c, prediction("cell-1", safety="passing")).status_code == 200
+    finally:
+        first.stop()
+        if second is not None and second.p.poll() is None:  # (it started: a failure)
+            second.stop()
+
+
+def test_an_engine_whose_database_file_was_taken_by_another_writes_nothing_more(tmp_path):
+    # Should the file lock ever fail to exclude (a lock lost on a network file system, the
+    # file swapped under a running engine), the ownership epoch still fences every write.
+    url = f"sqlite:///{tmp_path / 'cloud.db'}"
+    a_store, b_store = Store(url), Store(url)
+    a_store.create_schema()
+    a = open_lease(a_store, 2.0, owner="owner-a")
+    writer = Writer(a_store, a)
+    ran = []
+    b = None
+    try:
+        assert a.claim(["cell-x"]) == {"cell-x": 0}
+        a.lock.release()  # the lock no longer excludes anybody
+        b = open_lease(b_store, 2.0, owner="owner-b")
+        work = Work(lambda conn: ran.append(1), frozenset({"cell-x"}))
+        outcome = writer.submit(Batch(set(), Owed(), [work])).result(30)
+        assert ran == []
+        assert isinstance(outcome.results[0], NotOwnerError)
+        assert outcome.claimed == {"cell-x": None} and not a.owns("cell-x")
+        assert a.problem is not None and "another engine" in a.problem
+        # nor may it take the cell again (a new epoch would be a write)
+        again = writer.submit(Batch({"cell-x"}, Owed(), [work])).result(30)
+        assert ran == [] and isinstance(again.results[0], NotOwnerError)
+        assert b.claim(["cell-x"]) == {"cell-x": 1}
+    finally:
+        writer.close(wait=True)
+        a.close()
+        if b is not None:
+            b.close()
+        a_store.close(), b_store.close()
+
+
+def test_a_running_engine_whose_file_was_taken_answers_only_stops_and_is_not_ready(tmp_path):
+    from cloud.settings import Settings
+
+    url = f"sqlite:///{tmp_path / 'cloud.db'}"
+    settings = Settings(database_url=url, tokens_file=write_tokens(tmp_path / "t.json"))
+    a = start_live(settings)
+    b_store, b = Store(url), None
+    try:
+        with a.client(EDGE) as edge, a.client(ROBOT_1) as robot:
+            plan = [prediction("cell-1", action=act, safety="passing")
+                    for act in ("part_picking", "robot_leaving")]  # fmt: skip
+            assert post(edge, *plan).json()["instructions"][0]["command"]["kind"] == "move"
+            a.server.config.app.state.services.engine.lease.lock.release()
+            b = open_lease(b_store, 2.0, owner="owner-b")
+            wait_until(
+                lambda: _instruction(robot)["basis"]["reason"] == "not_owner",
+                timeout=10,
+                what="the engine the file was taken from answering not_owner",
+            )
+            assert post(edge, *plan).status_code == 503
+            assert _instruction(robot)["command"]["kind"] == "stop"
+            ready = robot.get("/readyz")
+            assert ready.status_code == 503 and "another engine" in ready.json()["detail"]
+    finally:
+        a.stop()
+        if b is not None:
+            b.close()
+        b_store.close()
 
 
 @pytest.mark.slow
