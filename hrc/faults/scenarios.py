@@ -94,6 +94,38 @@ def second_engine(world: World, quick: bool) -> Record:
     )
 
 
+def second_engine_symlink(world: World, quick: bool) -> Record:
+    first, _ = world.cloud()
+    alias = world.root / "elsewhere" / "alias.db"
+    alias.parent.mkdir(parents=True)
+    alias.symlink_to(world.root / "cloud.db")
+    second = world.start(
+        "cloud-2",
+        [*HRC, "cloud", "--dev", "--port", str(free_port())],
+        world.env(HRC_CLOUD_DEV_TOKEN=world.token, HRC_DATABASE_URL=f"sqlite:///{alias}"),
+    )
+    try:
+        status = second.proc.wait(60)
+    except Exception:
+        status = None
+    second.stop()
+    line = second.tail().splitlines()[-1] if second.tail() else ""
+    names_db = "alias.db" in line and str(world.root / "cloud.db") in line
+    names_holder = f"pid {first.proc.pid}" in line and "in use by another engine" in line
+    return Record(
+        "second engine through a symlink refused",
+        "a second hrc cloud on a symlink to the same database exits non-zero with one line "
+        "naming the database and the engine holding it",
+        {
+            "exit_status": status,
+            "names_database": names_db,
+            "names_holder": names_holder,
+            "line": line[-300:],
+        },
+        status not in (None, 0) and names_db and names_holder,
+    )
+
+
 def corrupt_spool(world: World, quick: bool) -> Record:
     spool = world.root / "spool"
     spool.mkdir(parents=True)
@@ -358,6 +390,96 @@ def edge_clock_skew(world: World, quick: bool) -> Record:
     )
 
 
+def _post_batch(url: str, token: str, predictions: list[dict[str, Any]], sent_at: float):
+    """POST /v1/predictions: (HTTP status, reply body)."""
+    import json
+    import urllib.error
+    import urllib.request
+
+    body = {"predictions": predictions, "sent_at": _rfc3339(sent_at)}
+    request = urllib.request.Request(
+        url + "/v1/predictions",
+        json.dumps(body).encode(),
+        {"Authorization": f"Bearer {token}", "Content-Type": "application/json"},
+    )
+    try:
+        with urllib.request.urlopen(request, timeout=20) as resp:
+            return resp.status, json.loads(resp.read())
+    except urllib.error.HTTPError as exc:
+        return exc.code, json.loads(exc.read() or b"null")
+
+
+def _rfc3339(t: float) -> str:
+    from datetime import UTC, datetime
+
+    return datetime.fromtimestamp(t, UTC).isoformat()
+
+
+def _moving_plan(edge_id: str) -> list[dict[str, Any]]:
+    """Two fresh predictions of the cell that make a move (passing, nobody near)."""
+    import uuid
+
+    now = _rfc3339(time.time())
+    return [
+        {
+            "id": uuid.uuid4().hex,
+            "cell_id": CELL,
+            "camera_id": "cam-1",
+            "edge_id": edge_id,
+            "captured_at": now,
+            "action": {"label": action, "confidence": 0.9},
+            "safety": {"label": "passing", "confidence": 0.8},
+        }
+        for action in ("part_picking", "robot_leaving")
+    ]
+
+
+def foreign_edge_clock(world: World, quick: bool) -> Record:
+    import json
+    import secrets
+
+    tokens = {e: secrets.token_urlsafe(16) for e in ("edge-a", "edge-b")}
+    path = world.root / "tokens.json"
+    entries = [{"token": t, "role": "edge", "edge_id": e} for e, t in tokens.items()]
+    path.write_text(json.dumps({"tokens": entries}))
+    _, url = world.cloud(HRC_CLOUD_TOKENS_FILE=str(path))
+
+    def offset() -> float | None:
+        key = ("hrc_cloud_edge_clock_offset_seconds", (("edge", "edge-b"),))
+        return metrics_of(url).get(key)
+
+    status, reply = _post_batch(url, tokens["edge-b"], _moving_plan("edge-b"), time.time())
+    if status != 200:
+        raise RuntimeError(f"edge-b's own batch: HTTP {status}: {reply}")
+    before = offset()
+    # edge-a's token, posting as edge-b, its batch sent "30 s ahead"
+    forged, _ = _post_batch(url, tokens["edge-a"], _moving_plan("edge-b"), time.time() + 30)
+    after = offset()
+    status, reply = _post_batch(url, tokens["edge-b"], _moving_plan("edge-b"), time.time())
+    if status != 200:
+        raise RuntimeError(f"edge-b's batch after the forgery: HTTP {status}: {reply}")
+    kind = reply["instructions"][0]["command"]["kind"]
+    moved = None if before is None or after is None else after - before
+    return Record(
+        "another edge's token cannot move an edge's clock",
+        "edge-a's token posting as edge-b with sent_at 30 s ahead is refused (422) and leaves "
+        "edge-b's clock offset as it was; edge-b's next fresh predictions are applied (a move)",
+        {
+            "forged_status": forged,
+            "edge_b_offset_before_s": _s(before),
+            "edge_b_offset_moved_s": _s(moved),
+            "edge_b_next_applied": reply["accepted"] - reply["old"] - reply["late"],
+            "edge_b_next_old": reply["old"],
+            "edge_b_next_command": kind,
+        },
+        forged == 422
+        and moved is not None
+        and abs(moved) < 0.5
+        and (reply["accepted"], reply["old"]) == (2, 0)
+        and kind == "move",
+    )
+
+
 def database_locked(world: World, quick: bool) -> Record:
     import sqlite3
 
@@ -493,6 +615,7 @@ def _mutate(payload: bytes, rng: random.Random) -> bytes:
 
 SCENARIOS: dict[str, Callable[[World, bool], Record]] = {
     "second-engine": second_engine,
+    "second-engine-symlink": second_engine_symlink,
     "corrupt-spool": corrupt_spool,
     "edge-sigkill": edge_sigkill,
     "telemetry-lost": telemetry_lost,
@@ -502,6 +625,7 @@ SCENARIOS: dict[str, Callable[[World, bool], Record]] = {
     "database-locked": database_locked,
     "slow-cloud": slow_cloud,
     "edge-clock": edge_clock_skew,
+    "foreign-edge-clock": foreign_edge_clock,
     "mutated-input": mutated_input,
 }
 
