@@ -77,7 +77,7 @@ class Lease:
         self.store = store
         self.owner = owner or new_owner_id()
         self._claims: dict[str, records.Claim] = {}
-        self._lock = threading.Lock()
+        self._lock: threading.Lock | threading.RLock = threading.Lock()
         self.problem: str | None = None  # set while the lease cannot be trusted
         #: writes check the cells' stored epochs (``records.fenced``): where ownership can
         #: change under a running engine
