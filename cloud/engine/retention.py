@@ -208,6 +208,8 @@ class Pruner:
                 ).scalar()
                 if not got:
                     return None
+            if self._store.fence is not None:  # a fenced-off engine deletes nothing either
+                self._store.fence(conn)
             return int(conn.execute(delete(table).where(table.c.num.in_(nums))).rowcount)
 
     def _give_pages_back(self) -> None:
