@@ -25,6 +25,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from edge.inference.cpu import ISA_FLAGS, cpu_info
 from shared.stats import percentile
 
 __all__ = [
@@ -182,18 +183,6 @@ class Process:
 
 # -- the machine ---------------------------------------------------------------------------------
 
-#: The instruction-set flags of ``/proc/cpuinfo`` that decide the kernels the runtimes pick.
-ISA_FLAGS = (
-    "avx2",
-    "fma",
-    "avx512f",
-    "avx512_vnni",
-    "avx512_bf16",
-    "amx_tile",
-    "amx_bf16",
-    "amx_int8",
-)
-
 
 def loadavg() -> list[float]:
     """The 1, 5 and 15 minute load averages, to 0.01."""
@@ -202,28 +191,20 @@ def loadavg() -> list[float]:
 
 def machine() -> dict[str, Any]:
     """What a report was measured on: ``cpu`` (model name), ``cores`` (logical CPUs this
-    process may use), ``isa`` (the ``ISA_FLAGS`` the CPU has), ``load`` (``loadavg()`` now),
-    ``python``. Every benchmark's report carries it: its numbers depend on all of these."""
-    model, flags = "", set()
-    try:
-        text = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        text = ""
-    for line in text.splitlines():
-        key, _, value = line.partition(":")
-        if key.strip() == "model name" and not model:
-            model = value.strip()
-        elif key.strip() == "flags" and not flags:
-            flags = set(value.split())
-    model = model or platform.processor() or platform.machine()
+    process may use), ``isa`` (the ``ISA_FLAGS`` the CPU has), ``vector`` (of AVX2, AVX-512,
+    VNNI, AMX: what decides whether int8 pays, ``edge.inference.cpu``), ``load``
+    (``loadavg()`` now), ``python``. Every benchmark's report carries it: its numbers depend
+    on all of these."""
+    cpu = cpu_info()
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:  # not Linux
         cores = os.cpu_count() or 1
     return {
-        "cpu": model or "unknown",
+        "cpu": cpu.model,
         "cores": cores,
-        "isa": [f for f in ISA_FLAGS if f in flags],
+        "isa": cpu.isa,
+        "vector": cpu.vector_extensions,
         "load": loadavg(),
         "python": platform.python_version(),
     }
@@ -232,6 +213,10 @@ def machine() -> dict[str, Any]:
 def machine_line(info: dict[str, Any] | None = None) -> str:
     """``machine()`` (or ``info``) as the one line a table report prints."""
     m = info if info is not None else machine()
+    vector = ", ".join(m.get("vector", ())) or "no AVX2/AVX-512/VNNI/AMX"
     isa = " ".join(m["isa"]) or "none of " + "/".join(ISA_FLAGS[:3])
     load = " ".join(f"{v:.2f}" for v in m["load"])
-    return f"machine: {m['cpu']}, {m['cores']} cores, {isa}; load {load}; python {m['python']}"
+    return (
+        f"machine: {m['cpu']}, {m['cores']} cores, {vector} ({isa}); load {load}; "
+        f"python {m['python']}"
+    )

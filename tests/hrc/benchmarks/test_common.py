@@ -55,18 +55,21 @@ def test_the_summary_gives_p50_p99_and_max_in_milliseconds() -> None:
 
 def test_machine_names_the_cpu_its_cores_isa_flags_and_the_load() -> None:
     info = machine()
-    assert set(info) == {"cpu", "cores", "isa", "load", "python"}
+    assert set(info) == {"cpu", "cores", "isa", "vector", "load", "python"}
     assert isinstance(info["cpu"], str) and info["cpu"]
     assert isinstance(info["cores"], int) and info["cores"] >= 1
     assert set(info["isa"]) <= set(ISA_FLAGS)
+    assert set(info["vector"]) <= {"AVX2", "AVX-512", "VNNI", "AMX"}
     assert len(info["load"]) == 3 and all(isinstance(v, float) for v in info["load"])
 
 
 def test_the_machine_line_carries_every_field() -> None:
-    info = {"cpu": "Some CPU", "cores": 2, "isa": ["avx2", "amx_int8"], "load": [1.5, 0.25, 0.0],
-            "python": "3.11.7"}  # fmt: skip
+    info = {"cpu": "Some CPU", "cores": 2, "isa": ["avx2", "amx_int8"], "vector": ["AVX2", "AMX"],
+            "load": [1.5, 0.25, 0.0], "python": "3.11.7"}  # fmt: skip
     line = machine_line(info)
-    assert line == "machine: Some CPU, 2 cores, avx2 amx_int8; load 1.50 0.25 0.00; python 3.11.7"
+    assert line == (
+        "machine: Some CPU, 2 cores, AVX2, AMX (avx2 amx_int8); load 1.50 0.25 0.00; python 3.11.7"
+    )
 
 
 def test_the_cloud_env_drops_the_callers_hrc_settings(tmp_path, monkeypatch) -> None:
@@ -84,3 +87,15 @@ def test_the_cloud_env_without_a_token_writes_none_and_takes_the_callers(tmp_pat
     assert not (tmp_path / "tokens.json").exists()
     assert env["HRC_CLOUD_TOKENS_FILE"] == str(mine)
     assert env["HRC_DATABASE_URL"] == "postgresql://db/bench"
+
+
+def test_every_report_names_the_vector_extensions_proc_cpuinfo_lists(monkeypatch) -> None:
+    from edge.inference.cpu import parse_cpuinfo
+    from hrc.benchmarks import common
+
+    text = "model name\t: Some Xeon\nflags\t\t: avx2 fma avx512f avx512_vnni amx_int8 amx_tile\n"
+    monkeypatch.setattr(common, "cpu_info", lambda: parse_cpuinfo(text))
+    info = common.machine()
+    assert info["cpu"] == "Some Xeon"
+    assert info["vector"] == ["AVX2", "AVX-512", "VNNI", "AMX"]
+    assert "Some Xeon" in machine_line(info) and "AVX2, AVX-512, VNNI, AMX" in machine_line(info)
