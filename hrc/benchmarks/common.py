@@ -33,6 +33,7 @@ __all__ = [
     "CpuClock",
     "Process",
     "cloud_env",
+    "cores",
     "cpu_seconds",
     "edge_command",
     "loadavg",
@@ -189,6 +190,14 @@ def loadavg() -> list[float]:
     return [round(v, 2) for v in os.getloadavg()]
 
 
+def cores() -> int:
+    """Logical CPUs this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
 def machine() -> dict[str, Any]:
     """What a report was measured on: ``cpu`` (model name), ``cores`` (logical CPUs this
     process may use), ``isa`` (the ``ISA_FLAGS`` the CPU has), ``vector`` (of AVX2, AVX-512,
@@ -196,13 +205,9 @@ def machine() -> dict[str, Any]:
     (``loadavg()`` now), ``python``. Every benchmark's report carries it: its numbers depend
     on all of these."""
     cpu = cpu_info()
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # not Linux
-        cores = os.cpu_count() or 1
     return {
         "cpu": cpu.model,
-        "cores": cores,
+        "cores": cores(),
         "isa": cpu.isa,
         "vector": cpu.vector_extensions,
         "load": loadavg(),

@@ -18,6 +18,11 @@ received, and times the same models, backend and batch alone (model-only).
 - ``latency_ms``: capture of a tick's newest frame -> the robot client holding an
   instruction resting on it (or on a newer prediction of that camera), p50/p99.
 - ``cpu``: percent of one core per process over the window; ``rss_mb``: the edge's RSS.
+- ``load``: the 1-minute load average ``before`` the run and ``after`` its window, ``own``
+  the cores the run's processes kept busy over the window, ``cores`` the box's; ``verdict``
+  ``pass`` / ``fail`` against the rate's goal (``hrc.benchmarks.e2e_report``) and
+  ``verdict_reason`` the goal with the numbers, or ``verdict`` null and the reason when the
+  box was loaded (other work above the cores + 1).
 - ``drops``: the edge's drop counters by reason from the window's start to the end of the
   run (warm-up excluded; ``ticks_skipped``: coalesced ticks, expected at ``--rate max``),
   and over the whole run the frames the sources published that the edge never received nor
@@ -58,7 +63,7 @@ from pathlib import Path
 
 from hrc.benchmarks import common
 from hrc.benchmarks import e2e_latency as latency
-from hrc.benchmarks.e2e_report import budget, plot, table
+from hrc.benchmarks.e2e_report import budget, plot, table, verdict
 
 __all__ = ["main", "run_once"]
 
@@ -241,6 +246,7 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
     from edge.processes import Child
 
     stride = 1 if rate == "max" else models.shapes.fusion.frames
+    load_before = common.loadavg()[0]
     token = secrets.token_urlsafe(24)
     with tempfile.TemporaryDirectory(prefix="hrc-e2e-") as tmp_name:
         tmp = Path(tmp_name)
@@ -313,6 +319,7 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
             t0 = time.time()
             time.sleep(opts.duration)
             cpu = clock.percent()
+            load_after = common.loadavg()[0]  # while the run's own processes still run
             t1 = time.time()
             at_t1 = _scrape(edge_http)
             rss, peak = common.memory_mb(edge.proc.pid)
@@ -367,6 +374,12 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
         "cpu": cpu,
         "rss_mb": round(rss, 1),
         "drops": {k: int(v) for k, v in sorted(drops.items()) if v},
+        "load": {
+            "before": load_before,
+            "after": load_after,
+            "own": round(sum(cpu.values()) / 100, 2),  # cores the run's processes kept busy
+            "cores": common.cores(),
+        },
     }
     frames = published or 0
     detail = {
@@ -386,6 +399,7 @@ def run_once(opts: Options, models, cameras: int, rate: str) -> tuple[dict, dict
     }
     if times is not None:
         detail.update(_reaction(times, seen, robot_at, stops, t0, t1, opts))
+    row["verdict"], row["verdict_reason"] = verdict(row, detail)
     return row, detail
 
 

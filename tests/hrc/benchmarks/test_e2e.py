@@ -6,10 +6,12 @@ import json
 
 import pytest
 
+from hrc.benchmarks.common import machine
 from hrc.benchmarks.e2e import main
 
 RUN_KEYS = {"cameras", "rate", "pipeline_depth", "models", "backend", "vps", "model_only_vps",
-            "ratio", "latency_ms", "cpu", "rss_mb", "drops"}  # fmt: skip
+            "ratio", "latency_ms", "cpu", "rss_mb", "drops", "load", "verdict",
+            "verdict_reason"}  # fmt: skip
 
 
 @pytest.mark.timeout(300)
@@ -39,6 +41,10 @@ def test_e2e_json_has_the_issue_shape_and_videos_reach_the_cloud(
     assert {"edge", "cloud", "robot", "sources"} <= set(run["cpu"])
     assert run["cpu"]["edge"] > 0 and run["rss_mb"] > 0
     assert all(isinstance(v, int) and v > 0 for v in run["drops"].values())
+    assert set(run["load"]) == {"before", "after", "own", "cores"}
+    assert run["verdict"] in ("pass", "fail", None) and run["verdict_reason"]
+    assert (run["verdict"] is None) == run["verdict_reason"].startswith("loaded box")
+    assert report["machine"]["vector"] == machine()["vector"]
     _, detail = report["detail"]
     assert detail["capture_to_robot_ms"]["n"] > 0
     assert detail["reaction_ms"]["max"] >= detail["reaction_ms"]["p99"] > 0
