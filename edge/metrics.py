@@ -93,6 +93,11 @@ class EdgeMetrics:
             ["model"],
             registry=r,
         )
+        self.cpu_info = Info(
+            p + "cpu",
+            "The CPU, its vector extensions and the precision the edge chose for it (and why).",
+            registry=r,
+        )
         self.ticks = Counter(p + "ticks", "Camera ticks processed.", ["camera"], registry=r)
         self.ticks_skipped = Counter(
             p + "ticks_skipped",
@@ -250,6 +255,18 @@ class EdgeMetrics:
             ["kind"],
             buckets=LATENCY_BUCKETS,
             registry=r,
+        )
+
+    def describe_cpu(self, cpu: Any, precision: Any) -> None:
+        """Fill ``hrc_edge_cpu_info`` from ``edge.inference.cpu``'s ``CpuInfo`` and
+        ``PrecisionChoice``."""
+        self.cpu_info.info(
+            {
+                "model": cpu.model,
+                "vector": ",".join(cpu.vector_extensions) or "none",
+                "precision": precision.precision,
+                "precision_reason": precision.reason,
+            }
         )
 
     def describe_models(self, models: Any) -> None:

@@ -203,8 +203,11 @@ class EdgeSettings(BaseSettings):
     )
 
     # --- inference --------------------------------------------------------------------------
-    precision: Literal["fp32", "int8"] = Field(
-        default="fp32", description="Which exported files to load: model.json or model.int8.json."
+    precision: Literal["auto", "fp32", "int8"] = Field(
+        default="auto",
+        description="Which exported files to load: model.json (fp32) or model.int8.json; "
+        "auto: int8 where the CPU has VNNI or AMX and the models have int8 files, else fp32 "
+        "(edge.inference.cpu).",
     )
     backend: Literal["onnxruntime", "openvino"] = Field(
         default="onnxruntime",

@@ -44,9 +44,20 @@ from edge.inference.shapes import ModelShapes, check_overrides, expected_specs
 from shared.messages import SHA256_PREFIX, ModelRef
 from shared.model_specs import MODEL_NAMES
 
-__all__ = ["MODEL_NAMES", "ModelSet", "OnnxModel", "model_ref"]
+__all__ = ["MODEL_NAMES", "ModelSet", "OnnxModel", "int8_files", "model_ref"]
 
 log = logging.getLogger(__name__)
+
+
+def int8_files(directory: Path, variants: Mapping[str, str] | list[str] | None = None) -> bool:
+    """Whether every model's chosen variant in ``directory`` has an int8 manifest (False
+    where the repository cannot be read: loading it says why)."""
+    try:
+        repository = Repository.open(Path(directory))
+        chosen = parse_variants(variants)
+        return all(repository.has(n, "int8", chosen.get(n)) for n in MODEL_NAMES)
+    except (ConfigError, ManifestError, OSError):
+        return False
 
 
 def model_ref(manifest: Manifest) -> ModelRef:

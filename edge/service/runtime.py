@@ -41,7 +41,8 @@ from typing import Any
 from edge.delivery.spool import Spool
 from edge.delivery.uplink import Uplink, UplinkConfig
 from edge.errors import ConfigError, EdgeError, ZenohError
-from edge.inference.models import ModelSet
+from edge.inference.cpu import choose_precision, cpu_info
+from edge.inference.models import ModelSet, int8_files
 from edge.metrics import EdgeMetrics
 from edge.pipeline.contact import ContactMonitor
 from edge.pipeline.guard import GuardLoop, to_separation
@@ -82,6 +83,22 @@ class EdgeRuntime:
     def __init__(self, settings: EdgeSettings) -> None:
         self.settings = s = settings
         self.metrics = EdgeMetrics()
+        #: The CPU and the precision chosen for it (``edge.inference.cpu``: int8 only where
+        #: VNNI or AMX multiply it, unless the operator forces one).
+        self.cpu = cpu_info()
+        self.precision = choose_precision(
+            s.precision, self.cpu, int8_available=int8_files(s.models, s.variants)
+        )
+        log.info(
+            "cpu %s, vector extensions %s; inference backend %s (%s); precision %s (%s)",
+            self.cpu.model,
+            ", ".join(self.cpu.vector_extensions) or "none of AVX2/AVX-512/VNNI/AMX",
+            s.backend if s.backend == "onnxruntime" else f"{s.backend} hint {s.ov_hint}",
+            "set by the operator" if "backend" in s.model_fields_set else "the default",
+            self.precision.precision,
+            self.precision.reason,
+        )
+        self.metrics.describe_cpu(self.cpu, self.precision)
         # Model-shaped settings are optional overrides that must agree with the manifests.
         self.models = ModelSet.load(
             s.models,
@@ -93,7 +110,7 @@ class EdgeRuntime:
             sample_rate_hz=s.telemetry_rate_hz,
             threads=s.ort_threads,
             contact_threads=s.contact_ort_threads,
-            precision=s.precision,
+            precision=self.precision.precision,
             backend=s.backend,
             ov_hint=s.ov_hint,
             require_trained=not s.allow_untrained,

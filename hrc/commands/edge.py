@@ -34,7 +34,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="NAME=VARIANT",
         help="load this variant of NAME instead of the repository's default (repeatable)",
     )
-    p.add_argument("--precision", choices=["fp32", "int8"], help="which exported files to load")
+    p.add_argument(
+        "--precision",
+        choices=["auto", "fp32", "int8"],
+        help="which exported files to load (default auto: int8 where the CPU has VNNI or AMX "
+        "and the models have int8 files, else fp32)",
+    )
     p.add_argument(
         "--allow-untrained",
         action="store_true",

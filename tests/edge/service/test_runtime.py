@@ -312,3 +312,83 @@ def test_an_unreadable_robot_calibration_file_refuses_to_start(tmp_path, cloud):
                             robot_calibrations=[str(tmp_path / "bad.json")])  # fmt: skip
     with pytest.raises(ConfigError, match=r"bad\.json.*not JSON"):
         EdgeRuntime(settings)
+
+
+def _int8_copies(models) -> None:
+    """An int8 manifest beside each fp32 one (the same tiny graph: only the choice matters)."""
+    for name in ("fusion", "safety", "contact"):
+        fp32 = model_path(models, name)
+        text = fp32.read_text().replace('"precision": "fp32"', '"precision": "int8"')
+        fp32.with_name("model.int8.json").write_text(text)
+
+
+@pytest.mark.parametrize(
+    ("flags", "expected"),
+    [("avx2 fma avx512f avx512_vnni amx_tile amx_int8", "int8"), ("avx2 fma", "fp32")],
+)
+def test_the_edge_loads_int8_only_on_a_cpu_that_multiplies_it_and_logs_why(
+    tmp_path, cloud, monkeypatch, caplog, flags, expected
+):
+    from edge.inference import cpu
+    from edge.service import runtime as runtime_module
+
+    models = write_model_dir(tmp_path / "models")
+    _int8_copies(models)
+    fake = cpu.parse_cpuinfo(f"model name\t: Fake CPU 9000\nflags\t\t: {flags}\n")
+    monkeypatch.setattr(runtime_module, "cpu_info", lambda: fake)
+    settings = EdgeSettings(
+        models=models,
+        cloud_url=cloud.url,
+        cloud_token="t",
+        spool=tmp_path / "s",
+        http_port=0,
+        allow_untrained=True,
+    )
+    with caplog.at_level("INFO", logger="edge.service.runtime"):
+        runtime = EdgeRuntime(settings)
+    try:
+        assert {m.manifest.precision for m in (runtime.models.fusion, runtime.models.safety)} == {
+            expected
+        }
+        said = caplog.text
+        assert "cpu Fake CPU 9000, vector extensions AVX2" in said
+        assert "inference backend onnxruntime (the default)" in said
+        assert f"precision {expected} (" in said
+        assert ("VNNI" if expected == "int8" else "no VNNI or AMX") in said
+        info = runtime.metrics.registry.get_sample_value(
+            "hrc_edge_cpu_info",
+            {
+                "model": "Fake CPU 9000",
+                "vector": ",".join(fake.vector_extensions),
+                "precision": expected,
+                "precision_reason": runtime.precision.reason,
+            },
+        )
+        assert info == 1.0
+    finally:
+        runtime.stop()
+
+
+def test_an_operator_forced_precision_wins_over_the_cpu_table(tmp_path, cloud, monkeypatch):
+    from edge.inference import cpu
+    from edge.service import runtime as runtime_module
+
+    models = write_model_dir(tmp_path / "models")
+    _int8_copies(models)
+    avx2 = cpu.parse_cpuinfo("model name\t: AMD EPYC\nflags\t\t: avx2 fma\n")
+    monkeypatch.setattr(runtime_module, "cpu_info", lambda: avx2)
+    settings = EdgeSettings(
+        models=models,
+        cloud_url=cloud.url,
+        cloud_token="t",
+        spool=tmp_path / "s",
+        http_port=0,
+        allow_untrained=True,
+        precision="int8",
+    )
+    runtime = EdgeRuntime(settings)
+    try:
+        assert runtime.models.fusion.manifest.precision == "int8"
+        assert runtime.precision.reason == "set by the operator (--precision)"
+    finally:
+        runtime.stop()
