@@ -128,6 +128,20 @@ class EdgeMetrics:
             buckets=LATENCY_BUCKETS,
             registry=r,
         )
+        self.keep_up_ratio = Gauge(
+            p + "models_keep_up_ratio",
+            "Videos/s the models serve (model time only) over videos/s the cameras offer at "
+            "the configured stride; below 1 the models cannot keep up (NaN: not measured yet).",
+            registry=r,
+        )
+        self.keep_up_ratio.set(float("nan"))
+        self.camera_stride = Gauge(
+            p + "camera_stride",
+            "Frames between two ticks of a camera now (above the configured stride while the "
+            "models cannot keep up).",
+            ["cell", "camera"],
+            registry=r,
+        )
         self.pipeline_blocked_seconds = Counter(
             p + "pipeline_blocked_seconds",
             "Seconds the prepare stage waited on a full handoff to the inference stage "

@@ -109,6 +109,29 @@ class EdgeSettings(BaseSettings):
         default=None, ge=1, le=6, description="M: bodies per skeleton input (manifest's)."
     )
 
+    # --- keeping up (edge.pipeline.keepup, docs/edge.md "When the models cannot keep up") ---
+    camera_priority: Annotated[list[str], NoDecode] = Field(
+        default_factory=list,
+        description="Cameras (cell/camera or camera), most important first: while the models "
+        "cannot keep up the last slows down first. Unlisted cameras follow, in the order the "
+        "edge first heard them.",
+    )
+    keep_up_degrade: bool = Field(
+        default=True,
+        description="While the models cannot keep up, give the lowest-priority cameras a "
+        "larger stride (restored when load falls); off: ticks only coalesce.",
+    )
+    keep_up_max_tick_s: float = Field(
+        default=1.0,
+        gt=0,
+        le=60,
+        description="A slowed camera's ticks stay at most this far apart (the cloud's "
+        "stale_after is 2 s by default).",
+    )
+    keep_up_interval_s: float = Field(
+        default=2.0, gt=0, le=600, description="Seconds between two stride steps at least."
+    )
+
     history_max_bytes: int = Field(
         default=256 * 1024 * 1024, ge=1024, description="Encoded image bytes kept per camera."
     )
@@ -272,6 +295,7 @@ class EdgeSettings(BaseSettings):
         "robot_calibrations",
         "robot_models",
         "variants",
+        "camera_priority",
         mode="before",
     )
     @classmethod

@@ -13,7 +13,8 @@ code, ``shared.wire.WireReason``) and dropped; good frames keep flowing.
 Per camera two histories, because the two streams look back differently far (DESIGN.md
 section 5): RGB keeps ``N * T`` frames (15 * 4 = 60), the skeleton ``N_s * T_s`` (50 * 6 =
 300) bodies; older entries fall out (drop-oldest, counted as ``history_evicted``: that is
-normal operation, not loss). A camera is due for a tick every ``stride`` frames; a camera
+normal operation, not loss). A camera is due for a tick every ``stride`` frames (its own
+while ``edge.pipeline.keepup`` slows it: ``set_stride``); a camera
 whose previous tick has not been taken yet is not queued twice (the later tick covers it;
 ``ticks_skipped`` counts what was coalesced).
 
@@ -114,6 +115,8 @@ class CameraHistory:
         self.skeletons: collections.deque[tuple[Body, ...]] = collections.deque(maxlen=skeleton_len)
         self.since_tick = 0
         self.ticks = 0
+        self.stride: int | None = None  # None: the ingest's; set while the models are behind
+        self.received = 0  # frames accepted (the offered rate of edge.pipeline.keepup)
         self.due_at: float | None = None
         self.last_seq: int | None = None
         self.last_at: float | None = None  # time.monotonic() of the newest frame
@@ -276,10 +279,12 @@ class Ingest:
                 calibration = _calibration_of(camera, entry) if self.guard is not None else None
                 camera.bytes += size
                 camera.skeletons.append(frame.bodies)
+                camera.received += 1
                 camera.since_tick += 1
-                due = camera.since_tick >= self.stride
+                stride = camera.stride or self.stride
+                due = camera.since_tick >= stride
                 if due:
-                    skipped = camera.since_tick // self.stride - 1
+                    skipped = camera.since_tick // stride - 1
                     if camera.due_at is not None:
                         skipped += 1  # the previous tick was never taken: coalesced
                     if skipped:
@@ -441,6 +446,21 @@ class Ingest:
                 "camera %s/%s silent for %.0f s: slot expired", cell, camera, self.expire_after_s
             )
         return gone
+
+    def frame_counts(self) -> dict[tuple[str, str], int]:
+        """Frames accepted per camera since its slot opened, in the order first heard."""
+        return {key: c.received for key, c in list(self.cameras.items())}
+
+    def set_stride(self, cell: str, camera: str, stride: int) -> None:
+        """Tick ``camera`` every ``stride`` frames from now on (the ingest's own stride
+        again when it is that)."""
+        history = self.cameras.get((cell, camera))
+        if history is None:
+            return
+        with history.lock:
+            history.stride = None if stride == self.stride else stride
+            # a tick already owed falls due at the next frame, not as a skipped one
+            history.since_tick = min(history.since_tick, stride - 1)
 
     def depth(self) -> dict[str, int]:
         """Frames held per camera (for /readyz and logs)."""

@@ -222,8 +222,11 @@ class Predictor:
         decode_reduce: int | None = None,
         live: LiveCapture | None = None,
         separation: Callable[[str], Separation | None] | None = None,
+        on_models: Callable[[int, float], None] | None = None,
     ) -> None:
         self.models = models
+        #: Told (videos, model seconds) of every batch the models ran (``edge.pipeline.keepup``).
+        self.on_models = on_models
         #: The live view's capture; None (the default) records nothing.
         self.live = live
         #: The cell's separation now (the guard's monitor, ``edge.pipeline.guard``); None: the
@@ -282,6 +285,7 @@ class Predictor:
         states: list[SafetyEstimate] = [_FAIL] * len(prepared)
         probs: list[tuple[np.ndarray, np.ndarray] | None] = [None] * len(prepared)
         if seen:
+            models_started = time.perf_counter()
             try:
                 fusion = self._timed(
                     "fusion",
@@ -298,6 +302,9 @@ class Predictor:
                 self.metrics.tick_errors.labels(reason="model").inc(len(seen))
                 log.error("models failed for %s: %s", [p.request.camera for p in seen], exc)
                 seen = []
+            else:
+                if self.on_models is not None:
+                    self.on_models(len(seen), time.perf_counter() - models_started)
             rows = {id(p): i for i, p in enumerate(seen)}
             for k, p in enumerate(prepared):
                 i = rows.get(id(p))

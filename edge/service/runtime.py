@@ -47,6 +47,7 @@ from edge.metrics import EdgeMetrics
 from edge.pipeline.contact import ContactMonitor
 from edge.pipeline.guard import GuardLoop, to_separation
 from edge.pipeline.ingest import Ingest
+from edge.pipeline.keepup import KeepUp
 from edge.pipeline.live import LiveCapture
 from edge.pipeline.predictor import Predictor, PreparedBatch
 from edge.sampler import history_needed
@@ -171,6 +172,13 @@ class EdgeRuntime:
             gap_s=s.camera_gap_s,
             expire_after_s=s.camera_expire_s,
         )
+        self.keep_up = KeepUp(
+            stride=self.stride,
+            priority=s.camera_priority,
+            degrade=s.keep_up_degrade,
+            max_tick_s=s.keep_up_max_tick_s,
+            interval_s=s.keep_up_interval_s,
+        )
         self.spool = Spool(
             s.spool,
             max_items=s.spool_max_items,
@@ -204,6 +212,7 @@ class EdgeRuntime:
             decode_reduce=s.decode_reduce,
             live=self.live,
             separation=self._separation,
+            on_models=self.keep_up.observe_models,
         )
         self.health: HealthServer | None = None
         self.session: Any = None
@@ -453,12 +462,19 @@ class EdgeRuntime:
             self.uplink.put(prediction)
 
     def _housekeeping(self) -> None:
-        """Expire silent cameras and refresh ``hrc_edge_camera_frame_age_seconds``."""
+        """Expire silent cameras, refresh ``hrc_edge_camera_frame_age_seconds``, and check
+        whether the models keep up (``edge.pipeline.keepup``: strides, the ratio gauge)."""
         for cell, camera in self.ingest.expire():
             self.predictor.forget(cell, camera)
             self.metrics.camera_frame_age.remove(cell, camera)
+            self.metrics.camera_stride.remove(cell, camera)
         for (cell, camera), age in self.ingest.frame_ages().items():
             self.metrics.camera_frame_age.labels(cell, camera).set(age)
+        for change in self.keep_up.update(self.ingest.frame_counts()):
+            self.ingest.set_stride(change.cell, change.camera, change.stride)
+        self.metrics.keep_up_ratio.set(self.keep_up.ratio())
+        for name, stride in self.keep_up.snapshot()["strides"].items():
+            self.metrics.camera_stride.labels(*name.split("/", 1)).set(stride)
 
     def _publish(self, prediction: Prediction) -> None:
         """The local copy on zenoh, ``hrc/{cell}/edge/{edge}/prediction`` (JSON)."""
@@ -517,6 +533,9 @@ class EdgeRuntime:
             "models": (True, self.models.describe()),
             "zenoh": self._zenoh_readiness(),
             "cameras": self._camera_readiness(),
+            # visible, never failing: a slow edge still judges every camera (some less
+            # often), and the guard channel does not wait for the models
+            "keeping_up": (True, self.keep_up.snapshot()),
             **{name: threads[name] for name in (*self.stages, "contact", "guard")},
             "uplink": (
                 threads["uplink"][0]

@@ -91,6 +91,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--stride", type=int, help="frames between ticks per camera (default N of the model)"
     )
+    p.add_argument(
+        "--camera-priority",
+        action="append",
+        dest="camera_priority",
+        metavar="CAMERA[,CAMERA...]",
+        help="cameras (cell/camera or camera), most important first: while the models cannot "
+        "keep up the last gets a larger stride first (default: the order first heard)",
+    )
     p.add_argument("--ort-threads", type=int, help="intra-op threads of the backend")
     p.add_argument(
         "--pipeline-depth",
@@ -156,6 +164,7 @@ _FLAGS = (
     "frames",
     "skeleton_frames",
     "stride",
+    "camera_priority",
     "ort_threads",
     "pipeline_depth",
     "robot_calibrations",
@@ -181,7 +190,7 @@ def _run(args: argparse.Namespace) -> int:
 
     given = {k: getattr(args, k) for k in _FLAGS if getattr(args, k) is not None}
     given.update({k: v for k, v in zenoh_options(args).items() if v is not None})
-    for key in ("cells", "variants"):
+    for key in ("cells", "variants", "camera_priority"):
         if key in given:  # "--cell a,b" as well as repeated flags
             given[key] = [part for value in given[key] for part in value.split(",") if part]
     try:

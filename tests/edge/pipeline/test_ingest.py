@@ -117,3 +117,24 @@ def test_a_frame_asked_for_by_seq_comes_while_the_history_holds_it_else_the_newe
     assert i.frame_of("c", "a", 2).frame.seq == 9  # evicted: the newest instead
     assert i.frame_of("c", "a").frame.seq == 9
     assert i.frame_of("c", "nope") is None
+
+
+def test_a_slowed_camera_ticks_at_its_own_stride_and_the_others_at_the_ingests():
+    i = ingest(stride=4)
+    other = camera_frame_key("cell-1", "cam-2")
+    t0 = time.time()
+
+    def feed(first: int, n: int) -> list[str]:
+        for seq in range(first, first + n):
+            i.on_frame(KEY, encode_frame(frame(seq, t0 + seq / 30)))
+            i.on_frame(other, encode_frame(frame(seq, t0 + seq / 30)))
+        return sorted(r.camera for r in i.take_due())
+
+    assert feed(0, 4) == ["cam-1", "cam-2"]
+    i.set_stride("cell-1", "cam-2", 8)
+    assert feed(4, 4) == ["cam-1"]
+    assert feed(8, 4) == ["cam-1", "cam-2"]
+    assert i.frame_counts() == {("cell-1", "cam-1"): 12, ("cell-1", "cam-2"): 12}
+    i.set_stride("cell-1", "cam-2", 4)  # back to the ingest's stride
+    assert feed(12, 4) == ["cam-1", "cam-2"]
+    assert _metric(i, "hrc_edge_ticks_skipped_total", camera="cam-2") == 0

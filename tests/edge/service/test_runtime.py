@@ -392,3 +392,38 @@ def test_an_operator_forced_precision_wins_over_the_cpu_table(tmp_path, cloud, m
         assert runtime.precision.reason == "set by the operator (--precision)"
     finally:
         runtime.stop()
+
+
+def test_readyz_and_a_gauge_say_when_the_models_cannot_keep_up_and_a_camera_slows(tmp_path, cloud):
+    e = Edge(tmp_path, cloud, keep_up_interval_s=0.5, keep_up_max_tick_s=5.0)
+    try:
+
+        def publish(seconds: float, first: int) -> int:
+            seq, end = first, time.monotonic() + seconds
+            while time.monotonic() < end:
+                e.put(frames_key(), encode_frame(frame(seq, time.time())))
+                seq += 1
+                time.sleep(1 / 30)
+            return seq
+
+        seq = publish(3.5, 0)  # more than half the 5 s window: the frame rate is measured
+        checks = json.loads(e.get("/readyz")[1])["checks"]
+        state = checks["keeping_up"]["detail"]
+        assert checks["keeping_up"]["ok"] is True, state
+        assert state["keeping_up"] is True and state["served_vps"] > state["offered_vps"] > 0, state
+        assert e.metric("hrc_edge_models_keep_up_ratio") > 1
+        # the models now report 10 s per video: far below the 1-2 videos/s offered
+        runtime = e.runtime
+        runtime.predictor.on_models = lambda videos, _s: runtime.keep_up.observe_models(
+            videos, 10.0 * videos
+        )
+        publish(3.0, seq)
+        status, body = e.get("/readyz")
+        state = json.loads(body)["checks"]["keeping_up"]["detail"]
+        assert status == 200  # visible, not failing
+        assert state["keeping_up"] is False
+        assert state["strides"]["cell-1/cam-1"] > 15
+        assert e.metric("hrc_edge_models_keep_up_ratio") < 1
+        assert e.metric("hrc_edge_camera_stride", cell="cell-1", camera="cam-1") > 15
+    finally:
+        e.close()
