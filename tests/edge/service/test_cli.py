@@ -142,3 +142,35 @@ def test_the_pipeline_depth_comes_from_the_flag_or_the_environment_and_must_be_a
     )  # fmt: skip
     assert result.returncode == 1
     assert "invalid edge settings" in result.stderr and "pipeline_depth" in result.stderr
+
+
+def test_hrc_edge_logs_its_cpu_backend_and_precision_and_serves_keeping_up(tmp_path):
+    import urllib.request
+
+    from edge.inference.cpu import cpu_info, int8_pays
+
+    models = write_model_dir(tmp_path / "models")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("HRC_")}
+    env |= {"HRC_CLOUD_TOKEN": "t", "PYTHONUNBUFFERED": "1"}
+    argv = [
+        sys.executable, "-m", "hrc", "edge", "--models", str(models),
+        "--cloud-url", "http://127.0.0.1:9", "--spool", str(tmp_path / "spool"),
+        "--http-port", "0", "--zenoh-listen", f"tcp/127.0.0.1:{_free_port()}",
+        "--allow-untrained", "--camera-priority", "cam-2,cell-1/cam-1",
+    ]  # fmt: skip
+    edge = Child("edge-cpu", argv, tmp_path, env)
+    try:
+        url = edge.wait_for("HRC_EDGE_HTTP", 120)
+        with urllib.request.urlopen(url + "/readyz", timeout=10) as reply:
+            checks = json.loads(reply.read())["checks"]
+    finally:
+        assert edge.stop() == 0
+    cpu = cpu_info()
+    log = edge.log_path.read_text()
+    assert f"cpu {cpu.model}, vector extensions " in log
+    assert "inference backend onnxruntime (the default)" in log
+    # no int8 files here: fp32 on any CPU, and the reason says which way the table went
+    assert "precision fp32 (" in log
+    assert ("no int8 files" in log) == int8_pays(cpu)[0]
+    assert checks["keeping_up"]["ok"] is True
+    assert checks["keeping_up"]["detail"]["keeping_up"] is None  # no camera yet
