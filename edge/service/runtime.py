@@ -14,6 +14,11 @@ Threads (all daemon; ``stop()`` ends them in order):
                         (``edge.service.supervisor``): a dead one sets ``failure``, and
                         ``wait()`` returns it so ``hrc edge`` exits non-zero
 
+At start the edge logs the CPU, its vector extensions, the backend and the precision it chose
+(``edge.inference.cpu``: int8 only on VNNI or AMX unless forced). The prepare stage's
+housekeeping also asks ``edge.pipeline.keepup`` whether the models keep up with the cameras
+and applies the strides its rule gives (``/readyz`` check ``keeping_up``, never failing).
+
 Start-up refuses to run (``ManifestError``/``ConfigError``/``ModelError``) when the model
 directory does not match what the edge feeds, the spool is locked by another edge, the HTTP
 port is taken or the zenoh session cannot be opened. Shutdown: stop taking samples, finish
