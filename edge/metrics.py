@@ -93,6 +93,11 @@ class EdgeMetrics:
             ["model"],
             registry=r,
         )
+        self.cpu_info = Info(
+            p + "cpu",
+            "The CPU, its vector extensions and the precision the edge chose for it (and why).",
+            registry=r,
+        )
         self.ticks = Counter(p + "ticks", "Camera ticks processed.", ["camera"], registry=r)
         self.ticks_skipped = Counter(
             p + "ticks_skipped",
@@ -121,6 +126,20 @@ class EdgeMetrics:
             "Time both stages spent on one batch of due camera ticks, preprocess to "
             "prediction (not the wait between them).",
             buckets=LATENCY_BUCKETS,
+            registry=r,
+        )
+        self.keep_up_ratio = Gauge(
+            p + "models_keep_up_ratio",
+            "Videos/s the models serve (model time only) over videos/s the cameras offer at "
+            "the configured stride; below 1 the models cannot keep up (NaN: not measured yet).",
+            registry=r,
+        )
+        self.keep_up_ratio.set(float("nan"))
+        self.camera_stride = Gauge(
+            p + "camera_stride",
+            "Frames between two ticks of a camera now (above the configured stride while the "
+            "models cannot keep up).",
+            ["cell", "camera"],
             registry=r,
         )
         self.pipeline_blocked_seconds = Counter(
@@ -250,6 +269,18 @@ class EdgeMetrics:
             ["kind"],
             buckets=LATENCY_BUCKETS,
             registry=r,
+        )
+
+    def describe_cpu(self, cpu: Any, precision: Any) -> None:
+        """Fill ``hrc_edge_cpu_info`` from ``edge.inference.cpu``'s ``CpuInfo`` and
+        ``PrecisionChoice``."""
+        self.cpu_info.info(
+            {
+                "model": cpu.model,
+                "vector": ",".join(cpu.vector_extensions) or "none",
+                "precision": precision.precision,
+                "precision_reason": precision.reason,
+            }
         )
 
     def describe_models(self, models: Any) -> None:

@@ -14,6 +14,11 @@ Threads (all daemon; ``stop()`` ends them in order):
                         (``edge.service.supervisor``): a dead one sets ``failure``, and
                         ``wait()`` returns it so ``hrc edge`` exits non-zero
 
+At start the edge logs the CPU, its vector extensions, the backend and the precision it chose
+(``edge.inference.cpu``: int8 only on VNNI or AMX unless forced). The prepare stage's
+housekeeping also asks ``edge.pipeline.keepup`` whether the models keep up with the cameras
+and applies the strides its rule gives (``/readyz`` check ``keeping_up``, never failing).
+
 Start-up refuses to run (``ManifestError``/``ConfigError``/``ModelError``) when the model
 directory does not match what the edge feeds, the spool is locked by another edge, the HTTP
 port is taken or the zenoh session cannot be opened. Shutdown: stop taking samples, finish
@@ -41,11 +46,13 @@ from typing import Any
 from edge.delivery.spool import Spool
 from edge.delivery.uplink import Uplink, UplinkConfig
 from edge.errors import ConfigError, EdgeError, ZenohError
-from edge.inference.models import ModelSet
+from edge.inference.cpu import choose_precision, cpu_info
+from edge.inference.models import ModelSet, int8_files
 from edge.metrics import EdgeMetrics
 from edge.pipeline.contact import ContactMonitor
 from edge.pipeline.guard import GuardLoop, to_separation
 from edge.pipeline.ingest import Ingest
+from edge.pipeline.keepup import KeepUp
 from edge.pipeline.live import LiveCapture
 from edge.pipeline.predictor import Predictor, PreparedBatch
 from edge.sampler import history_needed
@@ -82,6 +89,22 @@ class EdgeRuntime:
     def __init__(self, settings: EdgeSettings) -> None:
         self.settings = s = settings
         self.metrics = EdgeMetrics()
+        #: The CPU and the precision chosen for it (``edge.inference.cpu``: int8 only where
+        #: VNNI or AMX multiply it, unless the operator forces one).
+        self.cpu = cpu_info()
+        self.precision = choose_precision(
+            s.precision, self.cpu, int8_available=int8_files(s.models, s.variants)
+        )
+        log.info(
+            "cpu %s, vector extensions %s; inference backend %s (%s); precision %s (%s)",
+            self.cpu.model,
+            ", ".join(self.cpu.vector_extensions) or "none of AVX2/AVX-512/VNNI/AMX",
+            s.backend if s.backend == "onnxruntime" else f"{s.backend} hint {s.ov_hint}",
+            "set by the operator" if "backend" in s.model_fields_set else "the default",
+            self.precision.precision,
+            self.precision.reason,
+        )
+        self.metrics.describe_cpu(self.cpu, self.precision)
         # Model-shaped settings are optional overrides that must agree with the manifests.
         self.models = ModelSet.load(
             s.models,
@@ -93,7 +116,7 @@ class EdgeRuntime:
             sample_rate_hz=s.telemetry_rate_hz,
             threads=s.ort_threads,
             contact_threads=s.contact_ort_threads,
-            precision=s.precision,
+            precision=self.precision.precision,
             backend=s.backend,
             ov_hint=s.ov_hint,
             require_trained=not s.allow_untrained,
@@ -154,6 +177,13 @@ class EdgeRuntime:
             gap_s=s.camera_gap_s,
             expire_after_s=s.camera_expire_s,
         )
+        self.keep_up = KeepUp(
+            stride=self.stride,
+            priority=s.camera_priority,
+            degrade=s.keep_up_degrade,
+            max_tick_s=s.keep_up_max_tick_s,
+            interval_s=s.keep_up_interval_s,
+        )
         self.spool = Spool(
             s.spool,
             max_items=s.spool_max_items,
@@ -187,6 +217,7 @@ class EdgeRuntime:
             decode_reduce=s.decode_reduce,
             live=self.live,
             separation=self._separation,
+            on_models=self.keep_up.observe_models,
         )
         self.health: HealthServer | None = None
         self.session: Any = None
@@ -436,12 +467,19 @@ class EdgeRuntime:
             self.uplink.put(prediction)
 
     def _housekeeping(self) -> None:
-        """Expire silent cameras and refresh ``hrc_edge_camera_frame_age_seconds``."""
+        """Expire silent cameras, refresh ``hrc_edge_camera_frame_age_seconds``, and check
+        whether the models keep up (``edge.pipeline.keepup``: strides, the ratio gauge)."""
         for cell, camera in self.ingest.expire():
             self.predictor.forget(cell, camera)
             self.metrics.camera_frame_age.remove(cell, camera)
+            self.metrics.camera_stride.remove(cell, camera)
         for (cell, camera), age in self.ingest.frame_ages().items():
             self.metrics.camera_frame_age.labels(cell, camera).set(age)
+        for change in self.keep_up.update(self.ingest.frame_counts()):
+            self.ingest.set_stride(change.cell, change.camera, change.stride)
+        self.metrics.keep_up_ratio.set(self.keep_up.ratio())
+        for name, stride in self.keep_up.snapshot()["strides"].items():
+            self.metrics.camera_stride.labels(*name.split("/", 1)).set(stride)
 
     def _publish(self, prediction: Prediction) -> None:
         """The local copy on zenoh, ``hrc/{cell}/edge/{edge}/prediction`` (JSON)."""
@@ -500,6 +538,9 @@ class EdgeRuntime:
             "models": (True, self.models.describe()),
             "zenoh": self._zenoh_readiness(),
             "cameras": self._camera_readiness(),
+            # visible, never failing: a slow edge still judges every camera (some less
+            # often), and the guard channel does not wait for the models
+            "keeping_up": (True, self.keep_up.snapshot()),
             **{name: threads[name] for name in (*self.stages, "contact", "guard")},
             "uplink": (
                 threads["uplink"][0]
