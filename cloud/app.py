@@ -30,6 +30,7 @@ from cloud.clock import EdgeClocks
 from cloud.dashboard import Dashboard, include_dashboard
 from cloud.engine.lease import FileLock, open_lease
 from cloud.engine.loop import Engine
+from cloud.engine.supervisor import Supervisor, Watched
 from cloud.errors import (
     ClientStalledError,
     ConfigError,
@@ -81,11 +82,15 @@ def create_app(
     *,
     on_ready: Callable[[], None] | None = None,
     file_lock: FileLock | None = None,
+    on_failure: Callable[[str], None] | None = None,
 ) -> FastAPI:
     """A new app. ``on_ready`` runs once the lifespan has opened the database and started
     the engine (``hrc cloud`` prints its URL line then). ``file_lock``: the SQLite file's
     lock when the caller took it already (``hrc cloud`` does, to refuse in one line); the
-    lifespan takes it otherwise, and a second engine on the file fails to start."""
+    lifespan takes it otherwise, and a second engine on the file fails to start.
+    ``on_failure(why)`` runs (the supervisor's thread) once a critical thread has ended:
+    ``hrc cloud`` shuts down and exits non-zero; without it only ``/healthz`` and
+    ``/readyz`` say so (503), for the liveness probe."""
     settings = settings or get_settings()
     tokens = load_tokens(settings)
     if settings.dev:
@@ -113,6 +118,7 @@ def create_app(
                 relay.send(instructions)
 
         engine, lease, forwarder = None, None, None
+        supervisor = Supervisor(stall_after=settings.engine_stall_after, on_failure=on_failure)
         try:
             lease = open_lease(store, settings.stale_after, lock=file_lock)
             store.create_schema()
@@ -123,14 +129,17 @@ def create_app(
             if relay is not None:
                 relay.start()
             clocks = EdgeClocks()
+            _watch(supervisor, engine, lease)
+            supervisor.start()
             app.state.services = Services(
-                settings, tokens, metrics, store, engine, hub, clocks, forwarder
+                settings, tokens, metrics, store, engine, hub, clocks, forwarder, supervisor
             )
             dashboard.start(app.state.services)
             if on_ready is not None:
                 on_ready()
             yield
         finally:
+            supervisor.stop()  # (first: the threads end on purpose now)
             hub.close()
             if relay is not None:
                 relay.close()
@@ -159,6 +168,13 @@ def create_app(
     _install_handlers(app, metrics)
     app.add_middleware(WriteDeadline, timeout=settings.write_timeout, metrics=metrics)
     return app
+
+
+def _watch(supervisor: Supervisor, engine: Engine, lease) -> None:
+    """The threads whose death ends the process: the engine (with its heartbeat) and the
+    lease keeper (without it cells would never be checked nor taken over)."""
+    supervisor.watch(Watched("engine", lambda: engine.alive, lambda: engine.heartbeat))
+    supervisor.watch(Watched("lease keeper", lambda: lease.keeper_alive))
 
 
 def _replicas(store, settings, metrics, owner, engine, hub) -> tuple[Relay, Forwarder]:

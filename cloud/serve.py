@@ -108,8 +108,16 @@ def run(settings: Settings, *, dev: bool = False, out: TextIO | None = None) -> 
     def ready() -> None:
         print(f"HRC_CLOUD_URL={url}", file=out, flush=True)
 
+    failures: list[str] = []
+    server: Server | None = None
+
+    def failed(why: str) -> None:  # (the supervisor's thread) a critical thread ended
+        failures.append(why)
+        if server is not None:
+            server.should_exit = True  # a graceful shutdown, then a non-zero exit
+
     try:
-        app = create_app(settings, on_ready=ready, file_lock=lock)
+        app = create_app(settings, on_ready=ready, file_lock=lock, on_failure=failed)
         if token is not None:
             print(f"HRC_DEV_TOKEN={token}", file=out, flush=True)
         config = server_config(app, settings)
@@ -118,9 +126,14 @@ def run(settings: Settings, *, dev: bool = False, out: TextIO | None = None) -> 
         except (OSError, ValueError) as exc:
             raise ConfigError(f"cannot serve HTTPS with the given certificate/key: {exc}") from exc
         server = Server(config)
+        if failures:  # (it ended while the app was built)
+            server.should_exit = True
         server.run(sockets=[sock])
     finally:
         sock.close()
         if lock is not None:
             lock.release()
+    if failures:
+        print(f"hrc cloud: {failures[0]}; exiting", file=sys.stderr, flush=True)
+        return 1
     return 0 if server.started else 1

@@ -121,6 +121,14 @@ class Settings(BaseSettings):
         description="A response the client does not read within this is dropped (a stalled "
         "long-poll or SSE reader must not hold a slot or memory).",
     )
+    engine_stall_after: float = Field(
+        default=10.0,
+        gt=0,
+        le=3600,
+        description="/healthz answers 503 when the engine thread has not come round its loop "
+        "for this long (a hang: the liveness probe then restarts the process). A dead engine "
+        "thread ends the process (non-zero) whatever this is.",
+    )
     acknowledge_roles: tuple[Literal["admin", "robot", "edge"], ...] = Field(
         default=("admin",),
         description="Roles that may acknowledge a latched stop (admin always; robot and edge "

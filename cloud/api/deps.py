@@ -20,6 +20,7 @@ from cloud.api.hub import Hub
 from cloud.auth import Principal, Role, TokenTable
 from cloud.clock import EdgeClocks
 from cloud.engine.loop import Engine
+from cloud.engine.supervisor import Supervisor
 from cloud.metrics import Metrics
 from cloud.replicas.forward import Forwarder
 from cloud.settings import Settings
@@ -54,6 +55,8 @@ class Services:
     clocks: EdgeClocks
     #: replicas (PostgreSQL): sends predictions of other replicas' cells on to them
     forwarder: Forwarder | None = None
+    #: the long-lived threads' watcher (``/healthz``); None where nothing watches them
+    supervisor: Supervisor | None = None
 
 
 async def get_services(request: Request) -> Services:

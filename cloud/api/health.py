@@ -17,8 +17,20 @@ router = APIRouter(tags=["health"])
 log = logging.getLogger(__name__)
 
 
-@router.get("/healthz", summary="The process is up")
-async def healthz() -> Health:
+@router.get(
+    "/healthz",
+    summary="The process is alive and working (for a liveness probe)",
+    responses={503: {"model": Health, "description": "A critical thread died or hangs."}},
+)
+async def healthz(services: ServicesDep) -> Health:
+    """503 when a critical thread (the engine, the lease keeper) has ended, or the engine
+    has not come round its loop within ``engine_stall_after``: restarting the process is
+    what helps. A database that does not answer is ``/readyz``'s business, not this."""
+    problem = services.supervisor.liveness() if services.supervisor is not None else None
+    if problem is not None:
+        return JSONResponse(  # type: ignore[return-value]  # a 503 bypasses the model
+            {"status": "failing", "detail": problem}, status_code=503
+        )
     return Health(status="ok")
 
 
@@ -31,7 +43,9 @@ async def readyz(services: ServicesDep) -> Health:
     """503 when the engine stopped, its writes fail or stall (longer than ``stale_after``),
     the cell lease connection is lost, or the database does not answer. The detail names
     which, never the database's own message (this route needs no token; the log has it)."""
-    problem = services.engine.problem()
+    supervisor = services.supervisor
+    problem = supervisor.liveness() if supervisor is not None else None
+    problem = problem or services.engine.problem()
     if problem is None:
         try:
             await run_in_threadpool(services.store.ping)

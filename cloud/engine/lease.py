@@ -80,6 +80,11 @@ class Lease:
     def open(self) -> None:
         """Acquire what the process needs before it serves (``ConfigError`` if it may not)."""
 
+    @property
+    def keeper_alive(self) -> bool:
+        """Whether the keeper thread runs (True where none is needed, or it was stopped)."""
+        return True
+
     def close(self) -> None:
         with self._lock:
             self._claims.clear()
@@ -210,6 +215,11 @@ class AdvisoryLease(Lease):
     def open(self) -> None:
         with self._lock:
             self._connect()
+
+    @property
+    def keeper_alive(self) -> bool:
+        thread = self._thread
+        return thread is None or thread.is_alive() or self._stop.is_set()
 
     def _connect(self) -> None:
         try:

@@ -50,6 +50,7 @@ _STOP_WITHIN = 4.0  # seconds a stop waits for the last writes
 # Owed writes alone wait this long for a batch of requests to ride along with (one commit,
 # one fsync, instead of one more per request); never longer.
 _OWED_LINGER = 0.05
+_TICK = 1.0  # seconds: the longest the thread waits for a message (its heartbeat's period)
 
 
 @dataclass
@@ -110,6 +111,7 @@ class Engine:
         self._contested_view: frozenset[str] = frozenset()  # for the lease keeper
         self._retry_delay = _RETRY_MIN
         self.write_error: str | None = None  # the last batch failed (why, for the log)
+        self.heartbeat = time.monotonic()  # the thread's last turn (the supervisor reads it)
         self.rules: RuleTable = RuleTable(1, PAPER_RULES)
         self.planner: Planner = Planner.trained(1, TABLE_V)
         #: more reasons not to be ready (e.g. the replica relay's), each None when fine
@@ -259,19 +261,22 @@ class Engine:
     def _run(self) -> None:
         stopping, deadline = False, 0.0
         while True:
-            for msg in self._take():
+            self.heartbeat = time.monotonic()
+            try:
+                msgs = self._take()
+            except Exception:  # a bug must not kill the thread that issues stops
+                self._unexpected("taking messages")
+                msgs = []
+                time.sleep(0.01)  # (not a hot loop while it keeps failing)
+            for msg in msgs:
                 if msg is _STOP:
                     stopping, deadline = True, time.monotonic() + _STOP_WITHIN
-                elif isinstance(msg, _Done):
-                    self._finish(msg)
-                elif isinstance(msg, _Lease):
-                    self.book.contest(msg.lost)
-                    self.book.gained(msg.gained)
-                    self.book.want(msg.wanted)
-                elif isinstance(msg, _Reload):
-                    self._reload(msg)
-                else:
-                    self._receive(msg)
+                    continue
+                try:
+                    self._handle(msg)
+                except Exception as exc:  # one bad message: counted, logged, answered
+                    self._unexpected(f"handling {type(msg).__name__}")
+                    self._fail_message(msg, exc)
             try:
                 self.book.expire(self._clock())
                 if self._contested_view != self.book.contested:
@@ -279,8 +284,7 @@ class Engine:
                 if self._inflight is None:
                     self._dispatch(force=stopping)
             except Exception:  # a bug must not kill the thread that issues stops
-                self._metrics.engine_errors.inc()
-                log.exception("engine: unexpected error")
+                self._unexpected("deriving")
             if stopping:
                 late = time.monotonic() > deadline
                 if self._inflight is None and (not self._owed or late):
@@ -294,8 +298,37 @@ class Engine:
                     self._fail_backlog()
                     return
 
+    def _handle(self, msg) -> None:
+        if isinstance(msg, _Done):
+            self._finish(msg)
+        elif isinstance(msg, _Lease):
+            self.book.contest(msg.lost)
+            self.book.gained(msg.gained)
+            self.book.want(msg.wanted)
+        elif isinstance(msg, _Reload):
+            self._reload(msg)
+        else:
+            self._receive(msg)
+
+    def _unexpected(self, what: str) -> None:
+        self._metrics.engine_errors.inc()
+        log.exception("engine: unexpected error %s", what)
+
+    def _fail_message(self, msg, exc: Exception) -> None:
+        """The requests of a message that raised get that error, not a wait to their
+        deadline (a finished batch's jobs, or the job itself)."""
+        jobs = msg.jobs if isinstance(msg, _Done) else [msg] if hasattr(msg, "future") else []
+        if isinstance(msg, _Done):
+            self._inflight = None
+        for job in jobs:
+            try:
+                if not job.future.done():
+                    self._resolve(job, exc=exc)
+            except Exception:
+                log.exception("engine: could not answer a failed request")
+
     def _take(self) -> list:
-        timeout = 1.0 if self._inflight is not None else None
+        timeout = _TICK  # at least one turn a second: the heartbeat the supervisor reads
         deadline = self.book.next_deadline
         if deadline is not None:
             t = max(0.0, deadline - self._clock())
