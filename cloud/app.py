@@ -43,7 +43,7 @@ from cloud.metrics import Metrics
 from cloud.replicas.forward import Forwarder, register_replica
 from cloud.replicas.relay import Relay
 from cloud.settings import Settings, get_settings
-from cloud.store import Store
+from cloud.store import SessionLimits, Store
 from shared.messages import API_VERSION, MAX_BATCH
 
 __all__ = ["WriteDeadline", "create_app", "load_tokens"]
@@ -106,6 +106,7 @@ def create_app(
             settings.database_url,
             history_seconds=settings.history_seconds,
             history_max_rows=settings.history_max_rows,
+            session=SessionLimits.from_settings(settings),
         )
         hub = Hub(settings.stale_after, max_waiters=settings.max_waiters)
         loop = asyncio.get_running_loop()

@@ -57,6 +57,39 @@ class Settings(BaseSettings):
         description="P2 eq. (1) fired but the classifier says no_contact -> at least caution.",
     )
 
+    # PostgreSQL sessions (cloud.store.SessionLimits; seconds, 0: off): a hung statement,
+    # lock wait or replica, or a peer that vanished, must not keep locks.
+    database_statement_timeout: float = Field(
+        default=30.0, ge=0, le=3600, description="PostgreSQL statement_timeout."
+    )
+    database_lock_timeout: float = Field(
+        default=5.0, ge=0, le=3600, description="PostgreSQL lock_timeout."
+    )
+    database_idle_in_transaction_timeout: float = Field(
+        default=30.0, ge=0, le=3600, description="PostgreSQL idle_in_transaction_session_timeout."
+    )
+    database_keepalives_idle: int = Field(
+        default=10,
+        ge=0,
+        le=3600,
+        description="TCP keepalives, both ends: idle seconds before the first probe (0: the "
+        "system's, and libpq's keepalives off).",
+    )
+    database_keepalives_interval: int = Field(
+        default=5, ge=0, le=600, description="TCP keepalives: seconds between probes."
+    )
+    database_keepalives_count: int = Field(
+        default=3, ge=0, le=100, description="TCP keepalives: probes lost before it is dead."
+    )
+    database_lease_idle_timeout: float = Field(
+        default=10.0,
+        ge=0,
+        le=3600,
+        description="The cell lease connection's idle_session_timeout (PostgreSQL 14+): a "
+        "replica that stops pinging it (hung, stopped) loses its session and its cells' "
+        "advisory locks; at least stale_after (the keeper pings it 4 times within that).",
+    )
+
     host: str = "127.0.0.1"
     port: int = Field(default=8080, ge=0, le=65535)
     access_log: bool = False
@@ -178,6 +211,16 @@ class Settings(BaseSettings):
     def _tls_pair(self) -> Settings:
         if (self.tls_certfile is None) != (self.tls_keyfile is None):
             raise ValueError("give tls_certfile and tls_keyfile together (or neither)")
+        return self
+
+    @model_validator(mode="after")
+    def _lease_idle_timeout(self) -> Settings:
+        t = self.database_lease_idle_timeout
+        if 0 < t < self.stale_after:
+            raise ValueError(
+                f"database_lease_idle_timeout ({t}) must be 0 (off) or at least stale_after "
+                f"({self.stale_after}): the lease keeper pings every stale_after / 4"
+            )
         return self
 
     @property

@@ -55,7 +55,15 @@ from sqlalchemy.pool import StaticPool
 from cloud.errors import StoreError
 from shared.messages import SHA256_PREFIX, Instruction, Prediction
 
-__all__ = ["PredictionRecord", "Store", "Stored", "StoredPlanner", "StoredRules", "aware"]
+__all__ = [
+    "PredictionRecord",
+    "SessionLimits",
+    "Store",
+    "Stored",
+    "StoredPlanner",
+    "StoredRules",
+    "aware",
+]
 
 metadata = MetaData()
 _BigId = BigInteger().with_variant(Integer, "sqlite")  # SQLite autoincrements INTEGER only
@@ -222,6 +230,64 @@ def _now() -> datetime:
     return datetime.now(UTC)
 
 
+@dataclass(frozen=True)
+class SessionLimits:
+    """What every PostgreSQL session of the service carries (``HRC_CLOUD_DATABASE_*``, the
+    same defaults; seconds, 0: off), so that neither a hung replica nor a vanished peer keeps
+    locks: statement, lock and idle-in-transaction timeouts; TCP keepalives at both ends
+    (libpq's for a server that vanished, the server's ``tcp_keepalives_*`` for a client host
+    that did: its session, and the advisory locks of its cells, end with it); and for the
+    lease connection alone an idle-session timeout (its keeper pings it many times within:
+    a replica that stops pinging, hung or stopped, loses the session and its cells).
+    SQLite ignores them."""
+
+    statement_timeout: float = 30.0
+    lock_timeout: float = 5.0
+    idle_in_transaction_timeout: float = 30.0
+    keepalives_idle: int = 10
+    keepalives_interval: int = 5
+    keepalives_count: int = 3
+    lease_idle_timeout: float = 10.0
+
+    @classmethod
+    def from_settings(cls, settings: Any) -> SessionLimits:
+        """From the service's ``Settings`` (their ``database_*`` fields)."""
+        return cls(
+            statement_timeout=settings.database_statement_timeout,
+            lock_timeout=settings.database_lock_timeout,
+            idle_in_transaction_timeout=settings.database_idle_in_transaction_timeout,
+            keepalives_idle=settings.database_keepalives_idle,
+            keepalives_interval=settings.database_keepalives_interval,
+            keepalives_count=settings.database_keepalives_count,
+            lease_idle_timeout=settings.database_lease_idle_timeout,
+        )
+
+    def connect_args(self, options: str | None = None) -> dict[str, Any]:
+        """psycopg's (libpq's) connection parameters; ``options``: the URL's own, kept."""
+        server = {
+            "statement_timeout": _ms(self.statement_timeout),
+            "lock_timeout": _ms(self.lock_timeout),
+            "idle_in_transaction_session_timeout": _ms(self.idle_in_transaction_timeout),
+            "tcp_keepalives_idle": self.keepalives_idle,
+            "tcp_keepalives_interval": self.keepalives_interval,
+            "tcp_keepalives_count": self.keepalives_count,
+        }
+        mine = " ".join(f"-c {name}={value}" for name, value in server.items())
+        args: dict[str, Any] = {"options": f"{options} {mine}" if options else mine}
+        if self.keepalives_idle > 0:
+            args.update(
+                keepalives=1,
+                keepalives_idle=self.keepalives_idle,
+                keepalives_interval=self.keepalives_interval,
+                keepalives_count=self.keepalives_count,
+            )
+        return args
+
+
+def _ms(seconds: float) -> int:
+    return round(seconds * 1000)
+
+
 class Store:
     def __init__(
         self,
@@ -230,7 +296,9 @@ class Store:
         history_seconds: float = 600.0,
         history_max_rows: int = 100_000,
         clock: Callable[[], float] = time.time,
+        session: SessionLimits | None = None,
     ) -> None:
+        self.session = session or SessionLimits()
         self._history_seconds = history_seconds
         self._history_max_rows = history_max_rows
         self._clock = clock
@@ -249,6 +317,11 @@ class Store:
                 Path(parsed.database).parent.mkdir(parents=True, exist_ok=True)
         else:
             kwargs["pool_pre_ping"] = True
+            if self.dialect == "postgresql":
+                options = parsed.query.get("options")
+                kwargs["connect_args"] = self.session.connect_args(
+                    options if isinstance(options, str) else None
+                )
         try:
             self.engine: Engine = create_engine(parsed, **kwargs)
         except (SQLAlchemyError, ImportError) as exc:

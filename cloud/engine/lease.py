@@ -228,6 +228,16 @@ class AdvisoryLease(Lease):
                 text("SELECT set_config('application_name', :n, false)"),
                 {"n": f"hrc-lease {self.owner}"[:63]},
             )
+            idle = self.store.session.lease_idle_timeout
+            # The keeper pings this session many times within: when it stops (the process
+            # hangs or is stopped, its TCP connection still up) the server ends the session
+            # and its advisory locks, and another replica takes the cells.
+            version = int(conn.execute(text("SHOW server_version_num")).scalar_one())
+            if idle > 0 and version >= 140000:  # (older servers have no such timeout)
+                conn.execute(
+                    text("SELECT set_config('idle_session_timeout', :ms, false)"),
+                    {"ms": str(round(idle * 1000))},
+                )
         except SQLAlchemyError as exc:
             self.problem = "cannot reach the database for cell leases"
             raise StoreError(f"database: lease connection failed: {exc}") from exc

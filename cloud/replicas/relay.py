@@ -73,6 +73,11 @@ class Relay:
         self._dsn = store.engine.url.set(drivername="postgresql").render_as_string(
             hide_password=False
         )
+        # (the store's keepalives and timeouts: a half-open connection must not listen on)
+        options = store.engine.url.query.get("options")
+        self._connect_args = store.session.connect_args(
+            options if isinstance(options, str) else None
+        )
         self.owner = owner
         self._metrics = metrics
         self._on_instructions = on_instructions
@@ -154,7 +159,9 @@ class Relay:
                 payloads.append(json.dumps({"o": self.owner, "v": True}))
             try:
                 if conn is None:
-                    conn = psycopg.connect(self._dsn, autocommit=True, connect_timeout=5)
+                    conn = psycopg.connect(
+                        self._dsn, autocommit=True, connect_timeout=5, **self._connect_args
+                    )
                 conn.execute(
                     "SELECT pg_notify(%s, p) FROM unnest(%s::text[]) AS p", (CHANNEL, payloads)
                 )
@@ -188,7 +195,9 @@ class Relay:
         while not self._stop.is_set():
             conn = None
             try:
-                conn = psycopg.connect(self._dsn, autocommit=True, connect_timeout=5)
+                conn = psycopg.connect(
+                    self._dsn, autocommit=True, connect_timeout=5, **self._connect_args
+                )
                 conn.execute(f"LISTEN {CHANNEL}")
                 self._sync()  # what was published while nobody here listened
                 self._listen_problem, delay = None, _RETRY_MIN
