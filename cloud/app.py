@@ -22,7 +22,7 @@ from fastapi.routing import APIRoute
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from cloud.api import include_routes
-from cloud.api.deps import Services
+from cloud.api.deps import Services, TokenSlots
 from cloud.api.hub import Hub
 from cloud.auth import Role, TokenEntry, TokenTable, read_tokens_file
 from cloud.cells import CellsConfig
@@ -133,7 +133,16 @@ def create_app(
             _watch(supervisor, engine, lease)
             supervisor.start()
             app.state.services = Services(
-                settings, tokens, metrics, store, engine, hub, clocks, forwarder, supervisor
+                settings,
+                tokens,
+                metrics,
+                store,
+                engine,
+                hub,
+                clocks,
+                forwarder,
+                supervisor,
+                TokenSlots(settings.max_waiters_per_token),
             )
             dashboard.start(app.state.services)
             if on_ready is not None:

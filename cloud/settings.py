@@ -147,6 +147,12 @@ class Settings(BaseSettings):
     max_waiters: int = Field(
         default=1000, ge=1, description="Long-polls and SSE streams at once; more get 503."
     )
+    max_waiters_per_token: int = Field(
+        default=16,
+        ge=1,
+        description="Long-polls and SSE streams one token holds at once; more get 429 (so one "
+        "token, e.g. a robot stuck in a retry loop, cannot take every slot from the others).",
+    )
     write_timeout: float = Field(
         default=10.0,
         gt=0,

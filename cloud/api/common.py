@@ -33,6 +33,7 @@ _TEXT = {
     403: "The token's role or cells do not allow this.",
     409: "The request contradicts the cell's state (e.g. nothing to acknowledge).",
     413: "Body larger than the limit, or more than 1000 predictions.",
+    429: "The token holds its most long-polls and streams at once; retry after Retry-After.",
     503: "The engine is overloaded, did not commit in time, does not own the cell, or the "
     "database failed; retry later.",
 }

@@ -35,11 +35,41 @@ __all__ = [
     "EdgeDep",
     "Services",
     "ServicesDep",
+    "TokenSlots",
 ]
 
 CellId = Annotated[
     str, Path(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$", description="Cell id.")
 ]
+
+
+class TokenSlots:
+    """The long-polls and streams each principal (token) holds at once, at most ``limit``
+    (``max_waiters_per_token``): beyond it 429, so that one token never takes all of the
+    hub's slots. The event loop's thread only (the routes that wait are async)."""
+
+    def __init__(self, limit: int) -> None:
+        self.limit = limit
+        self._held: dict[Principal, int] = {}
+
+    def admit(self, principal: Principal, services: Services) -> None:
+        held = self._held.get(principal, 0)
+        if held >= self.limit:
+            services.metrics.rejected.labels("429").inc()
+            raise HTTPException(
+                status_code=429,
+                detail=f"token {principal.name} holds {held} long-polls and streams already "
+                f"(limit {self.limit} per token); retry later",
+                headers={"Retry-After": "1"},
+            )
+        self._held[principal] = held + 1
+
+    def release(self, principal: Principal) -> None:
+        held = self._held.get(principal, 0) - 1
+        if held > 0:
+            self._held[principal] = held
+        else:
+            self._held.pop(principal, None)
 
 
 @dataclass
@@ -57,6 +87,8 @@ class Services:
     forwarder: Forwarder | None = None
     #: the long-lived threads' watcher (``/healthz``); None where nothing watches them
     supervisor: Supervisor | None = None
+    #: long-polls and streams per token (None: no limit but the hub's)
+    token_slots: TokenSlots | None = None
 
 
 async def get_services(request: Request) -> Services:

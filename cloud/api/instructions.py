@@ -4,21 +4,24 @@ Every plain or long-poll answer carries ``Hrc-Valid-For: <seconds>``: how long t
 instruction stays valid from the moment it was sent (``valid_until`` minus the server's now,
 never negative), so a robot can keep the deadline on its own monotonic clock whatever its
 wall clock says (``shared.robot_client``). Long-polls and streams take one of
-``max_waiters`` slots (503 when none is free).
+``max_waiters`` slots (503 when none is free), at most ``max_waiters_per_token`` of them
+per token (429 beyond, with ``Retry-After``).
 """
 
 from __future__ import annotations
 
 import asyncio
 import time
-from collections.abc import AsyncIterable, AsyncIterator
+from collections.abc import AsyncIterable, AsyncIterator, Iterator
+from contextlib import contextmanager
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, Header, Query, Response
 from fastapi.sse import EventSourceResponse, ServerSentEvent
 
 from cloud.api.common import errors
-from cloud.api.deps import AuthFirstRoute, CellId, CellReaderDep, ServicesDep
+from cloud.api.deps import AuthFirstRoute, CellId, CellReaderDep, Services, ServicesDep
+from cloud.auth import Principal
 from shared.messages import VALID_FOR_HEADER, Instruction
 
 router = APIRouter(tags=["instructions"], route_class=AuthFirstRoute)
@@ -36,23 +39,38 @@ def _valid_for(inst: Instruction, response: Response) -> Instruction:
     return inst
 
 
-async def _slot(services: ServicesDep) -> AsyncIterator[None]:
-    """One of the hub's waiter slots for the request's whole life (503 when none is free)."""
-    services.hub.admit()
+@contextmanager
+def _waiting(services: Services, principal: Principal) -> Iterator[None]:
+    """One of the token's slots (429 beyond ``max_waiters_per_token``) and one of the hub's
+    (503 when none is free), held for the block."""
+    slots = services.token_slots
+    if slots is not None:
+        slots.admit(principal, services)
     try:
-        yield
+        services.hub.admit()
+        try:
+            yield
+        finally:
+            services.hub.release()
     finally:
-        services.hub.release()
+        if slots is not None:
+            slots.release(principal)
+
+
+async def _slot(services: ServicesDep, principal: CellReaderDep) -> AsyncIterator[None]:
+    """The slots of ``_waiting`` for the request's whole life."""
+    with _waiting(services, principal):
+        yield
 
 
 @router.get(
     "/cells/{cell_id}/instruction",
-    responses=errors(401, 403, 503),
+    responses=errors(401, 403, 429, 503),
     summary="The cell's current instruction; with after and wait, a long-poll",
 )
 async def get_instruction(
     cell_id: CellId,
-    _: CellReaderDep,
+    principal: CellReaderDep,
     services: ServicesDep,
     response: Response,
     after: After = None,
@@ -66,18 +84,15 @@ async def get_instruction(
     ``Hrc-Valid-For`` header says how many seconds that is from now."""
     if after is None or wait <= 0:
         return _valid_for(services.hub.get(cell_id), response)
-    services.hub.admit()
-    try:
+    with _waiting(services, principal):
         wait = min(wait, services.settings.long_poll_max)
         return _valid_for(await services.hub.newer_than(cell_id, after, wait), response)
-    finally:
-        services.hub.release()
 
 
 @router.get(
     "/cells/{cell_id}/instructions/stream",
     response_class=EventSourceResponse,
-    responses=errors(401, 403, 503, json_ref=True),
+    responses=errors(401, 403, 429, 503, json_ref=True),
     summary="The cell's instructions as server-sent events (event: instruction, id: seq)",
 )
 async def stream_instructions(

@@ -19,7 +19,9 @@ commands; the short form::
 Cells are ``{HRC_LOAD_PREFIX}-0 .. -(HRC_LOAD_CELLS - 1)``; edge users take them in turn,
 robots take them in turn too. The token needs a role that may post predictions and read
 instructions (an ``admin`` token, or run edges and robots as two Locust runs with their own
-``HRC_LOAD_TOKEN``, naming the user class on the command line). Imports nothing of ours, so
+``HRC_LOAD_TOKEN``, naming the user class on the command line). Every robot user shares
+the one token: raise the cloud's ``HRC_CLOUD_MAX_WAITERS_PER_TOKEN`` (default 16) to the
+number of robot users, or their long-polls beyond it get 429. Imports nothing of ours, so
 the file runs on any machine with ``pip install locust``.
 """
 

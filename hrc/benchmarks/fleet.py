@@ -233,7 +233,14 @@ def main(argv: list[str]) -> int:
     results: list[FleetResult] = []
     with tempfile.TemporaryDirectory(prefix="hrc-fleet-") as tmp:
         # more waiters than robots, so a 503 is the server's limit, not the bench's setting
-        env = cloud_env(Path(tmp), token, HRC_CLOUD_MAX_WAITERS=str(max(1000, 2 * args.robots)))
+        # (every robot shares the bench's one token: its share is all of them)
+        waiters = str(max(1000, 2 * args.robots))
+        env = cloud_env(
+            Path(tmp),
+            token,
+            HRC_CLOUD_MAX_WAITERS=waiters,
+            HRC_CLOUD_MAX_WAITERS_PER_TOKEN=waiters,
+        )
         servers = start_servers(targets, env)
         try:
             urls = {t: s.url() for t, s in servers.items()}
