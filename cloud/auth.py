@@ -12,10 +12,11 @@ Roles: ``admin`` may do everything; ``edge`` posts predictions (for the cells it
 any cell when it lists none; as the ``edge_id`` it names, or any edge id when it names
 none); ``robot`` reads the instructions of the cells it lists (at least one); ``viewer`` is
 a person who only looks: it signs in to the dashboard and reads the cells it lists (every
-cell when it lists none), never changes anything. The HTTP mapping (401/403) lives in
-``cloud.api.deps`` (bearer) and ``cloud.dashboard.auth`` (cookie); a prediction outside an edge
-token's cells or edge id is refused on its own (422 naming its index,
-``cloud.api.predictions``).
+cell when it lists none), never changes anything; ``metrics`` reads ``/metrics`` and nothing
+else (a Prometheus scraper's token; admin tokens may read it too). The HTTP mapping
+(401/403) lives in ``cloud.api.deps`` (bearer) and ``cloud.dashboard.auth`` (cookie); a
+prediction outside an edge token's cells or edge id is refused on its own (422 naming its
+index, ``cloud.api.predictions``).
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ class Role(StrEnum):
     EDGE = "edge"
     ROBOT = "robot"
     VIEWER = "viewer"
+    METRICS = "metrics"  # a Prometheus scraper: /metrics and nothing else
 
 
 @dataclass(frozen=True)
@@ -75,6 +77,8 @@ class TokenEntry(BaseModel):
             raise ValueError("a robot token must list the cells it may read")
         if self.edge_id is not None and self.role is not Role.EDGE:
             raise ValueError("only an edge token may name an edge_id")
+        if self.role is Role.METRICS and self.cells:
+            raise ValueError("a metrics token reads no cells: list none")
         if self.token.startswith(_SHA_PREFIX):
             hexpart = self.token[len(_SHA_PREFIX) :]
             if len(hexpart) != 64 or any(c not in "0123456789abcdefABCDEF" for c in hexpart):
@@ -148,5 +152,5 @@ def read_tokens_file(path: Path) -> list[TokenEntry]:
         where = ".".join(str(p) for p in first["loc"]) or "(top level)"
         raise ConfigError(
             f'tokens file {path}: {where}: {first["msg"]} (expected {{"tokens": '
-            '[{"token": ..., "role": "admin"|"edge"|"robot"|"viewer", "cells": [...]}]})'
+            '[{"token": ..., "role": "admin"|"edge"|"robot"|"viewer"|"metrics", "cells": [...]}]})'
         ) from exc

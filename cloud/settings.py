@@ -112,6 +112,11 @@ class Settings(BaseSettings):
         "their advertise_url is an address the certificate does not name (a pod IP); None: "
         "the URL's host.",
     )
+    metrics_open: bool = Field(
+        default=False,
+        description="Serve /metrics without a token (it names edges, cells and clock "
+        "offsets); by default it needs an admin or metrics token.",
+    )
     docs: bool | None = Field(
         default=None,
         description="Serve /docs, /redoc and /openapi.json; None: only in dev mode.",

@@ -16,7 +16,7 @@ def _out(table: RuleTable) -> CdmRulesOut:
     return CdmRulesOut.model_validate({"version": table.version, "rules": table.to_wire()})
 
 
-@router.get("/rules", responses=errors(401), summary="The current CDM table and its version")
+@router.get("/rules", responses=errors(401, 403), summary="The current CDM table and its version")
 async def get_rules(_: AnyRoleDep, services: ServicesDep) -> CdmRulesOut:
     return _out(services.engine.rules)
 

@@ -36,6 +36,7 @@ __all__ = [
     "Services",
     "ServicesDep",
     "TokenSlots",
+    "metrics_reader",
 ]
 
 CellId = Annotated[
@@ -160,6 +161,10 @@ class AuthFirstRoute(APIRoute):
 AdminDep = Annotated[Principal, Depends(_authorizer(Role.ADMIN))]
 EdgeDep = Annotated[Principal, Depends(_authorizer(Role.ADMIN, Role.EDGE))]
 CellReaderDep = Annotated[Principal, Depends(_authorizer(Role.ADMIN, Role.ROBOT, cell_scoped=True))]
-AnyRoleDep = Annotated[Principal, Depends(_authorizer(*Role))]
-#: Any role, for a cell in the path the token may access (the route decides the role).
-AnyCellRoleDep = Annotated[Principal, Depends(_authorizer(*Role, cell_scoped=True))]
+#: every role but metrics (a scraper's token reads /metrics only)
+_READERS = tuple(r for r in Role if r is not Role.METRICS)
+AnyRoleDep = Annotated[Principal, Depends(_authorizer(*_READERS))]
+#: Any such role, for a cell in the path the token may access (the route decides the role).
+AnyCellRoleDep = Annotated[Principal, Depends(_authorizer(*_READERS, cell_scoped=True))]
+#: ``/metrics`` unless ``metrics_open``: the route calls its ``check`` (401/403) itself
+metrics_reader = _authorizer(Role.ADMIN, Role.METRICS)

@@ -1,15 +1,17 @@
-"""Probes and metrics (no token: they are for the orchestrator and Prometheus)."""
+"""Probes (no token: they are for the orchestrator) and metrics (a token of role admin or
+metrics unless ``metrics_open``: they name edges, cells and clock offsets)."""
 
 from __future__ import annotations
 
 import logging
 
-from fastapi import APIRouter, Response
+from fastapi import APIRouter, Request, Response
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse
 from prometheus_client import CONTENT_TYPE_LATEST
 
-from cloud.api.deps import ServicesDep
+from cloud.api.common import errors
+from cloud.api.deps import ServicesDep, metrics_reader
 from cloud.api.schemas import Health
 from cloud.errors import StoreError
 
@@ -63,8 +65,15 @@ async def readyz(services: ServicesDep) -> Health:
     "/metrics",
     summary="Prometheus metrics",
     response_class=Response,
-    responses={200: {"content": {CONTENT_TYPE_LATEST: {}}}},
+    responses={
+        200: {"content": {CONTENT_TYPE_LATEST: {}}},
+        **errors(401, 403),
+    },
 )
-async def metrics(services: ServicesDep) -> Response:
+async def metrics(request: Request, services: ServicesDep) -> Response:
+    """Prometheus text. Needs ``Authorization: Bearer`` with an admin or metrics token (401
+    without, 403 for other roles) unless ``metrics_open`` is set."""
+    if not services.settings.metrics_open:
+        await metrics_reader.check(request)  # type: ignore[attr-defined]  # set by _authorizer
     services.metrics.waiters.set(services.hub.waiters)
     return Response(services.metrics.render(), media_type=CONTENT_TYPE_LATEST)

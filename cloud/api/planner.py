@@ -29,7 +29,7 @@ def _out(planner: Planner) -> PlannerTreeOut:
     )
 
 
-@router.get("/tree", responses=errors(401), summary="The current tree, its examples, version")
+@router.get("/tree", responses=errors(401, 403), summary="The current tree, its examples, version")
 async def get_tree(_: AnyRoleDep, services: ServicesDep) -> PlannerTreeOut:
     return _out(services.engine.planner)
 

@@ -25,7 +25,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     new.add_argument("--file", required=True, type=Path, help="tokens file (JSON)")
     new.add_argument(
-        "--role", required=True, choices=["admin", "edge", "robot"], help="what the token may do"
+        "--role",
+        required=True,
+        choices=["admin", "edge", "robot", "metrics"],
+        help="what the token may do (metrics: read /metrics only, for Prometheus)",
     )
     new.add_argument(
         "--cell",

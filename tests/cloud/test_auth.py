@@ -53,10 +53,12 @@ def test_a_non_bearer_scheme_is_401(server):
     assert r.status_code == 401
 
 
-def test_probes_and_metrics_need_no_token(server):
+def test_probes_need_no_token_and_metrics_do(server):
     with server.client(None) as c:
         assert c.get("/healthz").json() == {"status": "ok", "detail": None}
         assert c.get("/readyz").json()["status"] == "ready"
+        assert c.get("/metrics").status_code == 401
+    with server.client() as c:
         assert "hrc_cloud_predictions_total" in c.get("/metrics").text
 
 

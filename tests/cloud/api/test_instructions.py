@@ -243,7 +243,7 @@ def test_shutdown_answers_waiting_long_polls_instead_of_waiting_for_them(make_se
 
 
 def _metric(live, name: str) -> float:
-    with live.client(None) as c:
+    with live.client() as c:
         for line in c.get("/metrics").text.splitlines():
             if line.startswith(name + " "):
                 return float(line.split()[1])

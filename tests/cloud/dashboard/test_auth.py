@@ -53,7 +53,7 @@ def test_repeated_failed_sign_ins_from_one_address_are_refused_for_a_while(tmp_p
         # even the right token waits out the window: the address is refused, not the token
         ok = httpx.post(server.url + "/dashboard/api/session", json={"token": ADMIN})
         assert ok.status_code == 429
-        metrics = httpx.get(server.url + "/metrics").text
+        metrics = httpx.get(server.url + "/metrics", headers=auth(ADMIN)).text
         assert 'hrc_cloud_dashboard_signins_total{result="refused"} 10.0' in metrics
         assert 'hrc_cloud_dashboard_signins_total{result="limited"} 2.0' in metrics
     finally:

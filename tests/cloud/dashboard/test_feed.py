@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import httpx
 
-from tests.cloud.conftest import new_cell, post, prediction
+from tests.cloud.conftest import auth, new_cell, post, prediction
 from tests.cloud.dashboard.conftest import (
     ADMIN,
     ROBOT_1,
@@ -105,7 +105,7 @@ def test_streams_beyond_the_limit_are_refused_with_503(tmp_path):
         assert refused.status_code == 503
         assert (
             "hrc_cloud_dashboard_streams_refused_total 1.0"
-            in httpx.get(server.url + "/metrics").text
+            in httpx.get(server.url + "/metrics", headers=auth(ADMIN)).text
         )
         first.close()
     finally:

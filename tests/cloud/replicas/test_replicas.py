@@ -95,8 +95,8 @@ def test_a_long_poll_on_the_replica_that_does_not_own_the_cell_wakes_with_the_ow
         target=lambda: polled.update(_instruction(b.url, "cell-1", after=seq, wait=20))
     )
     poll.start()
-    wait_until(lambda: "hrc_cloud_instruction_waiters 1.0" in httpx.get(f"{b.url}/metrics").text,
-               what="the long-poll waiting on b")  # fmt: skip
+    wait_until(lambda: "hrc_cloud_instruction_waiters 1.0" in httpx.get(f"{b.url}/metrics",
+               headers=auth(ADMIN)).text, what="the long-poll waiting on b")  # fmt: skip
     danger = _post(a.url, prediction("cell-1", safety="dangerous_observation"))
     poll.join(30)
     issued = danger.json()["instructions"][0]
@@ -117,7 +117,7 @@ def test_predictions_posted_to_any_replica_reach_their_cells_owners(replicas):
     by_cell = {i["cell_id"]: i for i in reply["instructions"]}
     assert by_cell["cell-1"] == _instruction(a.url, "cell-1")  # issued by the owner
     assert by_cell["cell-2"] == _instruction(b.url, "cell-2")
-    forwarded = httpx.get(f"{b.url}/metrics").text
+    forwarded = httpx.get(f"{b.url}/metrics", headers=auth(ADMIN)).text
     assert 'hrc_cloud_forwarded_total{result="ok"} 1.0' in forwarded
     # the owner stays the owner: nothing was decided twice
     assert owner_pid(store, "cell-1") == a.p.pid
