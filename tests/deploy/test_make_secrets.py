@@ -54,9 +54,15 @@ def test_the_robot_token_reads_only_its_cell_and_the_admin_token_everything(secr
     assert table.authenticate(_token(secrets, "admin")).role is Role.ADMIN
 
 
+def test_the_metrics_token_is_prometheus_own(secrets):
+    table = TokenTable.from_file(secrets / "tokens.json")
+    scraper = table.authenticate(_token(secrets, "metrics"))
+    assert scraper.role is Role.METRICS and scraper.name == "prometheus"
+
+
 def test_the_tokens_file_keeps_only_digests(secrets):
     text = (secrets / "tokens.json").read_text()
-    for name in ("edge", "robot", "admin"):
+    for name in ("edge", "robot", "admin", "metrics"):
         assert _token(secrets, name) not in text
     assert all(e["token"].startswith("sha256:") for e in json.loads(text)["tokens"])
 
