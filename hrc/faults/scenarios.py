@@ -94,6 +94,54 @@ def second_engine(world: World, quick: bool) -> Record:
     )
 
 
+def engine_dead(world: World, quick: bool) -> Record:
+    """The cloud's engine thread ends (``hrc.faults.engine_dies``): the process must notice,
+    say so on /healthz and exit non-zero, so the orchestrator starts a fresh one."""
+    db = world.root / "cloud.db"
+    cloud = world.start(
+        "cloud",
+        [HRC[0], "-m", "hrc.faults.engine_dies", "2", "cloud", "--dev", "--port", "0"],
+        world.env(HRC_CLOUD_DEV_TOKEN=world.token, HRC_DATABASE_URL=f"sqlite:///{db}"),
+    )
+    url = cloud.wait_for("HRC_CLOUD_URL", 90)
+    healthz_before, _ = get_json(url + "/healthz")
+    started = time.monotonic()
+    unhealthy: list[int] = []
+
+    def ended_or_failing() -> bool:
+        if cloud.proc.poll() is not None:
+            return True
+        try:
+            status, _ = get_json(url + "/healthz", timeout=2)
+        except OSError:  # (closing its socket as it exits)
+            return False
+        if status == 503:
+            unhealthy.append(status)
+        return False
+
+    waited = wait_for(ended_or_failing, 30 if quick else 60, interval=0.1)
+    status = cloud.proc.poll()
+    cloud.stop()
+    lines = [line for line in cloud.tail().splitlines() if "engine" in line]
+    return Record(
+        "engine dead",
+        "the engine thread ends 2 s after start: hrc cloud exits non-zero within 12 s of being "
+        "ready, its last engine line naming the dead thread; /healthz answered 200 before",
+        {
+            "exit_status": status,
+            "exit_after_ready_s": _s(None if waited is None else time.monotonic() - started),
+            "healthz_before": healthz_before,
+            "healthz_503_seen": bool(unhealthy),
+            "line": lines[-1][-200:] if lines else "",
+        },
+        status not in (None, 0)
+        and healthz_before == 200
+        and waited is not None
+        and time.monotonic() - started < 12
+        and "engine: thread ended" in (lines[-1] if lines else ""),
+    )
+
+
 def corrupt_spool(world: World, quick: bool) -> Record:
     spool = world.root / "spool"
     spool.mkdir(parents=True)
@@ -493,6 +541,7 @@ def _mutate(payload: bytes, rng: random.Random) -> bytes:
 
 SCENARIOS: dict[str, Callable[[World, bool], Record]] = {
     "second-engine": second_engine,
+    "engine-dead": engine_dead,
     "corrupt-spool": corrupt_spool,
     "edge-sigkill": edge_sigkill,
     "telemetry-lost": telemetry_lost,
