@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import json
 
-from tests.cloud.conftest import EDGE, post, prediction
+from tests.cloud.conftest import ADMIN, EDGE, auth, post, prediction
 
 
 def _cells_file(tmp_path, **cell):
@@ -25,7 +25,7 @@ def _plan(cell="cell-1", **kw):
 
 
 def _metric(client, line: str) -> float | None:
-    for row in client.get("/metrics").text.splitlines():
+    for row in client.get("/metrics", headers=auth(ADMIN)).text.splitlines():
         if row.startswith(line + " "):
             return float(row.split()[-1])
     return None

@@ -10,7 +10,7 @@ from datetime import UTC, datetime, timedelta
 import pytest
 
 from cloud.clock import EdgeClocks
-from tests.cloud.conftest import ADMIN, EDGE, new_cell, prediction
+from tests.cloud.conftest import ADMIN, EDGE, auth, new_cell, prediction
 
 
 def _post(client, *predictions, sent_at: datetime | None = None):
@@ -28,7 +28,7 @@ def _plan(cell, captured_at, **kw):
 
 
 def _metric(client, line: str) -> float:
-    for row in client.get("/metrics").text.splitlines():
+    for row in client.get("/metrics", headers=auth(ADMIN)).text.splitlines():
         if row.startswith(line + " "):
             return float(row.split()[-1])
     return 0.0

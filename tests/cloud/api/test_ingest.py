@@ -94,7 +94,7 @@ def test_a_body_over_the_size_limit_is_413(make_server):
         r = post(c, *[prediction(cell) for _ in range(40)])
         assert r.status_code == 413
         assert post(c, prediction(cell)).status_code == 200  # the service goes on
-    with live.client(None) as c:
+    with live.client() as c:
         assert 'hrc_cloud_requests_rejected_total{status="413"} 1.0' in c.get("/metrics").text
 
 
