@@ -81,13 +81,14 @@ class Settings(BaseSettings):
     database_keepalives_count: int = Field(
         default=3, ge=0, le=100, description="TCP keepalives: probes lost before it is dead."
     )
-    database_lease_idle_timeout: float = Field(
-        default=10.0,
+    database_lease_idle_timeout: float | None = Field(
+        default=None,
         ge=0,
         le=3600,
         description="The cell lease connection's idle_session_timeout (PostgreSQL 14+): a "
         "replica that stops pinging it (hung, stopped) loses its session and its cells' "
-        "advisory locks; at least stale_after (the keeper pings it 4 times within that).",
+        "advisory locks. 0: off; at least stale_after (the keeper pings it 4 times within "
+        "that); None: 2 x stale_after, at least 10 s.",
     )
 
     host: str = "127.0.0.1"
@@ -227,12 +228,18 @@ class Settings(BaseSettings):
     @model_validator(mode="after")
     def _lease_idle_timeout(self) -> Settings:
         t = self.database_lease_idle_timeout
-        if 0 < t < self.stale_after:
+        if t is not None and 0 < t < self.stale_after:
             raise ValueError(
                 f"database_lease_idle_timeout ({t}) must be 0 (off) or at least stale_after "
                 f"({self.stale_after}): the lease keeper pings every stale_after / 4"
             )
         return self
+
+    @property
+    def lease_idle_timeout(self) -> float:
+        """``database_lease_idle_timeout``, its default worked out (seconds, 0: off)."""
+        t = self.database_lease_idle_timeout
+        return max(10.0, 2 * self.stale_after) if t is None else t
 
     @property
     def docs_enabled(self) -> bool:

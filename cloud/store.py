@@ -259,7 +259,7 @@ class SessionLimits:
             keepalives_idle=settings.database_keepalives_idle,
             keepalives_interval=settings.database_keepalives_interval,
             keepalives_count=settings.database_keepalives_count,
-            lease_idle_timeout=settings.database_lease_idle_timeout,
+            lease_idle_timeout=settings.lease_idle_timeout,
         )
 
     def connect_args(self, options: str | None = None) -> dict[str, Any]:

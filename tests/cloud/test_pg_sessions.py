@@ -15,8 +15,6 @@ from cloud.store import SessionLimits, Store
 from tests.cloud.conftest import empty_postgres
 from tests.polling import wait_until
 
-pytestmark = pytest.mark.postgres
-
 
 @pytest.fixture
 def pg_url():
@@ -31,6 +29,7 @@ def _client_parameters(conn) -> dict[str, str]:
     return conn.connection.dbapi_connection.info.get_parameters()
 
 
+@pytest.mark.postgres
 def test_the_settings_reach_every_connection_of_a_running_service(pg_url, make_server):
     live = make_server(
         database_url=pg_url,
@@ -63,6 +62,7 @@ def test_the_settings_reach_every_connection_of_a_running_service(pg_url, make_s
         assert _show(lease._conn, "statement_timeout") == "7500ms"
 
 
+@pytest.mark.postgres
 def test_the_defaults_are_the_settings_defaults_and_are_on(pg_url):
     assert SessionLimits.from_settings(Settings()) == SessionLimits()
     store = Store(pg_url)
@@ -76,6 +76,7 @@ def test_the_defaults_are_the_settings_defaults_and_are_on(pg_url):
         store.close()
 
 
+@pytest.mark.postgres
 def test_a_statement_over_its_timeout_fails_instead_of_hanging(pg_url):
     store = Store(pg_url, session=SessionLimits(statement_timeout=0.3))
     try:
@@ -85,6 +86,7 @@ def test_a_statement_over_its_timeout_fails_instead_of_hanging(pg_url):
         store.close()
 
 
+@pytest.mark.postgres
 def test_a_hung_replicas_lease_session_ends_and_another_replica_takes_its_cells(pg_url):
     # a claims the cell and then never comes back to its lease connection (a SIGSTOPped or
     # hung process: its TCP connection stays up, so only the server's idle timeout helps)
@@ -107,3 +109,11 @@ def test_a_hung_replicas_lease_session_ends_and_another_replica_takes_its_cells(
     finally:
         a.close(), b.close()
         a_store.close(), b_store.close()
+
+
+def test_the_lease_idle_timeout_follows_stale_after_unless_set():
+    assert Settings().lease_idle_timeout == 10.0
+    assert Settings(stale_after=30).lease_idle_timeout == 60.0  # a long stale_after starts
+    assert Settings(stale_after=30, database_lease_idle_timeout=0).lease_idle_timeout == 0
+    with pytest.raises(ValueError, match="database_lease_idle_timeout"):
+        Settings(stale_after=30, database_lease_idle_timeout=5)
