@@ -22,7 +22,7 @@ from fastapi.routing import APIRoute
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from cloud.api import include_routes
-from cloud.api.deps import Services
+from cloud.api.deps import Services, TokenSlots
 from cloud.api.hub import Hub
 from cloud.auth import Role, TokenEntry, TokenTable, read_tokens_file
 from cloud.cells import CellsConfig
@@ -31,6 +31,7 @@ from cloud.dashboard import Dashboard, include_dashboard
 from cloud.engine.lease import FileLock, open_lease
 from cloud.engine.loop import Engine
 from cloud.engine.retention import Pruner
+from cloud.engine.supervisor import Supervisor, Watched
 from cloud.errors import (
     ClientStalledError,
     ConfigError,
@@ -43,7 +44,7 @@ from cloud.metrics import Metrics
 from cloud.replicas.forward import Forwarder, register_replica
 from cloud.replicas.relay import Relay
 from cloud.settings import Settings, get_settings
-from cloud.store import Store
+from cloud.store import SessionLimits, Store
 from shared.messages import API_VERSION, MAX_BATCH
 
 __all__ = ["WriteDeadline", "create_app", "load_tokens"]
@@ -82,11 +83,15 @@ def create_app(
     *,
     on_ready: Callable[[], None] | None = None,
     file_lock: FileLock | None = None,
+    on_failure: Callable[[str], None] | None = None,
 ) -> FastAPI:
     """A new app. ``on_ready`` runs once the lifespan has opened the database and started
     the engine (``hrc cloud`` prints its URL line then). ``file_lock``: the SQLite file's
     lock when the caller took it already (``hrc cloud`` does, to refuse in one line); the
-    lifespan takes it otherwise, and a second engine on the file fails to start."""
+    lifespan takes it otherwise, and a second engine on the file fails to start.
+    ``on_failure(why)`` runs (the supervisor's thread) once a critical thread has ended:
+    ``hrc cloud`` shuts down and exits non-zero; without it only ``/healthz`` and
+    ``/readyz`` say so (503), for the liveness probe."""
     settings = settings or get_settings()
     tokens = load_tokens(settings)
     if settings.dev:
@@ -102,6 +107,7 @@ def create_app(
             settings.database_url,
             history_seconds=settings.history_seconds,
             history_max_rows=settings.history_max_rows,
+            session=SessionLimits.from_settings(settings),
         )
         hub = Hub(settings.stale_after, max_waiters=settings.max_waiters)
         loop = asyncio.get_running_loop()
@@ -115,6 +121,7 @@ def create_app(
 
         engine, lease, forwarder = None, None, None
         pruner = Pruner.from_settings(store, metrics, settings)
+        supervisor = Supervisor(stall_after=settings.engine_stall_after, on_failure=on_failure)
         try:
             lease = open_lease(store, settings.stale_after, lock=file_lock)
             store.create_schema()
@@ -126,14 +133,26 @@ def create_app(
                 relay.start()
             pruner.start()  # after the engine's first writes; its own connections
             clocks = EdgeClocks()
+            _watch(supervisor, engine, lease)
+            supervisor.start()
             app.state.services = Services(
-                settings, tokens, metrics, store, engine, hub, clocks, forwarder
+                settings,
+                tokens,
+                metrics,
+                store,
+                engine,
+                hub,
+                clocks,
+                forwarder,
+                supervisor,
+                TokenSlots(settings.max_waiters_per_token),
             )
             dashboard.start(app.state.services)
             if on_ready is not None:
                 on_ready()
             yield
         finally:
+            supervisor.stop()  # (first: the threads end on purpose now)
             hub.close()
             pruner.close()
             if relay is not None:
@@ -163,6 +182,13 @@ def create_app(
     _install_handlers(app, metrics)
     app.add_middleware(WriteDeadline, timeout=settings.write_timeout, metrics=metrics)
     return app
+
+
+def _watch(supervisor: Supervisor, engine: Engine, lease) -> None:
+    """The threads whose death ends the process: the engine (with its heartbeat) and the
+    lease keeper (without it cells would never be checked nor taken over)."""
+    supervisor.watch(Watched("engine", lambda: engine.alive, lambda: engine.heartbeat))
+    supervisor.watch(Watched("lease keeper", lambda: lease.keeper_alive))
 
 
 def _replicas(store, settings, metrics, owner, engine, hub) -> tuple[Relay, Forwarder]:

@@ -57,6 +57,40 @@ class Settings(BaseSettings):
         description="P2 eq. (1) fired but the classifier says no_contact -> at least caution.",
     )
 
+    # PostgreSQL sessions (cloud.store.SessionLimits; seconds, 0: off): a hung statement,
+    # lock wait or replica, or a peer that vanished, must not keep locks.
+    database_statement_timeout: float = Field(
+        default=30.0, ge=0, le=3600, description="PostgreSQL statement_timeout."
+    )
+    database_lock_timeout: float = Field(
+        default=5.0, ge=0, le=3600, description="PostgreSQL lock_timeout."
+    )
+    database_idle_in_transaction_timeout: float = Field(
+        default=30.0, ge=0, le=3600, description="PostgreSQL idle_in_transaction_session_timeout."
+    )
+    database_keepalives_idle: int = Field(
+        default=10,
+        ge=0,
+        le=3600,
+        description="TCP keepalives, both ends: idle seconds before the first probe (0: the "
+        "system's, and libpq's keepalives off).",
+    )
+    database_keepalives_interval: int = Field(
+        default=5, ge=0, le=600, description="TCP keepalives: seconds between probes."
+    )
+    database_keepalives_count: int = Field(
+        default=3, ge=0, le=100, description="TCP keepalives: probes lost before it is dead."
+    )
+    database_lease_idle_timeout: float | None = Field(
+        default=None,
+        ge=0,
+        le=3600,
+        description="The cell lease connection's idle_session_timeout (PostgreSQL 14+): a "
+        "replica that stops pinging it (hung, stopped) loses its session and its cells' "
+        "advisory locks. 0: off; at least stale_after (the keeper pings it 4 times within "
+        "that); None: 2 x stale_after, at least 10 s.",
+    )
+
     host: str = "127.0.0.1"
     port: int = Field(default=8080, ge=0, le=65535)
     access_log: bool = False
@@ -78,6 +112,11 @@ class Settings(BaseSettings):
         description="The name the other replicas' certificates are checked against when "
         "their advertise_url is an address the certificate does not name (a pod IP); None: "
         "the URL's host.",
+    )
+    metrics_open: bool = Field(
+        default=False,
+        description="Serve /metrics without a token (it names edges, cells and clock "
+        "offsets); by default it needs an admin or metrics token.",
     )
     docs: bool | None = Field(
         default=None,
@@ -114,12 +153,26 @@ class Settings(BaseSettings):
     max_waiters: int = Field(
         default=1000, ge=1, description="Long-polls and SSE streams at once; more get 503."
     )
+    max_waiters_per_token: int = Field(
+        default=16,
+        ge=1,
+        description="Long-polls and SSE streams one token holds at once; more get 429 (so one "
+        "token, e.g. a robot stuck in a retry loop, cannot take every slot from the others).",
+    )
     write_timeout: float = Field(
         default=10.0,
         gt=0,
         le=300,
         description="A response the client does not read within this is dropped (a stalled "
         "long-poll or SSE reader must not hold a slot or memory).",
+    )
+    engine_stall_after: float = Field(
+        default=10.0,
+        gt=0,
+        le=3600,
+        description="/healthz answers 503 when the engine thread has not come round its loop "
+        "for this long (a hang: the liveness probe then restarts the process). A dead engine "
+        "thread ends the process (non-zero) whatever this is.",
     )
     acknowledge_roles: tuple[Literal["admin", "robot", "edge"], ...] = Field(
         default=("admin",),
@@ -192,6 +245,22 @@ class Settings(BaseSettings):
         if (self.tls_certfile is None) != (self.tls_keyfile is None):
             raise ValueError("give tls_certfile and tls_keyfile together (or neither)")
         return self
+
+    @model_validator(mode="after")
+    def _lease_idle_timeout(self) -> Settings:
+        t = self.database_lease_idle_timeout
+        if t is not None and 0 < t < self.stale_after:
+            raise ValueError(
+                f"database_lease_idle_timeout ({t}) must be 0 (off) or at least stale_after "
+                f"({self.stale_after}): the lease keeper pings every stale_after / 4"
+            )
+        return self
+
+    @property
+    def lease_idle_timeout(self) -> float:
+        """``database_lease_idle_timeout``, its default worked out (seconds, 0: off)."""
+        t = self.database_lease_idle_timeout
+        return max(10.0, 2 * self.stale_after) if t is None else t
 
     @property
     def docs_enabled(self) -> bool:

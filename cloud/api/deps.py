@@ -20,6 +20,7 @@ from cloud.api.hub import Hub
 from cloud.auth import Principal, Role, TokenTable
 from cloud.clock import EdgeClocks
 from cloud.engine.loop import Engine
+from cloud.engine.supervisor import Supervisor
 from cloud.metrics import Metrics
 from cloud.replicas.forward import Forwarder
 from cloud.settings import Settings
@@ -34,11 +35,42 @@ __all__ = [
     "EdgeDep",
     "Services",
     "ServicesDep",
+    "TokenSlots",
+    "metrics_reader",
 ]
 
 CellId = Annotated[
     str, Path(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.-]+$", description="Cell id.")
 ]
+
+
+class TokenSlots:
+    """The long-polls and streams each principal (token) holds at once, at most ``limit``
+    (``max_waiters_per_token``): beyond it 429, so that one token never takes all of the
+    hub's slots. The event loop's thread only (the routes that wait are async)."""
+
+    def __init__(self, limit: int) -> None:
+        self.limit = limit
+        self._held: dict[Principal, int] = {}
+
+    def admit(self, principal: Principal, services: Services) -> None:
+        held = self._held.get(principal, 0)
+        if held >= self.limit:
+            services.metrics.rejected.labels("429").inc()
+            raise HTTPException(
+                status_code=429,
+                detail=f"token {principal.name} holds {held} long-polls and streams already "
+                f"(limit {self.limit} per token); retry later",
+                headers={"Retry-After": "1"},
+            )
+        self._held[principal] = held + 1
+
+    def release(self, principal: Principal) -> None:
+        held = self._held.get(principal, 0) - 1
+        if held > 0:
+            self._held[principal] = held
+        else:
+            self._held.pop(principal, None)
 
 
 @dataclass
@@ -54,6 +86,10 @@ class Services:
     clocks: EdgeClocks
     #: replicas (PostgreSQL): sends predictions of other replicas' cells on to them
     forwarder: Forwarder | None = None
+    #: the long-lived threads' watcher (``/healthz``); None where nothing watches them
+    supervisor: Supervisor | None = None
+    #: long-polls and streams per token (None: no limit but the hub's)
+    token_slots: TokenSlots | None = None
 
 
 async def get_services(request: Request) -> Services:
@@ -125,6 +161,10 @@ class AuthFirstRoute(APIRoute):
 AdminDep = Annotated[Principal, Depends(_authorizer(Role.ADMIN))]
 EdgeDep = Annotated[Principal, Depends(_authorizer(Role.ADMIN, Role.EDGE))]
 CellReaderDep = Annotated[Principal, Depends(_authorizer(Role.ADMIN, Role.ROBOT, cell_scoped=True))]
-AnyRoleDep = Annotated[Principal, Depends(_authorizer(*Role))]
-#: Any role, for a cell in the path the token may access (the route decides the role).
-AnyCellRoleDep = Annotated[Principal, Depends(_authorizer(*Role, cell_scoped=True))]
+#: every role but metrics (a scraper's token reads /metrics only)
+_READERS = tuple(r for r in Role if r is not Role.METRICS)
+AnyRoleDep = Annotated[Principal, Depends(_authorizer(*_READERS))]
+#: Any such role, for a cell in the path the token may access (the route decides the role).
+AnyCellRoleDep = Annotated[Principal, Depends(_authorizer(*_READERS, cell_scoped=True))]
+#: ``/metrics`` unless ``metrics_open``: the route calls its ``check`` (401/403) itself
+metrics_reader = _authorizer(Role.ADMIN, Role.METRICS)
