@@ -10,13 +10,16 @@ The cells file (``HRC_CLOUD_CELLS_FILE``), JSON::
     {"default": {"tool_storage": {"x": 0, "y": 0, "theta": 0},
                  "handover": {"x": 1.5, "y": 0, "theta": 0}, "follow_distance": 1.0},
      "cells": {"cell-1": {"tool_storage": {...}, "handover": {...}, "follow_distance": 0.8,
-                          "cameras": ["kinect-a", "kinect-b"], "robots": ["panda"],
+                          "cameras": ["kinect-a", "kinect-b"],
+                          "takeover": {"kinect-a": ["kinect-b"]}, "robots": ["panda"],
                           "latch_danger": true, "separation": true}}}
 
 ``cameras`` and ``robots`` are the cell's expected sources: a silent one shows in the
-instruction's basis and in ``hrc_cloud_source_up``, and a configured robot makes the cell's
-contact expected from its first prediction (missing telemetry is then unknown contact, not
-``no_contact``). ``latch_danger`` holds a danger stop until it is acknowledged.
+instruction's basis and in ``hrc_cloud_source_up``; an expected camera that is ``fail`` or
+silent holds the cell unless one that ``takeover`` allows for it sees the cell
+(``cloud.decide.cameras``; ``takeover`` names only ``cameras``); a configured robot makes
+the cell's contact expected from its first prediction (missing telemetry is then unknown
+contact, not ``no_contact``). ``latch_danger`` holds a danger stop until it is acknowledged.
 ``separation`` says the cell's edge sends its separation monitor's verdict: it is expected
 from the first prediction (otherwise from the first prediction that carries one), and a
 missing or stale one holds the robot (docs/cloud.md).
@@ -29,7 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Generic, TypeVar
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from cloud.errors import ConfigError
 from shared.messages import Id, Instruction, ModelRef, Pose2D, Prediction, Separation
@@ -61,7 +64,14 @@ class CellConfig(BaseModel):
     handover: Pose2D = Field(description="RP2: where the robot hands the toolbox over.")
     follow_distance: float = Field(gt=0, le=20, description="RP3: distance kept to the operator.")
     cameras: tuple[Id, ...] = Field(
-        default=(), description="Cameras expected in this cell (a silent one is shown)."
+        default=(),
+        description="Cameras expected in this cell: one that is fail or silent holds the robot "
+        "unless a camera allowed to take over for it (takeover) sees the cell.",
+    )
+    takeover: dict[Id, tuple[Id, ...]] = Field(
+        default_factory=dict,
+        description="For a camera of cameras, the cameras that may take over for it when it "
+        "is fail or silent (P2 fig. 5b); a camera not named has no substitute.",
     )
     robots: tuple[Id, ...] = Field(
         default=(), description="Robots of this cell: their telemetry (contact) is expected."
@@ -76,6 +86,22 @@ class CellConfig(BaseModel):
         description="The cell's edge sends separations: expected from the first prediction "
         "(off: from the first one that carries a separation).",
     )
+
+    @model_validator(mode="after")
+    def _takeover_names_cameras(self) -> CellConfig:
+        known = set(self.cameras)
+        listed = ", ".join(self.cameras) or "none"
+        for cam, takers in self.takeover.items():
+            if cam not in known:
+                raise ValueError(f"takeover.{cam}: not one of the cell's cameras ({listed})")
+            for taker in takers:
+                if taker not in known:
+                    raise ValueError(
+                        f"takeover.{cam}: {taker!r} is not one of the cell's cameras ({listed})"
+                    )
+                if taker == cam:
+                    raise ValueError(f"takeover.{cam}: a camera cannot take over for itself")
+        return self
 
 
 #: For cells the file does not name. Deployments should configure every cell.

@@ -401,6 +401,13 @@ class Basis(_Strict):
         "fresh: missing or stale. The level is then at least caution and the command at most "
         "hold (reason separation_unknown).",
     )
+    camera_faults: list[str] = Field(
+        default_factory=list,
+        description="No camera of the cell has a fresh state other than fail: all of them "
+        "(reason cameras_failed, a stop, unless danger decided); otherwise the expected "
+        "cameras that are fail or silent and that no camera allowed to take over for them "
+        "covers (reason camera_fault, a hold, unless a stop decided). Empty: none.",
+    )
     rules_version: int | None = None
     tree_version: int | None = None
 

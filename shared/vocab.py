@@ -170,6 +170,11 @@ class Reason(StrEnum):
     NOT_OWNER = "not_owner"  # another engine decides this cell; this process only stops it
     #: the cell's edge sends separations but none is fresh: hold (Basis.separation_unknown)
     SEPARATION_UNKNOWN = "separation_unknown"
+    #: an expected camera is fail or silent and none allowed to take over for it sees the
+    #: cell: hold (Basis.camera_faults names it)
+    CAMERA_FAULT = "camera_fault"
+    #: no camera of the cell has a fresh state other than fail: stop (Basis.camera_faults)
+    CAMERAS_FAILED = "cameras_failed"
 
 
 class DecidedBy(StrEnum):

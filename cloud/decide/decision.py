@@ -12,6 +12,7 @@ from datetime import UTC, datetime
 from typing import TYPE_CHECKING, Any
 
 from cloud.cells import CellConfig, CellState, Observed
+from cloud.decide.cameras import Coverage, coverage
 from cloud.decide.cdm import RuleTable
 from cloud.decide.planner import Planner
 from cloud.decide.separation import freshest, merge, separation_basis, unknown_reason
@@ -220,9 +221,15 @@ def derive(state: CellState, ctx: Context, now: float) -> Derived:
     if production is not None and communication is not None:
         plan = ctx.planner.plan(production, communication)  # None: an unseen value, hold
 
+    # cameras that fail or are silent: unseen parts hold, a blind cell stops
+    cover = coverage(state.cameras, ctx.cell.cameras, ctx.cell.takeover, now, window)
     command, reason = _command(
-        level, plan, state, ctx, now, used, merged.speed, separation_unknown is not None
+        level, plan, state, ctx, now, used, merged.speed, separation_unknown is not None, cover
     )
+    if reason is Reason.CAMERAS_FAILED:
+        level = SafetyLevel.DANGER
+    elif reason is Reason.CAMERA_FAULT and level is SafetyLevel.SAFE:
+        level = SafetyLevel.CAUTION
 
     for obs in (
         state.contact,
@@ -250,6 +257,7 @@ def derive(state: CellState, ctx: Context, now: float) -> Derived:
         decided_by=merged.decided_by,
         separation=None if separation is None else separation_basis(separation),
         separation_unknown=separation_unknown,
+        camera_faults=list(cover.faults),
         **versions,
     )
     future = [d for d in deadlines if d > now]
@@ -291,14 +299,19 @@ def _command(
     used: list[Observed[Any]],
     speed: float,
     separation_unknown: bool = False,
+    cover: Coverage | None = None,
 ) -> tuple[Command, Reason]:
     """(command, reason) for the level, plan and speed (the merge's: the CDM level's speed
     or the separation's, the lower); appends the operator position it follows to ``used``
     (the basis' prediction ids)."""
     if level is SafetyLevel.DANGER:
         return _STOP, Reason.DANGER
+    if cover is not None and cover.blind:
+        return _STOP, Reason.CAMERAS_FAILED
     if separation_unknown:
         return _HOLD, Reason.SEPARATION_UNKNOWN
+    if cover is not None and cover.faults:
+        return _HOLD, Reason.CAMERA_FAULT
     if plan is None:
         return _HOLD, Reason.NO_PLAN
     moves = {RobotPlan.RP1: ctx.cell.tool_storage, RobotPlan.RP2: ctx.cell.handover}

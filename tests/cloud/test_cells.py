@@ -5,7 +5,12 @@ and telemetry that is expected but missing is never read as no_contact."""
 from __future__ import annotations
 
 import json
+import re
 
+import pytest
+
+from cloud.cells import CellsConfig
+from cloud.errors import ConfigError
 from tests.cloud.conftest import EDGE, post, prediction
 
 
@@ -66,7 +71,48 @@ def test_a_configured_camera_that_is_silent_shows_in_the_basis_and_the_metrics(
         assert _metric(anon, up % "cam-1") == 1 and _metric(anon, up % "cam-2") == 0
     assert inst["basis"]["cameras"]["cam-2"] == {"state": None, "fresh": False,
                                                  "prediction_id": None, "model": None}  # fmt: skip
-    assert inst["command"]["kind"] == "move"  # the other camera sees: P2 fig. 5b
+    # nobody may take over for cam-2: what it should see is unknown
+    assert inst["command"]["kind"] == "hold" and inst["basis"]["reason"] == "camera_fault"
+    assert inst["basis"]["camera_faults"] == ["cam-2"]
+
+
+def test_a_camera_allowed_to_take_over_keeps_the_plan_when_the_other_fails(make_server, tmp_path):
+    cells = _cells_file(tmp_path, cameras=["cam-1", "cam-2"], takeover={"cam-2": ["cam-1"]})
+    live = make_server(cells_file=cells)
+    with live.client(EDGE) as edge:
+        post(edge, *_plan())
+        inst = post(edge, prediction("cell-1", "cam-2", safety="fail")).json()["instructions"][0]
+        assert inst["command"]["kind"] == "move" and inst["safety_level"] == "safe"
+        assert inst["basis"]["camera_faults"] == []  # P2 fig. 5b: the second camera takes over
+        # cam-1 fails too: nobody sees the cell
+        inst = post(edge, prediction("cell-1", safety="fail")).json()["instructions"][0]
+    assert inst["command"]["kind"] == "stop" and inst["basis"]["reason"] == "cameras_failed"
+    assert inst["basis"]["camera_faults"] == ["cam-1", "cam-2"]
+
+
+def test_the_only_camera_reporting_fail_stops_an_unconfigured_cell(make_server):
+    live = make_server()
+    with live.client(EDGE) as edge:
+        post(edge, *_plan())
+        inst = post(edge, prediction("cell-1", safety="fail")).json()["instructions"][0]
+    assert inst["command"]["kind"] == "stop" and inst["safety_level"] == "danger"
+    assert inst["basis"]["reason"] == "cameras_failed" and inst["basis"]["camera_faults"] == [
+        "cam-1"
+    ]
+
+
+@pytest.mark.parametrize(
+    "takeover,named",
+    [
+        ({"cam-9": ["cam-1"]}, "takeover.cam-9"),
+        ({"cam-2": ["cam-9"]}, "takeover.cam-2: 'cam-9'"),
+        ({"cam-1": ["cam-1"]}, "takeover.cam-1"),
+    ],
+)
+def test_a_takeover_map_naming_an_unknown_camera_is_a_config_error(tmp_path, takeover, named):
+    path = _cells_file(tmp_path, cameras=["cam-1", "cam-2"], takeover=takeover)
+    with pytest.raises(ConfigError, match=re.escape(named)):
+        CellsConfig.from_file(path)
 
 
 def test_telemetry_seen_once_stays_expected_after_a_restart(make_server):

@@ -100,7 +100,8 @@ def test_no_safety_state_counts_as_fail_and_missing_contact_as_no_contact():
     d = derive(s, ctx(), T0)
     assert d.basis.safety_state is SafetyState.FAIL
     assert d.basis.contact is ContactType.NO_CONTACT
-    assert d.safety_level is SafetyLevel.CAUTION  # CDM(fail, no_contact)
+    # no camera sees the cell: a stop, whatever CDM(fail, no_contact) says
+    assert d.command.kind is CommandKind.STOP and d.basis.reason is Reason.CAMERAS_FAILED
 
 
 def test_a_stale_contact_is_unknown_not_no_contact():
@@ -118,6 +119,7 @@ def test_a_stale_contact_is_unknown_not_no_contact():
 ARM = CellConfig(
     tool_storage=DEFAULT_CELL.tool_storage, handover=DEFAULT_CELL.handover,
     follow_distance=1.0, robots=("arm",), cameras=("cam-1", "cam-2"),
+    takeover={"cam-2": ("cam-1",)},
 )  # fmt: skip
 
 
@@ -136,7 +138,7 @@ def test_a_configured_robot_makes_contact_expected_from_the_first_prediction():
     [
         ("passing", SafetyLevel.CAUTION),
         ("observation", SafetyLevel.CAUTION),
-        ("fail", SafetyLevel.CAUTION),
+        ("fail", SafetyLevel.DANGER),  # the only camera fails: a stop
         ("interaction", SafetyLevel.DANGER),
         ("dangerous_observation", SafetyLevel.DANGER),
     ],
@@ -242,3 +244,82 @@ def test_fail_counts_when_the_other_camera_is_stale():
 def test_no_fresh_camera_at_all_is_fail():
     fused, chosen, _ = fuse_cameras({}, ContactType.NO_CONTACT, RULES, T0, 2.0)
     assert fused is SafetyState.FAIL and chosen is None
+
+
+TWO_CAMS = CellConfig(
+    tool_storage=DEFAULT_CELL.tool_storage, handover=DEFAULT_CELL.handover,
+    follow_distance=1.0, cameras=("cam-1", "cam-2"),
+)  # fmt: skip
+
+
+def _two_cameras(cam1: str | None, cam2: str | None, at: float = T0) -> CellState:
+    """A planned cell (RP1) whose cameras report these states (None: that camera is silent)."""
+    s = CellState("cell-1")
+    for cam, state in (("cam-1", cam1), ("cam-2", cam2)):
+        if state is not None:
+            feed(s, at, camera=cam, safety=state)
+    working = "cam-1" if cam1 is not None else "cam-2"
+    feed(s, at, camera=working, action="part_picking")
+    feed(s, at, camera=working, action="robot_leaving")
+    return s
+
+
+def test_the_only_camera_reporting_fail_stops_the_cell_and_is_named():
+    # Was: caution, a move at 0.3 for as long as the camera kept saying fail.
+    s = _two_cameras("fail", None)
+    d = derive(s, ctx(), T0)
+    assert d.command.kind is CommandKind.STOP and d.safety_level is SafetyLevel.DANGER
+    assert d.basis.reason is Reason.CAMERAS_FAILED and d.basis.camera_faults == ["cam-1"]
+
+
+def test_fail_from_every_camera_stops_and_names_them_all():
+    d = derive(_two_cameras("fail", "fail"), ctx(), T0)
+    assert d.command.kind is CommandKind.STOP and d.basis.reason is Reason.CAMERAS_FAILED
+    assert d.basis.camera_faults == ["cam-1", "cam-2"]
+
+
+def test_a_fail_beside_a_silent_expected_camera_stops():
+    d = derive(_two_cameras("fail", None), ctx(cell=TWO_CAMS), T0)
+    assert d.command.kind is CommandKind.STOP and d.basis.reason is Reason.CAMERAS_FAILED
+    assert d.basis.camera_faults == ["cam-1", "cam-2"]
+
+
+@pytest.mark.parametrize("cam2", ["fail", None])
+def test_an_expected_camera_fail_or_silent_without_takeover_holds(cam2):
+    # Was: safe / move / 1.0 while the other camera saw the cell.
+    d = derive(_two_cameras("passing", cam2), ctx(cell=TWO_CAMS), T0)
+    assert d.command.kind is CommandKind.HOLD and d.command.speed_scale == 0.0
+    assert d.safety_level is SafetyLevel.CAUTION
+    assert d.basis.reason is Reason.CAMERA_FAULT and d.basis.camera_faults == ["cam-2"]
+
+
+def test_an_expected_camera_gone_stale_holds_on_its_deadline():
+    s = _two_cameras("passing", "passing")
+    feed(s, T0 + 1.5, camera="cam-1", safety="passing")
+    first = derive(s, ctx(cell=TWO_CAMS), T0 + 1.0)
+    assert first.command.kind is CommandKind.MOVE and first.basis.camera_faults == []
+    assert first.next_change == T0 + 2.0  # cam-2's state ages out then
+    d = derive(s, ctx(cell=TWO_CAMS), T0 + 2.0)
+    assert d.command.kind is CommandKind.HOLD and d.basis.camera_faults == ["cam-2"]
+
+
+@pytest.mark.parametrize("cam2", ["fail", None])
+def test_a_camera_allowed_to_take_over_covers_a_failing_or_silent_one(cam2):
+    cell = TWO_CAMS.model_copy(update={"takeover": {"cam-2": ("cam-1",)}})
+    d = derive(_two_cameras("passing", cam2), ctx(cell=cell), T0)
+    assert d.command.kind is CommandKind.MOVE and d.command.speed_scale == 1.0
+    assert d.basis.reason is Reason.PLAN and d.basis.camera_faults == []
+    # the map is one way: cam-2 may not take over for cam-1
+    back = derive(_two_cameras(cam2, "passing"), ctx(cell=cell), T0)
+    assert back.command.kind is CommandKind.HOLD and back.basis.camera_faults == ["cam-1"]
+
+
+def test_a_camera_fault_does_not_soften_a_danger_seen_by_another():
+    d = derive(_two_cameras("dangerous_observation", "fail"), ctx(cell=TWO_CAMS), T0)
+    assert d.command.kind is CommandKind.STOP and d.basis.reason is Reason.DANGER
+    assert d.basis.camera_faults == ["cam-2"]
+
+
+def test_a_cell_without_cameras_configured_lets_a_working_camera_cover_a_failing_one():
+    d = derive(_two_cameras("passing", "fail"), ctx(), T0)
+    assert d.command.kind is CommandKind.MOVE and d.basis.camera_faults == []
