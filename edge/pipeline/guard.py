@@ -12,7 +12,10 @@ Handoff (DESIGN.md section 9: callbacks never block, every queue bounded, drops 
   (when the thread is behind it evaluates the newest view, not a backlog);
 - telemetry: the newest sample per robot (a newer one supersedes it: nothing is lost that
   the monitor would use; it keeps the robot's state, not a history);
-- robot calibrations: the newest per robot.
+- robot calibrations: the newest per robot;
+- the predictor's camera verdicts (``camera_verdict``: was the tick P2's ``fail``), the
+  newest per camera: a camera whose view is ``fail`` and empty is a camera fault to the
+  monitor (unknown, not "nobody there"; docs/separation.md).
 Each is a short lock and a ``Condition.notify``.
 
 Publishing: one message per evaluated frame (``why="frame"``), and for every known cell at
@@ -72,6 +75,8 @@ class Monitor(Protocol):
     ) -> Any: ...
 
     def evaluate(self, now_monotonic: float) -> Any: ...
+
+    def camera_verdict(self, camera: str, captured_at_unix: float, failed: bool) -> None: ...
 
 
 @dataclass
@@ -203,6 +208,7 @@ class GuardLoop:
         self._frames: OrderedDict[tuple[str, str], _Frame] = OrderedDict()
         self._samples: dict[tuple[str, str], _Sample] = {}
         self._calibrations: dict[tuple[str, str], RobotCalibration] = {}
+        self._verdicts: dict[tuple[str, str], tuple[float, bool]] = {}
         self._monitors: dict[str, Monitor | None] = {}  # None: its factory failed
         #: Held around every monitor call: the guard thread and ``evaluate`` (the tick's
         #: thread) share the monitors; a call is geometry only, so the hold is short.
@@ -265,6 +271,18 @@ class GuardLoop:
             self._calibrations[key] = calibration
             self._cond.notify()
 
+    def camera_verdict(self, cell: str, camera: str, captured_at: float, failed: bool) -> None:
+        """The predictor's verdict on one tick of a camera (``captured_at``: Unix capture
+        time of its newest frame; ``failed``: the tick's safety state is ``fail``)."""
+        key = (cell, camera)
+        with self._cond:
+            pending = self._verdicts.get(key)
+            if pending is None and len(self._verdicts) >= self.max_cameras:
+                self.metrics.guard_frames_skipped.labels(reason="too_many_cameras").inc()
+                return
+            if pending is None or captured_at >= pending[0]:
+                self._verdicts[key] = (captured_at, failed)
+
     # --- lifecycle ----------------------------------------------------------------------
     def start(self) -> None:
         self._thread = threading.Thread(target=self._run, name="guard", daemon=True)
@@ -294,8 +312,8 @@ class GuardLoop:
         return min(max(due, 0.0), self.interval_s)
 
     def step(self, wait_s: float = 0.0) -> int:
-        """One round: wait up to ``wait_s`` for input, apply calibrations and telemetry,
-        evaluate and publish every pending frame, then the cells due for an interval
+        """One round: wait up to ``wait_s`` for input, apply calibrations, camera verdicts
+        and telemetry, evaluate and publish every pending frame, then the cells due for an interval
         message. Returns the messages published (tests drive it directly)."""
         with self._cond:
             if not self._frames and not self._calibrations and wait_s > 0:
@@ -303,8 +321,16 @@ class GuardLoop:
             frames, self._frames = list(self._frames.values()), OrderedDict()
             samples, self._samples = self._samples, {}
             calibrations, self._calibrations = self._calibrations, {}
+            verdicts, self._verdicts = self._verdicts, {}
         for (cell, robot), calibration in calibrations.items():
             self._set_robot(cell, robot, calibration)
+        for (cell, camera), (at, failed) in verdicts.items():
+            monitor = self._monitor(cell)
+            if monitor is not None:
+                self._guarded(
+                    cell,
+                    lambda m=monitor, c=camera, a=at, f=failed: m.camera_verdict(c, a, f),
+                )
         for (cell, robot), s in samples.items():
             monitor = self._monitor(cell)
             if monitor is not None:

@@ -19,11 +19,16 @@ The rules (unknown is not safe), first that holds:
    with people but no calibration -> danger ``no_camera_calibration`` (it cannot place
    them); people located -> the separation result; nobody -> no opinion. The most severe
    opinion wins (smallest ``speed_scale``, then the smallest distance beyond ``S_p``);
-4. no fresh camera sees anyone, but someone was seen inside the monitored zone (within
+4. a camera *faulted* (its newest verdict from the predictor, ``camera_verdict``, is P2's
+   ``fail``: a black, frozen, saturated or undecodable image, or nobody in view) whose fresh
+   frame shows nobody is not "nobody there" but unknown: unless another fresh camera that
+   is not faulted and may take over for it (``takeover``; None: any camera of the cell)
+   covers it -> danger ``camera_fault`` (a camera's danger opinion keeps its own reason);
+5. no fresh camera sees anyone, but someone was seen inside the monitored zone (within
    ``S_p + margin``, or anywhere while the robot was unknown, or unplaced by an
    uncalibrated or failing camera) within ``presence_s``, or a camera went stale while it
    saw someone within ``presence_s`` -> danger ``no_fresh_view``;
-5. otherwise safe ``nobody_seen``: the cameras are laid out to cover the cell, so a person
+6. otherwise safe ``nobody_seen``: the cameras are laid out to cover the cell, so a person
    entering it is seen on the next frame, at its edge, before reaching the zone.
 
 The separation result of one camera: every located body's capsules (``human.py``) against
@@ -57,7 +62,7 @@ from __future__ import annotations
 import math
 import threading
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -98,6 +103,7 @@ REASONS = (
     "no_fresh_view",
     "no_camera_calibration",
     "implausible_skeleton",
+    "camera_fault",
 )
 
 _BONES_TRACKED = 2
@@ -186,6 +192,7 @@ class SeparationMonitor:
         presence_s: float = 3.0,
         velocity_window_s: float = 0.25,
         cache: bool = True,
+        takeover: Mapping[str, Collection[str]] | None = None,
     ) -> None:
         self.cell = cell
         self.params = params
@@ -194,6 +201,8 @@ class SeparationMonitor:
         self.presence_s = float(presence_s)
         self.velocity_window_s = float(velocity_window_s)
         self.cache = bool(cache)
+        #: camera -> the cameras that may take over for it when it is faulted (None: any)
+        self.takeover = None if takeover is None else {c: frozenset(t) for c, t in takeover.items()}
         # ``bounds`` (the cell's box, world m) wins over ``human.bounds``; default ±10 m.
         human = human or HumanParams()
         self.human = human if bounds is None else replace(human, bounds=_bounds(bounds))
@@ -203,6 +212,8 @@ class SeparationMonitor:
         self._views: dict[str, _View] = {}
         self._tracks: dict[tuple[str, str], _Track] = {}
         self._last_inside: float | None = None
+        #: camera -> (Unix capture time, fail) of the predictor's newest verdict on it
+        self._verdicts: dict[str, tuple[float, bool]] = {}
         #: (robot key, _robot_geometry()) of the last robot state an opinion was computed at
         self._geometry: tuple | None = None
 
@@ -255,6 +266,15 @@ class SeparationMonitor:
                 )
                 self._forget_tracks(t)
             return self._evaluate(float(t))
+
+    def camera_verdict(self, camera: str, captured_at: float, failed: bool) -> None:
+        """The predictor's verdict on one tick of ``camera`` (``captured_at``: the Unix
+        capture time of the tick's newest frame; ``failed``: P2's ``fail``). A verdict older
+        than the camera's newest is ignored."""
+        with self._lock:
+            last = self._verdicts.get(camera)
+            if last is None or captured_at >= last[0]:
+                self._verdicts[camera] = (float(captured_at), bool(failed))
 
     def evaluate(self, now: float) -> SeparationResult:
         """The cell's result at monotonic ``now`` (also between frames)."""
@@ -380,6 +400,9 @@ class SeparationMonitor:
             if result.speed_scale < 1.0:
                 self._saw_inside(view.t)
             opinions.append(((result.speed_scale, beyond), result))
+        uncovered = self._uncovered(fresh)
+        if uncovered and not any(o[0][0] <= 0.0 for o in opinions):
+            return unknown("camera_fault")
         if opinions:
             # The most restrictive camera decides; the verdict rests on every fresh view, so
             # it carries the newest fresh capture (docs/wire.md, the guard's captured_at).
@@ -394,6 +417,23 @@ class SeparationMonitor:
             return unknown("no_fresh_view")
         return SeparationResult(
             SafetyLevel.SAFE, 1.0, None, None, None, "nobody_seen", captured_at=captured
+        )
+
+    def _uncovered(self, fresh: dict[str, _View]) -> list[str]:
+        """The faulted fresh cameras (rule 4) that no allowed working camera covers."""
+
+        def faulted(camera: str, view: _View) -> bool:
+            verdict = self._verdicts.get(camera)
+            return verdict is not None and verdict[1] and not view.occupied
+
+        down = {c for c, v in fresh.items() if faulted(c, v)}
+        working = set(fresh) - down
+        return sorted(
+            c
+            for c in down
+            if not any(
+                w != c and (self.takeover is None or w in self.takeover.get(c, ())) for w in working
+            )
         )
 
     def _saw_inside(self, t: float) -> None:

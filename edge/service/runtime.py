@@ -67,6 +67,7 @@ from edge.zenoh_config import (
 from shared.calibration import RobotCalibration, load_robot_calibration
 from shared.keys import edge_prediction_key, guard_key
 from shared.messages import Prediction, Separation
+from shared.vocab import SafetyState
 
 __all__ = ["EdgeRuntime"]
 
@@ -434,6 +435,14 @@ class EdgeRuntime:
         for prediction in predictions:
             self._publish(prediction)
             self.uplink.put(prediction)
+            # the guard reads skeletons only: a fail tells it an empty view is not "nobody"
+            failed = prediction.safety is None or prediction.safety.label is SafetyState.FAIL
+            self.guard.camera_verdict(
+                prediction.cell_id,
+                prediction.camera_id,
+                prediction.captured_at.timestamp(),
+                failed,
+            )
 
     def _housekeeping(self) -> None:
         """Expire silent cameras and refresh ``hrc_edge_camera_frame_age_seconds``."""

@@ -65,6 +65,9 @@ class FakeMonitor:
         self.calls.append(("evaluate", now))
         return Result("danger", 0.0, None, None, None, "no_fresh_view")
 
+    def camera_verdict(self, camera, captured_at, failed) -> None:
+        self.calls.append(("camera_verdict", camera, captured_at, failed))
+
 
 class Published:
     def __init__(self) -> None:
@@ -328,3 +331,14 @@ def test_the_last_result_is_kept_by_reference_for_viewers_and_capsules_asked_of_
 
     monitors["cell-1"].robot_capsules = broken
     assert guard.robot_capsules("cell-1") == []  # a viewer's question never fails the guard
+
+
+def test_the_predictors_camera_verdicts_reach_the_monitor_before_the_frames() -> None:
+    guard, monitors, _ = loop(interval_s=10.0)
+    guard.camera_verdict("cell-1", "cam0", 100.0, True)
+    guard.camera_verdict("cell-1", "cam0", 99.0, False)  # an older tick: the newer stays
+    guard.on_frame("cell-1", "cam0", time.time(), (), None)
+    guard.step()
+    calls = [c[0] for c in monitors["cell-1"].calls]
+    assert monitors["cell-1"].calls[0] == ("camera_verdict", "cam0", 100.0, True)
+    assert calls.count("camera_verdict") == 1 and calls.index("update_camera") > 0

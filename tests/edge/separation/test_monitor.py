@@ -401,6 +401,9 @@ def test_every_reason_is_listed_and_each_unknown_is_a_stop() -> None:
     seen["implausible_skeleton"] = _ready().update_camera(
         "cam0", 0.0, 1_000.0, [body(broken, cal)], cal
     )
+    faulted = _ready()
+    faulted.camera_verdict("cam0", 1_000.0, failed=True)
+    seen["camera_fault"] = _empty(faulted, 0.0)
     assert set(seen) == set(REASONS)
     for reason, result in seen.items():
         assert result.reason == reason
@@ -468,3 +471,55 @@ def test_the_verdict_carries_the_newest_fresh_capture() -> None:
     assert mon.update_camera("cam0", 0.0, 1_000.0, [near], cal).level == SafetyLevel.DANGER
     both = mon.update_camera("cam1", 0.01, 1_000.01, [far], cal)
     assert both.level == SafetyLevel.DANGER and both.captured_at == 1_000.01
+
+
+# --- the predictor's camera verdicts: a failing camera's empty view is unknown ---------------
+
+
+def test_a_camera_the_predictor_says_fail_and_that_shows_nobody_is_a_camera_fault() -> None:
+    # A black or frozen camera whose tracker reports nobody used to read as nobody_seen.
+    mon = _ready()
+    assert _empty(mon, 0.0).reason == "nobody_seen"
+    mon.camera_verdict("cam0", 1_000.0, failed=True)
+    result = _empty(mon, 0.05)
+    assert (result.level, result.speed_scale, result.reason) == (
+        SafetyLevel.DANGER,
+        0.0,
+        "camera_fault",
+    )
+    mon.camera_verdict("cam0", 999.0, failed=False)  # older than the fail: ignored
+    assert mon.evaluate(0.06).reason == "camera_fault"
+    mon.camera_verdict("cam0", 1_000.1, failed=False)  # the next tick sees the cell again
+    assert _empty(mon, 0.1).reason == "nobody_seen"
+
+
+def test_a_faulted_camera_that_shows_someone_is_judged_on_its_skeletons() -> None:
+    mon = _ready()
+    mon.camera_verdict("cam0", 1_000.0, failed=True)
+    assert _frame(mon, 0.0, -3.5).reason == "clear"
+
+
+def test_another_working_camera_takes_over_for_a_faulted_one() -> None:
+    mon = _ready()
+    mon.camera_verdict("cam0", 1_000.0, failed=True)
+    _empty(mon, 0.0, camera="cam0")
+    assert _empty(mon, 0.01, camera="cam1").reason == "nobody_seen"  # cam1 covers cam0
+    assert _frame(mon, 0.02, -3.5, camera="cam1").reason == "clear"
+    mon.camera_verdict("cam1", 1_000.03, failed=True)
+    assert _empty(mon, 0.03, camera="cam1").reason == "camera_fault"  # both down
+
+
+def test_only_a_camera_allowed_to_take_over_covers_a_faulted_one() -> None:
+    mon = _ready(takeover={"cam0": ["cam1"]})
+    mon.camera_verdict("cam0", 1_000.0, failed=True)
+    _empty(mon, 0.0, camera="cam0")
+    assert _frame(mon, 0.01, -3.5, camera="cam2").reason == "camera_fault"  # not allowed
+    assert _empty(mon, 0.02, camera="cam1").reason == "clear"  # covered: cam2's view decides
+
+
+def test_a_danger_seen_by_another_camera_keeps_its_reason_beside_a_camera_fault() -> None:
+    mon = _ready(takeover={})
+    mon.camera_verdict("cam0", 1_000.0, failed=True)
+    _empty(mon, 0.0, camera="cam0")
+    result = _frame(mon, 0.01, -0.5, camera="cam1")
+    assert (result.level, result.reason) == (SafetyLevel.DANGER, "separation")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import threading
 import time
 
 import msgpack
@@ -286,6 +287,44 @@ def test_the_edge_publishes_the_guard_per_frame_and_a_stop_without_a_robot(edge,
     separation = cloud.received[0]["separation"]
     assert separation["level"] == "danger" and separation["speed_scale"] == 0.0
     assert separation["reason"] in ("telemetry_stale", "no_fresh_view")
+
+
+def test_a_view_the_predictor_calls_fail_is_a_camera_fault_to_the_guard(edge, cloud):
+    """A camera that still sends frames but shows nobody (a black image, its tracker silent)
+    is P2's fail at the tick; the guard hears it and says stop (camera_fault), where it used
+    to read the empty view as nobody there (nobody_seen, safe)."""
+    from shared.guard import GuardClient
+    from shared.keys import robot_calibration_key
+    from shared.wire import encode_robot_calibration
+    from tests.edge.pipeline.test_guard import robot_cal
+
+    stop = threading.Event()
+
+    def feed() -> None:
+        seq = 0
+        while not stop.is_set():
+            now = time.time()
+            z = np.zeros((2, 7))
+            samples = JointSamples(seq=seq, t=np.array([now - 0.005, now]), tau_j=z,
+                                   tau_ext=z, q=z, dq=z)  # fmt: skip
+            edge.put(robot_joints_key("cell-1", "panda"), encode_joints(samples))
+            edge.put(frames_key("cam-1"), encode_frame(frame(seq, now, bodies=False)))
+            seq += 1
+            time.sleep(1 / 30)
+
+    feeder = threading.Thread(target=feed, daemon=True)
+    with GuardClient(edge.session, "cell-1") as client:
+        edge.put(robot_calibration_key("cell-1", "panda"), encode_robot_calibration(robot_cal()))
+        edge.put(camera_calibration_key("cell-1", "cam-1"), encode_calibration(calibration()))
+        feeder.start()
+        try:
+            wait_until(lambda: cloud.received, what="a prediction")
+            assert cloud.received[0]["safety"]["label"] == "fail"  # nobody in view
+            wait_until(lambda: client.current().reason == "camera_fault", what="a camera fault")
+            assert client.current().speed_scale == 0.0
+        finally:
+            stop.set()
+            feeder.join(5)
 
 
 def test_a_robot_calibration_file_places_the_robot_from_the_start(tmp_path, cloud):
