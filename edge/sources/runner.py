@@ -49,6 +49,8 @@ def build_source(
     duration_s: float | None = None,
     depth: bool = False,
     device_id: int = 0,
+    black_after_s: float | None = None,
+    black_cameras: tuple[str, ...] = (),
 ) -> Source:
     """The named source; ``path`` is the recording (``ntu``: ``.skeleton``, ``kinect``: CSV).
 
@@ -89,14 +91,22 @@ def build_source(
 
         if cameras < 0 or (cameras == 0 and robot is None):
             raise SourceError("synthetic: give at least one camera or a robot")
+        ids = camera_ids(camera, cameras) if cameras else []
+        unknown = sorted(set(black_cameras) - set(ids))
+        if unknown:
+            raise SourceError(
+                f"synthetic: --black-camera {unknown[0]!r} is not one of {', '.join(ids)}"
+            )
         return SyntheticCell(
             cell=cell,
-            cameras=camera_ids(camera, cameras) if cameras else [],
+            cameras=ids,
             robot=robot,
             seed=seed,
             duration_s=duration_s,
             size=size or (640, 360),
             depth=depth,
+            black_after_s=black_after_s,
+            black_cameras=frozenset(black_cameras or ids),
         )
     if kind == "azure":
         from edge.sources.azure_kinect import AzureKinectSource, open_pyk4a

@@ -12,7 +12,9 @@ floor, benches, shelf, robot and the operator drawn on it (cv2), optionally a re
 16-bit depth image (floor distance, operator bones at their depth), and the operator's body
 with camera-frame joints and the pixels they project to (the same pinhole model, so
 ``pixels`` and the calibration agree exactly). Joints outside the image are "inferred" (1);
-a frame whose pelvis is out of view has no body. The robot publishes 200 Hz telemetry in
+a frame whose pelvis is out of view has no body. ``black_after_s`` turns cameras into
+failed ones from that stream time on (a black image, no body: the fault suite's
+``camera-fail``). The robot publishes 200 Hz telemetry in
 batches of ``joints_batch`` samples (``edge.sources.synthetic_robot``) and its calibration
 (``robot_calibration``: a Panda on its 0.45 m box beside the first station, facing it; the
 publishing loop re-sends it every second like the cameras'), so the edge's separation
@@ -183,8 +185,13 @@ class SyntheticCell:
         focal: float = 500.0,
         depth: bool = False,
         joints_batch: int = 10,
+        black_after_s: float | None = None,
+        black_cameras: frozenset[str] | None = None,
     ) -> None:
         self.timeline = Timeline(seed)
+        #: from this stream time on, ``black_cameras`` (None: all) fail as a camera does
+        self.black_after_s = black_after_s
+        self.black_cameras = black_cameras
         self.telemetry = RobotTelemetry(self.timeline, seed) if robot is not None else None
         self.duration_s = duration_s
         self.depth = depth
@@ -248,7 +255,26 @@ class SyntheticCell:
         cv2.circle(depth, head, max(3, int(0.11 * focal / head_z)), int(head_z * 1000), -1)
         return image, depth
 
+    def black(self, index: int, t: float) -> bool:
+        """Whether camera ``index`` sends black frames at ``t`` (a failed sensor: a black
+        image, nobody tracked, the floor's depth gone)."""
+        if self.black_after_s is None or t < self.black_after_s:
+            return False
+        return self.black_cameras is None or self.cameras[index].id in self.black_cameras
+
     def frame(self, index: int, t: float) -> Frame:
+        if self.black(index, t):
+            cam = self.cameras[index]
+            return Frame(
+                seq=0,
+                t=t,
+                rgb=encode_rgb(np.zeros((cam.height, cam.width, 3), np.uint8), "jpeg", quality=85),
+                bodies=(),
+                depth=encode_depth(np.zeros((cam.height, cam.width), np.uint16), "png")
+                if self.depth
+                else None,
+                calibration_id=cam.calibration.id,
+            )
         body = self.body(index, t)
         rgb, depth = self.render(index, body)
         return Frame(

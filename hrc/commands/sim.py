@@ -2,7 +2,8 @@
 
     hrc sim ntu SKELETON [--video AVI] --cell C --camera K [--zenoh-connect EP] [--max-rate]
     hrc sim kinect CSV --cell C --camera K ...
-    hrc sim synthetic [--cameras N] [--robot R] [--seed S] [--duration S] --cell C --camera K ...
+    hrc sim synthetic [--cameras N] [--robot R] [--seed S] [--duration S]
+                      [--black-after S [--black-camera ID ...]] --cell C --camera K ...
     hrc sim azure [--device I] --cell C --camera K ...
     hrc sim replay FILE.mcap [--realtime | --max-rate] [--loop]   (a twin recording, docs/twin.md)
     hrc sim robot-calibration FILE --cell C [--robot R] [--every S]  (a robot's base pose)
@@ -83,6 +84,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     synthetic.add_argument("--duration", type=float, metavar="S", help="default: endless")
     synthetic.add_argument("--depth", action="store_true", help="also publish depth images")
+    synthetic.add_argument(
+        "--black-after",
+        type=float,
+        metavar="S",
+        help="from S seconds of the stream on, cameras send black frames with nobody tracked "
+        "(a failed camera)",
+    )
+    synthetic.add_argument(
+        "--black-camera",
+        action="append",
+        default=[],
+        metavar="ID",
+        help="with --black-after: only this camera (repeatable; default every camera)",
+    )
     azure = kinds.add_parser("azure", help="live Azure Kinect (needs hrc[kinect])")
     azure.add_argument("--device", type=int, default=0, help="device index (default 0)")
     for q in (ntu, kinect, synthetic, azure):
@@ -145,6 +160,8 @@ def _run(args: argparse.Namespace) -> int:
         duration_s=getattr(args, "duration", None),
         depth=getattr(args, "depth", False),
         device_id=getattr(args, "device", 0),
+        black_after_s=getattr(args, "black_after", None),
+        black_cameras=tuple(getattr(args, "black_camera", ())),
     )
     stop = threading.Event()
     replaying = args.source == "replay"

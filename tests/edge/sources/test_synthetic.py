@@ -240,3 +240,17 @@ def test_the_synthetic_cells_operator_is_placed_against_its_arm_by_the_monitor()
     located = [r for r in results if r.separation_m is not None]
     assert len(located) > 0.8 * len(results)
     assert all(0.0 < r.separation_m < 5.0 for r in located)
+
+
+def test_black_after_turns_the_named_camera_into_a_failed_one():
+    from edge.sources.runner import build_source
+    from shared.errors import HrcError
+
+    cell = build_source("synthetic", cell="c", camera="cam", cameras=2, size=(160, 90),
+                        black_after_s=1.0, black_cameras=("cam-1",))  # fmt: skip
+    before, after = cell.frame(1, 0.5), cell.frame(1, 1.5)
+    assert decode_rgb(before.rgb).max() > 0
+    assert decode_rgb(after.rgb).max() < 8 and after.bodies == ()  # JPEG noise only
+    assert decode_rgb(cell.frame(0, 1.5).rgb).max() > 0  # the other camera still sees
+    with pytest.raises(HrcError, match="cam-9"):
+        build_source("synthetic", cell="c", camera="cam", cameras=2, black_cameras=("cam-9",))
