@@ -116,6 +116,7 @@ class Seen:
     prediction_ids: list[str]
     contact: str | None
     contact_unknown: str | None
+    camera_faults: tuple[str, ...] = ()
 
     @property
     def perceived(self) -> bool:
@@ -151,6 +152,7 @@ class Follower:
                         list(ins.basis.prediction_ids),
                         ins.basis.contact.value if ins.basis.contact else None,
                         ins.basis.contact_unknown.value if ins.basis.contact_unknown else None,
+                        tuple(ins.basis.camera_faults),
                     )
                 )
 
@@ -225,6 +227,7 @@ class World:
         camera: str = "cam",
         name: str = "synthetic",
         skew_s: float = 0.0,
+        extra: tuple[str, ...] = (),
     ) -> Child:
         argv = [
             *hrc(skew_s),
@@ -244,7 +247,7 @@ class World:
         ]
         if robot:
             argv += ["--robot", robot]
-        return self.start(name, argv, self.env())
+        return self.start(name, [*argv, *extra], self.env())
 
     def follower(self, cloud_url: str) -> Follower:
         f = Follower(cloud_url, self.token)

@@ -9,7 +9,10 @@ from the moment the fault was injected; they include the robot client's long-pol
 
 from __future__ import annotations
 
+import contextlib
+import json
 import random
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -491,6 +494,114 @@ def _mutate(payload: bytes, rng: random.Random) -> bytes:
     return bytes(data)
 
 
+class _Stopper:
+    """Stops a scenario's helper thread with the world (``World.close``)."""
+
+    def __init__(self, event: threading.Event) -> None:
+        self.event = event
+
+    def stop(self) -> None:
+        self.event.set()
+
+
+def _panel(url: str, token: str, stop: threading.Event) -> None:
+    """Every 0.5 s an action-only prediction (``robot_leaving``) from camera ``panel``."""
+    import urllib.request
+    import uuid
+    from datetime import UTC, datetime
+
+    while not stop.wait(0.5):
+        prediction = {
+            "id": uuid.uuid4().hex,
+            "cell_id": CELL,
+            "camera_id": "panel",
+            "edge_id": "faults-edge",
+            "captured_at": datetime.now(UTC).isoformat(),
+            "action": {"label": "robot_leaving", "confidence": 1.0},
+        }
+        body = {"predictions": [prediction]}
+        request = urllib.request.Request(
+            f"{url}/v1/predictions", json.dumps(body).encode(), method="POST"
+        )
+        request.add_header("Authorization", f"Bearer {token}")
+        request.add_header("Content-Type", "application/json")
+        # a refused or lost post: the next one tries again; the record shows what the robot got
+        with contextlib.suppress(OSError):
+            urllib.request.urlopen(request, timeout=5).close()
+
+
+def camera_fail(world: World, quick: bool) -> Record:
+    """Two cameras expected in the cell; one turns black (nobody tracked) while the other
+    keeps seeing: the cloud must hold (or stop) the robot, naming the camera."""
+    cells = world.root / "cells.json"
+    pose = {"x": 0.0, "y": 0.0, "theta": 0.0}
+    cameras = ["cam-0", "cam-1"]
+    cell = {"tool_storage": pose, "handover": pose, "follow_distance": 1.0, "cameras": cameras}
+    cells.write_text(json.dumps({"cells": {CELL: cell}}), encoding="utf-8")
+    _, url = world.cloud(HRC_CLOUD_CELLS_FILE=str(cells))
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    world.edge(url, zenoh=["--zenoh-listen", endpoint])
+    black_after = 12.0 if quick else 30.0  # stream seconds: the flow is up well before
+    # the robot's telemetry and calibration: the guard can place the arm (its separation
+    # rides on every prediction; without a robot it is a stop)
+    source = world.synthetic(
+        endpoint,
+        cameras=2,
+        robot="panda",
+        extra=("--black-after", str(black_after), "--black-camera", "cam-1"),
+    )
+    t0 = float(source.wait_for("HRC_SIM_T0", 60))
+    follower = world.follower(url)
+    # The untrained models name no communication action: a panel (no camera: no safety
+    # state) says "robot leaving", so perception gives a plan and the robot moves before.
+    panel = threading.Event()
+    threading.Thread(target=_panel, args=(url, world.token, panel), daemon=True).start()
+    world.children.append(_Stopper(panel))
+    left = t0 + black_after - time.time()
+    if wait_for(lambda: any(s.perceived for s in follower.seen), max(left, 0.0)) is None:
+        raise RuntimeError(
+            f"no instruction based on predictions before the camera failed ({left:.0f} s)"
+        )
+    failed = time.monotonic() + (t0 + black_after - time.time())  # the first black frame
+    bound = STALE_AFTER_S + SLACK_S
+    window = 3.0 if quick else 10.0  # observed after the bound: the hold must last
+    time.sleep(max(failed + bound + window - time.monotonic(), 0.0))
+    served = [s for s in follower.seen if s.at >= failed and not s.local]
+
+    def held(s) -> bool:  # a stop for any reason, or a hold for the failed camera
+        return s.kind == "stop" or (s.kind == "hold" and "cam-1" in s.camera_faults)
+
+    # the hold counts from the first cloud instruction after which every one held
+    held_s = None
+    for i, s in enumerate(served):
+        if all(held(x) for x in served[i:]):
+            held_s = s.at - failed
+            break
+    named_s = follower.first_after(failed, lambda s: not s.local and "cam-1" in s.camera_faults)
+    late = [s for s in served if s.at >= failed + bound]
+    before = [s for s in follower.seen if s.at < failed and not s.local]
+    return Record(
+        "one expected camera fails (black frames, nobody tracked), the other still sees",
+        f"the cloud stops, or holds naming the camera, within stale_after + slack ({bound} s) "
+        f"and for the {window:g} s observed after",
+        {
+            "held_after_s": _s(held_s),
+            "camera_named_after_s": _s(named_s),
+            "served_after_bound": len(late),
+            "moves_after_bound": sum(s.kind in ("move", "follow") for s in late),
+            "moves_before": sum(s.kind in ("move", "follow") for s in before),
+            # the operator out of cam-1's view is a fail too: then it was named before
+            "named_before": bool(before) and "cam-1" in before[-1].camera_faults,
+            "reasons": sorted({s.reason for s in late}),
+        },
+        held_s is not None
+        and held_s <= bound
+        and named_s is not None
+        and named_s <= bound
+        and len(late) >= 2,
+    )
+
+
 SCENARIOS: dict[str, Callable[[World, bool], Record]] = {
     "second-engine": second_engine,
     "corrupt-spool": corrupt_spool,
@@ -503,6 +614,7 @@ SCENARIOS: dict[str, Callable[[World, bool], Record]] = {
     "slow-cloud": slow_cloud,
     "edge-clock": edge_clock_skew,
     "mutated-input": mutated_input,
+    "camera-fail": camera_fail,
 }
 
 
