@@ -26,8 +26,10 @@ For each due camera (``edge.pipeline.ingest.TickRequest``):
 No body in the newest frame: the camera cannot see the operator, which is P2's ``fail``
 state (blind spot or occlusion). The prediction says safety ``fail`` (confidence 1, a rule,
 not the model) and action null, and the models are not run for that camera. The cloud
-ignores one camera's ``fail`` while another sees the cell, and otherwise slows the robot:
-failing toward caution, never toward motion (DESIGN.md section 9).
+ignores one camera's ``fail`` while a camera allowed to take over for it sees the cell,
+holds the robot otherwise and stops it when no camera sees the cell (docs/cloud.md, step
+3); the guard hears every tick's verdict too (``GuardLoop.camera_verdict``): failing toward
+stopping, never toward motion (DESIGN.md section 9).
 
 Prediction ids are ``{edge}:{boot}.{nonce}:{cell}:{camera}:{tick}``: fixed once built, so a
 retry sends the same id (the cloud dedups); ``boot`` (persisted in the spool, bumped at every
