@@ -176,6 +176,12 @@ class EdgeSettings(BaseSettings):
         "person approaches (default), or in every frame (more conservative: it stops the robot "
         "for anyone watching within about a metre; docs/separation.md).",
     )
+    guard_takeover: Annotated[list[str], NoDecode] = Field(
+        default_factory=list,
+        description="Which camera may take over for one the predictor says fail (the guard's "
+        "camera fault, docs/separation.md), as CELL/CAMERA=OTHER, one pair each: in a cell "
+        "named here only the cameras given cover a camera; in other cells any camera does.",
+    )
     robot_calibrations: Annotated[list[str], NoDecode] = Field(
         default_factory=list,
         description="Robot calibration files (JSON, or YAML with pyyaml) read at start, as "
@@ -268,6 +274,7 @@ class EdgeSettings(BaseSettings):
         "robots",
         "robot_calibrations",
         "robot_models",
+        "guard_takeover",
         "variants",
         mode="before",
     )
@@ -309,6 +316,27 @@ class EdgeSettings(BaseSettings):
             if not sep or not _ID.match(name) or not path:
                 raise ValueError(f"got robot model {item!r}, expected NAME=URDF")
         return value
+
+    @field_validator("guard_takeover")
+    @classmethod
+    def _guard_takeover(cls, value: list[str]) -> list[str]:
+        for item in value:
+            where, sep, other = item.partition("=")
+            cell, _, camera = where.partition("/")
+            if not sep or not all(_ID.match(x) for x in (cell, camera, other)) or camera == other:
+                raise ValueError(f"got guard takeover {item!r}, expected CELL/CAMERA=OTHER")
+        return value
+
+    def takeover_for(self, cell: str) -> dict[str, list[str]] | None:
+        """The cell's ``guard_takeover`` as camera -> the cameras that may take over for it;
+        None when the settings name none for the cell (any camera covers another)."""
+        out: dict[str, list[str]] = {}
+        for item in self.guard_takeover:
+            where, _, other = item.partition("=")
+            name, _, camera = where.partition("/")
+            if name == cell:
+                out.setdefault(camera, []).append(other)
+        return out or None
 
     def robot_calibration_files(self) -> list[tuple[str, Path]]:
         """``robot_calibrations`` as (cell, file); ``ValueError`` when a file names no cell

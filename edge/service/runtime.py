@@ -551,4 +551,8 @@ def _cameras(batch: PreparedBatch | None) -> list[str]:
 
 def separation_monitor(cell: str, settings: EdgeSettings) -> SeparationMonitor:
     """A cell's separation monitor as the edge's settings configure it."""
-    return SeparationMonitor(cell, ProtectiveParams(v_h_floor=settings.v_h_floor))
+    return SeparationMonitor(
+        cell,
+        ProtectiveParams(v_h_floor=settings.v_h_floor),
+        takeover=settings.takeover_for(cell),
+    )

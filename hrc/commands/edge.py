@@ -115,6 +115,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="how long a robot may follow one guard message (default 0.2 s)",
     )
     p.add_argument(
+        "--guard-takeover",
+        action="append",
+        dest="guard_takeover",
+        metavar="CELL/CAMERA=OTHER",
+        help="OTHER may take over for CAMERA when the predictor says it fails (repeat per "
+        "pair; a cell named has no other substitutes; default any camera of the cell)",
+    )
+    p.add_argument(
         "--v-h-floor",
         choices=["approaching", "always"],
         dest="v_h_floor",
@@ -156,6 +164,7 @@ _FLAGS = (
     "robot_calibrations",
     "robot_models",
     "guard_valid_for_s",
+    "guard_takeover",
     "v_h_floor",
     "log_level",
 )

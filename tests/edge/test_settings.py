@@ -147,3 +147,19 @@ def test_the_edge_monitors_with_the_configured_reading_of_the_speed_floor(tmp_pa
     for floor in ("approaching", "always"):
         monitor = separation_monitor("c1", EdgeSettings(**base, v_h_floor=floor))
         assert monitor.cell == "c1" and monitor.params.v_h_floor == floor
+
+
+def test_guard_takeover_pairs_configure_the_cells_monitor_and_bad_ones_are_refused(tmp_path):
+    from edge.service.runtime import separation_monitor
+    from edge.settings import EdgeSettings
+
+    base = {"cloud_url": "http://c", "cloud_token": "t", "models": tmp_path}
+    s = EdgeSettings(**base, guard_takeover="c1/cam-0=cam-1,c1/cam-0=cam-2,c1/cam-1=cam-0")
+    assert separation_monitor("c1", s).takeover == {
+        "cam-0": frozenset({"cam-1", "cam-2"}),
+        "cam-1": frozenset({"cam-0"}),
+    }
+    assert separation_monitor("c2", s).takeover is None  # not named: any camera covers
+    for bad in ("c1/cam-0", "cam-0=cam-1", "c1/cam-0=cam-0", "c1/cam 0=cam-1"):
+        with pytest.raises(ValidationError, match="CELL/CAMERA=OTHER"):
+            EdgeSettings(**base, guard_takeover=[bad])
