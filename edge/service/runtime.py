@@ -74,6 +74,7 @@ from edge.zenoh_config import (
 from shared.calibration import RobotCalibration, load_robot_calibration
 from shared.keys import edge_prediction_key, guard_key
 from shared.messages import Prediction, Separation
+from shared.vocab import SafetyState
 
 __all__ = ["EdgeRuntime"]
 
@@ -465,6 +466,14 @@ class EdgeRuntime:
         for prediction in predictions:
             self._publish(prediction)
             self.uplink.put(prediction)
+            # the guard reads skeletons only: a fail tells it an empty view is not "nobody"
+            failed = prediction.safety is None or prediction.safety.label is SafetyState.FAIL
+            self.guard.camera_verdict(
+                prediction.cell_id,
+                prediction.camera_id,
+                prediction.captured_at.timestamp(),
+                failed,
+            )
 
     def _housekeeping(self) -> None:
         """Expire silent cameras, refresh ``hrc_edge_camera_frame_age_seconds``, and check
@@ -583,4 +592,8 @@ def _cameras(batch: PreparedBatch | None) -> list[str]:
 
 def separation_monitor(cell: str, settings: EdgeSettings) -> SeparationMonitor:
     """A cell's separation monitor as the edge's settings configure it."""
-    return SeparationMonitor(cell, ProtectiveParams(v_h_floor=settings.v_h_floor))
+    return SeparationMonitor(
+        cell,
+        ProtectiveParams(v_h_floor=settings.v_h_floor),
+        takeover=settings.takeover_for(cell),
+    )

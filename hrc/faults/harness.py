@@ -123,6 +123,7 @@ class Seen:
     contact: str | None
     contact_unknown: str | None
     local_reason: str | None = None  # why the client stopped on its own (unreachable, ...)
+    camera_faults: tuple[str, ...] = ()
 
     @property
     def perceived(self) -> bool:
@@ -159,6 +160,7 @@ class Follower:
                         ins.basis.contact.value if ins.basis.contact else None,
                         ins.basis.contact_unknown.value if ins.basis.contact_unknown else None,
                         c.local_reason,
+                        tuple(ins.basis.camera_faults),
                     )
                 )
 
@@ -233,6 +235,7 @@ class World:
         camera: str = "cam",
         name: str = "synthetic",
         skew_s: float = 0.0,
+        extra: tuple[str, ...] = (),
     ) -> Child:
         argv = [
             *hrc(skew_s),
@@ -252,7 +255,7 @@ class World:
         ]
         if robot:
             argv += ["--robot", robot]
-        return self.start(name, argv, self.env())
+        return self.start(name, [*argv, *extra], self.env())
 
     def follower(self, cloud_url: str) -> Follower:
         f = Follower(cloud_url, self.token)
