@@ -14,15 +14,50 @@ above it, the window restarts from them (counted in ``steps``), so a stepped clo
 adopted within a few batches instead of a whole window (until then its predictions look
 old: a stop, the safe side). Batches without ``sent_at`` are taken at offset 0 and leave the
 estimate alone. At most ``max_edges`` edges are tracked (the least recently seen go).
+
+The server's own clock (``ServerClock``, ``server_now``) is monotonic: the wall clock read
+once, at start, then advanced by ``time.monotonic``. Every age and deadline in the cloud
+(receipt times, mapped capture times, stale timers, ``valid_until``, ``Hrc-Valid-For``) is on
+it, so a step of the server's wall clock (NTP, an operator) moves none of them: a step back
+cannot keep stale perception fresh or stretch an instruction. It reads as epoch seconds and
+agrees with the wall clock until the wall clock is stepped (then the wire's timestamps are
+off by the step; no deadline depends on them being right, and a restart re-reads the wall).
 """
 
 from __future__ import annotations
 
 import threading
+import time
 from collections import OrderedDict, deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
-__all__ = ["EdgeClocks"]
+__all__ = ["SERVER_CLOCK", "EdgeClocks", "ServerClock", "server_now"]
+
+
+class ServerClock:
+    """Monotonic seconds on the epoch scale: ``wall()`` at construction, then ``mono()``'s
+    advance. Call it for the time."""
+
+    def __init__(
+        self,
+        wall: Callable[[], float] = time.time,
+        mono: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self._mono = mono
+        self._anchor = wall() - mono()
+
+    def __call__(self) -> float:
+        return self._mono() + self._anchor
+
+
+#: The process's clock (anchored when the cloud is imported, i.e. at start).
+SERVER_CLOCK = ServerClock()
+
+
+def server_now() -> float:
+    """``SERVER_CLOCK()``: now on the server's clock."""
+    return SERVER_CLOCK()
 
 
 @dataclass

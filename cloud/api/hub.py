@@ -5,19 +5,21 @@ before it resolves the futures of the requests that caused it, so a client that 
 reply reads the instruction that reply named (or a newer one). A ``not_owner`` stop marks a
 cell another engine owns: it is then read as a fresh ``not_owner`` stop (seq 0) until this
 engine publishes the cell again, or another replica's instruction for it arrives
-(``publish_foreign``, from ``cloud.replicas.relay``): that one is shown until its ``valid_until``,
-and after it, with nothing newer heard, a ``not_owner`` stop again. Per cell the highest
+(``publish_foreign``, from ``cloud.replicas.relay``): that one is shown until its ``valid_until``
+(at most ``stale_after`` from its arrival: another process's clock is not ours), and after
+it, with nothing newer heard, a ``not_owner`` stop again. Per cell the highest
 seq wins, whoever issued it, so a robot sees seq only grow on any replica. At most
-``max_waiters`` long-polls and streams wait at once.
+``max_waiters`` long-polls and streams wait at once. Times are on the server's monotonic
+clock (``cloud.clock.server_now``), which a step of the wall clock does not move.
 """
 
 from __future__ import annotations
 
 import asyncio
 import logging
-import time
 from collections.abc import Callable
 
+from cloud.clock import server_now
 from cloud.decide.decision import no_data_instruction, not_owner_instruction
 from cloud.errors import OverloadedError
 from shared.messages import Instruction
@@ -38,7 +40,7 @@ class Hub:
     def __init__(
         self,
         stale_after: float,
-        clock: Callable[[], float] = time.time,
+        clock: Callable[[], float] = server_now,
         max_waiters: int = 1000,
     ) -> None:
         self._stale_after = stale_after
@@ -47,6 +49,7 @@ class Hub:
         self._not_owned: set[str] = set()
         self._foreign: set[str] = set()  # cells whose current instruction another replica issued
         self._expiry: dict[str, asyncio.TimerHandle] = {}  # wakes waiters at a foreign deadline
+        self._until: dict[str, float] = {}  # a foreign instruction's deadline, on our clock
         self._events: dict[str, asyncio.Event] = {}
         self._waiting: dict[str, int] = {}
         self._listeners: list[Callable[[list[Instruction]], None]] = []
@@ -114,8 +117,10 @@ class Hub:
             self._foreign.discard(cell)
             return
         self._foreign.add(cell)
+        now = self._clock()
+        until = self._until[cell] = min(inst.valid_until.timestamp(), now + self._stale_after)
         # Streams and long-polls re-read the cell when its deadline passes unrenewed.
-        delay = max(0.0, inst.valid_until.timestamp() - self._clock())
+        delay = max(0.0, until - now)
         self._expiry[cell] = asyncio.get_running_loop().call_later(delay, self._expired, cell)
 
     def _expired(self, cell: str) -> None:
@@ -142,7 +147,7 @@ class Hub:
         inst = self._current.get(cell_id)
         if cell_id in self._foreign:
             inst = self._current[cell_id]  # a foreign cell always has one (_take adds both)
-            if inst.valid_until.timestamp() > self._clock():
+            if self._until[cell_id] > self._clock():
                 return inst
             return not_owner_instruction(cell_id, self._clock(), self._stale_after)
         if cell_id in self._not_owned:
@@ -150,6 +155,15 @@ class Hub:
         if inst is None:
             return no_data_instruction(cell_id, self._clock(), self._stale_after)
         return inst
+
+    def valid_for(self, inst: Instruction) -> float:
+        """Seconds from now that ``inst`` (from ``get`` or ``newer_than``) stays valid: to its
+        ``valid_until`` (for another replica's, the earlier deadline set when it arrived),
+        never more than ``stale_after``, never negative (the ``Hrc-Valid-For`` header)."""
+        until = inst.valid_until.timestamp()
+        if inst.cell_id in self._foreign and self._current.get(inst.cell_id) is inst:
+            until = min(until, self._until[inst.cell_id])
+        return max(0.0, min(self._stale_after, until - self._clock()))
 
     def admit(self) -> None:
         """Take a slot for a long-poll or stream (``release`` gives it back); raises

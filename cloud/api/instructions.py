@@ -2,15 +2,15 @@
 
 Every plain or long-poll answer carries ``Hrc-Valid-For: <seconds>``: how long the
 instruction stays valid from the moment it was sent (``valid_until`` minus the server's now,
-never negative), so a robot can keep the deadline on its own monotonic clock whatever its
-wall clock says (``shared.robot_client``). Long-polls and streams take one of
+both on its monotonic clock; never negative, never more than ``stale_after``:
+``Hub.valid_for``), so a robot can keep the deadline on its own monotonic clock whatever its
+wall clock, or the server's, says (``shared.robot_client``). Long-polls and streams take one of
 ``max_waiters`` slots (503 when none is free).
 """
 
 from __future__ import annotations
 
 import asyncio
-import time
 from collections.abc import AsyncIterable, AsyncIterator
 from typing import Annotated
 
@@ -19,6 +19,7 @@ from fastapi.sse import EventSourceResponse, ServerSentEvent
 
 from cloud.api.common import errors
 from cloud.api.deps import AuthFirstRoute, CellId, CellReaderDep, ServicesDep
+from cloud.api.hub import Hub
 from shared.messages import VALID_FOR_HEADER, Instruction
 
 router = APIRouter(tags=["instructions"], route_class=AuthFirstRoute)
@@ -30,9 +31,8 @@ After = Annotated[
 ]
 
 
-def _valid_for(inst: Instruction, response: Response) -> Instruction:
-    left = max(0.0, inst.valid_until.timestamp() - time.time())
-    response.headers[VALID_FOR_HEADER] = f"{left:.3f}"
+def _valid_for(inst: Instruction, hub: Hub, response: Response) -> Instruction:
+    response.headers[VALID_FOR_HEADER] = f"{hub.valid_for(inst):.3f}"
     return inst
 
 
@@ -65,11 +65,12 @@ async def get_instruction(
     robot must stop when ``valid_until`` passes without a newer instruction; the
     ``Hrc-Valid-For`` header says how many seconds that is from now."""
     if after is None or wait <= 0:
-        return _valid_for(services.hub.get(cell_id), response)
+        return _valid_for(services.hub.get(cell_id), services.hub, response)
     services.hub.admit()
     try:
         wait = min(wait, services.settings.long_poll_max)
-        return _valid_for(await services.hub.newer_than(cell_id, after, wait), response)
+        inst = await services.hub.newer_than(cell_id, after, wait)
+        return _valid_for(inst, services.hub, response)
     finally:
         services.hub.release()
 

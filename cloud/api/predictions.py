@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Request, Response
@@ -12,6 +11,7 @@ from cloud.api.admission import admit
 from cloud.api.common import engine_answer, errors
 from cloud.api.deps import AdminDep, AuthFirstRoute, CellId, EdgeDep, ServicesDep
 from cloud.api.schemas import AuditEntry, AuditPage
+from cloud.clock import server_now
 from cloud.errors import ForwardRefused, NotOwnerError
 from cloud.replicas.forward import FORWARDED_BY
 from shared.messages import SHA256_PREFIX, IngestReply, PredictionBatch
@@ -35,7 +35,7 @@ async def post_predictions(
     cell the batch names; 503 when that does not happen within ``ingest_timeout``. With
     replicas (PostgreSQL), the predictions of cells another replica owns are sent on to it
     and its reply merged in (``cloud.replicas.forward``)."""
-    received = time.time()
+    received = server_now()  # monotonic: a step of the wall clock ages nothing
     s = services.settings
     captured = admit(
         batch,

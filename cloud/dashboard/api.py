@@ -9,7 +9,6 @@ list is validated exactly as the API validates it and the page shows the API's o
 from __future__ import annotations
 
 import json
-import time
 from typing import Annotated, Any
 
 from fastapi import APIRouter, HTTPException, Query, Request, Response
@@ -22,6 +21,7 @@ from cloud.api import planner as planner_api
 from cloud.api.deps import CellId
 from cloud.api.schemas import CdmRulesIn, PlannerExamplesIn
 from cloud.auth import Role
+from cloud.clock import server_now
 from cloud.dashboard import queries
 from cloud.dashboard.auth import (
     COOKIE,
@@ -172,7 +172,7 @@ async def cell_detail(cell_id: CellId, request: Request, session: SessionDep) ->
     records = await run_in_threadpool(services.store.predictions_of, cell_id, EDGE_SAMPLE)
     return _json(
         {
-            "now": time.time(),
+            "now": server_now(),
             "stale_after": services.settings.stale_after,
             "summary": json.loads(dash.feed.summary(cell_id)),
             "current": current,
@@ -196,7 +196,7 @@ async def timeline(
         queries.history_of, services.store, cell_id, since(minutes), TIMELINE_LIMIT
     )
     data = await dash.resolver.rows(history)
-    data.update(now=time.time(), minutes=minutes, truncated=len(history) >= TIMELINE_LIMIT)
+    data.update(now=server_now(), minutes=minutes, truncated=len(history) >= TIMELINE_LIMIT)
     return _json(data)
 
 

@@ -20,13 +20,13 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
-import time
 from collections import deque
 from collections.abc import AsyncIterator, Awaitable, Callable, Iterable
 from typing import Any
 
 from cloud.api.hub import Hub
 from cloud.auth import Principal
+from cloud.clock import server_now
 from shared.messages import Instruction
 from shared.vocab import Reason
 
@@ -99,7 +99,7 @@ class Feed:
         configured: Iterable[str] = (),
         *,
         focus_limit: int = 500,
-        clock: Callable[[], float] = time.time,
+        clock: Callable[[], float] = server_now,
         on_drop: Callable[[], None] = lambda: None,
     ) -> None:
         self._hub = hub

@@ -22,6 +22,7 @@ from typing import Any
 
 from fastapi.concurrency import run_in_threadpool
 
+from cloud.clock import server_now
 from cloud.dashboard import queries
 from cloud.errors import StoreError
 from cloud.store import PredictionRecord, Store
@@ -201,4 +202,5 @@ def versions_with_diffs(
 
 
 def since(minutes: float) -> datetime:
-    return datetime.now(UTC) - timedelta(minutes=minutes)
+    """``minutes`` ago on the server's clock (the one instructions are stamped with)."""
+    return datetime.fromtimestamp(server_now(), UTC) - timedelta(minutes=minutes)

@@ -5,6 +5,12 @@ Numbering: seq = epoch * 2**32 + n (``cloud.engine.records``): the first instruc
 was taken (a start, a takeover) is ``epoch * 2**32 + 1`` whatever was issued before, then +1
 on every change. Every change is published at once and owed to the database (``Owed``), so
 a decision never waits for a write.
+
+Renewal: a stop that rests on no fresh perception (stale, latched without perception) is
+valid ``stale_after`` from its issue. While the cell stays so, the book issues it again (the
+next seq) when half of that is left, so a robot long-polling a stale cell keeps hearing a
+stop the cloud serves, never one that ran out (which a robot client takes for an
+unreachable cloud). Renewals are published, not stored or counted: they repeat the decision.
 """
 
 from __future__ import annotations
@@ -16,6 +22,7 @@ from cloud.cells import CellsConfig, CellState
 from cloud.decide.cdm import RuleTable
 from cloud.decide.decision import (
     Context,
+    Derived,
     derive,
     issue,
     no_data_instruction,
@@ -58,6 +65,7 @@ class CellBook:
         self.states: dict[str, CellState] = {}
         self.contested: set[str] = set()  # cells we want but another engine owns
         self._heap: list[tuple[float, str]] = []
+        self._renewed: set[str] = set()  # cells whose last rederive only renewed a stop
 
     @property
     def next_deadline(self) -> float | None:
@@ -177,13 +185,15 @@ class CellBook:
             return None  # not ours (any more): the lease keeper's message follows
         ctx = self.context(state.cell_id)
         derived = derive(state, ctx, now)
-        state.next_change = derived.next_change
-        if state.next_change is not None:
-            heapq.heappush(self._heap, (state.next_change, state.cell_id))
         base = epoch << records.EPOCH_SHIFT
         prev = state.instruction.seq if state.instruction else 0
+        renewing = False
         if prev >= base and same_decision(state.instruction, derived):
-            return None
+            assert state.instruction is not None
+            if derived.valid_until is not None or now < self._renewal(state.instruction):
+                self._schedule(state, derived.next_change, derived, state.instruction)
+                return None
+            renewing = True
         seq = prev + 1 if prev >= base else base + 1
         if (
             ctx.cell.latch_danger
@@ -193,13 +203,37 @@ class CellBook:
             state.latched_seq = seq
             self._owed.latches[state.cell_id] = seq
         state.instruction = issue(state.cell_id, seq, derived, now, self._settings.stale_after)
+        self._schedule(state, derived.next_change, derived, state.instruction)
+        if renewing:
+            self._renewed.add(state.cell_id)
+        else:
+            self._renewed.discard(state.cell_id)
         return state.instruction
+
+    def _renewal(self, inst: Instruction) -> float:
+        """When a resting stop is issued again: half its validity before it runs out."""
+        return inst.valid_until.timestamp() - self._settings.stale_after / 2
+
+    def _schedule(
+        self, state: CellState, at: float | None, derived: Derived, current: Instruction
+    ) -> None:
+        """Derive the cell again at its next freshness deadline, or at the current stop's
+        renewal when it rests on no fresh perception (``derived.valid_until`` None)."""
+        if derived.valid_until is None:
+            renew = self._renewal(current)
+            at = renew if at is None else min(at, renew)
+        state.next_change = at
+        if at is not None:
+            heapq.heappush(self._heap, (at, state.cell_id))
 
     def emit(self, changed: list[Instruction]) -> None:
         """Publish now; persist best-effort with the next batch."""
         if not changed:
             return
         for inst in changed:
+            state = self.states.get(inst.cell_id)
+            if inst.cell_id in self._renewed and state is not None and inst is state.instruction:
+                continue  # a renewed stop: the stored one says the same
             self._owed.instructions[inst.cell_id] = inst
             self._metrics.instructions.labels(inst.basis.reason.value).inc()
             self._metrics.observe_sources(inst, self._cells.for_cell(inst.cell_id))

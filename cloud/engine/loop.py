@@ -26,6 +26,7 @@ from concurrent.futures import Future, InvalidStateError
 from dataclasses import dataclass, field
 
 from cloud.cells import CellsConfig
+from cloud.clock import server_now
 from cloud.decide import id3
 from cloud.decide.cdm import PAPER_RULES, RuleTable
 from cloud.decide.decision import no_data_instruction
@@ -85,7 +86,7 @@ class Engine:
         cells: CellsConfig,
         metrics: Metrics,
         publish: Callable[[list[Instruction]], None],
-        clock: Callable[[], float] = time.time,
+        clock: Callable[[], float] = server_now,
         lease: Lease | None = None,
     ) -> None:
         self._store = store

@@ -5,11 +5,12 @@ applied, and ones from the future are refused."""
 
 from __future__ import annotations
 
+import time
 from datetime import UTC, datetime, timedelta
 
 import pytest
 
-from cloud.clock import EdgeClocks
+from cloud.clock import EdgeClocks, ServerClock
 from tests.cloud.conftest import ADMIN, EDGE, new_cell, prediction
 
 
@@ -157,3 +158,30 @@ def test_a_sent_at_millennia_ahead_maps_old_captures_to_old_not_to_an_error(serv
         r = _post(c, p, sent_at=datetime(5230, 12, 28, tzinfo=UTC))
     assert r.status_code == 200, r.text
     assert r.json()["old"] == 1
+
+
+def test_the_server_clock_ignores_steps_of_the_wall_clock():
+    wall, mono = [1000.0], [5.0]
+    clock = ServerClock(wall=lambda: wall[0], mono=lambda: mono[0])
+    assert clock() == 1000.0  # epoch seconds: the wall clock at start
+    wall[0] -= 10.0  # stepped back
+    mono[0] += 1.0
+    assert clock() == 1001.0
+    wall[0] += 3600.0  # and forward
+    mono[0] += 1.0
+    assert clock() == 1002.0
+
+
+def test_a_backward_step_of_the_servers_wall_clock_makes_no_old_perception_fresh(
+    server, monkeypatch
+):
+    cell = new_cell()
+    captured = datetime.now(UTC) - timedelta(seconds=10.5)  # older than stale_after (5 s)
+    real = time.time
+    monkeypatch.setattr(time, "time", lambda: real() - 10.0)  # the server's clock steps back
+    with server.client(EDGE) as c:
+        # an edge without sent_at: its captured_at is taken as it is on the server's clock
+        r = _post(c, prediction(cell, safety="passing", captured_at=captured))
+    assert r.status_code == 200, r.text
+    assert r.json()["old"] == 1  # 10.5 s old, as on the server's clock before the step
+    assert r.json()["instructions"][0]["basis"]["reason"] == "no_data"

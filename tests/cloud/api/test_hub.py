@@ -9,6 +9,7 @@ import time
 from datetime import UTC, datetime, timedelta
 
 from cloud.api.hub import Hub
+from cloud.clock import ServerClock
 from cloud.decide.decision import not_owner_instruction
 from shared.messages import Instruction
 from shared.vocab import Reason
@@ -69,6 +70,40 @@ def test_this_replicas_own_instruction_replaces_another_ones_when_it_takes_the_c
         hub.publish([taken])
         await asyncio.sleep(0.1)
         assert hub.get("cell-1") == taken  # its own: shown as it is, no foreign expiry
+        hub.close()
+
+    asyncio.run(scenario())
+
+
+def test_another_replicas_instruction_lasts_at_most_stale_after_on_this_clock():
+    async def scenario() -> None:
+        shift = [0.0]
+        hub = Hub(stale_after=0.3, clock=ServerClock(wall=lambda: time.time() + shift[0]))
+        hub.publish([not_owner_instruction("cell-1", hub._clock(), 0.3)])
+        # another process's clock 30 s ahead (or stepped): its deadline is not ours
+        heard = _foreign("cell-1", 5, valid_for=30)
+        hub.publish_foreign([heard])
+        shift[0] = -10.0  # and this process's wall clock steps back
+        assert 0 < hub.valid_for(hub.get("cell-1")) <= 0.3
+        after = await asyncio.wait_for(hub.newer_than("cell-1", 5, timeout=30), 5)
+        assert after.seq == 0 and after.basis.reason is Reason.NOT_OWNER
+        hub.close()
+
+    asyncio.run(scenario())
+
+
+def test_the_validity_sent_never_exceeds_stale_after_or_the_instructions_own_deadline():
+    async def scenario() -> None:
+        hub = Hub(stale_after=2.0)
+        long = _foreign("cell-1", 7, valid_for=60)  # a span longer than stale_after
+        hub.publish([long])
+        assert 1.9 < hub.valid_for(hub.get("cell-1")) <= 2.0
+        short = _foreign("cell-1", 8, valid_for=0.5)
+        hub.publish([short])
+        assert 0 < hub.valid_for(hub.get("cell-1")) <= 0.5
+        gone = _foreign("cell-1", 9, valid_for=-1)
+        hub.publish([gone])
+        assert hub.valid_for(hub.get("cell-1")) == 0.0
         hub.close()
 
     asyncio.run(scenario())

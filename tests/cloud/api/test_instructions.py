@@ -302,3 +302,38 @@ def test_a_stream_whose_client_stops_reading_is_dropped_at_the_write_deadline(ma
             wait_until(lambda: _waiters(live) == 0, what="its slot freed")
         finally:
             sock.close()
+
+
+def test_a_backward_step_of_the_servers_wall_clock_stretches_no_instruction(
+    make_server, monkeypatch
+):
+    live = make_server(stale_after=1.0)
+    cell = new_cell()
+    with live.client(EDGE) as edge, live.client() as c:
+        first = post(edge, prediction(cell, safety="passing")).json()["instructions"][0]
+        real = time.time
+        monkeypatch.setattr(time, "time", lambda: real() - 10.0)  # the wall clock steps back
+        r = c.get(f"/v1/cells/{cell}/instruction")
+        assert r.json()["seq"] == first["seq"]
+        assert 0 < float(r.headers["Hrc-Valid-For"]) <= 1.0
+        # the stale stop comes at the perception's deadline, not 10 s after it
+        r = c.get(f"/v1/cells/{cell}/instruction", params={"after": first["seq"], "wait": 3})
+    assert r.json()["basis"]["reason"] == "stale"
+    assert 0 < float(r.headers["Hrc-Valid-For"]) <= 1.0
+
+
+def test_a_stale_cell_keeps_serving_a_stop_with_a_positive_validity(make_server):
+    stale_after = 0.6
+    live = make_server(stale_after=stale_after)
+    with live.client(EDGE) as edge, live.client(ROBOT_1) as robot:
+        seq = post(edge, prediction("cell-1", safety="passing")).json()["instructions"][0]["seq"]
+        r = robot.get("/v1/cells/cell-1/instruction", params={"after": seq, "wait": 5})
+        assert r.json()["basis"]["reason"] == "stale"
+        answers = []
+        for _ in range(8):  # a robot's long-polls, each waiting as long as its stop is valid
+            seq, left = r.json()["seq"], float(r.headers["Hrc-Valid-For"])
+            r = robot.get("/v1/cells/cell-1/instruction", params={"after": seq, "wait": left})
+            inst = r.json()
+            answers.append((inst["seq"] > seq, inst["command"]["kind"], inst["basis"]["reason"]))
+            assert 0 < float(r.headers["Hrc-Valid-For"]) <= stale_after, answers
+    assert answers == [(True, "stop", "stale")] * 8

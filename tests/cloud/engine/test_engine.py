@@ -3,12 +3,15 @@ test can hold up or make fail (fault injection at the database seam)."""
 
 from __future__ import annotations
 
+import itertools
 import threading
-from datetime import UTC, datetime
+import time
+from datetime import UTC, datetime, timedelta
 
 import pytest
 
 from cloud.cells import CellsConfig
+from cloud.clock import ServerClock
 from cloud.engine.loop import Engine, IngestResult
 from cloud.errors import OverloadedError, StoreError
 from cloud.metrics import Metrics
@@ -91,3 +94,58 @@ def test_a_single_failing_request_gets_the_error_and_the_engine_goes_on(engine_a
         engine.ingest([_p("poison-2")]).result(10)
     assert engine.ingest([_p("z1")]).result(10).accepted == 1
     assert engine.alive
+
+
+def _published_for(published: list, cell: str, reason: str) -> list:
+    return [i for i in list(published) if i.cell_id == cell and i.basis.reason == reason]
+
+
+def test_a_backward_wall_clock_step_does_not_keep_perception_fresh(tmp_path):
+    shift = [0.0]
+    clock = ServerClock(wall=lambda: time.time() + shift[0])
+    store = Store(f"sqlite:///{tmp_path / 'e.db'}")
+    store.create_schema()
+    published: list = []
+    settings = Settings(stale_after=0.5)
+    engine = Engine(store, settings, CellsConfig(), Metrics(), published.extend, clock=clock)
+    engine.start()
+    try:
+        fresh = engine.ingest([_p("s1")]).result(10).instructions[0]
+        assert fresh.basis.prediction_ids == ["s1"]
+        shift[0] = -10.0  # the server's wall clock steps back, no perception follows
+        stepped = time.monotonic()
+        while not _published_for(published, "cell-1", "stale"):
+            assert time.monotonic() - stepped < 5.0, "no stale stop: the step kept it fresh"
+            time.sleep(0.02)
+        stop = _published_for(published, "cell-1", "stale")[0]
+        # its deadline, on the server's clock, is stale_after after the perception's
+        assert stop.issued_at >= fresh.valid_until
+        assert stop.valid_until - stop.issued_at == timedelta(seconds=settings.stale_after)
+    finally:
+        engine.stop()
+        store.close()
+
+
+def test_a_stale_stop_is_issued_again_before_it_runs_out(tmp_path):
+    store = Store(f"sqlite:///{tmp_path / 'e.db'}")
+    store.create_schema()
+    published: list = []
+    engine = Engine(store, Settings(stale_after=0.4), CellsConfig(), Metrics(), published.extend)
+    engine.start()
+    try:
+        engine.ingest([_p("r1")]).result(10)
+        since = time.monotonic()
+        while len(_published_for(published, "cell-1", "stale")) < 5:
+            assert time.monotonic() - since < 10.0, "the stale stop was not issued again"
+            time.sleep(0.05)
+        stops = _published_for(published, "cell-1", "stale")
+        seqs = [i.seq for i in stops]
+        assert seqs == sorted(set(seqs))  # each a new seq: a long-poll hears it
+        for older, newer in itertools.pairwise(stops):
+            assert newer.issued_at < older.valid_until  # never a moment without a valid stop
+            assert newer.command == older.command and newer.basis == older.basis
+        stored = {i.cell_id: i.seq for i in store.load_instructions()}
+        assert stored["cell-1"] < seqs[-1]  # renewals repeat the decision: not stored again
+    finally:
+        engine.stop()
+        store.close()
