@@ -37,7 +37,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TextIO
+from typing import TYPE_CHECKING, TextIO
 
 from edge.errors import ConfigError, EdgeError
 from edge.inference.models import ModelSet
@@ -47,8 +47,12 @@ from edge.sources.recordings import NTU_SKELETON, recordings_dir
 from hrc.demo_twin import CONTACT_WINDOW_S, Agreement, ReplayClock, Truth, ensure_recording
 from shared.messages import Instruction
 from shared.model_specs import MODEL_NAMES
+from shared.vocab import Reason
 
-__all__ = ["DemoOptions", "choose_models", "format_instruction", "run_demo"]
+if TYPE_CHECKING:
+    from shared.robot_client import RobotClient
+
+__all__ = ["DemoOptions", "choose_models", "format_instruction", "local_cause", "run_demo"]
 
 MODELS = MODEL_NAMES
 #: The trained defaults committed with the repository (next to README.md).
@@ -189,13 +193,25 @@ def model_summary(directory: Path) -> tuple[dict[str, str], list[str]]:
 
 
 # --- output -----------------------------------------------------------------------------------
-def format_instruction(ins: Instruction, *, local: bool = False) -> str:
+def local_cause(client: RobotClient, before: Instruction | None) -> str | None:
+    """Why the instruction ``client.next()`` just returned is the robot client's own stop
+    (None: the cloud served it). ``before``: ``client.last`` before that call; a new
+    ``last`` means the cloud answered, with an instruction that had already run out."""
+    if not client.last_was_local:
+        return None
+    if client.last is not before:
+        return "the cloud's answer had expired"
+    return "no valid answer from the cloud in time"  # unreachable, an error, or too late
+
+
+def format_instruction(ins: Instruction, *, local: str | None = None) -> str:
     """One line per instruction, e.g.::
 
         12:00:01 cell-1 #42 CAUTION RP2 move x=1.20 y=0.40 th=0.00 speed=0.30 | plan
         safety=observation contact=no_contact eq1=no | production=part_picking
         communication=robot_guiding | cameras cam-0=passing cam-1=fail* ntu=observation
-    (``*`` marks a camera whose state is not fresh.)
+    (``*`` marks a camera whose state is not fresh.) ``local``: why the robot client made
+    this stop itself (``local_cause``); None: the cloud served it (a stale stop says so).
     """
     cmd = ins.command
     where = ""
@@ -211,12 +227,18 @@ def format_instruction(ins: Instruction, *, local: bool = False) -> str:
         f"{ins.issued_at.astimezone().strftime('%H:%M:%S')} {ins.cell_id} #{ins.seq} "
         f"{ins.safety_level.value.upper()} {ins.plan.value if ins.plan else '-'} "
         f"{cmd.kind.value}{where} speed={cmd.speed_scale:.2f}",
-        f"{b.reason.value}{' (local: cloud unreachable)' if local else ''}",
+        f"{b.reason.value}{_origin(b.reason, local)}",
         f"safety={_v(b.safety_state)} contact={_v(b.contact)} eq1={eq1}",
         f"production={_v(b.production_action)} communication={_v(b.communication_action)}",
         f"cameras {cams or '-'}",
     ]
     return " | ".join(parts)
+
+
+def _origin(reason: Reason, local: str | None) -> str:
+    if local is not None:
+        return f" (local: {local})"
+    return " (served by the cloud)" if reason is Reason.STALE else ""
 
 
 def _v(value: object) -> str:
@@ -483,8 +505,9 @@ def _follow(
     last_text, last_at = "", 0.0
     with RobotClient(cloud_url, token, CELL, wait=1.0) as client:
         while not stop.is_set() and (deadline is None or time.monotonic() < deadline):
+            before = client.last
             ins = client.next()
-            line = format_instruction(ins, local=client.last_was_local)
+            line = format_instruction(ins, local=local_cause(client, before))
             # The cloud issues a new seq for every prediction; print what changed, and the
             # unchanged state again every REPEAT_S so the output shows it is alive.
             text = line.split(" | ", 1)[0].split(" ", 3)[-1] + line.split(" | ", 1)[-1]

@@ -5,8 +5,18 @@ from __future__ import annotations
 
 from datetime import UTC, datetime, timedelta
 
-from hrc.demo import DemoOptions, choose_models, ensure_models, format_instruction, model_summary
-from shared.messages import Basis, CameraState, Command, Instruction, Pose2D
+import httpx
+
+from hrc.demo import (
+    DemoOptions,
+    choose_models,
+    ensure_models,
+    format_instruction,
+    local_cause,
+    model_summary,
+)
+from shared.messages import VALID_FOR_HEADER, Basis, CameraState, Command, Instruction, Pose2D
+from shared.robot_client import RobotClient
 from shared.vocab import Action, CommandKind, ContactType, Reason, RobotPlan, SafetyLevel
 from tests.edge.support.onnx_models import mark_trained, write_model_dir
 
@@ -40,7 +50,50 @@ def test_an_instruction_prints_as_one_line_with_its_basis():
         "safety=observation contact=no_contact eq1=yes | production=part_picking "
         "communication=robot_guiding | cameras cam-0=passing ntu=fail*"
     )
-    assert "(local: cloud unreachable)" in format_instruction(ins, local=True)
+    local = format_instruction(ins, local="no valid answer from the cloud in time")
+    assert " | plan (local: no valid answer from the cloud in time) | " in local
+
+
+def _stale_stop(now: datetime, valid_for: float) -> bytes:
+    return (
+        Instruction.stop(
+            "cell-1",
+            seq=7,
+            issued_at=now,
+            valid_until=now + timedelta(seconds=valid_for),
+            reason=Reason.STALE,
+        )
+        .model_dump_json()
+        .encode()
+    )
+
+
+def _robot(handler) -> RobotClient:
+    transport = httpx.MockTransport(handler)
+    return RobotClient("http://cloud", "t", "cell-1", wait=0.2, transport=transport)
+
+
+def test_the_demo_says_whether_the_cloud_or_the_robot_client_made_a_stop():
+    now = datetime.now(UTC)
+
+    def served(request):  # the cloud answers a stale cell with its own stop, still valid
+        return httpx.Response(200, content=_stale_stop(now, 2), headers={VALID_FOR_HEADER: "2"})
+
+    def expired(request):  # the cloud answers, but what it sends has run out
+        return httpx.Response(200, content=_stale_stop(now, 0), headers={VALID_FOR_HEADER: "0"})
+
+    def unreachable(request):
+        raise httpx.ConnectError("connection refused", request=request)
+
+    words = {}
+    for name, handler in (("served", served), ("expired", expired), ("down", unreachable)):
+        with _robot(handler) as client:
+            before = client.last
+            ins = client.next()
+            words[name] = format_instruction(ins, local=local_cause(client, before))
+    assert " | stale (served by the cloud) | " in words["served"]
+    assert " | stale (local: the cloud's answer had expired) | " in words["expired"]
+    assert " | stale (local: no valid answer from the cloud in time) | " in words["down"]
 
 
 def test_existing_models_are_used_and_untrained_ones_named(tmp_path):
