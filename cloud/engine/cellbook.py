@@ -8,9 +8,11 @@ a decision never waits for a write.
 
 Renewal: a stop that rests on no fresh perception (stale, latched without perception) is
 valid ``stale_after`` from its issue. While the cell stays so, the book issues it again (the
-next seq) when half of that is left, so a robot long-polling a stale cell keeps hearing a
-stop the cloud serves, never one that ran out (which a robot client takes for an
-unreachable cloud). Renewals are published, not stored or counted: they repeat the decision.
+next seq) every quarter of that, so a robot long-polling a stale cell keeps hearing a stop
+the cloud serves, never one that ran out (which a robot client takes for an unreachable
+cloud). A quarter, not a half: a robot client counts the validity from when it sent its
+long-poll, which waited for the renewal; renewing every P leaves it stale_after - 2P of
+margin. Renewals are published, not stored or counted: they repeat the decision.
 """
 
 from __future__ import annotations
@@ -211,8 +213,8 @@ class CellBook:
         return state.instruction
 
     def _renewal(self, inst: Instruction) -> float:
-        """When a resting stop is issued again: half its validity before it runs out."""
-        return inst.valid_until.timestamp() - self._settings.stale_after / 2
+        """When a resting stop is issued again: a quarter of stale_after after its issue."""
+        return inst.valid_until.timestamp() - 0.75 * self._settings.stale_after
 
     def _schedule(
         self, state: CellState, at: float | None, derived: Derived, current: Instruction
