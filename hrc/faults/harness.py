@@ -39,8 +39,11 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def hrc(skew_s: float = 0.0) -> list[str]:
-    """The ``hrc`` command, on a wall clock shifted by ``skew_s`` when it is not 0."""
+def hrc(skew_s: float = 0.0, clock_file: Path | None = None) -> list[str]:
+    """The ``hrc`` command, on a wall clock shifted by ``skew_s`` when it is not 0, or by
+    what ``clock_file`` says while it runs (``hrc.faults.skewed``)."""
+    if clock_file is not None:
+        return [*PYTHON, "-m", "hrc.faults.skewed", f"@{clock_file}"]
     return HRC if not skew_s else [*PYTHON, "-m", "hrc.faults.skewed", str(skew_s)]
 
 
@@ -186,12 +189,24 @@ class World:
         return child
 
     # --- the parts -----------------------------------------------------------------------------
-    def cloud(self, name: str = "cloud", port: int = 0, **env: str) -> tuple[Child, str]:
+    def cloud(
+        self, name: str = "cloud", port: int = 0, clock_file: Path | None = None, **env: str
+    ) -> tuple[Child, str]:
+        """``hrc cloud --dev``; with ``clock_file``, its wall clock shifted by what the file
+        says (rewrite it to step the clock)."""
         db = self.root / "cloud.db"
         port = port or free_port()
         child = self.start(
             name,
-            [*HRC, "cloud", "--dev", "--host", "127.0.0.1", "--port", str(port)],
+            [
+                *hrc(clock_file=clock_file),
+                "cloud",
+                "--dev",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                str(port),
+            ],
             self.env(HRC_CLOUD_DEV_TOKEN=self.token, HRC_DATABASE_URL=f"sqlite:///{db}", **env),
         )
         return child, child.wait_for("HRC_CLOUD_URL", 90)

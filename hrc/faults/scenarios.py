@@ -48,10 +48,11 @@ def _s(value: float | None) -> float | None:
     return None if value is None else round(value, 2)
 
 
-def _flowing(world: World, cameras: int = 1, **edge_env: str):
+def _flowing(world: World, cameras: int = 1, cloud_clock: Path | None = None, **edge_env: str):
     """Cloud, edge (listening on zenoh), synthetic cameras and a robot client, until the
-    robot gets an instruction based on predictions."""
-    cloud, url = world.cloud()
+    robot gets an instruction based on predictions. ``cloud_clock``: a file with the cloud's
+    wall-clock shift (``World.cloud``)."""
+    cloud, url = world.cloud(clock_file=cloud_clock)
     zport = free_port()
     endpoint = f"tcp/127.0.0.1:{zport}"
     edge, http = world.edge(url, zenoh=["--zenoh-listen", endpoint], **edge_env)
@@ -358,6 +359,49 @@ def edge_clock_skew(world: World, quick: bool) -> Record:
     )
 
 
+def cloud_clock_step(world: World, quick: bool) -> Record:
+    watch = 2.5 * STALE_AFTER_S  # past a stale stop's validity: it must have been renewed
+    shift = world.root / "cloud-clock-shift"
+    shift.write_text("0")
+    _, _url, edge, _, _, follower = _flowing(world, cloud_clock=shift)
+    time.sleep(2.0)
+    withdrawn = time.monotonic()
+    kill(edge)  # no perception from now on
+    stepped = shift.with_suffix(".new")
+    stepped.write_text("-10")
+    stepped.replace(shift)  # the cloud's wall clock steps back 10 s (read within 50 ms)
+
+    def served_stop(s) -> bool:  # the cloud's stale stop, not the robot client's own
+        return s.kind == "stop" and s.reason == "stale" and not s.local
+
+    wait_for(lambda: follower.first_after(withdrawn, served_stop), 15.0)
+    stop_s = follower.first_after(withdrawn, served_stop)
+    held_s = follower.first_after(withdrawn, lambda s: not s.perceived)
+    other_after = None
+    if stop_s is not None:
+        served_at = withdrawn + stop_s
+        time.sleep(max(0.0, served_at + watch - time.monotonic()))
+        seen = [s for s in follower.seen if served_at <= s.at <= served_at + watch]
+        other_after = sum(1 for s in seen if not served_stop(s))
+    bound = STALE_AFTER_S + SLACK_S
+    return Record(
+        "cloud clock stepped back 10 s",
+        "with the cloud's wall clock stepped back 10 s as perception stops, the robot keeps "
+        f"no perceived instruction and gets the cloud's stale stop within stale_after + slack "
+        f"({bound} s), then only that stop, renewed (no local stop), for {watch:.0f} s",
+        {
+            "perceived_held_s": _s(held_s),
+            "cloud_stale_stop_after_s": _s(stop_s),
+            "local_or_other_after_cloud_stop": other_after,
+        },
+        held_s is not None
+        and held_s <= bound
+        and stop_s is not None
+        and stop_s <= bound
+        and other_after == 0,
+    )
+
+
 def database_locked(world: World, quick: bool) -> Record:
     import sqlite3
 
@@ -502,6 +546,7 @@ SCENARIOS: dict[str, Callable[[World, bool], Record]] = {
     "database-locked": database_locked,
     "slow-cloud": slow_cloud,
     "edge-clock": edge_clock_skew,
+    "cloud-clock-step": cloud_clock_step,
     "mutated-input": mutated_input,
 }
 
