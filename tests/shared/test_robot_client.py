@@ -59,15 +59,14 @@ def test_a_cell_going_stale_stops_the_robot_and_the_clouds_stop_follows(make_ser
         plan = _plan(edge)
         assert robot.next().command.kind is CommandKind.MOVE
         # The client never waits past valid_until: at that moment it stops on its own (or
-        # already has the cloud's stale stop); the cloud's stop follows, and when that one
-        # expires too with nothing newer, the client stops locally again.
+        # already has the cloud's stale stop); the cloud's stop follows, renewed while the
+        # cell stays stale, so from then on the client keeps the cloud's stop, not its own.
         got = []
         for _ in range(3):
             inst = robot.next()
             got.append((inst.command.kind, inst.basis.reason, robot.last_was_local, inst.seq))
     assert all(kind is CommandKind.STOP for kind, *_ in got)
-    assert (CommandKind.STOP, Reason.STALE, False, plan["seq"] + 1) in got
-    assert got[-1][2] is True
+    assert got[-1][1:3] == (Reason.STALE, False) and got[-1][3] > plan["seq"] + 1
 
 
 def test_an_instruction_that_expired_while_the_caller_was_busy_gives_a_local_stop(make_server):
