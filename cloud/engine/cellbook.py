@@ -188,14 +188,14 @@ class CellBook:
         ctx = self.context(state.cell_id)
         derived = derive(state, ctx, now)
         base = epoch << records.EPOCH_SHIFT
-        prev = state.instruction.seq if state.instruction else 0
+        current = state.instruction
+        prev = current.seq if current else 0
         renewing = False
-        if prev >= base and same_decision(state.instruction, derived):
-            assert state.instruction is not None
-            if derived.valid_until is not None or now < self._renewal(state.instruction):
-                self._schedule(state, derived.next_change, derived, state.instruction)
+        if current is not None and prev >= base and same_decision(current, derived):
+            if derived.valid_until is not None or now < self._renewal(current):
+                self._schedule(state, derived, current)
                 return None
-            renewing = True
+            renewing = True  # the same resting stop, due for renewal: the next seq
         seq = prev + 1 if prev >= base else base + 1
         if (
             ctx.cell.latch_danger
@@ -205,7 +205,7 @@ class CellBook:
             state.latched_seq = seq
             self._owed.latches[state.cell_id] = seq
         state.instruction = issue(state.cell_id, seq, derived, now, self._settings.stale_after)
-        self._schedule(state, derived.next_change, derived, state.instruction)
+        self._schedule(state, derived, state.instruction)
         if renewing:
             self._renewed.add(state.cell_id)
         else:
@@ -216,11 +216,10 @@ class CellBook:
         """When a resting stop is issued again: a quarter of stale_after after its issue."""
         return inst.valid_until.timestamp() - 0.75 * self._settings.stale_after
 
-    def _schedule(
-        self, state: CellState, at: float | None, derived: Derived, current: Instruction
-    ) -> None:
+    def _schedule(self, state: CellState, derived: Derived, current: Instruction) -> None:
         """Derive the cell again at its next freshness deadline, or at the current stop's
         renewal when it rests on no fresh perception (``derived.valid_until`` None)."""
+        at = derived.next_change
         if derived.valid_until is None:
             renew = self._renewal(current)
             at = renew if at is None else min(at, renew)
