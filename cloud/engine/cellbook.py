@@ -9,6 +9,14 @@ latches is held back (``held``) until its latch is stored, so that no restart or
 forgets a latch a robot was told about; if the latch cannot be stored soon, the stop is
 published anyway (a stop is never withheld for long) and the cell stays stopped, its latch
 still owed (``unstored``), until it is stored and acknowledged.
+
+Renewal: a stop that rests on no fresh perception (stale, latched without perception) is
+valid ``stale_after`` from its issue. While the cell stays so, the book issues it again (the
+next seq) every quarter of that, so a robot long-polling a stale cell keeps hearing a stop
+the cloud serves, never one that ran out (which a robot client takes for an unreachable
+cloud). A quarter, not a half: a robot client counts the validity from when it sent its
+long-poll, which waited for the renewal; renewing every P leaves it stale_after - 2P of
+margin. Renewals are published, not stored or counted: they repeat the decision.
 """
 
 from __future__ import annotations
@@ -21,6 +29,7 @@ from cloud.cells import CellsConfig, CellState
 from cloud.decide.cdm import RuleTable
 from cloud.decide.decision import (
     Context,
+    Derived,
     derive,
     issue,
     no_data_instruction,
@@ -70,6 +79,7 @@ class CellBook:
         self._shown: dict[str, Instruction | None] = {}
         self._held_since: dict[str, float] = {}
         self._held: dict[str, Instruction] = {}
+        self._renewed: set[str] = set()  # cells whose last rederive only renewed a stop
 
     @property
     def next_deadline(self) -> float | None:
@@ -224,13 +234,15 @@ class CellBook:
             return None  # not ours (any more): the lease keeper's message follows
         ctx = self.context(state.cell_id)
         derived = derive(state, ctx, now)
-        state.next_change = derived.next_change
-        if state.next_change is not None:
-            heapq.heappush(self._heap, (state.next_change, state.cell_id))
         base = epoch << records.EPOCH_SHIFT
-        prev = state.instruction.seq if state.instruction else 0
-        if prev >= base and same_decision(state.instruction, derived):
-            return None
+        current = state.instruction
+        prev = current.seq if current else 0
+        renewing = False
+        if current is not None and prev >= base and same_decision(current, derived):
+            if derived.valid_until is not None or now < self._renewal(current):
+                self._schedule(state, derived, current)
+                return None
+            renewing = True  # the same resting stop, due for renewal: the next seq
         seq = prev + 1 if prev >= base else base + 1
         if (
             ctx.cell.latch_danger
@@ -243,7 +255,27 @@ class CellBook:
             self._shown[state.cell_id] = state.instruction
             self._held_since[state.cell_id] = time.monotonic()
         state.instruction = issue(state.cell_id, seq, derived, now, self._settings.stale_after)
+        self._schedule(state, derived, state.instruction)
+        if renewing:
+            self._renewed.add(state.cell_id)
+        else:
+            self._renewed.discard(state.cell_id)
         return state.instruction
+
+    def _renewal(self, inst: Instruction) -> float:
+        """When a resting stop is issued again: a quarter of stale_after after its issue."""
+        return inst.valid_until.timestamp() - 0.75 * self._settings.stale_after
+
+    def _schedule(self, state: CellState, derived: Derived, current: Instruction) -> None:
+        """Derive the cell again at its next freshness deadline, or at the current stop's
+        renewal when it rests on no fresh perception (``derived.valid_until`` None)."""
+        at = derived.next_change
+        if derived.valid_until is None:
+            renew = self._renewal(current)
+            at = renew if at is None else min(at, renew)
+        state.next_change = at
+        if at is not None:
+            heapq.heappush(self._heap, (at, state.cell_id))
 
     def emit(self, changed: list[Instruction]) -> None:
         """Publish now; persist best-effort with the next batch. A cell's instructions
@@ -255,6 +287,9 @@ class CellBook:
         if not changed:
             return
         for inst in changed:
+            state = self.states.get(inst.cell_id)
+            if inst.cell_id in self._renewed and state is not None and inst is state.instruction:
+                continue  # a renewed stop: the stored one says the same
             self._owed.instructions[inst.cell_id] = inst
             self._metrics.instructions.labels(inst.basis.reason.value).inc()
             self._metrics.observe_sources(inst, self._cells.for_cell(inst.cell_id))
