@@ -95,7 +95,9 @@ async def get_predictions(
     ] = None,
     before: Annotated[
         int | None,
-        Query(ge=1, description="A page's ``next_before``: the rows stored before it."),
+        Query(
+            ge=1, le=2**63 - 1, description="A page's ``next_before``: the rows stored before it."
+        ),
     ] = None,
 ) -> AuditPage:
     records = await run_in_threadpool(

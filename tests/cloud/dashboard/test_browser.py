@@ -162,7 +162,8 @@ def test_the_tile_turns_red_within_a_second_of_a_danger_instruction_and_stale_wh
     page = new_page(ADMIN)
     calm = lambda: [  # noqa: E731
         prediction("cell-1", "cam-1", safety="passing", action="part_picking"),
-        prediction("cell-2", "cam-1", safety="fail"),
+        # an intentional touch while observed: caution (a camera's `fail` alone now stops)
+        prediction("cell-2", "cam-1", safety="observation", contact="intentional_link5"),
     ]
     with cloud.feeding(calm):
         expect(tile(page, "cell-1")).to_have_attribute("data-state", "safe", timeout=10_000)
