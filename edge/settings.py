@@ -68,6 +68,13 @@ class EdgeSettings(BaseSettings):
     zenoh_multicast_scouting: bool | None = Field(
         default=None, description="None: off when endpoints are given, else on."
     )
+    zenoh_open_timeout_s: float = Field(
+        default=10.0,
+        gt=0,
+        le=3600,
+        description="Start-up gives up (exit 1, one line) when the zenoh session is not open "
+        "after this long (a client whose config tells zenoh to keep trying its router).",
+    )
 
     # --- identity ---------------------------------------------------------------------------
     edge_id: str = "edge-1"
@@ -240,6 +247,19 @@ class EdgeSettings(BaseSettings):
     parked_max_items: int = Field(default=10_000, ge=1)
     ready_max_spool: int = Field(
         default=10_000, ge=1, description="/readyz fails while more items than this wait."
+    )
+    ready_max_refusals: int = Field(
+        default=3,
+        ge=1,
+        description="/readyz fails while this many uploads in a row were refused (4xx, 5xx or "
+        "a reply that is not an ingest reply); at once on 401/403.",
+    )
+    ready_max_old_fraction: float = Field(
+        default=0.5,
+        ge=0,
+        le=1,
+        description="/readyz fails while more than this fraction of the recent live "
+        "predictions came back 'old' from the cloud (captured too long before they arrived).",
     )
     stall_after_s: float = Field(
         default=30.0, gt=0, description="/healthz fails when a thread has not looped this long."

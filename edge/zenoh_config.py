@@ -49,6 +49,7 @@ __all__ = [
     "connected",
     "declare_publisher",
     "declare_subscriber",
+    "describe",
     "listen_or_connect",
     "open_session",
     "put",
@@ -87,11 +88,22 @@ def listen_or_connect(listen: Sequence[str], connect: Sequence[str]) -> str | No
     return None
 
 
+#: `` at /root/.cargo/.../orchestrator.rs:447.``: where in zenoh's sources an error was made.
+_SOURCE_LOCATION = re.compile(r"\s+at \S+\.rs:\d+\.?")
+
+
+def _one_line(exc: zenoh.ZError) -> str:
+    """zenoh's message on one line (some span several, with a caret under the input) and
+    without the location in zenoh's own sources: a process's error stays one line."""
+    text = _SOURCE_LOCATION.sub("", str(exc))
+    return " ".join(part.strip() for part in text.splitlines() if part.strip())
+
+
 def _insert(config: zenoh.Config, key: str, value: Any) -> None:
     try:
         config.insert_json5(key, json.dumps(value))
     except zenoh.ZError as exc:
-        raise ConfigError(f"zenoh config {key} = {value!r}: {exc}") from exc
+        raise ConfigError(f"zenoh config {key} = {value!r}: {_one_line(exc)}") from exc
 
 
 def build_zenoh_config(
@@ -116,7 +128,7 @@ def build_zenoh_config(
         try:
             config = zenoh.Config.from_file(str(path))
         except zenoh.ZError as exc:
-            raise ConfigError(f"zenoh config file {path}: {exc}") from exc
+            raise ConfigError(f"zenoh config file {path}: {_one_line(exc)}") from exc
     else:
         config = zenoh.Config()
     _insert(config, "mode", mode)
@@ -135,10 +147,10 @@ def translated(what: str) -> Iterator[None]:
     try:
         yield
     except zenoh.ZError as exc:
-        raise ZenohError(f"{what}: {exc}") from exc
+        raise ZenohError(f"{what}: {_one_line(exc)}") from exc
 
 
-def _describe(config: zenoh.Config) -> str:
+def describe(config: zenoh.Config) -> str:
     """``mode client, connect tcp/...``: what a session was asked to do, for its errors."""
     parts = []
     for key, name in (
@@ -157,7 +169,7 @@ def _describe(config: zenoh.Config) -> str:
 
 def open_session(config: zenoh.Config) -> zenoh.Session:
     """``zenoh.open(config)``; ``ZenohError`` naming the mode and endpoints if it fails."""
-    with translated(f"cannot open a zenoh session ({_describe(config)})"):
+    with translated(f"cannot open a zenoh session ({describe(config)})"):
         return zenoh.open(config)
 
 

@@ -178,5 +178,7 @@ class HealthServer:
         self._thread.start()
 
     def stop(self) -> None:
-        self._httpd.shutdown()
+        # shutdown() waits for serve_forever to end: on a server never started it waits forever.
+        if self._thread.is_alive():
+            self._httpd.shutdown()
         self._httpd.server_close()

@@ -30,6 +30,7 @@ worker. One thread per stage and a FIFO between them keep each camera's predicti
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import queue
@@ -61,6 +62,7 @@ from edge.zenoh_config import (
     close_session,
     connected,
     declare_publisher,
+    describe,
     open_session,
     put,
 )
@@ -213,9 +215,13 @@ class EdgeRuntime:
             self.supervisor.watch(part)
 
     # --- lifecycle ----------------------------------------------------------------------------
-    def start(self) -> None:
-        """Open the zenoh session, subscribe, start every thread."""
+    def start(self, abort: threading.Event | None = None) -> bool:
+        """Open the zenoh session, subscribe, start every thread. False (and nothing left
+        running) when ``abort`` is set before the edge runs: a SIGTERM while it starts."""
         s = self.settings
+        if abort is not None and abort.is_set():
+            self._close_partial()
+            return False
         try:
             self.health = HealthServer(
                 s.http_host,
@@ -232,10 +238,13 @@ class EdgeRuntime:
                 config_file=s.zenoh_config,
                 multicast_scouting=s.zenoh_multicast_scouting,
             )
-            self.session = open_session(config)
+            self.session = self._open_zenoh(config, abort)
         except EdgeError:
             self._close_partial()
             raise
+        if self.session is None:
+            self._close_partial()
+            return False
         self.uplink.start()
         self.contact.start()
         for cell, calibration in self._calibration_files:
@@ -260,6 +269,50 @@ class EdgeRuntime:
             s.pipeline_depth,
             self.health.url,
         )
+        return True
+
+    def _open_zenoh(self, config: Any, abort: threading.Event | None) -> Any:
+        """The zenoh session, opened on a helper thread so that a signal (``abort``) and
+        ``zenoh_open_timeout_s`` are honoured while zenoh waits for its router: a client
+        told to keep trying blocks inside zenoh, where no Python signal handler runs. None
+        when aborted; ``ZenohError`` when it fails or is not open in time."""
+        timeout = self.settings.zenoh_open_timeout_s
+        what = describe(config)
+        log.info("opening the zenoh session (%s)", what)
+        done: list[Any] = []
+        given_up = threading.Event()
+
+        def opening() -> None:
+            try:
+                session = open_session(config)
+            except ZenohError as exc:
+                done.append(exc)
+                return
+            if given_up.is_set():  # nobody waits for it any more
+                with contextlib.suppress(ZenohError):
+                    close_session(session)
+                return
+            done.append(session)
+
+        thread = threading.Thread(target=opening, name="zenoh-open", daemon=True)
+        thread.start()
+        deadline = time.monotonic() + timeout
+        while thread.is_alive():
+            if abort is not None and abort.is_set():
+                given_up.set()
+                return None
+            if time.monotonic() >= deadline:
+                given_up.set()
+                raise ZenohError(
+                    f"cannot open a zenoh session ({what}): not open after {timeout:g} s "
+                    "(is the router up? zenoh_open_timeout_s)"
+                )
+            thread.join(0.1)
+        if not done:  # the thread died of something zenoh does not raise
+            raise ZenohError(f"cannot open a zenoh session ({what}): the open failed")
+        if isinstance(done[0], ZenohError):
+            raise done[0]
+        return done[0]
 
     def _live_routes(self) -> LiveRoutes:
         s = self.settings

@@ -200,7 +200,9 @@ def _run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGTERM, _signal)
     signal.signal(signal.SIGINT, _signal)
     runtime = EdgeRuntime(settings)
-    runtime.start()
+    if not runtime.start(abort=stop):
+        print("hrc edge: stopped while starting", flush=True)
+        return 0
     try:
         health = runtime.health.url if runtime.health else "-"
         untrained = ", ".join(runtime.models.untrained) or "none"
