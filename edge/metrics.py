@@ -157,6 +157,27 @@ class EdgeMetrics:
         self.uplink_errors = Counter(
             p + "uplink_errors", "Failed uplink attempts, by kind.", ["kind"], registry=r
         )
+        self.uplink_refusals = Counter(
+            p + "uplink_refusals",
+            "Uploads the cloud answered but did not take, by status: 401, 403, 4xx (others), "
+            "5xx, bad_reply (a 2xx that is not an ingest reply for the batch, or cannot be "
+            "decoded).",
+            ["status"],
+            registry=r,
+        )
+        self.uplink_verdicts = Counter(
+            p + "uplink_verdicts",
+            "The cloud's verdict on each prediction it took (the ingest reply's counts): "
+            "applied, late (its camera had a later one), old (captured more than stale_after "
+            "before it arrived: never applied), duplicate.",
+            ["verdict"],
+            registry=r,
+        )
+        self.uplink_old_fraction = Gauge(
+            p + "uplink_old_fraction",
+            "Of the recent live predictions the cloud took, the fraction it judged old.",
+            registry=r,
+        )
         self.uplink_post_seconds = Histogram(
             p + "uplink_post_seconds",
             "Round trip of one POST.",

@@ -27,7 +27,17 @@ can hold: its predictions are posted straight from memory and leave it only on t
 handoff is full its oldest prediction is dropped, counted (``uplink_handoff_dropped``).
 
 Responses (the cloud's contract, docs/cloud.md):
-- 2xx: delivered; the reply's ``duplicates`` are retries the cloud already had.
+- 2xx with an ingest reply (``IngestVerdict``: strictly typed counts, ``accepted +
+  duplicates`` the batch's size; the cloud commits a batch whole): delivered, removed from
+  the spool; ``duplicates`` are retries the cloud already had, ``late``/``old`` its verdicts
+  (``uplink_verdicts{verdict}``; the share of recent live ones judged old goes to /readyz).
+- 2xx with anything else (a proxy's HTML page, other JSON, counts that do not cover the
+  batch, a body that cannot be decoded): nothing is removed; counted (``uplink_errors
+  {kind="bad_reply"|"decode"}``) and retried like a network error.
+- Every answer that does not take the batch is a refusal: counted by status
+  (``uplink_refusals{status}``: 401, 403, 4xx, 5xx, bad_reply), the run and the last one
+  kept for /readyz. The thread never dies of an error: anything unexpected is counted
+  (``kind="internal"``), logged with its trace, and the loop resumes after a backoff.
 - network errors, timeouts, 5xx, 408, 429: retry the same batch after a backoff, exponential
   with full jitter (``uniform(0, min(max, base * 2**failures))``; 429/503 ``Retry-After`` is a
   floor). Nothing is dropped meanwhile: new predictions keep going into the spool.
@@ -43,7 +53,6 @@ Responses (the cloud's contract, docs/cloud.md):
 from __future__ import annotations
 
 import collections
-import json
 import logging
 import random
 import sqlite3
@@ -54,17 +63,49 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 
 import httpx
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError
 
 from edge.delivery.spool import Spool, SpoolItem, error_kind
 from edge.metrics import EdgeMetrics
 from shared.messages import API_PREFIX, Prediction
 
-__all__ = ["Uplink", "UplinkConfig", "backoff_delay"]
+__all__ = ["IngestVerdict", "Uplink", "UplinkConfig", "backoff_delay"]
 
 log = logging.getLogger(__name__)
 
 _CONFIG_STATUSES = {401: "auth", 403: "auth", 404: "url", 405: "url"}
 _RETRY_STATUSES = {408, 429}
+#: Live ingest replies whose verdicts /readyz weighs (the cloud judging them ``old``).
+_VERDICT_WINDOW = 20
+
+
+class IngestVerdict(BaseModel):
+    """What the edge needs of the cloud's ingest reply (``shared.messages.IngestReply``):
+    its counts, strictly typed. Fields the edge does not know are ignored, so a newer cloud
+    that says more still empties the spool."""
+
+    model_config = ConfigDict(extra="ignore", frozen=True)
+
+    accepted: StrictInt = Field(ge=0)
+    duplicates: StrictInt = Field(ge=0)
+    late: StrictInt = Field(default=0, ge=0)
+    old: StrictInt = Field(default=0, ge=0)
+    instructions: list[object]
+
+    def problem(self, sent: int) -> str | None:
+        """Why this reply does not account for a batch of ``sent`` predictions, or None.
+        The cloud commits a batch whole: each prediction is new or a duplicate."""
+        if self.accepted + self.duplicates != sent:
+            return f"accepted {self.accepted} + duplicates {self.duplicates} is not the {sent} sent"
+        if self.late + self.old > self.accepted:
+            return f"late {self.late} + old {self.old} is more than accepted {self.accepted}"
+        return None
+
+
+def _refusal_status(status: int) -> str:
+    if status in (401, 403):
+        return str(status)
+    return "5xx" if status >= 500 else "4xx"
 
 
 @dataclass(frozen=True)
@@ -135,6 +176,13 @@ class Uplink:
         self.last_success: float | None = None
         self.last_error: str | None = None
         self.sent = 0
+        #: Uploads in a row the cloud answered without taking them (reset by a delivery).
+        self.refusals_in_row = 0
+        self.last_refusal: dict[str, object] | None = None
+        #: (accepted, old) of the recent live batches: is the cloud judging them old?
+        self._verdicts: collections.deque[tuple[int, int]] = collections.deque(
+            maxlen=_VERDICT_WINDOW
+        )
         self.heartbeat = time.monotonic()
         self._spool_kinds_logged: set[str] = set()
         self.metrics.spool_depth.set(spool.depth)
@@ -192,8 +240,34 @@ class Uplink:
     def pending(self) -> int:
         return self.spool.depth + len(self._handoff)
 
+    @property
+    def old_fraction(self) -> float | None:
+        """Of the recent live predictions the cloud took, the fraction it judged ``old``
+        (None before any)."""
+        verdicts = list(self._verdicts)
+        accepted = sum(a for a, _ in verdicts)
+        return None if not accepted else sum(o for _, o in verdicts) / accepted
+
     # --- the thread --------------------------------------------------------------------------
     def _run(self) -> None:
+        while True:
+            try:
+                self._loop()
+                return
+            except Exception:  # a bug must not end deliveries: counted, logged, resumed
+                self.metrics.uplink_errors.labels(kind="internal").inc()
+                log.exception("uplink: internal error; resuming after a backoff")
+                self.failures += 1
+                with self._cond:
+                    if self._stopping:
+                        return
+                    self._cond.wait(
+                        backoff_delay(
+                            self.failures, self.config.backoff_base_s, self.config.backoff_max_s
+                        )
+                    )
+
+    def _loop(self) -> None:
         next_try = 0.0  # the next POST (after a failure: backoff)
         next_spool = 0.0  # the next spool commit (after a spool error: backoff)
         while True:
@@ -305,7 +379,7 @@ class Uplink:
             batch = [SpoolItem(n, pid, body) for n, pid, body in list(self._handoff)]
         batch = batch[: self._batch_limit]
         if batch:
-            self._deliver(batch, self._forget, self._drop_unparked)
+            self._deliver(batch, self._forget, self._drop_unparked, live=True)
 
     def _forget(self, numbers: list[int]) -> None:
         gone = set(numbers)
@@ -329,10 +403,11 @@ class Uplink:
         while self.spool.depth:
             floor = self._live_floor()
             batch = [] if floor is None else self.spool.peek_after(floor, self._batch_limit)
+            live = bool(batch)
             batch = batch or self.spool.peek(self._batch_limit)
             if not batch:
                 return
-            self._deliver(batch, self.spool.remove, self.spool.park)
+            self._deliver(batch, self.spool.remove, self.spool.park, live=live)
             self.metrics.spool_depth.set(self.spool.depth)
             self.metrics.spool_bytes.set(self.spool.nbytes)
             with self._cond:
@@ -344,25 +419,25 @@ class Uplink:
         batch: list[SpoolItem],
         remove: Callable[[list[int]], None],
         park: Callable[[SpoolItem, int, str], None],
+        *,
+        live: bool = False,
     ) -> None:
-        """Deliver ``batch`` or raise ``_Retry``; on 2xx ``remove`` its seqs, bad items go
-        to ``park`` (the spool's, or dropping from memory while the spool fails)."""
-        status, reply_text, reply = self._post(batch)
+        """Deliver ``batch`` or raise ``_Retry``; on an ingest reply that accounts for the
+        batch ``remove`` its seqs, bad items go to ``park`` (the spool's, or dropping from
+        memory while the spool fails). ``live``: the batch is recent predictions, whose
+        verdicts (``old``) /readyz weighs."""
+        status, reply_text, content = self._post(batch)
         if 200 <= status < 300:
+            verdict = self._verdict(content, len(batch))  # _Retry: nothing removed
             remove([item.seq for item in batch])
-            accepted = len(batch)
-            dups = 0
-            if isinstance(reply, dict):
-                dups = int(reply.get("duplicates", 0) or 0)
-                accepted = int(reply.get("accepted", accepted) or 0)
-            self.metrics.uplink_sent.inc(accepted)
-            self.metrics.uplink_duplicates.inc(dups)
+            self._delivered(verdict, live)
             self.sent += len(batch)
             self.last_success = time.time()
             self.last_error = None
             if self._batch_limit < self.config.batch:
                 self._batch_limit = min(self.config.batch, self._batch_limit * 2)
             return
+        self._refused(_refusal_status(status), f"HTTP {status}: {reply_text[:200]}")
         if status == 413 and len(batch) > 1:
             self._batch_limit = max(1, len(batch) // 2)
             log.warning(
@@ -370,8 +445,8 @@ class Uplink:
                 len(batch),
                 self._batch_limit,
             )
-            self._deliver(batch[: len(batch) // 2], remove, park)
-            self._deliver(batch[len(batch) // 2 :], remove, park)
+            self._deliver(batch[: len(batch) // 2], remove, park, live=live)
+            self._deliver(batch[len(batch) // 2 :], remove, park, live=live)
             return
         if status in _CONFIG_STATUSES:
             kind = _CONFIG_STATUSES[status]
@@ -386,8 +461,8 @@ class Uplink:
         # Any other 4xx: a bad prediction somewhere in the batch.
         if len(batch) > 1:
             half = len(batch) // 2
-            self._deliver(batch[:half], remove, park)
-            self._deliver(batch[half:], remove, park)
+            self._deliver(batch[:half], remove, park, live=live)
+            self._deliver(batch[half:], remove, park, live=live)
             return
         item = batch[0]
         park(item, status, reply_text)
@@ -400,7 +475,53 @@ class Uplink:
             reply_text[:500],
         )
 
-    def _post(self, batch: list[SpoolItem]) -> tuple[int, str, object]:
+    def _verdict(self, content: bytes, sent: int) -> IngestVerdict:
+        """The 2xx reply as an ingest reply that accounts for the ``sent`` predictions;
+        anything else (a proxy's HTML page, other JSON) is ``_Retry("bad_reply")``."""
+        try:
+            verdict = IngestVerdict.model_validate_json(content)
+            problem = verdict.problem(sent)
+        except ValidationError as exc:
+            first = exc.errors()[0]
+            where = ".".join(map(str, first["loc"])) or "body"
+            problem = f"not an ingest reply ({where}: {first['msg']})"
+        if problem is not None:
+            preview = content[:120].decode("utf-8", "replace")
+            self._refused("bad_reply", f"2xx reply: {problem}: {preview!r}")
+            self._fail("bad_reply", f"2xx from {self._url} but {problem}; nothing removed")
+            raise _Retry("bad_reply")
+        return verdict
+
+    def _delivered(self, verdict: IngestVerdict, live: bool) -> None:
+        self.refusals_in_row = 0
+        self.metrics.uplink_sent.inc(verdict.accepted)
+        self.metrics.uplink_duplicates.inc(verdict.duplicates)
+        applied = verdict.accepted - verdict.late - verdict.old
+        for name, count in (
+            ("applied", applied),
+            ("late", verdict.late),
+            ("old", verdict.old),
+            ("duplicate", verdict.duplicates),
+        ):
+            if count:
+                self.metrics.uplink_verdicts.labels(verdict=name).inc(count)
+        if live and verdict.accepted:
+            self._verdicts.append((verdict.accepted, verdict.old))
+            fraction = self.old_fraction
+            self.metrics.uplink_old_fraction.set(0.0 if fraction is None else fraction)
+
+    def _refused(self, status: str, detail: str) -> None:
+        """The cloud answered without taking the batch (counted; /readyz weighs the run)."""
+        self.refusals_in_row += 1
+        self.metrics.uplink_refusals.labels(status=status).inc()
+        self.last_refusal = {
+            "status": status,
+            "detail": detail[:300],
+            "at": datetime.now(UTC).isoformat(),
+            "in_a_row": self.refusals_in_row,
+        }
+
+    def _post(self, batch: list[SpoolItem]) -> tuple[int, str, bytes]:
         # sent_at: the cloud maps captured_at onto its own clock with it (per-edge offset).
         sent_at = datetime.now(UTC).isoformat().encode()
         body = (
@@ -420,16 +541,19 @@ class Uplink:
         except httpx.TransportError as exc:
             self._fail("network", f"{type(exc).__name__}: {exc}")
             raise _Retry("network") from exc
+        except httpx.DecodingError as exc:  # a body that is not the encoding it claims
+            self.metrics.uplink_posts.labels(outcome="undecodable").inc()
+            self._refused("bad_reply", f"{type(exc).__name__}: {exc}")
+            self._fail("decode", f"reply from {self._url} cannot be decoded: {exc}")
+            raise _Retry("decode") from exc
+        except httpx.HTTPError as exc:  # redirects and whatever else httpx refuses
+            self._fail("http", f"{type(exc).__name__}: {exc}")
+            raise _Retry("http") from exc
         finally:
             self.metrics.uplink_post_seconds.observe(time.perf_counter() - started)
         self._last_headers = resp.headers
         self.metrics.uplink_posts.labels(outcome=str(resp.status_code)).inc()
-        text = resp.text
-        try:
-            parsed: object = resp.json() if 200 <= resp.status_code < 300 else None
-        except (json.JSONDecodeError, UnicodeDecodeError):
-            parsed = None
-        return resp.status_code, text, parsed
+        return resp.status_code, resp.text, resp.content
 
     def _fail(self, kind: str, message: str, *, error: bool = False) -> None:
         self.metrics.uplink_errors.labels(kind=kind).inc()
