@@ -8,13 +8,13 @@ from __future__ import annotations
 
 from fastapi import FastAPI
 
-from cloud.api import cdm, health, instructions, latch, planner, predictions
+from cloud.api import cdm, health, instructions, latch, planner, predictions, whoami
 from shared.messages import API_PREFIX
 
 __all__ = ["include_routes"]
 
 
 def include_routes(app: FastAPI) -> None:
-    for module in (predictions, instructions, latch, cdm, planner):
+    for module in (predictions, instructions, latch, cdm, planner, whoami):
         app.include_router(module.router, prefix=API_PREFIX)
     app.include_router(health.router)

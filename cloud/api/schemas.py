@@ -44,6 +44,7 @@ __all__ = [
     "PlannerTreeOut",
     "TreeLeaf",
     "TreeSplit",
+    "WhoAmI",
 ]
 
 _STRICT = ConfigDict(extra="forbid")
@@ -55,6 +56,17 @@ class _Body(BaseModel):
 
 class ErrorBody(_Body):
     detail: str
+
+
+class WhoAmI(_Body):
+    """``GET /v1/whoami``: what the caller's token may do."""
+
+    role: Literal["admin", "edge", "robot", "viewer"]
+    name: str = Field(description="The token's name in the tokens file (never the token).")
+    cells: list[str] | None = Field(description="The cells it may access; null: every cell.")
+    edge_id: str | None = Field(
+        default=None, description="Edge tokens bound to one edge: the only edge_id it may send."
+    )
 
 
 class Health(_Body):
