@@ -66,17 +66,20 @@ import httpx
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError
 
 from edge.delivery.spool import Spool, SpoolItem, error_kind
+from edge.errors import ConfigError
 from edge.metrics import EdgeMetrics
 from shared.messages import API_PREFIX, Prediction
 
-__all__ = ["IngestVerdict", "Uplink", "UplinkConfig", "backoff_delay"]
+__all__ = ["IngestVerdict", "TokenInfo", "Uplink", "UplinkConfig", "backoff_delay"]
 
 log = logging.getLogger(__name__)
 
 _CONFIG_STATUSES = {401: "auth", 403: "auth", 404: "url", 405: "url"}
 _RETRY_STATUSES = {408, 429}
-#: Live ingest replies whose verdicts /readyz weighs (the cloud judging them ``old``).
+#: Live ingest replies whose verdicts /readyz weighs (the cloud judging them ``old``): the
+#: last few, of the last half minute (an edge gone quiet is not judged on old news).
 _VERDICT_WINDOW = 20
+_VERDICT_WINDOW_S = 30.0
 
 
 class IngestVerdict(BaseModel):
@@ -100,6 +103,17 @@ class IngestVerdict(BaseModel):
         if self.late + self.old > self.accepted:
             return f"late {self.late} + old {self.old} is more than accepted {self.accepted}"
         return None
+
+
+class TokenInfo(BaseModel):
+    """What the edge needs of the cloud's ``GET /v1/whoami`` reply (newer fields ignored)."""
+
+    model_config = ConfigDict(extra="ignore", frozen=True)
+
+    role: str
+    name: str = ""
+    cells: list[str] | None = None
+    edge_id: str | None = None
 
 
 def _refusal_status(status: int) -> str:
@@ -179,8 +193,8 @@ class Uplink:
         #: Uploads in a row the cloud answered without taking them (reset by a delivery).
         self.refusals_in_row = 0
         self.last_refusal: dict[str, object] | None = None
-        #: (accepted, old) of the recent live batches: is the cloud judging them old?
-        self._verdicts: collections.deque[tuple[int, int]] = collections.deque(
+        #: (when, accepted, old) of the recent live batches: is the cloud judging them old?
+        self._verdicts: collections.deque[tuple[float, int, int]] = collections.deque(
             maxlen=_VERDICT_WINDOW
         )
         self.heartbeat = time.monotonic()
@@ -206,6 +220,37 @@ class Uplink:
             self.metrics.uplink_handoff_dropped.inc()
             log.error("uplink handoff full: dropped the oldest prediction %s", old_id)
         return not dropped
+
+    # --- the token, at start ----------------------------------------------------------------
+    def check_token(self) -> TokenInfo | None:
+        """``GET /v1/whoami`` with the edge's token: what it may do; ``ConfigError`` when
+        the cloud refuses it (401/403: every upload would be refused); None when the cloud
+        cannot tell now (unreachable, another status, a reply not understood): the edge
+        starts anyway, spools, and /readyz shows any refusal that follows."""
+        url = f"{self.config.cloud_url.rstrip('/')}{API_PREFIX}/whoami"
+        try:
+            resp = self._client.get(url)
+        except httpx.HTTPError as exc:
+            log.warning("cloud token not checked: %s: %s (starting anyway)", url, exc)
+            return None
+        if resp.status_code in (401, 403):
+            detail = resp.text[:200].strip()
+            raise ConfigError(
+                f"the cloud refused the edge's token: HTTP {resp.status_code} from {url} "
+                f"({detail}); check cloud_token / HRC_CLOUD_TOKEN_FILE"
+            )
+        if resp.status_code != 200:
+            log.warning(
+                "cloud token not checked: HTTP %d from %s (starting anyway)",
+                resp.status_code,
+                url,
+            )
+            return None
+        try:
+            return TokenInfo.model_validate_json(resp.content)
+        except ValidationError as exc:
+            log.warning("cloud token not checked: %s answered %s (starting anyway)", url, exc)
+            return None
 
     # --- lifecycle ---------------------------------------------------------------------------
     def start(self) -> None:
@@ -244,7 +289,8 @@ class Uplink:
     def old_fraction(self) -> float | None:
         """Of the recent live predictions the cloud took, the fraction it judged ``old``
         (None before any)."""
-        verdicts = list(self._verdicts)
+        since = time.monotonic() - _VERDICT_WINDOW_S
+        verdicts = [(a, o) for t, a, o in list(self._verdicts) if t >= since]
         accepted = sum(a for a, _ in verdicts)
         return None if not accepted else sum(o for _, o in verdicts) / accepted
 
@@ -506,7 +552,7 @@ class Uplink:
             if count:
                 self.metrics.uplink_verdicts.labels(verdict=name).inc(count)
         if live and verdict.accepted:
-            self._verdicts.append((verdict.accepted, verdict.old))
+            self._verdicts.append((time.monotonic(), verdict.accepted, verdict.old))
             fraction = self.old_fraction
             self.metrics.uplink_old_fraction.set(0.0 if fraction is None else fraction)
 

@@ -37,10 +37,11 @@ import queue
 import secrets
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 from edge.delivery.spool import Spool
-from edge.delivery.uplink import Uplink, UplinkConfig
+from edge.delivery.uplink import TokenInfo, Uplink, UplinkConfig
 from edge.errors import ConfigError, EdgeError, ZenohError
 from edge.inference.models import ModelSet
 from edge.metrics import EdgeMetrics
@@ -223,6 +224,11 @@ class EdgeRuntime:
             self._close_partial()
             return False
         try:
+            finished, token = self._abortable(self.uplink.check_token, abort, math.inf)
+            if not finished:
+                self._close_partial()
+                return False
+            self._check_token(token)
             self.health = HealthServer(
                 s.http_host,
                 s.http_port,
@@ -279,40 +285,82 @@ class EdgeRuntime:
         timeout = self.settings.zenoh_open_timeout_s
         what = describe(config)
         log.info("opening the zenoh session (%s)", what)
-        done: list[Any] = []
+
+        def close_late(session: Any) -> None:
+            with contextlib.suppress(ZenohError):
+                close_session(session)
+
+        finished, session = self._abortable(
+            lambda: open_session(config), abort, timeout, late=close_late
+        )
+        if finished:
+            return session
+        if abort is not None and abort.is_set():
+            return None
+        raise ZenohError(
+            f"cannot open a zenoh session ({what}): not open after {timeout:g} s "
+            "(is the router up? zenoh_open_timeout_s)"
+        )
+
+    @staticmethod
+    def _abortable(
+        call: Callable[[], Any],
+        abort: threading.Event | None,
+        timeout: float,
+        late: Callable[[Any], None] | None = None,
+    ) -> tuple[bool, Any]:
+        """``call()`` on a helper thread, waited for here so that signals are handled:
+        (True, its result; its exception raised here), or (False, None) once ``abort`` is
+        set or ``timeout`` passed; a result that comes after that goes to ``late``."""
+        done: list[tuple[bool, Any]] = []
         given_up = threading.Event()
 
-        def opening() -> None:
+        def calling() -> None:
             try:
-                session = open_session(config)
-            except ZenohError as exc:
-                done.append(exc)
+                result = call()
+            except Exception as exc:  # raised in the waiting thread
+                done.append((False, exc))
                 return
-            if given_up.is_set():  # nobody waits for it any more
-                with contextlib.suppress(ZenohError):
-                    close_session(session)
-                return
-            done.append(session)
+            done.append((True, result))
+            if given_up.is_set() and late is not None:  # nobody waits for it any more
+                late(result)
 
-        thread = threading.Thread(target=opening, name="zenoh-open", daemon=True)
+        thread = threading.Thread(target=calling, name="start-step", daemon=True)
         thread.start()
         deadline = time.monotonic() + timeout
         while thread.is_alive():
-            if abort is not None and abort.is_set():
+            if (abort is not None and abort.is_set()) or time.monotonic() >= deadline:
                 given_up.set()
-                return None
-            if time.monotonic() >= deadline:
-                given_up.set()
-                raise ZenohError(
-                    f"cannot open a zenoh session ({what}): not open after {timeout:g} s "
-                    "(is the router up? zenoh_open_timeout_s)"
-                )
+                return False, None
             thread.join(0.1)
-        if not done:  # the thread died of something zenoh does not raise
-            raise ZenohError(f"cannot open a zenoh session ({what}): the open failed")
-        if isinstance(done[0], ZenohError):
-            raise done[0]
-        return done[0]
+        ok, value = done[0]
+        if not ok:
+            raise value
+        return True, value
+
+    def _check_token(self, token: TokenInfo | None) -> None:
+        """A token the cloud knows but that cannot do this edge's work: refused at start."""
+        if token is None:
+            return
+        s = self.settings
+        if token.role not in ("edge", "admin"):
+            raise ConfigError(
+                f"the cloud token {token.name!r} has role {token.role}; the edge needs role "
+                "edge (or admin)"
+            )
+        if token.edge_id is not None and token.edge_id != s.edge_id:
+            raise ConfigError(
+                f"the cloud token {token.name!r} is bound to edge {token.edge_id}, "
+                f"this edge is {s.edge_id}"
+            )
+        if token.cells is not None and s.cells:
+            foreign = sorted(set(s.cells) - set(token.cells))
+            if foreign:
+                raise ConfigError(
+                    f"the cloud token {token.name!r} may not send for cells {foreign} "
+                    f"(it may for {token.cells})"
+                )
+        log.info("cloud token %r accepted (role %s)", token.name, token.role)
 
     def _live_routes(self) -> LiveRoutes:
         s = self.settings
@@ -554,6 +602,7 @@ class EdgeRuntime:
             "zenoh": self._zenoh_readiness(),
             "cameras": self._camera_readiness(),
             **{name: threads[name] for name in (*self.stages, "contact", "guard")},
+            "cloud": self._cloud_readiness(),
             "uplink": (
                 threads["uplink"][0]
                 and depth <= self.settings.ready_max_spool
@@ -567,6 +616,23 @@ class EdgeRuntime:
                     "spool_recovered": self.spool.recovered,
                 },
             ),
+        }
+
+    def _cloud_readiness(self) -> tuple[bool, Any]:
+        """The cloud takes the uploads (no run of refusals; a 401/403 at once) and does not
+        judge most recent live predictions ``old`` (overload, a clock far off)."""
+        s, up = self.settings, self.uplink
+        last, in_row = up.last_refusal, up.refusals_in_row
+        auth = last is not None and last["status"] in ("401", "403")
+        refusing = in_row >= s.ready_max_refusals or (auth and in_row > 0)
+        fraction = up.old_fraction
+        old = fraction is not None and fraction > s.ready_max_old_fraction
+        return not refusing and not old, {
+            "refusals_in_a_row": in_row,
+            "max_refusals": s.ready_max_refusals,
+            "last_refusal": last,
+            "old_fraction": None if fraction is None else round(fraction, 3),
+            "max_old_fraction": s.ready_max_old_fraction,
         }
 
     def _camera_readiness(self) -> tuple[bool, Any]:

@@ -128,3 +128,20 @@ def test_sigterm_while_zenoh_is_opening_ends_the_edge(models, tmp_path):
     text = log.read_text()
     assert status == 0, text
     assert "hrc edge: stopped while starting" in text
+
+
+def test_a_token_the_cloud_refuses_exits_1_with_one_line_before_zenoh(models, tmp_path):
+    from tests.edge.support.cloud_stub import CloudStub
+
+    cloud = CloudStub(token="the-right-one")
+    try:
+        argv = _argv(models, tmp_path, "--zenoh-listen", f"tcp/127.0.0.1:{_free_port()}")
+        argv[argv.index("--cloud-url") + 1] = cloud.url
+        result = _run(argv, HRC_CLOUD_TOKEN="a-wrong-one")
+    finally:
+        cloud.stop()
+    assert result.returncode == 1, result.stderr[-2000:]
+    line = _last_line(result)
+    assert line.startswith("hrc edge: ConfigError: the cloud refused the edge's token: HTTP 401")
+    assert f"{cloud.url}/v1/whoami" in line
+    assert cloud.statuses == []  # not one prediction posted

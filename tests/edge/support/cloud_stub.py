@@ -27,6 +27,8 @@ class CloudStub:
         self.statuses: list[int] = []
         self.status_override: int | None = None  # e.g. 503: answer this to every POST
         self.reject_ids: set[str] = set()  # a batch containing one of these gets 422
+        self.judge_old = False  # True: the reply says every new prediction was old
+        self.role = "edge"  # what GET /v1/whoami says of the right token
         self._ids: set[str] = set()
         self._lock = threading.Lock()
         self._server: ThreadingHTTPServer | None = None
@@ -60,6 +62,15 @@ class CloudStub:
                 self.end_headers()
                 self.wfile.write(data)
 
+            def do_GET(self) -> None:
+                status, reply = stub._whoami(self.path, self.headers.get("authorization"))
+                data = json.dumps(reply).encode()
+                self.send_response(status)
+                self.send_header("content-type", "application/json")
+                self.send_header("content-length", str(len(data)))
+                self.end_headers()
+                self.wfile.write(data)
+
         ThreadingHTTPServer.allow_reuse_address = True
         self._server = ThreadingHTTPServer(("127.0.0.1", self.port), Handler)
         self._server.daemon_threads = True
@@ -72,6 +83,13 @@ class CloudStub:
             self._server.shutdown()
             self._server.server_close()
             self._server = None
+
+    def _whoami(self, path: str, auth: str | None) -> tuple[int, dict]:
+        if path != "/v1/whoami":
+            return 404, {"detail": "not found"}
+        if auth != f"Bearer {self.token}":
+            return 401, {"detail": "unknown bearer token"}
+        return 200, {"role": self.role, "name": "stub-edge", "cells": None, "edge_id": None}
 
     def _handle(self, path: str, auth: str | None, body: bytes) -> tuple[int, dict]:
         with self._lock:
@@ -99,8 +117,10 @@ class CloudStub:
                 self.received.append(json.loads(p.model_dump_json()))
                 accepted += 1
             self.batches.append(len(batch.predictions))
+            old = accepted if self.judge_old else 0
             return self._status(
-                200, {"accepted": accepted, "duplicates": duplicates, "instructions": []}
+                200,
+                {"accepted": accepted, "duplicates": duplicates, "old": old, "instructions": []},
             )
 
     def _status(self, status: int, reply: dict) -> tuple[int, dict]:
