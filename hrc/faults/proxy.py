@@ -1,14 +1,25 @@
-"""A TCP proxy that can delay every answer (the fault suite's "cloud answering in 5 s"):
-requests pass at once, each chunk coming back waits ``delay_s`` first. Threads, one pair
-per connection; ``close()`` ends them."""
+"""Proxies in front of the cloud for the fault suite.
+
+``DelayProxy``: a TCP proxy that can delay every answer ("cloud answering in 5 s"): requests
+pass at once, each chunk coming back waits ``delay_s`` first. Threads, one pair per
+connection; ``close()`` ends them.
+
+``HtmlProxy``: an HTTP proxy that passes requests on to the cloud, or, while ``html`` is set,
+answers every one itself with ``200`` and an HTML page (a captive portal, a misrouted load
+balancer: a success that is not the cloud's answer).
+"""
 
 from __future__ import annotations
 
 import contextlib
+import http.client
 import socket
 import threading
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
-__all__ = ["DelayProxy"]
+__all__ = ["DelayProxy", "HtmlProxy"]
+
+HTML_PAGE = b"<!doctype html><html><body><h1>Welcome</h1>Please sign in.</body></html>"
 
 
 class DelayProxy:
@@ -57,3 +68,66 @@ class DelayProxy:
         for s in [self._server, *self._sockets]:
             with contextlib.suppress(OSError):
                 s.close()
+
+
+class HtmlProxy:
+    def __init__(self, upstream: tuple[str, int]) -> None:
+        self.upstream = upstream
+        self.html = False
+        self.answered_html = 0
+        proxy = self
+
+        class Handler(BaseHTTPRequestHandler):
+            protocol_version = "HTTP/1.1"
+
+            def log_message(self, *args: object) -> None:
+                pass
+
+            def do_GET(self) -> None:
+                self._relay()
+
+            def do_POST(self) -> None:
+                self._relay()
+
+            def _relay(self) -> None:
+                body = self.rfile.read(int(self.headers.get("content-length", "0")))
+                if proxy.html:
+                    proxy.answered_html += 1
+                    status, headers, data = 200, [("Content-Type", "text/html")], HTML_PAGE
+                else:
+                    status, headers, data = proxy._forward(self.command, self.path, self, body)
+                self.send_response(status)
+                for name, value in headers:
+                    if name.lower() not in ("content-length", "transfer-encoding", "connection"):
+                        self.send_header(name, value)
+                self.send_header("Content-Length", str(len(data)))
+                self.end_headers()
+                self.wfile.write(data)
+
+        self._server = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self._server.daemon_threads = True
+        self.port = int(self._server.server_address[1])
+        threading.Thread(target=self._server.serve_forever, name="html-proxy", daemon=True).start()
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.port}"
+
+    def _forward(
+        self, method: str, path: str, request: BaseHTTPRequestHandler, body: bytes
+    ) -> tuple[int, list[tuple[str, str]], bytes]:
+        skip = ("host", "content-length", "connection")
+        headers = {k: v for k, v in request.headers.items() if k.lower() not in skip}
+        conn = http.client.HTTPConnection(*self.upstream, timeout=30)
+        try:
+            conn.request(method, path, body=body or None, headers=headers)
+            resp = conn.getresponse()
+            return resp.status, resp.getheaders(), resp.read()
+        except OSError as exc:
+            return 502, [("Content-Type", "text/plain")], f"upstream: {exc}".encode()
+        finally:
+            conn.close()
+
+    def stop(self) -> None:
+        self._server.shutdown()
+        self._server.server_close()

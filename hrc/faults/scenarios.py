@@ -491,6 +491,122 @@ def _mutate(payload: bytes, rng: random.Random) -> bytes:
     return bytes(data)
 
 
+def _edge_exit(world: World, name: str, argv: list[str], env: dict[str, str], bound_s: float):
+    """Start ``hrc edge`` that should refuse to run: (exit status or None, seconds, its last
+    line). Waits at most ``bound_s``: an edge still running then has failed to refuse."""
+    started = time.monotonic()
+    child = world.start(name, argv, env)
+    try:
+        status = child.proc.wait(bound_s)
+    except Exception:  # still running
+        status = None
+    took = time.monotonic() - started
+    child.stop()
+    lines = [line.strip() for line in child.tail().splitlines() if line.strip()]
+    return status, took, lines[-1] if lines else ""
+
+
+def edge_no_router(world: World, quick: bool) -> Record:
+    from hrc.faults.harness import edge_argv
+
+    _, url = world.cloud()
+    port = free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"  # the router is not up yet
+    client = ["--zenoh-connect", endpoint, "--zenoh-mode", "client"]
+    argv = edge_argv(world.models, url, world.root / "spool", client)
+    env = world.env(HRC_CLOUD_TOKEN=world.token, HRC_ORT_THREADS="1")
+    status, took, line = _edge_exit(world, "edge-no-router", argv, env, 60.0)
+    world.router(port)  # as a restart policy would: start it again once the router is up
+    _, http = world.edge(url, zenoh=client, name="edge-restarted")
+    ready = wait_for(lambda: get_json(http + "/readyz")[1]["checks"]["zenoh"]["ok"], 30)
+    return Record(
+        "edge started before its zenoh router",
+        "exits non-zero within 60 s with one line naming the zenoh session it could not "
+        "open (so a restart policy retries it); started again with the router up, it runs",
+        {
+            "exit_status": status,
+            "exited_after_s": _s(took),
+            "line": line[-200:],
+            "zenoh_ready_after_restart_s": _s(ready),
+        },
+        status not in (None, 0)
+        and "cannot open a zenoh session" in line
+        and endpoint in line
+        and ready is not None,
+    )
+
+
+def wrong_token(world: World, quick: bool) -> Record:
+    from hrc.faults.harness import edge_argv
+
+    _, url = world.cloud()
+    listen = ["--zenoh-listen", f"tcp/127.0.0.1:{free_port()}"]
+    argv = edge_argv(world.models, url, world.root / "spool", listen)
+    env = world.env(HRC_CLOUD_TOKEN="not-" + world.token, HRC_ORT_THREADS="1")
+    status, took, line = _edge_exit(world, "edge-wrong-token", argv, env, 60.0)
+    return Record(
+        "edge with a token the cloud refuses",
+        "exits non-zero at start with one line saying the cloud refused its token (401), "
+        "instead of running with every upload refused",
+        {"exit_status": status, "exited_after_s": _s(took), "line": line[-200:]},
+        status not in (None, 0) and "refused the edge's token: HTTP 401" in line,
+    )
+
+
+def bad_ingest_reply(world: World, quick: bool) -> Record:
+    from edge.zenoh_config import build_zenoh_config, open_session
+    from hrc.faults.proxy import HtmlProxy
+    from shared.messages import Prediction
+
+    window = 5.0 if quick else 20.0
+    _, url = world.cloud()
+    proxy = HtmlProxy(("127.0.0.1", int(url.rsplit(":", 1)[1])))
+    world.children.append(proxy)
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    edge, http = world.edge(proxy.url, zenoh=["--zenoh-listen", endpoint])
+    produced: set[str] = set()
+    session = open_session(build_zenoh_config(connect=[endpoint]))
+    try:
+        sub = session.declare_subscriber(
+            f"hrc/{CELL}/edge/*/prediction",
+            lambda s: produced.add(Prediction.model_validate_json(s.payload.to_bytes()).id),
+        )
+        world.synthetic(endpoint, cameras=1)
+        sent = lambda: _metric(http, "hrc_edge_uplink_sent_total")  # noqa: E731
+        if wait_for(lambda: sent() > 0, FLOW_TIMEOUT_S) is None:
+            raise RuntimeError("no predictions reached the cloud through the proxy")
+        proxy.html = True
+        time.sleep(window)
+        during = len(produced)
+        depth = _metric(http, "hrc_edge_spool_depth")
+        bad = _metric(http, "hrc_edge_uplink_errors_total", kind="bad_reply")
+        proxy.html = False  # the real cloud answers again
+        time.sleep(1.0)
+        sub.undeclare()
+        made = set(produced)
+        drained = wait_for(lambda: _metric(http, "hrc_edge_spool_depth") == 0, 60)
+    finally:
+        session.close()
+    lost = len(made - set(_audit_ids(url, world.token)))
+    alive = edge.proc.poll() is None
+    return Record(
+        f"cloud replies HTML 200 for {window:.0f} s",
+        "nothing leaves the spool on a 2xx that is not an ingest reply (counted as bad_reply); "
+        "0 predictions lost once the real cloud answers again; the edge keeps running",
+        {
+            "html_answers": proxy.answered_html,
+            "produced": len(made),
+            "produced_by_end_of_fault": during,
+            "spool_depth_at_end_of_fault": depth,
+            "counted_bad_reply": bad,
+            "lost": lost,
+            "spool_drained_s": _s(drained),
+            "edge_alive": alive,
+        },
+        proxy.answered_html > 0 and bad > 0 and lost == 0 and drained is not None and alive,
+    )
+
+
 SCENARIOS: dict[str, Callable[[World, bool], Record]] = {
     "second-engine": second_engine,
     "corrupt-spool": corrupt_spool,
@@ -503,6 +619,9 @@ SCENARIOS: dict[str, Callable[[World, bool], Record]] = {
     "slow-cloud": slow_cloud,
     "edge-clock": edge_clock_skew,
     "mutated-input": mutated_input,
+    "edge-no-router": edge_no_router,
+    "bad-ingest-reply": bad_ingest_reply,
+    "wrong-token": wrong_token,
 }
 
 
