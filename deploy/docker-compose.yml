@@ -64,6 +64,9 @@ services:
       - ${HRC_SECRETS:-./secrets}/edge.token:/run/secrets/edge.token:ro
       - ${HRC_SECRETS:-./secrets}/ca.crt:/run/secrets/ca.crt:ro
       - ${HRC_SECRETS:-./secrets}/zenoh-edge.json5:/run/secrets/zenoh.json5:ro
+    # depends_on orders the starts, it does not wait for the router to listen: an edge that
+    # finds no router (or a cloud refusing its token) exits 1 with one line in its log, and
+    # the restart policy starts it again (docs/edge.md, "No router: exit, not wait").
     depends_on:
       - zenoh
       - cloud

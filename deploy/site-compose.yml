@@ -13,6 +13,8 @@
 x-edge: &edge
   image: ${HRC_EDGE_IMAGE:-hrc-edge:latest}
   network_mode: host
+  # An edge whose router is not up yet (or whose token the cloud refuses) exits 1 with one
+  # line; this policy retries it (docs/edge.md, "No router: exit, not wait").
   restart: unless-stopped
   command: ["hrc", "edge"]
 
