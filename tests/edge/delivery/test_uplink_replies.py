@@ -123,3 +123,29 @@ def test_a_reply_that_is_not_an_ingest_reply_removes_nothing_and_the_thread_live
         assert up.alive
     finally:
         up.stop()
+
+
+def test_an_unexpected_error_in_the_uplink_thread_is_counted_and_deliveries_resume(cloud, tmp_path):
+    cloud.honest = True
+    up = _uplink(cloud, tmp_path)
+    peek = up.spool.peek
+    failures = []
+
+    def failing_once(limit: int):
+        if not failures:
+            failures.append(1)
+            raise RuntimeError("a bug in the spool's read")
+        return peek(limit)
+
+    up.spool.peek = failing_once
+    up.spool.peek_after = lambda floor, limit: []  # every batch read through ``peek``
+    for i in range(3):
+        up.put(prediction(i))
+    up.start()
+    try:
+        wait_until(lambda: len(cloud.stored) == 3, what="the three delivered after the error")
+        assert failures == [1]
+        assert up.alive
+        assert _errors(up, "internal") == 1
+    finally:
+        up.stop()
