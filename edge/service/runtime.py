@@ -16,9 +16,11 @@ Threads (all daemon; ``stop()`` ends them in order):
 
 Start-up refuses to run (``ManifestError``/``ConfigError``/``ModelError``) when the model
 directory does not match what the edge feeds, the spool is locked by another edge, the HTTP
-port is taken or the zenoh session cannot be opened. Shutdown: stop taking samples, finish
-the tick in progress, then flush the uplink's handoff into the spool (kept for the next
-run) and close everything.
+port is taken, the cloud refuses the token (``GET /v1/whoami``: 401/403, another role) or
+the zenoh session cannot be opened (within ``zenoh_open_timeout_s``). Both waits run on a
+helper thread, so a signal while starting is honoured (``start(abort)``). Shutdown: stop
+taking samples, finish the tick in progress, then flush the uplink's handoff into the spool
+(kept for the next run) and close everything.
 
 ``pipeline_depth`` 0 runs both stages of a tick serially on one ``worker`` thread (as before
 the split; for benchmarks). At depth d >= 1 the next take is prepared while the models run on
@@ -422,7 +424,8 @@ class EdgeRuntime:
 
     def run(self, stop: threading.Event) -> str | None:
         """Start, ``wait(stop)``, stop; returns the failure that ended it, if any."""
-        self.start()
+        if not self.start(abort=stop):
+            return None
         try:
             return self.wait(stop)
         finally:
