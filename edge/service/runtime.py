@@ -21,9 +21,11 @@ and applies the strides its rule gives (``/readyz`` check ``keeping_up``, never 
 
 Start-up refuses to run (``ManifestError``/``ConfigError``/``ModelError``) when the model
 directory does not match what the edge feeds, the spool is locked by another edge, the HTTP
-port is taken or the zenoh session cannot be opened. Shutdown: stop taking samples, finish
-the tick in progress, then flush the uplink's handoff into the spool (kept for the next
-run) and close everything.
+port is taken, the cloud refuses the token (``GET /v1/whoami``: 401/403, another role) or
+the zenoh session cannot be opened (within ``zenoh_open_timeout_s``). Both waits run on a
+helper thread, so a signal while starting is honoured (``start(abort)``). Shutdown: stop
+taking samples, finish the tick in progress, then flush the uplink's handoff into the spool
+(kept for the next run) and close everything.
 
 ``pipeline_depth`` 0 runs both stages of a tick serially on one ``worker`` thread (as before
 the split; for benchmarks). At depth d >= 1 the next take is prepared while the models run on
@@ -35,16 +37,18 @@ worker. One thread per stage and a FIFO between them keep each camera's predicti
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import queue
 import secrets
 import threading
 import time
+from collections.abc import Callable
 from typing import Any
 
 from edge.delivery.spool import Spool
-from edge.delivery.uplink import Uplink, UplinkConfig
+from edge.delivery.uplink import TokenInfo, Uplink, UplinkConfig
 from edge.errors import ConfigError, EdgeError, ZenohError
 from edge.inference.cpu import choose_precision, cpu_info
 from edge.inference.models import ModelSet, int8_files
@@ -68,6 +72,7 @@ from edge.zenoh_config import (
     close_session,
     connected,
     declare_publisher,
+    describe,
     open_session,
     put,
 )
@@ -245,10 +250,19 @@ class EdgeRuntime:
             self.supervisor.watch(part)
 
     # --- lifecycle ----------------------------------------------------------------------------
-    def start(self) -> None:
-        """Open the zenoh session, subscribe, start every thread."""
+    def start(self, abort: threading.Event | None = None) -> bool:
+        """Open the zenoh session, subscribe, start every thread. False (and nothing left
+        running) when ``abort`` is set before the edge runs: a SIGTERM while it starts."""
         s = self.settings
+        if abort is not None and abort.is_set():
+            self._close_partial()
+            return False
         try:
+            finished, token = self._abortable(self.uplink.check_token, abort, math.inf)
+            if not finished:
+                self._close_partial()
+                return False
+            self._check_token(token)
             self.health = HealthServer(
                 s.http_host,
                 s.http_port,
@@ -264,10 +278,13 @@ class EdgeRuntime:
                 config_file=s.zenoh_config,
                 multicast_scouting=s.zenoh_multicast_scouting,
             )
-            self.session = open_session(config)
+            self.session = self._open_zenoh(config, abort)
         except EdgeError:
             self._close_partial()
             raise
+        if self.session is None:
+            self._close_partial()
+            return False
         self.uplink.start()
         self.contact.start()
         for cell, calibration in self._calibration_files:
@@ -292,6 +309,92 @@ class EdgeRuntime:
             s.pipeline_depth,
             self.health.url,
         )
+        return True
+
+    def _open_zenoh(self, config: Any, abort: threading.Event | None) -> Any:
+        """The zenoh session, opened on a helper thread so that a signal (``abort``) and
+        ``zenoh_open_timeout_s`` are honoured while zenoh waits for its router: a client
+        told to keep trying blocks inside zenoh, where no Python signal handler runs. None
+        when aborted; ``ZenohError`` when it fails or is not open in time."""
+        timeout = self.settings.zenoh_open_timeout_s
+        what = describe(config)
+        log.info("opening the zenoh session (%s)", what)
+
+        def close_late(session: Any) -> None:
+            with contextlib.suppress(ZenohError):
+                close_session(session)
+
+        finished, session = self._abortable(
+            lambda: open_session(config), abort, timeout, late=close_late
+        )
+        if finished:
+            return session
+        if abort is not None and abort.is_set():
+            return None
+        raise ZenohError(
+            f"cannot open a zenoh session ({what}): not open after {timeout:g} s "
+            "(is the router up? zenoh_open_timeout_s)"
+        )
+
+    @staticmethod
+    def _abortable(
+        call: Callable[[], Any],
+        abort: threading.Event | None,
+        timeout: float,
+        late: Callable[[Any], None] | None = None,
+    ) -> tuple[bool, Any]:
+        """``call()`` on a helper thread, waited for here so that signals are handled:
+        (True, its result; its exception raised here), or (False, None) once ``abort`` is
+        set or ``timeout`` passed; a result that comes after that goes to ``late``."""
+        done: list[tuple[bool, Any]] = []
+        given_up = threading.Event()
+
+        def calling() -> None:
+            try:
+                result = call()
+            except Exception as exc:  # raised in the waiting thread
+                done.append((False, exc))
+                return
+            done.append((True, result))
+            if given_up.is_set() and late is not None:  # nobody waits for it any more
+                late(result)
+
+        thread = threading.Thread(target=calling, name="start-step", daemon=True)
+        thread.start()
+        deadline = time.monotonic() + timeout
+        while thread.is_alive():
+            if (abort is not None and abort.is_set()) or time.monotonic() >= deadline:
+                given_up.set()
+                return False, None
+            thread.join(0.1)
+        ok, value = done[0]
+        if not ok:
+            raise value
+        return True, value
+
+    def _check_token(self, token: TokenInfo | None) -> None:
+        """A token the cloud knows but that cannot do this edge's work: refused at start."""
+        if token is None:
+            return
+        s = self.settings
+        if token.role not in ("edge", "admin"):
+            raise ConfigError(
+                f"the cloud token {token.name!r} has role {token.role}; the edge needs role "
+                "edge (or admin)"
+            )
+        if token.edge_id is not None and token.edge_id != s.edge_id:
+            raise ConfigError(
+                f"the cloud token {token.name!r} is bound to edge {token.edge_id}, "
+                f"this edge is {s.edge_id}"
+            )
+        if token.cells is not None and s.cells:
+            foreign = sorted(set(s.cells) - set(token.cells))
+            if foreign:
+                raise ConfigError(
+                    f"the cloud token {token.name!r} may not send for cells {foreign} "
+                    f"(it may for {token.cells})"
+                )
+        log.info("cloud token %r accepted (role %s)", token.name, token.role)
 
     def _live_routes(self) -> LiveRoutes:
         s = self.settings
@@ -353,7 +456,8 @@ class EdgeRuntime:
 
     def run(self, stop: threading.Event) -> str | None:
         """Start, ``wait(stop)``, stop; returns the failure that ended it, if any."""
-        self.start()
+        if not self.start(abort=stop):
+            return None
         try:
             return self.wait(stop)
         finally:
@@ -551,6 +655,7 @@ class EdgeRuntime:
             # often), and the guard channel does not wait for the models
             "keeping_up": (True, self.keep_up.snapshot()),
             **{name: threads[name] for name in (*self.stages, "contact", "guard")},
+            "cloud": self._cloud_readiness(),
             "uplink": (
                 threads["uplink"][0]
                 and depth <= self.settings.ready_max_spool
@@ -564,6 +669,23 @@ class EdgeRuntime:
                     "spool_recovered": self.spool.recovered,
                 },
             ),
+        }
+
+    def _cloud_readiness(self) -> tuple[bool, Any]:
+        """The cloud takes the uploads (no run of refusals; a 401/403 at once) and does not
+        judge most recent live predictions ``old`` (overload, a clock far off)."""
+        s, up = self.settings, self.uplink
+        last, in_row = up.last_refusal, up.refusals_in_row
+        auth = last is not None and last["status"] in ("401", "403")
+        refusing = in_row >= s.ready_max_refusals or (auth and in_row > 0)
+        fraction = up.old_fraction
+        old = fraction is not None and fraction > s.ready_max_old_fraction
+        return not refusing and not old, {
+            "refusals_in_a_row": in_row,
+            "max_refusals": s.ready_max_refusals,
+            "last_refusal": last,
+            "old_fraction": None if fraction is None else round(fraction, 3),
+            "max_old_fraction": s.ready_max_old_fraction,
         }
 
     def _camera_readiness(self) -> tuple[bool, Any]:
