@@ -101,16 +101,6 @@ class EdgeRuntime:
         self.precision = choose_precision(
             s.precision, self.cpu, int8_available=int8_files(s.models, s.variants)
         )
-        log.info(
-            "cpu %s, vector extensions %s; inference backend %s (%s); precision %s (%s)",
-            self.cpu.model,
-            ", ".join(self.cpu.vector_extensions) or "none of AVX2/AVX-512/VNNI/AMX",
-            s.backend if s.backend == "onnxruntime" else f"{s.backend} hint {s.ov_hint}",
-            "set by the operator" if "backend" in s.model_fields_set else "the default",
-            self.precision.precision,
-            self.precision.reason,
-        )
-        self.metrics.describe_cpu(self.cpu, self.precision)
         # Model-shaped settings are optional overrides that must agree with the manifests.
         self.models = ModelSet.load(
             s.models,
@@ -128,6 +118,17 @@ class EdgeRuntime:
             require_trained=not s.allow_untrained,
         )
         self.metrics.describe_models(self.models)
+        # after the models load: a start refused on them stays one line on stderr
+        log.info(
+            "cpu %s, vector extensions %s; inference backend %s (%s); precision %s (%s)",
+            self.cpu.model,
+            ", ".join(self.cpu.vector_extensions) or "none of AVX2/AVX-512/VNNI/AMX",
+            s.backend if s.backend == "onnxruntime" else f"{s.backend} hint {s.ov_hint}",
+            "set by the operator" if "backend" in s.model_fields_set else "the default",
+            self.precision.precision,
+            self.precision.reason,
+        )
+        self.metrics.describe_cpu(self.cpu, self.precision)
         shapes = self.models.shapes
         #: Frames between two ticks of one camera (DESIGN.md section 5: default N).
         self.stride = s.stride if s.stride is not None else shapes.fusion.frames
