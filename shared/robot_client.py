@@ -50,7 +50,7 @@ from shared.messages import API_PREFIX, VALID_FOR_HEADER, Instruction
 from shared.vocab import CommandKind, Reason
 
 # Robot controllers may run Python 3.10, which has no datetime.UTC.
-_UTC = timezone.utc  # noqa: UP017
+_UTC = timezone.utc
 _STOP = CommandKind.STOP
 
 __all__ = ["LOCAL_REASONS", "RobotClient", "local_stop"]

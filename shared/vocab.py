@@ -10,11 +10,11 @@ from __future__ import annotations
 import sys
 from enum import Enum
 
-if sys.version_info >= (3, 11):  # noqa: UP036 (robot controllers may run 3.10)
-    from enum import StrEnum
+if sys.version_info >= (3, 11):  # robot controllers may run 3.10
+    from enum import StrEnum  # novm (vermin: 3.11 only, and only imported there)
 else:
 
-    class StrEnum(str, Enum):  # noqa: UP042 (the stand-in for Python 3.10)
+    class StrEnum(str, Enum):  # the stand-in for Python 3.10
         """Python 3.11's ``enum.StrEnum`` as far as these enums use it: members are strings
         and print as their value."""
 

@@ -4,27 +4,22 @@ and never a time left beyond the instruction's own span or the client's ``stale_
 
 from __future__ import annotations
 
-import ast
 import math
-import os
-import subprocess
-import sys
+import socket
 import threading
-from datetime import UTC, datetime, timedelta
+from datetime import datetime, timedelta, timezone
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
-from pathlib import Path
 from urllib.parse import parse_qs, urlsplit
 
 import httpx
 import pytest
 
-from cloud.serve import bind
 from shared.messages import Command, Instruction, Pose2D
 from shared.robot_client import RobotClient
 from shared.vocab import CommandKind, Reason, SafetyLevel
 
-REPO = Path(__file__).resolve().parents[2]
 CELL = "cell-1"
+_UTC = timezone.utc  # noqa: UP017 (this file runs on Python 3.10 too)
 
 Answer = tuple[int, dict[str, str], bytes]
 
@@ -32,7 +27,7 @@ Answer = tuple[int, dict[str, str], bytes]
 def instruction(
     seq: int, kind: CommandKind = CommandKind.MOVE, *, span: float = 1.0, cell: str = CELL
 ) -> Instruction:
-    now = datetime.now(UTC)
+    now = datetime.now(_UTC)
     stop = Instruction.stop(
         cell, seq=seq, issued_at=now, valid_until=now + timedelta(seconds=span), reason=Reason.STALE
     )
@@ -251,7 +246,7 @@ def test_an_answer_that_is_not_an_instruction_gives_a_local_stop_right_after_a_m
 
 
 def test_an_unreachable_cloud_records_why_it_stopped():
-    sock = bind("127.0.0.1", 0)
+    sock = socket.create_server(("127.0.0.1", 0))
     port = sock.getsockname()[1]
     sock.close()  # nothing listens there now
     with client(f"http://127.0.0.1:{port}") as robot:
@@ -268,78 +263,3 @@ def test_any_other_error_under_the_request_gives_a_local_stop():
         got = robot.next()
     assert_local_stop(robot, got, "error")
     assert "a bug below the client" in (robot.last_error or "")
-
-
-# --- Python 3.10 --------------------------------------------------------------------------------
-
-#: Names that Python 3.11 added (a robot controller may run 3.10).
-NEW_IN_311 = {
-    "datetime": {"UTC"},
-    "enum": {"StrEnum", "ReprEnum", "verify", "member", "nonmember", "global_enum"},
-    "typing": {"Self", "Never", "LiteralString", "NotRequired", "Required", "assert_never",
-               "assert_type", "reveal_type", "TypeVarTuple", "Unpack", "dataclass_transform"},
-    "asyncio": {"TaskGroup", "timeout", "Runner"},
-}  # fmt: skip
-NEW_MODULES = {"tomllib", "wsgiref.types"}
-
-
-def _version_guarded(node: ast.If) -> bool:
-    return "version_info" in ast.unparse(node.test)
-
-
-def _new_in_311(tree: ast.AST) -> list[str]:
-    found: list[str] = []
-
-    def visit(node: ast.AST) -> None:
-        if isinstance(node, ast.If) and _version_guarded(node):
-            return  # a branch per version, e.g. a fallback for 3.10
-        if isinstance(node, ast.ImportFrom) and node.module:
-            new = NEW_IN_311.get(node.module, set())
-            found.extend(f"{node.module}.{a.name}" for a in node.names if a.name in new)
-            if node.module in NEW_MODULES:
-                found.append(node.module)
-        elif isinstance(node, ast.Import):
-            found.extend(a.name for a in node.names if a.name in NEW_MODULES)
-        elif isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name):
-            if node.attr in NEW_IN_311.get(node.value.id, ()):
-                found.append(f"{node.value.id}.{node.attr}")
-        elif isinstance(node, ast.Name) and node.id in ("ExceptionGroup", "BaseExceptionGroup"):
-            found.append(node.id)
-        elif type(node).__name__ == "TryStar":
-            found.append("except*")
-        for child in ast.iter_child_nodes(node):
-            visit(child)
-
-    visit(tree)
-    return found
-
-
-def test_the_robot_programs_modules_use_nothing_new_in_python_3_11():
-    code = (
-        "import sys, shared.robot_client, shared.guard, shared.keys\n"
-        "print('\\n'.join(sorted(m.__file__ for n, m in sys.modules.items()"
-        " if n.split('.')[0] == 'shared')))\n"
-    )
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
-    assert out.returncode == 0, out.stderr
-    files = out.stdout.split()
-    assert any(f.endswith("robot_client.py") for f in files)
-    problems = {}
-    for file in files:
-        tree = ast.parse(Path(file).read_text(), feature_version=(3, 10))
-        if found := _new_in_311(tree):
-            problems[Path(file).name] = found
-    assert problems == {}
-
-
-@pytest.mark.skipif(
-    not os.environ.get("HRC_TEST_PYTHON310"),
-    reason="HRC_TEST_PYTHON310 names no Python 3.10 with pydantic and httpx",
-)
-def test_the_robot_client_and_guard_import_on_python_3_10():
-    code = "import shared.robot_client, shared.guard, shared.keys; print('ok')"
-    env = {**os.environ, "PYTHONPATH": str(REPO)}
-    python = os.environ["HRC_TEST_PYTHON310"]
-    out = subprocess.run([python, "-c", code], env=env, capture_output=True, text=True)
-    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr
