@@ -111,9 +111,9 @@ def guarded_loop(client: RobotClient, guard: GuardClient, robot: PretendRobot, a
 
 
 def _now():
-    from datetime import UTC, datetime
+    from datetime import datetime, timezone
 
-    return datetime.now(UTC)
+    return datetime.now(timezone.utc)  # not datetime.UTC: robot programs may run Python 3.10
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -343,13 +343,13 @@ def _example():
 
 
 def test_the_example_loop_moves_at_the_minimum_of_the_cloud_and_the_guard(capsys) -> None:
-    from datetime import UTC, datetime, timedelta
+    from datetime import datetime, timedelta, timezone
     from types import SimpleNamespace
 
     from shared.messages import Basis, Command, Instruction, Pose2D
     from shared.vocab import CommandKind, Reason, SafetyLevel
 
-    now = datetime.now(UTC)
+    now = datetime.now(timezone.utc)  # noqa: UP017 (this file runs on Python 3.10 too)
     move = Instruction(
         cell_id=CELL, seq=3, issued_at=now, valid_until=now + timedelta(seconds=5),
         safety_level=SafetyLevel.SAFE, plan=None,
