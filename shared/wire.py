@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import StrEnum
 from typing import Any, Literal, cast
 
 import msgpack
@@ -37,6 +36,7 @@ from pydantic import ValidationError
 from shared.calibration import Calibration, RobotCalibration
 from shared.errors import HrcError
 from shared.skeleton import NUM_JOINTS
+from shared.vocab import StrEnum  # enum.StrEnum from 3.11; robot bridges may run 3.10
 
 __all__ = [
     "DEPTH_ENCODINGS",

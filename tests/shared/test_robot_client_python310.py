@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import email.parser
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -17,8 +18,9 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
-#: What a robot program imports: the client, the guard and the guard's key helpers.
-ENTRY = "shared.robot_client, shared.guard, shared.keys"
+#: What a robot program imports: the client, the guard and its key helpers, and the telemetry
+#: encoder a controller or ROS 2 bridge publishes with (docs/telemetry.md).
+ENTRY = "shared.robot_client, shared.guard, shared.keys, shared.wire"
 
 
 def _tool(name: str) -> str:
@@ -43,7 +45,7 @@ def _imported_modules() -> list[Path]:
     assert done.returncode == 0, done.stderr
     files = [Path(f) for f in done.stdout.split()]
     names = {f.name for f in files}
-    assert {"robot_client.py", "guard.py", "keys.py"} <= names, names
+    assert {"robot_client.py", "guard.py", "keys.py", "wire.py"} <= names, names
     return files
 
 
@@ -135,8 +137,15 @@ def test_the_robot_client_wheel_asks_for_python_3_10_and_only_the_client_deps(wh
     requires = metadata.get_all("Requires-Dist")
     plain = sorted(r.split("<")[0].split(">")[0].split(";")[0] for r in requires if ";" not in r)
     assert plain == ["httpx", "pydantic"]
-    guard = [r for r in requires if 'extra == "guard"' in r]
-    assert len(guard) == 1 and guard[0].startswith("eclipse-zenoh")
+    extras = {}
+    for r in requires:
+        if "; extra ==" in r:
+            name, extra = r.split("; extra ==")
+            extras.setdefault(extra.strip().strip('"'), set()).add(re.split("[<>=]", name)[0])
+    assert extras == {
+        "guard": {"eclipse-zenoh"},
+        "telemetry": {"eclipse-zenoh", "numpy", "msgpack"},
+    }
 
 
 def test_the_robot_client_wheel_holds_exactly_the_modules_a_robot_program_imports(wheel):
