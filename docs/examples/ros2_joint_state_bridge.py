@@ -26,14 +26,14 @@ def stamp(msg) -> float:
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
 
-def sample_row(state, external, names):
-    """(t, tau_j, tau_ext, q, dq) of one sample, joints in the order ``names``; None when a
-    joint or a value is missing or not finite (never filled in: a zero tau_ext would read as
-    "no contact")."""
+def sample_row(state, external, names, external_sign=1.0):
+    """(t, tau_j, tau_ext, q, dq) of one sample, joints in the order ``names``, tau_ext times
+    ``external_sign`` (docs/telemetry.md: the sign check); None when a joint or a value is
+    missing or not finite (never filled in: a zero tau_ext would read as "no contact")."""
     try:
         i = [list(state.name).index(n) for n in names]
         k = [list(external.name).index(n) for n in names]
-        row = ([state.effort[j] for j in i], [external.effort[j] for j in k])
+        row = ([state.effort[j] for j in i], [external_sign * external.effort[j] for j in k])
         row += ([state.position[j] for j in i], [state.velocity[j] for j in i])
     except (ValueError, IndexError):
         return None
@@ -56,13 +56,22 @@ def main() -> None:
     from sensor_msgs.msg import JointState
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    for name in ("--cell", "--robot", "--connect", "--state", "--external"):
-        parser.add_argument(name, required=True)
+    for name, text in (
+        ("--cell", "the cell id"),
+        ("--robot", "the robot id (as in its robot calibration)"),
+        ("--connect", "the edge's zenoh endpoint, e.g. tcp/edge-host:7447"),
+        ("--state", "JointState topic: q, dq, tau_J"),
+        ("--external", "JointState topic: tau_ext in effort"),
+    ):
+        parser.add_argument(name, required=True, help=text)
     parser.add_argument("--joint-prefix", default="panda_joint", help="names PREFIX1..PREFIX7")
     parser.add_argument("--rate", type=float, default=200.0, help="Hz sent (decimated to)")
     parser.add_argument(
         "--max-skew-ms", type=float, default=0.1, help="stamps of one sample's two messages"
     )  # franka's broadcaster stamps both from one robot state: the same stamp
+    parser.add_argument(
+        "--external-sign", type=float, choices=(1.0, -1.0), default=1.0, help="see the sign check"
+    )
     args = parser.parse_args()
     names = [f"{args.joint_prefix}{j}" for j in range(1, ROBOT_DOF + 1)]
 
@@ -88,7 +97,7 @@ def main() -> None:
         if stamp(state) - out["last_t"] < 0.95 / args.rate:
             return  # taken already, or decimated: one sample per 1/rate (of a 1 kHz topic)
         out["last_t"] = stamp(state)
-        row = sample_row(state, external, names)
+        row = sample_row(state, external, names, args.external_sign)
         if row is None:
             out["dropped"] += 1
             node.get_logger().warning(f"{out['dropped']} samples dropped", throttle_duration_sec=5)

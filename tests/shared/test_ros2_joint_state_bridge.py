@@ -119,6 +119,15 @@ def test_a_sample_with_a_missing_or_non_finite_value_is_not_made(broken):
     assert bridge.sample_row(state, external, NAMES) is None
 
 
+def test_the_external_sign_flips_tau_ext_only():
+    bridge = _load()
+    state, external = messages(3, 100.0, NAMES)
+    plain = bridge.sample_row(state, external, NAMES)
+    flipped = bridge.sample_row(state, external, NAMES, -1.0)
+    assert flipped[2] == [-v for v in plain[2]] and plain[2] != flipped[2]
+    assert flipped[:2] + flipped[3:] == plain[:2] + plain[3:]
+
+
 def test_times_that_do_not_increase_are_refused_by_the_encoder():
     bridge = _load()
     rows = [bridge.sample_row(*messages(k, 100.0, NAMES), NAMES) for k in range(2)]
@@ -196,7 +205,7 @@ def test_main_publishes_200_hz_batches_from_a_1_khz_topic(monkeypatch):
     nodes = _fake_ros(monkeypatch, feed)
     argv = ["bridge", "--cell", "cell-1", "--robot", "panda", "--connect", endpoint]
     argv += ["--state", "/arm/joint_states", "--external", "/arm/external_torques"]
-    argv += ["--joint-prefix", "fr3_joint"]
+    argv += ["--joint-prefix", "fr3_joint", "--external-sign", "-1"]
     monkeypatch.setattr(sys, "argv", argv)
     with zenoh.open(config) as session:
         key = robot_joints_key("cell-1", "panda")
@@ -212,4 +221,5 @@ def test_main_publishes_200_hz_batches_from_a_1_khz_topic(monkeypatch):
     assert nodes[0].warnings and "1 samples dropped" in nodes[0].warnings[0]
     for batch in got:
         k = np.rint((batch.t - t0) * 1000).astype(int)
-        np.testing.assert_allclose(batch.tau_ext, [arm_values(i)[3] for i in k], rtol=1e-5)
+        np.testing.assert_allclose(batch.tau_ext, [-arm_values(i)[3] for i in k], rtol=1e-5)
+        np.testing.assert_allclose(batch.q, [arm_values(i)[0] for i in k], rtol=1e-5)
