@@ -7,7 +7,8 @@
 
 Both topics are ``sensor_msgs/JointState``: ``--state`` gives q (position), dq (velocity) and
 tau_J (effort), ``--external`` the external torque estimate (effort). Runs in the ROS 2
-installation's Python (3.10 on Humble) with ``pip install 'hrc-robot-client[telemetry]'``.
+installation's Python (3.10 on Humble) with ``hrc-robot-client[telemetry]`` installed
+(docs/robot-client.md).
 """
 
 from __future__ import annotations
