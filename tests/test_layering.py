@@ -133,10 +133,13 @@ ALLOWED: dict[str, set[str]] = {
     "hrc.faults": _BOTH_SIDES,
     # The demo starts cloud, edge and sources; its twin ground truth uses the cloud's planner.
     "hrc.demo": _BOTH_SIDES,
+    # The OPC UA server: the robot's two clients (shared/) and the edge's zenoh settings.
+    "hrc.opcua": {"shared", "hrc", "edge", "edge.ground"},
     # Each command is thin: it calls the library, a benchmark, the fault suite or the demo.
-    "hrc.commands": _BOTH_SIDES | {"hrc", "hrc.benchmarks", "hrc.faults", "hrc.demo"},
+    "hrc.commands": _BOTH_SIDES | {"hrc", "hrc.benchmarks", "hrc.faults", "hrc.demo", "hrc.opcua"},
     # The CLI registers every command (``python -m hrc`` is the CLI).
-    "hrc.top": _BOTH_SIDES | {"hrc", "hrc.benchmarks", "hrc.faults", "hrc.demo", "hrc.commands"},
+    "hrc.top": _BOTH_SIDES
+    | {"hrc", "hrc.benchmarks", "hrc.faults", "hrc.demo", "hrc.commands", "hrc.opcua"},
 }
 
 
