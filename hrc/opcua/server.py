@@ -4,7 +4,10 @@ Inputs per cell: a ``RobotClient`` long-polling the cloud in its own thread (``C
 ``next()`` blocks, so it never runs on the event loop) and a ``GuardClient`` on one zenoh
 session. Every cycle the loop combines them (``hrc.opcua.state.combine``) and writes every
 variable with a source timestamp; while an input is stale the control variables carry the
-stop with status ``BadCommunicationError`` (docs/opcua.md says why that code).
+stop with status ``UncertainLastUsableValue`` ("whatever was updating this value has stopped
+doing so"), not a Bad code: OPC UA (Part 4, 7.7.1) has a server null the value of a Bad
+one, and a PLC that ignores the status and keeps its last value would keep a move; with
+Uncertain the stop itself is read (docs/opcua.md).
 """
 
 from __future__ import annotations
@@ -34,11 +37,11 @@ from shared.robot_client import RobotClient
 __all__ = ["NAMESPACE", "VARIABLES", "CloudFeed", "ServerConfig", "node_id", "serve"]
 
 NAMESPACE = "urn:hrc:opcua"
-_BAD = ua.StatusCode(ua.StatusCodes.BadCommunicationError)
+_STALE = ua.StatusCode(ua.StatusCodes.UncertainLastUsableValue)
 _GOOD = ua.StatusCode(ua.StatusCodes.Good)
 #: A DateTime for "no instruction yet" (OPC UA's minimum, 1601-01-01).
 _NO_TIME = datetime(1601, 1, 1, tzinfo=UTC)
-#: Variable name -> whether its status goes Bad while an input is stale (the control values;
+#: Variable name -> whether its status goes Uncertain while an input is stale (the control values;
 #: the diagnostics stay Good so a PLC can always read why).
 VARIABLES = {
     "SafetyLevel": True,
@@ -251,7 +254,7 @@ def _values(view: CellView, heartbeat: int) -> dict[str, tuple[Any, ua.VariantTy
 async def _write(server: Server, cell: _Cell, view: CellView, heartbeat: int) -> None:
     now = datetime.now(UTC)
     for variable, (value, vtype) in _values(view, heartbeat).items():
-        status = _BAD if view.stale and VARIABLES[variable] else _GOOD
+        status = _STALE if view.stale and VARIABLES[variable] else _GOOD
         await server.write_attribute_value(
             cell.nodes[variable],
             ua.DataValue(

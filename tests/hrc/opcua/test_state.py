@@ -45,7 +45,12 @@ def test_fresh_inputs_follow_the_minimum_speed_and_the_more_severe_level() -> No
 
 def test_a_guard_at_speed_zero_makes_the_move_a_stop() -> None:
     view = combine(_fresh(_instruction()), _guard("danger", 0.0), NOW)
-    assert (view.command, view.speed_scale, view.level, view.stale) == ("stop", 0.0, "danger", False)
+    assert (view.command, view.speed_scale, view.level, view.stale) == (
+        "stop",
+        0.0,
+        "danger",
+        False,
+    )
 
 
 def test_every_stale_input_is_a_stop_with_its_reason() -> None:
