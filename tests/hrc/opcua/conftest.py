@@ -3,6 +3,7 @@ this process, guard messages on a real zenoh session, certificates made with cry
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
 import json
 import threading
@@ -162,10 +163,9 @@ class Perception:
                 body = {
                     "predictions": [_prediction(a, now) for a in ("part_picking", "robot_leaving")]
                 }
-                try:
+                # a killed or stopped cloud: the test watches the stop
+                with contextlib.suppress(httpx.HTTPError):
                     http.post(f"{self.url}/v1/predictions", json=body, timeout=2)
-                except httpx.HTTPError:
-                    pass  # the cloud was killed: the test watches the stop
 
     def close(self) -> None:
         self._done.set()

@@ -1,14 +1,17 @@
 """``hrc opcua serve`` as a real process, read by an asyncua client in this one.
 
 The values follow the cloud (a real ``hrc cloud --dev`` fed predictions that make a move) and
-the guard (published on a real zenoh session); when the guard publisher stops, or the cloud
-is killed, they go to stop with status UncertainLastUsableValue within the input's validity
-plus a slack. Production mode: Basic256Sha256 SignAndEncrypt with a user login works,
-anonymous, a wrong password and no security are refused; no certificates: no start.
+the guard (published on a real zenoh session); when the guard publisher stops, the cloud
+goes silent or is killed, they go to stop with status UncertainLastUsableValue within the
+input's validity plus a slack. Production mode: Basic256Sha256 SignAndEncrypt with a user
+login from a trusted application works; anonymous, a wrong password, an untrusted
+application certificate and no security are refused; no certificates: no start.
 """
 
 from __future__ import annotations
 
+import os
+import signal
 import subprocess
 import sys
 import time
@@ -21,7 +24,6 @@ from asyncua.sync import Client
 from hrc.faults.harness import CELL, HRC, kill, wait_for
 from hrc.opcua.server import NAMESPACE, VARIABLES
 from hrc.opcua.state import COMMANDS, LEVELS
-from hrc.opcua.users import add_user
 from tests.hrc.opcua.conftest import GuardPublisher, Perception, make_cert, start_server
 
 pytestmark = pytest.mark.slow
@@ -82,7 +84,10 @@ def test_values_follow_both_inputs_and_stop_when_the_guard_or_the_cloud_dies(wor
         client = Client(endpoint)
         client.connect()
         cell = Cell(client)
-        moving = lambda: not cell.value("Stale") and cell.value("Command") == COMMANDS.index("move")
+
+        def moving() -> bool:
+            return not cell.value("Stale") and cell.value("Command") == COMMANDS.index("move")
+
         assert wait_for(moving, 30) is not None, cell.read()
 
         # The replay: the guard's speed steps; SpeedScale is the minimum of both.
@@ -113,6 +118,19 @@ def test_values_follow_both_inputs_and_stop_when_the_guard_or_the_cloud_dies(wor
         guard.on.set()
         assert wait_for(moving, 10) is not None, cell.read()
 
+        # The cloud goes silent (SIGSTOP: connections open, no answer): the instruction's own
+        # deadline ends it, within stale_after + slack.
+        os.killpg(cloud.proc.pid, signal.SIGSTOP)
+        try:
+            frozen = time.monotonic()
+            assert wait_for(lambda: cell.value("Stale"), 15) is not None
+            silent_stop_s = time.monotonic() - frozen
+            _assert_stopped(cell.read(), "instruction: expired")
+            assert silent_stop_s <= STALE_AFTER_S + SLACK_S
+        finally:
+            os.killpg(cloud.proc.pid, signal.SIGCONT)
+        assert wait_for(moving, 20) is not None, cell.read()
+
         # The cloud is killed: a stop within stale_after + slack.
         kill(cloud)
         killed = time.monotonic()
@@ -120,7 +138,10 @@ def test_values_follow_both_inputs_and_stop_when_the_guard_or_the_cloud_dies(wor
         cloud_stop_s = time.monotonic() - killed
         _assert_stopped(cell.read(), "instruction:")
         assert cloud_stop_s <= STALE_AFTER_S + SLACK_S
-        print(f"guard stop after {guard_stop_s:.2f} s, cloud stop after {cloud_stop_s:.2f} s")
+        print(
+            f"stop after: guard silent {guard_stop_s:.2f} s, cloud silent {silent_stop_s:.2f} s, "
+            f"cloud killed {cloud_stop_s:.2f} s"
+        )
     finally:
         if client is not None:
             client.disconnect()
@@ -132,6 +153,10 @@ def test_production_needs_certificates_a_user_and_encryption(world, tmp_path) ->
     server_uri, client_uri = "urn:hrc:opcua:server", "urn:hrc:test:plc"
     cert, key = make_cert(tmp_path, "server", server_uri, server=True)
     client_cert, client_key = make_cert(tmp_path, "plc", client_uri, server=False)
+    other_cert, other_key = make_cert(tmp_path, "intruder", client_uri, server=False)
+    trust = tmp_path / "trusted"
+    trust.mkdir()
+    (trust / client_cert.name).write_bytes(client_cert.read_bytes())  # the PLC's only
     users = tmp_path / "users.json"
     done = subprocess.run(
         [*HRC, "opcua", "add-user", str(users), "plc-1"],
@@ -141,13 +166,15 @@ def test_production_needs_certificates_a_user_and_encryption(world, tmp_path) ->
         timeout=60,
     )
     assert done.returncode == 0, done.stderr
-    endpoint = start_server(world, "--cert", str(cert), "--key", str(key), "--users", str(users))
+    endpoint = start_server(
+        world, "--cert", str(cert), "--key", str(key), "--users", str(users), "--trust", str(trust)
+    )
 
-    def secure(user: str | None, password: str | None) -> Client:
+    def secure(user: str | None, password: str | None, app=(client_cert, client_key)) -> Client:
         client = Client(endpoint)
         client.application_uri = client_uri
         policy = "Basic256Sha256,SignAndEncrypt"
-        client.set_security_string(f"{policy},{client_cert},{client_key},{cert}")
+        client.set_security_string(f"{policy},{app[0]},{app[1]},{cert}")
         if user is not None:
             client.set_user(user)
             client.set_password(password)
@@ -160,7 +187,13 @@ def test_production_needs_certificates_a_user_and_encryption(world, tmp_path) ->
         _assert_stopped(values, "instruction: ")
     finally:
         good.disconnect()
-    for client in (secure(None, None), secure("plc-1", "wrong"), secure("nobody", "x")):
+    refused = (
+        secure(None, None),  # anonymous
+        secure("plc-1", "wrong"),
+        secure("nobody", "x"),
+        secure("plc-1", "right-password", (other_cert, other_key)),  # an untrusted application
+    )
+    for client in refused:
         with pytest.raises(ua.UaError):
             client.connect()
         client.disconnect()
