@@ -20,7 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "opcua",
         help="OPC UA server for PLCs: the cloud's instruction and the edge's guard per cell",
-        description="An OPC UA server next to the robot (pip install -e '.[opcua]').",
+        description="An OPC UA server next to the robot (needs the opcua extra; docs/opcua.md).",
     )
     actions = p.add_subparsers(dest="action", required=True, metavar="ACTION")
     s = actions.add_parser(

@@ -153,7 +153,14 @@ class _Cell:
 
 
 async def _enum(server: Server, idx: int, name: str, values: Sequence[str]) -> ua.NodeId:
-    node = await new_enum(server, idx, name, [v.capitalize() for v in values])
+    """An enumeration DataType: its DataTypeDefinition (OPC UA 1.04) and, for clients and
+    PLCs that read only that, the EnumStrings property (values 0..n-1)."""
+    names = [v.capitalize() for v in values]
+    node = await new_enum(server, idx, name, names)
+    strings = await node.add_property(
+        0, "EnumStrings", [ua.LocalizedText(n) for n in names], ua.VariantType.LocalizedText
+    )
+    await strings.write_value_rank(ua.ValueRank.OneDimension)
     return node.nodeid
 
 

@@ -183,8 +183,12 @@ def test_production_needs_certificates_a_user_and_encryption(world, tmp_path) ->
     good = secure("plc-1", "right-password")
     good.connect()
     try:
-        values = Cell(good).read()  # no cloud, no guard: stopped, and readable
-        _assert_stopped(values, "instruction: ")
+        cell = Cell(good)
+        _assert_stopped(cell.read(), "instruction: ")  # no cloud, no guard: stopped, readable
+        for variable, names in (("SafetyLevel", LEVELS), ("Command", COMMANDS)):
+            dtype = good.get_node(cell.nodes[variable].read_data_type())
+            strings = dtype.get_child("0:EnumStrings").read_value()
+            assert [t.Text.lower() for t in strings] == list(names)
     finally:
         good.disconnect()
     refused = (
