@@ -111,12 +111,8 @@ def _token(args: argparse.Namespace) -> str:
 
 
 def _serve(args: argparse.Namespace) -> int:
-    from shared.extras import require_extra
-
-    require_extra("asyncua", "opcua", "hrc opcua")
-    from edge.zenoh_config import zenoh_settings
     from hrc.opcua.errors import OpcuaError
-    from hrc.opcua.server import ServerConfig, serve
+    from shared.extras import require_extra
 
     if not args.dev and (args.cert is None or args.key is None or args.users is None):
         raise OpcuaError(
@@ -125,6 +121,18 @@ def _serve(args: argparse.Namespace) -> int:
         )
     if not args.cloud_url:
         raise OpcuaError("no cloud URL: --cloud-url or HRC_CLOUD_URL")
+    for flag, value, high in (
+        ("--period", args.period, 5.0),
+        ("--stale-after", args.stale_after, 60.0),
+        ("--wait", args.wait, 30.0),
+        ("--guard-max-valid-for", args.guard_max_valid_for, 5.0),
+    ):
+        if not 0 < value <= high:  # NaN fails too
+            raise OpcuaError(f"{flag} {value}: expected seconds in (0, {high:g}]")
+    require_extra("asyncua", "opcua", "hrc opcua")
+    from edge.zenoh_config import zenoh_settings
+    from hrc.opcua.server import ServerConfig, serve
+
     zenoh = zenoh_settings(**{k.removeprefix("zenoh_"): v for k, v in zenoh_options(args).items()})
     config = ServerConfig(
         cells=args.cell,

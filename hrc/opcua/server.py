@@ -177,7 +177,8 @@ async def _build(config: ServerConfig) -> tuple[Server, list[_Cell]]:
                 f"production mode needs {', '.join(missing)} (Basic256Sha256 SignAndEncrypt "
                 "and user login); --dev runs without security"
             )
-        users = PasswordUsers(load_users(config.users))  # type: ignore[arg-type]
+        assert config.users is not None and config.cert is not None and config.key is not None
+        users = PasswordUsers(load_users(config.users))
     server = Server(user_manager=users)
     await server.init()
     server.set_endpoint(config.endpoint)
@@ -188,7 +189,7 @@ async def _build(config: ServerConfig) -> tuple[Server, list[_Cell]]:
         server.set_identity_tokens([ua.AnonymousIdentityToken])
     else:
         for path in (config.cert, config.key):
-            if not path.is_file():  # type: ignore[union-attr]
+            if not path.is_file():
                 raise OpcuaError(f"{path}: not a file")
         try:
             await server.load_certificate(str(config.cert))
@@ -274,12 +275,16 @@ async def _write(server: Server, cell: _Cell, view: CellView, heartbeat: int) ->
 
 
 async def _serve(config: ServerConfig) -> int:
+    import zenoh
+
+    from edge.zenoh_config import open_session
     from shared.guard import GuardClient
 
     server, cells = await _build(config)
-    import zenoh
 
-    session = zenoh.open(config.zenoh_config if config.zenoh_config is not None else zenoh.Config())
+    session = open_session(
+        config.zenoh_config if config.zenoh_config is not None else zenoh.Config()
+    )
     guards = {
         c.name: GuardClient(
             session, c.name, edges=config.edges, max_valid_for_s=config.guard_max_valid_for
@@ -302,7 +307,11 @@ async def _serve(config: ServerConfig) -> int:
         loop.add_signal_handler(sig, stopping.set)
     heartbeat = 0
     try:
-        async with server:
+        try:
+            await server.start()
+        except OSError as exc:
+            raise OpcuaError(f"cannot listen on {config.endpoint}: {exc.strerror}") from None
+        try:
             for feed in feeds.values():
                 feed.start()
             mode = (
@@ -321,6 +330,8 @@ async def _serve(config: ServerConfig) -> int:
                 with contextlib.suppress(TimeoutError):
                     left = config.period - (time.monotonic() - started)
                     await asyncio.wait_for(stopping.wait(), max(0.0, left))
+        finally:
+            await server.stop()
     finally:
         for feed in feeds.values():
             feed.stop()
