@@ -24,7 +24,7 @@ from asyncua.sync import Client
 from hrc.faults.harness import CELL, HRC, kill, wait_for
 from hrc.opcua.server import NAMESPACE, VARIABLES
 from hrc.opcua.state import COMMANDS, LEVELS
-from tests.hrc.opcua.conftest import GuardPublisher, Perception, make_cert, start_server
+from tests.hrc.opcua.procs import GuardPublisher, Perception, make_cert, start_server
 
 pytestmark = pytest.mark.slow
 STALE = ua.StatusCodes.UncertainLastUsableValue
@@ -52,8 +52,8 @@ class Cell:
 
 
 def _assert_stopped(values: dict[str, tuple[object, int]], why: str) -> None:
-    assert values["Stale"][0] is True
-    assert why in values["StaleReason"][0]
+    assert values["Stale"][0] is True, values
+    assert why in values["StaleReason"][0], values
     assert values["Command"][0] == COMMANDS.index("stop")
     assert values["SpeedScale"][0] == 0.0
     assert values["SafetyLevel"][0] == LEVELS.index("danger")
@@ -96,14 +96,15 @@ def test_values_follow_both_inputs_and_stop_when_the_guard_or_the_cloud_dies(wor
             time.sleep(0.6)
             values = cell.read()
             ins = _cloud_instruction(url, world.token)
-            assert ins["command"]["kind"] == "move"
+            seen = f"step {level} {speed}: {values} (cloud: {ins})"
+            assert ins["command"]["kind"] == "move", seen
             expected = min(ins["command"]["speed_scale"], speed)
-            assert values["SpeedScale"] == (pytest.approx(expected), ua.StatusCodes.Good)
+            assert values["SpeedScale"] == (pytest.approx(expected), ua.StatusCodes.Good), seen
             severe = max(LEVELS.index(level), LEVELS.index(ins["safety_level"]))
-            assert values["SafetyLevel"][0] == severe
-            assert values["Plan"][0] == (ins["plan"] or "")
-            assert values["Seq"][0] >= 1 and values["Stale"][0] is False
-            assert values["StaleReason"][0] == ""
+            assert values["SafetyLevel"][0] == severe, seen
+            assert values["Plan"][0] == (ins["plan"] or ""), seen
+            assert values["Seq"][0] >= 1 and values["Stale"][0] is False, seen
+            assert values["StaleReason"][0] == "", seen
         beat = cell.value("Heartbeat")
         time.sleep(0.5)
         assert cell.value("Heartbeat") >= beat + 2  # about 5 at 10 Hz
@@ -114,7 +115,7 @@ def test_values_follow_both_inputs_and_stop_when_the_guard_or_the_cloud_dies(wor
         assert wait_for(lambda: cell.value("Stale"), 10) is not None
         guard_stop_s = time.monotonic() - stopped
         _assert_stopped(cell.read(), "guard: guard_stale")
-        assert guard_stop_s <= GUARD_VALID_S + SLACK_S
+        assert guard_stop_s <= GUARD_VALID_S + SLACK_S, guard_stop_s
         guard.on.set()
         assert wait_for(moving, 10) is not None, cell.read()
 
@@ -126,7 +127,7 @@ def test_values_follow_both_inputs_and_stop_when_the_guard_or_the_cloud_dies(wor
             assert wait_for(lambda: cell.value("Stale"), 15) is not None
             silent_stop_s = time.monotonic() - frozen
             _assert_stopped(cell.read(), "instruction: expired")
-            assert silent_stop_s <= STALE_AFTER_S + SLACK_S
+            assert silent_stop_s <= STALE_AFTER_S + SLACK_S, silent_stop_s
         finally:
             os.killpg(cloud.proc.pid, signal.SIGCONT)
         assert wait_for(moving, 20) is not None, cell.read()
@@ -137,7 +138,7 @@ def test_values_follow_both_inputs_and_stop_when_the_guard_or_the_cloud_dies(wor
         assert wait_for(lambda: cell.value("Stale"), 15) is not None
         cloud_stop_s = time.monotonic() - killed
         _assert_stopped(cell.read(), "instruction:")
-        assert cloud_stop_s <= STALE_AFTER_S + SLACK_S
+        assert cloud_stop_s <= STALE_AFTER_S + SLACK_S, cloud_stop_s
         print(
             f"stop after: guard silent {guard_stop_s:.2f} s, cloud silent {silent_stop_s:.2f} s, "
             f"cloud killed {cloud_stop_s:.2f} s"
