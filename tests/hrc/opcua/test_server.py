@@ -51,9 +51,10 @@ class Cell:
         return self.read()[name][0]
 
 
-def _assert_stopped(values: dict[str, tuple[object, int]], why: str) -> None:
+def _assert_stopped(values: dict[str, tuple[object, int]], *why: str) -> None:
+    """Stopped, for one of the reasons ``why`` (substrings of StaleReason)."""
     assert values["Stale"][0] is True, values
-    assert why in values["StaleReason"][0], values
+    assert any(w in values["StaleReason"][0] for w in why), values
     assert values["Command"][0] == COMMANDS.index("stop")
     assert values["SpeedScale"][0] == 0.0
     assert values["SafetyLevel"][0] == LEVELS.index("danger")
@@ -126,7 +127,8 @@ def test_values_follow_both_inputs_and_stop_when_the_guard_or_the_cloud_dies(wor
             frozen = time.monotonic()
             assert wait_for(lambda: cell.value("Stale"), 15) is not None
             silent_stop_s = time.monotonic() - frozen
-            _assert_stopped(cell.read(), "instruction: expired")
+            # the deadline passed (expired), or the request's own read timeout came first
+            _assert_stopped(cell.read(), "instruction: expired", "instruction: unreachable")
             assert silent_stop_s <= STALE_AFTER_S + SLACK_S, silent_stop_s
         finally:
             os.killpg(cloud.proc.pid, signal.SIGCONT)
