@@ -8,7 +8,7 @@ PIP    := $(PY) -m pip
 HRC    := $(VENV)/bin/hrc
 LOCK   := requirements.lock
 # The extras of the lock (not kinect: its native SDK is not on these machines).
-LOCK_EXTRAS := cloud edge robot train openvino postgres twin dev
+LOCK_EXTRAS := cloud edge robot train openvino postgres twin opcua dev
 
 .PHONY: demo test lint bench clean chromium lock
 
