@@ -251,6 +251,28 @@ class EdgeMetrics:
             buckets=(0.0001, 0.00025, *LATENCY_BUCKETS),
             registry=r,
         )
+        # --- incident recorder (edge.incidents) ------------------------------------------
+        self.incidents_written = Counter(
+            p + "incidents_written",
+            "Incident files written (one per danger or stop, docs/incidents.md).",
+            ["trigger"],
+            registry=r,
+        )
+        self.incidents_dropped = Counter(
+            p + "incidents_dropped",
+            "Messages the incident recorder did not keep, by reason: queue (its queue was "
+            "full), buffer (evicted by the byte bound before the seconds bound), bad "
+            "(undecodable), write (an incident file could not be written).",
+            ["reason"],
+            registry=r,
+        )
+        self.incidents_removed = Counter(
+            p + "incidents_removed",
+            "Incident files removed, by why: size (the directory cap), age (the retention), "
+            "part (a write that died).",
+            ["why"],
+            registry=r,
+        )
         self.guard_level = Gauge(
             p + "guard_level",
             "The cell's last published guard level: 0 safe, 1 caution, 2 danger.",

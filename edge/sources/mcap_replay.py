@@ -3,7 +3,9 @@
 It yields the recording's wire messages in log order, decoded with ``shared.wire`` (so a
 corrupt message is refused here, not at the edge) with times relative to the recording's
 first message; ``publish`` then shifts them to the replay clock and numbers them from 0 per
-key, as they were recorded. The labels channel is never published. Calibrations (the
+key, as they were recorded. The labels channel and other JSON records (an edge incident's
+predictions, guard messages and instructions, ``edge.incidents``) are never published: a
+replayed guard or instruction could be taken for a current one. Calibrations (the
 cameras' and the robot's) are in the recording every second already, so the replay
 re-latches nothing (``calibration_every_s`` infinite). Needs ``mcap`` (the ``twin``
 extra), not mujoco.
@@ -51,7 +53,9 @@ class RecordingReplay:
             self._reader = RecordingReader(self.path)
         except RecordingError as exc:
             raise SourceError(str(exc)) from exc
-        self._keys = [k for k in self._reader.topics if not k.endswith("/labels")]
+        self._keys = list(self._reader.wire_topics)
+        #: JSON channels the file also has (labels, incident records): read, not published
+        self.records = [k for k in self._reader.topics if k not in self._keys]
         self._start = self._reader.start_ns / 1e9
         # One pass lasts the recording plus a frame, so a loop does not overlap itself.
         self.period = (self._reader.end_ns - self._reader.start_ns) / 1e9 + 1 / 30

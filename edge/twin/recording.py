@@ -12,6 +12,9 @@ format's reference; in short:
 - one channel ``hrc/{cell}/labels`` (message encoding ``json``, a JSON Schema), never a zenoh
   key and never replayed: one ``Label`` per camera frame and per telemetry batch, written
   right after the message it labels.
+- further JSON channels (``write_record``: message encoding ``json``, a JSON Schema each),
+  never replayed: the edge's incident files (``edge.incidents``) keep its predictions, guard
+  messages and the cloud's instructions this way.
 - metadata records: ``hrc.twin`` (how the file was made: seed, subject, scenario, cameras...,
   strings as MCAP requires) and optional others (``hrc.twin.contacts``: the contact events).
 
@@ -47,6 +50,7 @@ __all__ = [
     "METADATA_NAME",
     "PROFILE",
     "Label",
+    "Record",
     "RecordingReader",
     "RecordingWriter",
     "WireMessage",
@@ -231,6 +235,20 @@ class WireMessage:
         return self.log_time_ns / _NS
 
 
+@dataclass(frozen=True)
+class Record:
+    """One message of a JSON channel other than the labels (``write_record``): its topic,
+    log time (ns) and the JSON bytes."""
+
+    topic: str
+    log_time_ns: int
+    data: bytes
+
+    @property
+    def t(self) -> float:
+        return self.log_time_ns / _NS
+
+
 def _ns(t: float) -> int:
     if not math.isfinite(t) or t < 0:
         raise RecordingError(f"log time: expected finite seconds >= 0, got {t!r}")
@@ -241,12 +259,21 @@ class RecordingWriter:
     """Writes one recording; use as a context manager (``close`` finishes the MCAP summary).
 
     ``write_wire`` takes encoded payloads (``shared.wire.encode_*``) on their wire keys and
-    ``write_label`` the labels; times must not go backwards. ``metadata`` becomes the
-    ``hrc.twin`` record (str -> str). The file is zstd-compressed in 4 MiB chunks; a writer
+    ``write_label`` the labels, ``write_record`` JSON messages on a channel of their own with
+    a JSON Schema; times must not go backwards. ``metadata`` becomes the ``hrc.twin`` record
+    (str -> str); ``labels=False`` leaves out the labels channel (a file without ground truth). The file is zstd-compressed in 4 MiB chunks; a writer
     that is not closed leaves a file without a summary (readers refuse it as truncated).
     """
 
-    def __init__(self, path: str | Path, *, cell: str, metadata: dict[str, str]) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        *,
+        cell: str,
+        metadata: dict[str, str],
+        labels: bool = True,
+        library: str = "hrc-twin",
+    ) -> None:
         self.path = Path(path)
         try:
             self._stream: BinaryIO = self.path.open("wb")
@@ -255,17 +282,20 @@ class RecordingWriter:
         self._writer = Writer(
             self._stream, chunk_size=4 * 1024 * 1024, compression=CompressionType.ZSTD
         )
-        self._writer.start(profile=PROFILE, library="hrc-twin")
+        self._writer.start(profile=PROFILE, library=library)
         self._channels: dict[str, int] = {}
+        self._records: dict[str, int] = {}
         self._labels_topic = labels_topic(cell)
-        schema = self._writer.register_schema(
-            name="hrc.twin.Label",
-            encoding="jsonschema",
-            data=json.dumps(LABELS_SCHEMA, sort_keys=True).encode(),
-        )
-        self._labels_channel = self._writer.register_channel(
-            topic=self._labels_topic, message_encoding="json", schema_id=schema
-        )
+        self._labels_channel: int | None = None
+        if labels:
+            schema = self._writer.register_schema(
+                name="hrc.twin.Label",
+                encoding="jsonschema",
+                data=json.dumps(LABELS_SCHEMA, sort_keys=True).encode(),
+            )
+            self._labels_channel = self._writer.register_channel(
+                topic=self._labels_topic, message_encoding="json", schema_id=schema
+            )
         self._last_ns = 0
         self.counts: Counter[str] = Counter()
         self.bytes = 0
@@ -309,7 +339,28 @@ class RecordingWriter:
         self._add(channel, key, _ns(t), data)
 
     def write_label(self, label: Label) -> None:
+        if self._labels_channel is None:
+            raise RecordingError(f"{self.path}: written without a labels channel")
         self._add(self._labels_channel, self._labels_topic, _ns(label.t), label.to_json())
+
+    def write_record(
+        self, topic: str, t: float, data: bytes, *, schema_name: str, schema: dict[str, Any]
+    ) -> None:
+        """One JSON message on ``topic`` at ``t`` (seconds); the channel is registered with
+        ``schema`` (JSON Schema, what Foxglove reads) on its first message."""
+        channel = self._records.get(topic)
+        if channel is None:
+            if topic in self._channels or topic == self._labels_topic:
+                raise RecordingError(f"{self.path}: {topic} is not a record channel")
+            schema_id = self._writer.register_schema(
+                name=schema_name,
+                encoding="jsonschema",
+                data=json.dumps(schema, sort_keys=True).encode(),
+            )
+            channel = self._records[topic] = self._writer.register_channel(
+                topic=topic, message_encoding="json", schema_id=schema_id
+            )
+        self._add(channel, topic, _ns(t), data)
 
     def close(self) -> None:
         try:
@@ -328,7 +379,8 @@ class RecordingReader:
     """Reads a recording: ``metadata``, ``counts`` per topic, ``messages()``, ``labels()``.
 
     Opening reads the summary (a truncated file or one that is not MCAP is refused);
-    iteration streams from disk. ``items()`` yields ``WireMessage`` and ``Label`` in log order.
+    iteration streams from disk. ``items()`` yields ``WireMessage``, ``Label`` and ``Record``
+    in log order; ``wire_topics`` are the channels a replay publishes (msgpack wire keys).
     """
 
     def __init__(self, path: str | Path) -> None:
@@ -360,6 +412,20 @@ class RecordingReader:
             for cid, n in (stats.channel_message_counts if stats else {}).items()
         }
         self.topics: list[str] = sorted(c.topic for c in channels.values())
+        self._record_topics = {
+            c.topic
+            for c in channels.values()
+            if c.message_encoding == "json" and not _is_labels_topic(c.topic)
+        }
+        self.wire_topics: list[str] = sorted(
+            c.topic for c in channels.values() if c.message_encoding == "msgpack"
+        )
+        #: topic -> (schema name, encoding) of every channel with a schema
+        self.schemas: dict[str, tuple[str, str]] = {
+            c.topic: (summary.schemas[c.schema_id].name, summary.schemas[c.schema_id].encoding)
+            for c in channels.values()
+            if c.schema_id in summary.schemas
+        }
         self.start_ns = stats.message_start_time if stats else 0
         self.end_ns = stats.message_end_time if stats else 0
 
@@ -372,8 +438,8 @@ class RecordingReader:
     def cell(self) -> str:
         return self.info["cell"]
 
-    def items(self) -> Iterator[WireMessage | Label]:
-        """Every message in log order: wire messages and labels as they were written."""
+    def items(self) -> Iterator[WireMessage | Label | Record]:
+        """Every message in log order: wire messages, labels and records as written."""
         last = -1
         try:
             for _, channel, message in self._reader.iter_messages(log_time_order=False):
@@ -387,6 +453,8 @@ class RecordingReader:
                         yield Label.from_json(message.data)
                     except ValueError as exc:
                         raise RecordingError(f"{self.path}: {channel.topic}: {exc}") from exc
+                elif channel.topic in self._record_topics:
+                    yield Record(channel.topic, message.log_time, bytes(message.data))
                 else:
                     yield WireMessage(channel.topic, message.log_time, bytes(message.data))
         except (McapError, EOFError, OSError, struct.error) as exc:
@@ -398,6 +466,10 @@ class RecordingReader:
 
     def labels(self) -> Iterator[Label]:
         return (m for m in self.items() if isinstance(m, Label))
+
+    def records(self) -> Iterator[Record]:
+        """The JSON records (``write_record``) in log order; never replayed."""
+        return (m for m in self.items() if isinstance(m, Record))
 
     def close(self) -> None:
         self._stream.close()
