@@ -100,6 +100,49 @@ class EdgeSettings(BaseSettings):
         default=5.0, gt=0, le=60, description="Seconds of telemetry and decisions shown."
     )
 
+    # --- incident recorder (edge.incidents, docs/incidents.md): no images, ever ----------
+    incidents: bool = Field(
+        default=True,
+        description="Keep the last seconds of predictions, guard messages and instructions "
+        "and write an MCAP file around every danger or stop.",
+    )
+    incidents_dir: Path | None = Field(
+        default=None,
+        description="Directory of the incident files (default: 'incidents' beside the spool).",
+    )
+    incidents_before_s: float = Field(
+        default=10.0,
+        gt=0,
+        le=300,
+        description="Seconds before the trigger in a file (the ring buffer's seconds bound).",
+    )
+    incidents_after_s: float = Field(
+        default=5.0,
+        ge=0,
+        le=300,
+        description="Seconds after the last stop message of an incident before it is written.",
+    )
+    incidents_max_s: float = Field(
+        default=60.0, gt=0, le=3600, description="Longest incident after its trigger (seconds)."
+    )
+    incidents_buffer_bytes: int = Field(
+        default=16 * 1024 * 1024,
+        ge=64 * 1024,
+        description="The ring buffer's byte bound (payload, all cells; also the most an "
+        "incident keeps after its trigger).",
+    )
+    incidents_queue: int = Field(
+        default=10_000, ge=10, description="Messages waiting for the recorder (full: dropped)."
+    )
+    incidents_max_bytes: int = Field(
+        default=1024 * 1024 * 1024,
+        ge=1024 * 1024,
+        description="Size cap of the incident directory (oldest files removed first).",
+    )
+    incidents_retention_days: float = Field(
+        default=30.0, gt=0, description="Incident files older than this are removed."
+    )
+
     # --- Algorithm 1 (DESIGN.md section 5) --------------------------------------------------
     # Model-shaped values come from the manifests (edge.inference.shapes); these settings are
     # optional overrides that must agree with them (None: take the manifest's).
@@ -384,6 +427,14 @@ class EdgeSettings(BaseSettings):
             if name == cell:
                 out.setdefault(camera, []).append(other)
         return out or None
+
+    def incidents_directory(self) -> Path:
+        """Where incident files go: ``incidents_dir``, else ``incidents`` beside the spool."""
+        return (
+            self.incidents_dir
+            if self.incidents_dir is not None
+            else self.spool.parent / "incidents"
+        )
 
     def robot_calibration_files(self) -> list[tuple[str, Path]]:
         """``robot_calibrations`` as (cell, file); ``ValueError`` when a file names no cell

@@ -29,6 +29,7 @@ COMMANDS = (
     "tokens",
     "faults",
     "models",
+    "incidents",
 )
 
 

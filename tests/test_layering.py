@@ -84,9 +84,18 @@ ALLOWED: dict[str, set[str]] = {
     "edge.separation": _BELOW_RUNTIME,
     "edge.pipeline": _BELOW_RUNTIME | {"edge.preprocess", "edge.inference", "edge.separation"},
     "edge.service": _BELOW_RUNTIME
-    | {"edge.preprocess", "edge.inference", "edge.pipeline", "edge.delivery", "edge.separation"},
+    | {
+        "edge.preprocess",
+        "edge.inference",
+        "edge.pipeline",
+        "edge.delivery",
+        "edge.separation",
+        "edge.incidents",
+    },
     # Replay reads the twin's recording format (edge.twin.recording and .errors need only mcap).
     "edge.sources": _BELOW_RUNTIME | {"edge.preprocess", "edge.twin"},
+    # The incident recorder writes the twin's recording format (edge.twin.recording: mcap).
+    "edge.incidents": _BELOW_RUNTIME | {"edge.twin"},
     "edge.nets": _BELOW_RUNTIME,
     # The twin writes recordings of wire messages: the codecs and shared/ are all it needs;
     # it may compute the separation monitor's geometry as ground truth.

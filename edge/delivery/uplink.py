@@ -162,8 +162,12 @@ class Uplink:
         metrics: EdgeMetrics | None = None,
         *,
         transport: httpx.BaseTransport | None = None,
+        on_instructions: Callable[[list[object]], None] | None = None,
     ) -> None:
         self.config = config
+        #: Given each ingest reply's instructions (the current one of every cell); it must not
+        #: block (the incident recorder queues them).
+        self.on_instructions = on_instructions
         self.spool = spool
         self.metrics = metrics or EdgeMetrics()
         self._url = f"{config.cloud_url.rstrip('/')}{API_PREFIX}/predictions"
@@ -477,6 +481,8 @@ class Uplink:
             verdict = self._verdict(content, len(batch))  # _Retry: nothing removed
             remove([item.seq for item in batch])
             self._delivered(verdict, live)
+            if self.on_instructions is not None:
+                self.on_instructions(verdict.instructions)
             self.sent += len(batch)
             self.last_success = time.time()
             self.last_error = None

@@ -36,7 +36,7 @@ from typing import Any
 
 from edge.errors import RecordingError
 from edge.incidents.store import INCIDENT_METADATA, PART, enforce, incident_name
-from edge.twin.recording import METADATA_NAME, RecordingWriter
+from edge.twin.recording import RecordingWriter
 from shared.errors import GuardError, KeyExprError
 from shared.guard import GuardMessage
 from shared.keys import edge_prediction_key, guard_key

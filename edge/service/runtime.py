@@ -50,6 +50,8 @@ from typing import Any
 from edge.delivery.spool import Spool
 from edge.delivery.uplink import TokenInfo, Uplink, UplinkConfig
 from edge.errors import ConfigError, EdgeError, ZenohError
+from edge.incidents.recorder import IncidentConfig, IncidentRecorder
+from edge.incidents.store import list_incidents
 from edge.inference.cpu import choose_precision, cpu_info
 from edge.inference.models import ModelSet, int8_files
 from edge.metrics import EdgeMetrics
@@ -63,7 +65,7 @@ from edge.sampler import history_needed
 from edge.separation.monitor import RobotPose, SeparationMonitor
 from edge.separation.protective import ProtectiveParams
 from edge.separation.robot import ArmModels
-from edge.service.health import HealthServer
+from edge.service.health import HealthServer, Reply, Request, json_reply
 from edge.service.live import LiveImages, LiveRoutes, LiveState
 from edge.service.supervisor import Supervisor, Watched
 from edge.settings import EdgeSettings
@@ -198,6 +200,23 @@ class EdgeRuntime:
         )
         if self.spool.recovered:
             self.metrics.spool_recovered.inc()
+        #: The incident recorder (docs/incidents.md); None with ``incidents`` off.
+        self.incidents: IncidentRecorder | None = None
+        if s.incidents:
+            self.incidents = IncidentRecorder(
+                IncidentConfig(
+                    directory=s.incidents_directory(),
+                    before_s=s.incidents_before_s,
+                    after_s=s.incidents_after_s,
+                    max_s=s.incidents_max_s,
+                    buffer_bytes=s.incidents_buffer_bytes,
+                    queue=s.incidents_queue,
+                    max_bytes=s.incidents_max_bytes,
+                    retention_s=s.incidents_retention_days * 86400.0,
+                ),
+                edge_id=s.edge_id,
+                metrics=self.metrics,
+            )
         self.uplink = Uplink(
             UplinkConfig(
                 cloud_url=s.cloud_url,
@@ -212,6 +231,7 @@ class EdgeRuntime:
             ),
             self.spool,
             self.metrics,
+            on_instructions=None if self.incidents is None else self.incidents.instructions,
         )
         self.predictor = Predictor(
             self.models,
@@ -268,7 +288,7 @@ class EdgeRuntime:
                 s.http_port,
                 self.metrics,
                 self.readiness,
-                routes=self._live_routes(),
+                routes=self._routes(),
                 liveness=self.supervisor.liveness,
             )
             config = build_zenoh_config(
@@ -289,6 +309,13 @@ class EdgeRuntime:
         self.contact.start()
         for cell, calibration in self._calibration_files:
             self.guard.on_robot_calibration(cell, calibration.robot_id, calibration)
+        if self.incidents is not None:
+            try:
+                self.incidents.start()
+            except OSError as exc:
+                raise ConfigError(
+                    f"incident directory {s.incidents_directory()}: {exc} (incidents_dir)"
+                ) from None
         self.guard.start()
         loops = {"worker": self._work, "prepare": self._prepare_loop, "inference": self._infer_loop}
         for name in self.stages:
@@ -396,6 +423,31 @@ class EdgeRuntime:
                 )
         log.info("cloud token %r accepted (role %s)", token.name, token.role)
 
+    def _routes(self) -> Callable[[Request], Reply | None]:
+        """The live view's routes and ``GET /incidents`` (the incident files, no content)."""
+        live = self._live_routes()
+
+        def routes(request: Request) -> Reply | None:
+            if request.path in ("/incidents", "/incidents/"):
+                return self._incidents_reply()
+            return live(request)
+
+        return routes
+
+    def _incidents_reply(self) -> Reply:
+        if self.incidents is None:
+            return json_reply(404, {"detail": "the incident recorder is off (incidents)"})
+        infos, problems = list_incidents(self.incidents.config.directory)
+        return json_reply(
+            200,
+            {
+                "directory": str(self.incidents.config.directory),
+                "incidents": [info.to_json() for info in reversed(infos)],  # newest first
+                "unreadable": problems,
+                "recorder": self.incidents.snapshot(),
+            },
+        )
+
     def _live_routes(self) -> LiveRoutes:
         s = self.settings
         if self.live is None:
@@ -439,6 +491,8 @@ class EdgeRuntime:
         self.contact.stop()
         self.guard.stop()
         self.uplink.stop(timeout)
+        if self.incidents is not None:  # after the producers: open incidents are written
+            self.incidents.stop(timeout)
         if self.session is not None:
             try:
                 close_session(self.session)
@@ -570,6 +624,8 @@ class EdgeRuntime:
         for prediction in predictions:
             self._publish(prediction)
             self.uplink.put(prediction)
+            if self.incidents is not None:  # queued, never blocking
+                self.incidents.prediction(prediction)
             # the guard reads skeletons only: a fail tells it an empty view is not "nobody"
             failed = prediction.safety is None or prediction.safety.label is SafetyState.FAIL
             self.guard.camera_verdict(
@@ -638,6 +694,8 @@ class EdgeRuntime:
                 express=True,
             )
         put(publisher, payload, key)
+        if self.incidents is not None:  # what was sent; queued, never blocking
+            self.incidents.guard(cell, payload)
 
     def _separation(self, cell: str) -> Separation | None:
         message = self.guard.evaluate(cell)
@@ -654,6 +712,13 @@ class EdgeRuntime:
             # visible, never failing: a slow edge still judges every camera (some less
             # often), and the guard channel does not wait for the models
             "keeping_up": (True, self.keep_up.snapshot()),
+            # visible, never failing: the recorder is a record, not a safety function
+            "incidents": (
+                True,
+                "off"
+                if self.incidents is None
+                else {"thread": self.incidents.alive(), **self.incidents.snapshot()},
+            ),
             **{name: threads[name] for name in (*self.stages, "contact", "guard")},
             "cloud": self._cloud_readiness(),
             "uplink": (

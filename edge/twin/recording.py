@@ -261,8 +261,9 @@ class RecordingWriter:
     ``write_wire`` takes encoded payloads (``shared.wire.encode_*``) on their wire keys and
     ``write_label`` the labels, ``write_record`` JSON messages on a channel of their own with
     a JSON Schema; times must not go backwards. ``metadata`` becomes the ``hrc.twin`` record
-    (str -> str); ``labels=False`` leaves out the labels channel (a file without ground truth). The file is zstd-compressed in 4 MiB chunks; a writer
-    that is not closed leaves a file without a summary (readers refuse it as truncated).
+    (str -> str); ``labels=False`` leaves out the labels channel (a file without ground
+    truth). The file is zstd-compressed in 4 MiB chunks; a writer that is not closed leaves
+    a file without a summary (readers refuse it as truncated).
     """
 
     def __init__(

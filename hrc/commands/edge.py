@@ -142,6 +142,44 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="where S_p's 1.6 m/s human speed applies: while approaching (default) or always",
     )
     p.add_argument(
+        "--incidents",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="record an MCAP file around every danger or stop (default on; docs/incidents.md)",
+    )
+    p.add_argument(
+        "--incidents-dir",
+        type=Path,
+        metavar="DIR",
+        help="incident files' directory (default: 'incidents' beside the spool)",
+    )
+    p.add_argument(
+        "--incidents-before",
+        type=float,
+        dest="incidents_before_s",
+        metavar="S",
+        help="seconds before the trigger kept in a file (default 10)",
+    )
+    p.add_argument(
+        "--incidents-after",
+        type=float,
+        dest="incidents_after_s",
+        metavar="S",
+        help="seconds after the last stop message before the file is written (default 5)",
+    )
+    p.add_argument(
+        "--incidents-max-bytes",
+        type=int,
+        metavar="BYTES",
+        help="size cap of the incident directory, oldest removed first (default 1 GiB)",
+    )
+    p.add_argument(
+        "--incidents-retention-days",
+        type=float,
+        metavar="DAYS",
+        help="incident files older than this are removed (default 30)",
+    )
+    p.add_argument(
         "--log-level",
         choices=["DEBUG", "INFO", "WARNING", "ERROR"],
         help="log threshold (default INFO)",
@@ -180,6 +218,12 @@ _FLAGS = (
     "guard_valid_for_s",
     "guard_takeover",
     "v_h_floor",
+    "incidents",
+    "incidents_dir",
+    "incidents_before_s",
+    "incidents_after_s",
+    "incidents_max_bytes",
+    "incidents_retention_days",
     "log_level",
 )
 
