@@ -22,6 +22,7 @@ are never kept (docs/live.md: nothing of an operator's image goes to disk).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
@@ -436,7 +437,8 @@ class IncidentRecorder:
                 self.stats.write_errors += 1
             self._count_drop("write")
             log.error("incident of %s not written: %s", incident.cell, exc)
-            part.unlink(missing_ok=True)
+            with contextlib.suppress(OSError):  # the directory itself may be what failed
+                part.unlink(missing_ok=True)
             return 0
         with self._lock:
             self.stats.written += 1
@@ -452,7 +454,10 @@ class IncidentRecorder:
             len(entries),
             end - start,
         )
-        self._removed(enforce(c.directory, **self._caps()))
+        try:
+            self._removed(enforce(c.directory, **self._caps()))
+        except OSError as exc:  # the file is written; the cap is enforced on the next one
+            log.error("incident directory %s: cap not enforced: %s", c.directory, exc)
         return 1
 
     def _caps(self) -> dict[str, Any]:

@@ -28,6 +28,8 @@ class CloudStub:
         self.status_override: int | None = None  # e.g. 503: answer this to every POST
         self.reject_ids: set[str] = set()  # a batch containing one of these gets 422
         self.judge_old = False  # True: the reply says every new prediction was old
+        #: what every ingest reply carries as the cells' current instructions (JSON objects)
+        self.instructions: list[dict] = []
         self.role = "edge"  # what GET /v1/whoami says of the right token
         self._ids: set[str] = set()
         self._lock = threading.Lock()
@@ -120,7 +122,12 @@ class CloudStub:
             old = accepted if self.judge_old else 0
             return self._status(
                 200,
-                {"accepted": accepted, "duplicates": duplicates, "old": old, "instructions": []},
+                {
+                    "accepted": accepted,
+                    "duplicates": duplicates,
+                    "old": old,
+                    "instructions": self.instructions,
+                },
             )
 
     def _status(self, status: int, reply: dict) -> tuple[int, dict]:
