@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import sys
 from pathlib import Path
 
 
@@ -84,10 +85,22 @@ def _list(args: argparse.Namespace) -> int:
     return 0
 
 
-def _show(args: argparse.Namespace) -> int:
-    from edge.incidents.store import resolve, summary
+def _resolve(args: argparse.Namespace) -> Path | None:
+    from edge.incidents.store import resolve
 
-    path = resolve(directory(args.dir), args.name)
+    try:
+        return resolve(directory(args.dir), args.name)
+    except FileNotFoundError as exc:
+        print(f"hrc incidents: {exc}", file=sys.stderr)
+        return None
+
+
+def _show(args: argparse.Namespace) -> int:
+    from edge.incidents.store import summary
+
+    path = _resolve(args)
+    if path is None:
+        return 1
     info = summary(path, args.around)
     if args.json:
         print(json.dumps(info))
@@ -107,8 +120,10 @@ def _show(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from edge.incidents.store import export, resolve
+    from edge.incidents.store import export
 
-    path = resolve(directory(args.dir), args.name)
+    path = _resolve(args)
+    if path is None:
+        return 1
     print(export(path, args.to))
     return 0

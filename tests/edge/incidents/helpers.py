@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from datetime import UTC, datetime, timedelta
 
+from edge.incidents.recorder import IncidentConfig, IncidentRecorder
+from edge.metrics import EdgeMetrics
 from shared.guard import GuardMessage
 from shared.messages import Basis, Command, Instruction, Prediction
 from shared.vocab import SafetyLevel
@@ -64,3 +66,27 @@ def instruction(t: float, seq: int, *, stop: bool, cell: str = "cell-1") -> dict
             basis=Basis(reason="no_plan"),
         )
     return message.model_dump(mode="json")
+
+
+def recorder(tmp_path, clock, **config) -> IncidentRecorder:
+    defaults = {"before_s": 3.0, "after_s": 2.0, "max_s": 30.0}
+    return IncidentRecorder(
+        IncidentConfig(directory=tmp_path / "incidents", **{**defaults, **config}),
+        edge_id="edge-1",
+        metrics=EdgeMetrics(),
+        clock=clock,
+    )
+
+
+def run(rec: IncidentRecorder, clock: Clock, seconds: float, level: str = "safe", hz: int = 10):
+    """``seconds`` of the cell at ``hz``: guard messages (speed 0 in danger), a prediction
+    every 5th step and the ingest reply's instruction (seq from the clock's second)."""
+    for _ in range(round(seconds * hz)):
+        clock.t += 1 / hz
+        speed = 0.0 if level == "danger" else 1.0
+        rec.guard("cell-1", guard(clock.t, level, speed))
+        step = round((clock.t - T0) * hz)
+        if step % 5 == 0:
+            rec.prediction(prediction(clock.t, step))
+            rec.instructions([instruction(clock.t, 1, stop=False)])  # repeated every reply
+        rec.step()

@@ -10,12 +10,11 @@ import time
 import jsonschema
 import pytest
 
-from edge.incidents.recorder import Entry, IncidentConfig, IncidentRecorder, RingBuffer
+from edge.incidents.recorder import Entry, IncidentRecorder, RingBuffer
 from edge.incidents.store import list_incidents
-from edge.metrics import EdgeMetrics
 from edge.sources.mcap_replay import RecordingReplay
 from edge.twin.recording import RecordingReader
-from tests.edge.incidents.helpers import T0, Clock, guard, instruction, prediction
+from tests.edge.incidents.helpers import T0, Clock, guard, instruction, recorder, run
 
 
 def entry(t: float, size: int = 100, cell: str = "cell-1") -> Entry:
@@ -52,30 +51,6 @@ def test_the_ring_refuses_bounds_that_keep_nothing():
 
 
 # --- incidents -------------------------------------------------------------------------------
-def recorder(tmp_path, clock, **config) -> IncidentRecorder:
-    defaults = {"before_s": 3.0, "after_s": 2.0, "max_s": 30.0}
-    return IncidentRecorder(
-        IncidentConfig(directory=tmp_path / "incidents", **{**defaults, **config}),
-        edge_id="edge-1",
-        metrics=EdgeMetrics(),
-        clock=clock,
-    )
-
-
-def run(rec: IncidentRecorder, clock: Clock, seconds: float, level: str = "safe", hz: int = 10):
-    """``seconds`` of the cell at ``hz``: guard messages (speed 0 in danger), a prediction
-    every 5th step and the ingest reply's instruction (seq from the clock's second)."""
-    for _ in range(round(seconds * hz)):
-        clock.t += 1 / hz
-        speed = 0.0 if level == "danger" else 1.0
-        rec.guard("cell-1", guard(clock.t, level, speed))
-        step = round((clock.t - T0) * hz)
-        if step % 5 == 0:
-            rec.prediction(prediction(clock.t, step))
-            rec.instructions([instruction(clock.t, 1, stop=False)])  # repeated every reply
-        rec.step()
-
-
 def files(rec: IncidentRecorder):
     infos, problems = list_incidents(rec.config.directory)
     assert problems == []
