@@ -466,3 +466,59 @@ def test_readyz_and_a_gauge_say_when_the_models_cannot_keep_up_and_a_camera_slow
         assert e.metric("hrc_edge_camera_stride", cell="cell-1", camera="cam-1") > 15
     finally:
         e.close()
+
+
+def test_a_scripted_lean_in_leaves_an_incident_file_that_replays(tmp_path, cloud):
+    """The real runtime, guard and uplink: a person walks up to the robot; the guard's danger
+    opens an incident whose file holds the seconds before (safe), the danger, the predictions
+    and the cloud's stop instruction (from the ingest reply), and opens as a replay."""
+    from edge.incidents.store import list_incidents
+    from edge.sources.mcap_replay import RecordingReplay
+    from edge.twin.recording import RecordingReader
+    from tests.edge.incidents.helpers import instruction
+    from tests.edge.support.separation_cell import feeding_separation
+
+    edge = Edge(tmp_path, cloud, incidents_before_s=3.0, incidents_after_s=0.5)
+    directory = tmp_path / "incidents"  # beside the spool by default
+    lean_in = threading.Event()
+
+    def lean_in_files():
+        return [i for i in list_incidents(directory)[0] if i.reason == "separation"]
+
+    try:
+        with feeding_separation(edge, lean_in=lean_in):
+            wait_until(
+                lambda: (g := edge.runtime.guard.last.get("cell-1")) and g.reason == "clear",
+                what="a clear verdict",
+            )
+            wait_until(lambda: cloud.received, what="a prediction")
+            time.sleep(1.0)  # a second of safe in the ring
+            cloud.instructions = [instruction(time.time(), 2, stop=True)]  # the cloud stops
+            lean_in.set()
+            wait_until(lambda: edge.runtime.guard.last["cell-1"].level == "danger", what="danger")
+            time.sleep(0.5)
+            lean_in.clear()  # back out: the incident ends after_s later
+            (info,) = wait_until(lean_in_files, timeout=20, what="the incident file")
+        _, body = edge.get("/incidents")
+        listed = json.loads(body)
+        assert info.path.name in [i["file"] for i in listed["incidents"]]
+        assert listed["recorder"]["queue_dropped"] == 0
+        _, ready = edge.get("/readyz")
+        assert json.loads(ready)["checks"]["incidents"]["ok"] is True
+    finally:
+        edge.close()
+    with RecordingReader(info.path) as reader:
+        records = list(reader.records())
+        assert set(reader.schemas) == {r.topic for r in records}
+    guards = [(r.t, json.loads(r.data)) for r in records if r.topic == "hrc/cell-1/guard"]
+    # the second before the lean-in was safe (earlier, the start's stop may be in the window)
+    before = [g for t, g in guards if 0 < info.trigger_at - t <= 1.0]
+    assert before and all(g["level"] != "danger" for g in before)
+    guards = [g for _, g in guards]
+    assert any(g["level"] == "danger" and g["reason"] == "separation" for g in guards)
+    assert any(r.topic == "hrc/cell-1/edge/edge-1/prediction" for r in records)
+    stops = [json.loads(r.data) for r in records if r.topic == "hrc/cell-1/instruction"]
+    assert [s["seq"] for s in stops] == [2] and stops[0]["command"]["kind"] == "stop"
+    replay = RecordingReplay(info.path)
+    assert replay.keys() == [] and list(replay.schedule()) == []
+    replay.close()

@@ -31,8 +31,11 @@ __all__ = ["feeding_separation"]
 
 
 @contextmanager
-def feeding_separation(edge: Edge, cell: str = "cell-1") -> Iterator[Calibration]:
-    """Feed ``edge`` until the block ends; yields the camera's calibration."""
+def feeding_separation(
+    edge: Edge, cell: str = "cell-1", lean_in: threading.Event | None = None
+) -> Iterator[Calibration]:
+    """Feed ``edge`` until the block ends; yields the camera's calibration. Once ``lean_in``
+    is set the person stands right in front of the robot (a scripted lean-in: danger)."""
     cal = scene.calibration(cid="cal-live")
     base = scene.yaw_transform(scene.BASE_POS, scene.BASE_YAW)
     robot = RobotCalibration(
@@ -44,6 +47,7 @@ def feeding_separation(edge: Edge, cell: str = "cell-1") -> Iterator[Calibration
     edge.put(robot_calibration_key(cell, "panda"), encode_robot_calibration(robot))
     edge.put(camera_calibration_key(cell, "cam-1"), encode_calibration(cal))
     person = scene.body(scene.standing(0.0, -1.5, math.pi / 2), cal)
+    close = scene.body(scene.standing(0.0, -0.35, math.pi / 2, lean=0.4), cal)
     image = encode_rgb(np.full((360, 640, 3), 90, np.uint8))
     q = np.tile(scene.HOME, (2, 1)).astype(np.float32)
     z = np.zeros((2, 7), np.float32)
@@ -57,7 +61,8 @@ def feeding_separation(edge: Edge, cell: str = "cell-1") -> Iterator[Calibration
             samples = JointSamples(seq=seq, t=t, tau_j=z, tau_ext=z, q=q, dq=z)
             edge.put(robot_joints_key(cell, "panda"), encode_joints(samples))
             if seq % 2 == 0:
-                shot = Frame(seq=seq, t=now, rgb=image, bodies=(person,))
+                near = lean_in is not None and lean_in.is_set()
+                shot = Frame(seq=seq, t=now, rgb=image, bodies=(close if near else person,))
                 edge.put(frames_key(), encode_frame(shot))
             seq += 1
             stop.wait(0.02)
