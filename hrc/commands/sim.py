@@ -165,6 +165,8 @@ def _run(args: argparse.Namespace) -> int:
     )
     stop = threading.Event()
     replaying = args.source == "replay"
+    if replaying and getattr(source, "records", None):  # labels, an incident's outputs
+        print(f"hrc sim replay: not published (recorded only): {', '.join(source.records)}")
 
     def started(t0: float) -> None:
         # For a parent that follows the replay (hrc demo shows the recording's labels at
