@@ -102,8 +102,16 @@ def _defines(source: str, name: str) -> bool:
 
 
 #: Dotted names that are not modules: the MCAP schema and metadata names of the twin's
-#: recording format (docs/twin.md).
-_NOT_MODULES = {"hrc.twin", "hrc.twin.Label", "hrc.twin.contacts"}
+#: recording format (docs/twin.md) and of the edge's incident files (docs/incidents.md).
+_NOT_MODULES = {
+    "hrc.twin",
+    "hrc.twin.Label",
+    "hrc.twin.contacts",
+    "hrc.Guard",
+    "hrc.Prediction",
+    "hrc.Instruction",
+    "hrc.incident",
+}
 
 
 def _module_problems(doc: Path, text: str) -> list[str]:
