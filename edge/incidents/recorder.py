@@ -222,6 +222,7 @@ class IncidentRecorder:
         self._instruction_seq: dict[str, int] = {}
         self._stopping = threading.Event()
         self._thread: threading.Thread | None = None
+        self._prepared = False
         self.heartbeat = time.monotonic()
 
     # --- producers (the pipeline's threads) ---------------------------------------------------
@@ -243,9 +244,16 @@ class IncidentRecorder:
             self._count_drop("queue")
 
     # --- the recorder thread -------------------------------------------------------------------
-    def start(self) -> None:
+    def prepare(self) -> None:
+        """Create the directory and apply the cap and the retention; ``OSError`` if it cannot
+        be (the edge refuses to start: a recorder that cannot write is no recorder)."""
         self.config.directory.mkdir(parents=True, exist_ok=True)
         self._removed(enforce(self.config.directory, **self._caps()))
+        self._prepared = True
+
+    def start(self) -> None:
+        if not self._prepared:
+            self.prepare()
         self._thread = threading.Thread(target=self._run, name="incidents", daemon=True)
         self._thread.start()
 

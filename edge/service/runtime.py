@@ -21,9 +21,10 @@ and applies the strides its rule gives (``/readyz`` check ``keeping_up``, never 
 
 Start-up refuses to run (``ManifestError``/``ConfigError``/``ModelError``) when the model
 directory does not match what the edge feeds, the spool is locked by another edge, the HTTP
-port is taken, the cloud refuses the token (``GET /v1/whoami``: 401/403, another role) or
-the zenoh session cannot be opened (within ``zenoh_open_timeout_s``). Both waits run on a
-helper thread, so a signal while starting is honoured (``start(abort)``). Shutdown: stop
+port is taken, the cloud refuses the token (``GET /v1/whoami``: 401/403, another role), the
+incident directory cannot be created (``edge.incidents``) or the zenoh session cannot be
+opened (within ``zenoh_open_timeout_s``). Both waits run on a helper thread, so a signal
+while starting is honoured (``start(abort)``). Shutdown: stop
 taking samples, finish the tick in progress, then flush the uplink's handoff into the spool
 (kept for the next run) and close everything.
 
@@ -283,6 +284,13 @@ class EdgeRuntime:
                 self._close_partial()
                 return False
             self._check_token(token)
+            if self.incidents is not None:
+                try:
+                    self.incidents.prepare()
+                except OSError as exc:
+                    raise ConfigError(
+                        f"incident directory {s.incidents_directory()}: {exc} (incidents_dir)"
+                    ) from None
             self.health = HealthServer(
                 s.http_host,
                 s.http_port,
@@ -310,12 +318,7 @@ class EdgeRuntime:
         for cell, calibration in self._calibration_files:
             self.guard.on_robot_calibration(cell, calibration.robot_id, calibration)
         if self.incidents is not None:
-            try:
-                self.incidents.start()
-            except OSError as exc:
-                raise ConfigError(
-                    f"incident directory {s.incidents_directory()}: {exc} (incidents_dir)"
-                ) from None
+            self.incidents.start()
         self.guard.start()
         loops = {"worker": self._work, "prepare": self._prepare_loop, "inference": self._infer_loop}
         for name in self.stages:

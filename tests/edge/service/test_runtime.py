@@ -522,3 +522,32 @@ def test_a_scripted_lean_in_leaves_an_incident_file_that_replays(tmp_path, cloud
     replay = RecordingReplay(info.path)
     assert replay.keys() == [] and list(replay.schedule()) == []
     replay.close()
+
+
+def test_an_incident_directory_it_cannot_create_refuses_to_start(tmp_path, cloud):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a directory")
+    settings = EdgeSettings(
+        models=write_model_dir(tmp_path / "models"),
+        cloud_url=cloud.url,
+        cloud_token=cloud.token,
+        spool=tmp_path / "spool",
+        http_port=0,
+        allow_untrained=True,
+        incidents_dir=blocker / "incidents",
+    )
+    runtime = EdgeRuntime(settings)
+    with pytest.raises(ConfigError, match=r"incident directory .*incidents_dir"):
+        runtime.start()
+    assert runtime.health is None and runtime.session is None  # nothing left running
+
+
+def test_with_incidents_off_nothing_is_recorded_and_the_route_says_so(tmp_path, cloud):
+    edge = Edge(tmp_path, cloud, incidents=False)
+    try:
+        edge.tick(0)  # the guard says stop (no robot): no incident without the recorder
+        status, body = edge.get("/incidents")
+        assert status == 404 and "off" in json.loads(body)["detail"]
+    finally:
+        edge.close()
+    assert not (tmp_path / "incidents").exists()
