@@ -28,10 +28,13 @@ COPY docker/healthcheck.py docker/zenohd_standin.py /opt/hrc/
 COPY docker/models.txt model[s] /models/
 USER 10001:10001
 WORKDIR /var/lib/hrc
+# Incident files live on the spool's volume: kept across containers, writable under a
+# read-only root file system (deploy/k8s/edge.yaml).
 ENV PATH=/opt/hrc/bin:$PATH \
     PYTHONUNBUFFERED=1 \
     HRC_MODELS=/models \
     HRC_SPOOL=/var/lib/hrc/spool \
+    HRC_INCIDENTS_DIR=/var/lib/hrc/spool/incidents \
     HRC_HTTP_PORT=9107
 EXPOSE 9107
 HEALTHCHECK --interval=10s --timeout=5s --start-period=60s --retries=3 \
