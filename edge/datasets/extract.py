@@ -228,6 +228,6 @@ def extract(
         for item in reader.items():
             if isinstance(item, Label):
                 run.label(item)
-            else:
+            elif isinstance(item, WireMessage):  # JSON records are no training input
                 run.wire(item)
     return run.finish(frame_period)
