@@ -109,12 +109,16 @@ def read_info(path: Path) -> IncidentInfo:
             raise RecordingError(f"{path}: incident record {record!r:.200}: {exc}") from None
 
 
-def list_incidents(directory: Path) -> tuple[list[IncidentInfo], list[str]]:
-    """(incidents oldest first, the problems of files that could not be read)."""
+def list_incidents(
+    directory: Path, newest: int | None = None
+) -> tuple[list[IncidentInfo], list[str]]:
+    """(incidents oldest first, the problems of files that could not be read); only the
+    ``newest`` files (by name: the trigger's time) when given."""
     infos, problems = [], []
     if not directory.is_dir():
         return infos, problems
-    for path in sorted(directory.glob(f"*{SUFFIX}")):
+    paths = sorted(directory.glob(f"*{SUFFIX}"))
+    for path in paths[-newest:] if newest else paths:
         try:
             infos.append(read_info(path))
         except (RecordingError, OSError) as exc:

@@ -24,9 +24,9 @@ directory does not match what the edge feeds, the spool is locked by another edg
 port is taken, the cloud refuses the token (``GET /v1/whoami``: 401/403, another role), the
 incident directory cannot be created (``edge.incidents``) or the zenoh session cannot be
 opened (within ``zenoh_open_timeout_s``). Both waits run on a helper thread, so a signal
-while starting is honoured (``start(abort)``). Shutdown: stop
-taking samples, finish the tick in progress, then flush the uplink's handoff into the spool
-(kept for the next run) and close everything.
+while starting is honoured (``start(abort)``). Shutdown: stop taking samples, finish the tick
+in progress, then flush the uplink's handoff into the spool (kept for the next run), write
+the open incidents and close everything.
 
 ``pipeline_depth`` 0 runs both stages of a tick serially on one ``worker`` thread (as before
 the split; for benchmarks). At depth d >= 1 the next take is prepared while the models run on
@@ -440,7 +440,8 @@ class EdgeRuntime:
     def _incidents_reply(self) -> Reply:
         if self.incidents is None:
             return json_reply(404, {"detail": "the incident recorder is off (incidents)"})
-        infos, problems = list_incidents(self.incidents.config.directory)
+        # the newest only: each file's summary is read, and the directory may hold thousands
+        infos, problems = list_incidents(self.incidents.config.directory, newest=100)
         return json_reply(
             200,
             {

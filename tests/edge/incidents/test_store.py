@@ -80,6 +80,13 @@ def test_the_recorder_keeps_its_directory_under_the_cap_and_counts_what_it_remov
     )
 
 
+def test_a_listing_of_the_newest_reads_only_those(tmp_path):
+    rec = incidents(tmp_path, 3)
+    every, _ = list_incidents(rec.config.directory)
+    newest, _ = list_incidents(rec.config.directory, newest=2)
+    assert len(every) == 3 and newest == every[1:]
+
+
 def test_resolve_by_prefix_and_says_what_is_there(tmp_path):
     paths = fake_files(tmp_path, [1, 1])
     assert resolve(tmp_path, paths[1].name[:9]) == paths[1]
