@@ -93,8 +93,30 @@ GUARD_SCHEMA: dict[str, Any] = {
         "valid_for_s": {"type": "number"},
     },
 }
-_PREDICTION_SCHEMA = Prediction.model_json_schema(mode="serialization")
-_INSTRUCTION_SCHEMA = Instruction.model_json_schema(mode="serialization")
+
+
+def inline_refs(schema: dict[str, Any]) -> dict[str, Any]:
+    """``schema`` with its local ``$ref``s (``#/$defs/...``, as pydantic writes them) replaced
+    by the definitions: one self-contained object, which every JSON Schema reader (Foxglove's
+    included) takes. The messages' models are not recursive."""
+    defs = schema.get("$defs", {})
+
+    def resolve(node: Any) -> Any:
+        if isinstance(node, dict):
+            ref = node.get("$ref")
+            if isinstance(ref, str) and ref.startswith("#/$defs/"):
+                rest = {k: resolve(v) for k, v in node.items() if k != "$ref"}
+                return {**resolve(defs[ref.removeprefix("#/$defs/")]), **rest}
+            return {k: resolve(v) for k, v in node.items() if k != "$defs"}
+        if isinstance(node, list):
+            return [resolve(v) for v in node]
+        return node
+
+    return resolve(schema)
+
+
+_PREDICTION_SCHEMA = inline_refs(Prediction.model_json_schema(mode="serialization"))
+_INSTRUCTION_SCHEMA = inline_refs(Instruction.model_json_schema(mode="serialization"))
 _SCHEMAS = {
     "guard": ("hrc.Guard", GUARD_SCHEMA),
     "prediction": ("hrc.Prediction", _PREDICTION_SCHEMA),

@@ -111,6 +111,8 @@ def test_every_recorded_message_matches_its_channels_json_schema(tmp_path):
         by_topic = {c.topic: channels.schemas[c.schema_id] for c in channels.channels.values()}
         assert {c.message_encoding for c in channels.channels.values()} == {"json"}
         counts = dict.fromkeys(by_topic, 0)
+        for schema in by_topic.values():  # self-contained: no references to resolve
+            assert "$ref" not in schema.data.decode() and "$defs" not in schema.data.decode()
         for record in reader.records():
             schema = json.loads(by_topic[record.topic].data)
             jsonschema.validate(json.loads(record.data), schema)
