@@ -30,6 +30,7 @@ COMMANDS = (
     "faults",
     "models",
     "opcua",
+    "incidents",
 )
 
 

@@ -21,11 +21,12 @@ and applies the strides its rule gives (``/readyz`` check ``keeping_up``, never 
 
 Start-up refuses to run (``ManifestError``/``ConfigError``/``ModelError``) when the model
 directory does not match what the edge feeds, the spool is locked by another edge, the HTTP
-port is taken, the cloud refuses the token (``GET /v1/whoami``: 401/403, another role) or
-the zenoh session cannot be opened (within ``zenoh_open_timeout_s``). Both waits run on a
-helper thread, so a signal while starting is honoured (``start(abort)``). Shutdown: stop
-taking samples, finish the tick in progress, then flush the uplink's handoff into the spool
-(kept for the next run) and close everything.
+port is taken, the cloud refuses the token (``GET /v1/whoami``: 401/403, another role), the
+incident directory cannot be created (``edge.incidents``) or the zenoh session cannot be
+opened (within ``zenoh_open_timeout_s``). Both waits run on a helper thread, so a signal
+while starting is honoured (``start(abort)``). Shutdown: stop taking samples, finish the tick
+in progress, then flush the uplink's handoff into the spool (kept for the next run), write
+the open incidents and close everything.
 
 ``pipeline_depth`` 0 runs both stages of a tick serially on one ``worker`` thread (as before
 the split; for benchmarks). At depth d >= 1 the next take is prepared while the models run on
@@ -50,6 +51,8 @@ from typing import Any
 from edge.delivery.spool import Spool
 from edge.delivery.uplink import TokenInfo, Uplink, UplinkConfig
 from edge.errors import ConfigError, EdgeError, ZenohError
+from edge.incidents.recorder import IncidentConfig, IncidentRecorder
+from edge.incidents.store import list_incidents
 from edge.inference.cpu import choose_precision, cpu_info
 from edge.inference.models import ModelSet, int8_files
 from edge.metrics import EdgeMetrics
@@ -63,7 +66,7 @@ from edge.sampler import history_needed
 from edge.separation.monitor import RobotPose, SeparationMonitor
 from edge.separation.protective import ProtectiveParams
 from edge.separation.robot import ArmModels
-from edge.service.health import HealthServer
+from edge.service.health import HealthServer, Reply, Request, json_reply
 from edge.service.live import LiveImages, LiveRoutes, LiveState
 from edge.service.supervisor import Supervisor, Watched
 from edge.settings import EdgeSettings
@@ -199,6 +202,23 @@ class EdgeRuntime:
         )
         if self.spool.recovered:
             self.metrics.spool_recovered.inc()
+        #: The incident recorder (docs/incidents.md); None with ``incidents`` off.
+        self.incidents: IncidentRecorder | None = None
+        if s.incidents:
+            self.incidents = IncidentRecorder(
+                IncidentConfig(
+                    directory=s.incidents_directory(),
+                    before_s=s.incidents_before_s,
+                    after_s=s.incidents_after_s,
+                    max_s=s.incidents_max_s,
+                    buffer_bytes=s.incidents_buffer_bytes,
+                    queue=s.incidents_queue,
+                    max_bytes=s.incidents_max_bytes,
+                    retention_s=s.incidents_retention_days * 86400.0,
+                ),
+                edge_id=s.edge_id,
+                metrics=self.metrics,
+            )
         self.uplink = Uplink(
             UplinkConfig(
                 cloud_url=s.cloud_url,
@@ -213,6 +233,7 @@ class EdgeRuntime:
             ),
             self.spool,
             self.metrics,
+            on_instructions=None if self.incidents is None else self.incidents.instructions,
         )
         self.predictor = Predictor(
             self.models,
@@ -264,12 +285,19 @@ class EdgeRuntime:
                 self._close_partial()
                 return False
             self._check_token(token)
+            if self.incidents is not None:
+                try:
+                    self.incidents.prepare()
+                except OSError as exc:
+                    raise ConfigError(
+                        f"incident directory {s.incidents_directory()}: {exc} (incidents_dir)"
+                    ) from None
             self.health = HealthServer(
                 s.http_host,
                 s.http_port,
                 self.metrics,
                 self.readiness,
-                routes=self._live_routes(),
+                routes=self._routes(),
                 liveness=self.supervisor.liveness,
             )
             config = build_zenoh_config(
@@ -290,6 +318,8 @@ class EdgeRuntime:
         self.contact.start()
         for cell, calibration in self._calibration_files:
             self.guard.on_robot_calibration(cell, calibration.robot_id, calibration)
+        if self.incidents is not None:
+            self.incidents.start()
         self.guard.start()
         loops = {"worker": self._work, "prepare": self._prepare_loop, "inference": self._infer_loop}
         for name in self.stages:
@@ -397,6 +427,32 @@ class EdgeRuntime:
                 )
         log.info("cloud token %r accepted (role %s)", token.name, token.role)
 
+    def _routes(self) -> Callable[[Request], Reply | None]:
+        """The live view's routes and ``GET /incidents`` (the incident files, no content)."""
+        live = self._live_routes()
+
+        def routes(request: Request) -> Reply | None:
+            if request.path in ("/incidents", "/incidents/"):
+                return self._incidents_reply()
+            return live(request)
+
+        return routes
+
+    def _incidents_reply(self) -> Reply:
+        if self.incidents is None:
+            return json_reply(404, {"detail": "the incident recorder is off (incidents)"})
+        # the newest only: each file's summary is read, and the directory may hold thousands
+        infos, problems = list_incidents(self.incidents.config.directory, newest=100)
+        return json_reply(
+            200,
+            {
+                "directory": str(self.incidents.config.directory),
+                "incidents": [info.to_json() for info in reversed(infos)],  # newest first
+                "unreadable": problems,
+                "recorder": self.incidents.snapshot(),
+            },
+        )
+
     def _live_routes(self) -> LiveRoutes:
         s = self.settings
         if self.live is None:
@@ -440,6 +496,8 @@ class EdgeRuntime:
         self.contact.stop()
         self.guard.stop()
         self.uplink.stop(timeout)
+        if self.incidents is not None:  # after the producers: open incidents are written
+            self.incidents.stop(timeout)
         if self.session is not None:
             try:
                 close_session(self.session)
@@ -571,6 +629,8 @@ class EdgeRuntime:
         for prediction in predictions:
             self._publish(prediction)
             self.uplink.put(prediction)
+            if self.incidents is not None:  # queued, never blocking
+                self.incidents.prediction(prediction)
             # the guard reads skeletons only: a fail tells it an empty view is not "nobody"
             failed = prediction.safety is None or prediction.safety.label is SafetyState.FAIL
             self.guard.camera_verdict(
@@ -639,6 +699,8 @@ class EdgeRuntime:
                 express=True,
             )
         put(publisher, payload, key)
+        if self.incidents is not None:  # what was sent; queued, never blocking
+            self.incidents.guard(cell, payload)
 
     def _separation(self, cell: str) -> Separation | None:
         message = self.guard.evaluate(cell)
@@ -655,6 +717,13 @@ class EdgeRuntime:
             # visible, never failing: a slow edge still judges every camera (some less
             # often), and the guard channel does not wait for the models
             "keeping_up": (True, self.keep_up.snapshot()),
+            # visible, never failing: the recorder is a record, not a safety function
+            "incidents": (
+                True,
+                "off"
+                if self.incidents is None
+                else {"thread": self.incidents.alive(), **self.incidents.snapshot()},
+            ),
             **{name: threads[name] for name in (*self.stages, "contact", "guard")},
             "cloud": self._cloud_readiness(),
             "uplink": (
