@@ -287,8 +287,10 @@ def telemetry_lost(world: World, quick: bool) -> Record:
     if wait_for(lambda: runs() > 20, 120) is None:
         raise RuntimeError("the contact model never ran on the robot's telemetry")
     time.sleep(1.0)
-    lost = time.monotonic()  # before the source's shutdown: the bound includes it
-    robot.stop()
+    lost = time.monotonic()
+    # SIGKILL: the feed ends at this moment (a graceful stop of the source took up to its
+    # 8 s SIGINT grace on a loaded box, and the telemetry went on meanwhile)
+    kill(robot)
 
     def unknown(s) -> bool:
         return s.perceived and s.contact_unknown is not None and s.level != "safe"
