@@ -44,6 +44,7 @@ from shared.errors import GuardError, KeyExprError
 
 __all__ = [
     "DEFAULT_VALID_FOR_S",
+    "FIELDS",
     "GUARD_VERSION",
     "LEVELS",
     "MAX_GUARD_BYTES",
@@ -63,7 +64,8 @@ DEFAULT_VALID_FOR_S = 0.2
 #: The longest a message may ask to hold (s); a longer one is refused.
 MAX_VALID_FOR_S = 5.0
 MAX_GUARD_BYTES = 4096
-_FIELDS = (
+#: Every field of a guard message, in wire order (each required).
+FIELDS = (
     "v",
     "cell_id",
     "edge_id",
@@ -194,8 +196,8 @@ class GuardMessage:
             raise GuardError(f"not a JSON message: {exc}", "undecodable") from None
         if not isinstance(obj, dict):
             raise GuardError(f"expected a JSON object, got {type(obj).__name__}")
-        missing = [k for k in _FIELDS if k not in obj]
-        unknown = sorted(k for k in obj if k not in _FIELDS)
+        missing = [k for k in FIELDS if k not in obj]
+        unknown = sorted(k for k in obj if k not in FIELDS)
         if missing or unknown:
             raise GuardError(f"fields: missing {missing}, unknown {unknown}")
         if obj["v"] != GUARD_VERSION or isinstance(obj["v"], bool):
@@ -206,7 +208,7 @@ class GuardMessage:
                 raise GuardError(f"closest: expected {{human_part, robot_link}}, got {closest!r}")
             closest = Closest(closest["human_part"], closest["robot_link"])
         try:
-            return cls(**{k: obj[k] for k in _FIELDS if k not in ("v", "closest")}, closest=closest)
+            return cls(**{k: obj[k] for k in FIELDS if k not in ("v", "closest")}, closest=closest)
         except TypeError as exc:  # defensive: a field of an unhashable/odd type
             raise GuardError(str(exc)) from None
 

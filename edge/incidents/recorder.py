@@ -39,7 +39,7 @@ from edge.errors import RecordingError
 from edge.incidents.store import INCIDENT_METADATA, PART, enforce, incident_name
 from edge.twin.recording import RecordingWriter
 from shared.errors import GuardError, KeyExprError
-from shared.guard import GuardMessage
+from shared.guard import FIELDS, GuardMessage
 from shared.keys import edge_prediction_key, guard_key
 from shared.messages import Instruction, Prediction
 
@@ -59,21 +59,7 @@ _NUMBER_OR_NULL = {"type": ["number", "null"]}
 GUARD_SCHEMA: dict[str, Any] = {
     "title": "hrc.Guard",
     "type": "object",
-    "required": [
-        "v",
-        "cell_id",
-        "edge_id",
-        "seq",
-        "captured_at",
-        "sent_at",
-        "level",
-        "speed_scale",
-        "separation_m",
-        "protective_m",
-        "closest",
-        "reason",
-        "valid_for_s",
-    ],
+    "required": list(FIELDS),
     "properties": {
         "v": {"type": "integer"},
         "cell_id": {"type": "string"},
