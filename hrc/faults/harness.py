@@ -26,7 +26,17 @@ from typing import Any
 
 from edge.processes import Child
 
-__all__ = ["CELL", "HRC", "Follower", "World", "edge_argv", "free_port", "kill", "metrics_of"]
+__all__ = [
+    "CELL",
+    "HRC",
+    "Follower",
+    "World",
+    "edge_argv",
+    "free_port",
+    "kill",
+    "metrics_of",
+    "post_json",
+]
 
 CELL = "cell-1"
 PYTHON = [sys.executable]
@@ -94,15 +104,28 @@ def metrics_of(
     return out
 
 
-def get_json(url: str, token: str | None = None, timeout: float = 10.0) -> tuple[int, Any]:
-    request = urllib.request.Request(url)
-    if token:
-        request.add_header("Authorization", f"Bearer {token}")
+def _answer(request: urllib.request.Request, timeout: float) -> tuple[int, Any]:
     try:
         with urllib.request.urlopen(request, timeout=timeout) as resp:
             return resp.status, json.loads(resp.read() or b"null")
     except urllib.error.HTTPError as exc:
         return exc.code, json.loads(exc.read() or b"null")
+
+
+def get_json(url: str, token: str | None = None, timeout: float = 10.0) -> tuple[int, Any]:
+    request = urllib.request.Request(url)
+    if token:
+        request.add_header("Authorization", f"Bearer {token}")
+    return _answer(request, timeout)
+
+
+def post_json(url: str, token: str, body: Any = None, timeout: float = 10.0) -> tuple[int, Any]:
+    """POST ``body`` (``{}`` when None) as JSON: (HTTP status, reply body)."""
+    data = json.dumps(body if body is not None else {}).encode()
+    request = urllib.request.Request(url, data=data, method="POST")
+    request.add_header("Authorization", f"Bearer {token}")
+    request.add_header("Content-Type", "application/json")
+    return _answer(request, timeout)
 
 
 def wait_for(check, timeout: float, interval: float = 0.05) -> float | None:

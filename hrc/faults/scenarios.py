@@ -19,7 +19,17 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from hrc.faults.harness import CELL, HRC, World, free_port, get_json, kill, metrics_of, wait_for
+from hrc.faults.harness import (
+    CELL,
+    HRC,
+    World,
+    free_port,
+    get_json,
+    kill,
+    metrics_of,
+    post_json,
+    wait_for,
+)
 
 __all__ = ["SCENARIOS", "Record", "run_scenario"]
 
@@ -504,21 +514,33 @@ def edge_clock_skew(world: World, quick: bool) -> Record:
 
 def _post_batch(url: str, token: str, predictions: list[dict[str, Any]], sent_at: float):
     """POST /v1/predictions: (HTTP status, reply body)."""
-    import json
-    import urllib.error
-    import urllib.request
-
     body = {"predictions": predictions, "sent_at": _rfc3339(sent_at)}
-    request = urllib.request.Request(
-        url + "/v1/predictions",
-        json.dumps(body).encode(),
-        {"Authorization": f"Bearer {token}", "Content-Type": "application/json"},
-    )
-    try:
-        with urllib.request.urlopen(request, timeout=20) as resp:
-            return resp.status, json.loads(resp.read())
-    except urllib.error.HTTPError as exc:
-        return exc.code, json.loads(exc.read() or b"null")
+    return post_json(url + "/v1/predictions", token, body, timeout=20)
+
+
+def _prediction(
+    camera: str,
+    *,
+    safety: str | None = None,
+    action: str | None = None,
+    edge_id: str = "faults-edge",
+    captured: float | None = None,
+) -> dict[str, Any]:
+    """A wire prediction of the suite's cell, captured now unless ``captured`` (epoch s)."""
+    import uuid
+
+    p: dict[str, Any] = {
+        "id": uuid.uuid4().hex,
+        "cell_id": CELL,
+        "camera_id": camera,
+        "edge_id": edge_id,
+        "captured_at": _rfc3339(time.time() if captured is None else captured),
+    }
+    if action:
+        p["action"] = {"label": action, "confidence": 0.9}
+    if safety:
+        p["safety"] = {"label": safety, "confidence": 0.8}
+    return p
 
 
 def _rfc3339(t: float) -> str:
@@ -529,19 +551,9 @@ def _rfc3339(t: float) -> str:
 
 def _moving_plan(edge_id: str) -> list[dict[str, Any]]:
     """Two fresh predictions of the cell that make a move (passing, nobody near)."""
-    import uuid
-
-    now = _rfc3339(time.time())
+    now = time.time()
     return [
-        {
-            "id": uuid.uuid4().hex,
-            "cell_id": CELL,
-            "camera_id": "cam-1",
-            "edge_id": edge_id,
-            "captured_at": now,
-            "action": {"label": action, "confidence": 0.9},
-            "safety": {"label": "passing", "confidence": 0.8},
-        }
+        _prediction("cam-1", safety="passing", action=action, edge_id=edge_id, captured=now)
         for action in ("part_picking", "robot_leaving")
     ]
 
@@ -666,42 +678,11 @@ def database_locked(world: World, quick: bool) -> Record:
     )
 
 
-def _post_json(url: str, token: str, body: Any = None) -> tuple[int, Any]:
-    import json
-    import urllib.error
-    import urllib.request
-
-    data = json.dumps(body if body is not None else {}).encode()
-    request = urllib.request.Request(url, data=data, method="POST")
-    request.add_header("Authorization", f"Bearer {token}")
-    request.add_header("Content-Type", "application/json")
-    try:
-        with urllib.request.urlopen(request, timeout=10) as resp:
-            return resp.status, json.loads(resp.read() or b"null")
-    except urllib.error.HTTPError as exc:
-        return exc.code, json.loads(exc.read() or b"null")
-
-
 def _perceive(url: str, token: str, safety: str, *, plan: bool = False) -> int:
     """POST one fresh prediction of ``safety`` (with ``plan``: the actions that plan a move)."""
-    import uuid
-    from datetime import UTC, datetime
-
     actions = ["part_picking", "robot_leaving"] if plan else [None]
-    predictions = []
-    for action in actions:
-        p: dict[str, Any] = {
-            "id": f"latch:{uuid.uuid4().hex}",
-            "cell_id": CELL,
-            "camera_id": "cam",
-            "edge_id": "faults-edge",
-            "captured_at": datetime.now(UTC).isoformat(),
-            "safety": {"label": safety, "confidence": 0.9},
-        }
-        if action:
-            p["action"] = {"label": action, "confidence": 0.9}
-        predictions.append(p)
-    status, _ = _post_json(f"{url}/v1/predictions", token, {"predictions": predictions})
+    predictions = [_prediction("cam", safety=safety, action=a) for a in actions]
+    status, _ = post_json(f"{url}/v1/predictions", token, {"predictions": predictions})
     return status
 
 
@@ -743,7 +724,7 @@ def latch_crash(world: World, quick: bool) -> Record:
     moves_before_ack = sum(1 for s in after if s.kind == "move")
     _perceive(url, world.token, "passing", plan=True)
     acked_at = time.monotonic()
-    ack, _ = _post_json(f"{url}/v1/cells/{CELL}/acknowledge", world.token)
+    ack, _ = post_json(f"{url}/v1/cells/{CELL}/acknowledge", world.token)
     wait_for(lambda: follower.first_after(acked_at, lambda s: s.kind == "move"), 10)
     moved = follower.first_after(acked_at, lambda s: s.kind == "move")
     return Record(
@@ -882,28 +863,11 @@ class _Stopper:
 
 def _panel(url: str, token: str, stop: threading.Event) -> None:
     """Every 0.5 s an action-only prediction (``robot_leaving``) from camera ``panel``."""
-    import urllib.request
-    import uuid
-    from datetime import UTC, datetime
-
     while not stop.wait(0.5):
-        prediction = {
-            "id": uuid.uuid4().hex,
-            "cell_id": CELL,
-            "camera_id": "panel",
-            "edge_id": "faults-edge",
-            "captured_at": datetime.now(UTC).isoformat(),
-            "action": {"label": "robot_leaving", "confidence": 1.0},
-        }
-        body = {"predictions": [prediction]}
-        request = urllib.request.Request(
-            f"{url}/v1/predictions", json.dumps(body).encode(), method="POST"
-        )
-        request.add_header("Authorization", f"Bearer {token}")
-        request.add_header("Content-Type", "application/json")
+        body = {"predictions": [_prediction("panel", action="robot_leaving")]}
         # a refused or lost post: the next one tries again; the record shows what the robot got
         with contextlib.suppress(OSError):
-            urllib.request.urlopen(request, timeout=5).close()
+            post_json(f"{url}/v1/predictions", token, body, timeout=5)
 
 
 def camera_fail(world: World, quick: bool) -> Record:
