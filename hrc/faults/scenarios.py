@@ -98,37 +98,40 @@ def _served_stop(s) -> bool:
     return s.kind == "stop" and not s.local and s.reason == "stale"
 
 
-def _delivery(edge_http: str, ids: list[str]) -> dict[str, Any]:
-    """What the edge delivered against what the cloud stored: each id acknowledged as new
-    once (``accepted_twice`` counts acknowledgements beyond the distinct ids stored, a
-    duplicate the cloud took as new); redeliveries the cloud recognised are
-    ``redelivered``, at-least-once's expected cost."""
-    acked = _total(edge_http, "hrc_edge_uplink_sent_total")
+def _counted(ids: list[str], name: str, new: float, redelivered: float) -> dict[str, Any]:
     return {
         "stored_distinct": len(set(ids)),
         "stored_rows_repeated": len(ids) - len(set(ids)),
-        "acknowledged_new": acked,
-        "accepted_twice": max(0, int(acked) - len(set(ids))),
-        "redelivered": _total(edge_http, "hrc_edge_uplink_duplicates_total"),
+        name: new,
+        "accepted_twice": max(0, int(new) - len(set(ids))),
+        "redelivered": redelivered,
     }
 
 
-def _stored(cloud_url: str, token: str, ids: list[str]) -> dict[str, Any]:
+def _delivery(edge_http: str, url: str, token: str) -> tuple[list[str], dict[str, Any]]:
+    """The audit trail's ids, and what the edge delivered against them: each id acknowledged
+    as new once (``accepted_twice`` counts acknowledgements beyond the distinct ids stored,
+    a duplicate the cloud took as new); redeliveries the cloud recognised are
+    ``redelivered``, at-least-once's expected cost. The counters are read before the audit
+    trail: an acknowledged prediction is stored before its acknowledgement, so one arriving
+    in between cannot count as taken twice."""
+    acked = _total(edge_http, "hrc_edge_uplink_sent_total")
+    again = _total(edge_http, "hrc_edge_uplink_duplicates_total")
+    ids = _audit_ids(url, token)
+    return ids, _counted(ids, "acknowledged_new", acked, again)
+
+
+def _stored(url: str, token: str) -> tuple[list[str], dict[str, Any]]:
     """``_delivery`` from the cloud's side, for a run whose edge restarted: predictions the
     cloud stored as new (accepted, late or old) against the distinct ids it holds."""
-    found = metrics_of(cloud_url, token)
+    found = metrics_of(url, token)
 
     def result(name: str) -> float:
         return found.get(("hrc_cloud_predictions_total", (("result", name),)), 0.0)
 
     new = sum(result(r) for r in ("accepted", "late", "old"))
-    return {
-        "stored_distinct": len(set(ids)),
-        "stored_rows_repeated": len(ids) - len(set(ids)),
-        "stored_new": new,
-        "accepted_twice": max(0, int(new) - len(set(ids))),
-        "redelivered": result("duplicate"),
-    }
+    ids = _audit_ids(url, token)
+    return ids, _counted(ids, "stored_new", new, result("duplicate"))
 
 
 # --- scenarios --------------------------------------------------------------------------------
@@ -268,10 +271,9 @@ def edge_sigkill(world: World, quick: bool) -> Record:
     # The synthetic source reconnects to the new edge on the same endpoint by itself.
     wait_for(lambda: follower.first_after(restarted, lambda s: s.perceived), FLOW_TIMEOUT_S)
     back_s = follower.first_after(restarted, lambda s: s.perceived)
-    ids = _audit_ids(url, world.token)
+    ids, stored = _stored(url, world.token)
     runs = sorted({i.split(":")[1] for i in ids})
     bound = STALE_AFTER_S + SLACK_S
-    stored = _stored(url, world.token, ids)
     return Record(
         "edge SIGKILL and restart",
         f"the cloud serves a stale stop within stale_after + slack ({bound} s); after the "
@@ -406,10 +408,9 @@ def cloud_killed(world: World, quick: bool) -> Record:
         drained = wait_for(lambda: _metric(http, "hrc_edge_spool_depth") == 0, 120)
     finally:
         session.close()
-    ids = _audit_ids(url, world.token)
+    ids, delivery = _delivery(http, url, world.token)
     lost = len(made - set(ids))
     bound = STALE_AFTER_S + SLACK_S
-    delivery = _delivery(http, ids)
     return Record(
         f"cloud killed {outage:.0f} s under {cameras} cameras",
         f"the robot client stops on its own within {bound} s; 0 predictions lost, none "
